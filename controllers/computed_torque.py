@@ -1,0 +1,42 @@
+"""Computed torque: τ = H(q)(q̈_d − K_v Δq̇ − K_p Δq) + C(q, q̇) q̇ + g(q).
+
+Model-based: H, C q̇ + g come from the model handed to ``reset``, which is the plant's only
+when the experiment says ``nominal = "exact"``; otherwise a nominal model with the stated
+errors (nsmc.nominal).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.controller import Controller, RefSample, gain
+from nsmc.robot import Robot
+
+
+@dataclasses.dataclass(frozen=True)
+class ComputedTorqueParams:
+    """kp [1/s²] and kv [1/s]: the error dynamics Δq̈ + K_v Δq̇ + K_p Δq = 0."""
+
+    kp: float | tuple[float, ...] = gain(400.0)
+    kv: float | tuple[float, ...] = gain(40.0)
+
+
+class ComputedTorque(Controller):
+    """Feedback linearisation with the (nominal) model's inverse dynamics."""
+
+    name = "computed_torque"
+    Params = ComputedTorqueParams
+    uses_model = True
+
+    def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.kp, self.kv = self.gains["kp"], self.gains["kv"]
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
+        dq = pin.difference(self.model, ref.q, q)
+        a_cmd = ref.a - self.kv * (v - ref.v) - self.kp * dq
+        return pin.rnea(self.model, self.data, q, v, a_cmd)  # H a_cmd + C q̇ + g

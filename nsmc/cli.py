@@ -1,0 +1,131 @@
+"""The ``nsmc`` command: robots, check, run.
+
+Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nsmc.errors import NsmcError
+
+#: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment.
+DEFAULT_EXPERIMENT = Path(__file__).resolve().parent.parent / "experiments" / "paper_theorem1.toml"
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent when stderr is not one."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.start = time.perf_counter()
+
+    def __call__(self, label: str, k: int, total: int) -> None:
+        if not self.enabled:
+            return
+        done = k / max(total, 1)
+        bar = "#" * int(30 * done)
+        sys.stderr.write(f"\r  {label:<24} [{bar:<30}] {100 * done:5.1f} %")
+        if k >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    from nsmc.robot import available_robots, load_robot
+
+    print(f"{'robot':<28} {'n':>3} {'nq':>3}  {'source':<20} end-effector frame")
+    for name, source in available_robots().items():
+        try:
+            robot = load_robot(name)
+            print(f"{name:<28} {robot.n:>3} {robot.nq:>3}  {source:<20} {robot.ee_frame}")
+        except NsmcError as exc:
+            print(f"{name:<28}   -   -  {source:<20} cannot load: {exc}")
+    print("\nAny URDF path loads too: nsmc check PATH.urdf")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from nsmc.robot import load_robot
+
+    lock = args.lock.split(",") if args.lock else None
+    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame)
+    print(robot.summary())
+    print("ok")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from nsmc import plots, table
+    from nsmc.experiment import load_experiment, run_experiment
+    from nsmc.output import save_runs, slug, write_folder
+
+    path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
+    experiment = load_experiment(path)
+    folder = Path(args.out) if args.out else experiment.output
+    if folder.exists() and not args.overwrite:
+        raise NsmcError(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+    print(f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
+          f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)")
+    wall = time.perf_counter()
+    progress = Progress(sys.stderr.isatty() and not args.quiet)
+    runs = run_experiment(experiment, progress)
+    wall = time.perf_counter() - wall
+
+    def fill(tmp: Path) -> None:
+        save_runs(tmp, runs, experiment.text)
+        if not args.no_plots:
+            for run in runs:
+                plots.run_figures(run.result, tmp / slug(run.label))
+            if len(runs) > 1:
+                plots.overlay_figures([r.result for r in runs], tmp)
+
+    write_folder(folder, fill, overwrite=args.overwrite)
+    print(table.plain(runs))
+    for run in runs:
+        if run.error:
+            print(f"  {run.label}: {run.error}")
+    print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="nsmc", description="Neuro-sliding-mode tracking control on exact Pinocchio dynamics.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("robots", help="list the robots that can be loaded by name")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("check", help="validate a robot file or name and print its summary")
+    p.add_argument("robot", help="URDF path, a name in urdf/ or an example-robot-data name")
+    p.add_argument("--lock", help="comma-separated joints to lock (default: the catalogue's)")
+    p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's or the deepest)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("run", help="run an experiment file (default: the paper's Theorem 1 run)")
+    p.add_argument("experiment", nargs="?", help="experiment TOML (default: experiments/paper_theorem1.toml)")
+    p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except NsmcError as exc:
+        print(f"nsmc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("nsmc: interrupted; no results folder was written for the unfinished run", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,291 @@
+"""Experiment files: TOML → robot, reference, scenario, controllers → runs → results folder.
+
+An experiment names one robot, one reference and one scenario, and lists one or more
+controllers (``[[controllers]]``), each run on the same plant and reference. Every table is
+checked against its schema below: an unknown key (with the nearest valid one) or a wrong
+type is an error naming the file and key. A relative URDF path is taken from the file's folder; the output folder (default
+``results/<file stem>``) from the working directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import tomllib
+
+from nsmc.errors import BadExperimentFile, NsmcError, SimulationDiverged, close_matches
+from nsmc.metrics import MetricOptions, compute_metrics
+from nsmc.nominal import nominal_robot
+from nsmc.reference import PAPER_CIRCLE, Reference, circle, multisine, quintic
+from nsmc.registry import controller_class
+from nsmc.result import Result
+from nsmc.robot import Robot, load_robot
+from nsmc.scenario import Disturbance, Payload, Scenario, Sensing
+from nsmc.simulator import SimOptions, simulate
+
+NUMBER = (int, float)
+VECTOR = (int, float, list)
+
+#: table -> key -> accepted types (a key absent here is unknown).
+SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
+    "": {"name": (str,), "description": (str,), "robot": (dict,), "reference": (dict,), "simulation": (dict,),
+         "initial": (dict,), "scenario": (dict,), "controllers": (list,), "metrics": (dict,), "output": (dict,)},
+    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
+    "reference": {"kind": (str,), "preset": (str,), "centre": (list,), "radius": NUMBER, "period": NUMBER,
+                  "plane": (str, list), "posture": (list,), "start": (list,), "goal": (list,), "move_time": NUMBER,
+                  "amplitude": VECTOR, "frequencies": (list,), "seed": (int,)},
+    "simulation": {"duration": NUMBER, "dt": NUMBER, "integrator": (str,), "substeps": (int,), "saturate": (bool,),
+                   "friction_smoothing": NUMBER},
+    "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
+    "scenario": {"payload": (dict,), "disturbances": (list,), "sensing": (dict,)},
+    "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
+    "scenario.disturbances": {"magnitude": VECTOR, "kind": (str,), "t_on": NUMBER, "t_off": NUMBER, "frequency": NUMBER},
+    "scenario.sensing": {"q_noise": NUMBER, "v_noise": NUMBER, "resolution": NUMBER, "velocity": (str,), "seed": (int,)},
+    "metrics": {"t_start": NUMBER, "cartesian_tol": NUMBER, "joint_tol": NUMBER, "hf_cutoff": NUMBER},
+    "output": {"folder": (str,)},
+}
+#: keys of a [[controllers]] entry besides the law's own parameters.
+CONTROLLER_KEYS = ("name", "label", "nominal")
+REFERENCE_KINDS = ("circle", "quintic", "multisine")
+PRESETS = {"paper": PAPER_CIRCLE}
+
+
+@dataclasses.dataclass
+class ControllerSpec:
+    """One [[controllers]] entry: the law's name, a label for tables, its parameters, its model."""
+
+    name: str
+    label: str
+    params: dict[str, Any]
+    nominal: str | dict = "exact"
+
+
+@dataclasses.dataclass
+class Experiment:
+    """A parsed, checked experiment file (the reference is built on demand: IK takes time)."""
+
+    path: Path
+    text: str
+    name: str
+    robot: Robot
+    reference_spec: dict[str, Any]
+    duration: float
+    dt: float
+    sim: SimOptions
+    initial: dict[str, Any]
+    scenario: Scenario
+    controllers: list[ControllerSpec]
+    metric_options: MetricOptions
+    output: Path
+
+    def reference(self) -> Reference:
+        return build_reference(self.robot, self.reference_spec, self.duration, self.dt, self.path)
+
+    def initial_state(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """(q0, v0): explicit ``q``, or q_d(0) ⊕ offset; ``v`` defaults to rest."""
+        robot = self.robot
+        where = f"{self.path}: [initial]"
+        if "q" in self.initial:
+            q0 = _floats(self.initial["q"], robot.nq, f"{where} q")
+        else:
+            q0 = pin.integrate(robot.model, ref.q[0], _floats(self.initial.get("offset", 0.0), robot.n, f"{where} offset"))
+        return q0, _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+
+
+def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
+    schema = SCHEMA[schema_key]
+    where = f"[{schema_key}]" if schema_key else "top level"
+    for key, value in table.items():
+        if key not in schema:
+            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, schema)}; keys: {', '.join(schema)}")
+        types = schema[key]
+        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
+            names = " or ".join("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in dict.fromkeys(types))
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {names}, got {value!r}")
+
+
+def _floats(value, size: int, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise BadExperimentFile(f"{what} needs 1 or {size} values, got {arr.size}")
+    return arr
+
+
+def load_experiment(path: Path | str) -> Experiment:
+    """Read and check an experiment file; NsmcError subclasses name the file and key."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise BadExperimentFile(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadExperimentFile(f"{path}: not valid TOML ({exc})") from None
+    return parse_experiment(doc, path, text)
+
+
+def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
+    """Build an Experiment from a TOML document (already parsed)."""
+    _check_table(doc, "", path)
+    for key in ("robot", "reference", "controllers"):
+        if key not in doc:
+            raise BadExperimentFile(f"{path}: missing [{key}]")
+    for key in ("robot", "reference", "simulation", "initial", "scenario", "metrics", "output"):
+        _check_table(doc.get(key, {}), key, path)
+
+    robot_doc = doc["robot"]
+    if "name" not in robot_doc:
+        raise BadExperimentFile(f"{path}: [robot] needs a name (a robot name or a URDF path)")
+    spec = robot_doc["name"]
+    if spec.endswith(".urdf") and not Path(spec).is_absolute():
+        spec = str(path.parent / spec)
+    robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+
+    sim_doc = dict(doc.get("simulation", {}))
+    duration = float(sim_doc.pop("duration", 12.0))
+    dt = float(sim_doc.pop("dt", 1e-3))
+    if not (dt > 0 and duration > 0):
+        raise BadExperimentFile(f"{path}: [simulation] dt and duration must be positive, got dt = {dt}, duration = {duration}")
+    if duration < 2 * dt:
+        raise BadExperimentFile(f"{path}: [simulation] duration {duration} s is shorter than two periods dt = {dt} s")
+    try:
+        sim = SimOptions(**sim_doc)
+    except NsmcError as exc:
+        raise BadExperimentFile(f"{path}: [simulation] {exc}") from None
+
+    return Experiment(
+        path=path,
+        text=text,
+        name=doc.get("name", path.stem),
+        robot=robot,
+        reference_spec=dict(doc["reference"]),
+        duration=duration,
+        dt=dt,
+        sim=sim,
+        initial=dict(doc.get("initial", {})),
+        scenario=_scenario(doc.get("scenario", {}), path),
+        controllers=_controllers(doc["controllers"], robot, path),
+        metric_options=MetricOptions(**doc.get("metrics", {})),
+        output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
+    )
+
+
+def _scenario(doc: Mapping[str, Any], path: Path) -> Scenario:
+    try:
+        payload = None
+        if "payload" in doc:
+            _check_table(doc["payload"], "scenario.payload", path)
+            payload = Payload(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["payload"].items()})
+        disturbances = []
+        for entry in doc.get("disturbances", []):
+            _check_table(entry, "scenario.disturbances", path)
+            disturbances.append(Disturbance(**{k: tuple(v) if isinstance(v, list) else v for k, v in entry.items()}))
+        sensing = Sensing()
+        if "sensing" in doc:
+            _check_table(doc["sensing"], "scenario.sensing", path)
+            sensing = Sensing(**doc["sensing"])
+    except BadExperimentFile:
+        raise
+    except (NsmcError, TypeError) as exc:
+        raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
+    return Scenario(payload, tuple(disturbances), sensing)
+
+
+def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec]:
+    if not entries:
+        raise BadExperimentFile(f"{path}: [[controllers]] lists no controller")
+    specs, labels = [], set()
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict) or "name" not in entry:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} needs a name")
+        cls = controller_class(entry["name"])
+        params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
+        try:
+            cls.make_params(params)
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
+        label = entry.get("label", entry["name"])
+        if label in labels:
+            raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
+        labels.add(label)
+        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", "exact")))
+        try:
+            nominal_robot(robot, specs[-1].nominal)
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
+    return specs
+
+
+def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: float, path: Path) -> Reference:
+    """The reference of an experiment's [reference] table."""
+    spec = dict(spec)
+    kind = spec.pop("kind", "circle")
+    if kind not in REFERENCE_KINDS:
+        raise BadExperimentFile(f"{path}: unknown reference kind '{kind}'{close_matches(kind, REFERENCE_KINDS)}; kinds: {', '.join(REFERENCE_KINDS)}")
+    if kind == "circle":
+        preset = spec.pop("preset", None)
+        if preset is not None and preset not in PRESETS:
+            raise BadExperimentFile(f"{path}: unknown circle preset '{preset}'; presets: {', '.join(PRESETS)}")
+        args = {**PRESETS.get(preset, {}), **spec}
+        allowed = {"centre", "radius", "period", "plane", "posture"}
+        missing = {"centre", "radius", "period"} - set(args)
+        if missing:
+            raise BadExperimentFile(f"{path}: circle reference needs {', '.join(sorted(missing))} (or preset = \"paper\")")
+        _only(args, allowed, kind, path)
+        return circle(robot, duration=duration, dt=dt, **args)
+    if kind == "quintic":
+        _only(spec, {"start", "goal", "move_time"}, kind, path)
+        return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
+    _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
+    return multisine(robot, spec.get("posture", robot.neutral()), spec.get("amplitude", 0.2), spec.get("frequencies", [0.2, 0.5]), duration, dt, spec.get("seed", 0))
+
+
+def _only(args: Mapping, allowed: set, kind: str, path: Path) -> None:
+    extra = set(args) - allowed
+    if extra:
+        raise BadExperimentFile(f"{path}: key '{sorted(extra)[0]}' does not apply to a {kind} reference; it takes {', '.join(sorted(allowed))}")
+
+
+@dataclasses.dataclass
+class Run:
+    """One controller's outcome in an experiment: its Result and metrics, or its failure."""
+
+    label: str
+    result: Result | None
+    metrics: dict | None
+    error: str | None = None
+
+
+def run_experiment(
+    experiment: Experiment,
+    progress: Callable[[str, int, int], None] | None = None,
+    reference: Reference | None = None,
+) -> list[Run]:
+    """Run every controller of the experiment on the same plant, reference and scenario.
+
+    A diverged run is kept (partial Result, metrics of what was simulated, the error text)
+    and the others go on.
+    """
+    ref = reference if reference is not None else experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    runs = []
+    for spec in experiment.controllers:
+        controller = controller_class(spec.name)(**spec.params)
+        known = nominal_robot(experiment.robot, spec.nominal)
+        step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
+        try:
+            result = simulate(experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step)
+            error = None
+        except SimulationDiverged as exc:
+            result, error = exc.result, str(exc)
+        result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
+        runs.append(Run(spec.label, result, compute_metrics(result, experiment.metric_options), error))
+    return runs

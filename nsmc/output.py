@@ -1,0 +1,57 @@
+"""Results folders, written so that nothing is lost or half-written.
+
+Everything goes into a temporary sibling folder first, which is renamed into place at the
+end; an existing folder is replaced only with ``overwrite`` (and then only after the new
+one is complete).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from nsmc import table
+from nsmc.errors import NsmcError
+
+
+class OutputExists(NsmcError):
+    """The results folder exists and overwriting was not asked for."""
+
+
+def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = False) -> Path:
+    """Create ``folder`` atomically: ``fill(tmp)`` writes its content into a temporary folder."""
+    folder = Path(folder)
+    if folder.exists() and not overwrite:
+        raise OutputExists(f"{folder}: results folder exists; pass --overwrite to replace it")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
+    try:
+        fill(tmp)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if folder.exists():
+        old = folder.with_name(f".{folder.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        folder.rename(old)
+        tmp.rename(folder)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(folder)
+    return folder
+
+
+def save_runs(folder: Path, runs: Sequence, experiment_text: str) -> None:
+    """One sub-folder per run (Result.save) plus the summary table as Markdown and CSV."""
+    for run in runs:
+        run.result.save(folder / slug(run.label), run.metrics, experiment_text)
+    (folder / "metrics.md").write_text(table.markdown(runs))
+    (folder / "metrics.csv").write_text(table.to_csv(runs))
+    (folder / "experiment.toml").write_text(experiment_text)
+
+
+def slug(label: str) -> str:
+    """A folder name for a run label."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)

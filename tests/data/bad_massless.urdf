@@ -1,0 +1,35 @@
+<?xml version="1.0"?>
+<!-- no link has an inertial: every moving link is massless -->
+<robot name="planar2">
+  <link name="world"/>
+  <joint name="base_mount" type="fixed">
+    <parent link="world"/>
+    <child link="base"/>
+  </joint>
+  <link name="base"/>
+  <joint name="joint1" type="revolute">
+    <parent link="base"/>
+    <child link="link1"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.2832" upper="6.2832" effort="200" velocity="10"/>
+  </joint>
+  <link name="link1">
+    <visual><origin xyz="0.25 0 0"/><geometry><box size="0.5 0.05 0.05"/></geometry></visual>
+  </link>
+  <joint name="joint2" type="revolute">
+    <parent link="link1"/>
+    <child link="link2"/>
+    <origin xyz="0.5 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-6.2832" upper="6.2832" effort="100" velocity="10"/>
+  </joint>
+  <link name="link2">
+    <visual><origin xyz="0.175 0 0"/><geometry><box size="0.35 0.04 0.04"/></geometry></visual>
+  </link>
+  <joint name="tool_joint" type="fixed">
+    <parent link="link2"/>
+    <child link="tool"/>
+    <origin xyz="0.35 0 0"/>
+  </joint>
+  <link name="tool"/>
+</robot>
