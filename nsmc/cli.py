@@ -68,8 +68,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     folder = Path(args.out) if args.out else experiment.output
     if folder.exists() and not args.overwrite:
         raise NsmcError(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
-    print(f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
-          f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)")
+    print(
+        f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
+        f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
+    )
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet)
     runs = run_experiment(experiment, progress)

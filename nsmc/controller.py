@@ -107,7 +107,9 @@ def broadcast_gain(controller: str, key: str, value, n: int, minimum: str = "pos
     bad = ~np.isfinite(arr) | ((arr <= 0) if minimum == "positive" else (arr < 0))
     if bad.any():
         word = "positive" if minimum == "positive" else "non-negative"
-        raise BadParameter(f"controller '{controller}': gain '{key}' must be {word}, got {arr[bad][0]:g} at DOF {int(np.argmax(bad))}")
+        raise BadParameter(
+            f"controller '{controller}': gain '{key}' must be {word}, got {arr[bad][0]:g} at DOF {int(np.argmax(bad))}"
+        )
     return arr
 
 
@@ -115,7 +117,9 @@ def _check_type(controller: str, key: str, value, hint, field) -> Any:
     """Coerce TOML values to the field's type, or raise naming the key."""
     if "gain" in field.metadata:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        ok = ok or (isinstance(value, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value))
+        ok = ok or (
+            isinstance(value, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+        )
         if not ok:
             raise BadParameter(f"controller '{controller}': gain '{key}' must be a number or a list of numbers, got {value!r}")
         return tuple(float(x) for x in value) if isinstance(value, (list, tuple)) else float(value)

@@ -33,14 +33,42 @@ VECTOR = (int, float, list)
 
 #: table -> key -> accepted types (a key absent here is unknown).
 SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
-    "": {"name": (str,), "description": (str,), "robot": (dict,), "reference": (dict,), "simulation": (dict,),
-         "initial": (dict,), "scenario": (dict,), "controllers": (list,), "metrics": (dict,), "output": (dict,)},
+    "": {
+        "name": (str,),
+        "description": (str,),
+        "robot": (dict,),
+        "reference": (dict,),
+        "simulation": (dict,),
+        "initial": (dict,),
+        "scenario": (dict,),
+        "controllers": (list,),
+        "metrics": (dict,),
+        "output": (dict,),
+    },
     "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
-    "reference": {"kind": (str,), "preset": (str,), "centre": (list,), "radius": NUMBER, "period": NUMBER,
-                  "plane": (str, list), "posture": (list,), "start": (list,), "goal": (list,), "move_time": NUMBER,
-                  "amplitude": VECTOR, "frequencies": (list,), "seed": (int,)},
-    "simulation": {"duration": NUMBER, "dt": NUMBER, "integrator": (str,), "substeps": (int,), "saturate": (bool,),
-                   "friction_smoothing": NUMBER},
+    "reference": {
+        "kind": (str,),
+        "preset": (str,),
+        "centre": (list,),
+        "radius": NUMBER,
+        "period": NUMBER,
+        "plane": (str, list),
+        "posture": (list,),
+        "start": (list,),
+        "goal": (list,),
+        "move_time": NUMBER,
+        "amplitude": VECTOR,
+        "frequencies": (list,),
+        "seed": (int,),
+    },
+    "simulation": {
+        "duration": NUMBER,
+        "dt": NUMBER,
+        "integrator": (str,),
+        "substeps": (int,),
+        "saturate": (bool,),
+        "friction_smoothing": NUMBER,
+    },
     "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
     "scenario": {"payload": (dict,), "disturbances": (list,), "sensing": (dict,)},
     "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
@@ -102,7 +130,9 @@ def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
     where = f"[{schema_key}]" if schema_key else "top level"
     for key, value in table.items():
         if key not in schema:
-            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, schema)}; keys: {', '.join(schema)}")
+            raise BadExperimentFile(
+                f"{path}: unknown key '{key}' in {where}{close_matches(key, schema)}; keys: {', '.join(schema)}"
+            )
         types = schema[key]
         if isinstance(value, bool) and bool not in types or not isinstance(value, types):
             names = " or ".join("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in dict.fromkeys(types))
@@ -229,7 +259,9 @@ def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: 
     spec = dict(spec)
     kind = spec.pop("kind", "circle")
     if kind not in REFERENCE_KINDS:
-        raise BadExperimentFile(f"{path}: unknown reference kind '{kind}'{close_matches(kind, REFERENCE_KINDS)}; kinds: {', '.join(REFERENCE_KINDS)}")
+        raise BadExperimentFile(
+            f"{path}: unknown reference kind '{kind}'{close_matches(kind, REFERENCE_KINDS)}; kinds: {', '.join(REFERENCE_KINDS)}"
+        )
     if kind == "circle":
         preset = spec.pop("preset", None)
         if preset is not None and preset not in PRESETS:
@@ -238,20 +270,30 @@ def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: 
         allowed = {"centre", "radius", "period", "plane", "posture"}
         missing = {"centre", "radius", "period"} - set(args)
         if missing:
-            raise BadExperimentFile(f"{path}: circle reference needs {', '.join(sorted(missing))} (or preset = \"paper\")")
+            raise BadExperimentFile(f'{path}: circle reference needs {", ".join(sorted(missing))} (or preset = "paper")')
         _only(args, allowed, kind, path)
         return circle(robot, duration=duration, dt=dt, **args)
     if kind == "quintic":
         _only(spec, {"start", "goal", "move_time"}, kind, path)
         return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
     _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
-    return multisine(robot, spec.get("posture", robot.neutral()), spec.get("amplitude", 0.2), spec.get("frequencies", [0.2, 0.5]), duration, dt, spec.get("seed", 0))
+    return multisine(
+        robot,
+        spec.get("posture", robot.neutral()),
+        spec.get("amplitude", 0.2),
+        spec.get("frequencies", [0.2, 0.5]),
+        duration,
+        dt,
+        spec.get("seed", 0),
+    )
 
 
 def _only(args: Mapping, allowed: set, kind: str, path: Path) -> None:
     extra = set(args) - allowed
     if extra:
-        raise BadExperimentFile(f"{path}: key '{sorted(extra)[0]}' does not apply to a {kind} reference; it takes {', '.join(sorted(allowed))}")
+        raise BadExperimentFile(
+            f"{path}: key '{sorted(extra)[0]}' does not apply to a {kind} reference; it takes {', '.join(sorted(allowed))}"
+        )
 
 
 @dataclasses.dataclass

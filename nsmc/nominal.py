@@ -33,7 +33,7 @@ def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = "exact") -> Robo
     if spec == "exact":
         return robot.copy_with_model(model)
     if not isinstance(spec, Mapping):
-        raise BadParameter(f"nominal model must be \"exact\" or a table of {', '.join(KEYS)}, got {spec!r}")
+        raise BadParameter(f'nominal model must be "exact" or a table of {", ".join(KEYS)}, got {spec!r}')
     for key in spec:
         if key not in KEYS:
             raise BadParameter(f"nominal model has no key '{key}'{close_matches(key, KEYS)}; keys: {', '.join(KEYS)}")

@@ -20,7 +20,11 @@ import pinocchio as pin
 from nsmc.errors import BadParameter, BadReference
 from nsmc.robot import Robot
 
-PLANES = {"xy": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), "xz": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), "yz": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0))}
+PLANES = {
+    "xy": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "xz": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "yz": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+}
 
 #: The paper's task: radius 0.1 m, one revolution per 2.5 s, centred at (0.55, 0) m.
 PAPER_CIRCLE = {"centre": (0.55, 0.0, 0.0), "radius": 0.1, "period": 2.5, "plane": "xy"}
@@ -212,7 +216,10 @@ def circle(
                 f"point ({x:.3f}, {y:.3f}, {z:.3f}) m: the circle leaves the workspace or the posture picks a bad branch"
             )
         q_ext[k] = guess = q_k
-    u = np.vstack([np.zeros(robot.n), np.cumsum([pin.difference(robot.model, a, b) for a, b in zip(q_ext[:-1], q_ext[1:])], axis=0)])
+    u = np.vstack(
+        [np.zeros(robot.n), np.cumsum([pin.difference(robot.model, a, b) for a, b in zip(q_ext[:-1], q_ext[1:])], axis=0)]
+    )
+
     def shift(k: int) -> np.ndarray:  # u at t_j + k dt for every j on the grid
         return u[pad + k : u.shape[0] - pad + k]
 

@@ -39,9 +39,7 @@ class CatalogueEntry:
 #: for every version (DESIGN.md), so the table lives here.
 EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
     "double_pendulum": CatalogueEntry("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
-    "double_pendulum_continuous": CatalogueEntry(
-        "double_pendulum_description/urdf/double_pendulum_continuous.urdf", "link2"
-    ),
+    "double_pendulum_continuous": CatalogueEntry("double_pendulum_description/urdf/double_pendulum_continuous.urdf", "link2"),
     "kinova": CatalogueEntry("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
     "panda": CatalogueEntry(
         "panda_description/urdf/panda.urdf",
@@ -199,7 +197,9 @@ class Robot:
         ]
         if self.locked:
             lines.append("  locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
-        lines.append(f"  {'joint':<28} {'type':<12} {'mass[kg]':>9} {'lower':>9} {'upper':>9} {'effort':>8} {'vel':>7} {'damp':>6} {'fric':>6}")
+        lines.append(
+            f"  {'joint':<28} {'type':<12} {'mass[kg]':>9} {'lower':>9} {'upper':>9} {'effort':>8} {'vel':>7} {'damp':>6} {'fric':>6}"
+        )
         for j in range(1, self.model.njoints):
             joint = self.model.joints[j]
             iq, iv = joint.idx_q, joint.idx_v

@@ -176,7 +176,9 @@ def simulate(
         if bad.any():
             joint = robot.dof_names[int(np.argmax(bad))]
             rows = k + 1
-            message = f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
+            message = (
+                f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
+            )
             result = _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, wall_start, rows)
             raise SimulationDiverged(message, result)
     if progress is not None:
@@ -187,7 +189,14 @@ def simulate(
 def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, wall_start, rows) -> Result:
     wall = time.perf_counter() - wall_start
     meta = {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "n": robot.n, "nq": robot.nq, "ee_frame": robot.ee_frame, "locked": dict(robot.locked)},
+        "robot": {
+            "name": robot.name,
+            "urdf": str(robot.urdf_path),
+            "n": robot.n,
+            "nq": robot.nq,
+            "ee_frame": robot.ee_frame,
+            "locked": dict(robot.locked),
+        },
         "dof_names": robot.dof_names,
         "controller": controller.describe(),
         "scenario": dataclasses.asdict(scenario),
