@@ -1,0 +1,129 @@
+"""Second-order neuro-sliding-mode control (the paper's Theorem 1), model-free.
+
+    Δq = q ⊖ q_d, Δq̇ = q̇ − q̇_d
+    S   = Δq̇ + α Δq                                  (11)
+    S_d = S(t0) e^{−k (t − t0)},  Ṡ_d = −k S_d          (12)
+    S_q = S − S_d                                     (10)
+    q̇_r = q̇_d − α Δq + S_d − K_i σ,  σ = ∫ sign(S_q)   (9)
+    S_r = q̇ − q̇_r = S_q + K_i σ                       (8), (13)
+    q̈_cont = q̈_d − α Δq̇ − α̇ Δq + Ṡ_d − K_i tanh(λ S_q)   (16; α̇ = 0 without the TBG)
+    τ = −K_d S_r + Xᵀ Ŵ                               (26)
+    dŴ/dt = −Γ X S_rᵀ                                 (28)
+
+The law never reads H, C, g or the regressor: the model handed to ``reset`` serves only its
+size n and the manifold operations (⊖ for continuous joints). The Adaline's input vector X
+is one of the named sets below, sized from n at reset. With ``tbg_time`` > 0, α becomes the
+time base generator's α(t) (finite-time convergence by t_g; METHOD.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.adaline import Adaline
+from nsmc.controller import Controller, RefSample, gain
+from nsmc.errors import BadParameter
+from nsmc.robot import Robot
+from nsmc.tbg import TimeBaseGenerator
+
+#: Named Adaline input sets and the blocks of n values each is made of.
+INPUT_SETS = {
+    "eq24": ("q", "v", "v_r", "a_cont"),  # the paper's eq. (24), 4n inputs
+    "reference": ("v_r", "a_cont"),  # 2n: nominal reference and its continuous derivative
+    "state": ("q", "v"),  # 2n: the measured state
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class NeuroSlidingModeParams:
+    """Gains (Table 1 names) and options.
+
+    kd: K_d [N m s/rad]; alpha: α [1/s] (α0 with the TBG); ki: K_i [1/s];
+    gamma: Adaline learning rate Γ; k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
+    inputs: Adaline input set ('eq24', 'reference', 'state'); bias: add a constant input 1;
+    tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s].
+    """
+
+    kd: float | tuple[float, ...] = gain(30.0)
+    alpha: float | tuple[float, ...] = gain(5.0)
+    ki: float | tuple[float, ...] = gain(0.01)
+    k: float | tuple[float, ...] = gain(20.0)
+    lam: float | tuple[float, ...] = gain(50.0)
+    alpha_floor: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
+    gamma: float = 10.0
+    inputs: str = "eq24"
+    bias: bool = False
+    tbg_time: float = 0.0
+    tbg_delta: float = 1e-3
+
+
+class NeuroSlidingMode(Controller):
+    """τ = −K_d S_r + Xᵀ Ŵ with an online Adaline and a second-order sliding surface."""
+
+    name = "neuro_sliding_mode"
+    Params = NeuroSlidingModeParams
+
+    def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
+        p = self.params
+        if p.inputs not in INPUT_SETS:
+            raise BadParameter(f"controller '{self.name}': unknown input set '{p.inputs}'; choose from {', '.join(INPUT_SETS)}")
+        if p.tbg_time < 0:
+            raise BadParameter(f"controller '{self.name}': tbg_time must be >= 0 (0 turns the TBG off), got {p.tbg_time}")
+        n = robot.n
+        self.model = robot.model
+        self.origin = pin.neutral(robot.model)
+        g = self.gains
+        self.kd, self.ki, self.k, self.lam = g["kd"], g["ki"], g["k"], g["lam"]
+        self.tbg = TimeBaseGenerator(p.tbg_time, g["alpha"], g["alpha_floor"], p.tbg_delta, t0) if p.tbg_time > 0 else None
+        self.blocks = INPUT_SETS[p.inputs]
+        self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, p.gamma)
+        self.sigma = np.zeros(n)
+        self.t0 = t0
+        alpha, _ = self._alpha(t0)
+        self.S0 = (v0 - ref0.v) + alpha * pin.difference(self.model, ref0.q, q0)  # S(t0), eq. (12)
+        self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _alpha(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
+        if self.tbg is None:
+            return self.gains["alpha"], 0.0
+        return self.tbg.alpha(t)
+
+    def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
+        """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
+        values = {"v": v, "v_r": v_r, "a_cont": a_cont}
+        if "q" in self.blocks:
+            values["q"] = pin.difference(self.model, self.origin, q)
+        parts = [values[b] for b in self.blocks]
+        if self.params.bias:
+            parts.append(np.ones(1))
+        return np.concatenate(parts)
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
+        self._advance(t)
+        alpha, dalpha = self._alpha(t)
+        dq = pin.difference(self.model, ref.q, q)
+        dv = v - ref.v
+        S = dv + alpha * dq  # (11)
+        S_d = self.S0 * np.exp(-self.k * (t - self.t0))  # (12)
+        dS_d = -self.k * S_d
+        S_q = S - S_d  # (10)
+        v_r = ref.v - alpha * dq + S_d - self.ki * self.sigma  # (9)
+        S_r = v - v_r  # (8) = S_q + K_i σ (13)
+        a_cont = ref.a - alpha * dv - dalpha * dq + dS_d - self.ki * np.tanh(self.lam * S_q)  # (16)
+        x = self.inputs(q, v, v_r, a_cont)
+        tau = -self.kd * S_r + self.adaline.output(x)  # (26)
+        self._pending = (t, np.sign(S_q), x, S_r)
+        return tau
+
+    def _advance(self, t: float) -> None:
+        """Forward Euler over the period that just ended: σ += T sign(S_q), Ŵ −= T Γ X S_rᵀ (28)."""
+        if self._pending is None:
+            return
+        t_prev, sign_Sq, x, S_r = self._pending
+        dt = t - t_prev
+        self.sigma += dt * sign_Sq
+        self.adaline.update(x, S_r, dt)
+        self._pending = None
