@@ -42,9 +42,13 @@ class NeuroSlidingModeParams:
     """Gains (Table 1 names) and options.
 
     kd: K_d [N m s/rad]; alpha: α [1/s] (α0 with the TBG); ki: K_i [1/s];
-    gamma: Adaline learning rate Γ; k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
+    gamma: Adaline learning rate Γ (one value, or one per neuron = per DOF);
+    k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
     inputs: Adaline input set ('eq24', 'reference', 'state'); bias: add a constant input 1;
-    tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s].
+    tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
+    inertia_scaling: multiply kd and gamma per DOF by H_jj(q0) of the model given to reset
+        (a gain rule for robots other than the paper's: reads the diagonal of a nominal H
+        once, at the start; off by default, which keeps the law wholly model-free).
     """
 
     kd: float | tuple[float, ...] = gain(30.0)
@@ -53,11 +57,12 @@ class NeuroSlidingModeParams:
     k: float | tuple[float, ...] = gain(20.0)
     lam: float | tuple[float, ...] = gain(50.0)
     alpha_floor: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
-    gamma: float = 10.0
+    gamma: float | tuple[float, ...] = gain(10.0)
     inputs: str = "eq24"
     bias: bool = False
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
+    inertia_scaling: bool = False
 
 
 class NeuroSlidingMode(Controller):
@@ -77,9 +82,13 @@ class NeuroSlidingMode(Controller):
         self.origin = pin.neutral(robot.model)
         g = self.gains
         self.kd, self.ki, self.k, self.lam = g["kd"], g["ki"], g["k"], g["lam"]
+        gamma = g["gamma"]
+        if p.inertia_scaling:
+            H_diag = np.diag(pin.crba(robot.model, robot.model.createData(), q0))
+            self.kd, gamma = self.kd * H_diag, gamma * H_diag
         self.tbg = TimeBaseGenerator(p.tbg_time, g["alpha"], g["alpha_floor"], p.tbg_delta, t0) if p.tbg_time > 0 else None
         self.blocks = INPUT_SETS[p.inputs]
-        self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, p.gamma)
+        self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, gamma)
         self.sigma = np.zeros(n)
         self.t0 = t0
         alpha, _ = self._alpha(t0)

@@ -2,7 +2,9 @@
 
 Output y = Xᵀ Ŵ (identity activation) with weights Ŵ of shape (p, n): one neuron per joint,
 each fed the same p inputs. Online update (28): dŴ/dt = −Γ X S_rᵀ, integrated by forward
-Euler over the control period. Its size comes from the robot's n and the chosen input set
+Euler over the control period. Γ = γ I_p as in the paper, or one rate γ_j per neuron
+(dŵ_j/dt = −γ_j X S_r,j): the Lyapunov term Σ_j w̃_jᵀ w̃_j / (2γ_j) keeps the paper's proof,
+and a light wrist needs a slower neuron than a heavy shoulder. Its size comes from the robot's n and the chosen input set
 alone; nothing in an experiment file states it.
 """
 
@@ -19,15 +21,18 @@ class Adaline:
     Args:
         inputs: p, the length of the input vector X.
         outputs: n, one neuron per joint.
-        gamma: learning rate Γ (a positive scalar, i.e. Γ = γ I_p).
+        gamma: learning rate: a positive scalar (Γ = γ I_p) or one per neuron (n values).
     """
 
-    def __init__(self, inputs: int, outputs: int, gamma: float) -> None:
+    def __init__(self, inputs: int, outputs: int, gamma: float | np.ndarray) -> None:
         if inputs < 1 or outputs < 1:
             raise BadParameter(f"an Adaline needs at least one input and one output, got {inputs} and {outputs}")
-        if not (np.isfinite(gamma) and gamma > 0):
+        gamma = np.asarray(gamma, dtype=float)
+        if gamma.ndim not in (0, 1) or (gamma.ndim == 1 and gamma.shape != (outputs,)):
+            raise BadParameter(f"Adaline learning rate gamma needs 1 or {outputs} values, got {gamma.size}")
+        if not np.all(np.isfinite(gamma) & (gamma > 0)):
             raise BadParameter(f"Adaline learning rate gamma must be positive, got {gamma}")
-        self.gamma = float(gamma)
+        self.gamma = gamma
         self.weights = np.zeros((inputs, outputs))  # Ŵ(t0) = 0
 
     @property
@@ -41,4 +46,4 @@ class Adaline:
 
     def update(self, x: np.ndarray, error: np.ndarray, dt: float) -> None:
         """Ŵ ← Ŵ − dt Γ X errorᵀ (eq. 28 with error = S_r, forward Euler)."""
-        self.weights -= (dt * self.gamma) * np.outer(x, error)
+        self.weights -= dt * np.outer(x, self.gamma * error)

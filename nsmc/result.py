@@ -99,16 +99,19 @@ class Result:
             raise BadResults(f"{folder}: not a results folder (no meta.json)") from None
         except json.JSONDecodeError as exc:
             raise BadResults(f"{folder / 'meta.json'}: corrupted ({exc})") from None
+        if not isinstance(meta, dict):
+            raise BadResults(f"{folder / 'meta.json'}: corrupted (a JSON object expected, got {type(meta).__name__})")
         version = meta.pop("format_version", None)
         if version != FORMAT_VERSION:
             raise BadResults(f"{folder}: results format version {version}, this nsmc reads version {FORMAT_VERSION}")
         try:
             with np.load(folder / "arrays.npz") as npz:
+                missing = [name for name in ARRAYS if name not in npz.files]
+                if missing:
+                    raise BadResults(f"{folder / 'arrays.npz'}: array '{missing[0]}' is missing")
                 arrays = {name: npz[name] for name in ARRAYS}
         except FileNotFoundError:
             raise BadResults(f"{folder}: arrays.npz is missing") from None
-        except KeyError as exc:
-            raise BadResults(f"{folder / 'arrays.npz'}: array {exc} is missing") from None
         except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
             raise BadResults(f"{folder / 'arrays.npz'}: corrupted ({exc})") from None
         result = cls(**arrays, meta=meta)

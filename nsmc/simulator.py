@@ -34,7 +34,8 @@ class SimOptions:
 
     Attributes:
         integrator: 'rk4' (default) or 'euler' (semi-implicit: v then q).
-        substeps: plant steps per control period (τ held across them).
+        substeps: plant steps per control period (τ held across them); 0 picks the fewest
+            that keep the URDF's damping and smoothed friction stable (see ``auto_substeps``).
         saturate: clip τ at the URDF's effort limits (where it gives one).
         friction_smoothing: velocity scale of the tanh that smooths dry friction [rad/s].
         divergence_factor: a speed above this many times the velocity limit is divergence
@@ -42,7 +43,7 @@ class SimOptions:
     """
 
     integrator: str = "rk4"
-    substeps: int = 1
+    substeps: int = 0
     saturate: bool = True
     friction_smoothing: float = 0.02
     divergence_factor: float = 10.0
@@ -50,8 +51,8 @@ class SimOptions:
     def __post_init__(self) -> None:
         if self.integrator not in INTEGRATORS:
             raise BadParameter(f"unknown integrator '{self.integrator}'; choose from {', '.join(INTEGRATORS)}")
-        if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            raise BadParameter(f"substeps must be a positive integer, got {self.substeps!r}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 0):
+            raise BadParameter(f"substeps must be a non-negative integer (0: automatic), got {self.substeps!r}")
         if self.friction_smoothing <= 0 or self.divergence_factor <= 0:
             raise BadParameter("friction_smoothing and divergence_factor must be positive")
 
@@ -100,6 +101,21 @@ class Plant:
         return q_next, v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
 
 
+def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float) -> int:
+    """Fewest plant steps per period with h·ρ ≤ 1, ρ the fastest dissipative rate at q.
+
+    Joint damping d and the tanh friction (slope f / v_s at rest) act like a damper whose
+    rate on DOF i is (d_i + f_i / v_s)·(H⁻¹)_ii [1/s]; explicit RK4 (and Euler) lose
+    stability when h·ρ grows past about 2, so light wrists with URDF damping need substeps.
+    """
+    rate_damping = robot.damping + robot.friction / friction_smoothing
+    if not np.any(rate_damping):
+        return 1
+    Minv = pin.computeMinverse(robot.model, robot.model.createData(), q)
+    rho = float(np.max(rate_damping * np.diag(Minv)))
+    return max(1, int(np.ceil(dt * rho)))
+
+
 def simulate(
     robot: Robot,
     controller: Controller,
@@ -137,7 +153,8 @@ def simulate(
     disturbance = scenario.disturbance_torque(reference.t, n)
     limit = robot.effort_limit if options.saturate else np.full(n, np.inf)
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
-    h = dt / options.substeps
+    substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
+    h = dt / substeps
 
     log = {name: np.zeros((steps + 1, n)) for name in ("tau", "tau_cmd", "v", "e_q", "e_v")}
     log_q = np.zeros((steps + 1, robot.nq))
@@ -170,7 +187,7 @@ def simulate(
             break
         plant.switch_payload(t)
         applied = tau + disturbance[k]
-        for _ in range(options.substeps):
+        for _ in range(substeps):
             q, v = plant.step(q, v, applied, h, options.integrator)
         bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
         if bad.any():
@@ -179,14 +196,14 @@ def simulate(
             message = (
                 f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
             )
-            result = _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, wall_start, rows)
+            result = _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows)
             raise SimulationDiverged(message, result)
     if progress is not None:
         progress(steps, steps)
-    return _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, wall_start, rows)
+    return _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows)
 
 
-def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, wall_start, rows) -> Result:
+def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows) -> Result:
     wall = time.perf_counter() - wall_start
     meta = {
         "robot": {
@@ -200,7 +217,7 @@ def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, op
         "dof_names": robot.dof_names,
         "controller": controller.describe(),
         "scenario": dataclasses.asdict(scenario),
-        "simulation": {**dataclasses.asdict(options), "dt": reference.dt, "duration": float(reference.t[rows - 1])},
+        "simulation": {**dataclasses.asdict(options), "substeps_used": substeps, "dt": reference.dt, "duration": float(reference.t[rows - 1])},
         "reference": reference.kind,
         "wall_time": wall,
         "real_time_factor": float(reference.t[rows - 1]) / wall if wall > 0 else float("inf"),
