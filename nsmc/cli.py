@@ -64,6 +64,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.output import save_runs, slug, write_folder
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
+    if _is_ablation(path):
+        return _run_ablation(path, args)
     experiment = load_experiment(path)
     folder = Path(args.out) if args.out else experiment.output
     if folder.exists() and not args.overwrite:
@@ -91,6 +93,39 @@ def cmd_run(args: argparse.Namespace) -> int:
         if run.error:
             print(f"  {run.label}: {run.error}")
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
+    return 0
+
+
+def _is_ablation(path: Path) -> bool:
+    import tomllib
+
+    try:
+        return "ablation" in tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # load_experiment reports it properly
+
+
+def _run_ablation(path: Path, args: argparse.Namespace) -> int:
+    import tomllib
+
+    from nsmc.ablation import parse_ablation, run_ablation, write_tables
+    from nsmc.output import write_folder
+
+    spec = parse_ablation(tomllib.loads(path.read_text())["ablation"], path)
+    folder = Path(args.out) if args.out else Path("results") / path.stem
+    if folder.exists() and not args.overwrite:
+        raise NsmcError(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+    wall = time.perf_counter()
+    rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
+    holder = {}
+
+    def fill(tmp: Path) -> None:
+        (tmp / "ablation.toml").write_text(path.read_text())
+        holder["text"] = write_tables(rows, tmp)
+
+    write_folder(folder, fill, overwrite=args.overwrite)
+    print(holder["text"])
+    print(f"wall time {time.perf_counter() - wall:.1f} s for {len(rows)} runs; results in {folder}")
     return 0
 
 

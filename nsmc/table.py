@@ -40,17 +40,25 @@ def rows(runs: Sequence) -> list[list[str]]:
     return table
 
 
-def markdown(runs: Sequence) -> str:
-    table = rows(runs)
+def render_markdown(table: Sequence[Sequence[str]]) -> str:
+    """A header row and body rows as a Markdown table."""
     lines = ["| " + " | ".join(table[0]) + " |", "|" + "---|" * len(table[0])]
     lines += ["| " + " | ".join(r) + " |" for r in table[1:]]
     return "\n".join(lines) + "\n"
 
 
-def to_csv(runs: Sequence) -> str:
+def render_csv(table: Sequence[Sequence[str]]) -> str:
     buffer = io.StringIO()
-    csv.writer(buffer).writerows(rows(runs))
+    csv.writer(buffer).writerows(table)
     return buffer.getvalue()
+
+
+def markdown(runs: Sequence) -> str:
+    return render_markdown(rows(runs))
+
+
+def to_csv(runs: Sequence) -> str:
+    return render_csv(rows(runs))
 
 
 def plain(runs: Sequence) -> str:

@@ -1,0 +1,219 @@
+"""The ``nsmc`` command, run as a real process: robots, check, run, and bad input (one line on
+stderr, exit 2, no traceback)."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO / "tests" / "data"
+EXPERIMENT = REPO / "experiments" / "paper_computed_torque.toml"
+RUN_FOLDER = "computed_torque__exact_"  # slug of the label "computed torque (exact)"
+FIGURES = ("torques.png", "path.png", "joint_errors.png", "cartesian_error.png", "phase_plane.png")
+
+
+def nsmc(*args: str, cwd: Path = REPO, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+    assert proc.returncode == 2, f"exit {proc.returncode}\nstdout: {proc.stdout}\nstderr: {proc.stderr}"
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("nsmc: error: "), lines[0]
+    for fragment in fragments:
+        assert fragment in lines[0], f"{fragment!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+# --- robots and check ----------------------------------------------------------------------
+def test_robots_lists_the_arms_with_their_sizes():
+    proc = nsmc("robots")
+    assert proc.returncode == 0, proc.stderr
+    rows = {}
+    for line in proc.stdout.splitlines():
+        found = re.match(r"(\S+)\s+(\d+)\s+(\d+)\s", line)
+        if found:
+            rows[found.group(1)] = (int(found.group(2)), int(found.group(3)))
+    assert rows["planar2"] == (2, 2)
+    assert rows["planar2_vertical"] == (2, 2)
+    assert rows["ur5"] == (6, 6)
+    assert rows["panda"] == (7, 7)  # fingers locked
+    assert rows["double_pendulum_continuous"] == (2, 4)
+    assert "cannot load" not in proc.stdout
+
+
+def test_check_prints_the_summary():
+    proc = nsmc("check", "planar2")
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "robot planar2" in out and "n = nv = 2, nq = 2" in out and "end-effector frame 'tool'" in out
+    assert re.search(r"joint1\s+RZ\s+7\.190", out) and re.search(r"joint2\s+RZ\s+1\.890", out)
+    assert "total moving mass 9.080 kg" in out
+    assert out.strip().endswith("ok")
+
+
+def test_check_a_urdf_path_with_continuous_and_prismatic_joints():
+    proc = nsmc("check", DATA / "chain_continuous_prismatic.urdf")
+    assert proc.returncode == 0, proc.stderr
+    assert "n = nv = 3, nq = 4" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("fixture", "fragment"),
+    [
+        ("bad_negative_mass", "link 'link1' has mass -7.19"),
+        ("bad_not_xml", "not valid XML"),
+        ("bad_inertia_triangle", "triangle inequality"),
+        ("floating_base", "floating"),
+    ],
+)
+def test_check_hostile_urdf(fixture, fragment):
+    path = DATA / f"{fixture}.urdf"
+    assert_one_line_error(nsmc("check", path), fragment, f"{fixture}.urdf")
+
+
+def test_check_unknown_robot_suggests_a_close_name():
+    assert_one_line_error(nsmc("check", "planar3"), "unknown robot 'planar3'", "did you mean planar2")
+
+
+def test_check_missing_file():
+    assert_one_line_error(nsmc("check", "no/such/robot.urdf"), "no such file")
+
+
+# --- bad experiment files ----------------------------------------------------------------------
+BASE = EXPERIMENT.read_text().replace("duration = 12.0", "duration = 0.5")
+
+
+def edited(old: str, new: str) -> str:
+    assert old in BASE, old
+    return BASE.replace(old, new, 1)
+
+
+BAD_EXPERIMENTS = {
+    "unknown_key": (edited('integrator = "rk4"', 'integrator = "rk4"\nstep = 3'), ["unknown key 'step' in [simulation]"]),
+    "unknown_top_key": (BASE + "\n[plots]\nwidth = 3\n", ["unknown key 'plots' in top level"]),
+    "wrong_type": (edited("duration = 0.5", 'duration = "long"'), ["key 'duration' in [simulation]", "got 'long'"]),
+    "zero_dt": (edited("dt = 0.001", "dt = 0"), ["[simulation] dt and duration must be positive", "dt = 0.0"]),
+    "payload_frame": (BASE + '\n[scenario.payload]\nmass = 1.0\nframe = "gripper"\n', ["payload frame 'gripper' does not exist"]),
+    "unknown_controller": (
+        edited('name = "computed_torque"', 'name = "computed_torqe"'),
+        ["unknown controller 'computed_torqe'", "did you mean computed_torque"],
+    ),
+    "gains_length": (edited("kp = 400.0", "kp = [400.0, 400.0, 400.0]"), ["gain 'kp' needs 1 or 2 values", "got 3"]),
+    "negative_gain": (edited("kv = 40.0", "kv = -40.0"), ["gain 'kv' must be positive"]),
+    "unknown_controller_param": (edited("kp = 400.0", "kpp = 400.0"), ["no parameter 'kpp'", "did you mean kp"]),
+    "unknown_robot": (edited('name = "planar2"', 'name = "planar"'), ["unknown robot 'planar'"]),
+    "not_toml": ("[robot\nname = 1\n", ["not valid TOML"]),
+}
+
+
+@pytest.fixture(scope="module")
+def bad_runs(tmp_path_factory) -> dict[str, tuple[subprocess.CompletedProcess, Path]]:
+    """Every bad experiment run by ``nsmc run``, in parallel (each process pays the imports)."""
+    started = {}
+    for case, (text, _) in BAD_EXPERIMENTS.items():
+        folder = tmp_path_factory.mktemp(case)
+        (folder / f"{case}.toml").write_text(text)
+        command = [sys.executable, "-m", "nsmc.cli", "run", f"{case}.toml", "--out", "out", "--no-plots", "--quiet"]
+        started[case] = (subprocess.Popen(command, cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), folder)
+    done = {}
+    for case, (popen, folder) in started.items():
+        stdout, stderr = popen.communicate(timeout=120)
+        done[case] = (subprocess.CompletedProcess(popen.args, popen.returncode, stdout, stderr), folder)
+    return done
+
+
+@pytest.mark.parametrize("case", list(BAD_EXPERIMENTS))
+def test_bad_experiment_exits_2_with_one_line(case, bad_runs):
+    proc, folder = bad_runs[case]
+    assert_one_line_error(proc, *BAD_EXPERIMENTS[case][1])
+    assert not (folder / "out").exists(), "a failed run must not leave a results folder"
+    assert [p.name for p in folder.iterdir()] == [f"{case}.toml"]  # nor a half-written temporary
+
+
+@pytest.mark.xfail(strict=True, reason="experiment.py: the type message repeats 'number' ('must be number or number')")
+def test_wrong_type_message_names_the_type_once(tmp_path):
+    path = tmp_path / "wrong_type.toml"
+    path.write_text(BAD_EXPERIMENTS["wrong_type"][0])
+    assert_one_line_error(nsmc("run", path, "--out", tmp_path / "out", cwd=tmp_path), "must be number, got 'long'")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="experiment.py checks gain lengths and the payload frame only when the run starts (after the "
+    "reference is built), and those messages do not name the experiment file",
+)
+@pytest.mark.parametrize("case", ["gains_length", "payload_frame", "unknown_controller"])
+def test_experiment_errors_name_the_file_and_come_before_the_run(case, tmp_path):
+    from nsmc.errors import NsmcError
+    from nsmc.experiment import load_experiment
+
+    path = tmp_path / f"{case}.toml"
+    path.write_text(BAD_EXPERIMENTS[case][0])
+    with pytest.raises(NsmcError, match=re.escape(str(path))):
+        load_experiment(path)
+
+
+# --- nsmc run ------------------------------------------------------------------------------------
+def snapshot(folder: Path) -> dict[str, tuple[int, str]]:
+    return {
+        str(p.relative_to(folder)): (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "results"
+    proc = nsmc("run", "experiments/paper_computed_torque.toml", "--out", out)
+    return proc, out
+
+
+def test_run_writes_the_results_folder(paper_run):
+    proc, out = paper_run
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    text = proc.stdout
+    assert "experiment paper_computed_torque: robot planar2 (n = 2), 12 s at T = 1 ms, 1 controller(s)" in text
+    assert re.search(r"run\s+computed torque \(exact\)", text)
+    assert re.search(r"status\s+ok", text)
+    rms = re.search(r"RMS \|Δq\| max joint \[rad\]\s+(\S+)", text)
+    assert rms and float(rms.group(1)) < 1e-3
+    assert f"results in {out}" in text
+
+    run = out / RUN_FOLDER
+    assert {p.name for p in out.iterdir()} >= {RUN_FOLDER, "metrics.md", "metrics.csv"}
+    assert not [p for p in out.parent.iterdir() if p.name.endswith(".partial")]
+    names = {p.name for p in run.iterdir()}
+    assert names >= {"arrays.npz", "metrics.json", "meta.json", "experiment.toml", *FIGURES}
+    for figure in FIGURES:
+        assert (run / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (run / figure).stat().st_size > 5000
+    assert (run / "experiment.toml").read_text() == EXPERIMENT.read_text()
+    assert "computed torque (exact)" in (out / "metrics.md").read_text()
+    assert (out / "metrics.csv").read_text().splitlines()[0].startswith("run,status,")
+
+    from nsmc.result import Result
+
+    result = Result.load(run)
+    assert result.t.size == 12001 and not result.partial
+    assert result.meta["label"] == "computed torque (exact)"
+
+
+def test_run_refuses_an_existing_folder(paper_run):
+    proc, out = paper_run
+    assert proc.returncode == 0, proc.stderr
+    before = snapshot(out)
+    again = nsmc("run", "experiments/paper_computed_torque.toml", "--out", out)
+    assert_one_line_error(again, str(out), "exists", "--overwrite")
+    assert snapshot(out) == before
