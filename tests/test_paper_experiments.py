@@ -1,0 +1,43 @@
+"""The issue's floors, measured on the shipped experiment files with the METHOD.md metrics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nsmc.experiment import load_experiment, run_experiment
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+
+
+def _run(name):
+    (run,) = run_experiment(load_experiment(EXPERIMENTS / f"{name}.toml"))
+    assert run.error is None
+    return run
+
+
+def test_theorem1_run_meets_the_floors():
+    m = _run("paper_theorem1").metrics
+    assert m["window"] == [3.0, 12.0]
+    assert max(m["rms_joint_error"]) <= 1.5e-3
+    assert m["max_cartesian_error"] <= 2e-3
+    assert max(m["torque_hf_fraction"]) <= 0.01
+
+
+def test_tbg_run_is_within_2_mm_from_t_g_on():
+    run = _run("paper_tbg")
+    assert run.metrics["window"][0] == pytest.approx(1.5)
+    after = run.result.cartesian_error[run.result.t >= 1.5]
+    assert after.max() <= 2e-3
+
+
+@pytest.mark.parametrize("name", ["ur5_circle", "panda_circle"])
+def test_other_robots_meet_the_floors_with_the_default_input_set(name):
+    run = _run(name)
+    assert run.result.meta["controller"]["inputs"] == "eq24"
+    assert run.metrics["window"][0] == pytest.approx(0.3 * 12.0)  # last 70 % of the run
+    assert max(run.metrics["rms_joint_error"]) <= 1.5e-3
+    assert run.metrics["max_cartesian_error"] <= 2e-3
+    assert np.all(np.isfinite(run.result.tau))
