@@ -61,7 +61,7 @@ def run_ablation(spec: Mapping[str, Any], progress: Callable[[str, int, int], No
     return rows
 
 
-HEADER = ("experiment", "robot", "inputs", "p", "bias", "status", "RMS |Δq| max joint [rad]", "max |Δq| [rad]",
+HEADER = ("experiment", "robot", "inputs", "p", "bias", "status", "RMS Δq max joint [rad]", "max abs Δq [rad]",
           "max cart [mm]", "τ power >25 Hz max joint", "TV(τ)/s max joint [N m/s]")
 
 

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 #: (column header, metrics key, how to reduce a per-DOF list, format)
 COLUMNS = (
-    ("RMS |Δq| max joint [rad]", "rms_joint_error", max, ".3e"),
-    ("max |Δq| [rad]", "max_joint_error", max, ".3e"),
+    ("RMS Δq max joint [rad]", "rms_joint_error", max, ".3e"),
+    ("max abs Δq [rad]", "max_joint_error", max, ".3e"),
     ("RMS cart [mm]", "rms_cartesian_error", None, "mm"),
     ("max cart [mm]", "max_cartesian_error", None, "mm"),
     ("settle 1 mm [s]", "settling_time_cartesian", None, ".3f"),

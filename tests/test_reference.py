@@ -148,6 +148,30 @@ def check_circle(robot, ref, centre, radius, period, plane):
     assert np.abs(fk - points).max() < 1e-9, "forward kinematics of q_d leaves the circle"
     np.testing.assert_allclose(ref.p, points, atol=1e-15)
     assert_consistent(robot, ref, *estimated_bounds(robot, ref))
+    check_cartesian_rates(robot, ref, radius, period, plane)
+
+
+def check_cartesian_rates(robot, ref, radius, period, plane):
+    """J q̇_d = ṗ_d and J q̈_d + J̇ q̇_d = p̈_d against the circle's analytic rates.
+
+    q̇_d, q̈_d come from 4th-order differences of q_d: truncation T⁴/30·|q⁽⁵⁾| and T⁴/90·|q⁽⁶⁾|
+    (~1e-11 here) and rounding (~ε/T for q̇, ~16ε/T² ≈ 1e-9 for q̈, ε ~ 1e-16 the accuracy of q_d).
+    A 2nd-order difference would leave T²/6·r ω³ ≈ 1e-7 m/s and T²/12·r ω⁴ ≈ 3e-7 m/s²,
+    above these tolerances.
+    """
+    u, w = (np.array(x) for x in PLANES[plane])
+    omega = 2 * np.pi / period
+    theta = omega * ref.t
+    p_dot = radius * omega * (-np.sin(theta)[:, None] * u + np.cos(theta)[:, None] * w)
+    p_ddot = -radius * omega**2 * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * w)
+    model, data, frame = robot.model, robot.model.createData(), robot.ee_frame_id
+    vel, acc = np.empty_like(p_dot), np.empty_like(p_ddot)
+    for k in range(ref.t.size):
+        pin.forwardKinematics(model, data, ref.q[k], ref.v[k], ref.a[k])
+        vel[k] = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+        acc[k] = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+    assert np.abs(vel - p_dot).max() < 1e-10, np.abs(vel - p_dot).max()
+    assert np.abs(acc - p_ddot).max() < 1e-8, np.abs(acc - p_ddot).max()
 
 
 def test_paper_circle_on_planar2(planar2):

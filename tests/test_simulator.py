@@ -194,9 +194,7 @@ def test_step_disturbance_shows_in_the_error(planar2, circle3):
     q0 = offset(planar2, circle3, 0.0)
     d = np.array([1.0, 0.4])  # small enough for the error to stay in the linear regime
     base = ct_run(planar2, circle3, q0)
-    hit = ct_run(
-        planar2, circle3, q0, scenario=nsmc.Scenario(disturbances=(nsmc.Disturbance(tuple(d), t_on=1.0, t_off=2.0),))
-    )
+    hit = ct_run(planar2, circle3, q0, scenario=nsmc.Scenario(disturbances=(nsmc.Disturbance(tuple(d), t_on=1.0, t_off=2.0),)))
     k_on = first_index_at(circle3.t, 1.0)
     np.testing.assert_array_equal(hit.e_q[: k_on + 1], base.e_q[: k_on + 1])
     # Computed torque with the exact model makes the plant q̈ = a_cmd + H(q)⁻¹ d, so the extra
@@ -315,17 +313,18 @@ def rubbing(tmp_path_factory) -> nsmc.Robot:
     return robot
 
 
-def test_damping_and_friction_enter_one_step(rubbing):
-    q0, v0 = np.array([0.3, 0.8]), np.array([1.2, -0.7])
+@pytest.mark.parametrize("v0", [[1.2, -0.7], [0.01, -0.005]], ids=["fast", "inside_the_tanh_band"])
+def test_damping_and_friction_enter_one_step(rubbing, v0):
+    q0, v0 = np.array([0.3, 0.8]), np.array(v0)
     ref = nsmc.quintic(rubbing, q0, q0, 0.01, 2 * DT, DT)
     law = ZeroTorque()
-    result = nsmc.simulate(rubbing, law, ref, q0, v0, options=nsmc.SimOptions(integrator="euler"))
+    result = nsmc.simulate(rubbing, law, ref, q0, v0, options=nsmc.SimOptions(integrator="euler", substeps=1))
     effort = -0.5 * v0 - 0.3 * np.tanh(v0 / 0.02)
     v1 = v0 + DT * pin.aba(rubbing.model, rubbing.model.createData(), q0, v0, effort)
     np.testing.assert_allclose(result.v[1], v1, rtol=0, atol=1e-14)
     np.testing.assert_allclose(result.q[1], pin.integrate(rubbing.model, q0, DT * v1), rtol=0, atol=1e-14)
     # and aba alone (no damping, no friction) would have been different
-    assert np.abs(v0 + DT * pin.aba(rubbing.model, rubbing.model.createData(), q0, v0, np.zeros(2)) - v1).max() > 1e-4
+    assert np.abs(v0 + DT * pin.aba(rubbing.model, rubbing.model.createData(), q0, v0, np.zeros(2)) - v1).max() > 1e-5
 
 
 def test_damping_and_friction_dissipate_exactly_their_power(rubbing):
