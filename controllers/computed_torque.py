@@ -1,4 +1,7 @@
-"""Computed torque: τ = H(q)(q̈_d − K_v Δq̇ − K_p Δq) + C(q, q̇) q̇ + g(q).
+"""Computed torque: τ = H(q)(q̈_d − K_v Δq̇ − K_p Δq) + C(q, q̇) q̇ + g(q) + D q̇ + F tanh(q̇/v_s).
+
+The last two terms compensate the joint damping D and dry friction F the model declares
+(``rnea`` knows neither), with the simulator's default smoothing v_s = 0.02 rad/s.
 
 Model-based: H, C q̇ + g come from the model handed to ``reset``, which is the plant's only
 when the experiment says ``nominal = "exact"``; otherwise a nominal model with the stated
@@ -14,6 +17,9 @@ import pinocchio as pin
 
 from nsmc.controller import Controller, RefSample, gain
 from nsmc.robot import Robot
+from nsmc.simulator import SimOptions
+
+FRICTION_SMOOTHING = SimOptions().friction_smoothing  # [rad/s]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,8 +41,13 @@ class ComputedTorque(Controller):
         self.model = robot.model
         self.data = robot.model.createData()
         self.kp, self.kv = self.gains["kp"], self.gains["kv"]
+        self.damping, self.friction = robot.damping, robot.friction
+        self.has_friction = bool(np.any(self.friction))
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         dq = pin.difference(self.model, ref.q, q)
         a_cmd = ref.a - self.kv * (v - ref.v) - self.kp * dq
-        return pin.rnea(self.model, self.data, q, v, a_cmd)  # H a_cmd + C q̇ + g
+        tau = pin.rnea(self.model, self.data, q, v, a_cmd) + self.damping * v  # H a_cmd + C q̇ + g + D q̇
+        if self.has_friction:
+            tau += self.friction * np.tanh(v / FRICTION_SMOOTHING)
+        return tau

@@ -32,7 +32,9 @@ def parse_ablation(table: Mapping[str, Any], path: Path) -> dict[str, Any]:
     """Check the [ablation] table; relative experiment paths are taken from the file's folder."""
     for key in table:
         if key not in KEYS:
-            raise BadExperimentFile(f"{path}: unknown key '{key}' in [ablation]{close_matches(key, KEYS)}; keys: {', '.join(KEYS)}")
+            raise BadExperimentFile(
+                f"{path}: unknown key '{key}' in [ablation]{close_matches(key, KEYS)}; keys: {', '.join(KEYS)}"
+            )
     if not table.get("experiments"):
         raise BadExperimentFile(f"{path}: [ablation] needs experiments = [...] (experiment files)")
     return {
@@ -61,8 +63,19 @@ def run_ablation(spec: Mapping[str, Any], progress: Callable[[str, int, int], No
     return rows
 
 
-HEADER = ("experiment", "robot", "inputs", "p", "bias", "status", "RMS Δq max joint [rad]", "max abs Δq [rad]",
-          "max cart [mm]", "τ power >25 Hz max joint", "TV(τ)/s max joint [N m/s]")
+HEADER = (
+    "experiment",
+    "robot",
+    "inputs",
+    "p",
+    "bias",
+    "status",
+    "RMS Δq max joint [rad]",
+    "max abs Δq [rad]",
+    "max cart [mm]",
+    "τ power >25 Hz max joint",
+    "TV(τ)/s max joint [N m/s]",
+)
 
 
 def table_rows(rows: list[AblationRow]) -> list[list[str]]:
@@ -72,9 +85,21 @@ def table_rows(rows: list[AblationRow]) -> list[list[str]]:
         p = r.run.result.meta["controller"]
         n = r.run.result.meta["robot"]["n"]
         size = {"eq24": 4, "reference": 2, "state": 2}.get(p["inputs"], 0) * n + int(r.bias)
-        out.append([r.experiment, r.robot, r.inputs, str(size), "yes" if r.bias else "no", "diverged" if r.run.error else "ok",
-                    f"{max(m['rms_joint_error']):.3e}", f"{max(m['max_joint_error']):.3e}", f"{m['max_cartesian_error'] * 1e3:.3f}",
-                    f"{max(m['torque_hf_fraction']):.2e}", f"{max(m['torque_variation_per_s']):.3g}"])
+        out.append(
+            [
+                r.experiment,
+                r.robot,
+                r.inputs,
+                str(size),
+                "yes" if r.bias else "no",
+                "diverged" if r.run.error else "ok",
+                f"{max(m['rms_joint_error']):.3e}",
+                f"{max(m['max_joint_error']):.3e}",
+                f"{m['max_cartesian_error'] * 1e3:.3f}",
+                f"{max(m['torque_hf_fraction']):.2e}",
+                f"{max(m['torque_variation_per_s']):.3g}",
+            ]
+        )
     return out
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
+from nsmc.controller import broadcast_gain
 from nsmc.errors import BadExperimentFile, NsmcError, SimulationDiverged, close_matches
 from nsmc.metrics import MetricOptions, compute_metrics
 from nsmc.nominal import nominal_robot
@@ -135,7 +136,7 @@ def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
             )
         types = schema[key]
         if isinstance(value, bool) and bool not in types or not isinstance(value, types):
-            names = " or ".join("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in dict.fromkeys(types))
+            names = " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
             raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {names}, got {value!r}")
 
 
@@ -201,19 +202,20 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         dt=dt,
         sim=sim,
         initial=dict(doc.get("initial", {})),
-        scenario=_scenario(doc.get("scenario", {}), path),
+        scenario=_scenario(doc.get("scenario", {}), robot, path),
         controllers=_controllers(doc["controllers"], robot, path),
         metric_options=MetricOptions(**doc.get("metrics", {})),
         output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
     )
 
 
-def _scenario(doc: Mapping[str, Any], path: Path) -> Scenario:
+def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
     try:
         payload = None
         if "payload" in doc:
             _check_table(doc["payload"], "scenario.payload", path)
             payload = Payload(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["payload"].items()})
+            payload.add_to(robot, robot.model)  # the frame must exist
         disturbances = []
         for entry in doc.get("disturbances", []):
             _check_table(entry, "scenario.disturbances", path)
@@ -236,10 +238,10 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
     for i, entry in enumerate(entries):
         if not isinstance(entry, dict) or "name" not in entry:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} needs a name")
-        cls = controller_class(entry["name"])
         params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
         try:
-            cls.make_params(params)
+            cls = controller_class(entry["name"])
+            _check_gains(cls, cls.make_params(params), robot.n)
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
         label = entry.get("label", entry["name"])
@@ -252,6 +254,13 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
     return specs
+
+
+def _check_gains(cls, params, n: int) -> None:
+    """Per-DOF gains of the right length and sign, checked before any run starts."""
+    for field in dataclasses.fields(params):
+        if "gain" in field.metadata:
+            broadcast_gain(cls.name, field.name, getattr(params, field.name), n, field.metadata["gain"])
 
 
 def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: float, path: Path) -> Reference:

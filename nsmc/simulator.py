@@ -196,7 +196,9 @@ def simulate(
             message = (
                 f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
             )
-            result = _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows)
+            result = _result(
+                robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows
+            )
             raise SimulationDiverged(message, result)
     if progress is not None:
         progress(steps, steps)
@@ -217,7 +219,12 @@ def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, op
         "dof_names": robot.dof_names,
         "controller": controller.describe(),
         "scenario": dataclasses.asdict(scenario),
-        "simulation": {**dataclasses.asdict(options), "substeps_used": substeps, "dt": reference.dt, "duration": float(reference.t[rows - 1])},
+        "simulation": {
+            **dataclasses.asdict(options),
+            "substeps_used": substeps,
+            "dt": reference.dt,
+            "duration": float(reference.t[rows - 1]),
+        },
         "reference": reference.kind,
         "wall_time": wall,
         "real_time_factor": float(reference.t[rows - 1]) / wall if wall > 0 else float("inf"),

@@ -141,18 +141,12 @@ def test_bad_experiment_exits_2_with_one_line(case, bad_runs):
     assert [p.name for p in folder.iterdir()] == [f"{case}.toml"]  # nor a half-written temporary
 
 
-@pytest.mark.xfail(strict=True, reason="experiment.py: the type message repeats 'number' ('must be number or number')")
 def test_wrong_type_message_names_the_type_once(tmp_path):
     path = tmp_path / "wrong_type.toml"
     path.write_text(BAD_EXPERIMENTS["wrong_type"][0])
     assert_one_line_error(nsmc("run", path, "--out", tmp_path / "out", cwd=tmp_path), "must be number, got 'long'")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="experiment.py checks gain lengths and the payload frame only when the run starts (after the "
-    "reference is built), and those messages do not name the experiment file",
-)
 @pytest.mark.parametrize("case", ["gains_length", "payload_frame", "unknown_controller"])
 def test_experiment_errors_name_the_file_and_come_before_the_run(case, tmp_path):
     from nsmc.errors import NsmcError
@@ -188,7 +182,7 @@ def test_run_writes_the_results_folder(paper_run):
     assert "experiment paper_computed_torque: robot planar2 (n = 2), 12 s at T = 1 ms, 1 controller(s)" in text
     assert re.search(r"run\s+computed torque \(exact\)", text)
     assert re.search(r"status\s+ok", text)
-    rms = re.search(r"RMS \|Δq\| max joint \[rad\]\s+(\S+)", text)
+    rms = re.search(r"RMS\W+Δq\W+max joint \[rad\]\s+(\S+)", text)  # the table's first metric row
     assert rms and float(rms.group(1)) < 1e-3
     assert f"results in {out}" in text
 

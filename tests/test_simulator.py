@@ -109,11 +109,9 @@ def nq_ne_nv_cases():
     centre = pin.integrate(pendulum.model, pendulum.neutral(), np.array([3.0, -2.5]))  # near the ±π cut
     chain = nsmc.load_robot(CHAIN)
     chain_centre = np.array([np.cos(0.5), np.sin(0.5), 0.2, 0.3])
-    # Computed torque's inverse dynamics (rnea) has no joint damping term, and the pendulum's
-    # URDF damping of 0.05 N m s/rad is large for its 0.6 kg (it leaves ~0.15 rad of error):
-    # this test is about the manifold bookkeeping, so the pendulum's plant is undamped here.
+    # The pendulum keeps its URDF damping (0.05 N m s/rad): computed torque compensates it.
     return {
-        "double_pendulum_continuous": (without_damping(pendulum), centre, [1.0, 1.0]),
+        "double_pendulum_continuous": (pendulum, centre, [1.0, 1.0]),
         "chain_continuous_prismatic": (chain, chain_centre, [1.0, 0.1, 0.8]),
     }
 

@@ -1,0 +1,74 @@
+"""First-order sliding mode with a boundary layer.
+
+    Δq = q ⊖ q_d, Δq̇ = q̇ − q̇_d
+    s  = Δq̇ + Λ Δq
+    τ  = −K_d s − K sat(s / φ)                        (φ = 0: −K sign(s), the plain law)
+       [+ H(q)(q̈_d − Λ Δq̇) + C(q, q̇) q̇ + g(q)]      (only with model_term = true)
+
+sat(x) = clip(x, −1, 1) per DOF. With ``model_term`` false the law is model-free: the model
+handed to ``reset`` serves only its size n and the manifold operations (⊖), and the switching
+gain K must dominate the whole H q̈ + C q̇ + g the robot needs. With ``model_term`` true the
+nominal inverse dynamics (``pin.rnea`` with q̇ in the velocity slot and q̈_d − Λ Δq̇ as the
+acceleration) are added and K need only dominate the model error. ``uses_model`` is True for
+the class since it may read the model; it matters only when ``model_term`` is on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.controller import Controller, RefSample, gain
+from nsmc.errors import BadParameter
+from nsmc.robot import Robot
+
+
+@dataclasses.dataclass(frozen=True)
+class SlidingModeParams:
+    """lam: Λ [1/s]; kd: K_d [N m s/rad]; k: switching gain K [N m]; phi: boundary-layer
+    width φ [rad/s] (0: sign law); model_term: add the nominal H(q)(q̈_d − ΛΔq̇) + C q̇ + g.
+
+    Defaults, tuned on planar2 / planar2_vertical on the paper circle without the model term:
+    K_d ≈ 40 H_jj(q) at the posture [-0.5, 1.5] (H_11 ≈ 0.81, H_22 ≈ 0.043 kg m²), the
+    damping of computed torque's kv = 40 [1/s]; Λ = 20 [1/s]; K above the peak torque the
+    circle needs with gravity in the plane (≈ 20.5 / 1.6 N m). φ is bounded below by the
+    1 kHz sampling: inside the layer the gain on s is K_d + K/φ, and (K_d + K/φ) T / H_jj
+    must stay well below 1 or the sampled loop chatters anyway (φ = 0.05 with K = [40, 8]
+    did: 99 % of the torque's power above 25 Hz); φ = 0.1 gives (K_d + K/φ) T / H_jj ≈
+    0.41 / 0.63. Without the model term the error is then of order τ_needed φ / (K Λ).
+    """
+
+    lam: float | tuple[float, ...] = gain(20.0)
+    kd: float | tuple[float, ...] = gain([35.0, 2.0])
+    k: float | tuple[float, ...] = gain([30.0, 2.5])
+    phi: float = 0.1
+    model_term: bool = False
+
+
+class SlidingMode(Controller):
+    """τ = −K_d s − K sat(s/φ) on s = Δq̇ + ΛΔq, optionally plus the nominal model."""
+
+    name = "sliding_mode"
+    Params = SlidingModeParams
+    uses_model = True  # only when model_term is true
+
+    def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
+        p = self.params
+        if not (np.isfinite(p.phi) and p.phi >= 0):
+            raise BadParameter(f"controller '{self.name}': phi must be >= 0 (0: sign law), got {p.phi}")
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.lam, self.kd, self.k = self.gains["lam"], self.gains["kd"], self.gains["k"]
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
+        dq = pin.difference(self.model, ref.q, q)
+        dv = v - ref.v
+        s = dv + self.lam * dq  # s = Δq̇ + ΛΔq
+        phi = self.params.phi
+        switch = np.sign(s) if phi == 0 else np.clip(s / phi, -1.0, 1.0)  # sign(s) or sat(s/φ)
+        tau = -self.kd * s - self.k * switch
+        if self.params.model_term:
+            tau = tau + pin.rnea(self.model, self.data, q, v, ref.a - self.lam * dv)  # H(q̈_d − ΛΔq̇) + C q̇ + g
+        return tau
