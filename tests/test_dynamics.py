@@ -4,15 +4,14 @@ H⁻¹(τ − b), the skew symmetry of Ḣ − 2C, and energy conservation of th
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from laws import ZeroTorque
 
 import nsmc
-from nsmc.controller import Controller
 
 REPO = Path(__file__).resolve().parents[1]
 CHAIN = REPO / "tests" / "data" / "chain_continuous_prismatic.urdf"
@@ -164,24 +163,6 @@ def test_Hdot_minus_2C_is_skew_symmetric(name):
 
 
 # --- energy conservation of the integrator ---------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class NoParams:
-    pass
-
-
-class ZeroTorque(Controller):
-    """Test-only law: τ = 0."""
-
-    name = "zero_torque"
-    Params = NoParams
-
-    def _reset(self, robot, t0, q0, v0, ref0) -> None:
-        self.n = robot.n
-
-    def compute(self, t, q, v, ref) -> np.ndarray:
-        return np.zeros(self.n)
-
-
 def free_motion(robot: nsmc.Robot, q0, v0, integrator: str, duration: float = 2.0, dt: float = 1e-3):
     """(energy drift / max kinetic energy, result) of a zero-torque run without damping/friction."""
     model = robot.model.copy()

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from laws import NoParams, ZeroTorque
 
 import nsmc
 from nsmc.controller import Controller, gain
@@ -26,22 +27,6 @@ DT = 1e-3
 
 
 # --- test-only laws ----------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class NoParams:
-    pass
-
-
-class ZeroTorque(Controller):
-    name = "zero_torque"
-    Params = NoParams
-
-    def _reset(self, robot, t0, q0, v0, ref0) -> None:
-        self.n = robot.n
-
-    def compute(self, t, q, v, ref) -> np.ndarray:
-        return np.zeros(self.n)
-
-
 @dataclasses.dataclass(frozen=True)
 class FeedbackParams:
     k: float | tuple[float, ...] = gain(1.0, minimum="nonnegative")
