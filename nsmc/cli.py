@@ -61,15 +61,14 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from nsmc import plots, table
     from nsmc.experiment import load_experiment, run_experiment
-    from nsmc.output import save_runs, slug, write_folder
+    from nsmc.output import ensure_free, save_runs, slug, write_folder
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     if _is_ablation(path):
         return _run_ablation(path, args)
     experiment = load_experiment(path)
     folder = Path(args.out) if args.out else experiment.output
-    if folder.exists() and not args.overwrite:
-        raise NsmcError(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+    ensure_free(folder, args.overwrite)
     print(
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
@@ -109,12 +108,11 @@ def _run_ablation(path: Path, args: argparse.Namespace) -> int:
     import tomllib
 
     from nsmc.ablation import parse_ablation, run_ablation, write_tables
-    from nsmc.output import write_folder
+    from nsmc.output import ensure_free, write_folder
 
     spec = parse_ablation(tomllib.loads(path.read_text())["ablation"], path)
     folder = Path(args.out) if args.out else Path("results") / path.stem
-    if folder.exists() and not args.overwrite:
-        raise NsmcError(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+    ensure_free(folder, args.overwrite)
     wall = time.perf_counter()
     rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
     holder = {}

@@ -20,11 +20,16 @@ class OutputExists(NsmcError):
     """The results folder exists and overwriting was not asked for."""
 
 
+def ensure_free(folder: Path, overwrite: bool) -> None:
+    """Refuse an existing results folder unless overwriting was asked for (checked before a run)."""
+    if Path(folder).exists() and not overwrite:
+        raise OutputExists(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+
+
 def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = False) -> Path:
     """Create ``folder`` atomically: ``fill(tmp)`` writes its content into a temporary folder."""
     folder = Path(folder)
-    if folder.exists() and not overwrite:
-        raise OutputExists(f"{folder}: results folder exists; pass --overwrite to replace it")
+    ensure_free(folder, overwrite)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     try:
