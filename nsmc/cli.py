@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run.
+"""The ``nsmc`` command: robots, check, run, compare.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -67,6 +67,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if _is_ablation(path):
         return _run_ablation(path, args)
     experiment = load_experiment(path)
+    if args.command == "compare" and len(experiment.controllers) < 2:
+        raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
     ensure_free(folder, args.overwrite)
     print(
@@ -140,13 +142,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's or the deepest)")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("run", help="run an experiment file (default: the paper's Theorem 1 run)")
-    p.add_argument("experiment", nargs="?", help="experiment TOML (default: experiments/paper_theorem1.toml)")
-    p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_run)
+    for name, text in (
+        ("run", "run an experiment file (default: the paper's Theorem 1 run)"),
+        ("compare", "run every controller of an experiment on the same plant: one table, overlay figures"),
+    ):
+        p = sub.add_parser(name, help=text)
+        p.add_argument(
+            "experiment",
+            nargs="?" if name == "run" else None,
+            help="experiment TOML (run's default: experiments/paper_theorem1.toml)",
+        )
+        p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
+        p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
+        p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=cmd_run)
     return parser
 
 

@@ -211,3 +211,20 @@ def test_run_refuses_an_existing_folder(paper_run):
     again = nsmc("run", "experiments/paper_computed_torque.toml", "--out", out)
     assert_one_line_error(again, str(out), "exists", "--overwrite")
     assert snapshot(out) == before
+
+
+# --- nsmc compare ------------------------------------------------------------------------------
+def test_compare_needs_two_controllers(tmp_path):
+    proc = nsmc("compare", REPO / "experiments" / "paper_theorem1.toml", "--out", tmp_path / "out", cwd=tmp_path)
+    assert_one_line_error(proc, "nsmc compare needs at least two [[controllers]]")
+    assert not (tmp_path / "out").exists()
+
+
+def test_compare_writes_one_table_and_overlays(tmp_path):
+    out = tmp_path / "cmp"
+    proc = nsmc("compare", REPO / "experiments" / "compare_planar2_payload.toml", "--out", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    table = (out / "metrics.md").read_text().splitlines()
+    assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "CT nominal model", "CT exact (payload-aware)"]
+    for name in ("overlay_cartesian_error.png", "overlay_torques.png", "metrics.csv"):
+        assert (out / name).stat().st_size > 0
