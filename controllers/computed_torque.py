@@ -16,10 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.controller import Controller, RefSample, gain
-from nsmc.robot import Robot
-from nsmc.simulator import SimOptions
-
-FRICTION_SMOOTHING = SimOptions().friction_smoothing  # [rad/s]
+from nsmc.robot import Robot, joint_losses
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,13 +38,11 @@ class ComputedTorque(Controller):
         self.model = robot.model
         self.data = robot.model.createData()
         self.kp, self.kv = self.gains["kp"], self.gains["kv"]
-        self.damping, self.friction = robot.damping, robot.friction
-        self.has_friction = bool(np.any(self.friction))
+        self.damping = robot.damping
+        self.friction = robot.friction if np.any(robot.friction) else None
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         dq = pin.difference(self.model, ref.q, q)
         a_cmd = ref.a - self.kv * (v - ref.v) - self.kp * dq
-        tau = pin.rnea(self.model, self.data, q, v, a_cmd) + self.damping * v  # H a_cmd + C q̇ + g + D q̇
-        if self.has_friction:
-            tau += self.friction * np.tanh(v / FRICTION_SMOOTHING)
-        return tau
+        # H a_cmd + C q̇ + g, plus the D q̇ + F tanh(q̇/v_s) that rnea leaves out
+        return pin.rnea(self.model, self.data, q, v, a_cmd) + joint_losses(self.damping, self.friction, v)

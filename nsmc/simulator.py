@@ -22,7 +22,7 @@ from nsmc.errors import BadParameter, SimulationDiverged
 from nsmc.provenance import versions
 from nsmc.reference import Reference
 from nsmc.result import Result
-from nsmc.robot import Robot
+from nsmc.robot import FRICTION_SMOOTHING, Robot, joint_losses
 from nsmc.scenario import Scenario, Sensor
 
 INTEGRATORS = ("rk4", "euler")
@@ -45,7 +45,7 @@ class SimOptions:
     integrator: str = "rk4"
     substeps: int = 0
     saturate: bool = True
-    friction_smoothing: float = 0.02
+    friction_smoothing: float = FRICTION_SMOOTHING
     divergence_factor: float = 10.0
 
     def __post_init__(self) -> None:
@@ -67,8 +67,7 @@ class Plant:
         self.payload_on = scenario.payload.t_on if scenario.payload else np.inf
         self.data = self.model.createData()
         self.damping = robot.damping
-        self.friction = robot.friction
-        self.has_friction = bool(np.any(self.friction))
+        self.friction = robot.friction if np.any(robot.friction) else None
         self.v_smooth = options.friction_smoothing
 
     def switch_payload(self, t: float) -> None:
@@ -79,10 +78,7 @@ class Plant:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g)."""
-        effort = tau - self.damping * v
-        if self.has_friction:
-            effort = effort - self.friction * np.tanh(v / self.v_smooth)
-        return pin.aba(self.model, self.data, q, v, effort)
+        return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth))
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q, q̇) by h [s] with τ held."""
