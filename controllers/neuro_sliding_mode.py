@@ -95,6 +95,11 @@ class NeuroSlidingMode(Controller):
         self.S0 = (v0 - ref0.v) + alpha * pin.difference(self.model, ref0.q, q0)  # S(t0), eq. (12)
         self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
 
+    def describe(self) -> dict:
+        """Parameters plus the Adaline's (p, n), fixed at reset from n and the input set."""
+        adaline = getattr(self, "adaline", None)
+        return {**super().describe(), **({"adaline_shape": list(adaline.shape)} if adaline else {})}
+
     def _alpha(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         if self.tbg is None:
             return self.gains["alpha"], 0.0

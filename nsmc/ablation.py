@@ -82,9 +82,7 @@ def table_rows(rows: list[AblationRow]) -> list[list[str]]:
     out = [list(HEADER)]
     for r in rows:
         m = r.run.metrics
-        p = r.run.result.meta["controller"]
-        n = r.run.result.meta["robot"]["n"]
-        size = {"eq24": 4, "reference": 2, "state": 2}.get(p["inputs"], 0) * n + int(r.bias)
+        size = r.run.result.meta["controller"]["adaline_shape"][0]
         out.append(
             [
                 r.experiment,
