@@ -60,13 +60,14 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from nsmc import plots, table
-    from nsmc.experiment import load_experiment, run_experiment
+    from nsmc.experiment import parse_experiment, read_toml, run_experiment
     from nsmc.output import ensure_free, save_runs, slug, write_folder
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
-    if _is_ablation(path):
-        return _run_ablation(path, args)
-    experiment = load_experiment(path)
+    doc, text = read_toml(path)
+    if "ablation" in doc:
+        return _run_ablation(path, doc, text, args)
+    experiment = parse_experiment(doc, path, text)
     if args.command == "compare" and len(experiment.controllers) < 2:
         raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
@@ -97,22 +98,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _is_ablation(path: Path) -> bool:
-    import tomllib
-
-    try:
-        return "ablation" in tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return False  # load_experiment reports it properly
-
-
-def _run_ablation(path: Path, args: argparse.Namespace) -> int:
-    import tomllib
-
+def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:
     from nsmc.ablation import parse_ablation, run_ablation, write_tables
     from nsmc.output import ensure_free, write_folder
 
-    spec = parse_ablation(tomllib.loads(path.read_text())["ablation"], path)
+    spec = parse_ablation(doc["ablation"], path)
     folder = Path(args.out) if args.out else Path("results") / path.stem
     ensure_free(folder, args.overwrite)
     wall = time.perf_counter()
@@ -120,7 +110,7 @@ def _run_ablation(path: Path, args: argparse.Namespace) -> int:
     holder = {}
 
     def fill(tmp: Path) -> None:
-        (tmp / "ablation.toml").write_text(path.read_text())
+        (tmp / "ablation.toml").write_text(text)
         holder["text"] = write_tables(rows, tmp)
 
     write_folder(folder, fill, overwrite=args.overwrite)

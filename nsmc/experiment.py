@@ -149,18 +149,23 @@ def _floats(value, size: int, what: str) -> np.ndarray:
     return arr
 
 
-def load_experiment(path: Path | str) -> Experiment:
-    """Read and check an experiment file; NsmcError subclasses name the file and key."""
+def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
+    """(document, text) of a TOML file; BadExperimentFile names the file when it cannot be read."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise BadExperimentFile(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        doc = tomllib.loads(text)
+        return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise BadExperimentFile(f"{path}: not valid TOML ({exc})") from None
-    return parse_experiment(doc, path, text)
+
+
+def load_experiment(path: Path | str) -> Experiment:
+    """Read and check an experiment file; NsmcError subclasses name the file and key."""
+    doc, text = read_toml(path)
+    return parse_experiment(doc, Path(path), text)
 
 
 def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
