@@ -4,8 +4,8 @@ Output y = Xᵀ Ŵ (identity activation) with weights Ŵ of shape (p, n): one ne
 each fed the same p inputs. Online update (28): dŴ/dt = −Γ X S_rᵀ, integrated by forward
 Euler over the control period. Γ = γ I_p as in the paper, or one rate γ_j per neuron
 (dŵ_j/dt = −γ_j X S_r,j): the Lyapunov term Σ_j w̃_jᵀ w̃_j / (2γ_j) keeps the paper's proof,
-and a light wrist needs a slower neuron than a heavy shoulder. Its size comes from the robot's n and the chosen input set
-alone; nothing in an experiment file states it.
+and a light wrist needs a slower neuron than a heavy shoulder. Its size comes from the
+robot's n and the chosen input set alone; nothing in an experiment file states it.
 """
 
 from __future__ import annotations

@@ -77,12 +77,17 @@ class Controller(abc.ABC):
                 sizes and manifold operations).
         """
         self.robot = robot
-        self.gains = {
-            f.name: broadcast_gain(self.name, f.name, getattr(self.params, f.name), robot.n, f.metadata["gain"])
-            for f in dataclasses.fields(self.Params)
+        self.gains = self.resolve_gains(self.params, robot.n)
+        self._reset(robot, t0, q0, v0, ref0)
+
+    @classmethod
+    def resolve_gains(cls, params, n: int) -> dict[str, np.ndarray]:
+        """Every per-DOF gain of ``params`` as an (n,) array, checked for length and sign."""
+        return {
+            f.name: broadcast_gain(cls.name, f.name, getattr(params, f.name), n, f.metadata["gain"])
+            for f in dataclasses.fields(params)
             if "gain" in f.metadata
         }
-        self._reset(robot, t0, q0, v0, ref0)
 
     @abc.abstractmethod
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:

@@ -18,7 +18,6 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
-from nsmc.controller import broadcast_gain
 from nsmc.errors import BadExperimentFile, NsmcError, SimulationDiverged, close_matches
 from nsmc.metrics import MetricOptions, compute_metrics
 from nsmc.nominal import nominal_robot
@@ -246,7 +245,7 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
         try:
             cls = controller_class(entry["name"])
-            _check_gains(cls, cls.make_params(params), robot.n)
+            cls.resolve_gains(cls.make_params(params), robot.n)  # lengths and signs, before any run
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
         label = entry.get("label", entry["name"])
@@ -259,13 +258,6 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
     return specs
-
-
-def _check_gains(cls, params, n: int) -> None:
-    """Per-DOF gains of the right length and sign, checked before any run starts."""
-    for field in dataclasses.fields(params):
-        if "gain" in field.metadata:
-            broadcast_gain(cls.name, field.name, getattr(params, field.name), n, field.metadata["gain"])
 
 
 def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: float, path: Path) -> Reference:
