@@ -34,6 +34,11 @@ class ComputedTorque(Controller):
     Params = ComputedTorqueParams
     uses_model = True
 
+    @classmethod
+    def matched_gains(cls, alpha, omega, inertia):
+        # s² + K_v s + K_p = (s + α)(s + ω)
+        return {"kp": alpha * omega, "kv": alpha + omega}
+
     def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
         self.model = robot.model
         self.data = robot.model.createData()

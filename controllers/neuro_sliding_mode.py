@@ -71,6 +71,11 @@ class NeuroSlidingMode(Controller):
     name = "neuro_sliding_mode"
     Params = NeuroSlidingModeParams
 
+    @classmethod
+    def matched_gains(cls, alpha, omega, inertia):
+        # With the Adaline exact, H Ṡ_r = −K_d S_r and S_r → 0 gives Δq̇ = −α Δq.
+        return {"alpha": alpha, "kd": omega * inertia}
+
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
         p = self.params
         if p.inputs not in INPUT_SETS:

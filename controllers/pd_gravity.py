@@ -41,6 +41,11 @@ class PDGravity(Controller):
     Params = PDGravityParams
     uses_model = True
 
+    @classmethod
+    def matched_gains(cls, alpha, omega, inertia):
+        # H_jj s² + K_v s + K_p = H_jj (s + α)(s + ω), the joint's own inertia frozen at the start
+        return {"kp": alpha * omega * inertia, "kv": (alpha + omega) * inertia}
+
     def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
         self.model = robot.model
         self.data = robot.model.createData()

@@ -54,6 +54,14 @@ class SlidingMode(Controller):
     Params = SlidingModeParams
     uses_model = True  # only when model_term is true
 
+    @classmethod
+    def matched_gains(cls, alpha, omega, inertia):
+        # Outside the layer the poles of the NSMC (Λ = α, K_d = ω H_jj); K = 0.05 K_d [N m]
+        # adds K/φ = 0.5 K_d inside the default layer φ = 0.1 rad/s, which keeps
+        # (K_d + K/φ) T / H_jj = 1.5 ω T below 1 for ω up to about 650 rad/s at T = 1 ms.
+        kd = omega * inertia
+        return {"lam": alpha, "kd": kd, "k": 0.05 * kd}
+
     def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
         p = self.params
         if not (np.isfinite(p.phi) and p.phi >= 0):

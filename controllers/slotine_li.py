@@ -61,6 +61,11 @@ class SlotineLi(Controller):
     Params = SlotineLiParams
     uses_model = True
 
+    @classmethod
+    def matched_gains(cls, alpha, omega, inertia):
+        # With π̂ exact, H Ṡ_r = −K_d S_r and S_r = Δq̇ + ΛΔq: the same poles as the NSMC
+        return {"lam": alpha, "kd": omega * inertia}
+
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
         gamma = self.params.gamma
         if not (np.isfinite(gamma) and gamma >= 0):

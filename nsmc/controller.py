@@ -97,6 +97,17 @@ class Controller(abc.ABC):
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         """Torque τ [N m] (size n) for measured q (nq), q̇ (nv) at time t [s]; then advance state."""
 
+    @classmethod
+    def matched_gains(cls, alpha: np.ndarray, omega: np.ndarray, inertia: np.ndarray) -> dict[str, np.ndarray]:
+        """Gains that put this law's nominal closed-loop poles at −α and −ω per joint.
+
+        The common yardstick of nsmc.gain_rule: α [1/s] is the pole of the position error
+        (the sliding surface's), ω [1/s] the faster velocity-loop pole, and inertia the joint's
+        H_jj [kg m²] at the start of the run (all (n,) arrays). Laws that have no such rule
+        raise BadParameter.
+        """
+        raise BadParameter(f"controller '{cls.name}' has no pole-matching gain rule (Controller.matched_gains)")
+
     def describe(self) -> dict[str, Any]:
         """Name and parameters, as plain values for the results' metadata."""
         return {"name": self.name, **{k: _plain(v) for k, v in dataclasses.asdict(self.params).items()}}
