@@ -11,12 +11,13 @@ from nsmc.reference import Reference, circle, multisine, quintic
 from nsmc.registry import controller_names, make_controller
 from nsmc.result import Result
 from nsmc.robot import Robot, available_robots, load_robot
-from nsmc.scenario import Disturbance, Payload, Scenario, Sensing
+from nsmc.scenario import Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.simulator import SimOptions, simulate
 
 __all__ = [
     "Controller",
     "Disturbance",
+    "Friction",
     "MetricOptions",
     "NsmcError",
     "Payload",

@@ -25,7 +25,7 @@ from nsmc.reference import PAPER_CIRCLE, Reference, circle, multisine, quintic
 from nsmc.registry import controller_class
 from nsmc.result import Result
 from nsmc.robot import Robot, load_robot
-from nsmc.scenario import Disturbance, Payload, Scenario, Sensing
+from nsmc.scenario import Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.simulator import SimOptions, simulate
 
 NUMBER = (int, float)
@@ -70,7 +70,8 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "friction_smoothing": NUMBER,
     },
     "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
-    "scenario": {"payload": (dict,), "disturbances": (list,), "sensing": (dict,)},
+    "scenario": {"payload": (dict,), "friction": (dict,), "disturbances": (list,), "sensing": (dict,)},
+    "scenario.friction": {"viscous": VECTOR, "coulomb": VECTOR},
     "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
     "scenario.disturbances": {"magnitude": VECTOR, "kind": (str,), "t_on": NUMBER, "t_off": NUMBER, "frequency": NUMBER},
     "scenario.sensing": {"q_noise": NUMBER, "v_noise": NUMBER, "resolution": NUMBER, "velocity": (str,), "seed": (int,)},
@@ -220,6 +221,11 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
             _check_table(doc["payload"], "scenario.payload", path)
             payload = Payload(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["payload"].items()})
             payload.add_to(robot, robot.model)  # the frame must exist
+        friction = None
+        if "friction" in doc:
+            _check_table(doc["friction"], "scenario.friction", path)
+            friction = Friction(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["friction"].items()})
+            friction.add_to(robot)  # sizes and signs
         disturbances = []
         for entry in doc.get("disturbances", []):
             _check_table(entry, "scenario.disturbances", path)
@@ -232,7 +238,7 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         raise
     except (NsmcError, TypeError) as exc:
         raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
-    return Scenario(payload, tuple(disturbances), sensing)
+    return Scenario(payload, friction, tuple(disturbances), sensing)
 
 
 def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec]:

@@ -1,4 +1,4 @@
-"""Scenario effects the controller does not know about: payload, disturbance, sensor faults.
+"""Scenario effects the controller does not know about: payload, friction, disturbance, sensor faults.
 
 All random effects draw from one seeded generator, so a run is reproducible.
 """
@@ -47,6 +47,32 @@ class Payload:
         body = pin.Inertia(self.mass, np.asarray(self.com, dtype=float), np.diag(self.inertia))
         loaded.inertias[frame.parentJoint] = loaded.inertias[frame.parentJoint] + frame.placement.act(body)
         return loaded
+
+
+@dataclasses.dataclass(frozen=True)
+class Friction:
+    """Joint friction of the plant beyond what its URDF declares (worn gears, seals).
+
+    Attributes:
+        viscous: extra damping per DOF [N m s/rad]; coulomb: extra dry friction [N m]
+        (scalars broadcast). The simulator adds them to the plant only; a controller's
+        model, "exact" included, keeps the URDF's values.
+    """
+
+    viscous: float | tuple[float, ...] = 0.0
+    coulomb: float | tuple[float, ...] = 0.0
+
+    def add_to(self, robot: Robot) -> Robot:
+        """The robot with this friction added to its model's damping and dry friction."""
+        viscous = np.broadcast_to(np.asarray(self.viscous, dtype=float), (robot.n,))
+        coulomb = np.broadcast_to(np.asarray(self.coulomb, dtype=float), (robot.n,))
+        if not (np.all(np.isfinite(viscous)) and np.all(np.isfinite(coulomb)) and viscous.min() >= 0 and coulomb.min() >= 0):
+            raise BadParameter("friction viscous and coulomb must be non-negative")
+        model = robot.model.copy()
+        model.damping = model.damping + viscous
+        model.upperDryFrictionLimit = model.upperDryFrictionLimit + coulomb
+        model.lowerDryFrictionLimit = model.lowerDryFrictionLimit - coulomb
+        return robot.copy_with_model(model)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,6 +134,7 @@ class Scenario:
     """Everything the plant does that the controller is not told about."""
 
     payload: Payload | None = None
+    friction: Friction | None = None
     disturbances: tuple[Disturbance, ...] = ()
     sensing: Sensing = Sensing()
 

@@ -144,6 +144,9 @@ def simulate(
     if q.shape != (robot.nq,) or v.shape != (n,):
         raise BadParameter(f"initial state needs q of size {robot.nq} and v of size {n}, got {q.size} and {v.size}")
 
+    controller_robot = controller_robot or robot
+    if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
+        robot = scenario.friction.add_to(robot)
     plant = Plant(robot, scenario, options)
     sensor = Sensor(robot, scenario.sensing, dt)
     disturbance = scenario.disturbance_torque(reference.t, n)
@@ -159,7 +162,7 @@ def simulate(
     ref_q, ref_v, ref_a = reference.q, reference.v, reference.a
 
     q_meas, v_meas = sensor.measure(q, v)
-    controller.reset(controller_robot or robot, 0.0, q_meas, v_meas, RefSample(ref_q[0], ref_v[0], ref_a[0]))
+    controller.reset(controller_robot, 0.0, q_meas, v_meas, RefSample(ref_q[0], ref_v[0], ref_a[0]))
     wall_start = time.perf_counter()
     rows = steps + 1
     for k in range(steps + 1):

@@ -368,3 +368,25 @@ def test_computed_torque_exact_model_floor_and_its_halving(headline):
     for run, rms in ((run_1ms, rms_1ms), (run_half, rms_half)):
         floor = zoh_floor(run.result, 400.0, 3.0)
         assert np.all((rms > 0.5 * floor) & (rms < 1.5 * floor)), f"RMS {rms} vs ZOH estimate {floor}"
+
+
+def test_scenario_friction_reaches_the_plant_and_not_the_controller(planar2):
+    # Free motion from a spin: the plant's extra viscous friction slows the arm exactly as a
+    # URDF damping would, while the controller's model keeps the URDF's zero damping.
+    seen = {}
+
+    class Spy(ZeroTorque):
+        def _reset(self, robot, t0, q0, v0, ref0):
+            seen["damping"] = robot.damping.copy()
+            super()._reset(robot, t0, q0, v0, ref0)
+
+    ref = nsmc.quintic(planar2, [0.0, 0.5], [0.0, 0.5], move_time=0.5, duration=0.5, dt=1e-3)
+    spin = np.array([2.0, -1.0])
+    friction = nsmc.Friction(viscous=[0.3, 0.05], coulomb=0.0)
+    slowed = nsmc.simulate(planar2, Spy(), ref, ref.q[0], spin, scenario=nsmc.Scenario(friction=friction))
+    damped = friction.add_to(planar2)
+    same = nsmc.simulate(damped, ZeroTorque(), ref, ref.q[0], spin)
+    np.testing.assert_allclose(slowed.q, same.q, atol=1e-12)
+    np.testing.assert_array_equal(seen["damping"], planar2.damping)
+    free = nsmc.simulate(planar2, ZeroTorque(), ref, ref.q[0], spin)
+    assert np.abs(slowed.v[-1]).sum() < np.abs(free.v[-1]).sum()

@@ -1,0 +1,68 @@
+"""The head-to-head issue's floors, measured on the shipped compare files (planar2).
+
+Only the controllers a floor names are run, to keep the suite short; their labels are the
+files' own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nsmc.experiment import load_experiment, run_experiment
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+
+
+def _runs(name: str, labels: list[str]) -> dict:
+    experiment = load_experiment(EXPERIMENTS / f"{name}.toml")
+    chosen = [c for c in experiment.controllers if c.label in labels]
+    assert sorted(c.label for c in chosen) == sorted(labels)
+    runs = run_experiment(dataclasses.replace(experiment, controllers=chosen))
+    assert all(r.error is None for r in runs)
+    return {r.label: r.metrics for r in runs}
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return _runs("compare_planar2_nominal", ["NSMC", "CT exact", "SMC (phi = 0.1)", "SMC (sign)"])
+
+
+@pytest.fixture(scope="module")
+def payload():
+    return _runs(
+        "compare_planar2_payload",
+        ["NSMC", "CT nominal model", "CT exact (payload-aware)", "CT nominal (kp 400, kv 40)", "CT exact (kp 400, kv 40)"],
+    )
+
+
+@pytest.mark.parametrize("label", ["NSMC", "CT exact"])
+def test_nominal_nsmc_and_exact_computed_torque_meet_the_nsmc_floors(nominal, label):
+    m = nominal[label]
+    assert max(m["rms_joint_error"]) <= 1.5e-3
+    assert m["max_cartesian_error"] <= 2e-3
+    assert max(m["torque_hf_fraction"]) <= 0.01
+
+
+@pytest.mark.parametrize("ct", ["CT nominal model", "CT nominal (kp 400, kv 40)"])
+def test_payload_nsmc_is_five_times_better_than_computed_torque_with_the_nominal_model(payload, ct):
+    nsmc_rms = np.array(payload["NSMC"]["rms_joint_error"])
+    assert np.all(nsmc_rms <= np.array(payload[ct]["rms_joint_error"]) / 5)
+
+
+def test_payload_nsmc_is_within_3x_of_payload_aware_computed_torque_at_the_paper_gains(payload):
+    # At the matched (much higher) gains CT exact is 4x / 16x better than the NSMC per joint:
+    # see the README's head-to-head section. This floor holds against kp = 400, kv = 40.
+    nsmc_rms = np.array(payload["NSMC"]["rms_joint_error"])
+    assert np.all(nsmc_rms <= 3 * np.array(payload["CT exact (kp 400, kv 40)"]["rms_joint_error"]))
+
+
+def test_sign_law_chatters_and_the_boundary_layer_does_not(nominal):
+    sign, layer, ref = nominal["SMC (sign)"], nominal["SMC (phi = 0.1)"], nominal["NSMC"]
+    assert min(sign["torque_hf_fraction"]) >= 100 * max(ref["torque_hf_fraction"])
+    assert min(sign["torque_variation_per_s"]) >= 100 * max(ref["torque_variation_per_s"])
+    assert max(layer["torque_hf_fraction"]) <= 1e-6
+    assert max(layer["torque_variation_per_s"]) <= 2 * max(ref["torque_variation_per_s"])
