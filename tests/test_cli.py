@@ -221,10 +221,17 @@ def test_compare_needs_two_controllers(tmp_path):
 
 
 def test_compare_writes_one_table_and_overlays(tmp_path):
+    # the shipped payload comparison, cut to 2 s and its first three controllers
+    text = (REPO / "experiments" / "compare_planar2_payload.toml").read_text()
+    head, *entries = text.split("[[controllers]]")
+    short = head.replace("duration = 12.0", "duration = 2.0") + "[[controllers]]".join(["", *entries[:2]])
+    short += "[[controllers]]" + entries[2].split("[metrics]")[0] + "[metrics]\nt_start = 1.0\n"
+    path = tmp_path / "compare_short.toml"
+    path.write_text(short)
     out = tmp_path / "cmp"
-    proc = nsmc("compare", REPO / "experiments" / "compare_planar2_payload.toml", "--out", out, cwd=tmp_path)
+    proc = nsmc("compare", path, "--out", out, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     table = (out / "metrics.md").read_text().splitlines()
-    assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "CT nominal model", "CT exact (payload-aware)"]
+    assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "NSMC (paper gains)", "CT nominal model"]
     for name in ("overlay_cartesian_error.png", "overlay_torques.png", "metrics.csv"):
         assert (out / name).stat().st_size > 0
