@@ -46,6 +46,11 @@ class NeuroSlidingModeParams:
     k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
     inputs: Adaline input set ('eq24', 'reference', 'state'); bias: add a constant input 1;
     tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
+    anti_windup: while joint j's command is at or beyond its torque limit, hold σ_j and
+        neuron j's weights (the saturated plant does not respond to τ_j, so learning from
+        S_r,j then teaches the Adaline the wrong thing); off by default, as in the paper;
+    tau_max: the torque limits [N m] anti-windup uses (0: the effort limits of the model
+        given to reset, i.e. the URDF's);
     inertia_scaling: multiply kd and gamma per DOF by H_jj(q0) of the model given to reset
         (a gain rule for robots other than the paper's: reads the diagonal of a nominal H
         once, at the start; off by default, which keeps the law wholly model-free).
@@ -63,6 +68,8 @@ class NeuroSlidingModeParams:
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
     inertia_scaling: bool = False
+    anti_windup: bool = False
+    tau_max: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
 
 
 class NeuroSlidingMode(Controller):
@@ -95,6 +102,7 @@ class NeuroSlidingMode(Controller):
         self.blocks = INPUT_SETS[p.inputs]
         self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, gamma)
         self.sigma = np.zeros(n)
+        self.tau_max = np.where(g["tau_max"] > 0, g["tau_max"], robot.effort_limit) if p.anti_windup else None
         self.t0 = t0
         alpha, _ = self._alpha(t0)
         self.S0 = (v0 - ref0.v) + alpha * pin.difference(self.model, ref0.q, q0)  # S(t0), eq. (12)
@@ -134,7 +142,11 @@ class NeuroSlidingMode(Controller):
         a_cont = ref.a - alpha * dv - dalpha * dq + dS_d - self.ki * np.tanh(self.lam * S_q)  # (16)
         x = self.inputs(q, v, v_r, a_cont)
         tau = -self.kd * S_r + self.adaline.output(x)  # (26)
-        self._pending = (t, np.sign(S_q), x, S_r)
+        sign_Sq = np.sign(S_q)
+        if self.tau_max is not None:
+            saturated = np.abs(tau) >= self.tau_max
+            sign_Sq, S_r = np.where(saturated, 0.0, sign_Sq), np.where(saturated, 0.0, S_r)
+        self._pending = (t, sign_Sq, x, S_r)
         return tau
 
     def _advance(self, t: float) -> None:

@@ -11,10 +11,11 @@ from nsmc.reference import Reference, circle, multisine, quintic
 from nsmc.registry import controller_names, make_controller
 from nsmc.result import Result
 from nsmc.robot import Robot, available_robots, load_robot
-from nsmc.scenario import Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.simulator import SimOptions, simulate
 
 __all__ = [
+    "ActuatorFault",
     "Controller",
     "Disturbance",
     "Friction",

@@ -60,6 +60,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from nsmc import plots, table
+    from nsmc.cases import parse_cases, run_cases
     from nsmc.experiment import parse_experiment, read_toml, run_experiment
     from nsmc.output import ensure_free, save_runs, slug, write_folder
 
@@ -67,18 +68,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     doc, text = read_toml(path)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
-    experiment = parse_experiment(doc, path, text)
-    if args.command == "compare" and len(experiment.controllers) < 2:
+    cases = parse_cases(doc, path, text) if "cases" in doc else None
+    experiment = cases[0].experiment if cases else parse_experiment(doc, path, text)
+    if args.command == "compare" and len(experiment.controllers) < 2 and not cases:
         raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
     ensure_free(folder, args.overwrite)
     print(
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
+        + (f" x {len(cases)} cases" if cases else "")
     )
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet)
-    runs = run_experiment(experiment, progress)
+    runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
     wall = time.perf_counter() - wall
 
     def fill(tmp: Path) -> None:

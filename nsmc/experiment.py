@@ -25,7 +25,7 @@ from nsmc.reference import PAPER_CIRCLE, Reference, circle, multisine, quintic
 from nsmc.registry import controller_class
 from nsmc.result import Result
 from nsmc.robot import Robot, load_robot
-from nsmc.scenario import Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.simulator import SimOptions, simulate
 
 NUMBER = (int, float)
@@ -44,7 +44,9 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "controllers": (list,),
         "metrics": (dict,),
         "output": (dict,),
+        "cases": (list,),  # a case study (nsmc.cases); parse_experiment itself ignores it
     },
+    "cases": {"label": (str,), "scenario": (dict,)},
     "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
     "reference": {
         "kind": (str,),
@@ -70,7 +72,15 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "friction_smoothing": NUMBER,
     },
     "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
-    "scenario": {"payload": (dict,), "friction": (dict,), "disturbances": (list,), "sensing": (dict,)},
+    "scenario": {
+        "payload": (dict,),
+        "friction": (dict,),
+        "torque_limit": VECTOR,
+        "actuator_faults": (list,),
+        "disturbances": (list,),
+        "sensing": (dict,),
+    },
+    "scenario.actuator_faults": {"joint": (int, str), "t_on": NUMBER, "duration": NUMBER, "gain": NUMBER},
     "scenario.friction": {"viscous": VECTOR, "coulomb": VECTOR},
     "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
     "scenario.disturbances": {"magnitude": VECTOR, "kind": (str,), "t_on": NUMBER, "t_off": NUMBER, "frequency": NUMBER},
@@ -226,6 +236,13 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
             _check_table(doc["friction"], "scenario.friction", path)
             friction = Friction(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["friction"].items()})
             friction.add_to(robot)  # sizes and signs
+        faults = []
+        for entry in doc.get("actuator_faults", []):
+            _check_table(entry, "scenario.actuator_faults", path)
+            faults.append(ActuatorFault(**entry))
+            faults[-1].dof(robot)  # the joint must exist
+        torque_limit = doc.get("torque_limit")
+        torque_limit = tuple(torque_limit) if isinstance(torque_limit, list) else torque_limit
         disturbances = []
         for entry in doc.get("disturbances", []):
             _check_table(entry, "scenario.disturbances", path)
@@ -238,7 +255,12 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         raise
     except (NsmcError, TypeError) as exc:
         raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
-    return Scenario(payload, friction, tuple(disturbances), sensing)
+    scenario = Scenario(payload, friction, torque_limit, tuple(faults), tuple(disturbances), sensing)
+    try:
+        scenario.torque_limits(robot, True)  # sizes and signs
+    except NsmcError as exc:
+        raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
+    return scenario
 
 
 def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec]:

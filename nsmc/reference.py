@@ -140,14 +140,20 @@ def circle_points(centre, radius: float, period: float, plane, t: np.ndarray) ->
     """Points of a circle traversed counter-clockwise in its plane, from centre + r·u at t = 0."""
     if radius <= 0 or period <= 0:
         raise BadParameter(f"circle radius and period must be positive, got {radius} and {period}")
+    centre = np.asarray(centre, dtype=float)
+    if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+        raise BadParameter(f"circle centre needs 3 finite coordinates (x, y, z) [m], got {centre.tolist()}")
     if isinstance(plane, str):
         if plane not in PLANES:
             raise BadParameter(f"unknown circle plane '{plane}'; choose from {', '.join(PLANES)}")
         u, w = (np.array(x) for x in PLANES[plane])
     else:
-        u, w = (np.asarray(x, dtype=float) / np.linalg.norm(x) for x in plane)
+        vectors = [np.asarray(x, dtype=float) for x in plane]
+        if len(vectors) != 2 or any(x.shape != (3,) or not np.linalg.norm(x) > 0 for x in vectors):
+            raise BadParameter(f"circle plane needs 'xy', 'xz', 'yz' or two non-zero 3-vectors, got {plane}")
+        u, w = (x / np.linalg.norm(x) for x in vectors)
     theta = 2 * np.pi * t / period
-    return np.asarray(centre, dtype=float) + radius * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * w)
+    return centre + radius * (np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * w)
 
 
 def solve_ik(robot: Robot, target: np.ndarray, q_guess: np.ndarray, posture: np.ndarray, tol: float = 1e-12) -> np.ndarray | None:

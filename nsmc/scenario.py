@@ -1,4 +1,5 @@
-"""Scenario effects the controller does not know about: payload, friction, disturbance, sensor faults.
+"""Scenario effects the controller does not know about: payload, friction, weak or failing
+actuators, disturbances, sensor faults.
 
 All random effects draw from one seeded generator, so a run is reproducible.
 """
@@ -76,6 +77,34 @@ class Friction:
 
 
 @dataclasses.dataclass(frozen=True)
+class ActuatorFault:
+    """Joint ``joint`` (name or DOF index) delivers ``gain`` × its torque for ``duration`` [s]
+    from ``t_on`` [s]; gain 0 (the default) is a dead actuator, e.g. a drive that trips."""
+
+    joint: int | str
+    t_on: float
+    duration: float
+    gain: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.duration) and self.duration > 0 and np.isfinite(self.t_on) and 0 <= self.gain <= 1):
+            raise BadParameter(f"actuator fault needs duration > 0, a finite t_on and 0 <= gain <= 1, got {self}")
+
+    def dof(self, robot: Robot) -> int:
+        """The DOF index of ``joint``."""
+        if isinstance(self.joint, str):
+            if self.joint not in robot.dof_names:
+                raise BadParameter(
+                    f"actuator fault on unknown joint '{self.joint}'{close_matches(self.joint, robot.dof_names)}; "
+                    f"joints: {', '.join(robot.dof_names)}"
+                )
+            return robot.dof_names.index(self.joint)
+        if not 0 <= self.joint < robot.n:
+            raise BadParameter(f"actuator fault on DOF {self.joint}: {robot.name} has DOFs 0..{robot.n - 1}")
+        return int(self.joint)
+
+
+@dataclasses.dataclass(frozen=True)
 class Disturbance:
     """External joint torque: ``magnitude`` [N m] per DOF (scalar broadcasts).
 
@@ -135,8 +164,33 @@ class Scenario:
 
     payload: Payload | None = None
     friction: Friction | None = None
+    torque_limit: float | tuple[float, ...] | None = None
+    actuator_faults: tuple[ActuatorFault, ...] = ()
     disturbances: tuple[Disturbance, ...] = ()
     sensing: Sensing = Sensing()
+
+    def torque_limits(self, robot: Robot, saturate: bool) -> np.ndarray:
+        """|τ| the actuators deliver per DOF [N m]: the URDF's effort limits (when ``saturate``),
+        lowered to ``torque_limit`` for actuators weaker than the file says (always applied)."""
+        limit = robot.effort_limit if saturate else np.full(robot.n, np.inf)
+        if self.torque_limit is None:
+            return limit
+        weak = np.asarray(self.torque_limit, dtype=float)
+        if weak.ndim > 1 or weak.size not in (1, robot.n):
+            raise BadParameter(f"torque_limit needs 1 or {robot.n} values (n = {robot.n}), got {weak.size}")
+        if not np.all(weak > 0):
+            raise BadParameter(f"torque_limit must be positive, got {self.torque_limit}")
+        return np.minimum(limit, weak)
+
+    def actuator_gains(self, t: np.ndarray, robot: Robot) -> np.ndarray | None:
+        """Per time and DOF, the fraction of its torque each actuator delivers; None if all."""
+        if not self.actuator_faults:
+            return None
+        gains = np.ones((t.size, robot.n))
+        for fault in self.actuator_faults:
+            on = (t >= fault.t_on - 1e-12) & (t < fault.t_on + fault.duration - 1e-12)
+            gains[on, fault.dof(robot)] *= fault.gain
+        return gains
 
     def disturbance_torque(self, t: np.ndarray, n: int) -> np.ndarray:
         """Sum of all disturbance profiles, shape (len(t), n)."""

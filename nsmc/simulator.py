@@ -150,7 +150,8 @@ def simulate(
     plant = Plant(robot, scenario, options)
     sensor = Sensor(robot, scenario.sensing, dt)
     disturbance = scenario.disturbance_torque(reference.t, n)
-    limit = robot.effort_limit if options.saturate else np.full(n, np.inf)
+    limit = scenario.torque_limits(robot, options.saturate)
+    actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
     substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
     h = dt / substeps
@@ -173,6 +174,8 @@ def simulate(
         tau_cmd = controller.compute(t, q_meas, v_meas, RefSample(ref_q[k], ref_v[k], ref_a[k]))
         ctrl_time[k] = time.perf_counter() - tic
         tau = np.clip(tau_cmd, -limit, limit)
+        if actuator is not None:
+            tau = tau * actuator[k]
         log_q[k] = q
         log["v"][k] = v
         log["tau"][k] = tau

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -114,6 +115,31 @@ BAD_EXPERIMENTS = {
     "unknown_controller_param": (edited("kp = 400.0", "kpp = 400.0"), ["no parameter 'kpp'", "did you mean kp"]),
     "unknown_robot": (edited('name = "planar2"', 'name = "planar"'), ["unknown robot 'planar'"]),
     "not_toml": ("[robot\nname = 1\n", ["not valid TOML"]),
+    "outside_workspace": (
+        edited('preset = "paper"', "centre = [0.85, 0.0, 0.0]\nradius = 0.1\nperiod = 2.5"),
+        ["inverse kinematics fails", "leaves the workspace", "point (0.950, 0.000, 0.000) m"],
+    ),
+    "circle_centre_2d": (
+        edited('preset = "paper"', "centre = [0.5, 0.0]\nradius = 0.1\nperiod = 2.5"),
+        ["circle centre needs 3"],
+    ),
+    "actuator_joint": (
+        BASE + '\n[[scenario.actuator_faults]]\njoint = "joint3"\nt_on = 0.1\nduration = 0.05\n',
+        ["unknown joint 'joint3'", "joints: joint1, joint2"],
+    ),
+    "torque_limit_length": (BASE + "\n[scenario]\ntorque_limit = [1.0, 2.0, 3.0]\n", ["torque_limit needs 1 or 2 values"]),
+    "negative_friction": (
+        BASE + "\n[scenario.friction]\nviscous = -1.0\n",
+        ["friction viscous and coulomb must be non-negative"],
+    ),
+    "case_twice": (
+        BASE + '\n[[cases]]\nlabel = "a"\n\n[[cases]]\nlabel = "a"\n',
+        ["[[cases]] entry 2", "label 'a' is used twice"],
+    ),
+    "case_key": (
+        BASE + '\n[[cases]]\nlabel = "a"\nscenaro = {}\n',
+        ["unknown key 'scenaro' in [cases]", "did you mean scenario"],
+    ),
 }
 
 
@@ -235,3 +261,38 @@ def test_compare_writes_one_table_and_overlays(tmp_path):
     assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "NSMC (paper gains)", "CT nominal model"]
     for name in ("overlay_cartesian_error.png", "overlay_torques.png", "metrics.csv"):
         assert (out / name).stat().st_size > 0
+
+
+def test_run_a_case_study_writes_one_table_with_a_row_per_case(tmp_path):
+    text = BASE + '\n[[cases]]\nlabel = "none"\n\n[[cases]]\nlabel = "dead joint2"\n[cases.scenario]\n'
+    text += 'actuator_faults = [{ joint = "joint2", t_on = 0.2, duration = 0.05 }]\n'
+    path = tmp_path / "cases.toml"
+    path.write_text(text)
+    proc = nsmc("run", path, "--out", tmp_path / "out", "--no-plots", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "x 2 cases" in proc.stdout
+    table = (tmp_path / "out" / "metrics.md").read_text().splitlines()
+    labels = [row.split(" | ")[0].strip("| ") for row in table[2:]]
+    assert labels == ["none: computed torque (exact)", "dead joint2: computed torque (exact)"]
+    import nsmc as api
+
+    dead = api.Result.load(tmp_path / "out" / "dead_joint2__computed_torque__exact_")
+    assert dead.meta["case"] == "dead joint2" and np.all(dead.tau[200:250, 1] == 0.0)
+
+
+def test_compare_reports_a_diverging_controller_and_saves_its_partial_run(tmp_path):
+    unstable = '\n[[controllers]]\nname = "computed_torque"\nlabel = "unstable"\nkp = 4e6\nkv = 4e3\n'
+    path = tmp_path / "unstable.toml"
+    path.write_text(BASE.replace("[metrics]", unstable + "\n[metrics]"))
+    proc = nsmc("compare", path, "--out", tmp_path / "out", "--no-plots", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"unstable: simulation diverged at t = [0-9.]+ s: joint 'joint\d'", proc.stdout)
+    rows = {
+        row.split(" | ")[0].strip("| "): row.split(" | ")[1]
+        for row in (tmp_path / "out" / "metrics.md").read_text().splitlines()[2:]
+    }
+    assert rows == {"computed torque (exact)": "ok", "unstable": "diverged"}
+    import nsmc as api
+
+    partial = api.Result.load(tmp_path / "out" / "unstable")
+    assert partial.partial and 1 < partial.t.size < 501

@@ -61,6 +61,38 @@ def test_one_step_matches_hand_computation_of_eqs_9_to_28(planar2):
     np.testing.assert_allclose(c.sigma, T * np.sign(S_q1), rtol=1e-14)
 
 
+def test_anti_windup_holds_sigma_and_the_neuron_of_a_saturated_joint(planar2):
+    # τ = 0 at t0 (S_q(t0) = 0); at t1 joint 1's command (about 29 N m) is beyond
+    # tau_max = 5 N m and joint 2's is not, so the update over [t1, t2] leaves joint 1's σ and
+    # neuron at their start values and moves joint 2's as without anti-windup.
+    params = dict(kd=[30.0, 1.8], alpha=5.0, ki=0.01, gamma=10.0)
+    held = nsmc.make_controller("neuro_sliding_mode", anti_windup=True, tau_max=[5.0, 100.0], **params)
+    free = nsmc.make_controller("neuro_sliding_mode", **params)
+    q0, v0 = np.array([0.3, 1.2]), np.array([0.1, -0.2])
+    r0 = _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])
+    q1, v1 = np.array([0.5, 1.19]), np.array([0.05, -0.1])
+    r1 = _ref([0.1005, 0.9996], [0.51, -0.38], [1.1, 1.9])
+    for c in (held, free):
+        c.reset(planar2, 0.0, q0, v0, r0)
+        c.compute(0.0, q0, v0, r0)
+        tau1 = c.compute(1e-3, q1, v1, r1)
+        if c is held:
+            w1, sigma1 = c.adaline.weights[:, 0].copy(), c.sigma[0]
+        c.compute(2e-3, q1, v1, r1)
+    assert abs(tau1[0]) > 5.0 and abs(tau1[1]) < 100.0
+    np.testing.assert_array_equal(held.adaline.weights[:, 0], w1)
+    assert held.sigma[0] == sigma1
+    np.testing.assert_allclose(held.adaline.weights[:, 1], free.adaline.weights[:, 1], rtol=1e-14)
+    np.testing.assert_allclose(held.sigma[1], free.sigma[1], rtol=1e-14)
+    assert np.abs(free.adaline.weights[:, 0] - w1).max() > 1e-6
+
+
+def test_anti_windup_defaults_to_the_urdf_effort_limits(planar2):
+    c = nsmc.make_controller("neuro_sliding_mode", anti_windup=True)
+    c.reset(planar2, 0.0, np.zeros(2), np.zeros(2), _ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    np.testing.assert_array_equal(c.tau_max, planar2.effort_limit)
+
+
 def test_adaline_is_sized_from_n_and_the_input_set():
     for name in ("planar2", "ur5"):
         robot = nsmc.load_robot(name)

@@ -390,3 +390,21 @@ def test_scenario_friction_reaches_the_plant_and_not_the_controller(planar2):
     np.testing.assert_array_equal(seen["damping"], planar2.damping)
     free = nsmc.simulate(planar2, ZeroTorque(), ref, ref.q[0], spin)
     assert np.abs(slowed.v[-1]).sum() < np.abs(free.v[-1]).sum()
+
+
+def test_a_dead_actuator_delivers_no_torque_in_its_window(planar2, circle3):
+    fault = nsmc.ActuatorFault(joint="joint2", t_on=1.0, duration=0.05)
+    result = ct_run(planar2, circle3, offset(planar2, circle3, 0.0), scenario=nsmc.Scenario(actuator_faults=(fault,)))
+    window = (result.t >= 1.0 - 1e-12) & (result.t < 1.05 - 1e-12)
+    assert window.sum() == 50
+    np.testing.assert_array_equal(result.tau[window, 1], 0.0)
+    assert np.all(result.tau_cmd[window, 1] != 0.0)  # the controller kept commanding
+    np.testing.assert_array_equal(result.tau[~window], result.tau_cmd[~window])
+    with pytest.raises(BadParameter, match="unknown joint 'joint3'"):
+        nsmc.ActuatorFault(joint="joint3", t_on=0.0, duration=1.0).dof(planar2)
+
+
+def test_weak_actuators_saturate_below_the_effort_limits(planar2, circle3):
+    result = ct_run(planar2, circle3, offset(planar2, circle3, 0.3), scenario=nsmc.Scenario(torque_limit=(3.0, 0.5)))
+    np.testing.assert_allclose(np.abs(result.tau).max(axis=0), [3.0, 0.5])
+    assert np.abs(result.tau_cmd).max(axis=0)[0] > 3.0
