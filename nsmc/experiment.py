@@ -193,7 +193,10 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
     spec = robot_doc["name"]
     if spec.endswith(".urdf") and not Path(spec).is_absolute():
         spec = str(path.parent / spec)
-    robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+    try:
+        robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+    except NsmcError as exc:
+        raise type(exc)(f"{path}: [robot] {exc}") from None
 
     sim_doc = dict(doc.get("simulation", {}))
     duration = float(sim_doc.pop("duration", 12.0))
@@ -257,7 +260,8 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
     scenario = Scenario(payload, friction, torque_limit, tuple(faults), tuple(disturbances), sensing)
     try:
-        scenario.torque_limits(robot, True)  # sizes and signs
+        scenario.torque_limits(robot, True)  # sizes and signs, before any run
+        scenario.disturbance_torque(np.zeros(1), robot.n)
     except NsmcError as exc:
         raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
     return scenario
@@ -289,8 +293,16 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
 
 
 def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: float, path: Path) -> Reference:
-    """The reference of an experiment's [reference] table."""
-    spec = dict(spec)
+    """The reference of an experiment's [reference] table; errors name the file and table."""
+    try:
+        return _reference(robot, dict(spec), duration, dt, path)
+    except BadExperimentFile:
+        raise
+    except NsmcError as exc:
+        raise type(exc)(f"{path}: [reference] {exc}") from None
+
+
+def _reference(robot: Robot, spec: dict[str, Any], duration: float, dt: float, path: Path) -> Reference:
     kind = spec.pop("kind", "circle")
     if kind not in REFERENCE_KINDS:
         raise BadExperimentFile(
@@ -309,6 +321,8 @@ def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: 
         return circle(robot, duration=duration, dt=dt, **args)
     if kind == "quintic":
         _only(spec, {"start", "goal", "move_time"}, kind, path)
+        if "goal" not in spec:
+            raise BadExperimentFile(f"{path}: quintic reference needs goal (a configuration, nq values)")
         return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
     _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
     return multisine(

@@ -15,6 +15,19 @@ from nsmc.errors import BadParameter, close_matches
 from nsmc.robot import Robot
 
 
+def per_dof(value, n: int, what: str, minimum: float | None = None) -> np.ndarray:
+    """``value`` as an (n,) array: a scalar broadcasts, a list needs n finite entries >= minimum."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise BadParameter(f"{what} needs 1 or {n} values (n = {n}), got {arr.size}")
+    if not np.all(np.isfinite(arr)) or (minimum is not None and np.any(arr < minimum)):
+        bound = "" if minimum is None else f" and >= {minimum:g}"
+        raise BadParameter(f"{what} must be finite{bound}, got {arr.tolist()}")
+    return arr
+
+
 @dataclasses.dataclass(frozen=True)
 class Payload:
     """A rigid load fixed to a frame from time ``t_on`` on.
@@ -65,10 +78,8 @@ class Friction:
 
     def add_to(self, robot: Robot) -> Robot:
         """The robot with this friction added to its model's damping and dry friction."""
-        viscous = np.broadcast_to(np.asarray(self.viscous, dtype=float), (robot.n,))
-        coulomb = np.broadcast_to(np.asarray(self.coulomb, dtype=float), (robot.n,))
-        if not (np.all(np.isfinite(viscous)) and np.all(np.isfinite(coulomb)) and viscous.min() >= 0 and coulomb.min() >= 0):
-            raise BadParameter("friction viscous and coulomb must be non-negative")
+        viscous = per_dof(self.viscous, robot.n, "friction viscous", minimum=0.0)
+        coulomb = per_dof(self.coulomb, robot.n, "friction coulomb", minimum=0.0)
         model = robot.model.copy()
         model.damping = model.damping + viscous
         model.upperDryFrictionLimit = model.upperDryFrictionLimit + coulomb
@@ -123,7 +134,7 @@ class Disturbance:
 
     def profile(self, t: np.ndarray, n: int) -> np.ndarray:
         """Torque at each time, shape (len(t), n)."""
-        mag = np.broadcast_to(np.asarray(self.magnitude, dtype=float), (n,))
+        mag = per_dof(self.magnitude, n, "disturbance magnitude")
         on = ((t >= self.t_on) & (t < self.t_off)).astype(float)
         shape = on if self.kind == "step" else on * np.sin(2 * np.pi * self.frequency * (t - self.t_on))
         return shape[:, None] * mag[None, :]
@@ -175,11 +186,9 @@ class Scenario:
         limit = robot.effort_limit if saturate else np.full(robot.n, np.inf)
         if self.torque_limit is None:
             return limit
-        weak = np.asarray(self.torque_limit, dtype=float)
-        if weak.ndim > 1 or weak.size not in (1, robot.n):
-            raise BadParameter(f"torque_limit needs 1 or {robot.n} values (n = {robot.n}), got {weak.size}")
+        weak = per_dof(self.torque_limit, robot.n, "torque_limit")
         if not np.all(weak > 0):
-            raise BadParameter(f"torque_limit must be positive, got {self.torque_limit}")
+            raise BadParameter(f"torque_limit must be positive, got {weak.tolist()}")
         return np.minimum(limit, weak)
 
     def actuator_gains(self, t: np.ndarray, robot: Robot) -> np.ndarray | None:

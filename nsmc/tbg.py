@@ -11,6 +11,9 @@ import numpy as np
 
 from nsmc.errors import BadParameter
 
+#: shortest convergence time t_g accepted [s]
+MIN_TIME = 1e-6
+
 
 class TimeBaseGenerator:
     """α(t) and α̇(t) of the finite-time variant.
@@ -21,8 +24,10 @@ class TimeBaseGenerator:
     """
 
     def __init__(self, t_g: float, alpha0: np.ndarray, alpha_c: np.ndarray, delta: float = 1e-3, t0: float = 0.0) -> None:
-        if not (t_g > 0 and delta > 0):
-            raise BadParameter(f"time base generator needs t_g > 0 and delta > 0, got t_g = {t_g}, delta = {delta}")
+        # t_g below a microsecond is no convergence time a sampled loop can follow (and t_g**2
+        # underflows); delta must keep 1 - xi + delta away from zero
+        if not (np.isfinite(t_g) and t_g >= MIN_TIME and np.isfinite(delta) and delta > 0):
+            raise BadParameter(f"time base generator needs t_g >= {MIN_TIME:g} s and delta > 0, got t_g = {t_g}, delta = {delta}")
         self.t_g, self.delta, self.t0 = float(t_g), float(delta), float(t0)
         self.alpha0, self.alpha_c = np.asarray(alpha0, dtype=float), np.asarray(alpha_c, dtype=float)
 

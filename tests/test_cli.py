@@ -130,7 +130,7 @@ BAD_EXPERIMENTS = {
     "torque_limit_length": (BASE + "\n[scenario]\ntorque_limit = [1.0, 2.0, 3.0]\n", ["torque_limit needs 1 or 2 values"]),
     "negative_friction": (
         BASE + "\n[scenario.friction]\nviscous = -1.0\n",
-        ["friction viscous and coulomb must be non-negative"],
+        ["friction viscous must be finite and >= 0, got [-1.0, -1.0]"],
     ),
     "case_twice": (
         BASE + '\n[[cases]]\nlabel = "a"\n\n[[cases]]\nlabel = "a"\n',
