@@ -15,7 +15,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadExperimentFile
+from nsmc.errors import BadExperimentFile, RunsInterrupted
 from nsmc.experiment import Experiment, Run, _check_table, parse_experiment, run_experiment
 
 
@@ -54,12 +54,22 @@ def parse_cases(doc: Mapping[str, Any], path: Path, text: str = "") -> list[Case
 def run_cases(cases: list[Case], progress: Callable[[str, int, int], None] | None = None) -> list[Run]:
     """Every controller in every case; the reference is built once (same robot and reference)."""
     reference = cases[0].experiment.reference()
-    runs = []
-    for case in cases:
+    runs: list[Run] = []
+    for i, case in enumerate(cases):
         step = (lambda label, k, total, case=case.label: progress(f"{case}: {label}", k, total)) if progress else None
-        for run in run_experiment(case.experiment, step, reference):
-            run.label = f"{case.label}: {run.label}"
-            run.result.meta["label"] = run.label
-            run.result.meta["case"] = case.label
-            runs.append(run)
+        try:
+            done = run_experiment(case.experiment, step, reference)
+        except RunsInterrupted as stop:
+            pending = [f"{case.label}: {label}" for label in stop.pending]
+            pending += [f"{later.label}: {c.label}" for later in cases[i + 1 :] for c in later.experiment.controllers]
+            raise RunsInterrupted(runs + _labelled(stop.runs, case.label), pending) from None
+        runs += _labelled(done, case.label)
+    return runs
+
+
+def _labelled(runs: list[Run], case: str) -> list[Run]:
+    for run in runs:
+        run.label = f"{case}: {run.label}"
+        run.result.meta["label"] = run.label
+        run.result.meta["case"] = case
     return runs

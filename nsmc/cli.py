@@ -10,21 +10,23 @@ import sys
 import time
 from pathlib import Path
 
-from nsmc.errors import NsmcError
+from nsmc.errors import NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment.
 DEFAULT_EXPERIMENT = Path(__file__).resolve().parent.parent / "experiments" / "paper_theorem1.toml"
 
 
 class Progress:
-    """A one-line progress bar on a terminal; silent when stderr is not one."""
+    """A one-line progress bar on a terminal; elsewhere (``lines``) one line per finished run."""
 
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
+    def __init__(self, enabled: bool, lines: bool = False) -> None:
+        self.enabled, self.lines = enabled, lines
         self.start = time.perf_counter()
 
     def __call__(self, label: str, k: int, total: int) -> None:
         if not self.enabled:
+            if self.lines and k >= total:
+                print(f"  {label}: simulated ({time.perf_counter() - self.start:.1f} s)", file=sys.stderr, flush=True)
             return
         done = k / max(total, 1)
         bar = "#" * int(30 * done)
@@ -59,10 +61,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from nsmc import plots, table
+    from nsmc import table
     from nsmc.cases import parse_cases, run_cases
     from nsmc.experiment import parse_experiment, read_toml, run_experiment
-    from nsmc.output import ensure_free, save_runs, slug, write_folder
+    from nsmc.output import ensure_free
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     doc, text = read_toml(path)
@@ -80,25 +82,55 @@ def cmd_run(args: argparse.Namespace) -> int:
         + (f" x {len(cases)} cases" if cases else "")
     )
     wall = time.perf_counter()
-    progress = Progress(sys.stderr.isatty() and not args.quiet)
-    runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
+    progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
+    try:
+        runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
+    except RunsInterrupted as stop:
+        return _save_interrupted(stop, folder, experiment.text, args)
     wall = time.perf_counter() - wall
-
-    def fill(tmp: Path) -> None:
-        save_runs(tmp, runs, experiment.text)
-        if not args.no_plots:
-            for run in runs:
-                plots.run_figures(run.result, tmp / slug(run.label))
-            if len(runs) > 1:
-                plots.overlay_figures([r.result for r in runs], tmp)
-
-    write_folder(folder, fill, overwrite=args.overwrite)
+    _write_results(folder, runs, experiment.text, args)
     print(table.plain(runs))
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
     return 0
+
+
+def _write_results(folder: Path, runs: list, experiment_text: str, args: argparse.Namespace, note: str | None = None) -> None:
+    """The results folder, written atomically: runs, tables, figures (and a note, if any)."""
+    from nsmc import plots
+    from nsmc.output import save_runs, slug, write_folder
+
+    def fill(tmp: Path) -> None:
+        save_runs(tmp, runs, experiment_text)
+        if note:
+            (tmp / "INTERRUPTED.txt").write_text(note)
+        if not args.no_plots:
+            for run in runs:
+                plots.run_figures(run.result, tmp / slug(run.label))
+            if len(runs) > 1:
+                plots.overlay_figures([r.result for r in runs], tmp)
+
+    write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+
+
+def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment_text: str, args: argparse.Namespace) -> int:
+    """Ctrl-C: the finished runs go to <folder>.interrupted (never over a complete folder)."""
+    from nsmc import table
+
+    if not stop.runs:
+        print("nsmc: interrupted before any run finished; no results folder was written", file=sys.stderr)
+        return 130
+    partial = folder.with_name(f"{folder.name}.interrupted")
+    note = "Interrupted (Ctrl-C): these runs are complete, these were not run:\n" + "".join(f"  {p}\n" for p in stop.pending)
+    _write_results(partial, stop.runs, experiment_text, args, note)
+    print(table.plain(stop.runs))
+    print(
+        f"nsmc: interrupted; {len(stop.runs)} finished run(s) saved in {partial}, not run: {', '.join(stop.pending)}",
+        file=sys.stderr,
+    )
+    return 130
 
 
 def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:

@@ -52,6 +52,17 @@ class SimulationDiverged(NsmcError):
         self.result = result
 
 
+class RunsInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: ``runs`` are the finished runs, ``pending`` the labels not done.
+
+    A KeyboardInterrupt, so that code which does not expect it still stops as on Ctrl-C.
+    """
+
+    def __init__(self, runs: list, pending: list[str]):
+        super().__init__(f"interrupted with {len(runs)} run(s) done and {len(pending)} not")
+        self.runs, self.pending = runs, pending
+
+
 class BadResults(NsmcError):
     """A results folder that is missing files, corrupted or from an incompatible version."""
 

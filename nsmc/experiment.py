@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
-from nsmc.errors import BadExperimentFile, NsmcError, SimulationDiverged, close_matches
+from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.metrics import MetricOptions, compute_metrics
 from nsmc.nominal import nominal_robot
 from nsmc.reference import PAPER_CIRCLE, Reference, circle, multisine, quintic
@@ -362,12 +362,12 @@ def run_experiment(
     """Run every controller of the experiment on the same plant, reference and scenario.
 
     A diverged run is kept (partial Result, metrics of what was simulated, the error text)
-    and the others go on.
+    and the others go on. Ctrl-C raises RunsInterrupted with the runs finished so far.
     """
     ref = reference if reference is not None else experiment.reference()
     q0, v0 = experiment.initial_state(ref)
     runs = []
-    for spec in experiment.controllers:
+    for i, spec in enumerate(experiment.controllers):
         controller = controller_class(spec.name)(**spec.params)
         known = nominal_robot(experiment.robot, spec.nominal)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
@@ -376,6 +376,8 @@ def run_experiment(
             error = None
         except SimulationDiverged as exc:
             result, error = exc.result, str(exc)
+        except KeyboardInterrupt:
+            raise RunsInterrupted(runs, [s.label for s in experiment.controllers[i:]]) from None
         result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
         runs.append(Run(spec.label, result, compute_metrics(result, experiment.metric_options), error))
     return runs

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import hashlib
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -296,3 +298,59 @@ def test_compare_reports_a_diverging_controller_and_saves_its_partial_run(tmp_pa
 
     partial = api.Result.load(tmp_path / "out" / "unstable")
     assert partial.partial and 1 < partial.t.size < 501
+
+
+# --- Ctrl-C ----------------------------------------------------------------------------------
+def _start(tmp_path: Path, text: str) -> subprocess.Popen:
+    (tmp_path / "long.toml").write_text(text)
+    command = [sys.executable, "-u", "-m", "nsmc.cli", "compare", "long.toml", "--out", "out", "--no-plots"]
+    return subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(stream, fragment: str) -> None:
+    for line in stream:
+        if fragment in line:
+            return
+    raise AssertionError(f"{fragment!r} never printed")
+
+
+LONG = """
+[robot]
+name = "planar2"
+[reference]
+kind = "quintic"
+goal = [0.5, 0.5]
+move_time = 2.0
+[simulation]
+duration = 30.0
+"""
+LONG += "".join(f'[[controllers]]\nname = "computed_torque"\nlabel = "{label}"\n' for label in "abc")
+
+
+def test_ctrl_c_between_runs_keeps_the_finished_ones_in_a_folder_marked_interrupted(tmp_path):
+    proc = _start(tmp_path, LONG)
+    _wait_for(proc.stderr, "a: simulated")
+    time.sleep(0.2)  # let run a's metrics finish; run b (30 s simulated) takes well over a second
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted; 1 finished run(s) saved" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml", "out.interrupted"]  # nothing half-written
+    folder = tmp_path / "out.interrupted"
+    assert "not run:\n  b\n  c\n" in (folder / "INTERRUPTED.txt").read_text()
+    rows = [row.split(" | ")[0].strip("| ") for row in (folder / "metrics.md").read_text().splitlines()[2:]]
+    assert rows == ["a"]
+    import nsmc as api
+
+    done = api.Result.load(folder / "a")
+    assert not done.partial and done.t[-1] == pytest.approx(30.0)
+
+
+def test_ctrl_c_before_any_run_finishes_writes_nothing(tmp_path):
+    proc = _start(tmp_path, LONG)
+    _wait_for(proc.stdout, "experiment long")
+    proc.send_signal(signal.SIGINT)  # during run a (30 s of simulated time)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert "no results folder was written" in err
+    assert [p.name for p in tmp_path.iterdir()] == ["long.toml"]
