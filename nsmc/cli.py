@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare.
+"""The ``nsmc`` command: robots, check, run, compare, sweep.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -119,6 +119,12 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from nsmc.sweep_run import sweep_command
+
+    return sweep_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nsmc", description="Neuro-sliding-mode tracking control on exact Pinocchio dynamics.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -147,6 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.set_defaults(func=cmd_run)
+
+    from nsmc.sweep_run import add_arguments as sweep_arguments
+
+    p = sub.add_parser("sweep", help="many runs on Dask: grids and random draws over any experiment key, one table")
+    sweep_arguments(p)
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

@@ -31,8 +31,8 @@ class Payload:
     t_on: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.mass) and self.mass > 0):
-            raise BadParameter(f"payload mass must be positive, got {self.mass}")
+        if not (np.isfinite(self.mass) and self.mass >= 0):  # 0: no load (a sweep may start there)
+            raise BadParameter(f"payload mass must be >= 0 [kg], got {self.mass}")
         if len(self.com) != 3 or len(self.inertia) != 3 or min(self.inertia) < 0:
             raise BadParameter("payload com needs 3 values [m] and inertia 3 non-negative moments [kg m^2]")
 
