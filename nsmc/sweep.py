@@ -103,7 +103,12 @@ class Sweep:
 
 
 def _type_name(types: tuple[type, ...]) -> str:
-    return " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
+    def name(t: type) -> str:
+        if t in NUMBER:
+            return "number" if float in types else "an integer"
+        return {"dict": "a table", "list": "a list", "str": "a string", "bool": "true or false"}.get(t.__name__, t.__name__)
+
+    return " or ".join(dict.fromkeys(name(t) for t in types))
 
 
 def _check_type(value: Any, types: tuple[type, ...], what: str, path: Path) -> None:

@@ -2,7 +2,7 @@
 
 - With a numeric grid axis: RMS joint and Cartesian error against it, one line per
   controller (the median over the random draws and other grid axes, shaded from min to max).
-- With random draws: the distribution of the same errors per controller (box plots), one
+- With random draws only: the distribution of the same errors per controller (box plots), one
   column per base experiment.
 Only ok rows are drawn; the number of failed points is written in each title.
 """
@@ -33,7 +33,7 @@ def summary_figures(table: pd.DataFrame, sweep: Sweep, folder: Path) -> list[Pat
     grid_axes = [a for a in numeric if a in sweep.grid_axes]
     if grid_axes:
         files.append(_against(table, grid_axes[0], folder / f"{sweep.name}_vs_{_slug(grid_axes[0])}.png", sweep.name))
-    if sweep.draws:
+    if sweep.draws and not grid_axes:  # with a grid axis the draws are the spread of its figure
         files.append(_distribution(table, folder / f"{sweep.name}_distribution.png", sweep.name))
     return files
 

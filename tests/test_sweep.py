@@ -1,0 +1,270 @@
+"""Sweeps: file checks, point expansion and hashing, and real runs on a Dask LocalCluster.
+
+The cluster tests use real worker processes on 127.0.0.1 (no dashboard): a small sweep with
+every row checked, a worker killed mid-sweep, and the CLI interrupted by SIGINT and resumed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from nsmc.cli import main
+from nsmc.errors import BadExperimentFile
+from nsmc.sweep import load_sweep, parse_sweep, run_hash
+from nsmc.sweep_run import dask_client, run_point, run_sweep
+from nsmc.sweep_store import PointStore
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+
+#: A cheap base: planar2 on a joint-space quintic (no IK), two controllers.
+BASE = """
+name = "base"
+[robot]
+name = "planar2"
+[reference]
+kind = "quintic"
+start = [-0.5, 1.5]
+goal = [0.0, 1.0]
+move_time = 0.5
+[simulation]
+duration = {duration}
+dt = 0.001
+[initial]
+offset = 0.05
+[metrics]
+t_start = 0.2
+
+[[controllers]]
+name = "neuro_sliding_mode"
+label = "NSMC"
+kd = [30.0, 1.8]
+alpha = 5.0
+ki = 0.01
+gamma = 10.0
+
+[[controllers]]
+name = "computed_torque"
+label = "CT"
+kp = 400.0
+kv = 40.0
+"""
+
+
+def write(folder: Path, sweep: str, duration: float = 0.6) -> Path:
+    (folder / "base.toml").write_text(BASE.format(duration=duration))
+    (folder / "s.toml").write_text('base = "base.toml"\n' + sweep)
+    return folder / "s.toml"
+
+
+def check_table(folder: Path, sweep) -> pd.DataFrame:
+    """The table has every point exactly once, in order, and CSV and Parquet agree."""
+    table = pd.read_parquet(folder / "sweep.parquet")
+    assert list(table["hash"]) == [p.hash for p in sweep.points]
+    assert table["hash"].is_unique
+    csv = pd.read_csv(folder / "sweep.csv")
+    assert list(csv["hash"]) == list(table["hash"])
+    assert list(csv["status"]) == list(table["status"])
+    assert len(list((folder / "points").glob("*.json"))) == len(sweep.points)
+    return table
+
+
+# --- the file --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[grid]\n"scenario.payload.mass" = [1.0]\n[gird]\n', r"s.toml: unknown key 'gird' in the top level \(did you mean grid"),
+        ('[grid]\n"scenario.payload.mas" = [1.0]\n', r"s.toml: \[grid\] key 'scenario.payload.mas': no 'mas' .*did you mean mass"),
+        ('[grid]\n"simulation.dtt" = [1e-3]\n', r"no 'dtt' in \[simulation\] \(did you mean dt"),
+        ('[grid]\n"controllers.NSM.kd" = [1.0]\n', r"no controller labelled 'NSM' \(did you mean NSMC"),
+        ('[grid]\n"controllers.CT.kpp" = [1.0]\n', r"controller 'CT' has no parameter 'kpp' \(did you mean kp"),
+        ('[grid]\n"controllers.CT.nominal.mass_scal" = [1.0]\n', r"no 'mass_scal' in a nominal model \(did you mean mass_scale"),
+        ('[grid]\n"scenario.payload.mass" = []\n', r"\[grid\] 'scenario.payload.mass' lists no value"),
+        ('[grid]\n"scenario.payload.mass" = 2.0\n', r"must be a list of values or a table"),
+        ('[grid]\n"scenario.payload.mass" = { start = 0, stop = 1 }\n', r"needs start, stop and one of num, step"),
+        ('[random]\ndraws = "3"\n"initial.offset" = { uniform = [0, 1] }\n', r"\[random\] draws must be an integer, got '3'"),
+        ("[random]\ndraws = 3\n", r"\[random\] has draws but no key to draw"),
+        ('[random]\ndraws = 3\n"initial.offset" = { uniform = [1, 0] }\n', r"uniform needs low < high"),
+        ('[random]\ndraws = 3\n"initial.offset" = { unifrom = [0, 1] }\n', r"unknown distribution 'unifrom' \(did you mean uniform"),
+        ('keep = ["CT", "PD"]\n', r"keep names 'PD', which no base controller is labelled"),
+        ('[set]\n"scenario.disturbances" = []\n', r"'disturbances' is a list of tables"),
+        ('[set]\n"simulation.dt" = -1.0\n', r"s.toml: base base.toml with \[set\]: .*dt and duration must be positive"),
+    ],
+)
+def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, message):
+    with pytest.raises(BadExperimentFile, match=message):
+        load_sweep(write(tmp_path, text))
+
+
+def test_cli_prints_one_line_for_a_bad_sweep_file(tmp_path, capsys):
+    assert main(["sweep", str(write(tmp_path, '[grid]\n"initial.ofset" = [0.1]\n'))]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("nsmc: error: ") and "did you mean offset" in err and err.count("\n") == 1
+
+
+def test_points_are_grid_times_draws_times_controllers(tmp_path):
+    sweep = load_sweep(
+        write(
+            tmp_path,
+            '[grid]\n"scenario.payload.mass" = { start = 0.0, stop = 1.0, step = 0.25 }\n'
+            '"controllers.CT.kp" = [100.0, 400.0]\n'
+            '[random]\ndraws = 3\nseed = 5\n"initial.offset" = { uniform = [0.0, 0.2] }\n',
+        )
+    )
+    assert sweep.axes == ["scenario.payload.mass", "controllers.CT.kp", "initial.offset"]
+    # 5 masses x 3 draws x (NSMC once: kp does not apply to it, CT twice)
+    assert len(sweep.points) == 5 * 3 * 3
+    nsmc = [p for p in sweep.points if p.controller == "NSMC"]
+    assert {p.values["controllers.CT.kp"] for p in nsmc} == {None}
+    assert sorted({p.values["scenario.payload.mass"] for p in sweep.points}) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    ct = next(p for p in sweep.points if p.controller == "CT" and p.values["controllers.CT.kp"] == 100.0)
+    assert ct.doc["controllers"] == [{"name": "computed_torque", "label": "CT", "kp": 100.0, "kv": 40.0}]
+    assert ct.doc["scenario"]["payload"]["mass"] == ct.values["scenario.payload.mass"]
+    assert ct.doc["initial"]["offset"] == ct.values["initial.offset"]
+    # the same draws for every grid point and controller (common random numbers)
+    offsets = {p.draw: p.values["initial.offset"] for p in sweep.points}
+    assert all(p.values["initial.offset"] == offsets[p.draw] for p in sweep.points)
+    assert len(set(offsets.values())) == 3 and all(0.0 <= v <= 0.2 for v in offsets.values())
+    assert len({p.hash for p in sweep.points}) == len(sweep.points)
+    json.dumps([p.task() for p in sweep.points])  # plain data for the workers
+
+
+def test_draws_follow_the_seed_and_hashes_the_resolved_run(tmp_path):
+    draw = '[random]\ndraws = 4\nseed = {seed}\n"initial.offset" = {{ uniform = [0.0, 0.2] }}\n'
+    a = load_sweep(write(tmp_path, draw.format(seed=1)))
+    b = load_sweep(write(tmp_path, 'name = "other"\n' + draw.format(seed=1)))
+    c = load_sweep(write(tmp_path, draw.format(seed=2)))
+    assert [p.hash for p in a.points] == [p.hash for p in b.points]  # the sweep's name is not part of a run
+    assert {p.hash for p in a.points}.isdisjoint(p.hash for p in c.points)
+    assert run_hash(a.points[0].doc) == a.points[0].hash
+    changed = json.loads(json.dumps(a.points[0].doc))
+    changed["simulation"]["dt"] = 0.0005
+    assert run_hash(changed) != a.points[0].hash
+
+
+def test_added_controllers_and_the_shipped_studies_expand(tmp_path):
+    sweep = load_sweep(
+        write(tmp_path, 'keep = ["CT", "SL"]\n[[controllers]]\nname = "slotine_li"\nlabel = "SL"\n[grid]\n"controllers.SL.gamma" = [0.0, 0.01]\n')
+    )
+    assert [(p.controller, p.values["controllers.SL.gamma"]) for p in sweep.points] == [("CT", None), ("SL", 0.0), ("SL", 0.01)]
+    payload = load_sweep(EXPERIMENTS / "sweep_payload.toml")
+    assert len(payload.points) == 13 * 4 * 3
+    assert {p.controller for p in payload.points} == {"NSMC", "CT nominal model", "Slotine–Li"}
+    uncertainty = load_sweep(EXPERIMENTS / "sweep_uncertainty.toml")
+    assert len(uncertainty.points) == 2 * 100 * 3
+    ct = next(p for p in uncertainty.points if p.base == "ur5_circle" and p.controller == "CT nominal model")
+    assert ct.doc["controllers"][0]["nominal"]["random_error"] == 0.3 and "seed" in ct.doc["controllers"][0]["nominal"]
+
+
+# --- one point, in this process ----------------------------------------------------------
+
+
+def test_failed_points_come_back_as_rows(tmp_path):
+    sweep = load_sweep(write(tmp_path, '[set]\n"simulation.saturate" = false\n[grid]\n"controllers.CT.kv" = [40.0, 5000.0, -1.0]\n', duration=0.3))
+    rows = {p.values["controllers.CT.kv"]: run_point(p.task()) for p in sweep.points if p.controller == "CT"}
+    assert rows[40.0]["status"] == "ok" and rows[40.0]["metrics"]["rms_joint_error"][0] < 1e-2
+    assert rows[5000.0]["status"] == "diverged" and "diverg" in rows[5000.0]["error"]  # kv T > 2, no saturation: the sampled loop is unstable
+    assert rows[-1.0]["status"] == "error" and "kv" in rows[-1.0]["error"] and rows[-1.0]["metrics"] is None
+
+
+# --- on a real LocalCluster --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def client():
+    with dask_client(workers=2, dashboard=None) as c:
+        yield c
+
+
+def test_a_small_sweep_on_a_local_cluster(tmp_path, client):
+    assert len(client.scheduler_info()["workers"]) == 2
+    assert all(addr.startswith("tcp://127.0.0.1:") for addr in client.scheduler_info()["workers"])
+    sweep = load_sweep(
+        write(
+            tmp_path,
+            '[grid]\n"scenario.payload.mass" = [0.0, 1.0]\n"controllers.CT.kp" = [400.0, -5.0]\n'
+            '[random]\ndraws = 2\nseed = 3\n"initial.offset" = { uniform = [0.02, 0.08] }\n',
+        )
+    )
+    outcome = run_sweep(sweep, tmp_path / "out", client)
+    assert (outcome.total, outcome.skipped, outcome.ran) == (len(sweep.points), 0, len(sweep.points)) == (12, 0, 12)
+    table = check_table(tmp_path / "out", sweep)
+    for point, row in zip(sweep.points, table.itertuples()):
+        assert (row.base, row.controller, row.draw, row.robot) == ("base", point.controller, point.draw, "planar2")
+        assert row._7 == point.values["scenario.payload.mass"]  # column 'scenario.payload.mass'
+        assert row._9 == pytest.approx(point.values["initial.offset"])
+        if point.values["controllers.CT.kp"] == -5.0:
+            assert row.status == "error" and "kp" in row.error
+        else:
+            assert row.status == "ok", row.error
+            assert math.isfinite(row.rms_cartesian_error) and row.rms_joint_error_max < 0.05
+            assert list(row.rms_joint_error) and row.rms_joint_error_max == max(row.rms_joint_error)
+    assert outcome.failed == 4
+    # the payload hurts the model-based law that does not know it
+    ct = table[(table.controller == "CT") & (table.status == "ok")]
+    assert ct[ct["scenario.payload.mass"] == 1.0].rms_joint_error_max.min() > ct[ct["scenario.payload.mass"] == 0.0].rms_joint_error_max.max()
+    # a second run finds everything stored and runs nothing
+    again = run_sweep(sweep, tmp_path / "out", client)
+    assert (again.skipped, again.ran) == (12, 0)
+    check_table(tmp_path / "out", sweep)
+
+
+def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
+    sweep = load_sweep(write(tmp_path, '[random]\ndraws = 12\nseed = 1\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5))
+    killed = {}
+    with dask_client(workers=2, dashboard=None) as client:
+
+        def kill_one(done, total, failed, ran, todo):
+            if ran >= 2 and not killed:
+                busy = {w: keys for w, keys in client.processing().items() if keys}
+                worker = next(iter(busy))
+                pids = client.run(os.getpid, workers=[worker])
+                os.kill(pids[worker], signal.SIGKILL)  # no clean shutdown: the process just dies
+                killed.update(worker=worker, keys=list(busy[worker]))
+
+        outcome = run_sweep(sweep, tmp_path / "out", client, kill_one)
+    assert killed["keys"], "the killed worker was running a point"
+    assert outcome.ran == len(sweep.points) == 24 and outcome.failed == 0
+    table = check_table(tmp_path / "out", sweep)
+    assert set(table.status) == {"ok"}
+    assert table.worker.nunique() >= 2
+
+
+def test_an_interrupted_sweep_resumes(tmp_path):
+    file = write(tmp_path, '[random]\ndraws = 20\nseed = 2\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "nsmc.cli", "sweep", str(file), "--out", str(out), "--workers", "2", "--dashboard", "none", "--no-plots"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while len(list((out / "points").glob("*.json"))) < 4 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 130, stderr
+    stored = len(list((out / "points").glob("*.json")))
+    sweep = load_sweep(file)
+    assert 4 <= stored < len(sweep.points) == 40
+    assert f"interrupted: {stored} of 40 points stored" in stdout
+    partial = pd.read_parquet(out / "sweep.parquet")  # the table of what is done, written on the way out
+    assert len(partial) == stored and partial["hash"].is_unique
+    before = PointStore(out).done()
+
+    rerun = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"40 points: {stored} already done (skipped), {40 - stored} run now, 0 failed" in rerun.stdout
+    table = check_table(out, sweep)
+    assert set(table.status) == {"ok"}
+    # the points done before the interrupt were not run again: their stored rows are unchanged
+    rows = PointStore(out).done()
+    assert all(rows[h] == row for h, row in before.items())
