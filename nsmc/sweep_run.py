@@ -58,7 +58,9 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     from nsmc.experiment import parse_experiment, run_experiment
 
     start = time.perf_counter()
-    row: dict[str, Any] = {"hash": task["hash"], "status": "error", "error": "", "metrics": None, "robot": None}
+    robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
+    robot = Path(robot).stem if robot.endswith(".urdf") else robot
+    row: dict[str, Any] = {"hash": task["hash"], "status": "error", "error": "", "metrics": None, "robot": robot}
     try:
         experiment = parse_experiment(task["doc"], Path(task["path"]))
         row["robot"] = experiment.robot.name
@@ -144,6 +146,8 @@ def dask_client(
             processes=True,
             host="127.0.0.1",
             dashboard_address=dashboard,
+            # Without a dashboard the scheduler still serves health routes: on a free loopback port.
+            scheduler_kwargs=None if dashboard else {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
             silence_logs=logging.ERROR,
         ) as cluster,
         Client(cluster) as client,
