@@ -20,7 +20,7 @@ import pytest
 
 from nsmc.cli import main
 from nsmc.errors import BadExperimentFile
-from nsmc.sweep import load_sweep, parse_sweep, run_hash
+from nsmc.sweep import load_sweep, run_hash
 from nsmc.sweep_run import dask_client, run_point, run_sweep
 from nsmc.sweep_store import PointStore
 
@@ -85,7 +85,10 @@ def check_table(folder: Path, sweep) -> pd.DataFrame:
     ("text", "message"),
     [
         ('[grid]\n"scenario.payload.mass" = [1.0]\n[gird]\n', r"s.toml: unknown key 'gird' in the top level \(did you mean grid"),
-        ('[grid]\n"scenario.payload.mas" = [1.0]\n', r"s.toml: \[grid\] key 'scenario.payload.mas': no 'mas' .*did you mean mass"),
+        (
+            '[grid]\n"scenario.payload.mas" = [1.0]\n',
+            r"s.toml: \[grid\] key 'scenario.payload.mas': no 'mas' .*did you mean mass",
+        ),
         ('[grid]\n"simulation.dtt" = [1e-3]\n', r"no 'dtt' in \[simulation\] \(did you mean dt"),
         ('[grid]\n"controllers.NSM.kd" = [1.0]\n', r"no controller labelled 'NSM' \(did you mean NSMC"),
         ('[grid]\n"controllers.CT.kpp" = [1.0]\n', r"controller 'CT' has no parameter 'kpp' \(did you mean kp"),
@@ -96,7 +99,10 @@ def check_table(folder: Path, sweep) -> pd.DataFrame:
         ('[random]\ndraws = "3"\n"initial.offset" = { uniform = [0, 1] }\n', r"\[random\] draws must be an integer, got '3'"),
         ("[random]\ndraws = 3\n", r"\[random\] has draws but no key to draw"),
         ('[random]\ndraws = 3\n"initial.offset" = { uniform = [1, 0] }\n', r"uniform needs low < high"),
-        ('[random]\ndraws = 3\n"initial.offset" = { unifrom = [0, 1] }\n', r"unknown distribution 'unifrom' \(did you mean uniform"),
+        (
+            '[random]\ndraws = 3\n"initial.offset" = { unifrom = [0, 1] }\n',
+            r"unknown distribution 'unifrom' \(did you mean uniform",
+        ),
         ('keep = ["CT", "PD"]\n', r"keep names 'PD', which no base controller is labelled"),
         ('[set]\n"scenario.disturbances" = []\n', r"'disturbances' is a list of tables"),
         ('[set]\n"simulation.dt" = -1.0\n', r"s.toml: base base.toml with \[set\]: .*dt and duration must be positive"),
@@ -155,7 +161,10 @@ def test_draws_follow_the_seed_and_hashes_the_resolved_run(tmp_path):
 
 def test_added_controllers_and_the_shipped_studies_expand(tmp_path):
     sweep = load_sweep(
-        write(tmp_path, 'keep = ["CT", "SL"]\n[[controllers]]\nname = "slotine_li"\nlabel = "SL"\n[grid]\n"controllers.SL.gamma" = [0.0, 0.01]\n')
+        write(
+            tmp_path,
+            'keep = ["CT", "SL"]\n[[controllers]]\nname = "slotine_li"\nlabel = "SL"\n[grid]\n"controllers.SL.gamma" = [0.0, 0.01]\n',
+        )
     )
     assert [(p.controller, p.values["controllers.SL.gamma"]) for p in sweep.points] == [("CT", None), ("SL", 0.0), ("SL", 0.01)]
     payload = load_sweep(EXPERIMENTS / "sweep_payload.toml")
@@ -171,10 +180,16 @@ def test_added_controllers_and_the_shipped_studies_expand(tmp_path):
 
 
 def test_failed_points_come_back_as_rows(tmp_path):
-    sweep = load_sweep(write(tmp_path, '[set]\n"simulation.saturate" = false\n[grid]\n"controllers.CT.kv" = [40.0, 5000.0, -1.0]\n', duration=0.3))
+    sweep = load_sweep(
+        write(
+            tmp_path, '[set]\n"simulation.saturate" = false\n[grid]\n"controllers.CT.kv" = [40.0, 5000.0, -1.0]\n', duration=0.3
+        )
+    )
     rows = {p.values["controllers.CT.kv"]: run_point(p.task()) for p in sweep.points if p.controller == "CT"}
     assert rows[40.0]["status"] == "ok" and rows[40.0]["metrics"]["rms_joint_error"][0] < 1e-2
-    assert rows[5000.0]["status"] == "diverged" and "diverg" in rows[5000.0]["error"]  # kv T > 2, no saturation: the sampled loop is unstable
+    assert (
+        rows[5000.0]["status"] == "diverged" and "diverg" in rows[5000.0]["error"]
+    )  # kv T > 2, no saturation: the sampled loop is unstable
     assert rows[-1.0]["status"] == "error" and "kv" in rows[-1.0]["error"] and rows[-1.0]["metrics"] is None
 
 
@@ -213,7 +228,10 @@ def test_a_small_sweep_on_a_local_cluster(tmp_path, client):
     assert outcome.failed == 4
     # the payload hurts the model-based law that does not know it
     ct = table[(table.controller == "CT") & (table.status == "ok")]
-    assert ct[ct["scenario.payload.mass"] == 1.0].rms_joint_error_max.min() > ct[ct["scenario.payload.mass"] == 0.0].rms_joint_error_max.max()
+    assert (
+        ct[ct["scenario.payload.mass"] == 1.0].rms_joint_error_max.min()
+        > ct[ct["scenario.payload.mass"] == 0.0].rms_joint_error_max.max()
+    )
     # a second run finds everything stored and runs nothing
     again = run_sweep(sweep, tmp_path / "out", client)
     assert (again.skipped, again.ran) == (12, 0)
@@ -221,7 +239,9 @@ def test_a_small_sweep_on_a_local_cluster(tmp_path, client):
 
 
 def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
-    sweep = load_sweep(write(tmp_path, '[random]\ndraws = 12\nseed = 1\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5))
+    sweep = load_sweep(
+        write(tmp_path, '[random]\ndraws = 12\nseed = 1\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
+    )
     killed = {}
     with dask_client(workers=2, dashboard=None) as client:
 
@@ -244,7 +264,20 @@ def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
 def test_an_interrupted_sweep_resumes(tmp_path):
     file = write(tmp_path, '[random]\ndraws = 20\nseed = 2\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "nsmc.cli", "sweep", str(file), "--out", str(out), "--workers", "2", "--dashboard", "none", "--no-plots"]
+    command = [
+        sys.executable,
+        "-m",
+        "nsmc.cli",
+        "sweep",
+        str(file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--dashboard",
+        "none",
+        "--no-plots",
+    ]
     proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 90
     while len(list((out / "points").glob("*.json"))) < 4 and time.monotonic() < deadline and proc.poll() is None:
