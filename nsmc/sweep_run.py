@@ -17,6 +17,7 @@ import dataclasses
 import json
 import logging
 import os
+import signal
 import socket
 import sys
 import time
@@ -77,6 +78,13 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     row["wall_s"] = time.perf_counter() - start
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
+
+
+def dask_setup(worker: Any) -> None:
+    """Worker preload of a local cluster: Ctrl-C on a terminal reaches the whole process group;
+    the driver shuts the cluster down, so the workers ignore it (no tracebacks, no lost point)."""
+    with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @dataclasses.dataclass
@@ -149,6 +157,7 @@ def dask_client(
             # Without a dashboard the scheduler still serves health routes: on a free loopback port.
             scheduler_kwargs=None if dashboard else {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
             silence_logs=logging.ERROR,
+            preload=["nsmc.sweep_run"],  # dask_setup below
         ) as cluster,
         Client(cluster) as client,
     ):

@@ -278,13 +278,17 @@ def test_an_interrupted_sweep_resumes(tmp_path):
         "none",
         "--no-plots",
     ]
-    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A session of its own, so SIGINT can go to the whole process group as a terminal's Ctrl-C does.
+    proc = subprocess.Popen(
+        command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     deadline = time.monotonic() + 90
     while len(list((out / "points").glob("*.json"))) < 4 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # driver and worker processes alike
     stdout, stderr = proc.communicate(timeout=90)
     assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr  # the workers ignore it; the driver shuts the cluster down
     stored = len(list((out / "points").glob("*.json")))
     sweep = load_sweep(file)
     assert 4 <= stored < len(sweep.points) == 40
