@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -238,6 +239,18 @@ def test_a_small_sweep_on_a_local_cluster(tmp_path, client):
     check_table(tmp_path / "out", sweep)
 
 
+def test_the_cli_runs_on_an_existing_scheduler(tmp_path, client, capsys):
+    file = write(tmp_path, '[grid]\n"scenario.payload.mass" = [0.0, 0.5]\n')
+    address = client.scheduler.address
+    assert main(["sweep", str(file), "--out", str(tmp_path / "out"), "--scheduler", address, "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert f"dask: {address}, 2 worker(s)" in out and "4 points: 0 already done (skipped), 4 run now, 0 failed" in out
+    assert (tmp_path / "out" / "s_vs_mass.png").is_file() and (tmp_path / "out" / "sweep.toml").read_text() == file.read_text()
+    check_table(tmp_path / "out", load_sweep(file))
+    assert main(["sweep", str(file), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
+
+
 def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
     sweep = load_sweep(
         write(tmp_path, '[random]\ndraws = 12\nseed = 1\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
@@ -297,8 +310,10 @@ def test_an_interrupted_sweep_resumes(tmp_path):
     assert len(partial) == stored and partial["hash"].is_unique
     before = PointStore(out).done()
 
+    command[command.index("none")] = "127.0.0.1:0"  # this time with the dashboard, on a free loopback port
     rerun = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
+    assert re.search(r"dask: local cluster on 127.0.0.1, 2 worker\(s\), dashboard http://127.0.0.1:\d+/status", rerun.stdout)
     assert f"40 points: {stored} already done (skipped), {40 - stored} run now, 0 failed" in rerun.stdout
     table = check_table(out, sweep)
     assert set(table.status) == {"ok"}
