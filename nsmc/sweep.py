@@ -148,6 +148,7 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     _keep_controllers(doc.get("keep"), base_docs, path)
     labels = {_label(e): e["name"] for d in base_docs.values() for e in d["controllers"]}
 
+    _check_keys(doc.get("output", {}), {"folder": (str,)}, "[output]", path)
     fixed = doc.get("set", {})
     grid = {key: _grid_values(key, spec, path) for key, spec in doc.get("grid", {}).items()}
     draws, random_values = _random_values(doc.get("random"), path)
@@ -172,7 +173,6 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
                         seen.add(point.hash)
                         points.append(point)
     output = Path(doc.get("output", {}).get("folder", Path("results") / path.stem))
-    _check_keys(doc.get("output", {}), {"folder": (str,)}, "[output]", path)
     return Sweep(path, text, doc.get("name", path.stem), list(grid), list(random_values), points, output, draws)
 
 
