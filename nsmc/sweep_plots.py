@@ -3,7 +3,7 @@
 - With a numeric grid axis: RMS joint and Cartesian error against it, one line per
   controller (the median over the random draws and other grid axes, shaded from min to max).
 - With random draws only: the distribution of the same errors per controller (box plots), one
-  column per base experiment.
+  column per base experiment, and the errors against the first drawn key that every point has.
 Only ok rows are drawn; the number of failed points is written in each title.
 """
 
@@ -35,6 +35,9 @@ def summary_figures(table: pd.DataFrame, sweep: Sweep, folder: Path) -> list[Pat
         files.append(_against(table, grid_axes[0], folder / f"{sweep.name}_vs_{_slug(grid_axes[0])}.png", sweep.name))
     if sweep.draws and not grid_axes:  # with a grid axis the draws are the spread of its figure
         files.append(_distribution(table, folder / f"{sweep.name}_distribution.png", sweep.name))
+        drawn = [a for a in numeric if a in sweep.random_axes and table[a].notna().all()]
+        if drawn:  # which drawn value the error follows
+            files.append(_scatter(table, drawn[0], folder / f"{sweep.name}_vs_{_slug(drawn[0])}.png", sweep.name))
     return files
 
 
@@ -90,6 +93,28 @@ def _distribution(table: pd.DataFrame, file: Path, name: str) -> Path:
             ax.grid(True, which="both", axis="y", alpha=0.3)
             ax.set_title(base, fontsize=9)
     fig.suptitle(f"{name}: distribution over the draws (box: quartiles, whiskers: 5–95 %){_failed(table)}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(file, dpi=110)
+    plt.close(fig)
+    return file
+
+
+def _scatter(table: pd.DataFrame, axis: str, file: Path, name: str) -> Path:
+    ok = table[table["status"] == "ok"]
+    bases = list(dict.fromkeys(table["base"]))
+    fig, axes = plt.subplots(len(bases), len(ERRORS), figsize=(5.5 * len(ERRORS), 3.6 * len(bases)), squeeze=False)
+    for row, base in enumerate(bases):
+        for col, (column, label, scale) in enumerate(ERRORS):
+            ax = axes[row][col]
+            for controller, group in ok[ok["base"] == base].groupby("controller", sort=False):
+                ax.scatter(group[axis], group[column] * scale, s=8, alpha=0.7, label=str(controller))
+            ax.set_yscale("log")
+            ax.set_xlabel(axis)
+            ax.set_ylabel(label)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.set_title(base, fontsize=9)
+        axes[row][0].legend(fontsize=8)
+    fig.suptitle(f"{name}: one dot per run{_failed(table)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(file, dpi=110)
     plt.close(fig)
