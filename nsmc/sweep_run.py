@@ -58,7 +58,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     """Run one point (on a worker): its row, never an exception."""
     from nsmc.experiment import parse_experiment, run_experiment
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
     robot = Path(robot).stem if robot.endswith(".urdf") else robot
     row: dict[str, Any] = {"hash": task["hash"], "status": "error", "error": "", "metrics": None, "robot": robot}
@@ -76,6 +76,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # a bug in one point must not stop the other hundreds
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - start
+    row["cpu_s"] = time.process_time() - cpu  # well below wall_s: the worker waited for a core
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
 
