@@ -72,7 +72,9 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
         row["status"] = "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
         row["error"] = run.error or ""
     except NsmcError as exc:
-        row["error"] = str(exc)
+        # A point holds one controller: name it by label, not as "entry 1" of the base file.
+        label = task["doc"]["controllers"][0].get("label", task["doc"]["controllers"][0].get("name"))
+        row["error"] = str(exc).replace("[[controllers]] entry 1", f"[[controllers]] '{label}'")
     except Exception as exc:  # a bug in one point must not stop the other hundreds
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - start

@@ -191,7 +191,8 @@ def test_failed_points_come_back_as_rows(tmp_path):
     assert (
         rows[5000.0]["status"] == "diverged" and "diverg" in rows[5000.0]["error"]
     )  # kv T > 2, no saturation: the sampled loop is unstable
-    assert rows[-1.0]["status"] == "error" and "kv" in rows[-1.0]["error"] and rows[-1.0]["metrics"] is None
+    assert rows[-1.0]["status"] == "error" and rows[-1.0]["metrics"] is None
+    assert "base.toml: [[controllers]] 'CT': controller 'computed_torque': gain 'kv' must be positive" in rows[-1.0]["error"]
 
 
 # --- on a real LocalCluster --------------------------------------------------------------
