@@ -152,6 +152,8 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     fixed = doc.get("set", {})
     grid = {key: _grid_values(key, spec, path) for key, spec in doc.get("grid", {}).items()}
     draws, random_values = _random_values(doc.get("random"), path)
+    for key in set(grid) & set(random_values):
+        raise BadExperimentFile(f"{path}: key '{key}' is both in [grid] and in [random]; sweep it in one of them")
     for section, keys in (("[set]", fixed), ("[grid]", grid), ("[random]", random_values)):
         for key in keys:
             check_key(key, labels, section, path)

@@ -104,6 +104,10 @@ def check_table(folder: Path, sweep) -> pd.DataFrame:
             '[random]\ndraws = 3\n"initial.offset" = { unifrom = [0, 1] }\n',
             r"unknown distribution 'unifrom' \(did you mean uniform",
         ),
+        (
+            '[grid]\n"initial.offset" = [0.1]\n[random]\ndraws = 2\n"initial.offset" = { normal = [0, 1] }\n',
+            r"both in \[grid\] and in \[random\]",
+        ),
         ('keep = ["CT", "PD"]\n', r"keep names 'PD', which no base controller is labelled"),
         ('[set]\n"scenario.disturbances" = []\n', r"'disturbances' is a list of tables"),
         ('[set]\n"simulation.dt" = -1.0\n', r"s.toml: base base.toml with \[set\]: .*dt and duration must be positive"),
