@@ -56,6 +56,10 @@ class BadResults(NsmcError):
     """A results folder that is missing files, corrupted or from an incompatible version."""
 
 
+class ViewerError(NsmcError):
+    """The browser viewer cannot start or show a run (meshcat server, not a results folder, ...)."""
+
+
 def close_matches(word: str, choices) -> str:
     """A ' (did you mean ...?)' hint, or '' when nothing is close."""
     matches = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.5)

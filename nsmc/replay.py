@@ -1,0 +1,135 @@
+"""``replay.html``: a run (or compared runs) as one self-contained file that plays in any browser.
+
+The scene of :mod:`nsmc.viewer` is drawn on a meshcat Visualizer whose window records the
+commands instead of sending them to a server; the file is what meshcat's server answers to
+``static_html()`` — its viewer script inlined, then every recorded command as a ``data:``
+URL — plus a legend and a way to jump to a moment (``replay.html#t=3.5`` shows t = 3.5 s,
+paused). No server, no network: nothing in the file points outside it.
+"""
+
+from __future__ import annotations
+
+import html
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import umsgpack
+
+from nsmc.viewer import FPS, Scene, Track
+
+_VIEWER_JS = Path(__import__("meshcat").__file__).parent / "viewer" / "dist" / "main.min.js"
+
+
+class RecordingWindow:
+    """A meshcat window without a server: keeps the scene tree that a server would keep."""
+
+    def __init__(self) -> None:
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+
+    def send(self, command) -> None:
+        from meshcat.servers.tree import SceneTree, find_node
+
+        data = command.lower()
+        kind = data["type"]
+        path = [p for p in data["path"].split("/") if p]
+        packed = umsgpack.packb(data)
+        node = find_node(self.tree, path)
+        if kind == "set_object":
+            node.object, node.properties = packed, []
+        elif kind == "set_transform":
+            node.transform = packed
+        elif kind == "set_property":
+            node.properties.append(packed)
+        elif kind == "set_animation":
+            node.animation = packed
+        elif kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                if path[-1] in parent:
+                    del parent[path[-1]]
+            else:
+                self.tree = SceneTree()
+
+    def commands(self) -> list[bytes]:
+        """Every recorded command, in the order meshcat's server replays them to a browser."""
+        from meshcat.servers.tree import walk
+
+        out = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out += node.properties
+            if node.transform is not None:
+                out.append(node.transform)
+            if node.animation is not None:
+                out.append(node.animation)
+        return out
+
+
+def recording_visualizer():
+    """A ``meshcat.Visualizer`` drawing into a :class:`RecordingWindow`."""
+    import meshcat
+
+    return meshcat.Visualizer(window=RecordingWindow())
+
+
+def page(commands: Sequence[bytes], title: str, legend: Sequence[tuple[str, str, str]]) -> str:
+    """The HTML page: meshcat's viewer, the commands, a legend, ``#t=SECONDS`` to seek."""
+    from meshcat.servers.zmqserver import create_command
+
+    items = "".join(
+        f'<div><span style="background:{robot}"></span><span class="line" style="border-color:{trail}"></span>'
+        f"{html.escape(label)}{'' if robot else ' (robot in its own colours; trail)'}</div>"
+        for label, robot, trail in legend
+    )
+    return f"""<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#nsmc-legend {{ position: absolute; left: 10px; top: 10px; padding: 6px 10px; font: 14px sans-serif;
+  background: rgba(255, 255, 255, 0.85); border-radius: 4px; }}
+#nsmc-legend span {{ display: inline-block; width: 12px; height: 12px; margin-right: 6px; border-radius: 2px; }}
+#nsmc-legend .line {{ border-top: 2px solid #000; height: 0; vertical-align: middle; background: none; }}
+</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="nsmc-legend"><b>{html.escape(title)}</b>{items}<div><span></span><span class="line"></span>desired path</div></div>
+<script>
+{_VIEWER_JS.read_text()}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+{"".join(create_command(c) for c in commands)}
+// replay.html#t=3.5: once the animation is loaded, show that moment, paused.
+(function () {{
+  var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
+  if (!m) return;
+  var t = parseFloat(m[1]);
+  (function seek() {{
+    var a = viewer.animator;
+    if (!a || a.actions.length === 0) {{ setTimeout(seek, 20); return; }}
+    a.pause(); a.seek(t); a.display_progress(t);
+  }})();
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def write_replay(path: Path, tracks: Sequence[Track], title: str, fps: float = FPS) -> tuple[Path, list[str]]:
+    """Write ``replay.html`` for the tracks; returns (path, warnings of the scene)."""
+    vis = recording_visualizer()
+    scene = Scene(vis, tracks, fps).build()
+    vis.set_animation(scene.animation(), play=True, repetitions=float("inf"))
+    text = page(vis.window.commands(), title, scene.legend())
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+    return path, scene.warnings

@@ -1,0 +1,77 @@
+"""Headless Chromium for the viewer tests: screenshots of a URL and the robot's pixels in them.
+
+Debian's Chromium (``/usr/bin/chromium``, installed by ``.ci/run`` when missing) renders
+meshcat with software WebGL. It runs with a fresh profile and without background network
+traffic (otherwise it hangs on refused connections), and with every host name resolving
+nowhere and a dead proxy, so a page that reaches for the network finds nothing.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+CHROMIUM = "/usr/bin/chromium"
+SIZE = (960, 720)
+
+
+def screenshot(url: str, out: Path, budget_ms: int = 4000, size: tuple[int, int] = SIZE, timeout: float = 90) -> np.ndarray:
+    """Render ``url`` and save a PNG to ``out``; returns the RGB pixels (H, W, 3) as uint8."""
+    profile = tempfile.mkdtemp(prefix="nsmc-chromium-")
+    out = Path(out)
+    out.unlink(missing_ok=True)
+    args = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        "--proxy-server=127.0.0.1:9",  # anything not on loopback or file:// goes nowhere
+        "--proxy-bypass-list=<-loopback>;127.0.0.1",
+        f"--user-data-dir={profile}",
+        f"--window-size={size[0]},{size[1]}",
+        f"--virtual-time-budget={budget_ms}",
+        f"--screenshot={out}",
+        url,
+    ]
+    try:
+        proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+    if not out.is_file():
+        raise AssertionError(f"chromium wrote no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]}")
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def hue_mask(pixels: np.ndarray, rgb: tuple[float, float, float], hue_tol: float = 12.0, min_sat: float = 0.3) -> np.ndarray:
+    """Pixels whose hue is within ``hue_tol`` degrees of ``rgb``'s and that are saturated.
+
+    Shading changes a surface's brightness, transparency its saturation, but neither its hue;
+    the sky, the grid and the black reference line are unsaturated.
+    """
+    target = colorsys.rgb_to_hsv(*rgb)[0] * 360.0
+    p = pixels.astype(float) / 255.0
+    mx, mn = p.max(axis=2), p.min(axis=2)
+    delta = mx - mn
+    sat = np.where(mx > 0, delta / np.maximum(mx, 1e-9), 0.0)
+    r, g, b = p[..., 0], p[..., 1], p[..., 2]
+    d = np.maximum(delta, 1e-9)
+    hue = np.select([mx == r, mx == g], [((g - b) / d) % 6.0, (b - r) / d + 2.0], (r - g) / d + 4.0) * 60.0
+    diff = np.abs((hue - target + 180.0) % 360.0 - 180.0)
+    return (diff <= hue_tol) & (sat >= min_sat) & (mx > 0.15)
+
+
+def centroid(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.array([xs.mean(), ys.mean()])
