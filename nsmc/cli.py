@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare.
+"""The ``nsmc`` command: robots, check, run, compare, view.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -62,6 +62,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc import plots, table
     from nsmc.experiment import parse_experiment, read_toml, run_experiment
     from nsmc.output import ensure_free, save_runs, slug, write_folder
+    from nsmc.replay import write_run_replay
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     doc, text = read_toml(path)
@@ -78,7 +79,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet)
-    runs = run_experiment(experiment, progress)
+    if args.view:
+        from nsmc.live import run_with_view
+
+        runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
+    else:
+        runs = run_experiment(experiment, progress)
     wall = time.perf_counter() - wall
 
     def fill(tmp: Path) -> None:
@@ -88,6 +94,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                 plots.run_figures(run.result, tmp / slug(run.label))
             if len(runs) > 1:
                 plots.overlay_figures([r.result for r in runs], tmp)
+        if not args.no_html:
+            for warning in write_run_replay(tmp / "replay.html", runs, experiment):
+                print(f"  viewer warning: {warning}")
 
     write_folder(folder, fill, overwrite=args.overwrite)
     print(table.plain(runs))
@@ -95,6 +104,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         if run.error:
             print(f"  {run.label}: {run.error}")
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
+    return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from nsmc.live import view_folder
+
+    view_folder(Path(args.results), args.rate, args.loops, args.port, out=lambda line: print(line, flush=True))
     return 0
 
 
@@ -146,7 +162,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")
+        p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
+        p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("view", help="replay a results folder in a live browser 3D viewer (127.0.0.1), until Ctrl-C")
+    p.add_argument("results", help="a results folder: one run, or a run/compare folder with one sub-folder per run")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed, times real time (default 1)")
+    p.add_argument("--loops", type=int, default=0, help="stop after this many loops (default 0: until Ctrl-C)")
+    p.add_argument("--port", type=int, default=7000, help="web port to try first (the next free one is taken)")
+    p.set_defaults(func=cmd_view)
     return parser
 
 

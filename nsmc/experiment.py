@@ -316,8 +316,12 @@ def run_experiment(
     experiment: Experiment,
     progress: Callable[[str, int, int], None] | None = None,
     reference: Reference | None = None,
+    observe: Callable[[str], Callable[[int, float, np.ndarray], None]] | None = None,
 ) -> list[Run]:
     """Run every controller of the experiment on the same plant, reference and scenario.
+
+    ``observe(label)``, when given, returns the per-step observer of that run (the live
+    viewer, ``nsmc run --view``).
 
     A diverged run is kept (partial Result, metrics of what was simulated, the error text)
     and the others go on.
@@ -330,7 +334,10 @@ def run_experiment(
         known = nominal_robot(experiment.robot, spec.nominal)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
         try:
-            result = simulate(experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step)
+            observer = observe(spec.label) if observe else None
+            result = simulate(
+                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer
+            )
             error = None
         except SimulationDiverged as exc:
             result, error = exc.result, str(exc)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import umsgpack
 
-from nsmc.viewer import FPS, Scene, Track
+from nsmc.viewer import FPS, Scene, Track, tracks_for
 
 _VIEWER_JS = Path(__import__("meshcat").__file__).parent / "viewer" / "dist" / "main.min.js"
 
@@ -133,3 +133,9 @@ def write_replay(path: Path, tracks: Sequence[Track], title: str, fps: float = F
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(path)
     return path, scene.warnings
+
+
+def write_run_replay(path: Path, runs: Sequence, experiment) -> list[str]:
+    """replay.html of an experiment's runs (ghosts when several); returns the scene's warnings."""
+    tracks = tracks_for([(r.label, r.result) for r in runs], [experiment.robot] * len(runs))
+    return write_replay(path, tracks, experiment.name)[1]

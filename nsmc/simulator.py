@@ -122,6 +122,7 @@ def simulate(
     options: SimOptions | None = None,
     controller_robot: Robot | None = None,
     progress: Callable[[int, int], None] | None = None,
+    observer: Callable[[int, float, np.ndarray], None] | None = None,
 ) -> Result:
     """Run the closed loop over the reference's time grid.
 
@@ -132,6 +133,8 @@ def simulate(
         reference: samples on the control grid; its spacing is the control period T.
         q0, v0: initial state (nq, nv); v0 defaults to rest.
         progress: called as progress(k, N) now and then.
+        observer: called as observer(k, t_k, q_k) at every step (the live viewer's hook,
+            ``nsmc run --view``); None, the default, costs one test per step.
 
     Raises:
         SimulationDiverged: with the time and joint, carrying the partial Result.
@@ -177,6 +180,8 @@ def simulate(
         log["e_q"][k] = pin.difference(robot.model, ref_q[k], q)
         log["e_v"][k] = v - ref_v[k]
         p[k] = robot.ee_position(q)
+        if observer is not None:  # nsmc run --view
+            observer(k, t, q)
         if progress is not None and k % 500 == 0:
             progress(k, steps)
         if k == steps:

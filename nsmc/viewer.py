@@ -20,16 +20,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import tempfile
-import time
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import tomllib
 
-from nsmc.errors import BadResults, NsmcError, ViewerError
+from nsmc.errors import BadResults, NsmcError
 from nsmc.result import Result
 from nsmc.robot import Robot, load_robot
 from nsmc.validate import resolve_mesh
@@ -364,8 +363,12 @@ class Scene:
         centre = (lo + hi) / 2.0
         radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 0.2)
         direction = np.array([0.8, -1.2, 1.6])
-        offset = 1.5 * radius * direction / np.linalg.norm(direction)
-        self.vis["/Cameras/default"].set_transform(pin.SE3(np.eye(3), centre).homogeneous)
+        offset = 2.0 * radius * direction / np.linalg.norm(direction)
+        # meshcat's orbit controls always look at the world origin (this meshcat has no
+        # set-target command): shift the scene and its grid so the workspace centre is there.
+        shift = pin.SE3(np.eye(3), -centre).homogeneous
+        self.vis[f"/{ROOT}"].set_transform(shift)
+        self.vis["/Grid"].set_transform(shift)
         # The camera sits in meshcat's y-up frame: world (x, y, z) is (x, z, -y) there.
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [offset[0], offset[2], -offset[1]])
 
@@ -434,68 +437,3 @@ class Scene:
     def legend(self) -> list[tuple[str, str, str]]:
         """(label, robot colour or '' for its own colours, trail colour) per run."""
         return [(t.label, t.colour or "", self.trail_colour(t)) for t in self.tracks]
-
-
-# --- live display ------------------------------------------------------------------------------
-
-
-def replay_live(scene: Scene, rate: float = 1.0, loops: int = 0, clock: Callable[[], float] = time.monotonic) -> int:
-    """Play the runs in real time (× ``rate``) at the scene's fps, looping; ``loops`` 0 = forever.
-
-    Returns the number of loops played (Ctrl-C ends it by KeyboardInterrupt).
-    """
-    if rate <= 0:
-        raise ViewerError(f"--rate must be positive, got {rate}")
-    end = max(float(t.t[-1]) for t in scene.tracks)
-    played = 0
-    while loops == 0 or played < loops:
-        start = clock()
-        trails = {id(t): [] for t in scene.tracks}
-        for track in scene.tracks:
-            scene.draw_trail(track, np.zeros((0, 3)))
-        while True:
-            sim_t = (clock() - start) * rate
-            for track in scene.tracks:
-                k = min(int(np.searchsorted(track.t, min(sim_t, end))), len(track.t) - 1)
-                scene.pose(track, k)
-                trails[id(track)].append(track.p[k])
-                scene.draw_trail(track, np.array(trails[id(track)]))
-            if sim_t >= end:
-                break
-            next_frame = start + (np.floor(sim_t * scene.fps) + 1) / scene.fps / rate
-            time.sleep(max(0.0, next_frame - clock()))
-        played += 1
-        time.sleep(min(1.0, 0.5 / rate))  # hold the last pose a moment before looping
-    return played
-
-
-class LiveObserver:
-    """The per-step hook of ``nsmc run --view``: shows the run as it is simulated.
-
-    Called by the simulator every step with (k, t, q); it redraws at most ``fps`` times a
-    second and sleeps so that simulated time does not run ahead of wall time × ``rate``
-    (the display never slows a run below real time × rate; without ``--view`` there is no
-    observer at all).
-    """
-
-    def __init__(self, scene: Scene, track: Track, rate: float = 1.0) -> None:
-        self.scene, self.track, self.rate = scene, track, rate
-        self.trail: list[np.ndarray] = []
-        self.next_t = 0.0
-        self.start: float | None = None
-        self.data = track.robot.model.createData()
-
-    def __call__(self, k: int, t: float, q: np.ndarray) -> None:
-        if t < self.next_t:
-            return
-        if self.start is None:
-            self.start = time.monotonic() - t / self.rate
-        self.next_t = t + 1.0 / self.scene.fps
-        robot = self.track.robot
-        self.scene.pose(self.track, 0, q)
-        pin.framesForwardKinematics(robot.model, self.data, q)  # own data: the plant's is the simulator's
-        self.trail.append(self.data.oMf[robot.ee_frame_id].translation.copy())
-        self.scene.draw_trail(self.track, np.array(self.trail))
-        ahead = self.start + t / self.rate - time.monotonic()
-        if ahead > 0:
-            time.sleep(ahead)
