@@ -70,7 +70,7 @@ def run_with_view(experiment, progress=None, rate: float = 1.0, out=print) -> li
         for track in tracks.values():
             scene.pose(track, 0, q0)
         out("open it in a browser: the run starts when one connects (Ctrl-C to stop)")
-        vis.wait()
+        server.wait_for_browser()
         return run_experiment(experiment, progress, ref, observe=lambda label: LiveObserver(scene, tracks[label], rate))
 
 

@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from nsmc.errors import ViewerError
 
@@ -58,12 +59,14 @@ class MeshcatServer:
     def start(self) -> MeshcatServer:
         args = [sys.executable, "-u", "-m", "nsmc.meshcat_server", "--web-port", str(self.requested_port)]
         args += ["--zmq-port", str(self.zmq_port), "--parent", str(os.getpid())]
-        # stderr to a file: the server writes a line per browser connection, a pipe nobody
-        # reads would fill up and block it.
-        self._log = tempfile.TemporaryFile()
+        # stderr to a file: the server writes a line per browser connection (read by
+        # ``browsers``); a pipe nobody reads would fill up and block it.
+        self._log = tempfile.TemporaryDirectory(prefix="nsmc-meshcat-")
+        log = Path(self._log.name) / "server.log"
         # A session of its own: Ctrl-C in the terminal reaches nsmc only, which then stops
         # the server in order (``stop``) instead of both dying at once.
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._log, start_new_session=True)
+        with open(log, "ab") as stderr:
+            self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stderr, start_new_session=True)
         try:
             lines = _read_lines(self.proc, 2, START_TIMEOUT)
         except BaseException:
@@ -106,15 +109,32 @@ class MeshcatServer:
         if proc is not None and proc.stdout:
             proc.stdout.close()
         if self._log is not None:
-            self._log.close()
+            self._log.cleanup()
             self._log = None
 
-    def _stderr_tail(self) -> str:
+    def _log_text(self) -> str:
         if self._log is None:
             return ""
-        self._log.seek(0)
-        text = self._log.read().decode("utf-8", "replace").strip().splitlines()
+        return (Path(self._log.name) / "server.log").read_bytes().decode("utf-8", "replace")
+
+    def _stderr_tail(self) -> str:
+        text = self._log_text().strip().splitlines()
         return text[-1] if text else ""
+
+    def browsers(self) -> int:
+        """How many browser pages are connected now (from the server's log of websockets)."""
+        text = self._log_text()
+        return text.count("opened: ") - text.count("closed: ")
+
+    def wait_for_browser(self, poll: float = 0.1) -> None:
+        """Block until a browser page is connected (Ctrl-C stops waiting).
+
+        Not meshcat's ``Visualizer.wait``: after it the server answers no further command.
+        """
+        while self.browsers() < 1:
+            if self.proc is None or self.proc.poll() is not None:
+                raise ViewerError("the meshcat server exited while waiting for a browser")
+            time.sleep(poll)
 
     def __enter__(self) -> MeshcatServer:
         return self if self.proc else self.start()

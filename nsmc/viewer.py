@@ -233,7 +233,8 @@ def _material(colour: str | None, rgba: np.ndarray, ghost: bool):
     import meshcat.geometry as mg
 
     if ghost:
-        return mg.MeshPhongMaterial(color=_hex_int(colour), opacity=GHOST_OPACITY, transparent=True)
+        # depthWrite off: overlapping ghosts blend instead of striping each other (z-fighting).
+        return mg.MeshPhongMaterial(color=_hex_int(colour), opacity=GHOST_OPACITY, transparent=True, depthWrite=False)
     r, g, b, a = (float(x) for x in rgba)
     material = mg.MeshPhongMaterial(color=int(r * 255) << 16 | int(g * 255) << 8 | int(b * 255))
     if a < 1.0:
@@ -286,6 +287,13 @@ class _ZCylinder:
         return shape
 
 
+def stage(vis) -> None:
+    """The empty stage every scene is drawn on: a light grey sky, meshcat's grid, no axes triad."""
+    vis["/Background"].set_property("top_color", list(SKY[0]))
+    vis["/Background"].set_property("bottom_color", list(SKY[1]))
+    vis["/Axes"].set_property("visible", False)
+
+
 # --- the scene -------------------------------------------------------------------------------
 
 
@@ -305,9 +313,7 @@ class Scene:
         """Send the sky, camera, robots, reference line; every robot at its first sample."""
         vis = self.vis
         vis[f"/{ROOT}"].delete()
-        vis["/Background"].set_property("top_color", list(SKY[0]))
-        vis["/Background"].set_property("bottom_color", list(SKY[1]))
-        vis["/Axes"].set_property("visible", False)
+        stage(vis)
         for track in self.tracks:
             self._add_robot(track)
         self._add_reference()

@@ -9,7 +9,10 @@ nowhere and a dead proxy, so a page that reaches for the network finds nothing.
 from __future__ import annotations
 
 import colorsys
+import contextlib
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -18,10 +21,10 @@ import numpy as np
 from PIL import Image
 
 CHROMIUM = "/usr/bin/chromium"
-SIZE = (960, 720)
+SIZE = (800, 600)
 
 
-def screenshot(url: str, out: Path, budget_ms: int = 4000, size: tuple[int, int] = SIZE, timeout: float = 90) -> np.ndarray:
+def screenshot(url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 90) -> np.ndarray:
     """Render ``url`` and save a PNG to ``out``; returns the RGB pixels (H, W, 3) as uint8."""
     profile = tempfile.mkdtemp(prefix="nsmc-chromium-")
     out = Path(out)
@@ -37,20 +40,28 @@ def screenshot(url: str, out: Path, budget_ms: int = 4000, size: tuple[int, int]
         "--disable-component-update",
         "--disable-sync",
         "--hide-scrollbars",
-        "--proxy-server=127.0.0.1:9",  # anything not on loopback or file:// goes nowhere
-        "--proxy-bypass-list=<-loopback>;127.0.0.1",
+        "--proxy-server=127.0.0.1:9",  # a dead proxy: whatever is not loopback or file:// goes nowhere
         f"--user-data-dir={profile}",
         f"--window-size={size[0]},{size[1]}",
         f"--virtual-time-budget={budget_ms}",
         f"--screenshot={out}",
         url,
     ]
+    # A session of its own, so that a timeout ends Chromium's helper processes too.
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+        _, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise AssertionError(f"chromium took more than {timeout} s on {url}") from None
     finally:
+        if proc.poll() is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)  # helpers left behind, if any
         shutil.rmtree(profile, ignore_errors=True)
     if not out.is_file():
-        raise AssertionError(f"chromium wrote no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]}")
+        raise AssertionError(f"chromium wrote no screenshot (exit {proc.returncode}): {stderr[-2000:]}")
     return np.asarray(Image.open(out).convert("RGB"))
 
 
