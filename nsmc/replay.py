@@ -1,14 +1,15 @@
 """``replay.html``: a run (or compared runs) as one self-contained file that plays in any browser.
 
 The scene of :mod:`nsmc.viewer` is drawn on a meshcat Visualizer whose window records the
-commands instead of sending them to a server; the file is what meshcat's server answers to
-``static_html()`` — its viewer script inlined, then every recorded command as a ``data:``
-URL — plus a legend and a way to jump to a moment (``replay.html#t=3.5`` shows t = 3.5 s,
-paused). No server, no network: nothing in the file points outside it.
+commands instead of sending them to a server; the file is what meshcat's ``static_html()``
+makes — its viewer script inlined, then every recorded command (base64 msgpack), the
+animation last — plus a legend and a way to jump to a moment (``replay.html#t=3.5`` shows
+t = 3.5 s, paused). No server, no network: nothing in the file points outside it.
 """
 
 from __future__ import annotations
 
+import base64
 import html
 import os
 from collections.abc import Sequence
@@ -54,10 +55,10 @@ class RecordingWindow:
                 self.tree = SceneTree()
 
     def commands(self) -> list[bytes]:
-        """Every recorded command, in the order meshcat's server replays them to a browser."""
+        """Every recorded command in tree order (as meshcat's server replays them), animations last."""
         from meshcat.servers.tree import walk
 
-        out = []
+        out, animations = [], []
         for node in walk(self.tree):
             if node.object is not None:
                 out.append(node.object)
@@ -65,8 +66,8 @@ class RecordingWindow:
             if node.transform is not None:
                 out.append(node.transform)
             if node.animation is not None:
-                out.append(node.animation)
-        return out
+                animations.append(node.animation)
+        return out + animations
 
 
 def recording_visualizer():
@@ -78,8 +79,6 @@ def recording_visualizer():
 
 def page(commands: Sequence[bytes], title: str, legend: Sequence[tuple[str, str, str]]) -> str:
     """The HTML page: meshcat's viewer, the commands, a legend, ``#t=SECONDS`` to seek."""
-    from meshcat.servers.zmqserver import create_command
-
     items = "".join(
         f'<div><span style="background:{robot}"></span><span class="line" style="border-color:{trail}"></span>'
         f"{html.escape(label)}{'' if robot else ' (robot in its own colours; trail)'}</div>"
@@ -104,17 +103,23 @@ body {{ margin: 0; }}
 </script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-{"".join(create_command(c) for c in commands)}
-// replay.html#t=3.5: once the animation is loaded, show that moment, paused.
+// The scene's commands, applied in order (meshcat's own export fetches each from a data:
+// URL, and they land in any order: a pose could then overwrite the animation's).
+var commands = [
+{",".join(chr(10) + '"' + base64.b64encode(c).decode("ascii") + '"' for c in commands)}
+];
+for (var i = 0; i < commands.length; i++) {{
+  var text = atob(commands[i]), bytes = new Uint8Array(text.length);
+  for (var j = 0; j < text.length; j++) bytes[j] = text.charCodeAt(j);
+  viewer.handle_command_bytearray(bytes);
+}}
+commands = null;
+// replay.html#t=3.5 shows that moment, paused.
 (function () {{
   var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
-  if (!m) return;
+  if (!m || !viewer.animator) return;
   var t = parseFloat(m[1]);
-  (function seek() {{
-    var a = viewer.animator;
-    if (!a || a.actions.length === 0) {{ setTimeout(seek, 20); return; }}
-    a.pause(); a.seek(t); a.display_progress(t);
-  }})();
+  viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t);
 }})();
 </script>
 </body>
