@@ -314,10 +314,10 @@ class Scene:
         vis = self.vis
         vis[f"/{ROOT}"].delete()
         stage(vis)
+        self._aim_camera()  # first: a browser that connects while meshes load sees them in place
         for track in self.tracks:
             self._add_robot(track)
         self._add_reference()
-        self._aim_camera()
         for track in self.tracks:
             self.pose(track, 0)
         return self

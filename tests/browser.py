@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import colorsys
 import contextlib
+import http.server
 import os
 import shutil
 import signal
 import subprocess
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +27,19 @@ CHROMIUM = "/usr/bin/chromium"
 SIZE = (800, 600)
 
 
-def screenshot(url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 90) -> np.ndarray:
-    """Render ``url`` and save a PNG to ``out``; returns the RGB pixels (H, W, 3) as uint8."""
+def screenshot(
+    url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 90, real_wait: float = 0.0
+) -> np.ndarray:
+    """Render ``url`` and save a PNG to ``out``; returns the RGB pixels (H, W, 3) as uint8.
+
+    ``real_wait`` [s]: give a live page that much wall time first. Chromium's virtual time
+    jumps over idle periods, so a budget alone passes before a websocket's data arrives;
+    virtual time stands still while a fetch is pending, so the page is shown in a frame
+    next to an image that a local server answers only after ``real_wait`` seconds.
+    """
+    if real_wait > 0:
+        with _slow_frame(url, real_wait) as framed:
+            return screenshot(framed, out, budget_ms, size, timeout)
     profile = tempfile.mkdtemp(prefix="nsmc-chromium-")
     out = Path(out)
     out.unlink(missing_ok=True)
@@ -86,3 +100,42 @@ def hue_mask(pixels: np.ndarray, rgb: tuple[float, float, float], hue_tol: float
 def centroid(mask: np.ndarray) -> np.ndarray:
     ys, xs = np.nonzero(mask)
     return np.array([xs.mean(), ys.mean()])
+
+
+@contextlib.contextmanager
+def _slow_frame(url: str, seconds: float):
+    """A page on 127.0.0.1 framing ``url`` whose one image arrives after ``seconds``."""
+    page = (
+        "<html><body style='margin:0;overflow:hidden'>"
+        f"<iframe src='{url}' style='border:0;width:100vw;height:100vh'></iframe>"
+        "<img src='/slow' style='position:absolute;width:1px;height:1px'></body></html>"
+    ).encode()
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            if self.path == "/slow":
+                time.sleep(seconds)
+                body, kind = _PIXEL, "image/gif"
+            else:
+                body, kind = page, "text/html"
+            self.send_response(200)
+            self.send_header("Content-Type", kind)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}/"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+#: A 1x1 transparent GIF.
+_PIXEL = bytes.fromhex("47494638396101000100800000000000ffffff21f90401000000002c00000000010001000002024401003b")

@@ -25,7 +25,7 @@ from browser import centroid, hue_mask, screenshot
 
 from nsmc.meshcat_server import MeshcatServer
 from nsmc.result import Result
-from nsmc.viewer import GHOST_COLOURS, hex_rgb, stage
+from nsmc.viewer import GHOST_COLOURS, TRAIL_COLOUR, hex_rgb, stage
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = REPO / "experiments"
@@ -221,7 +221,7 @@ def test_live_viewer_shows_the_robot_and_stops_its_server_on_ctrl_c(short_run, e
         session.wait_for(r"replaying 1 run\(s\)")
         assert listeners(port) == ["0100007F"]  # 127.0.0.1 only, no IPv6, no 0.0.0.0
 
-        pixels = screenshot(url, work / "live.png")
+        pixels = screenshot(url, work / "live.png", real_wait=1.5)
         orange = hue_mask(pixels, LINK1_ORANGE)
         assert orange.sum() > FEW, "planar2's orange link is not in the live view"
         x, y = centroid(orange)
@@ -259,7 +259,7 @@ def test_live_view_of_a_compare_folder_shows_one_ghost_per_controller(compare_ru
         session.wait_for(r"NSMC: ghost #1f77b4")
         session.wait_for(r"computed torque: ghost #ff7f0e")
         session.wait_for(r"replaying 2 run\(s\) at 0.5x")
-        pixels = screenshot(url, work / "live_compare.png")
+        pixels = screenshot(url, work / "live_compare.png", real_wait=1.5)
         session.proc.send_signal(signal.SIGTERM)
         session.rest()
     finally:
@@ -277,13 +277,15 @@ def test_run_view_shows_the_run_as_it_is_simulated_without_changing_it(short_run
         found = session.wait_for(r"viewer: (\S+)\s+\(meshcat server pid (\d+)")
         url, pid = found.group(1), int(found.group(2))
         session.wait_for(r"the run starts when one connects")
-        pixels = screenshot(url, work / "run_view.png")  # connecting starts the run
+        # Connecting starts the run; 2.5 s later its 1.5 s are over and the trail is drawn.
+        pixels = screenshot(url, work / "run_view.png", real_wait=2.5)
         out = session.rest(timeout=60)
     finally:
         session.kill()
     assert session.proc.returncode == 0, session.proc.stderr.read()
     assert "results in" in out
     assert hue_mask(pixels, LINK1_ORANGE).sum() > FEW
+    assert hue_mask(pixels, hex_rgb(TRAIL_COLOUR)).sum() > 20  # the trail the observer drew
     assert time.monotonic() - start > 1.5  # throttled to real time: 1.5 s of simulated time
     assert gone(pid)
     viewed = Result.load(work / "viewed" / "NSMC__Theorem_1_")
@@ -339,11 +341,33 @@ def test_replay_html_plays_by_itself(short_run, work):
     assert moved(early, late) > 0.05
 
 
-def test_replay_html_of_a_mesh_robot(work):
+@pytest.fixture(scope="module")
+def ur5_run(work) -> Path:
+    """The UR5 (example-robot-data, Collada meshes) on its circle for 1.5 s."""
     toml = shortened(EXPERIMENTS / "ur5_circle.toml", work / "ur5.toml")
     proc = nsmc("run", toml, "--out", work / "ur5", "--no-plots", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    html = work / "ur5" / "replay.html"
+    return work / "ur5"
+
+
+def test_live_view_of_a_mesh_robot(ur5_run, work):
+    session = Session("view", ur5_run)
+    try:
+        found = session.wait_for(r"viewer: (\S+)\s+\(meshcat server pid (\d+)")
+        url, pid = found.group(1), int(found.group(2))
+        session.wait_for(r"replaying 1 run")
+        pixels = screenshot(url, work / "live_ur5.png", real_wait=3.0)
+        session.proc.send_signal(signal.SIGINT)
+        session.rest()
+    finally:
+        session.kill()
+    assert hue_mask(pixels, UR5_SLATE, hue_tol=15, min_sat=0.2).sum() > FEW, "the UR5's meshes are not in the live view"
+    assert session.proc.returncode == 0
+    assert gone(pid)
+
+
+def test_replay_html_of_a_mesh_robot(ur5_run, work):
+    html = ur5_run / "replay.html"
     print(f"replay.html of a 1.5 s ur5 run: {html.stat().st_size} bytes")
     self_contained(html)
     shots = {}
