@@ -2,16 +2,18 @@
 
 The scene of :mod:`nsmc.viewer` is drawn on a meshcat Visualizer whose window records the
 commands instead of sending them to a server; the file is what meshcat's ``static_html()``
-makes — its viewer script inlined, then every recorded command (base64 msgpack), the
-animation last — plus a legend and a way to jump to a moment (``replay.html#t=3.5`` shows
+makes — its viewer script inlined, then every recorded command (msgpack, gzipped, in
+base64: Collada meshes shrink about fourfold), the animation last — plus a legend and a way to jump to a moment (``replay.html#t=3.5`` shows
 t = 3.5 s, paused). No server, no network: nothing in the file points outside it.
 """
 
 from __future__ import annotations
 
 import base64
+import gzip
 import html
 import os
+import struct
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -103,28 +105,38 @@ body {{ margin: 0; }}
 </script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-// The scene's commands, applied in order (meshcat's own export fetches each from a data:
-// URL, and they land in any order: a pose could then overwrite the animation's).
-var commands = [
-{",".join(chr(10) + '"' + base64.b64encode(c).decode("ascii") + '"' for c in commands)}
-];
-for (var i = 0; i < commands.length; i++) {{
-  var text = atob(commands[i]), bytes = new Uint8Array(text.length);
-  for (var j = 0; j < text.length; j++) bytes[j] = text.charCodeAt(j);
-  viewer.handle_command_bytearray(bytes);
-}}
-commands = null;
-// replay.html#t=3.5 shows that moment, paused.
-(function () {{
+// The scene's commands: msgpack messages, each after its 4-byte length, gzipped and in
+// base64. They are applied in order, the animation last (meshcat's own export fetches each
+// from a data: URL, and those land in any order: a pose could overwrite the animation's).
+var scene = "{base64.b64encode(gzip.compress(_framed(commands), 6, mtime=0)).decode("ascii")}";
+(async function () {{
+  var text = atob(scene), packed = new Uint8Array(text.length);
+  for (var j = 0; j < text.length; j++) packed[j] = text.charCodeAt(j);
+  scene = text = null;
+  var stream = new Blob([packed]).stream().pipeThrough(new DecompressionStream("gzip"));
+  var data = new Uint8Array(await new Response(stream).arrayBuffer());
+  var view = new DataView(data.buffer);
+  for (var at = 0; at < data.length; ) {{
+    var size = view.getUint32(at, false);
+    viewer.handle_command_bytearray(data.subarray(at + 4, at + 4 + size));
+    at += 4 + size;
+  }}
+  // replay.html#t=3.5 shows that moment, paused.
   var m = /[#&]t=([0-9.]+)/.exec(window.location.hash);
-  if (!m || !viewer.animator) return;
-  var t = parseFloat(m[1]);
-  viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t);
+  if (m) {{
+    var t = parseFloat(m[1]);
+    viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t);
+  }}
+  document.body.setAttribute("data-nsmc-ready", "1");
 }})();
 </script>
 </body>
 </html>
 """
+
+
+def _framed(commands: Sequence[bytes]) -> bytes:
+    return b"".join(struct.pack(">I", len(c)) + c for c in commands)
 
 
 def write_replay(path: Path, tracks: Sequence[Track], title: str, fps: float = FPS) -> tuple[Path, list[str]]:
