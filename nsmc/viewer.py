@@ -243,7 +243,7 @@ def _material(colour: str | None, rgba: np.ndarray, ghost: bool):
 
 
 def _meshcat_object(obj: pin.GeometryObject, colour: str | None):
-    """(meshcat object or (geometry, material), scale applies) for one visual, or None."""
+    """(meshcat object, whether the URDF scale still applies) for one visual; (None, False) if none."""
     import coal
     import meshcat.geometry as mg
 
@@ -255,7 +255,7 @@ def _meshcat_object(obj: pin.GeometryObject, colour: str | None):
     if isinstance(geom, coal.Sphere):
         return mg.Mesh(mg.Sphere(geom.radius), material), True
     if isinstance(geom, coal.Cylinder | coal.Capsule):
-        return mg.Mesh(_ZCylinder(2.0 * geom.halfLength, geom.radius), material), True
+        return mg.Mesh(_z_cylinder(2.0 * geom.halfLength, geom.radius), material), True
     if isinstance(geom, coal.BVHModelBase):
         suffix = Path(obj.meshPath).suffix.lower()
         if not ghost and suffix == ".dae":
@@ -275,16 +275,14 @@ def _meshcat_object(obj: pin.GeometryObject, colour: str | None):
     return None, False
 
 
-class _ZCylinder:
-    """A cylinder along z (URDF, coal) rather than y (three.js)."""
+def _z_cylinder(height: float, radius: float):
+    """A meshcat cylinder along z (URDF, coal) rather than y (three.js)."""
+    import meshcat.geometry as mg
 
-    def __new__(cls, height: float, radius: float):
-        import meshcat.geometry as mg
-
-        rot = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
-        shape = mg.Cylinder(height, radius)
-        shape.intrinsic_transform = lambda: rot
-        return shape
+    rot = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
+    shape = mg.Cylinder(height, radius)
+    shape.intrinsic_transform = lambda: rot
+    return shape
 
 
 def stage(vis) -> None:
