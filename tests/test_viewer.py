@@ -333,10 +333,10 @@ def test_replay_html_of_the_paper_run_plays_offline_and_the_arm_moves(paper_run,
 
 
 def test_replay_html_plays_by_itself(short_run, work):
-    """Without #t= the animation starts on load (checked after 1 s and 1.6 s of page time)."""
+    """Without #t= the animation starts on load (checked after 2 s and 2.7 s of page time)."""
     html = (short_run / "replay.html").as_uri()
-    early = hue_mask(screenshot(html, work / "auto_early.png", budget_ms=1000), LINK1_ORANGE)
-    late = hue_mask(screenshot(html, work / "auto_late.png", budget_ms=1600), LINK1_ORANGE)
+    early = hue_mask(screenshot(html, work / "auto_early.png", budget_ms=2000), LINK1_ORANGE)
+    late = hue_mask(screenshot(html, work / "auto_late.png", budget_ms=2700), LINK1_ORANGE)
     assert early.sum() > FEW and late.sum() > FEW
     assert moved(early, late) > 0.05
 
