@@ -57,7 +57,7 @@ class BadResults(NsmcError):
 
 
 class ViewerError(NsmcError):
-    """The browser viewer cannot start or show a run (meshcat server, not a results folder, ...)."""
+    """The browser viewer cannot start or go on (meshcat server failed, bad --rate, ...)."""
 
 
 def close_matches(word: str, choices) -> str:
