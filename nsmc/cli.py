@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare, sweep.
+"""The ``nsmc`` command: robots, check, run, compare, view, sweep.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -84,11 +84,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
     try:
-        runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
+        if args.view:
+            from nsmc.live import run_with_view
+
+            if cases:
+                raise NsmcError(f"{path}: --view shows one experiment, this file has [[cases]]; run it, then nsmc view the folder")
+            runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
+        else:
+            runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
     except RunsInterrupted as stop:
-        return _save_interrupted(stop, folder, experiment.text, args)
+        return _save_interrupted(stop, folder, experiment, args)
     wall = time.perf_counter() - wall
-    _write_results(folder, runs, experiment.text, args)
+    _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
     for run in runs:
         if run.error:
@@ -97,13 +104,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_results(folder: Path, runs: list, experiment_text: str, args: argparse.Namespace, note: str | None = None) -> None:
-    """The results folder, written atomically: runs, tables, figures (and a note, if any)."""
+def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
+    """The results folder, written atomically: runs, tables, figures, replay.html (and a note)."""
     from nsmc import plots
     from nsmc.output import save_runs, slug, write_folder
+    from nsmc.replay import write_run_replay
 
     def fill(tmp: Path) -> None:
-        save_runs(tmp, runs, experiment_text)
+        save_runs(tmp, runs, experiment.text)
         if note:
             (tmp / "INTERRUPTED.txt").write_text(note)
         if not args.no_plots:
@@ -111,11 +119,14 @@ def _write_results(folder: Path, runs: list, experiment_text: str, args: argpars
                 plots.run_figures(run.result, tmp / slug(run.label))
             if len(runs) > 1:
                 plots.overlay_figures([r.result for r in runs], tmp)
+        if not args.no_html:
+            for warning in write_run_replay(tmp / "replay.html", runs, experiment):
+                print(f"  viewer warning: {warning}")
 
     write_folder(folder, fill, overwrite=args.overwrite or note is not None)
 
 
-def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment_text: str, args: argparse.Namespace) -> int:
+def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: argparse.Namespace) -> int:
     """Ctrl-C: the finished runs go to <folder>.interrupted (never over a complete folder)."""
     from nsmc import table
 
@@ -124,13 +135,20 @@ def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment_text: str,
         return 130
     partial = folder.with_name(f"{folder.name}.interrupted")
     note = "Interrupted (Ctrl-C): these runs are complete, these were not run:\n" + "".join(f"  {p}\n" for p in stop.pending)
-    _write_results(partial, stop.runs, experiment_text, args, note)
+    _write_results(partial, stop.runs, experiment, args, note)
     print(table.plain(stop.runs))
     print(
         f"nsmc: interrupted; {len(stop.runs)} finished run(s) saved in {partial}, not run: {', '.join(stop.pending)}",
         file=sys.stderr,
     )
     return 130
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from nsmc.live import view_folder
+
+    view_folder(Path(args.results), args.rate, args.loops, args.port, out=lambda line: print(line, flush=True))
+    return 0
 
 
 def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:
@@ -187,7 +205,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")
+        p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
+        p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("view", help="replay a results folder in a live browser 3D viewer (127.0.0.1), until Ctrl-C")
+    p.add_argument("results", help="a results folder: one run, or a run/compare folder with one sub-folder per run")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed, times real time (default 1)")
+    p.add_argument("--loops", type=int, default=0, help="stop after this many loops (default 0: until Ctrl-C)")
+    p.add_argument("--port", type=int, default=7000, help="web port to try first (the next free one is taken)")
+    p.set_defaults(func=cmd_view)
 
     from nsmc.sweep_run import add_arguments as sweep_arguments
 
