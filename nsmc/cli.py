@@ -88,7 +88,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             from nsmc.live import run_with_view
 
             if cases:
-                raise NsmcError(f"{path}: --view shows one experiment, this file has [[cases]]; run it, then nsmc view the folder")
+                raise NsmcError(
+                    f"{path}: --view shows one experiment, this file has [[cases]]; run it, then nsmc view the folder"
+                )
             runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
         else:
             runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)
