@@ -40,9 +40,11 @@ class ComputedTorque(Controller):
         self.kp, self.kv = self.gains["kp"], self.gains["kv"]
         self.damping = robot.damping
         self.friction = robot.friction if np.any(robot.friction) else None
+        self.lossless = self.friction is None and not np.any(self.damping)  # skip adding D q̇ = 0
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         dq = pin.difference(self.model, ref.q, q)
         a_cmd = ref.a - self.kv * (v - ref.v) - self.kp * dq
         # H a_cmd + C q̇ + g, plus the D q̇ + F tanh(q̇/v_s) that rnea leaves out
-        return pin.rnea(self.model, self.data, q, v, a_cmd) + joint_losses(self.damping, self.friction, v)
+        tau = pin.rnea(self.model, self.data, q, v, a_cmd)
+        return tau if self.lossless else tau + joint_losses(self.damping, self.friction, v)

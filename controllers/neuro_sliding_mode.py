@@ -88,6 +88,11 @@ class NeuroSlidingMode(Controller):
             self.kd, gamma = self.kd * H_diag, gamma * H_diag
         self.tbg = TimeBaseGenerator(p.tbg_time, g["alpha"], g["alpha_floor"], p.tbg_delta, t0) if p.tbg_time > 0 else None
         self.blocks = INPUT_SETS[p.inputs]
+        # Sign-flipped gains, once: (−k)·x is what −k * x computes, one array operation less
+        # per use (compute runs 1000 times per simulated second).
+        self.neg_k, self.neg_kd = -self.k, -self.kd
+        self._block_index = tuple(("q", "v", "v_r", "a_cont").index(b) for b in self.blocks)
+        self._bias = (np.ones(1),) if p.bias else ()
         self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, gamma)
         self.sigma = np.zeros(n)
         self.t0 = t0
@@ -107,28 +112,28 @@ class NeuroSlidingMode(Controller):
 
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
         """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
-        values = {"v": v, "v_r": v_r, "a_cont": a_cont}
-        if "q" in self.blocks:
-            values["q"] = pin.difference(self.model, self.origin, q)
-        parts = [values[b] for b in self.blocks]
-        if self.params.bias:
-            parts.append(np.ones(1))
-        return np.concatenate(parts)
+        q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else None
+        values = (q_t, v, v_r, a_cont)
+        return np.concatenate([values[i] for i in self._block_index] + list(self._bias))
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         self._advance(t)
         alpha, dalpha = self._alpha(t)
         dq = pin.difference(self.model, ref.q, q)
         dv = v - ref.v
-        S = dv + alpha * dq  # (11)
-        S_d = self.S0 * np.exp(-self.k * (t - self.t0))  # (12)
-        dS_d = -self.k * S_d
+        alpha_dq = alpha * dq
+        S = dv + alpha_dq  # (11)
+        S_d = self.S0 * np.exp(self.neg_k * (t - self.t0))  # (12)
+        dS_d = self.neg_k * S_d
         S_q = S - S_d  # (10)
-        v_r = ref.v - alpha * dq + S_d - self.ki * self.sigma  # (9)
+        v_r = ref.v - alpha_dq + S_d - self.ki * self.sigma  # (9)
         S_r = v - v_r  # (8) = S_q + K_i σ (13)
-        a_cont = ref.a - alpha * dv - dalpha * dq + dS_d - self.ki * np.tanh(self.lam * S_q)  # (16)
+        a_cont = ref.a - alpha * dv  # (16), term by term
+        if self.tbg is not None:  # α̇ = 0 without the TBG: the term is skipped, not computed as 0
+            a_cont = a_cont - dalpha * dq
+        a_cont = a_cont + dS_d - self.ki * np.tanh(self.lam * S_q)
         x = self.inputs(q, v, v_r, a_cont)
-        tau = -self.kd * S_r + self.adaline.output(x)  # (26)
+        tau = self.neg_kd * S_r + self.adaline.output(x)  # (26)
         self._pending = (t, np.sign(S_q), x, S_r)
         return tau
 

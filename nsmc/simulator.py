@@ -11,6 +11,8 @@ payload and the disturbances of the scenario.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import time
 from collections.abc import Callable
 
@@ -58,7 +60,11 @@ class SimOptions:
 
 
 class Plant:
-    """Forward dynamics of the robot plus the effects ``aba`` ignores."""
+    """Forward dynamics of the robot plus the effects ``aba`` ignores.
+
+    Any object with the same ``step`` and ``switch_payload`` can stand in for it in
+    ``simulate`` (e.g. a MuJoCo model of the same URDF, ``nsmc.peers``).
+    """
 
     def __init__(self, robot: Robot, scenario: Scenario, options: SimOptions) -> None:
         self.robot = robot
@@ -69,32 +75,59 @@ class Plant:
         self.damping = robot.damping
         self.friction = robot.friction if np.any(robot.friction) else None
         self.v_smooth = options.friction_smoothing
+        # Without damping and friction τ goes to aba as it is: skips two array operations
+        # per stage (τ − 0·q̇ = τ exactly), a third of a microsecond each.
+        self.lossless = self.friction is None and not np.any(self.damping)
+        self._factors_for: tuple[float, int] | None = None
+        self._bind()
+
+    def _bind(self) -> None:
+        """``self.forward(q, v, tau)``: the acceleration, with aba bound to the current model
+        in the lossless case (a Python method call per RK4 stage is as dear as a small numpy
+        operation, and a step is nothing but small operations)."""
+        self.forward = functools.partial(pin.aba, self.model, self.data) if self.lossless else self.acceleration
 
     def switch_payload(self, t: float) -> None:
         """Carry the payload from its pick time on (the model object is swapped once)."""
         if self.loaded_model is not None and t >= self.payload_on and self.model is not self.loaded_model:
             self.model = self.loaded_model
             self.data = self.model.createData()
+            self._bind()
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g)."""
+        if self.lossless:
+            return pin.aba(self.model, self.data, q, v, tau)
         return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth))
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
-        """Advance (q, q̇) by h [s] with τ held."""
-        model, f = self.model, self.acceleration
+        """Advance (q, q̇) by h [s] with τ held (RK4 stages on the manifold: q ⊕ h·q̇)."""
+        model, integrate, f = self.model, pin.integrate, self.forward
         if integrator == "euler":
             v_next = v + h * f(q, v, tau)
-            return pin.integrate(model, q, v_next * h), v_next
+            return integrate(model, q, v_next * h), v_next
+        half, whole, sixth, two = self._rk4_factors(h, v.size)
         a1 = f(q, v, tau)
-        v2 = v + 0.5 * h * a1
-        a2 = f(pin.integrate(model, q, 0.5 * h * v), v2, tau)
-        v3 = v + 0.5 * h * a2
-        a3 = f(pin.integrate(model, q, 0.5 * h * v2), v3, tau)
-        v4 = v + h * a3
-        a4 = f(pin.integrate(model, q, h * v3), v4, tau)
-        q_next = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4))
-        return q_next, v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        v2 = v + half * a1
+        a2 = f(integrate(model, q, half * v), v2, tau)
+        v3 = v + half * a2
+        a3 = f(integrate(model, q, half * v2), v3, tau)
+        v4 = v + whole * a3
+        a4 = f(integrate(model, q, whole * v3), v4, tau)
+        q_next = integrate(model, q, sixth * (v + two * v2 + two * v3 + v4))
+        return q_next, v + sixth * (a1 + two * a2 + two * a3 + a4)
+
+    def _rk4_factors(self, h: float, n: int) -> tuple[np.ndarray, ...]:
+        """0.5 h, h, h/6 and 2 as n-vectors, made once per step size.
+
+        An n-vector times an n-vector is the same product as a float times it, element by
+        element, but numpy skips converting a Python scalar: about 0.2 µs of the 0.5 µs that
+        a small product costs, and an RK4 step has eight of them.
+        """
+        if self._factors_for != (h, n):
+            self._factors_for = (h, n)
+            self._factors = tuple(np.full(n, c) for c in (0.5 * h, h, h / 6.0, 2.0))
+        return self._factors
 
 
 def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float) -> int:
@@ -122,6 +155,7 @@ def simulate(
     options: SimOptions | None = None,
     controller_robot: Robot | None = None,
     progress: Callable[[int, int], None] | None = None,
+    plant: Plant | None = None,
 ) -> Result:
     """Run the closed loop over the reference's time grid.
 
@@ -132,6 +166,8 @@ def simulate(
         reference: samples on the control grid; its spacing is the control period T.
         q0, v0: initial state (nq, nv); v0 defaults to rest.
         progress: called as progress(k, N) now and then.
+        plant: another plant with ``Plant``'s ``step`` and ``switch_payload`` (default: the
+            Pinocchio plant of ``robot`` under ``scenario``); used to compare simulators.
 
     Raises:
         SimulationDiverged: with the time and joint, carrying the partial Result.
@@ -144,65 +180,89 @@ def simulate(
     if q.shape != (robot.nq,) or v.shape != (n,):
         raise BadParameter(f"initial state needs q of size {robot.nq} and v of size {n}, got {q.size} and {v.size}")
 
-    plant = Plant(robot, scenario, options)
+    plant = plant or Plant(robot, scenario, options)
     sensor = Sensor(robot, scenario.sensing, dt)
-    disturbance = scenario.disturbance_torque(reference.t, n)
+    ideal = scenario.sensing.ideal
+    disturbance = scenario.disturbance_torque(reference.t, n) if scenario.disturbances else None
     limit = robot.effort_limit if options.saturate else np.full(n, np.inf)
+    saturating = bool(np.any(np.isfinite(limit)))
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
     substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
     h = dt / substeps
 
-    log = {name: np.zeros((steps + 1, n)) for name in ("tau", "tau_cmd", "v", "e_q", "e_v")}
-    log_q = np.zeros((steps + 1, robot.nq))
-    p = np.zeros((steps + 1, 3))
-    ctrl_time = np.zeros(steps + 1)
-    ref_q, ref_v, ref_a = reference.q, reference.v, reference.a
+    # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
+    # from the logs after it (same formulas, one pass), and the reference samples are cut
+    # into RefSamples once: a 12 s run is 12 000 steps of a few microseconds each.
+    log = Log(steps + 1, robot.nq, n)
+    times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
+    samples = list(map(RefSample, reference.q, reference.v, reference.a))
+    clip_low, clip_high = -limit, limit
 
     q_meas, v_meas = sensor.measure(q, v)
-    controller.reset(controller_robot or robot, 0.0, q_meas, v_meas, RefSample(ref_q[0], ref_v[0], ref_a[0]))
-    wall_start = time.perf_counter()
+    controller.reset(controller_robot or robot, 0.0, q_meas, v_meas, samples[0])
+    clock = time.perf_counter
+    wall_start = clock()
+    plant_time = 0.0
     rows = steps + 1
     for k in range(steps + 1):
-        t = reference.t[k]
-        if k > 0:
+        t = times[k]
+        if k > 0 and not ideal:
             q_meas, v_meas = sensor.measure(q, v)
-        tic = time.perf_counter()
-        tau_cmd = controller.compute(t, q_meas, v_meas, RefSample(ref_q[k], ref_v[k], ref_a[k]))
-        ctrl_time[k] = time.perf_counter() - tic
-        tau = np.clip(tau_cmd, -limit, limit)
-        log_q[k] = q
-        log["v"][k] = v
-        log["tau"][k] = tau
-        log["tau_cmd"][k] = tau_cmd
-        log["e_q"][k] = pin.difference(robot.model, ref_q[k], q)
-        log["e_v"][k] = v - ref_v[k]
-        p[k] = robot.ee_position(q)
+        elif k > 0:
+            q_meas, v_meas = q, v
+        tic = clock()
+        tau_cmd = controller.compute(t, q_meas, v_meas, samples[k])
+        tic_plant = clock()
+        log.ctrl_time[k] = tic_plant - tic
+        log.q[k] = q
+        log.v[k] = v
+        log.tau_cmd[k] = tau_cmd
         if progress is not None and k % 500 == 0:
             progress(k, steps)
         if k == steps:
             break
+        # np.minimum/np.maximum give np.clip's values at a third of its call overhead
+        tau = np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd
         plant.switch_payload(t)
-        applied = tau + disturbance[k]
+        applied = tau if disturbance is None else tau + disturbance[k]
         for _ in range(substeps):
             q, v = plant.step(q, v, applied, h, options.integrator)
-        bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
-        if bad.any():
+        plant_time += clock() - tic_plant
+        # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
+        # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
+        if not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
+            bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
             joint = robot.dof_names[int(np.argmax(bad))]
             rows = k + 1
             message = (
                 f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
             )
-            result = _result(
-                robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows
-            )
+            result = _result(robot, controller, reference, log, limit, scenario, options, substeps, wall_start, plant_time, rows)
             raise SimulationDiverged(message, result)
     if progress is not None:
         progress(steps, steps)
-    return _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows)
+    return _result(robot, controller, reference, log, limit, scenario, options, substeps, wall_start, plant_time, rows)
 
 
-def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, options, substeps, wall_start, rows) -> Result:
+class Log:
+    """Preallocated per-step arrays of one run (rows = control instants)."""
+
+    def __init__(self, rows: int, nq: int, nv: int) -> None:
+        self.q = np.zeros((rows, nq))
+        self.v = np.zeros((rows, nv))
+        self.tau_cmd = np.zeros((rows, nv))
+        self.ctrl_time = np.zeros(rows)
+
+
+def _result(robot, controller, reference, log, limit, scenario, options, substeps, wall_start, plant_time, rows) -> Result:
+    q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]
+    q_d, v_d = reference.q[:rows], reference.v[:rows]
+    model = robot.model
+    e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
+    p = np.array([_ee_position(robot, q_k) for q_k in q]).reshape(rows, 3)
+    tau = np.minimum(np.maximum(tau_cmd, -limit), limit)
     wall = time.perf_counter() - wall_start
+    controller_time = float(log.ctrl_time[:rows].sum())
     meta = {
         "robot": {
             "name": robot.name,
@@ -224,23 +284,32 @@ def _result(robot, controller, reference, log_q, log, p, ctrl_time, scenario, op
         "reference": reference.kind,
         "wall_time": wall,
         "real_time_factor": float(reference.t[rows - 1]) / wall if wall > 0 else float("inf"),
+        # where the wall time went [s]: the law, the plant (all substeps), the rest (the
+        # loop's own bookkeeping and the logs' post-processing)
+        "timing": {"controller": controller_time, "plant": plant_time, "other": wall - controller_time - plant_time},
         "partial": rows < reference.t.size,
         "versions": versions(),
     }
     result = Result(
         t=reference.t[:rows].copy(),
-        q=log_q[:rows],
-        v=log["v"][:rows],
-        tau=log["tau"][:rows],
-        tau_cmd=log["tau_cmd"][:rows],
-        q_d=reference.q[:rows].copy(),
-        v_d=reference.v[:rows].copy(),
+        q=q,
+        v=v,
+        tau=tau,
+        tau_cmd=tau_cmd,
+        q_d=q_d.copy(),
+        v_d=v_d.copy(),
         a_d=reference.a[:rows].copy(),
-        e_q=log["e_q"][:rows],
-        e_v=log["e_v"][:rows],
-        p=p[:rows],
+        e_q=e_q,
+        e_v=v - v_d,
+        p=p,
         p_d=reference.p[:rows].copy(),
-        ctrl_time=ctrl_time[:rows],
+        ctrl_time=log.ctrl_time[:rows],
         meta=meta,
     )
     return result
+
+
+def _ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """``robot.ee_position`` without updating every other frame (same product oMi · placement)."""
+    pin.forwardKinematics(robot.model, robot.data, q)
+    return pin.updateFramePlacement(robot.model, robot.data, robot.ee_frame_id).translation.copy()
