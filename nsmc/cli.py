@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare.
+"""The ``nsmc`` command: robots, check, run, compare, bench.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -6,6 +6,7 @@ Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -119,6 +120,32 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from nsmc import bench
+
+    def items(text: str | None) -> tuple[str, ...] | None:
+        return tuple(x.strip() for x in text.split(",") if x.strip()) if text else None
+
+    base = bench.QUICK if args.quick else bench.BenchOptions()
+    chosen = {
+        "robots": items(args.robots),
+        "controllers": items(args.controllers),
+        "integrators": items(args.integrators),
+        "reps": args.reps,
+        "duration": args.duration,
+    }
+    options = bench.BenchOptions(
+        **{**dataclasses.asdict(base), **{k: v for k, v in chosen.items() if v is not None}, "peers": not args.no_peers}
+    )
+    wall = time.perf_counter()
+    rows = bench.run_bench(options)
+    paths = bench.write(rows, Path(args.out))
+    print()
+    print(bench.render_markdown(bench.table(rows)))
+    print(f"wall time {time.perf_counter() - wall:.1f} s; written: {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nsmc", description="Neuro-sliding-mode tracking control on exact Pinocchio dynamics.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -147,6 +174,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("bench", help="time the closed loop: robot x controller x integrator x plant, a table and a figure")
+    p.add_argument("--quick", action="store_true", help="planar2 and two small chains, RK4, 0.5 s, 2 repetitions (seconds)")
+    p.add_argument("--reps", type=int, help="repetitions per configuration (default 5; medians are reported)")
+    p.add_argument("--robots", help="comma-separated: planar2, ur5, panda, chain<n> (default: those three and chain2..chain32)")
+    p.add_argument("--controllers", help="comma-separated: nsmc, ct (default: both)")
+    p.add_argument("--integrators", help="comma-separated: rk4, euler (default: both)")
+    p.add_argument("--duration", type=float, help="simulated seconds per run (default: each experiment's; chains 2 s)")
+    p.add_argument("--no-peers", action="store_true", help="skip MuJoCo and the Robotics Toolbox even when installed")
+    p.add_argument("--out", default="results/bench", help="folder for bench.csv, bench.md, bench_vs_n.png (files replaced)")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -258,7 +258,10 @@ def _result(robot, controller, reference, log, limit, scenario, options, substep
     q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]
     q_d, v_d = reference.q[:rows], reference.v[:rows]
     model = robot.model
-    e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
+    if _vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
+        e_q = q - q_d
+    else:
+        e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
     p = np.array([_ee_position(robot, q_k) for q_k in q]).reshape(rows, 3)
     tau = np.minimum(np.maximum(tau_cmd, -limit), limit)
     wall = time.perf_counter() - wall_start
@@ -307,6 +310,15 @@ def _result(robot, controller, reference, log, limit, scenario, options, substep
         meta=meta,
     )
     return result
+
+
+#: Joints whose configuration space is the real line: pin.difference is q1 − q0 and
+#: pin.integrate is q + v there, the same floating-point operations as numpy's.
+EUCLIDEAN_JOINTS = {f"JointModel{k}" for k in ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned")}
+
+
+def _vector_space(model: pin.Model) -> bool:
+    return all(model.joints[j].shortname() in EUCLIDEAN_JOINTS for j in range(1, model.njoints))
 
 
 def _ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,389 @@
+"""``nsmc bench``: what a control step costs, robot by controller by integrator by plant.
+
+What is timed: the wall time of ``simulate()`` alone — the closed loop (sensing, the law,
+saturation, the plant with all its substeps, logging, the divergence test) plus building
+the Result from the logs — over the whole reference. Building the robot and the reference
+(inverse kinematics for the circles) is done once per robot, before, and is not timed.
+``simulate`` splits its own time into the law (``ctrl``), the plant (``plant``) and the rest
+(``other``). The floor is what the plant's Pinocchio calls alone cost: ``pin.aba`` four times
+per RK4 substep (once per Euler substep), replayed on the run's own states in a bare loop.
+For a peer plant the floor column holds that simulator's own stepping cost alone.
+
+Every figure is the median over ``reps`` runs; ``spread`` is (max − min)/median of the total.
+Peak memory is tracemalloc's peak over one more, untimed run (Python objects and numpy
+arrays; Pinocchio's C++ allocations are not seen by it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import statistics
+import time
+import tracemalloc
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc import peers
+from nsmc.chain import chain_robot
+from nsmc.controller import Controller
+from nsmc.errors import BadParameter, NsmcError, close_matches
+from nsmc.experiment import load_experiment
+from nsmc.reference import Reference, multisine
+from nsmc.registry import controller_class
+from nsmc.robot import Robot
+from nsmc.simulator import SimOptions, simulate
+from nsmc.table import render_csv, render_markdown
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+#: Named robots of the bench and the experiment file that gives their reference and NSMC gains.
+NAMED = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
+DEFAULT_ROBOTS = ("planar2", "ur5", "panda", "chain2", "chain4", "chain8", "chain16", "chain32")
+CONTROLLERS = ("nsmc", "ct")
+INTEGRATORS = ("rk4", "euler")
+#: computed torque's gains everywhere (those of experiments/paper_computed_torque.toml)
+CT_GAINS = {"kp": 400.0, "kv": 40.0}
+#: NSMC gains for the generated chains: stable for n = 1..32 at T = 1 ms (the chain's light
+#: distal links bound K_d; the chains are there for their cost, not their tracking)
+CHAIN_NSMC = {"kd": 2.0, "alpha": 5.0, "ki": 0.1, "gamma": 0.1}
+#: the Robotics Toolbox's forward dynamics takes milliseconds a call: its runs are cut short
+RTB_STEPS = 300
+
+
+@dataclasses.dataclass
+class Setup:
+    """One robot of the bench: its reference, start and the laws' parameters."""
+
+    name: str
+    robot: Robot
+    reference: Reference
+    q0: np.ndarray
+    v0: np.ndarray
+    laws: dict[str, tuple[str, dict]]  # "nsmc"/"ct" -> (registry name, parameters)
+
+
+@dataclasses.dataclass
+class Row:
+    """One line of the table: medians over the repetitions [µs per control step]."""
+
+    robot: str
+    n: int
+    controller: str
+    integrator: str
+    plant: str
+    steps: int
+    reps: int
+    total: float
+    spread: float
+    ctrl: float
+    plant_us: float
+    other: float
+    floor: float
+    rtf: float
+    peak_mib: float
+    dq_vs_pinocchio: float | None = None
+
+    @property
+    def overhead_ratio(self) -> float:
+        """(total − floor) / floor: how far the loop is from the Pinocchio calls alone."""
+        return (self.total - self.floor) / self.floor if self.floor > 0 else float("nan")
+
+
+HEADER = (
+    "robot",
+    "n",
+    "controller",
+    "integrator",
+    "plant",
+    "steps",
+    "reps",
+    "total [µs/step]",
+    "spread",
+    "ctrl [µs/step]",
+    "plant [µs/step]",
+    "other [µs/step]",
+    "floor [µs/step]",
+    "(total − floor)/floor",
+    "real-time factor",
+    "peak mem [MiB]",
+    "max |q − q_pin| [rad]",
+)
+
+
+def _cells(row: Row) -> list[str]:
+    dq = "" if row.dq_vs_pinocchio is None else f"{row.dq_vs_pinocchio:.1e}"
+    return [
+        row.robot,
+        str(row.n),
+        row.controller,
+        row.integrator,
+        row.plant,
+        str(row.steps),
+        str(row.reps),
+        f"{row.total:.1f}",
+        f"{100 * row.spread:.0f} %",
+        f"{row.ctrl:.1f}",
+        f"{row.plant_us:.1f}",
+        f"{row.other:.1f}",
+        f"{row.floor:.1f}",
+        f"{row.overhead_ratio:.1f}",
+        f"{row.rtf:.1f}",
+        f"{row.peak_mib:.2f}",
+        dq,
+    ]
+
+
+def table(rows: Sequence[Row]) -> list[list[str]]:
+    return [list(HEADER), *(_cells(r) for r in rows)]
+
+
+# --- robots ------------------------------------------------------------------------------------
+def chain_size(name: str) -> int | None:
+    """n of a 'chain<n>' name, else None."""
+    if name.startswith("chain") and name[5:].isdigit():
+        return int(name[5:])
+    return None
+
+
+def check_robots(names: Sequence[str]) -> None:
+    for name in names:
+        if name not in NAMED and chain_size(name) is None:
+            choices = [*NAMED, "chain<n>"]
+            raise BadParameter(f"bench: unknown robot '{name}'{close_matches(name, choices)}; choose from {', '.join(choices)}")
+
+
+def make_setup(name: str, duration: float | None) -> Setup:
+    """The robot, reference (built here, untimed) and laws of one bench robot."""
+    n = chain_size(name)
+    if n is not None:
+        robot = chain_robot(n)
+        duration = duration or 2.0
+        ref = multisine(robot, robot.neutral() + 0.2, 0.2, [0.2, 0.5], duration, 1e-3)
+        q0 = pin.integrate(robot.model, ref.q[0], np.full(n, 0.05))
+        return Setup(
+            name, robot, ref, q0, np.zeros(n), {"nsmc": ("neuro_sliding_mode", CHAIN_NSMC), "ct": ("computed_torque", CT_GAINS)}
+        )
+    experiment = load_experiment(EXPERIMENTS / f"{NAMED[name]}.toml")
+    if duration is not None:
+        experiment.duration = duration
+    ref = experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    spec = experiment.controllers[0]
+    laws = {"nsmc": (spec.name, spec.params), "ct": ("computed_torque", CT_GAINS)}
+    return Setup(name, experiment.robot, ref, q0, v0, laws)
+
+
+def _plant_factory(peer: str, robot: Robot) -> Callable[[], object] | None:
+    if peer == "pinocchio":
+        return None
+    module = importlib.import_module(peers.PEERS[peer][0])
+    if peer == "mujoco":
+        return lambda: module.MujocoPlant(robot)
+    return lambda: module.RtbPlant(robot)
+
+
+# --- measuring ---------------------------------------------------------------------------------
+def _law(setup: Setup, controller: str) -> Controller:
+    name, params = setup.laws[controller]
+    return controller_class(name)(**params)
+
+
+def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object | None) -> float:
+    """µs per control step of the plant's own dynamics calls alone, on the run's states."""
+    steps = result.t.size - 1
+    calls = (4 if integrator == "rk4" else 1) * substeps
+    q, v, tau = list(result.q[:-1]), list(result.v[:-1]), list(result.tau[:-1])
+    if plant is None:
+        model, data, aba = setup.robot.model, setup.robot.model.createData(), pin.aba
+        tic = time.perf_counter()
+        for k in range(steps):
+            for _ in range(calls):
+                aba(model, data, q[k], v[k], tau[k])
+        return (time.perf_counter() - tic) / steps * 1e6
+    if hasattr(plant, "toolbox_robot"):  # the toolbox's accel, as often as aba would be called
+        accel = plant.toolbox_robot.accel
+        tic = time.perf_counter()
+        for k in range(steps):
+            for _ in range(calls):
+                accel(q[k], v[k], tau[k])
+        return (time.perf_counter() - tic) / steps * 1e6
+    import mujoco  # the MuJoCo plant: mj_step alone, substeps times per control step
+
+    model, data = plant.model, plant.data
+    tic = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+    return (time.perf_counter() - tic) / steps * 1e6
+
+
+def measure(
+    setup: Setup, controller: str, integrator: str, peer: str, reps: int, reference_q: np.ndarray | None = None
+) -> tuple[Row, np.ndarray]:
+    """Time one configuration ``reps`` times; the Row and the run's joint trajectory."""
+    ref = setup.reference
+    if peer == "rtb":
+        ref = _head(ref, RTB_STEPS)
+    make_plant = _plant_factory(peer, setup.robot)
+    options = SimOptions(integrator=integrator)
+    steps = ref.t.size - 1
+    totals, ctrls, plants, floors, rtfs = [], [], [], [], []
+    result = None
+    for _ in range(reps):
+        plant = make_plant() if make_plant else None
+        tic = time.perf_counter()
+        result = simulate(setup.robot, _law(setup, controller), ref, setup.q0, setup.v0, options=options, plant=plant)
+        wall = time.perf_counter() - tic
+        timing = result.meta["timing"]
+        totals.append(wall / steps * 1e6)
+        ctrls.append(timing["controller"] / steps * 1e6)
+        plants.append(timing["plant"] / steps * 1e6)
+        rtfs.append(float(ref.t[-1]) / wall)
+        floors.append(floor_us(setup, result, integrator, result.meta["simulation"]["substeps_used"], plant))
+    tracemalloc.start()
+    plant = make_plant() if make_plant else None
+    simulate(setup.robot, _law(setup, controller), ref, setup.q0, setup.v0, options=options, plant=plant)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    total = statistics.median(totals)
+    ctrl, plant_us = statistics.median(ctrls), statistics.median(plants)
+    dq = None
+    if reference_q is not None:
+        rows = min(reference_q.shape[0], result.q.shape[0])
+        dq = float(np.max(np.abs(result.q[:rows] - reference_q[:rows])))
+    row = Row(
+        robot=setup.name,
+        n=setup.robot.n,
+        controller=controller,
+        integrator=integrator,
+        plant=peer,
+        steps=steps,
+        reps=reps,
+        total=total,
+        spread=(max(totals) - min(totals)) / total,
+        ctrl=ctrl,
+        plant_us=plant_us,
+        other=total - ctrl - plant_us,
+        floor=statistics.median(floors),
+        rtf=statistics.median(rtfs),
+        peak_mib=peak,
+        dq_vs_pinocchio=dq,
+    )
+    return row, result.q
+
+
+def _head(ref: Reference, steps: int) -> Reference:
+    """The first ``steps`` periods of a reference."""
+    k = min(steps, ref.t.size - 1) + 1
+    return Reference(ref.t[:k], ref.q[:k], ref.v[:k], ref.a[:k], ref.p[:k], ref.kind)
+
+
+# --- the whole bench ---------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class BenchOptions:
+    """What ``nsmc bench`` runs; ``duration`` None takes each experiment's (chains: 2 s)."""
+
+    robots: tuple[str, ...] = DEFAULT_ROBOTS
+    controllers: tuple[str, ...] = CONTROLLERS
+    integrators: tuple[str, ...] = INTEGRATORS
+    reps: int = 5
+    duration: float | None = None
+    peers: bool = True
+
+    def __post_init__(self) -> None:
+        check_robots(self.robots)
+        for value, allowed, what in (
+            (self.controllers, CONTROLLERS, "controller"),
+            (self.integrators, INTEGRATORS, "integrator"),
+        ):
+            for item in value:
+                if item not in allowed:
+                    raise BadParameter(f"bench: unknown {what} '{item}'; choose from {', '.join(allowed)}")
+        if self.reps < 1:
+            raise BadParameter(f"bench: reps must be at least 1, got {self.reps}")
+        if self.duration is not None and self.duration <= 0:
+            raise BadParameter(f"bench: duration must be positive, got {self.duration}")
+
+
+QUICK = BenchOptions(robots=("planar2", "chain2", "chain8"), integrators=("rk4",), reps=2, duration=0.5)
+
+
+def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> list[Row]:
+    """Every configuration of ``options``; peers (when installed) on planar2, ur5 and panda."""
+    installed = peers.available() if options.peers else []
+    rows: list[Row] = []
+    for name in options.robots:
+        setup = make_setup(name, options.duration)
+        for controller in options.controllers:
+            for integrator in options.integrators:
+                row, q = measure(setup, controller, integrator, "pinocchio", options.reps)
+                rows.append(row)
+                report(_line(row))
+                if controller != "nsmc" or integrator != "rk4" or name not in NAMED:
+                    continue
+                for peer in installed:
+                    if peer == "rtb" and name != "planar2":
+                        continue  # the toolbox's dynamics: the planar arm only (ms per call)
+                    try:
+                        row, _ = measure(setup, controller, integrator, peer, options.reps if peer == "mujoco" else 1, q)
+                    except NsmcError as exc:
+                        report(f"  {name} {peer}: skipped ({exc})")
+                        continue
+                    rows.append(row)
+                    report(_line(row))
+    return rows
+
+
+def _line(row: Row) -> str:
+    return (
+        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<5} {row.plant:<9} {row.total:8.1f} µs/step "
+        f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f}"
+    )
+
+
+def write(rows: Sequence[Row], folder: Path, figure: bool = True) -> list[Path]:
+    """bench.csv, bench.md and, with chains in the table, bench_vs_n.png in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    cells = table(rows)
+    paths = [folder / "bench.csv", folder / "bench.md"]
+    paths[0].write_text(render_csv(cells))
+    paths[1].write_text(render_markdown(cells))
+    chains = [r for r in rows if chain_size(r.robot) is not None and r.plant == "pinocchio"]
+    if figure and chains:
+        paths.append(_figure(chains, folder / "bench_vs_n.png"))
+    return paths
+
+
+def _figure(rows: Sequence[Row], path: Path) -> Path:
+    from nsmc.plots import plt  # matplotlib with the Agg backend
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for (controller, integrator), style in zip(sorted({(r.controller, r.integrator) for r in rows}), ("-", "--", ":", "-.")):
+        group = sorted((r for r in rows if (r.controller, r.integrator) == (controller, integrator)), key=lambda r: r.n)
+        n = [r.n for r in group]
+        ax.plot(n, [r.total for r in group], "o" + style, color="C0", label=f"total, {controller} {integrator}")
+        ax.plot(n, [r.ctrl for r in group], "s" + style, color="C1", label=f"controller, {controller} {integrator}")
+        ax.plot(n, [r.plant_us for r in group], "^" + style, color="C2", label=f"plant, {controller} {integrator}")
+        ax.plot(n, [r.floor for r in group], "v" + style, color="C3", label=f"floor (aba only), {integrator}")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("joints n (generated serial chain)")
+    ax.set_ylabel("µs per control step (median)")
+    ax.set_title("cost of one 1 ms control step against n")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def growth_exponents(rows: Sequence[Row], field: str = "ctrl") -> list[tuple[int, int, float]]:
+    """Between successive chain sizes, log(cost ratio)/log(n ratio): 1 is linear growth."""
+    group = sorted((r for r in rows if chain_size(r.robot) is not None), key=lambda r: r.n)
+    return [
+        (a.n, b.n, float(np.log(getattr(b, field) / getattr(a, field)) / np.log(b.n / a.n))) for a, b in zip(group, group[1:])
+    ]
