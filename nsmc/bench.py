@@ -1,6 +1,6 @@
 """``nsmc bench``: what a control step costs, robot by controller by integrator by plant.
 
-What is timed: the wall time of ``simulate()`` alone — the closed loop (sensing, the law,
+What is timed: ``simulate()`` alone — the closed loop (sensing, the law,
 saturation, the plant with all its substeps, logging, the divergence test) plus building
 the Result from the logs — over the whole reference. Building the robot and the reference
 (inverse kinematics for the circles) is done once per robot, before, and is not timed.
@@ -8,6 +8,13 @@ the Result from the logs — over the whole reference. Building the robot and th
 (``other``). The floor is what the plant's Pinocchio calls alone cost: ``pin.aba`` four times
 per RK4 substep (once per Euler substep), replayed on the run's own states in a bare loop.
 For a peer plant the floor column holds that simulator's own stepping cost alone.
+
+Clocks: the machine this runs on may be shared, and a process that waits for a core still
+sees wall time pass. So the µs columns are CPU time of the process (``time.process_time``;
+one core, since nothing here runs threads): ``total`` is measured as CPU time, and
+simulate's own wall-clock split into ``ctrl`` and ``plant`` is scaled by the run's CPU/wall
+ratio. Two real-time factors: simulated seconds over CPU seconds (what one free core gives)
+and over wall seconds (what this run got). The floor is CPU time too.
 
 Every figure is the median over ``reps`` runs; ``spread`` is (max − min)/median of the total.
 Peak memory is tracemalloc's peak over one more, untimed run (Python objects and numpy
@@ -83,6 +90,7 @@ class Row:
     other: float
     floor: float
     rtf: float
+    rtf_wall: float
     peak_mib: float
     dq_vs_pinocchio: float | None = None
 
@@ -107,7 +115,8 @@ HEADER = (
     "other [µs/step]",
     "floor [µs/step]",
     "(total − floor)/floor",
-    "real-time factor",
+    "real-time factor (CPU)",
+    "real-time factor (wall)",
     "peak mem [MiB]",
     "max |q − q_pin| [rad]",
 )
@@ -131,6 +140,7 @@ def _cells(row: Row) -> list[str]:
         f"{row.floor:.1f}",
         f"{row.overhead_ratio:.1f}",
         f"{row.rtf:.1f}",
+        f"{row.rtf_wall:.1f}",
         f"{row.peak_mib:.2f}",
         dq,
     ]
@@ -192,87 +202,112 @@ def _law(setup: Setup, controller: str) -> Controller:
 
 
 def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object | None) -> float:
-    """µs per control step of the plant's own dynamics calls alone, on the run's states."""
+    """CPU µs per control step of the plant's own dynamics calls alone, on the run's states."""
     steps = result.t.size - 1
     calls = (4 if integrator == "rk4" else 1) * substeps
     q, v, tau = list(result.q[:-1]), list(result.v[:-1]), list(result.tau[:-1])
     if plant is None:
         model, data, aba = setup.robot.model, setup.robot.model.createData(), pin.aba
-        tic = time.perf_counter()
+        tic = time.process_time()
         for k in range(steps):
             for _ in range(calls):
                 aba(model, data, q[k], v[k], tau[k])
-        return (time.perf_counter() - tic) / steps * 1e6
+        return (time.process_time() - tic) / steps * 1e6
     if hasattr(plant, "toolbox_robot"):  # the toolbox's accel, as often as aba would be called
         accel = plant.toolbox_robot.accel
-        tic = time.perf_counter()
+        tic = time.process_time()
         for k in range(steps):
             for _ in range(calls):
                 accel(q[k], v[k], tau[k])
-        return (time.perf_counter() - tic) / steps * 1e6
+        return (time.process_time() - tic) / steps * 1e6
     import mujoco  # the MuJoCo plant: mj_step alone, substeps times per control step
 
     model, data = plant.model, plant.data
-    tic = time.perf_counter()
+    tic = time.process_time()
     for _ in range(steps):
         for _ in range(substeps):
             mujoco.mj_step(model, data)
-    return (time.perf_counter() - tic) / steps * 1e6
+    return (time.process_time() - tic) / steps * 1e6
 
 
-def measure(
-    setup: Setup, controller: str, integrator: str, peer: str, reps: int, reference_q: np.ndarray | None = None
-) -> tuple[Row, np.ndarray]:
-    """Time one configuration ``reps`` times; the Row and the run's joint trajectory."""
-    ref = setup.reference
-    if peer == "rtb":
-        ref = _head(ref, RTB_STEPS)
-    make_plant = _plant_factory(peer, setup.robot)
-    options = SimOptions(integrator=integrator)
-    steps = ref.t.size - 1
-    totals, ctrls, plants, floors, rtfs = [], [], [], [], []
-    result = None
-    for _ in range(reps):
+@dataclasses.dataclass(eq=False)
+class Config:
+    """One configuration to time, and its samples (µs per step, one per repetition)."""
+
+    setup: Setup
+    controller: str
+    integrator: str
+    plant: str
+    reps: int
+    samples: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    q: np.ndarray | None = None  # the last run's joint trajectory
+    error: str | None = None
+
+    @property
+    def reference(self) -> Reference:
+        return _head(self.setup.reference, RTB_STEPS) if self.plant == "rtb" else self.setup.reference
+
+    def _run(self):
+        make_plant = _plant_factory(self.plant, self.setup.robot)
         plant = make_plant() if make_plant else None
-        tic = time.perf_counter()
-        result = simulate(setup.robot, _law(setup, controller), ref, setup.q0, setup.v0, options=options, plant=plant)
-        wall = time.perf_counter() - tic
+        law = _law(self.setup, self.controller)
+        options = SimOptions(integrator=self.integrator)
+        tic, tic_cpu = time.perf_counter(), time.process_time()
+        result = simulate(self.setup.robot, law, self.reference, self.setup.q0, self.setup.v0, options=options, plant=plant)
+        return result, time.perf_counter() - tic, time.process_time() - tic_cpu, plant
+
+    def run_once(self) -> None:
+        """One timed repetition (and the floor on its states)."""
+        result, wall, cpu, plant = self._run()
+        steps = result.t.size - 1
         timing = result.meta["timing"]
-        totals.append(wall / steps * 1e6)
-        ctrls.append(timing["controller"] / steps * 1e6)
-        plants.append(timing["plant"] / steps * 1e6)
-        rtfs.append(float(ref.t[-1]) / wall)
-        floors.append(floor_us(setup, result, integrator, result.meta["simulation"]["substeps_used"], plant))
-    tracemalloc.start()
-    plant = make_plant() if make_plant else None
-    simulate(setup.robot, _law(setup, controller), ref, setup.q0, setup.v0, options=options, plant=plant)
-    peak = tracemalloc.get_traced_memory()[1] / 2**20
-    tracemalloc.stop()
-    total = statistics.median(totals)
-    ctrl, plant_us = statistics.median(ctrls), statistics.median(plants)
-    dq = None
-    if reference_q is not None:
-        rows = min(reference_q.shape[0], result.q.shape[0])
-        dq = float(np.max(np.abs(result.q[:rows] - reference_q[:rows])))
-    row = Row(
-        robot=setup.name,
-        n=setup.robot.n,
-        controller=controller,
-        integrator=integrator,
-        plant=peer,
-        steps=steps,
-        reps=reps,
-        total=total,
-        spread=(max(totals) - min(totals)) / total,
-        ctrl=ctrl,
-        plant_us=plant_us,
-        other=total - ctrl - plant_us,
-        floor=statistics.median(floors),
-        rtf=statistics.median(rtfs),
-        peak_mib=peak,
-        dq_vs_pinocchio=dq,
-    )
-    return row, result.q
+        scale = cpu / wall  # the share of the wall time this process was on a core
+        for key, value in (
+            ("total", cpu / steps * 1e6),
+            ("ctrl", scale * timing["controller"] / steps * 1e6),
+            ("plant", scale * timing["plant"] / steps * 1e6),
+            ("rtf", float(result.t[-1]) / cpu),
+            ("rtf_wall", float(result.t[-1]) / wall),
+            ("floor", floor_us(self.setup, result, self.integrator, result.meta["simulation"]["substeps_used"], plant)),
+        ):
+            self.samples.setdefault(key, []).append(value)
+        self.q = result.q
+
+    def peak_memory(self) -> float:
+        """tracemalloc's peak over one untimed run [MiB]."""
+        tracemalloc.start()
+        try:
+            self._run()
+            return tracemalloc.get_traced_memory()[1] / 2**20
+        finally:
+            tracemalloc.stop()
+
+    def row(self, reference_q: np.ndarray | None = None) -> Row:
+        med = {key: statistics.median(values) for key, values in self.samples.items()}
+        totals = self.samples["total"]
+        dq = None
+        if reference_q is not None and self.q is not None:
+            rows = min(reference_q.shape[0], self.q.shape[0])
+            dq = float(np.max(np.abs(self.q[:rows] - reference_q[:rows])))
+        return Row(
+            robot=self.setup.name,
+            n=self.setup.robot.n,
+            controller=self.controller,
+            integrator=self.integrator,
+            plant=self.plant,
+            steps=self.reference.t.size - 1,
+            reps=len(totals),
+            total=med["total"],
+            spread=(max(totals) - min(totals)) / med["total"],
+            ctrl=med["ctrl"],
+            plant_us=med["plant"],
+            other=med["total"] - med["ctrl"] - med["plant"],
+            floor=med["floor"],
+            rtf=med["rtf"],
+            rtf_wall=med["rtf_wall"],
+            peak_mib=self.peak_memory(),
+            dq_vs_pinocchio=dq,
+        )
 
 
 def _head(ref: Reference, steps: int) -> Reference:
@@ -312,35 +347,57 @@ QUICK = BenchOptions(robots=("planar2", "chain2", "chain8"), integrators=("rk4",
 
 
 def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> list[Row]:
-    """Every configuration of ``options``; peers (when installed) on planar2, ur5 and panda."""
+    """Every configuration of ``options``; peers (when installed) on planar2, ur5 and panda.
+
+    The repetitions go round robin over all configurations (one run of each, then the next
+    round), so a burst of load from other work on the machine lands on many rows a little,
+    not on one row entirely; the medians then compare like with like.
+    """
     installed = peers.available() if options.peers else []
-    rows: list[Row] = []
+    configs: list[Config] = []
     for name in options.robots:
-        setup = make_setup(name, options.duration)
+        setup = make_setup(name, options.duration)  # references (IK) built here, untimed
         for controller in options.controllers:
             for integrator in options.integrators:
-                row, q = measure(setup, controller, integrator, "pinocchio", options.reps)
-                rows.append(row)
-                report(_line(row))
+                configs.append(Config(setup, controller, integrator, "pinocchio", options.reps))
                 if controller != "nsmc" or integrator != "rk4" or name not in NAMED:
                     continue
                 for peer in installed:
                     if peer == "rtb" and name != "planar2":
                         continue  # the toolbox's dynamics: the planar arm only (ms per call)
-                    try:
-                        row, _ = measure(setup, controller, integrator, peer, options.reps if peer == "mujoco" else 1, q)
-                    except NsmcError as exc:
-                        report(f"  {name} {peer}: skipped ({exc})")
-                        continue
-                    rows.append(row)
-                    report(_line(row))
+                    configs.append(Config(setup, controller, integrator, peer, options.reps if peer != "rtb" else 1))
+    for rep in range(options.reps):
+        report(f"round {rep + 1}/{options.reps}: {sum(c.error is None and rep < c.reps for c in configs)} runs")
+        for config in configs:
+            if config.error is not None or rep >= config.reps:
+                continue
+            try:
+                config.run_once()
+            except NsmcError as exc:  # a diverged or unsupported configuration is reported, not timed
+                config.error = str(exc)
+                report(f"  {config.setup.name} {config.controller} {config.integrator} {config.plant}: left out ({exc})")
+    rows = []
+    for config in configs:
+        if config.error is not None:
+            continue
+        ours = next(
+            (
+                c
+                for c in configs
+                if c.plant == "pinocchio"
+                and (c.setup, c.controller, c.integrator) == (config.setup, config.controller, config.integrator)
+            ),
+            None,
+        )
+        rows.append(config.row(ours.q if config.plant != "pinocchio" and ours is not None else None))
+        report(_line(rows[-1]))
     return rows
 
 
 def _line(row: Row) -> str:
     return (
         f"  {row.robot:<8} {row.controller:<4} {row.integrator:<5} {row.plant:<9} {row.total:8.1f} µs/step "
-        f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f}"
+        f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f} (wall {row.rtf_wall:.1f})"
     )
 
 

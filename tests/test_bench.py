@@ -39,7 +39,8 @@ def test_bench_times_every_configuration(rows):
         assert r.total > 0 and r.ctrl > 0 and r.plant_us > 0 and r.floor > 0 and r.peak_mib > 0
         assert r.ctrl + r.plant_us < r.total  # the split never exceeds the whole
         assert r.floor < r.plant_us  # the plant does at least its four aba calls a step
-        assert r.rtf == pytest.approx(0.05 / (r.total * 1e-6 * 50), rel=0.05)
+        assert r.rtf == pytest.approx(0.05 / (r.total * 1e-6 * 50), rel=0.05)  # CPU time
+        assert r.rtf_wall <= 1.05 * r.rtf  # a process never gets more CPU than wall time
 
 
 def test_bench_writes_csv_markdown_and_the_figure(rows, tmp_path):
@@ -83,7 +84,7 @@ def test_bad_chain_and_bench_options_are_errors():
 
 def test_growth_exponent_of_a_linear_cost_is_one():
     rows = [
-        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0) for n in (2, 4, 8)
+        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0) for n in (2, 4, 8)
     ]
     assert [round(e, 12) for _, _, e in bench.growth_exponents(rows)] == [1.0, 1.0]
 
