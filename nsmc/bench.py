@@ -415,23 +415,33 @@ def write(rows: Sequence[Row], folder: Path, figure: bool = True) -> list[Path]:
 
 
 def _figure(rows: Sequence[Row], path: Path) -> Path:
+    """µs per step against n for the RK4 rows: NSMC solid, computed torque dashed."""
     from nsmc.plots import plt  # matplotlib with the Agg backend
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for (controller, integrator), style in zip(sorted({(r.controller, r.integrator) for r in rows}), ("-", "--", ":", "-.")):
-        group = sorted((r for r in rows if (r.controller, r.integrator) == (controller, integrator)), key=lambda r: r.n)
+    rk4 = [r for r in rows if r.integrator == "rk4"] or list(rows)
+    floor_drawn = False
+    for controller, style in (("nsmc", "-"), ("ct", "--")):
+        group = sorted((r for r in rk4 if r.controller == controller), key=lambda r: r.n)
+        if not group:
+            continue
         n = [r.n for r in group]
-        ax.plot(n, [r.total for r in group], "o" + style, color="C0", label=f"total, {controller} {integrator}")
-        ax.plot(n, [r.ctrl for r in group], "s" + style, color="C1", label=f"controller, {controller} {integrator}")
-        ax.plot(n, [r.plant_us for r in group], "^" + style, color="C2", label=f"plant, {controller} {integrator}")
-        ax.plot(n, [r.floor for r in group], "v" + style, color="C3", label=f"floor (aba only), {integrator}")
+        name = "NSMC" if controller == "nsmc" else "computed torque"
+        ax.plot(n, [r.total for r in group], "o" + style, color="C0", label=f"{name}: whole step")
+        ax.plot(n, [r.ctrl for r in group], "s" + style, color="C1", label=f"{name}: controller")
+        ax.plot(n, [r.plant_us for r in group], "^" + style, color="C2", label=f"{name}: plant")
+        if not floor_drawn:
+            ax.plot(n, [r.floor for r in group], "v:", color="C3", label="floor: Pinocchio's aba calls alone")
+            if controller == "nsmc":  # a guide: what linear growth of the controller would look like
+                ax.plot(n, [group[0].ctrl * k / n[0] for k in n], color="0.6", lw=1, label="∝ n (from the controller at n = 2)")
+            floor_drawn = True
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("joints n (generated serial chain)")
-    ax.set_ylabel("µs per control step (median)")
-    ax.set_title("cost of one 1 ms control step against n")
+    ax.set_ylabel("CPU µs per 1 ms control step (median)")
+    ax.set_title(f"cost of one control step against n ({rk4[0].integrator.upper()})")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -84,7 +84,8 @@ def test_bad_chain_and_bench_options_are_errors():
 
 def test_growth_exponent_of_a_linear_cost_is_one():
     rows = [
-        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0) for n in (2, 4, 8)
+        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0)
+        for n in (2, 4, 8)
     ]
     assert [round(e, 12) for _, _, e in bench.growth_exponents(rows)] == [1.0, 1.0]
 

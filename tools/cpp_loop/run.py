@@ -43,7 +43,10 @@ def main() -> None:
     def ptr(a: np.ndarray):
         return np.ascontiguousarray(a, dtype=float).ctypes.data_as(dbl)
 
-    arrays = [np.ascontiguousarray(a, dtype=float) for a in (ref.q, ref.v, ref.a, setup.q0, setup.v0, gains["kd"], gains["alpha"], gains["ki"])]
+    arrays = [
+        np.ascontiguousarray(a, dtype=float)
+        for a in (ref.q, ref.v, ref.a, setup.q0, setup.v0, gains["kd"], gains["alpha"], gains["ki"])
+    ]
     gamma = float(np.asarray(law.params.gamma).ravel()[0])
     k, lam = float(gains["k"][0]), float(gains["lam"][0])
     cpp, cpp_floor, py, py_floor = [], [], [], []
@@ -61,10 +64,18 @@ def main() -> None:
         py_floor.append(floor_us(setup, result, "rk4", 1, None))
     med = statistics.median
     print(f"{args.robot}, NSMC, RK4, {steps} steps, medians of {args.reps}:")
-    print(f"  C++ loop     {med(cpp):7.2f} µs/step, floor (aba in C++) {med(cpp_floor):.2f}, (total - floor)/floor {med(cpp) / med(cpp_floor) - 1:.2f}")
-    print(f"  Python loop  {med(py):7.2f} µs/step, floor (aba from Python) {med(py_floor):.2f}, (total - floor)/floor {med(py) / med(py_floor) - 1:.2f}")
-    print(f"  Python loop over the C++ loop: {med(py) / med(cpp):.1f}x; real-time factors {1e3 / med(cpp):.0f} and {1e3 / med(py):.0f}")
-    print(f"  max |q_cpp - q_nsmc| = {np.abs(out_q - result.q).max():.2e} rad, max |tau_cpp - tau_nsmc| = {np.abs(out_tau - result.tau).max():.2e} N m")
+    print(
+        f"  C++ loop     {med(cpp):7.2f} µs/step, floor (aba in C++) {med(cpp_floor):.2f}, (total - floor)/floor {med(cpp) / med(cpp_floor) - 1:.2f}"
+    )
+    print(
+        f"  Python loop  {med(py):7.2f} µs/step, floor (aba from Python) {med(py_floor):.2f}, (total - floor)/floor {med(py) / med(py_floor) - 1:.2f}"
+    )
+    print(
+        f"  Python loop over the C++ loop: {med(py) / med(cpp):.1f}x; real-time factors {1e3 / med(cpp):.0f} and {1e3 / med(py):.0f}"
+    )
+    print(
+        f"  max |q_cpp - q_nsmc| = {np.abs(out_q - result.q).max():.2e} rad, max |tau_cpp - tau_nsmc| = {np.abs(out_tau - result.tau).max():.2e} N m"
+    )
 
 
 if __name__ == "__main__":
