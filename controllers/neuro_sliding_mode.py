@@ -81,7 +81,7 @@ class NeuroSlidingMode(Controller):
         self.model = robot.model
         self.origin = pin.neutral(robot.model)
         g = self.gains
-        self.kd, self.ki, self.k, self.lam = g["kd"], g["ki"], g["k"], g["lam"]
+        self.kd, self.ki, self.k, self.lam, self.alpha = g["kd"], g["ki"], g["k"], g["lam"], g["alpha"]
         gamma = g["gamma"]
         if p.inertia_scaling:
             H_diag = np.diag(pin.crba(robot.model, robot.model.createData(), q0))
@@ -107,7 +107,7 @@ class NeuroSlidingMode(Controller):
 
     def _alpha(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         if self.tbg is None:
-            return self.gains["alpha"], 0.0
+            return self.alpha, 0.0
         return self.tbg.alpha(t)
 
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:

@@ -78,7 +78,7 @@ class Plant:
         # Without damping and friction τ goes to aba as it is: skips two array operations
         # per stage (τ − 0·q̇ = τ exactly), a third of a microsecond each.
         self.lossless = self.friction is None and not np.any(self.damping)
-        self._factors_for: tuple[float, int] | None = None
+        self._factors_h, self._factors = None, (np.zeros(0),)
         self._bind()
 
     def _bind(self) -> None:
@@ -124,8 +124,8 @@ class Plant:
         element, but numpy skips converting a Python scalar: about 0.2 µs of the 0.5 µs that
         a small product costs, and an RK4 step has eight of them.
         """
-        if self._factors_for != (h, n):
-            self._factors_for = (h, n)
+        if h != self._factors_h or n != self._factors[0].size:
+            self._factors_h = h
             self._factors = tuple(np.full(n, c) for c in (0.5 * h, h, h / 6.0, 2.0))
         return self._factors
 
@@ -197,6 +197,7 @@ def simulate(
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     samples = list(map(RefSample, reference.q, reference.v, reference.a))
     clip_low, clip_high = -limit, limit
+    step, integrator = plant.step, options.integrator
 
     q_meas, v_meas = sensor.measure(q, v)
     controller.reset(controller_robot or robot, 0.0, q_meas, v_meas, samples[0])
@@ -226,7 +227,7 @@ def simulate(
         plant.switch_payload(t)
         applied = tau if disturbance is None else tau + disturbance[k]
         for _ in range(substeps):
-            q, v = plant.step(q, v, applied, h, options.integrator)
+            q, v = step(q, v, applied, h, integrator)
         plant_time += clock() - tic_plant
         # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
         # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
@@ -324,4 +325,5 @@ def _vector_space(model: pin.Model) -> bool:
 def _ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
     """``robot.ee_position`` without updating every other frame (same product oMi · placement)."""
     pin.forwardKinematics(robot.model, robot.data, q)
-    return pin.updateFramePlacement(robot.model, robot.data, robot.ee_frame_id).translation.copy()
+    # a view into the SE3 this call returns (a new object each call), copied by np.array
+    return pin.updateFramePlacement(robot.model, robot.data, robot.ee_frame_id).translation
