@@ -118,7 +118,7 @@ HEADER = (
     "real-time factor (CPU)",
     "real-time factor (wall)",
     "peak mem [MiB]",
-    "max |q − q_pin| [rad]",
+    "max abs(q − q_pin) [rad]",
 )
 
 
