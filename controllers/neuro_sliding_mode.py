@@ -113,6 +113,8 @@ class NeuroSlidingMode(Controller):
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
         """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
         q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else None
+        if self._block_index == (0, 1, 2, 3) and not self._bias:  # eq24, the default: no list to build
+            return np.concatenate((q_t, v, v_r, a_cont))
         values = (q_t, v, v_r, a_cont)
         return np.concatenate([values[i] for i in self._block_index] + list(self._bias))
 

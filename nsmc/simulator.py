@@ -198,6 +198,8 @@ def simulate(
     samples = list(map(RefSample, reference.q, reference.v, reference.a))
     clip_low, clip_high = -limit, limit
     step, integrator = plant.step, options.integrator
+    log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
+    payload = scenario.payload is not None
 
     q_meas, v_meas = sensor.measure(q, v)
     controller.reset(controller_robot or robot, 0.0, q_meas, v_meas, samples[0])
@@ -214,17 +216,18 @@ def simulate(
         tic = clock()
         tau_cmd = controller.compute(t, q_meas, v_meas, samples[k])
         tic_plant = clock()
-        log.ctrl_time[k] = tic_plant - tic
-        log.q[k] = q
-        log.v[k] = v
-        log.tau_cmd[k] = tau_cmd
+        ctrl_time[k] = tic_plant - tic
+        log_q[k] = q
+        log_v[k] = v
+        log_tau_cmd[k] = tau_cmd
         if progress is not None and k % 500 == 0:
             progress(k, steps)
         if k == steps:
             break
         # np.minimum/np.maximum give np.clip's values at a third of its call overhead
         tau = np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd
-        plant.switch_payload(t)
+        if payload:
+            plant.switch_payload(t)
         applied = tau if disturbance is None else tau + disturbance[k]
         for _ in range(substeps):
             q, v = step(q, v, applied, h, integrator)
