@@ -180,7 +180,7 @@ def simulate(
     if q.shape != (robot.nq,) or v.shape != (n,):
         raise BadParameter(f"initial state needs q of size {robot.nq} and v of size {n}, got {q.size} and {v.size}")
 
-    plant = plant or Plant(robot, scenario, options)
+    plant = plant if plant is not None else Plant(robot, scenario, options)
     sensor = Sensor(robot, scenario.sensing, dt)
     ideal = scenario.sensing.ideal
     disturbance = scenario.disturbance_torque(reference.t, n) if scenario.disturbances else None
