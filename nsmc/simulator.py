@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -145,6 +146,29 @@ def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: fl
     return max(1, int(np.ceil(dt * rho)))
 
 
+def _without_cyclic_gc(func: Callable) -> Callable:
+    """Run ``func`` with Python's cyclic garbage collector paused (and restored after).
+
+    The loop makes no reference cycles (its arrays and tuples are freed by reference
+    counting as they go), but the 12 000 reference samples of a 12 s run can trigger a full
+    collection of the whole heap mid-run: measured at about 90 ms, 8 µs per step, once
+    MuJoCo and the Robotics Toolbox are imported (170 000 tracked objects).
+    """
+
+    @functools.wraps(func)
+    def paused(*args, **kwargs):
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return func(*args, **kwargs)
+        finally:
+            if enabled:
+                gc.enable()
+
+    return paused
+
+
+@_without_cyclic_gc
 def simulate(
     robot: Robot,
     controller: Controller,

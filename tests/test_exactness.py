@@ -101,3 +101,25 @@ if __name__ == "__main__":
     if "--write" in sys.argv:
         BASELINE.write_text(json.dumps(_cases(), indent=None, separators=(",", ":")))
         print(f"wrote {BASELINE}")
+
+
+def test_simulate_pauses_the_cyclic_gc_and_restores_it_even_on_divergence():
+    import gc
+
+    robot = nsmc.load_robot("planar2")
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.1, 0.05, duration=0.1, dt=1e-3)
+    seen = []
+    law = nsmc.make_controller("computed_torque")
+    original = law.compute
+
+    def compute(t, q, v, r):
+        seen.append(gc.isenabled())
+        return original(t, q, v, r)
+
+    law.compute = compute
+    nsmc.simulate(robot, law, ref, ref.q[0])
+    assert gc.isenabled() and seen and not any(seen)
+    law = nsmc.make_controller("computed_torque", kp=1e9, kv=1.0)  # diverges at once
+    with pytest.raises(nsmc.NsmcError):
+        nsmc.simulate(robot, law, ref, ref.q[0] + 0.1, options=SimOptions(saturate=False))
+    assert gc.isenabled()
