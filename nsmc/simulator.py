@@ -15,6 +15,7 @@ import functools
 import gc
 import math
 import time
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -146,6 +147,18 @@ def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: fl
     return max(1, int(np.ceil(dt * rho)))
 
 
+#: The RefSamples of each reference, cut once (views into its arrays): a study runs the
+#: same reference hundreds of times, and cutting 12 000 samples costs 0.7 µs per step.
+_SAMPLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _samples(reference: Reference) -> list[RefSample]:
+    samples = _SAMPLES.get(reference)
+    if samples is None:
+        samples = _SAMPLES[reference] = list(map(RefSample, reference.q, reference.v, reference.a))
+    return samples
+
+
 def _without_cyclic_gc(func: Callable) -> Callable:
     """Run ``func`` with Python's cyclic garbage collector paused (and restored after).
 
@@ -216,10 +229,10 @@ def simulate(
 
     # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
     # from the logs after it (same formulas, one pass), and the reference samples are cut
-    # into RefSamples once: a 12 s run is 12 000 steps of a few microseconds each.
+    # into RefSamples once per reference: a 12 s run is 12 000 steps of a few µs each.
     log = Log(steps + 1, robot.nq, n)
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
-    samples = list(map(RefSample, reference.q, reference.v, reference.a))
+    samples = _samples(reference)
     clip_low, clip_high = -limit, limit
     step, integrator = plant.step, options.integrator
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
