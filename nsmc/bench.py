@@ -373,7 +373,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
                 continue
             try:
                 config.run_once()
-            except NsmcError as exc:  # a diverged or unsupported configuration is reported, not timed
+            except (NsmcError, ImportError) as exc:  # diverged, unsupported or a broken peer: reported, not timed
                 config.error = str(exc)
                 report(f"  {config.setup.name} {config.controller} {config.integrator} {config.plant}: left out ({exc})")
     rows = []
