@@ -378,7 +378,7 @@ def run_experiment(
         try:
             observer = observe(spec.label) if observe else None
             result = simulate(
-                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer
+                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer=observer
             )
             error = None
         except SimulationDiverged as exc:
