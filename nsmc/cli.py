@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare, view, sweep, bench.
+"""The ``nsmc`` command: robots, check, run, compare, view, sweep, gains, bench.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -181,6 +181,34 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(args)
 
 
+def cmd_gains(args: argparse.Namespace) -> int:
+    """Matched gains (nsmc.gain_rule) for an experiment's robot at its q_d(0), as TOML."""
+    from nsmc.experiment import load_experiment
+    from nsmc.gain_rule import matched_gains
+    from nsmc.scenario import per_dof
+
+    experiment = load_experiment(Path(args.experiment))
+    robot = experiment.robot
+    try:
+        alpha = per_dof(
+            [float(x) for x in args.alpha.split(",")] if "," in args.alpha else float(args.alpha), robot.n, "--alpha", 0.0
+        )
+        omega = per_dof(
+            [float(x) for x in args.omega.split(",")] if "," in args.omega else float(args.omega), robot.n, "--omega", 0.0
+        )
+    except ValueError:
+        raise NsmcError(f"--alpha and --omega take a number or {robot.n} comma-separated numbers [1/s]") from None
+    q0 = experiment.reference().q[0]
+    names = [x.strip() for x in args.controllers.split(",")] if args.controllers else None
+    print(f"# matched gains for {robot.name} at q_d(0) of {args.experiment}: poles -alpha and -omega per joint")
+    print(f"# alpha = {alpha.tolist()} 1/s, omega = {omega.tolist()} 1/s (omega T should stay <= 0.7)")
+    for name, params in matched_gains(robot, q0, alpha, omega, names).items():
+        print(f'\n[[controllers]]\nname = "{name}"')
+        for key, value in params.items():
+            print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from nsmc import bench
 
@@ -251,6 +279,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="many runs on Dask: grids and random draws over any experiment key, one table")
     sweep_arguments(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")
+    p.add_argument("experiment", help="experiment TOML: its robot, and its reference's start q_d(0) where H(q) is taken")
+    p.add_argument("--alpha", required=True, help="position-error pole alpha [1/s]: one number or one per joint (a,b,...)")
+    p.add_argument("--omega", required=True, help="velocity-loop pole omega [1/s]: one number or one per joint")
+    p.add_argument("--controllers", help="comma-separated controller names (default: every registered one)")
+    p.set_defaults(func=cmd_gains)
 
     p = sub.add_parser("bench", help="time the closed loop: robot x controller x integrator x plant, a table and a figure")
     p.add_argument("--quick", action="store_true", help="planar2 and two small chains, RK4, 0.5 s, 2 repetitions (seconds)")

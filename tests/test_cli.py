@@ -354,3 +354,14 @@ def test_ctrl_c_before_any_run_finishes_writes_nothing(tmp_path):
     assert proc.returncode == 130 and "Traceback" not in err
     assert "no results folder was written" in err
     assert [p.name for p in tmp_path.iterdir()] == ["long.toml"]
+
+
+def test_gains_prints_matched_gains_as_toml_the_compare_files_use():
+    import tomllib
+
+    proc = nsmc("gains", EXPERIMENT, "--alpha", "20", "--omega", "360,690")
+    assert proc.returncode == 0, proc.stderr
+    entries = {c["name"]: c for c in tomllib.loads(proc.stdout)["controllers"]}
+    assert entries["computed_torque"]["kp"] == [7200, 13800] and entries["computed_torque"]["kv"] == [380, 710]
+    assert entries["neuro_sliding_mode"]["kd"] == pytest.approx([298.0, 29.82], rel=1e-3)  # compare_planar2_*.toml
+    assert_one_line_error(nsmc("gains", EXPERIMENT, "--alpha", "20", "--omega", "1,2,3"), "--omega needs 1 or 2 values")
