@@ -51,6 +51,25 @@ def _failed(table: pd.DataFrame) -> str:
 
 
 def _against(table: pd.DataFrame, axis: str, file: Path, name: str) -> Path:
+    def draw(ax, group: pd.DataFrame, column: str, scale: float, controller: str) -> None:
+        stats = group.groupby(axis)[column].agg(["median", "min", "max"]).sort_index() * scale
+        x = stats.index.to_numpy(dtype=float)
+        (line,) = ax.plot(x, stats["median"], marker="o", ms=3, label=controller)
+        if (stats["max"] > stats["min"]).any():
+            ax.fill_between(x, stats["min"], stats["max"], color=line.get_color(), alpha=0.2)
+
+    return _per_controller(table, axis, file, f"{name}: median over draws, shaded min–max", draw)
+
+
+def _scatter(table: pd.DataFrame, axis: str, file: Path, name: str) -> Path:
+    def draw(ax, group: pd.DataFrame, column: str, scale: float, controller: str) -> None:
+        ax.scatter(group[axis], group[column] * scale, s=8, alpha=0.7, label=controller)
+
+    return _per_controller(table, axis, file, f"{name}: one dot per run", draw)
+
+
+def _per_controller(table: pd.DataFrame, axis: str, file: Path, title: str, draw) -> Path:
+    """One row of panels per base, one panel per error, ``draw`` once per controller."""
     ok = table[table["status"] == "ok"]
     bases = list(dict.fromkeys(table["base"]))
     fig, axes = plt.subplots(len(bases), len(ERRORS), figsize=(5.5 * len(ERRORS), 3.6 * len(bases)), squeeze=False)
@@ -58,18 +77,14 @@ def _against(table: pd.DataFrame, axis: str, file: Path, name: str) -> Path:
         for col, (column, label, scale) in enumerate(ERRORS):
             ax = axes[row][col]
             for controller, group in ok[ok["base"] == base].groupby("controller", sort=False):
-                stats = group.groupby(axis)[column].agg(["median", "min", "max"]).sort_index() * scale
-                x = stats.index.to_numpy(dtype=float)
-                (line,) = ax.plot(x, stats["median"], marker="o", ms=3, label=str(controller))
-                if (stats["max"] > stats["min"]).any():
-                    ax.fill_between(x, stats["min"], stats["max"], color=line.get_color(), alpha=0.2)
+                draw(ax, group, column, scale, str(controller))
             ax.set_yscale("log")
             ax.set_xlabel(axis)
             ax.set_ylabel(label)
             ax.grid(True, which="both", alpha=0.3)
-            ax.set_title(f"{base}", fontsize=9)
+            ax.set_title(base, fontsize=9)
         axes[row][0].legend(fontsize=8)
-    fig.suptitle(f"{name}: median over draws, shaded min–max{_failed(table)}", fontsize=10)
+    fig.suptitle(f"{title}{_failed(table)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(file, dpi=110)
     plt.close(fig)
@@ -93,28 +108,6 @@ def _distribution(table: pd.DataFrame, file: Path, name: str) -> Path:
             ax.grid(True, which="both", axis="y", alpha=0.3)
             ax.set_title(base, fontsize=9)
     fig.suptitle(f"{name}: distribution over the draws (box: quartiles, whiskers: 5–95 %){_failed(table)}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(file, dpi=110)
-    plt.close(fig)
-    return file
-
-
-def _scatter(table: pd.DataFrame, axis: str, file: Path, name: str) -> Path:
-    ok = table[table["status"] == "ok"]
-    bases = list(dict.fromkeys(table["base"]))
-    fig, axes = plt.subplots(len(bases), len(ERRORS), figsize=(5.5 * len(ERRORS), 3.6 * len(bases)), squeeze=False)
-    for row, base in enumerate(bases):
-        for col, (column, label, scale) in enumerate(ERRORS):
-            ax = axes[row][col]
-            for controller, group in ok[ok["base"] == base].groupby("controller", sort=False):
-                ax.scatter(group[axis], group[column] * scale, s=8, alpha=0.7, label=str(controller))
-            ax.set_yscale("log")
-            ax.set_xlabel(axis)
-            ax.set_ylabel(label)
-            ax.grid(True, which="both", alpha=0.3)
-            ax.set_title(base, fontsize=9)
-        axes[row][0].legend(fontsize=8)
-    fig.suptitle(f"{name}: one dot per run{_failed(table)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(file, dpi=110)
     plt.close(fig)

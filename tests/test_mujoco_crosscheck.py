@@ -7,22 +7,16 @@ on H(q) and C q̇ + g to machine precision, so what is left is rounding, about 1
 
 from __future__ import annotations
 
-import dataclasses
-
 import mujoco  # not skipped when missing: the test extra installs it, and this check runs in CI
 import numpy as np
 import pinocchio as pin
 import pytest
+from laws import NoParams
 
 import nsmc
 from nsmc.controller import Controller
 from nsmc.peers.mujoco_plant import MujocoPlant, mujoco_model
 from nsmc.simulator import SimOptions
-
-
-@dataclasses.dataclass(frozen=True)
-class NoParams:
-    pass
 
 
 class TorqueProfile(Controller):
