@@ -73,6 +73,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _run_ablation(path, doc, text, args)
     cases = parse_cases(doc, path, text) if "cases" in doc else None
     experiment = cases[0].experiment if cases else parse_experiment(doc, path, text)
+    if args.view and cases:
+        raise NsmcError(f"{path}: --view shows one experiment, this file has [[cases]]; run it, then nsmc view the folder")
     if args.command == "compare" and len(experiment.controllers) < 2 and not cases:
         raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
@@ -88,10 +90,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.view:
             from nsmc.live import run_with_view
 
-            if cases:
-                raise NsmcError(
-                    f"{path}: --view shows one experiment, this file has [[cases]]; run it, then nsmc view the folder"
-                )
             runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
         else:
             runs = run_cases(cases, progress) if cases else run_experiment(experiment, progress)

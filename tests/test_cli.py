@@ -365,3 +365,9 @@ def test_gains_prints_matched_gains_as_toml_the_compare_files_use():
     assert entries["computed_torque"]["kp"] == [7200, 13800] and entries["computed_torque"]["kv"] == [380, 710]
     assert entries["neuro_sliding_mode"]["kd"] == pytest.approx([298.0, 29.82], rel=1e-3)  # compare_planar2_*.toml
     assert_one_line_error(nsmc("gains", EXPERIMENT, "--alpha", "20", "--omega", "1,2,3"), "--omega needs 1 or 2 values")
+
+
+def test_view_refuses_a_case_study_before_running(tmp_path):
+    proc = nsmc("run", REPO / "experiments" / "faults.toml", "--view", "--out", tmp_path / "out")
+    assert_one_line_error(proc, "faults.toml: --view shows one experiment, this file has [[cases]]")
+    assert not (tmp_path / "out").exists()
