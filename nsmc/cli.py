@@ -23,8 +23,15 @@ class Progress:
     def __init__(self, enabled: bool, lines: bool = False) -> None:
         self.enabled, self.lines = enabled, lines
         self.start = time.perf_counter()
+        self.finished: str | None = None  # simulate reports a run's last step twice: say it once
 
     def __call__(self, label: str, k: int, total: int) -> None:
+        if k < total:
+            self.finished = None
+        elif self.finished == label:
+            return
+        else:
+            self.finished = label
         if not self.enabled:
             if self.lines and k >= total:
                 print(f"  {label}: simulated ({time.perf_counter() - self.start:.1f} s)", file=sys.stderr, flush=True)
