@@ -51,6 +51,9 @@ class NeuroSlidingModeParams:
         S_r,j then teaches the Adaline the wrong thing); off by default, as in the paper;
     tau_max: the torque limits [N m] anti-windup uses (0: the effort limits of the model
         given to reset, i.e. the URDF's);
+    leakage: σ-modification σ [1/s] of the Adaline's law, dŴ/dt = −Γ X S_rᵀ − σ Ŵ: bounds the
+        weights' drift when noise in X and S_r correlates (finite-difference velocities);
+        0, the paper's law, by default;
     inertia_scaling: multiply kd and gamma per DOF by H_jj(q0) of the model given to reset
         (a gain rule for robots other than the paper's: reads the diagonal of a nominal H
         once, at the start; off by default, which keeps the law wholly model-free).
@@ -69,6 +72,7 @@ class NeuroSlidingModeParams:
     tbg_delta: float = 1e-3
     inertia_scaling: bool = False
     anti_windup: bool = False
+    leakage: float = 0.0
     tau_max: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
 
 
@@ -87,6 +91,8 @@ class NeuroSlidingMode(Controller):
         p = self.params
         if p.inputs not in INPUT_SETS:
             raise BadParameter(f"controller '{self.name}': unknown input set '{p.inputs}'; choose from {', '.join(INPUT_SETS)}")
+        if not (np.isfinite(p.leakage) and p.leakage >= 0):
+            raise BadParameter(f"controller '{self.name}': leakage must be >= 0 [1/s] (0: the paper's law), got {p.leakage}")
         if p.tbg_time < 0:
             raise BadParameter(f"controller '{self.name}': tbg_time must be >= 0 (0 turns the TBG off), got {p.tbg_time}")
         n = robot.n
@@ -107,6 +113,7 @@ class NeuroSlidingMode(Controller):
         self._bias = (np.ones(1),) if p.bias else ()
         self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, gamma)
         self.sigma = np.zeros(n)
+        self.leakage = p.leakage
         self.tau_max = np.where(g["tau_max"] > 0, g["tau_max"], robot.effort_limit) if p.anti_windup else None
         self.t0 = t0
         alpha, _ = self._alpha(t0)
@@ -163,5 +170,5 @@ class NeuroSlidingMode(Controller):
         t_prev, sign_Sq, x, S_r = self._pending
         dt = t - t_prev
         self.sigma += dt * sign_Sq
-        self.adaline.update(x, S_r, dt)
+        self.adaline.update(x, S_r, dt, self.leakage)
         self._pending = None

@@ -44,7 +44,10 @@ class Adaline:
         """Xᵀ Ŵ, one value per neuron."""
         return np.dot(x, self.weights)  # x @ W, at half of matmul's call overhead on small arrays
 
-    def update(self, x: np.ndarray, error: np.ndarray, dt: float) -> None:
-        """Ŵ ← Ŵ − dt Γ X errorᵀ (eq. 28 with error = S_r, forward Euler)."""
+    def update(self, x: np.ndarray, error: np.ndarray, dt: float, leakage: float = 0.0) -> None:
+        """Ŵ ← Ŵ − dt (Γ X errorᵀ + σ Ŵ): eq. 28 with error = S_r, forward Euler; σ = ``leakage``
+        [1/s] is the σ-modification (0, the paper's law, skips it)."""
+        if leakage:
+            self.weights *= 1.0 - dt * leakage
         # x[:, None] * (...) is np.outer's own product without its Python-level wrapper
         self.weights -= dt * (x[:, None] * (self.gamma * error))

@@ -260,7 +260,7 @@ def test_compare_writes_one_table_and_overlays(tmp_path):
     proc = nsmc("compare", path, "--out", out, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     table = (out / "metrics.md").read_text().splitlines()
-    assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "NSMC (paper gains)", "CT nominal model"]
+    assert [row.split(" | ")[0].strip("| ") for row in table[2:]] == ["NSMC", "NSMC (leakage)", "NSMC (paper gains)"]
     for name in ("overlay_cartesian_error.png", "overlay_torques.png", "metrics.csv"):
         assert (out / name).stat().st_size > 0
 

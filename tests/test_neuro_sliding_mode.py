@@ -87,6 +87,29 @@ def test_anti_windup_holds_sigma_and_the_neuron_of_a_saturated_joint(planar2):
     assert np.abs(free.adaline.weights[:, 0] - w1).max() > 1e-6
 
 
+def test_leakage_decays_the_weights_by_sigma_per_second(planar2):
+    # σ-modification: over each period Ŵ ← Ŵ(1 − Tσ) − TΓ X S_rᵀ; the same steps with and
+    # without leakage differ by exactly the decay of the weights they had.
+    params = dict(kd=[30.0, 1.8], alpha=5.0, ki=0.01, gamma=10.0)
+    leaky = nsmc.make_controller("neuro_sliding_mode", leakage=50.0, **params)
+    plain = nsmc.make_controller("neuro_sliding_mode", **params)
+    q0, v0 = np.array([0.3, 1.2]), np.array([0.1, -0.2])
+    r0 = _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])
+    q1, v1 = np.array([0.5, 1.19]), np.array([0.05, -0.1])
+    r1 = _ref([0.1005, 0.9996], [0.51, -0.38], [1.1, 1.9])
+    for c in (leaky, plain):
+        c.reset(planar2, 0.0, q0, v0, r0)
+        c.compute(0.0, q0, v0, r0)
+        c.compute(1e-3, q1, v1, r1)
+    w1 = plain.adaline.weights.copy()  # the same in both: Ŵ(t0) = 0 decays to 0
+    np.testing.assert_allclose(leaky.adaline.weights, w1, rtol=1e-14)
+    for c in (leaky, plain):
+        c.compute(2e-3, q1, v1, r1)
+    np.testing.assert_allclose(leaky.adaline.weights, plain.adaline.weights - 1e-3 * 50.0 * w1, rtol=1e-12, atol=1e-18)
+    with pytest.raises(BadParameter, match="leakage must be >= 0"):
+        nsmc.make_controller("neuro_sliding_mode", leakage=-1.0).reset(planar2, 0.0, q0, v0, r0)
+
+
 def test_anti_windup_defaults_to_the_urdf_effort_limits(planar2):
     c = nsmc.make_controller("neuro_sliding_mode", anti_windup=True)
     c.reset(planar2, 0.0, np.zeros(2), np.zeros(2), _ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
