@@ -57,8 +57,10 @@ gamma = 10.0
 [[controllers]]
 name = "computed_torque"
 label = "computed torque"
-kp = 400.0
-kv = 40.0
+# slow on purpose (poles at -1): it stays 0.17 to 0.3 rad behind the NSMC after the first
+# tenths of a second, so the two ghosts do not hide each other in a screenshot at any time
+kp = 1.0
+kv = 2.0
 [metrics]
 t_start = 0.5
 """
