@@ -61,6 +61,13 @@ def test_one_step_matches_hand_computation_of_eqs_9_to_28(planar2):
     np.testing.assert_allclose(c.sigma, T * np.sign(S_q1), rtol=1e-14)
 
 
+#: (q, q̇, reference) at t0 and t1 for the anti-windup and leakage steps: joint 1 far off at t1
+TWO_STATES = (
+    (np.array([0.3, 1.2]), np.array([0.1, -0.2]), _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])),
+    (np.array([0.5, 1.19]), np.array([0.05, -0.1]), _ref([0.1005, 0.9996], [0.51, -0.38], [1.1, 1.9])),
+)
+
+
 def test_anti_windup_holds_sigma_and_the_neuron_of_a_saturated_joint(planar2):
     # τ = 0 at t0 (S_q(t0) = 0); at t1 joint 1's command (about 29 N m) is beyond
     # tau_max = 5 N m and joint 2's is not, so the update over [t1, t2] leaves joint 1's σ and
@@ -68,10 +75,7 @@ def test_anti_windup_holds_sigma_and_the_neuron_of_a_saturated_joint(planar2):
     params = dict(kd=[30.0, 1.8], alpha=5.0, ki=0.01, gamma=10.0)
     held = nsmc.make_controller("neuro_sliding_mode", anti_windup=True, tau_max=[5.0, 100.0], **params)
     free = nsmc.make_controller("neuro_sliding_mode", **params)
-    q0, v0 = np.array([0.3, 1.2]), np.array([0.1, -0.2])
-    r0 = _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])
-    q1, v1 = np.array([0.5, 1.19]), np.array([0.05, -0.1])
-    r1 = _ref([0.1005, 0.9996], [0.51, -0.38], [1.1, 1.9])
+    (q0, v0, r0), (q1, v1, r1) = TWO_STATES
     for c in (held, free):
         c.reset(planar2, 0.0, q0, v0, r0)
         c.compute(0.0, q0, v0, r0)
@@ -93,10 +97,7 @@ def test_leakage_decays_the_weights_by_sigma_per_second(planar2):
     params = dict(kd=[30.0, 1.8], alpha=5.0, ki=0.01, gamma=10.0)
     leaky = nsmc.make_controller("neuro_sliding_mode", leakage=50.0, **params)
     plain = nsmc.make_controller("neuro_sliding_mode", **params)
-    q0, v0 = np.array([0.3, 1.2]), np.array([0.1, -0.2])
-    r0 = _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])
-    q1, v1 = np.array([0.5, 1.19]), np.array([0.05, -0.1])
-    r1 = _ref([0.1005, 0.9996], [0.51, -0.38], [1.1, 1.9])
+    (q0, v0, r0), (q1, v1, r1) = TWO_STATES
     for c in (leaky, plain):
         c.reset(planar2, 0.0, q0, v0, r0)
         c.compute(0.0, q0, v0, r0)
