@@ -136,18 +136,29 @@ class Experiment:
         return q0, _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
 
 
-def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
-    schema = SCHEMA[schema_key]
-    where = f"[{schema_key}]" if schema_key else "top level"
+def _schema_type_name(types: tuple[type, ...]) -> str:
+    return " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
+
+
+def check_keys(
+    table: Mapping,
+    keys: Mapping[str, tuple[type, ...]],
+    where: str,
+    path: Path,
+    type_name: Callable[[tuple[type, ...]], str] = _schema_type_name,
+) -> None:
+    """An unknown key (with the nearest valid one) or a value of the wrong type in a TOML
+    table is a BadExperimentFile naming the file, the table (``where``) and the key."""
     for key, value in table.items():
-        if key not in schema:
-            raise BadExperimentFile(
-                f"{path}: unknown key '{key}' in {where}{close_matches(key, schema)}; keys: {', '.join(schema)}"
-            )
-        types = schema[key]
+        if key not in keys:
+            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, keys)}; keys: {', '.join(keys)}")
+        types = keys[key]
         if isinstance(value, bool) and bool not in types or not isinstance(value, types):
-            names = " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
-            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {names}, got {value!r}")
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {type_name(types)}, got {value!r}")
+
+
+def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
+    check_keys(table, SCHEMA[schema_key], f"[{schema_key}]" if schema_key else "top level", path)
 
 
 def _floats(value, size: int, what: str) -> np.ndarray:

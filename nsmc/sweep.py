@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
-from nsmc.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, parse_experiment, read_toml
+from nsmc.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, check_keys, parse_experiment, read_toml
 from nsmc.nominal import KEYS as NOMINAL_KEYS
 from nsmc.registry import controller_class
 
@@ -117,10 +117,7 @@ def _check_type(value: Any, types: tuple[type, ...], what: str, path: Path) -> N
 
 
 def _check_keys(table: Mapping, keys: Mapping[str, tuple[type, ...]], where: str, path: Path) -> None:
-    for key, value in table.items():
-        if key not in keys:
-            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, keys)}; keys: {', '.join(keys)}")
-        _check_type(value, keys[key], f"key '{key}' in {where}", path)
+    check_keys(table, keys, where, path, _type_name)
 
 
 def load_sweep(path: Path | str) -> Sweep:
