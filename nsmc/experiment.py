@@ -239,41 +239,27 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
 
 
 def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
+    def effect(cls: type, table: Any, schema_key: str):
+        """A [scenario.*] table (or an entry of its list) as its dataclass; lists become tuples."""
+        if not isinstance(table, Mapping):
+            raise BadExperimentFile(f"{path}: [{schema_key}] must be a table, got {table!r}")
+        _check_table(table, schema_key, path)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+
     try:
-        payload = None
-        if "payload" in doc:
-            _check_table(doc["payload"], "scenario.payload", path)
-            payload = Payload(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["payload"].items()})
-            payload.add_to(robot, robot.model)  # the frame must exist
-        friction = None
-        if "friction" in doc:
-            _check_table(doc["friction"], "scenario.friction", path)
-            friction = Friction(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["friction"].items()})
-            friction.add_to(robot)  # sizes and signs
-        faults = []
-        for entry in doc.get("actuator_faults", []):
-            _check_table(entry, "scenario.actuator_faults", path)
-            faults.append(ActuatorFault(**entry))
-            faults[-1].dof(robot)  # the joint must exist
-        torque_limit = doc.get("torque_limit")
-        torque_limit = tuple(torque_limit) if isinstance(torque_limit, list) else torque_limit
-        disturbances = []
-        for entry in doc.get("disturbances", []):
-            _check_table(entry, "scenario.disturbances", path)
-            disturbances.append(Disturbance(**{k: tuple(v) if isinstance(v, list) else v for k, v in entry.items()}))
-        sensing = Sensing()
-        if "sensing" in doc:
-            _check_table(doc["sensing"], "scenario.sensing", path)
-            sensing = Sensing(**doc["sensing"])
+        limit = doc.get("torque_limit")
+        scenario = Scenario(
+            payload=effect(Payload, doc["payload"], "scenario.payload") if "payload" in doc else None,
+            friction=effect(Friction, doc["friction"], "scenario.friction") if "friction" in doc else None,
+            torque_limit=tuple(limit) if isinstance(limit, list) else limit,
+            actuator_faults=tuple(effect(ActuatorFault, e, "scenario.actuator_faults") for e in doc.get("actuator_faults", [])),
+            disturbances=tuple(effect(Disturbance, e, "scenario.disturbances") for e in doc.get("disturbances", [])),
+            sensing=effect(Sensing, doc["sensing"], "scenario.sensing") if "sensing" in doc else Sensing(),
+        )
+        scenario.check(robot)  # before any run
     except BadExperimentFile:
         raise
     except (NsmcError, TypeError) as exc:
-        raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
-    scenario = Scenario(payload, friction, torque_limit, tuple(faults), tuple(disturbances), sensing)
-    try:
-        scenario.torque_limits(robot, True)  # sizes and signs, before any run
-        scenario.disturbance_torque(np.zeros(1), robot.n)
-    except NsmcError as exc:
         raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
     return scenario
 

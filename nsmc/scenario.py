@@ -180,6 +180,18 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     sensing: Sensing = Sensing()
 
+    def check(self, robot: Robot) -> None:
+        """BadParameter unless every effect fits ``robot``: the payload's frame, the faulty
+        joints, the sizes and signs of friction, torque limits and disturbances."""
+        if self.payload is not None:
+            self.payload.add_to(robot, robot.model)
+        if self.friction is not None:
+            self.friction.add_to(robot)
+        for fault in self.actuator_faults:
+            fault.dof(robot)
+        self.torque_limits(robot, True)
+        self.disturbance_torque(np.zeros(1), robot.n)
+
     def torque_limits(self, robot: Robot, saturate: bool) -> np.ndarray:
         """|τ| the actuators deliver per DOF [N m]: the URDF's effort limits (when ``saturate``),
         lowered to ``torque_limit`` for actuators weaker than the file says (always applied)."""
