@@ -130,7 +130,10 @@ BAD_EXPERIMENTS = {
         ["unknown joint 'joint3'", "joints: joint1, joint2"],
     ),
     "torque_limit_length": (BASE + "\n[scenario]\ntorque_limit = [1.0, 2.0, 3.0]\n", ["torque_limit needs 1 or 2 values"]),
-    "disturbance_not_table": (BASE + "\n[scenario]\ndisturbances = [1.0]\n", ["[scenario.disturbances] must be a table, got 1.0"]),
+    "disturbance_not_table": (
+        BASE + "\n[scenario]\ndisturbances = [1.0]\n",
+        ["[scenario.disturbances] must be a table, got 1.0"],
+    ),
     "negative_friction": (
         BASE + "\n[scenario.friction]\nviscous = -1.0\n",
         ["friction viscous must be finite and >= 0, got [-1.0, -1.0]"],
