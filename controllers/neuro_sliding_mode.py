@@ -164,7 +164,8 @@ class NeuroSlidingMode(Controller):
         return tau
 
     def _advance(self, t: float) -> None:
-        """Forward Euler over the period that just ended: σ += T sign(S_q), Ŵ −= T Γ X S_rᵀ (28)."""
+        """Forward Euler over the period that just ended: σ += T sign(S_q), Ŵ −= T Γ X S_rᵀ (28)
+        (with leakage σ_l, Ŵ −= T σ_l Ŵ first)."""
         if self._pending is None:
             return
         t_prev, sign_Sq, x, S_r = self._pending

@@ -194,16 +194,17 @@ def cmd_gains(args: argparse.Namespace) -> int:
 
     experiment = load_experiment(Path(args.experiment))
     robot = experiment.robot
+
+    def poles(option: str, text: str):
+        values = [float(x) for x in text.split(",")]
+        return per_dof(values if len(values) > 1 else values[0], robot.n, option, 0.0)
+
     try:
-        alpha = per_dof(
-            [float(x) for x in args.alpha.split(",")] if "," in args.alpha else float(args.alpha), robot.n, "--alpha", 0.0
-        )
-        omega = per_dof(
-            [float(x) for x in args.omega.split(",")] if "," in args.omega else float(args.omega), robot.n, "--omega", 0.0
-        )
+        alpha, omega = poles("--alpha", args.alpha), poles("--omega", args.omega)
     except ValueError:
         raise NsmcError(f"--alpha and --omega take a number or {robot.n} comma-separated numbers [1/s]") from None
-    q0 = experiment.reference().q[0]
+    # q_d(0) alone: two periods of reference give it without the whole circle's IK
+    q0 = dataclasses.replace(experiment, duration=2 * experiment.dt).reference().q[0]
     names = [x.strip() for x in args.controllers.split(",")] if args.controllers else None
     print(f"# matched gains for {robot.name} at q_d(0) of {args.experiment}: poles -alpha and -omega per joint")
     print(f"# alpha = {alpha.tolist()} 1/s, omega = {omega.tolist()} 1/s (omega T should stay <= 0.7)")
