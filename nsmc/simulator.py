@@ -97,9 +97,8 @@ class Plant:
             self._bind()
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g)."""
-        if self.lossless:
-            return pin.aba(self.model, self.data, q, v, tau)
+        """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g) (``forward`` skips the losses
+        when the robot has none)."""
         return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth))
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
