@@ -5,9 +5,11 @@ saturation, the plant with all its substeps, logging, the divergence test) plus 
 the Result from the logs — over the whole reference. Building the robot and the reference
 (inverse kinematics for the circles) is done once per robot, before, and is not timed.
 ``simulate`` splits its own time into the law (``ctrl``), the plant (``plant``) and the rest
-(``other``). The floor is what the plant's Pinocchio calls alone cost: ``pin.aba`` four times
-per RK4 substep (once per Euler substep), replayed on the run's own states in a bare loop.
-For a peer plant the floor column holds that simulator's own stepping cost alone.
+(``other``). The floor is what the plant's Pinocchio calls alone cost: ``aba`` four times
+per RK4 substep (once per Euler substep), replayed on the run's own states in a bare loop,
+from C++ for the native plant (``pinocchio``) and through ``pin.aba`` for the Python one
+(``pinocchio-py``). For a peer plant the floor column holds that simulator's own stepping
+cost alone.
 
 Clocks: the machine this runs on may be shared, and a process that waits for a core still
 sees wall time pass. So the µs columns are CPU time of the process (``time.process_time``;
@@ -34,14 +36,16 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from nsmc import peers
+from nsmc import native_build, peers
 from nsmc.chain import chain_robot
 from nsmc.controller import Controller
 from nsmc.errors import BadParameter, NsmcError, close_matches
 from nsmc.experiment import load_experiment
+from nsmc.plant import INTEGRATORS, NativePlant, Plant, make_plant
 from nsmc.reference import Reference, multisine
 from nsmc.registry import controller_class
 from nsmc.robot import Robot
+from nsmc.scenario import Scenario
 from nsmc.simulator import SimOptions, simulate
 from nsmc.table import render_csv, render_markdown
 
@@ -50,12 +54,14 @@ EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 NAMED = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
 DEFAULT_ROBOTS = ("planar2", "ur5", "panda", "chain2", "chain4", "chain8", "chain16", "chain32")
 CONTROLLERS = ("nsmc", "ct")
-INTEGRATORS = ("rk4", "euler")
 #: computed torque's gains everywhere (those of experiments/paper_computed_torque.toml)
 CT_GAINS = {"kp": 400.0, "kv": 40.0}
 #: NSMC gains for the generated chains: stable for n = 1..32 at T = 1 ms (the chain's light
 #: distal links bound K_d; the chains are there for their cost, not their tracking)
 CHAIN_NSMC = {"kd": 2.0, "alpha": 5.0, "ki": 0.1, "gamma": 0.1}
+#: nsmc's own plants: "pinocchio" is what simulate() uses (the C++ step when it can be built),
+#: "pinocchio-py" the Python step it falls back to (same numbers, bit for bit)
+OURS = {"pinocchio": make_plant, "pinocchio-py": Plant}
 #: the Robotics Toolbox's forward dynamics takes milliseconds a call: its runs are cut short
 RTB_STEPS = 300
 
@@ -186,11 +192,13 @@ def make_setup(name: str, duration: float | None) -> Setup:
     return Setup(name, experiment.robot, ref, q0, v0, laws)
 
 
-def _plant_factory(peer: str, robot: Robot) -> Callable[[], object] | None:
-    if peer == "pinocchio":
-        return None
-    module = importlib.import_module(peers.PEERS[peer][0])
-    if peer == "mujoco":
+def _plant_factory(plant: str, robot: Robot, integrator: str) -> Callable[[], object]:
+    """A maker of the named plant (fresh per run: plants hold their model's workspace)."""
+    if plant in OURS:
+        make = OURS[plant]
+        return lambda: make(robot, Scenario(), SimOptions(integrator=integrator))
+    module = importlib.import_module(peers.PEERS[plant][0])
+    if plant == "mujoco":
         return lambda: module.MujocoPlant(robot)
     return lambda: module.RtbPlant(robot)
 
@@ -201,24 +209,33 @@ def _law(setup: Setup, controller: str) -> Controller:
     return controller_class(name)(**params)
 
 
-def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object | None) -> float:
-    """CPU µs per control step of the plant's own dynamics calls alone, on the run's states."""
+def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object) -> float:
+    """CPU µs per control step of the plant's own dynamics calls alone, on the run's states.
+
+    Each plant's calls are made the way it makes them: the native plant's ``aba`` from C++,
+    the Python plant's ``pin.aba`` (and the toolbox's ``accel``) from Python, MuJoCo's
+    ``mj_step`` from Python.
+    """
     steps = result.t.size - 1
     calls = (4 if integrator == "rk4" else 1) * substeps
-    q, v, tau = list(result.q[:-1]), list(result.v[:-1]), list(result.tau[:-1])
-    if plant is None:
-        model, data, aba = setup.robot.model, setup.robot.model.createData(), pin.aba
+    if isinstance(plant, NativePlant):
         tic = time.process_time()
-        for k in range(steps):
-            for _ in range(calls):
-                aba(model, data, q[k], v[k], tau[k])
+        plant.aba_loop(result.q[:-1], result.v[:-1], result.tau[:-1], calls)
         return (time.process_time() - tic) / steps * 1e6
+    q, v, tau = list(result.q[:-1]), list(result.v[:-1]), list(result.tau[:-1])
     if hasattr(plant, "toolbox_robot"):  # the toolbox's accel, as often as aba would be called
         accel = plant.toolbox_robot.accel
         tic = time.process_time()
         for k in range(steps):
             for _ in range(calls):
                 accel(q[k], v[k], tau[k])
+        return (time.process_time() - tic) / steps * 1e6
+    if isinstance(plant, Plant):
+        model, data, aba = setup.robot.model, setup.robot.model.createData(), pin.aba
+        tic = time.process_time()
+        for k in range(steps):
+            for _ in range(calls):
+                aba(model, data, q[k], v[k], tau[k])
         return (time.process_time() - tic) / steps * 1e6
     import mujoco  # the MuJoCo plant: mj_step alone, substeps times per control step
 
@@ -248,8 +265,7 @@ class Config:
         return _head(self.setup.reference, RTB_STEPS) if self.plant == "rtb" else self.setup.reference
 
     def _run(self):
-        make_plant = _plant_factory(self.plant, self.setup.robot)
-        plant = make_plant() if make_plant else None
+        plant = _plant_factory(self.plant, self.setup.robot, self.integrator)()
         law = _law(self.setup, self.controller)
         options = SimOptions(integrator=self.integrator)
         tic, tic_cpu = time.perf_counter(), time.process_time()
@@ -354,6 +370,11 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
     not on one row entirely; the medians then compare like with like.
     """
     installed = peers.available() if options.peers else []
+    if native_build.plant_module() is not None:
+        report("plant 'pinocchio' is the native C++ step; 'pinocchio-py' is the Python step, for comparison")
+        installed = ["pinocchio-py", *installed]
+    else:
+        report("plant 'pinocchio' is the Python step (the native step is unavailable here)")
     configs: list[Config] = []
     for name in options.robots:
         setup = make_setup(name, options.duration)  # references (IK) built here, untimed
@@ -396,7 +417,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
 
 def _line(row: Row) -> str:
     return (
-        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<5} {row.plant:<9} {row.total:8.1f} µs/step "
+        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<5} {row.plant:<12} {row.total:8.1f} µs/step "
         f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f} (wall {row.rtf_wall:.1f})"
     )
 

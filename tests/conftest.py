@@ -9,3 +9,11 @@ import signal
 # then interrupt nothing. With a handler installed here, subprocesses start with SIGINT at
 # its default and see it as a terminal's Ctrl-C.
 signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def pytest_sessionstart(session) -> None:
+    """Build the native plant step (about 20 s on a fresh machine) before any test runs, so no
+    test's subprocess, with its own timeout, pays for the compile in its place."""
+    from nsmc import native_build
+
+    native_build.plant_module()

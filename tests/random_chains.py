@@ -8,8 +8,14 @@ it is positive definite and meets the triangle inequality by construction.
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
+import pinocchio as pin
 from hypothesis import strategies as st
+
+import nsmc
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
 
@@ -98,3 +104,16 @@ def joints(draw, min_joints: int = 1, max_joints: int = 8) -> list[dict]:
         }
         for kind in types
     ]
+
+
+def load_chain(joint_list: list[dict]) -> nsmc.Robot:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "random_chain.urdf"
+        path.write_text(chain_urdf(joint_list))
+        return nsmc.load_robot(str(path))
+
+
+def random_state(robot: nsmc.Robot, seed: int, speed: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q = pin.integrate(robot.model, pin.neutral(robot.model), rng.uniform(-0.5, 0.5, robot.n))
+    return q, rng.uniform(-speed, speed, robot.n)

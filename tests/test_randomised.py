@@ -10,7 +10,6 @@ exception.
 from __future__ import annotations
 
 import dataclasses
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import pinocchio as pin
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from laws import ZeroTorque
-from random_chains import chain_urdf, joints
+from random_chains import joints, load_chain, random_state
 
 import nsmc
 from nsmc.errors import NsmcError
@@ -27,19 +26,6 @@ from nsmc.registry import controller_class, controller_names
 
 QUICK = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SLOW = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-
-def load_chain(joint_list: list[dict]) -> nsmc.Robot:
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "random_chain.urdf"
-        path.write_text(chain_urdf(joint_list))
-        return nsmc.load_robot(str(path))
-
-
-def random_state(robot: nsmc.Robot, seed: int, speed: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    q = pin.integrate(robot.model, pin.neutral(robot.model), rng.uniform(-0.5, 0.5, robot.n))
-    return q, rng.uniform(-speed, speed, robot.n)
 
 
 def mass_matrix(robot: nsmc.Robot, q: np.ndarray) -> np.ndarray:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from nsmc.errors import BadParameter
+from nsmc.plant import Plant, SimOptions
 from nsmc.robot import Robot
 from nsmc.scenario import Scenario
-from nsmc.simulator import Plant, SimOptions
 
 try:
     import roboticstoolbox

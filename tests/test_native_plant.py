@@ -1,0 +1,190 @@
+"""The native (C++) plant step against the Python one it replaces: the same numbers, bit for bit.
+
+``nsmc.plant.NativePlant`` runs ``Plant.step`` in C++ (nsmc/native/plant_step.cpp). These
+tests hold it to exact equality, not a tolerance: the same RK4 and Euler stages, aba and
+integrate, on named robots (revolute, continuous joints, URDF damping and friction with
+substeps), on random chains, through a payload picked up mid-run and in whole closed loops.
+They also check the build itself: it must succeed here (CI builds it from scratch), two
+processes building at once give one build, and a machine that cannot build falls back to
+the Python step with one line saying why.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from random_chains import joints, load_chain, random_state
+
+import nsmc
+from nsmc import native_build
+from nsmc.experiment import load_experiment
+from nsmc.nominal import nominal_robot
+from nsmc.plant import NativePlant, Plant, SimOptions, auto_substeps, make_plant
+from nsmc.registry import controller_class
+from nsmc.robot import FRICTION_SMOOTHING
+from nsmc.scenario import Payload, Scenario
+from nsmc.simulator import simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def module():
+    built = native_build.plant_module()
+    assert built is not None, "the native plant step did not build here (see the 'nsmc:' line on stderr)"
+    return built
+
+
+def _march(plant: Plant, q: np.ndarray, v: np.ndarray, integrator: str, steps: int, seed: int):
+    """(q, v) after ``steps`` plant steps (h as simulate picks it for T = 1 ms) under a random
+    torque held for 10 steps at a time."""
+    rng = np.random.default_rng(seed)
+    h = 1e-3 / auto_substeps(plant.robot, q, 1e-3, FRICTION_SMOOTHING)
+    for k in range(steps):
+        if k % 10 == 0:
+            tau = rng.uniform(-2.0, 2.0, v.size)
+        q, v = plant.step(q, v, tau, h, integrator)
+    assert np.all(np.isfinite(v)), "the march diverged: equal NaNs would prove nothing"
+    return q, v
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "double_pendulum_continuous", "xarm7"])
+def test_native_step_equals_the_python_step_bit_for_bit(module, name, integrator):
+    robot = nsmc.load_robot(name)
+    python = Plant(robot, Scenario(), SimOptions(integrator=integrator))
+    native = NativePlant(robot, Scenario(), SimOptions(integrator=integrator), module)
+    q0, v0 = random_state(robot, seed=3, speed=1.0)
+    q_py, v_py = _march(python, q0, v0, integrator, 300, seed=5)
+    q_c, v_c = _march(native, q0, v0, integrator, 300, seed=5)
+    assert np.linalg.norm(v_py - v0) > 1e-3  # the state moved: the comparison means something
+    np.testing.assert_array_equal(q_c, q_py)
+    np.testing.assert_array_equal(v_c, v_py)
+
+
+def test_the_named_robots_cover_losses_and_continuous_joints():
+    """What the test above relies on: xarm7 has URDF damping and friction (the lossy branch),
+    double_pendulum_continuous has nq > nv (integrate is not q + v there)."""
+    xarm, pendulum = nsmc.load_robot("xarm7"), nsmc.load_robot("double_pendulum_continuous")
+    assert np.any(xarm.damping) and np.any(xarm.friction)
+    assert pendulum.nq > pendulum.n
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(joints(), st.integers(0, 2**31), st.sampled_from(["rk4", "euler"]))
+def test_native_step_on_random_chains(module, chain, seed, integrator):
+    robot = load_chain(chain)
+    q0, v0 = random_state(robot, seed)
+    q_py, v_py = _march(Plant(robot, Scenario(), SimOptions()), q0, v0, integrator, 50, seed)
+    q_c, v_c = _march(NativePlant(robot, Scenario(), SimOptions(), module), q0, v0, integrator, 50, seed)
+    np.testing.assert_array_equal(q_c, q_py)
+    np.testing.assert_array_equal(v_c, v_py)
+
+
+def test_substeps_in_one_call_equal_substeps_calls(module):
+    robot = nsmc.load_robot("xarm7")
+    native = NativePlant(robot, Scenario(), SimOptions(), module)
+    q, v = random_state(robot, seed=1)
+    tau = np.full(robot.n, 0.5)
+    q1, v1 = q, v
+    for _ in range(7):
+        q1, v1 = native.step(q1, v1, tau, 1e-4, "rk4")
+    q7, v7 = native.step(q, v, tau, 1e-4, "rk4", 7)
+    np.testing.assert_array_equal(q7, q1)
+    np.testing.assert_array_equal(v7, v1)
+
+
+def test_payload_switch_reaches_a_step_bound_before_it(module):
+    """simulate binds plant.step once; the payload must still take effect mid-run."""
+    robot = nsmc.load_robot("planar2")
+    scenario = Scenario(payload=Payload(mass=2.0, t_on=0.05))
+    python, native = Plant(robot, scenario, SimOptions()), NativePlant(robot, scenario, SimOptions(), module)
+    unloaded = NativePlant(robot, Scenario(), SimOptions(), module)
+    step_py, step_c, step_free = python.step, native.step, unloaded.step
+    q, v = robot.neutral() + 0.3, np.zeros(robot.n)
+    states = {"py": (q, v), "c": (q, v), "free": (q, v)}
+    for k in range(100):
+        t = k * 1e-3
+        python.switch_payload(t)
+        native.switch_payload(t)
+        tau = np.array([10.0, 2.0])
+        states = {
+            "py": step_py(*states["py"], tau, 1e-3, "rk4"),
+            "c": step_c(*states["c"], tau, 1e-3, "rk4"),
+            "free": step_free(*states["free"], tau, 1e-3, "rk4"),
+        }
+    np.testing.assert_array_equal(states["c"][0], states["py"][0])
+    np.testing.assert_array_equal(states["c"][1], states["py"][1])
+    assert np.max(np.abs(states["c"][1] - states["free"][1])) > 1e-3  # the payload did change the motion
+
+
+@pytest.mark.parametrize("experiment", ["paper_theorem1", "compare_planar2_payload_midrun", "compare_ur5_payload"])
+def test_whole_closed_loops_are_identical(module, experiment):
+    """The default plant of simulate (native) against the Python plant, every controller."""
+    exp = load_experiment(ROOT / "experiments" / f"{experiment}.toml")
+    exp.duration = 1.0
+    ref = exp.reference()
+    q0, v0 = exp.initial_state(ref)
+    assert exp.scenario.friction is None  # simulate would add it to the robot before its own plant
+    for spec in exp.controllers:
+        runs = []
+        for plant in (None, Plant(exp.robot, exp.scenario, exp.sim)):
+            law = controller_class(spec.name)(**spec.params)
+            known = nominal_robot(exp.robot, spec.nominal)
+            runs.append(simulate(exp.robot, law, ref, q0, v0, exp.scenario, exp.sim, known, plant=plant))
+        np.testing.assert_array_equal(runs[0].q, runs[1].q, err_msg=spec.label)
+        np.testing.assert_array_equal(runs[0].tau, runs[1].tau, err_msg=spec.label)
+    assert isinstance(make_plant(exp.robot, exp.scenario, exp.sim), NativePlant)
+
+
+def _probe(cache: Path, **env: str) -> subprocess.CompletedProcess:
+    """A fresh process asking for the native module with a given cache and environment."""
+    code = "from nsmc import native_build; print(native_build.plant_module() is not None)"
+    environment = {**os.environ, "NSMC_CACHE_DIR": str(cache), **env}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, timeout=600)
+
+
+@pytest.mark.parametrize(
+    ("env", "reason"),
+    [
+        ({"CXX": "no-such-compiler-here"}, "no C++ compiler 'no-such-compiler-here' on PATH"),
+        ({"CXX": "false"}, "the compiler failed"),
+        ({"NSMC_NATIVE": "0"}, None),
+    ],
+)
+def test_without_a_build_the_python_step_is_used_and_the_reason_said_once(tmp_path, env, reason):
+    done = _probe(tmp_path / "cache", **env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
+    lines = [line for line in done.stderr.splitlines() if line.startswith("nsmc:") and "compiling" not in line]
+    if reason is None:  # turned off on purpose: nothing to say
+        assert lines == []
+    else:
+        assert len(lines) == 1 and reason in lines[0] and "using the Python step" in lines[0], done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_two_processes_building_at_once_share_one_build(tmp_path):
+    """A sweep's workers start together: one compiles, the other waits and loads its build."""
+    cache = tmp_path / "cache"
+    environment = {**os.environ, "NSMC_CACHE_DIR": str(cache)}
+    code = "from nsmc import native_build; print(native_build.plant_module() is not None)"
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment)
+        for _ in range(2)
+    ]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    assert [out.strip() for out, _ in outputs] == ["True", "True"]
+    compiled = sum("compiling the native plant step" in err for _, err in outputs)
+    assert compiled == 1, outputs
+    builds = list(cache.glob("native-*/_nsmc_plant*.so"))
+    assert len(builds) == 1
+    assert not list(cache.glob("native-*/tmp*")), "the build's scratch folder was left behind"
