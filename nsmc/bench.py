@@ -363,18 +363,17 @@ QUICK = BenchOptions(robots=("planar2", "chain2", "chain8"), integrators=("rk4",
 
 
 def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> list[Row]:
-    """Every configuration of ``options``; peers (when installed) on planar2, ur5 and panda.
+    """Every configuration of ``options``; on planar2, ur5 and panda (NSMC, RK4) also the
+    comparison plants: the Python step ("pinocchio-py", when "pinocchio" is the native one)
+    and the peers that are installed.
 
     The repetitions go round robin over all configurations (one run of each, then the next
     round), so a burst of load from other work on the machine lands on many rows a little,
     not on one row entirely; the medians then compare like with like.
     """
-    installed = peers.available() if options.peers else []
-    if native_build.plant_module() is not None:
-        report("plant 'pinocchio' is the native C++ step; 'pinocchio-py' is the Python step, for comparison")
-        installed = ["pinocchio-py", *installed]
-    else:
-        report("plant 'pinocchio' is the Python step (the native step is unavailable here)")
+    native = native_build.plant_module() is not None
+    report(f"plant 'pinocchio' is nsmc's {'native C++' if native else 'Python'} step")
+    installed = ([*(["pinocchio-py"] if native else []), *peers.available()]) if options.peers else []
     configs: list[Config] = []
     for name in options.robots:
         setup = make_setup(name, options.duration)  # references (IK) built here, untimed

@@ -18,10 +18,11 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
+from nsmc.cache import cached_circle
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.metrics import MetricOptions, compute_metrics
 from nsmc.nominal import nominal_robot
-from nsmc.reference import PAPER_CIRCLE, Reference, circle, multisine, quintic
+from nsmc.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.registry import controller_class
 from nsmc.result import Result
 from nsmc.robot import Robot, load_robot
@@ -315,7 +316,7 @@ def _reference(robot: Robot, spec: dict[str, Any], duration: float, dt: float, p
         if missing:
             raise BadExperimentFile(f'{path}: circle reference needs {", ".join(sorted(missing))} (or preset = "paper")')
         _only(args, allowed, kind, path)
-        return circle(robot, duration=duration, dt=dt, **args)
+        return cached_circle(robot, duration=duration, dt=dt, **args)
     if kind == "quintic":
         _only(spec, {"start", "goal", "move_time"}, kind, path)
         if "goal" not in spec:

@@ -10,8 +10,8 @@ pytest) wait for one build under a file lock instead of each compiling.
 Python headers), nsmc says why in one line and falls back to the Python step, which gives
 the same results bit for bit (tests/test_native_plant.py), only slower.
 
-Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (default
-``$XDG_CACHE_HOME/nsmc`` or ``~/.cache/nsmc``), ``CXX`` (default ``c++``).
+Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (see
+``nsmc.cache``), ``CXX`` (default ``c++``).
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ from types import ModuleType
 
 import numpy as np
 
+from nsmc.cache import cache_dir
+
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
 MODULE = "_nsmc_plant"
 # What pinocchio's CMake target asks of its users, plus the explicit-instantiation switch so
@@ -54,12 +56,6 @@ FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-w")
 
 class NativeUnavailable(Exception):
     """Why the native step cannot be built here (one line)."""
-
-
-def cache_dir() -> Path:
-    if os.environ.get("NSMC_CACHE_DIR"):
-        return Path(os.environ["NSMC_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsmc"
 
 
 def enabled() -> bool:

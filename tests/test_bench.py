@@ -43,6 +43,15 @@ def test_bench_times_every_configuration(rows):
         assert r.rtf_wall <= 1.05 * r.rtf  # a process never gets more CPU than wall time
 
 
+def test_the_python_step_row_moves_the_robot_exactly_as_the_native_one():
+    options = bench.BenchOptions(robots=("planar2",), controllers=("nsmc",), integrators=("rk4",), reps=1, duration=0.05)
+    rows = {r.plant: r for r in bench.run_bench(options, report=lambda line: None)}
+    assert {"pinocchio", "pinocchio-py", "mujoco"} <= set(rows)
+    assert rows["pinocchio"].dq_vs_pinocchio is None
+    assert rows["pinocchio-py"].dq_vs_pinocchio == 0.0  # bit for bit, over the whole closed loop
+    assert rows["mujoco"].dq_vs_pinocchio < 1e-12
+
+
 def test_bench_writes_csv_markdown_and_the_figure(rows, tmp_path):
     paths = bench.write(rows, tmp_path / "bench")
     assert [p.name for p in paths] == ["bench.csv", "bench.md", "bench_vs_n.png"]
