@@ -373,7 +373,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
     """
     native = native_build.plant_module() is not None
     report(f"plant 'pinocchio' is nsmc's {'native C++' if native else 'Python'} step")
-    installed = ([*(["pinocchio-py"] if native else []), *peers.available()]) if options.peers else []
+    comparisons = [*(["pinocchio-py"] if native else []), *peers.available()] if options.peers else []
     configs: list[Config] = []
     for name in options.robots:
         setup = make_setup(name, options.duration)  # references (IK) built here, untimed
@@ -382,7 +382,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
                 configs.append(Config(setup, controller, integrator, "pinocchio", options.reps))
                 if controller != "nsmc" or integrator != "rk4" or name not in NAMED:
                     continue
-                for peer in installed:
+                for peer in comparisons:
                     if peer == "rtb" and name != "planar2":
                         continue  # the toolbox's dynamics: the planar arm only (ms per call)
                     configs.append(Config(setup, controller, integrator, peer, options.reps if peer != "rtb" else 1))

@@ -300,7 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", help="comma-separated: nsmc, ct (default: both)")
     p.add_argument("--integrators", help="comma-separated: rk4, euler (default: both)")
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: each experiment's; chains 2 s)")
-    p.add_argument("--no-peers", action="store_true", help="skip the comparison plants: the Python step, MuJoCo and the Robotics Toolbox")
+    p.add_argument(
+        "--no-peers", action="store_true", help="skip the comparison plants: the Python step, MuJoCo and the Robotics Toolbox"
+    )
     p.add_argument("--out", default="results/bench", help="folder for bench.csv, bench.md, bench_vs_n.png (files replaced)")
     p.set_defaults(func=cmd_bench)
     return parser

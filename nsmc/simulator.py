@@ -5,7 +5,8 @@ The simulator owns time and the plant. At each control instant t_k it measures t
 limit, and integrates the plant over [t_k, t_k + T] with τ_k held, using ``pin.aba`` on
 the configuration manifold (RK4 or semi-implicit Euler, with optional substeps). The plant
 adds what ``aba`` leaves out: the URDF's viscous damping and smoothed dry friction, the
-payload and the disturbances of the scenario.
+payload and the disturbances of the scenario. The step itself is ``nsmc.plant``'s: in C++
+when it can be built there, else in Python, with the same numbers either way.
 """
 
 from __future__ import annotations
@@ -87,8 +88,9 @@ def simulate(
         reference: samples on the control grid; its spacing is the control period T.
         q0, v0: initial state (nq, nv); v0 defaults to rest.
         progress: called as progress(k, N) now and then.
-        plant: another plant with ``Plant``'s ``step`` and ``switch_payload`` (default: the
-            Pinocchio plant of ``robot`` under ``scenario``); used to compare simulators.
+        plant: another plant with ``Plant``'s ``step`` and ``switch_payload`` (default:
+            ``make_plant``, the Pinocchio plant of ``robot`` under ``scenario``, native when it
+            can be built); used to compare simulators.
         observer: called as observer(k, t_k, q_k) at every step (the live viewer's hook,
             ``nsmc run --view``); None, the default, costs one test per step.
 
