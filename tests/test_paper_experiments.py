@@ -41,3 +41,19 @@ def test_other_robots_meet_the_floors_with_the_default_input_set(name):
     assert max(run.metrics["rms_joint_error"]) <= 1.5e-3
     assert run.metrics["max_cartesian_error"] <= 2e-3
     assert np.all(np.isfinite(run.result.tau))
+
+
+@pytest.mark.parametrize("name", ["xarm7_circle", "z1_circle"])
+def test_damped_arms_track_without_saturating(name):
+    """xArm7 and Z1: URDF damping and dry friction the law does not know. With the gain rule
+    K_d = max(35 H_jj, D_j / 2) and a posture away from collinear axes they track (README
+    "Other robots": they do not meet the UR5's floors; dry friction is what remains)."""
+    experiment = load_experiment(EXPERIMENTS / f"{name}.toml")
+    experiment.duration = 3.0
+    (run,) = run_experiment(experiment)
+    assert run.error is None
+    result, limit = run.result, experiment.robot.effort_limit
+    after = result.t >= 0.5
+    assert not np.any(np.abs(result.tau[after]) >= 0.999 * limit)
+    error = np.abs(result.q - experiment.reference().q)[result.t >= 2.0]
+    assert error.max() <= 0.06
