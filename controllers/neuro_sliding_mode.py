@@ -45,6 +45,12 @@ class NeuroSlidingModeParams:
     gamma: Adaline learning rate Γ (one value, or one per neuron = per DOF);
     k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
     inputs: Adaline input set ('eq24', 'reference', 'state'); bias: add a constant input 1;
+    friction_inputs: add n inputs tanh(q̇_r,j / friction_velocity), so the linear Adaline can
+        learn dry friction (a torque F_j sign(q̇_j), which no linear function of the paper's
+        inputs represents); off by default, as in the paper;
+    friction_velocity: the speed scale of those inputs [rad/s]; at 0.02 rad/s (the plant's
+        own smoothing) the light wrists of the xArm7 and Z1 chattered (8 % and 2 % of the
+        torque's power above 25 Hz), at 0.1 none did;
     tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
     anti_windup: while joint j's command is at or beyond its torque limit, hold σ_j and
         neuron j's weights (the saturated plant does not respond to τ_j, so learning from
@@ -68,6 +74,8 @@ class NeuroSlidingModeParams:
     gamma: float | tuple[float, ...] = gain(10.0)
     inputs: str = "eq24"
     bias: bool = False
+    friction_inputs: bool = False
+    friction_velocity: float = 0.1
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
     inertia_scaling: bool = False
@@ -111,7 +119,12 @@ class NeuroSlidingMode(Controller):
         self.neg_k, self.neg_kd = -self.k, -self.kd
         self._block_index = tuple(("q", "v", "v_r", "a_cont").index(b) for b in self.blocks)
         self._bias = (np.ones(1),) if p.bias else ()
-        self.adaline = Adaline(len(self.blocks) * n + int(p.bias), n, gamma)
+        if p.friction_inputs and not (np.isfinite(p.friction_velocity) and p.friction_velocity > 0):
+            raise BadParameter(f"controller '{self.name}': friction_velocity must be > 0 [rad/s], got {p.friction_velocity}")
+        self.friction_velocity = p.friction_velocity if p.friction_inputs else None
+        extra = int(p.bias) + (n if p.friction_inputs else 0)
+        self._eq24_only = self._block_index == (0, 1, 2, 3) and not extra
+        self.adaline = Adaline(len(self.blocks) * n + extra, n, gamma)
         self.sigma = np.zeros(n)
         self.leakage = p.leakage
         self.tau_max = np.where(g["tau_max"] > 0, g["tau_max"], robot.effort_limit) if p.anti_windup else None
@@ -133,10 +146,11 @@ class NeuroSlidingMode(Controller):
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
         """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
         q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else None
-        if self._block_index == (0, 1, 2, 3) and not self._bias:  # eq24, the default: no list to build
+        if self._eq24_only:  # the default: no list to build
             return np.concatenate((q_t, v, v_r, a_cont))
         values = (q_t, v, v_r, a_cont)
-        return np.concatenate([values[i] for i in self._block_index] + list(self._bias))
+        friction = [np.tanh(v_r / self.friction_velocity)] if self.friction_velocity is not None else []
+        return np.concatenate([values[i] for i in self._block_index] + friction + list(self._bias))
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         self._advance(t)

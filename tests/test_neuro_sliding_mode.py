@@ -130,6 +130,24 @@ def test_adaline_is_sized_from_n_and_the_input_set():
                 assert c.compute(0.0, q, v, ref).shape == (robot.n,)
 
 
+def test_friction_inputs_add_n_inputs_tanh_of_the_reference_velocity(planar2):
+    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
+    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.0, 0.0])
+    plain = nsmc.make_controller("neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01)
+    rough = nsmc.make_controller("neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01, friction_inputs=True, friction_velocity=0.05)
+    for c in (plain, rough):
+        c.reset(planar2, 0.0, q, v, ref)
+        c.compute(0.0, q, v, ref)
+    assert rough.adaline.shape == (5 * 2, 2) and plain.adaline.shape == (4 * 2, 2)
+    _, _, x_plain, _ = plain._pending
+    _, _, x_rough, _ = rough._pending
+    v_r = x_plain[4:6]  # the eq24 blocks are q, v, v_r, a_cont
+    np.testing.assert_array_equal(x_rough[:8], x_plain)
+    np.testing.assert_array_equal(x_rough[8:], np.tanh(v_r / 0.05))
+    with pytest.raises(BadParameter, match="friction_velocity must be > 0"):
+        nsmc.make_controller("neuro_sliding_mode", friction_inputs=True, friction_velocity=0.0).reset(planar2, 0.0, q, v, ref)
+
+
 def test_law_does_not_read_the_model_dynamics(planar2):
     """Scrambling every inertial parameter of the model given to reset changes nothing."""
     ref = circle(planar2, duration=0.3, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)
