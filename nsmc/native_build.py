@@ -68,7 +68,12 @@ def plant_module() -> ModuleType | None:
     if not enabled():
         return None
     try:
-        return _load(_build())
+        path = _build()
+        try:
+            return _load(path)
+        except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
+            path.unlink(missing_ok=True)
+            return _load(_build())
     except NativeUnavailable as reason:
         print(f"nsmc: native plant step unavailable ({reason}); using the Python step (same results, slower)", file=sys.stderr)
         return None
@@ -169,8 +174,8 @@ def _locked(path: Path):
 def _load(path: Path) -> ModuleType:
     loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
     spec = importlib.util.spec_from_file_location(MODULE, path, loader=loader)
-    module = importlib.util.module_from_spec(spec)
     try:
+        module = importlib.util.module_from_spec(spec)  # dlopen happens here
         loader.exec_module(module)
     except ImportError as error:
         raise NativeUnavailable(f"cannot load {path}: {error}") from error

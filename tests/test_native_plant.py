@@ -188,3 +188,15 @@ def test_two_processes_building_at_once_share_one_build(tmp_path):
     builds = list(cache.glob("native-*/_nsmc_plant*.so"))
     assert len(builds) == 1
     assert not list(cache.glob("native-*/tmp*")), "the build's scratch folder was left behind"
+
+
+def test_a_damaged_build_in_the_cache_is_rebuilt(tmp_path):
+    cache = tmp_path / "cache"
+    built = native_build._build()  # this process's build: the key does not depend on the folder
+    damaged = cache / built.parent.name / built.name
+    damaged.parent.mkdir(parents=True)
+    damaged.write_bytes(b"not a shared object")
+    done = _probe(cache)
+    assert done.returncode == 0 and done.stdout.strip() == "True", done.stderr
+    assert "compiling the native plant step" in done.stderr
+    assert damaged.read_bytes()[:4] == b"\x7fELF"
