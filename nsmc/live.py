@@ -34,6 +34,7 @@ def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 700
         with sigterm_as_interrupt(), MeshcatServer(port) as server:
             out(server.announce())
             scene = Scene(server.visualizer(), tracks).build()
+            server.show_legend(Path(folder).resolve().name, scene.legend())
             for warning in scene.warnings:
                 out(f"warning: {warning}")
             for label, colour, trail in scene.legend():
@@ -67,6 +68,7 @@ def run_with_view(experiment, progress=None, rate: float = 1.0, out=print) -> li
         out(server.announce())
         vis = server.visualizer()
         scene = Scene(vis, list(tracks.values())).build()
+        server.show_legend(experiment.name, scene.legend())
         for track in tracks.values():
             scene.pose(track, 0, q0)
         out("open it in a browser: the run starts when one connects (Ctrl-C to stop)")

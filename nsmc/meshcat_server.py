@@ -28,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from nsmc import legend
 from nsmc.errors import ViewerError
 
 HOST = "127.0.0.1"
@@ -58,11 +59,12 @@ class MeshcatServer:
 
     def start(self) -> MeshcatServer:
         args = [sys.executable, "-u", "-m", "nsmc.meshcat_server", "--web-port", str(self.requested_port)]
-        args += ["--zmq-port", str(self.zmq_port), "--parent", str(os.getpid())]
         # stderr to a file: the server writes a line per browser connection (read by
         # ``browsers``); a pipe nobody reads would fill up and block it.
         self._log = tempfile.TemporaryDirectory(prefix="nsmc-meshcat-")
         log = Path(self._log.name) / "server.log"
+        self.legend_file = Path(self._log.name) / "legend.html"
+        args += ["--zmq-port", str(self.zmq_port), "--parent", str(os.getpid()), "--legend-file", str(self.legend_file)]
         # A session of its own: Ctrl-C in the terminal reaches nsmc only, which then stops
         # the server in order (``stop``) instead of both dying at once.
         with open(log, "ab") as stderr:
@@ -87,6 +89,13 @@ class MeshcatServer:
 
         with contextlib.redirect_stdout(io.StringIO()):
             return meshcat.Visualizer(zmq_url=self.zmq_url)
+
+    def show_legend(self, title: str, rows) -> None:
+        """Put the legend (``Scene.legend()``'s rows) on the viewer page; an open page picks it
+        up within half a second."""
+        scratch = self.legend_file.with_suffix(".tmp")
+        scratch.write_text(legend.contents(title, rows), encoding="utf-8")
+        scratch.replace(self.legend_file)
 
     def announce(self) -> str:
         """The lines to print: the URL, and the port taken when the asked one was busy."""
@@ -179,13 +188,49 @@ def sigterm_as_interrupt():
 # --- the child process ---------------------------------------------------------------------
 
 
-def _serve(web_port: int, zmq_port: int, parent: int) -> None:
+#: Injected into meshcat's page: load the legend once nsmc has written it (polling, since
+#: a browser may open the page before the scene is built).
+_LEGEND_LOADER = """<div id="nsmc-legend" hidden></div>
+<script>
+(function poll() {
+  fetch("nsmc-legend.html", {cache: "no-store"})
+    .then(function (r) { if (!r.ok) throw r.status; return r.text(); })
+    .then(function (text) { var box = document.getElementById("nsmc-legend"); box.innerHTML = text; box.hidden = false; })
+    .catch(function () { setTimeout(poll, 500); });
+})();
+</script>
+"""
+
+
+def _serve(web_port: int, zmq_port: int, parent: int, legend_file: Path | None = None) -> None:
     import tornado.ioloop
+    import tornado.web
     from meshcat.servers import zmqserver
+    from tornado.routing import PathMatches, Rule
+
+    class ViewerPage(tornado.web.RequestHandler):
+        """meshcat's index.html with the legend's box and loader added."""
+
+        def get(self):
+            page = (Path(zmqserver.VIEWER_ROOT) / zmqserver.VIEWER_HTML).read_text()
+            extra = f"<style>{legend.CSS}</style>\n{_LEGEND_LOADER}" if legend_file else ""
+            self.set_header("Cache-Control", "no-store")
+            self.write(page.replace("</body>", extra + "</body>", 1))
+
+    class LegendFragment(tornado.web.RequestHandler):
+        def get(self):
+            if legend_file is None or not legend_file.is_file():
+                raise tornado.web.HTTPError(404)  # not built yet: the page asks again
+            self.set_header("Cache-Control", "no-store")
+            self.write(legend_file.read_text(encoding="utf-8"))
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
         def make_app(self):
             app = super().make_app()
+            # before meshcat's own routes (static files, the websocket): the first match wins
+            ours = [(r"/static/(?:index\.html)?", ViewerPage), (r"/static/nsmc-legend\.html", LegendFragment)]
+            router = app.wildcard_router
+            router.rules[:0] = [router.process_rule(Rule(PathMatches(path), handler)) for path, handler in ours]
             listen = app.listen
             app.listen = lambda port, **kwargs: listen(port, address=HOST, **kwargs)
             return app
@@ -215,8 +260,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--web-port", type=int, default=WEB_PORT)
     parser.add_argument("--zmq-port", type=int, default=ZMQ_PORT)
     parser.add_argument("--parent", type=int, default=os.getppid(), help="exit when this process is gone")
+    parser.add_argument("--legend-file", type=Path, help="HTML of the legend, once written (MeshcatServer.show_legend)")
     args = parser.parse_args(argv)
-    _serve(args.web_port, args.zmq_port, args.parent)
+    _serve(args.web_port, args.zmq_port, args.parent, args.legend_file)
 
 
 if __name__ == "__main__":

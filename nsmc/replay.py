@@ -19,6 +19,7 @@ from pathlib import Path
 
 import umsgpack
 
+from nsmc import legend
 from nsmc.viewer import FPS, Scene, Track, tracks_for
 
 _VIEWER_JS = Path(__import__("meshcat").__file__).parent / "viewer" / "dist" / "main.min.js"
@@ -79,27 +80,19 @@ def recording_visualizer():
     return meshcat.Visualizer(window=RecordingWindow())
 
 
-def page(commands: Sequence[bytes], title: str, legend: Sequence[tuple[str, str, str]]) -> str:
+def page(commands: Sequence[bytes], title: str, legend_rows: Sequence[tuple[str, str, str]]) -> str:
     """The HTML page: meshcat's viewer, the commands, a legend, ``#t=SECONDS`` to seek."""
-    items = "".join(
-        f'<div><span style="background:{robot}"></span><span class="line" style="border-color:{trail}"></span>'
-        f"{html.escape(label)}{'' if robot else ' (robot in its own colours; trail)'}</div>"
-        for label, robot, trail in legend
-    )
     return f"""<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>
 body {{ margin: 0; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#nsmc-legend {{ position: absolute; left: 10px; top: 10px; padding: 6px 10px; font: 14px sans-serif;
-  background: rgba(255, 255, 255, 0.85); border-radius: 4px; }}
-#nsmc-legend span {{ display: inline-block; width: 12px; height: 12px; margin-right: 6px; border-radius: 2px; }}
-#nsmc-legend .line {{ border-top: 2px solid #000; height: 0; vertical-align: middle; background: none; }}
+{legend.CSS}
 </style></head>
 <body>
 <div id="meshcat-pane"></div>
-<div id="nsmc-legend"><b>{html.escape(title)}</b>{items}<div><span></span><span class="line"></span>desired path</div></div>
+<div id="nsmc-legend">{legend.contents(title, legend_rows)}</div>
 <script>
 {_VIEWER_JS.read_text()}
 </script>

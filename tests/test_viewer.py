@@ -17,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -261,13 +262,18 @@ def test_live_view_of_a_compare_folder_shows_one_ghost_per_controller(compare_ru
         session.wait_for(r"NSMC: ghost #1f77b4")
         session.wait_for(r"computed torque: ghost #ff7f0e")
         session.wait_for(r"replaying 2 run\(s\) at 0.5x")
+        with urllib.request.urlopen(url + "nsmc-legend.html", timeout=10) as answer:
+            fragment = answer.read().decode()
         pixels = screenshot(url, work / "live_compare.png", real_wait=1.5)
         session.proc.send_signal(signal.SIGTERM)
         session.rest()
     finally:
         session.kill()
+    assert "NSMC" in fragment and "computed torque" in fragment and "desired path" in fragment
+    legend_box = pixels[:80, :260]  # the legend sits top left, a 12 px swatch per run
     for colour in GHOST_COLOURS[:2]:
         assert hue_mask(pixels, hex_rgb(colour)).sum() > FEW, f"no {colour} ghost in the live view"
+        assert hue_mask(legend_box, hex_rgb(colour)).sum() >= 100, f"no {colour} swatch in the live page's legend"
     assert session.proc.returncode == 0
     assert gone(pid)
 
