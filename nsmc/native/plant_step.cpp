@@ -1,6 +1,6 @@
-// The plant step of nsmc.simulator.Plant in C++: one call per step instead of some thirty
+// The plant step of nsmc.plant.Plant in C++: one call per step instead of some thirty
 // small Python/numpy calls. Built and loaded by nsmc/native_build.py, used through
-// nsmc/native_plant.py.
+// nsmc.plant.NativePlant.
 //
 // It is the same arithmetic, not an approximation of it: the same RK4 stages on the
 // manifold (q ⊕ h·q̇ by pinocchio::integrate), the same pinocchio::aba (the instantiation
