@@ -118,6 +118,7 @@ def simulate(
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
     substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
     h = dt / substeps
+    integration = {"substeps_used": substeps, "plant": type(plant).__name__}  # for meta["simulation"]
 
     # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
     # from the logs after it (same formulas, one pass), and the reference samples are cut
@@ -175,12 +176,14 @@ def simulate(
                 f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
             )
             result = _result(
-                robot, controller, reference, log, limit, actuator, scenario, options, substeps, wall_start, plant_time, rows
+                robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
             )
             raise SimulationDiverged(message, result)
     if progress is not None:
         progress(steps, steps)
-    return _result(robot, controller, reference, log, limit, actuator, scenario, options, substeps, wall_start, plant_time, rows)
+    return _result(
+        robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+    )
 
 
 class Log:
@@ -194,7 +197,7 @@ class Log:
 
 
 def _result(
-    robot, controller, reference, log, limit, actuator, scenario, options, substeps, wall_start, plant_time, rows
+    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
 ) -> Result:
     q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]
     q_d, v_d = reference.q[:rows], reference.v[:rows]
@@ -223,7 +226,7 @@ def _result(
         "scenario": dataclasses.asdict(scenario),
         "simulation": {
             **dataclasses.asdict(options),
-            "substeps_used": substeps,
+            **integration,  # substeps_used, and the plant that stepped: NativePlant, Plant or a peer
             "dt": reference.dt,
             "duration": float(reference.t[rows - 1]),
         },

@@ -141,6 +141,7 @@ def test_whole_closed_loops_are_identical(module, experiment):
             runs.append(simulate(exp.robot, law, ref, q0, v0, exp.scenario, exp.sim, known, plant=plant))
         np.testing.assert_array_equal(runs[0].q, runs[1].q, err_msg=spec.label)
         np.testing.assert_array_equal(runs[0].tau, runs[1].tau, err_msg=spec.label)
+        assert [run.meta["simulation"]["plant"] for run in runs] == ["NativePlant", "Plant"]  # recorded in meta.json
     assert isinstance(make_plant(exp.robot, exp.scenario, exp.sim), NativePlant)
 
 
