@@ -66,3 +66,12 @@ def test_sign_law_chatters_and_the_boundary_layer_does_not(nominal):
     assert min(sign["torque_variation_per_s"]) >= 100 * max(ref["torque_variation_per_s"])
     assert max(layer["torque_hf_fraction"]) <= 1e-6
     assert max(layer["torque_variation_per_s"]) <= 2 * max(ref["torque_variation_per_s"])
+
+
+def test_on_the_vertical_arm_the_nsmc_learns_gravity_and_meets_its_floors():
+    """Gravity on both links, unknown to the law: at matched gains the NSMC meets the floors
+    that its paper gains miss there (README "Head to head": 0.0018 against 6.4 mm)."""
+    m = _runs("compare_planar2_vertical", ["NSMC"])["NSMC"]
+    assert max(m["rms_joint_error"]) <= 1.5e-3
+    assert m["max_cartesian_error"] <= 2e-3
+    assert max(m["torque_hf_fraction"]) <= 0.01
