@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -189,7 +190,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_gains(args: argparse.Namespace) -> int:
     """Matched gains (nsmc.gain_rule) for an experiment's robot at its q_d(0), as TOML."""
     from nsmc.experiment import load_experiment
-    from nsmc.gain_rule import matched_gains
+    from nsmc.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
     from nsmc.scenario import per_dof
 
     experiment = load_experiment(Path(args.experiment))
@@ -208,6 +209,14 @@ def cmd_gains(args: argparse.Namespace) -> int:
     names = [x.strip() for x in args.controllers.split(",")] if args.controllers else None
     print(f"# matched gains for {robot.name} at q_d(0) of {args.experiment}: poles -alpha and -omega per joint")
     print(f"# alpha = {alpha.tolist()} 1/s, omega = {omega.tolist()} 1/s (omega T should stay <= 0.7)")
+    rho_t = velocity_loop_rate(robot, q0, omega) * experiment.dt
+    print(
+        f"# coupled velocity loop: rho T = lambda_max(H^-1 K_d) T = {rho_t:.3g} (runs measured were stable up to {STABLE_RHO_T})"
+    )
+    if rho_t > STABLE_RHO_T:
+        print(
+            f"# warning: rho T = {rho_t:.3g} > {STABLE_RHO_T}: the joints' coupling makes this velocity loop faster than any omega; lower omega"
+        )
     for name, params in matched_gains(robot, q0, alpha, omega, names).items():
         print(f'\n[[controllers]]\nname = "{name}"')
         for key, value in params.items():
@@ -318,6 +327,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nsmc: interrupted; no results folder was written for the unfinished run", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `nsmc gains ... | head`: the reader is gone, nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 0
 
 
 if __name__ == "__main__":

@@ -8,7 +8,11 @@ for each law is its ``Controller.matched_gains``; this module evaluates the join
 H_jj at a configuration (the reference's start) and asks every law for its gains.
 
 At T = 1 ms the velocity loop of the model-free laws is stable for ω_j T up to about 0.7
-(K_d T / H_jj is the discrete loop gain), which bounds ω.
+(K_d T / H_jj is the discrete loop gain), which bounds ω, but only where the joints are
+decoupled. The coupled loop H Ṡ_r = −K_d S_r with K_d = diag(ω_j H_jj) runs at rates up to
+ρ = λ_max(H⁻¹ K_d), which can be far above every ω_j: ``velocity_loop_rate``. The runs
+measured (README "Other robots") were stable up to ρT = 0.89 and diverged at 1.30 (xArm7,
+ω = 70) and 1.90 (Z1, ω = 150); the Panda's own ω = 35 gives ρT = 0.83.
 """
 
 from __future__ import annotations
@@ -19,6 +23,9 @@ import pinocchio as pin
 from nsmc.controller import broadcast_gain
 from nsmc.registry import controller_class, controller_names
 from nsmc.robot import Robot
+
+#: ρT up to which every run measured was stable (``nsmc gains`` warns above it)
+STABLE_RHO_T = 0.9
 
 
 def matched_gains(
@@ -40,3 +47,14 @@ def matched_gains(
         rule = controller_class(name).matched_gains(a, w, inertia)
         gains[name] = {key: [float(x) for x in np.broadcast_to(value, robot.n)] for key, value in rule.items()}
     return gains
+
+
+def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float]) -> float:
+    """ρ = λ_max(H⁻¹ diag(ω_j H_jj)) [1/s]: the fastest rate of the coupled velocity loop that
+    the rule's K_d gives at q (ω itself when H is diagonal)."""
+    H = pin.crba(robot.model, robot.model.createData(), q)
+    H = np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
+    kd = broadcast_gain("gain rule", "omega", omega, robot.n) * np.diag(H)
+    # H⁻¹ K_d is similar to the symmetric K_d^½ H⁻¹ K_d^½: real, positive eigenvalues
+    root = np.sqrt(kd)
+    return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))

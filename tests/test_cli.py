@@ -369,6 +369,17 @@ def test_gains_prints_matched_gains_as_toml_the_compare_files_use():
     assert entries["computed_torque"]["kp"] == [7200, 13800] and entries["computed_torque"]["kv"] == [380, 710]
     assert entries["neuro_sliding_mode"]["kd"] == pytest.approx([298.0, 29.82], rel=1e-3)  # compare_planar2_*.toml
     assert_one_line_error(nsmc("gains", EXPERIMENT, "--alpha", "20", "--omega", "1,2,3"), "--omega needs 1 or 2 values")
+    assert "# coupled velocity loop: rho T = lambda_max(H^-1 K_d) T = 0.835" in proc.stdout
+    assert "warning" not in proc.stdout
+
+
+def test_gains_warns_when_the_coupled_velocity_loop_is_too_fast():
+    """xArm7 at ω = 70: ρT = 1.3, and that run diverged (README "Other robots")."""
+    xarm7 = REPO / "experiments" / "xarm7_circle.toml"
+    proc = nsmc("gains", xarm7, "--alpha", "5", "--omega", "70", "--controllers", "neuro_sliding_mode")
+    assert proc.returncode == 0, proc.stderr
+    assert "# warning: rho T = 1.3 > 0.9" in proc.stdout
+    assert "warning" not in nsmc("gains", xarm7, "--alpha", "5", "--omega", "35").stdout
 
 
 def test_view_refuses_a_case_study_before_running(tmp_path):

@@ -12,8 +12,9 @@ import pinocchio as pin
 import pytest
 
 import nsmc
+from nsmc.chain import chain_robot
 from nsmc.errors import BadParameter
-from nsmc.gain_rule import matched_gains
+from nsmc.gain_rule import matched_gains, velocity_loop_rate
 from nsmc.registry import controller_class, controller_names
 
 #: robot -> (alpha, omega) poles [1/s] and extra NSMC parameters, as in the shipped compare files.
@@ -88,6 +89,20 @@ def test_matched_gains_place_the_poles():
             assert g[law]["kd"][j] / h[j] == pytest.approx(omega[j])
     assert g["neuro_sliding_mode"]["alpha"] == [alpha, alpha]
     assert g["slotine_li"]["lam"] == [alpha, alpha]
+
+
+def test_velocity_loop_rate_is_the_fastest_mode_of_the_coupled_loop():
+    robot = nsmc.load_robot("planar2")
+    q = np.array([-0.5, 1.5])
+    H = pin.crba(robot.model, robot.model.createData(), q)
+    H = np.triu(H) + np.triu(H, 1).T
+    omega = np.array([360.0, 690.0])
+    rho = velocity_loop_rate(robot, q, omega)
+    expected = np.max(np.linalg.eigvals(np.linalg.solve(H, np.diag(omega * np.diag(H)))).real)
+    assert rho == pytest.approx(expected, rel=1e-12)
+    assert rho > omega.max()  # the coupling makes the loop faster than any joint's own ω
+    single = chain_robot(1)  # one joint: no coupling, ρ is ω
+    assert velocity_loop_rate(single, single.neutral(), 50.0) == pytest.approx(50.0, rel=1e-12)
 
 
 def test_a_law_without_a_rule_says_so():
