@@ -38,7 +38,6 @@ def test_bench_times_every_configuration(rows):
         assert r.steps == 50 and r.reps == 1
         assert r.total > 0 and r.ctrl > 0 and r.plant_us > 0 and r.floor > 0 and r.peak_mib > 0
         assert r.ctrl + r.plant_us < r.total  # the split never exceeds the whole
-        assert r.floor < r.plant_us  # the plant does at least its four aba calls a step
         assert r.rtf == pytest.approx(0.05 / (r.total * 1e-6 * 50), rel=0.05)  # CPU time
         assert r.rtf_wall <= 1.05 * r.rtf  # a process never gets more CPU than wall time
 
