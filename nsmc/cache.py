@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc import reference as reference_module
+from nsmc.output import write_file
 from nsmc.reference import Reference, circle
 from nsmc.robot import Robot
 
@@ -74,18 +74,15 @@ def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference
 def _store(folder: Path, path: Path, ref: Reference) -> None:
     """Write atomically (a reader sees no file or the whole one); a cache that cannot be
     written is no error, only a slower next run."""
-    scratch = None
+
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as stream:  # a file object: given a path, np.savez would append .npz
+            np.savez(stream, t=ref.t, q=ref.q, v=ref.v, a=ref.a, p=ref.p)
+
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        handle, scratch = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(handle, "wb") as stream:
-            np.savez(stream, t=ref.t, q=ref.q, v=ref.v, a=ref.a, p=ref.p)
-        os.replace(scratch, path)
-        scratch = None
+        write_file(path, save)
         for old in sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime)[:-KEEP]:
             old.unlink(missing_ok=True)
     except OSError:
         pass
-    finally:
-        if scratch is not None:
-            Path(scratch).unlink(missing_ok=True)

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from nsmc import legend
 from nsmc.errors import ViewerError
+from nsmc.output import write_file
 
 HOST = "127.0.0.1"
 ZMQ_PORT = 6000
@@ -93,9 +94,8 @@ class MeshcatServer:
     def show_legend(self, title: str, rows) -> None:
         """Put the legend (``Scene.legend()``'s rows) on the viewer page; an open page picks it
         up within half a second."""
-        scratch = self.legend_file.with_suffix(".tmp")
-        scratch.write_text(legend.contents(title, rows), encoding="utf-8")
-        scratch.replace(self.legend_file)
+        text = legend.contents(title, rows)
+        write_file(self.legend_file, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
     def announce(self) -> str:
         """The lines to print: the URL, and the port taken when the asked one was busy."""

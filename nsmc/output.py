@@ -1,14 +1,16 @@
-"""Results folders, written so that nothing is lost or half-written.
+"""Results folders and files, written so that nothing is lost or half-written.
 
-Everything goes into a temporary sibling folder first, which is renamed into place at the
-end; an existing folder is replaced only with ``overwrite`` (and then only after the new
-one is complete).
+Everything goes into a temporary sibling first, which is renamed into place at the end; an
+existing folder is replaced only with ``overwrite`` (and then only after the new one is
+complete). ``write_file`` does the same for one file.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -46,6 +48,22 @@ def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = F
     else:
         tmp.rename(folder)
     return folder
+
+
+def write_file(path: Path, write: Callable[[Path], None]) -> Path:
+    """Create or replace the file ``path`` atomically: ``write(tmp)`` writes it under a
+    temporary name beside it (unique to this process and thread), which is then renamed onto
+    ``path``. A reader sees the old file or the whole new one; if ``write`` fails, the
+    temporary file is removed and ``path`` is left as it was."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
 
 
 def save_runs(folder: Path, runs: Sequence, experiment_text: str) -> None:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import base64
 import gzip
 import html
-import os
 import struct
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import umsgpack
 
 from nsmc import legend
+from nsmc.output import write_file
 from nsmc.viewer import FPS, Scene, Track, tracks_for
 
 _VIEWER_JS = Path(__import__("meshcat").__file__).parent / "viewer" / "dist" / "main.min.js"
@@ -138,11 +138,7 @@ def write_replay(path: Path, tracks: Sequence[Track], title: str, fps: float = F
     scene = Scene(vis, tracks, fps).build()
     vis.set_animation(scene.animation(), play=True, repetitions=float("inf"))
     text = page(vis.window.commands(), title, scene.legend())
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-    return path, scene.warnings
+    return write_file(path, lambda tmp: tmp.write_text(text, encoding="utf-8")), scene.warnings
 
 
 def write_run_replay(path: Path, runs: Sequence, experiment) -> list[str]:

@@ -9,9 +9,7 @@ is assembled from those files in the sweep's order: one row per point, exactly o
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from typing import Any
 import pandas as pd
 
 from nsmc.errors import BadResults
+from nsmc.output import write_file
 from nsmc.sweep import Point
 
 
@@ -47,10 +46,8 @@ class PointStore:
     def put(self, row: dict[str, Any]) -> None:
         """Store one finished point atomically (write a temporary file, then rename)."""
         self.points.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".", suffix=".tmp", dir=self.points)
-        with os.fdopen(fd, "w") as out:
-            json.dump(row, out, allow_nan=True, default=str)
-        os.replace(tmp, self.points / f"{row['hash']}.json")
+        text = json.dumps(row, allow_nan=True, default=str)
+        write_file(self.points / f"{row['hash']}.json", lambda tmp: tmp.write_text(text))
 
 
 def frame(points: Sequence[Point], axes: Sequence[str], rows: dict[str, dict[str, Any]]) -> pd.DataFrame:
@@ -85,13 +82,10 @@ def write_table(table: pd.DataFrame, folder: Path) -> list[Path]:
     for column in csv.columns:
         if csv[column].map(lambda v: isinstance(v, list)).any():
             csv[column] = csv[column].map(lambda v: json.dumps(v) if isinstance(v, list) else v)
-    written = []
-    for name, write in (("sweep.csv", lambda f: csv.to_csv(f, index=False)), ("sweep.parquet", lambda f: _parquet(table, f))):
-        tmp = folder / f".{name}.tmp"
-        write(tmp)
-        os.replace(tmp, folder / name)
-        written.append(folder / name)
-    return written
+    return [
+        write_file(folder / "sweep.csv", lambda tmp: csv.to_csv(tmp, index=False)),
+        write_file(folder / "sweep.parquet", lambda tmp: _parquet(table, tmp)),
+    ]
 
 
 def _parquet(table: pd.DataFrame, file: Path) -> None:
