@@ -37,9 +37,18 @@ def cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsmc"
 
 
+def key(parts, length: int) -> str:
+    """The first ``length`` hex digits of a SHA-256 over ``parts`` (str or bytes), each ended
+    by a NUL so that text moved from one part to the next changes the key."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part if isinstance(part, bytes) else part.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:length]
+
+
 def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
     """A digest of everything ``circle(robot, duration, dt, **args)`` depends on."""
-    digest = hashlib.sha256()
     parts = (
         robot.model.saveToString(),
         robot.ee_frame,
@@ -49,10 +58,7 @@ def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
         pin.__version__,
         np.__version__,
     )
-    for part in parts:
-        digest.update(part if isinstance(part, bytes) else part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:32]
+    return key(parts, 32)
 
 
 def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference:

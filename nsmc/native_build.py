@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import functools
-import hashlib
 import importlib.machinery
 import importlib.metadata
 import importlib.util
@@ -35,7 +34,7 @@ from types import ModuleType
 
 import numpy as np
 
-from nsmc.cache import cache_dir
+from nsmc import cache
 
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
 MODULE = "_nsmc_plant"
@@ -127,16 +126,12 @@ def _key() -> str:
     import pinocchio as pin
 
     parts = [SOURCE.read_bytes(), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(part if isinstance(part, bytes) else part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:16]
+    return cache.key(parts, 16)
 
 
 def _build() -> Path:
     """The built extension's path (compiled now unless a build with the same key exists)."""
-    folder = cache_dir() / f"native-{_key()}"
+    folder = cache.cache_dir() / f"native-{_key()}"
     target = folder / f"{MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
     if target.exists():
         return target
