@@ -145,11 +145,25 @@ def test_whole_closed_loops_are_identical(module, experiment):
     assert isinstance(make_plant(exp.robot, exp.scenario, exp.sim), NativePlant)
 
 
-def _probe(cache: Path, **env: str) -> subprocess.CompletedProcess:
-    """A fresh process asking for the native module with a given cache and environment."""
+def _start_probe(cache: Path, **env: str) -> subprocess.Popen:
+    """A fresh process asking for the native module (it prints True or False) with a given
+    cache and environment."""
     code = "from nsmc import native_build; print(native_build.plant_module() is not None)"
     environment = {**os.environ, "NSMC_CACHE_DIR": str(cache), **env}
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, timeout=600)
+    return subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment
+    )
+
+
+def _probe(cache: Path, **env: str) -> subprocess.CompletedProcess:
+    """``_start_probe``, waited for."""
+    with _start_probe(cache, **env) as proc:
+        try:
+            stdout, stderr = proc.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
 @pytest.mark.parametrize(
@@ -175,12 +189,7 @@ def test_without_a_build_the_python_step_is_used_and_the_reason_said_once(tmp_pa
 def test_two_processes_building_at_once_share_one_build(tmp_path):
     """A sweep's workers start together: one compiles, the other waits and loads its build."""
     cache = tmp_path / "cache"
-    environment = {**os.environ, "NSMC_CACHE_DIR": str(cache)}
-    code = "from nsmc import native_build; print(native_build.plant_module() is not None)"
-    procs = [
-        subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment)
-        for _ in range(2)
-    ]
+    procs = [_start_probe(cache) for _ in range(2)]
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
     assert [out.strip() for out, _ in outputs] == ["True", "True"]
