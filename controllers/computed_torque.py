@@ -5,7 +5,7 @@ The last two terms compensate the joint damping D and dry friction F the model d
 
 Model-based: H, C q̇ + g come from the model handed to ``reset``, which is the plant's only
 when the experiment says ``nominal = "exact"``; otherwise a nominal model with the stated
-errors (nsmc.nominal).
+errors (nsmc.sim.nominal).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from nsmc.controller import Controller, RefSample, gain
-from nsmc.robot import Robot, joint_losses
+from nsmc.control.controller import Controller, RefSample, gain
+from nsmc.robots.robot import Robot, joint_losses
 
 
 @dataclasses.dataclass(frozen=True)

@@ -23,11 +23,11 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from nsmc.adaline import Adaline
-from nsmc.controller import Controller, RefSample, gain
+from nsmc.control.adaline import Adaline
+from nsmc.control.controller import Controller, RefSample, gain
+from nsmc.control.tbg import TimeBaseGenerator
 from nsmc.errors import BadParameter
-from nsmc.robot import Robot
-from nsmc.tbg import TimeBaseGenerator
+from nsmc.robots.robot import Robot
 
 #: Named Adaline input sets and the blocks of n values each is made of.
 INPUT_SETS = {

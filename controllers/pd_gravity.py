@@ -16,8 +16,8 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from nsmc.controller import Controller, RefSample, gain
-from nsmc.robot import Robot
+from nsmc.control.controller import Controller, RefSample, gain
+from nsmc.robots.robot import Robot
 
 
 @dataclasses.dataclass(frozen=True)

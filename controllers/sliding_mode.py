@@ -20,9 +20,9 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from nsmc.controller import Controller, RefSample, gain
+from nsmc.control.controller import Controller, RefSample, gain
 from nsmc.errors import BadParameter
-from nsmc.robot import Robot
+from nsmc.robots.robot import Robot
 
 
 @dataclasses.dataclass(frozen=True)

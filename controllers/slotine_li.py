@@ -23,9 +23,9 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from nsmc.controller import Controller, RefSample, gain
+from nsmc.control.controller import Controller, RefSample, gain
 from nsmc.errors import BadParameter
-from nsmc.robot import Robot
+from nsmc.robots.robot import Robot
 
 
 def dynamic_parameters(model: pin.Model) -> np.ndarray:

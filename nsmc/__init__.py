@@ -4,15 +4,15 @@ The core a user needs, re-exported: load a robot, build a reference, simulate a 
 measure the Result.
 """
 
-from nsmc.controller import Controller, RefSample, gain
+from nsmc.control.controller import Controller, RefSample, gain
+from nsmc.control.registry import controller_names, make_controller
 from nsmc.errors import NsmcError
-from nsmc.metrics import MetricOptions, compute_metrics
-from nsmc.reference import Reference, circle, multisine, quintic
-from nsmc.registry import controller_names, make_controller
-from nsmc.result import Result
-from nsmc.robot import Robot, available_robots, load_robot
-from nsmc.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
-from nsmc.simulator import SimOptions, simulate
+from nsmc.results.metrics import MetricOptions, compute_metrics
+from nsmc.results.result import Result
+from nsmc.robots.robot import Robot, available_robots, load_robot
+from nsmc.sim.reference import Reference, circle, multisine, quintic
+from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.sim.simulator import SimOptions, simulate
 
 __all__ = [
     "ActuatorFault",

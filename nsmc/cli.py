@@ -15,7 +15,7 @@ from pathlib import Path
 from nsmc.errors import NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment.
-DEFAULT_EXPERIMENT = Path(__file__).resolve().parent.parent / "experiments" / "paper_theorem1.toml"
+DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[1] / "experiments" / "paper_theorem1.toml"
 
 
 class Progress:
@@ -46,7 +46,7 @@ class Progress:
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
-    from nsmc.robot import available_robots, load_robot
+    from nsmc.robots.robot import available_robots, load_robot
 
     print(f"{'robot':<28} {'n':>3} {'nq':>3}  {'source':<20} end-effector frame")
     for name, source in available_robots().items():
@@ -60,7 +60,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from nsmc.robot import load_robot
+    from nsmc.robots.robot import load_robot
 
     lock = args.lock.split(",") if args.lock else None
     robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame)
@@ -70,10 +70,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from nsmc import table
-    from nsmc.cases import parse_cases, run_cases
-    from nsmc.experiment import parse_experiment, read_toml, run_experiment
-    from nsmc.output import ensure_free
+    from nsmc.results import table
+    from nsmc.results.output import ensure_free
+    from nsmc.studies.cases import parse_cases, run_cases
+    from nsmc.studies.experiment import parse_experiment, read_toml, run_experiment
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     doc, text = read_toml(path)
@@ -96,7 +96,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
     try:
         if args.view:
-            from nsmc.live import run_with_view
+            from nsmc.viewer.live import run_with_view
 
             runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
         else:
@@ -115,9 +115,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
     """The results folder, written atomically: runs, tables, figures, replay.html (and a note)."""
-    from nsmc import plots
-    from nsmc.output import save_runs, slug, write_folder
-    from nsmc.replay import write_run_replay
+    from nsmc.results import plots
+    from nsmc.results.output import save_runs, slug, write_folder
+    from nsmc.viewer.replay import write_run_replay
 
     def fill(tmp: Path) -> None:
         save_runs(tmp, runs, experiment.text)
@@ -137,7 +137,7 @@ def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespac
 
 def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: argparse.Namespace) -> int:
     """Ctrl-C: the finished runs go to <folder>.interrupted (never over a complete folder)."""
-    from nsmc import table
+    from nsmc.results import table
 
     if not stop.runs:
         print("nsmc: interrupted before any run finished; no results folder was written", file=sys.stderr)
@@ -154,15 +154,15 @@ def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: arg
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from nsmc.live import view_folder
+    from nsmc.viewer.live import view_folder
 
     view_folder(Path(args.results), args.rate, args.loops, args.port, out=lambda line: print(line, flush=True))
     return 0
 
 
 def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:
-    from nsmc.ablation import parse_ablation, run_ablation, write_tables
-    from nsmc.output import ensure_free, write_folder
+    from nsmc.results.output import ensure_free, write_folder
+    from nsmc.studies.ablation import parse_ablation, run_ablation, write_tables
 
     spec = parse_ablation(doc["ablation"], path)
     folder = Path(args.out) if args.out else Path("results") / path.stem
@@ -182,16 +182,16 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from nsmc.sweep_run import sweep_command
+    from nsmc.studies.sweep.run import sweep_command
 
     return sweep_command(args)
 
 
 def cmd_gains(args: argparse.Namespace) -> int:
-    """Matched gains (nsmc.gain_rule) for an experiment's robot at its q_d(0), as TOML."""
-    from nsmc.experiment import load_experiment
-    from nsmc.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
-    from nsmc.scenario import per_dof
+    """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML."""
+    from nsmc.control.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
+    from nsmc.sim.scenario import per_dof
+    from nsmc.studies.experiment import load_experiment
 
     experiment = load_experiment(Path(args.experiment))
     robot = experiment.robot
@@ -225,7 +225,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from nsmc import bench
+    from nsmc.studies import bench
 
     def items(text: str | None) -> tuple[str, ...] | None:
         return tuple(x.strip() for x in text.split(",") if x.strip()) if text else None
@@ -289,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=7000, help="web port to try first (the next free one is taken)")
     p.set_defaults(func=cmd_view)
 
-    from nsmc.sweep_run import add_arguments as sweep_arguments
+    from nsmc.studies.sweep.run import add_arguments as sweep_arguments
 
     p = sub.add_parser("sweep", help="many runs on Dask: grids and random draws over any experiment key, one table")
     sweep_arguments(p)

@@ -14,6 +14,6 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 def pytest_sessionstart(session) -> None:
     """Build the native plant step (about 20 s on a fresh machine) before any test runs, so no
     test's subprocess, with its own timeout, pays for the compile in its place."""
-    from nsmc import native_build
+    from nsmc.sim import native_build
 
     native_build.plant_module()

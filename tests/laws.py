@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from nsmc.controller import Controller
+from nsmc.control.controller import Controller
 
 
 @dataclasses.dataclass(frozen=True)

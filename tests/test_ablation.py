@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from nsmc.ablation import parse_ablation, run_ablation, table_rows
 from nsmc.errors import BadExperimentFile
+from nsmc.studies.ablation import parse_ablation, run_ablation, table_rows
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 

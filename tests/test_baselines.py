@@ -14,10 +14,10 @@ import nsmc
 from controllers.pd_gravity import PDGravity
 from controllers.sliding_mode import SlidingMode
 from controllers.slotine_li import SlotineLi, dynamic_parameters
-from nsmc.controller import RefSample
+from nsmc.control.controller import RefSample
 from nsmc.errors import BadParameter
-from nsmc.nominal import nominal_robot
-from nsmc.reference import PAPER_CIRCLE
+from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.reference import PAPER_CIRCLE
 
 ROBOTS = ("planar2", "planar2_vertical")
 BASELINES = {

@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from nsmc import bench
-from nsmc.chain import chain_robot, chain_urdf
 from nsmc.errors import BadParameter
+from nsmc.robots.chain import chain_robot, chain_urdf
+from nsmc.studies import bench
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = bench.BenchOptions(

@@ -182,7 +182,7 @@ def test_wrong_type_message_names_the_type_once(tmp_path):
 @pytest.mark.parametrize("case", ["gains_length", "payload_frame", "unknown_controller"])
 def test_experiment_errors_name_the_file_and_come_before_the_run(case, tmp_path):
     from nsmc.errors import NsmcError
-    from nsmc.experiment import load_experiment
+    from nsmc.studies.experiment import load_experiment
 
     path = tmp_path / f"{case}.toml"
     path.write_text(BAD_EXPERIMENTS[case][0])
@@ -229,7 +229,7 @@ def test_run_writes_the_results_folder(paper_run):
     assert "computed torque (exact)" in (out / "metrics.md").read_text()
     assert (out / "metrics.csv").read_text().splitlines()[0].startswith("run,status,")
 
-    from nsmc.result import Result
+    from nsmc.results.result import Result
 
     result = Result.load(run)
     assert result.t.size == 12001 and not result.partial

@@ -1,4 +1,4 @@
-"""Every registered controller on planar2, ur5 and panda, at the gains of nsmc.gain_rule.
+"""Every registered controller on planar2, ur5 and panda, at the gains of nsmc.control.gain_rule.
 
 The rule gives each law the same nominal poles; each must then track a smooth joint-space
 reference from an offset start, with finite torque that stays inside the robot's effort
@@ -12,10 +12,10 @@ import pinocchio as pin
 import pytest
 
 import nsmc
-from nsmc.chain import chain_robot
+from nsmc.control.gain_rule import matched_gains, velocity_loop_rate
+from nsmc.control.registry import controller_class, controller_names
 from nsmc.errors import BadParameter
-from nsmc.gain_rule import matched_gains, velocity_loop_rate
-from nsmc.registry import controller_class, controller_names
+from nsmc.robots.chain import chain_robot
 
 #: robot -> (alpha, omega) poles [1/s] and extra NSMC parameters, as in the shipped compare files.
 POLES = {

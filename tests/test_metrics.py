@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nsmc.metrics import MetricOptions, compute_metrics, high_frequency_fraction, settling_time
-from nsmc.result import Result
+from nsmc.results.metrics import MetricOptions, compute_metrics, high_frequency_fraction, settling_time
+from nsmc.results.result import Result
 
 DT = 1e-3
 

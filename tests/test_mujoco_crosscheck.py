@@ -14,9 +14,9 @@ import pytest
 from laws import NoParams
 
 import nsmc
-from nsmc.controller import Controller
-from nsmc.peers.mujoco_plant import MujocoPlant, mujoco_model
-from nsmc.simulator import SimOptions
+from nsmc.control.controller import Controller
+from nsmc.sim.peers.mujoco_plant import MujocoPlant, mujoco_model
+from nsmc.sim.simulator import SimOptions
 
 
 class TorqueProfile(Controller):

@@ -1,6 +1,6 @@
 """The native (C++) plant step against the Python one it replaces: the same numbers, bit for bit.
 
-``nsmc.plant.NativePlant`` runs ``Plant.step`` in C++ (nsmc/native/plant_step.cpp). These
+``nsmc.sim.plant.NativePlant`` runs ``Plant.step`` in C++ (nsmc/sim/native/plant_step.cpp). These
 tests hold it to exact equality, not a tolerance: the same RK4 and Euler stages, aba and
 integrate, on named robots (revolute, continuous joints, URDF damping and friction with
 substeps), on random chains, through a payload picked up mid-run and in whole closed loops.
@@ -23,14 +23,14 @@ from hypothesis import strategies as st
 from random_chains import joints, load_chain, random_state
 
 import nsmc
-from nsmc import native_build
-from nsmc.experiment import load_experiment
-from nsmc.nominal import nominal_robot
-from nsmc.plant import NativePlant, Plant, SimOptions, auto_substeps, make_plant
-from nsmc.registry import controller_class
-from nsmc.robot import FRICTION_SMOOTHING
-from nsmc.scenario import Payload, Scenario
-from nsmc.simulator import simulate
+from nsmc.control.registry import controller_class
+from nsmc.robots.robot import FRICTION_SMOOTHING
+from nsmc.sim import native_build
+from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.plant import NativePlant, Plant, SimOptions, auto_substeps, make_plant
+from nsmc.sim.scenario import Payload, Scenario
+from nsmc.sim.simulator import simulate
+from nsmc.studies.experiment import load_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -148,7 +148,7 @@ def test_whole_closed_loops_are_identical(module, experiment):
 def _start_probe(cache: Path, **env: str) -> subprocess.Popen:
     """A fresh process asking for the native module (it prints True or False) with a given
     cache and environment."""
-    code = "from nsmc import native_build; print(native_build.plant_module() is not None)"
+    code = "from nsmc.sim import native_build; print(native_build.plant_module() is not None)"
     environment = {**os.environ, "NSMC_CACHE_DIR": str(cache), **env}
     return subprocess.Popen(
         [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment

@@ -7,10 +7,10 @@ import pinocchio as pin
 import pytest
 
 import nsmc
-from nsmc.controller import RefSample
+from nsmc.control.controller import RefSample
+from nsmc.control.tbg import TimeBaseGenerator
 from nsmc.errors import BadParameter
-from nsmc.reference import PAPER_CIRCLE, circle
-from nsmc.tbg import TimeBaseGenerator
+from nsmc.sim.reference import PAPER_CIRCLE, circle
 
 
 @pytest.fixture(scope="module")

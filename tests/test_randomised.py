@@ -20,9 +20,9 @@ from laws import ZeroTorque
 from random_chains import joints, load_chain, random_state
 
 import nsmc
+from nsmc.control.registry import controller_class, controller_names
 from nsmc.errors import NsmcError
-from nsmc.experiment import parse_experiment, run_experiment
-from nsmc.registry import controller_class, controller_names
+from nsmc.studies.experiment import parse_experiment, run_experiment
 
 QUICK = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SLOW = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -24,7 +24,7 @@ import pytest
 
 import nsmc
 from nsmc.errors import BadReference
-from nsmc.reference import PAPER_CIRCLE, PLANES, circle_points
+from nsmc.sim.reference import PAPER_CIRCLE, PLANES, circle_points
 
 DT = 1e-3
 Q_ROUND = 1e-13  # accuracy of q_d in tangent coordinates [rad]

@@ -11,8 +11,8 @@ import pytest
 
 import nsmc
 from nsmc.errors import BadResults
-from nsmc.reference import PAPER_CIRCLE
-from nsmc.result import ARRAYS, FORMAT_VERSION, Result
+from nsmc.results.result import ARRAYS, FORMAT_VERSION, Result
+from nsmc.sim.reference import PAPER_CIRCLE
 
 
 @pytest.fixture(scope="module")

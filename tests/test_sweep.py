@@ -21,9 +21,9 @@ import pytest
 
 from nsmc.cli import main
 from nsmc.errors import BadExperimentFile
-from nsmc.sweep import load_sweep, run_hash
-from nsmc.sweep_run import dask_client, run_point, run_sweep
-from nsmc.sweep_store import PointStore
+from nsmc.studies.sweep.run import dask_client, run_point, run_sweep
+from nsmc.studies.sweep.spec import load_sweep, run_hash
+from nsmc.studies.sweep.store import PointStore
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 

@@ -1,4 +1,4 @@
-"""Tests for nsmc.validate: hostile URDF fixtures, the shipped arms and example-robot-data."""
+"""Tests for nsmc.robots.validate: hostile URDF fixtures, the shipped arms and example-robot-data."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from nsmc.errors import BadRobotFile, FloatingBase, NsmcError
-from nsmc.validate import MAX_BYTES, check_urdf, resolve_mesh
+from nsmc.robots.validate import MAX_BYTES, check_urdf, resolve_mesh
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data"

@@ -24,9 +24,9 @@ import numpy as np
 import pytest
 from browser import centroid, hue_mask, screenshot
 
-from nsmc.meshcat_server import MeshcatServer
-from nsmc.result import Result
-from nsmc.viewer import GHOST_COLOURS, TRAIL_COLOUR, hex_rgb, stage
+from nsmc.results.result import Result
+from nsmc.viewer.scene import GHOST_COLOURS, TRAIL_COLOUR, hex_rgb, stage
+from nsmc.viewer.server import MeshcatServer
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = REPO / "experiments"

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import nsmc
-from nsmc.bench import floor_us, make_setup
+from nsmc.studies.bench import floor_us, make_setup
 
 HERE = Path(__file__).resolve().parent
 

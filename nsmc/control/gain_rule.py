@@ -1,0 +1,60 @@
+"""Matched gains: every controller tuned to the same nominal closed-loop poles.
+
+A fair head-to-head needs one yardstick for "well tuned". nsmc's is pole placement on the
+nominal, decoupled joint loop: each law's gains are chosen so that, with its model (or its
+Adaline, or its adapted parameters) exact, joint j's error has a pole at −α_j (the position
+error, the sliding surface's slope) and one at −ω_j (the faster velocity loop). The rule
+for each law is its ``Controller.matched_gains``; this module evaluates the joint inertias
+H_jj at a configuration (the reference's start) and asks every law for its gains.
+
+At T = 1 ms the velocity loop of the model-free laws is stable for ω_j T up to about 0.7
+(K_d T / H_jj is the discrete loop gain), which bounds ω, but only where the joints are
+decoupled. The coupled loop H Ṡ_r = −K_d S_r with K_d = diag(ω_j H_jj) runs at rates up to
+ρ = λ_max(H⁻¹ K_d), which can be far above every ω_j: ``velocity_loop_rate``. The runs
+measured (README "Other robots") were stable up to ρT = 0.89 and diverged at 1.30 (xArm7,
+ω = 70) and 1.90 (Z1, ω = 150); the Panda's own ω = 35 gives ρT = 0.83.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.control.controller import broadcast_gain
+from nsmc.control.registry import controller_class, controller_names
+from nsmc.robots.robot import Robot
+
+#: ρT up to which every run measured was stable (``nsmc gains`` warns above it)
+STABLE_RHO_T = 0.9
+
+
+def matched_gains(
+    robot: Robot, q: np.ndarray, alpha: float | list[float], omega: float | list[float], names: list[str] | None = None
+) -> dict[str, dict[str, list[float]]]:
+    """Per controller name (default: every registered one), gains with poles −α and −ω.
+
+    Args:
+        robot: the nominal model whose H(q) diagonal sets the inertia per joint.
+        q: configuration (nq) at which H is evaluated, e.g. q_d(0).
+        alpha: position-error pole α [1/s], scalar or one per DOF.
+        omega: velocity-loop pole ω [1/s], scalar or one per DOF.
+    """
+    inertia = np.diag(pin.crba(robot.model, robot.model.createData(), q)).copy()
+    a = broadcast_gain("gain rule", "alpha", alpha, robot.n)
+    w = broadcast_gain("gain rule", "omega", omega, robot.n)
+    gains = {}
+    for name in names or controller_names():
+        rule = controller_class(name).matched_gains(a, w, inertia)
+        gains[name] = {key: [float(x) for x in np.broadcast_to(value, robot.n)] for key, value in rule.items()}
+    return gains
+
+
+def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float]) -> float:
+    """ρ = λ_max(H⁻¹ diag(ω_j H_jj)) [1/s]: the fastest rate of the coupled velocity loop that
+    the rule's K_d gives at q (ω itself when H is diagonal)."""
+    H = pin.crba(robot.model, robot.model.createData(), q)
+    H = np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
+    kd = broadcast_gain("gain rule", "omega", omega, robot.n) * np.diag(H)
+    # H⁻¹ K_d is similar to the symmetric K_d^½ H⁻¹ K_d^½: real, positive eigenvalues
+    root = np.sqrt(kd)
+    return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))

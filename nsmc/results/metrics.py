@@ -1,0 +1,78 @@
+"""The metrics of METHOD.md, computed from a Result only (same definitions for every law).
+
+Over a window [t_a, t_end]: per-joint RMS and max |Δq|; RMS and max Cartesian error;
+settling time; RMS torque per joint and ∫τᵀτ dt; chattering as the total variation of τ per
+second and the fraction of τ's power above 25 Hz; controller µs per step and the run's
+real-time factor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from nsmc.results.result import Result
+
+
+@dataclasses.dataclass(frozen=True)
+class MetricOptions:
+    """Attributes: t_start: window start t_a [s]; cartesian_tol [m] and joint_tol [rad]: settling
+    tolerances; hf_cutoff: the chattering band's lower edge [Hz]."""
+
+    t_start: float = 3.0
+    cartesian_tol: float = 1e-3
+    joint_tol: float = 1e-3
+    hf_cutoff: float = 25.0
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, tol: float) -> float:
+    """First time after which ``error`` stays below ``tol`` to the end; inf if it never does."""
+    above = np.nonzero(error >= tol)[0]
+    if above.size == 0:
+        return float(t[0])
+    last = above[-1]
+    return float(t[last + 1]) if last + 1 < t.size else float("inf")
+
+
+def high_frequency_fraction(signal: np.ndarray, dt: float, cutoff: float) -> np.ndarray:
+    """Per column, the share of the (mean-removed, Hann-windowed) power above ``cutoff`` [Hz]."""
+    x = signal - signal.mean(axis=0)
+    x = x * np.hanning(x.shape[0])[:, None]
+    power = np.abs(np.fft.rfft(x, axis=0)) ** 2
+    freqs = np.fft.rfftfreq(x.shape[0], dt)
+    total = power[1:].sum(axis=0)
+    high = power[freqs > cutoff].sum(axis=0)
+    return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
+
+
+def compute_metrics(result: Result, options: MetricOptions | None = None) -> dict:
+    """All metrics as plain JSON values (lists are per DOF)."""
+    options = options or MetricOptions()
+    t, dt = result.t, result.dt
+    window = t >= options.t_start - 1e-12
+    if window.sum() < 2:
+        window = np.ones_like(t, dtype=bool)
+    e_q = np.abs(result.e_q[window])
+    cart = result.cartesian_error
+    tau = result.tau[window]
+    span = float(t[window][-1] - t[window][0]) or dt
+    joint_err = np.abs(result.e_q).max(axis=1)
+    return {
+        "window": [float(t[window][0]), float(t[window][-1])],
+        "rms_joint_error": np.sqrt(np.mean(e_q**2, axis=0)).tolist(),
+        "max_joint_error": e_q.max(axis=0).tolist(),
+        "rms_joint_velocity_error": np.sqrt(np.mean(result.e_v[window] ** 2, axis=0)).tolist(),
+        "rms_cartesian_error": float(np.sqrt(np.mean(cart[window] ** 2))),
+        "max_cartesian_error": float(cart[window].max()),
+        "settling_time_cartesian": settling_time(t, cart, options.cartesian_tol),
+        "settling_time_joint": settling_time(t, joint_err, options.joint_tol),
+        "rms_torque": np.sqrt(np.mean(tau**2, axis=0)).tolist(),
+        "max_torque": np.abs(tau).max(axis=0).tolist(),
+        "torque_energy": float(np.sum(tau**2) * dt),
+        "torque_variation_per_s": (np.abs(np.diff(tau, axis=0)).sum(axis=0) / span).tolist(),
+        "torque_hf_fraction": high_frequency_fraction(tau, dt, options.hf_cutoff).tolist(),
+        "controller_us_per_step": float(np.mean(result.ctrl_time) * 1e6),
+        "real_time_factor": float(result.meta.get("real_time_factor", float("nan"))),
+        "partial": result.partial,
+    }

@@ -1,0 +1,331 @@
+"""Robots: one loader from a URDF path, a shipped name or an example-robot-data name.
+
+A :class:`Robot` holds the Pinocchio model used as the plant (exact rigid-body dynamics),
+its geometry (loaded on demand, for the viewer), and what a controller or the simulator
+needs to know about the arm: sizes, joint names, limits, damping, friction and the
+end-effector frame. Floating bases are refused; joints can be locked by name to cut a
+fixed-base sub-chain out of a bigger robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+from collections.abc import Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
+from nsmc.robots.validate import check_urdf
+
+#: Robot descriptions this project ships (``urdf/`` at the project's root).
+URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
+
+#: Velocity scale of the tanh that smooths dry friction [rad/s] (the plant's default).
+FRICTION_SMOOTHING = 0.02
+
+
+def joint_losses(
+    damping: np.ndarray, friction: np.ndarray | None, v: np.ndarray, smoothing: float = FRICTION_SMOOTHING
+) -> np.ndarray:
+    """Torque the joints lose to the URDF's ``<dynamics>``: D q̇ + F tanh(q̇ / v_s) [N m].
+
+    ``pin.aba`` and ``pin.rnea`` know neither term; ``friction`` None skips the tanh.
+    """
+    losses = damping * v
+    if friction is not None:
+        losses = losses + friction * np.tanh(v / smoothing)
+    return losses
+
+
+@dataclasses.dataclass(frozen=True)
+class CatalogueEntry:
+    """How to load one example-robot-data robot as a fixed-base arm."""
+
+    urdf: str  #: path below example-robot-data's ``robots/`` folder
+    ee_frame: str  #: end-effector frame
+    lock: tuple[str, ...] = ()  #: joints locked at their neutral value (fingers, grippers)
+
+
+#: example-robot-data robots that are fixed-base arms (or become one by locking joints).
+#: The files are resolved from the installed package, which ships no loader of its own
+#: for every version (DESIGN.md), so the table lives here.
+EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
+    "double_pendulum": CatalogueEntry("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
+    "double_pendulum_continuous": CatalogueEntry("double_pendulum_description/urdf/double_pendulum_continuous.urdf", "link2"),
+    "kinova": CatalogueEntry("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    "panda": CatalogueEntry(
+        "panda_description/urdf/panda.urdf",
+        "panda_hand_tcp",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+    ),
+    "ur3": CatalogueEntry("ur_description/urdf/ur3_robot.urdf", "tool0"),
+    "ur5": CatalogueEntry("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur10": CatalogueEntry("ur_description/urdf/ur10_robot.urdf", "tool0"),
+    "xarm7": CatalogueEntry("xarm_description/urdf/xarm7.urdf", "link_eef"),
+    "z1": CatalogueEntry("z1_description/urdf/z1.urdf", "link06", ("jointGripper",)),
+}
+
+
+def example_robot_data_share() -> Path | None:
+    """The ``share`` folder holding ``example-robot-data/robots``, or None if not installed."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    return share if (share / "example-robot-data" / "robots").is_dir() else None
+
+
+def shipped_robots() -> dict[str, Path]:
+    """Robots in ``urdf/``, by file stem."""
+    return {p.stem: p for p in sorted(URDF_DIR.glob("*.urdf"))}
+
+
+def available_robots() -> dict[str, str]:
+    """Every loadable name and where it comes from ('urdf/' or 'example-robot-data')."""
+    names = {name: "urdf/" for name in shipped_robots()}
+    if example_robot_data_share() is not None:
+        names.update({name: "example-robot-data" for name in EXAMPLE_ROBOTS})
+    return names
+
+
+@dataclasses.dataclass(eq=False)
+class Robot:
+    """A fixed-base arm: the Pinocchio model of the plant and what is known about it.
+
+    Attributes:
+        name: short name (file stem or catalogue name).
+        urdf_path: the URDF the model was built from.
+        model: Pinocchio model (after locking joints).
+        ee_frame: name of the end-effector frame.
+        warnings: what the checks found worth telling but not fatal.
+    """
+
+    name: str
+    urdf_path: Path
+    model: pin.Model
+    ee_frame: str
+    package_dirs: tuple[Path, ...] = ()
+    locked: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    warnings: list[str] = dataclasses.field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.data = self.model.createData()
+        # A link and the fixed joint to it may share a name: prefer the body frame.
+        same = [i for i, f in enumerate(self.model.frames) if f.name == self.ee_frame]
+        bodies = [i for i in same if self.model.frames[i].type == pin.FrameType.BODY]
+        self.ee_frame_id = (bodies or same)[0]
+
+    # --- sizes and names -------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Degrees of freedom (= nv, the tangent-space size every torque and error has)."""
+        return self.model.nv
+
+    @property
+    def nq(self) -> int:
+        """Configuration size (> n when there are continuous joints: cos/sin pairs)."""
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the moving joints, in the model's order."""
+        return [self.model.names[i] for i in range(1, self.model.njoints)]
+
+    @property
+    def dof_names(self) -> list[str]:
+        """One name per velocity coordinate (a joint's name, suffixed when nv > 1)."""
+        names = []
+        for i in range(1, self.model.njoints):
+            nv = self.model.joints[i].nv
+            base = self.model.names[i]
+            names += [base] if nv == 1 else [f"{base}[{k}]" for k in range(nv)]
+        return names
+
+    # --- what the URDF declares -------------------------------------------------------
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Torque bound per DOF [N m or N]; inf where the URDF gives none (0 means none)."""
+        lim = np.array(self.model.upperEffortLimit, dtype=float)
+        return np.where(lim > 0, lim, np.inf)
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """Speed bound per DOF [rad/s or m/s]; inf where the URDF gives none."""
+        lim = np.array(self.model.upperVelocityLimit, dtype=float)
+        return np.where(lim > 0, lim, np.inf)
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Viscous damping per DOF from ``<dynamics damping>`` [N m s/rad]."""
+        return np.array(self.model.damping, dtype=float)
+
+    @property
+    def friction(self) -> np.ndarray:
+        """Dry (Coulomb) friction per DOF from ``<dynamics friction>`` [N m]."""
+        return np.array(self.model.upperDryFrictionLimit, dtype=float)
+
+    @property
+    def masses(self) -> dict[str, float]:
+        """Mass of each moving body [kg] (fixed links merged into their parent)."""
+        return {self.model.names[i]: float(self.model.inertias[i].mass) for i in range(1, self.model.njoints)}
+
+    def neutral(self) -> np.ndarray:
+        """The model's neutral configuration (zero angles; cos=1, sin=0 for continuous joints)."""
+        return pin.neutral(self.model)
+
+    # --- kinematics --------------------------------------------------------------------
+    def ee_position(self, q: np.ndarray) -> np.ndarray:
+        """End-effector frame position in the world [m] at configuration q."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.ee_frame_id].translation.copy()
+
+    # --- geometry (viewer only, so loaded on demand: meshes are slow to read) ----------
+    @cached_property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry, reduced like the model when joints are locked."""
+        return self._geometry(pin.GeometryType.VISUAL)
+
+    def _geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
+        full = pin.buildModelFromUrdf(str(self.urdf_path))
+        geom = pin.buildGeomFromUrdf(full, str(self.urdf_path), kind, package_dirs=[str(d) for d in self.package_dirs])
+        if not self.locked:
+            return geom
+        ids = [full.getJointId(name) for name in self.locked]
+        q_lock = _lock_configuration(full, self.locked)
+        _, (reduced,) = pin.buildReducedModel(full, [geom], ids, q_lock)
+        return reduced
+
+    def copy_with_model(self, model: pin.Model) -> Robot:
+        """The same robot with another model (e.g. a nominal model with wrong parameters)."""
+        return dataclasses.replace(self, model=model, warnings=list(self.warnings))
+
+    def summary(self) -> str:
+        """A human-readable description: joints, sizes, masses, limits, end effector, warnings."""
+        lines = [
+            f"robot {self.name}  ({self.urdf_path})",
+            f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'",
+            f"  total moving mass {sum(self.masses.values()):.3f} kg",
+        ]
+        if self.locked:
+            lines.append("  locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
+        lines.append(
+            f"  {'joint':<28} {'type':<12} {'mass[kg]':>9} {'lower':>9} {'upper':>9} {'effort':>8} {'vel':>7} {'damp':>6} {'fric':>6}"
+        )
+        for j in range(1, self.model.njoints):
+            joint = self.model.joints[j]
+            iq, iv = joint.idx_q, joint.idx_v
+            kind = joint.shortname().replace("JointModel", "")
+            lo = self.model.lowerPositionLimit[iq] if joint.nq == joint.nv else -np.inf
+            hi = self.model.upperPositionLimit[iq] if joint.nq == joint.nv else np.inf
+            lines.append(
+                f"  {self.model.names[j]:<28} {kind:<12} {self.model.inertias[j].mass:>9.3f} {lo:>9.3g} {hi:>9.3g}"
+                f" {self.effort_limit[iv]:>8.3g} {self.velocity_limit[iv]:>7.3g} {self.damping[iv]:>6.3g} {self.friction[iv]:>6.3g}"
+            )
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+def _lock_configuration(model: pin.Model, locked: Mapping[str, float]) -> np.ndarray:
+    """Neutral configuration with the locked joints set to their given values."""
+    q = pin.neutral(model)
+    for name, value in locked.items():
+        joint = model.joints[model.getJointId(name)]
+        if joint.nq == 1:
+            q[joint.idx_q] = value
+    return q
+
+
+def _resolve(spec: str | Path) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None]:
+    """(name, urdf path, package dirs, catalogue entry) for a path or a robot name."""
+    path = Path(spec).expanduser()
+    share = example_robot_data_share()
+    package_dirs = (share,) if share is not None else ()
+    if path.suffix.lower() == ".urdf" or path.exists():
+        if not path.is_file():
+            raise UnknownRobot(f"{spec}: no such file")
+        return path.stem, path.resolve(), (path.resolve().parent, *package_dirs), None
+    name = str(spec)
+    shipped = shipped_robots()
+    if name in shipped:
+        return name, shipped[name], (URDF_DIR, *package_dirs), None
+    if name in EXAMPLE_ROBOTS:
+        if share is None:
+            raise UnknownRobot(f"robot '{name}' needs example-robot-data: pip install 'example-robot-data>=4.3,<5'")
+        entry = EXAMPLE_ROBOTS[name]
+        urdf = share / "example-robot-data" / "robots" / entry.urdf
+        return name, urdf, package_dirs, entry
+    choices = sorted(set(shipped) | set(EXAMPLE_ROBOTS))
+    raise UnknownRobot(f"unknown robot '{name}'{close_matches(name, choices)}; known robots: {', '.join(choices)}")
+
+
+def load_robot(
+    spec: str | Path,
+    lock: Sequence[str] | Mapping[str, float] | None = None,
+    ee_frame: str | None = None,
+) -> Robot:
+    """Load a fixed-base robot for exact-dynamics simulation.
+
+    Args:
+        spec: a URDF path, a name in ``urdf/`` (e.g. ``planar2``) or an example-robot-data
+            name (e.g. ``ur5``, ``panda``).
+        lock: joints to lock (names, held at 0, or a mapping name -> value [rad or m]);
+            None uses the catalogue's default (e.g. Panda's fingers), ``[]`` locks nothing.
+        ee_frame: end-effector frame; default: the catalogue's, else the deepest frame.
+
+    Raises:
+        UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
+    """
+    name, urdf, package_dirs, entry = _resolve(spec)
+    if lock is None:
+        lock = entry.lock if entry else ()
+    locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
+    warnings = check_urdf(urdf, package_dirs, lock=tuple(locked))
+    try:
+        model = pin.buildModelFromUrdf(str(urdf))
+    except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail
+        raise BadRobotFile(f"{urdf}: Pinocchio cannot build a model: {exc}") from None
+    if locked:
+        model = _lock_joints(model, locked, urdf)
+    _refuse_floating_base(model, urdf)
+    if model.nv == 0:
+        raise BadRobotFile(f"{urdf}: no movable joint left (locked: {', '.join(locked) or 'none'})")
+
+    frame = ee_frame or (entry.ee_frame if entry else _deepest_frame(model))
+    if not model.existFrame(frame):
+        frames = [f.name for f in model.frames]
+        raise BadRobotFile(f"{urdf}: no frame '{frame}'{close_matches(frame, frames)}")
+    return Robot(name, urdf, model, frame, package_dirs, locked, warnings)
+
+
+def _refuse_floating_base(model: pin.Model, urdf: Path) -> None:
+    for j in range(1, model.njoints):
+        kind = model.joints[j].shortname()
+        if kind in ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical") and model.parents[j] == 0:
+            raise FloatingBase(
+                f"{urdf}: joint '{model.names[j]}' ({kind}) is a floating base; nsmc simulates fixed-base arms: "
+                "fix the root link to the world in the URDF, or load a sub-chain with lock=[...]"
+            )
+
+
+def _lock_joints(model: pin.Model, locked: Mapping[str, float], urdf: Path) -> pin.Model:
+    names = [model.names[i] for i in range(1, model.njoints)]
+    for joint in locked:
+        if not model.existJointName(joint):
+            raise BadRobotFile(f"{urdf}: cannot lock unknown joint '{joint}'{close_matches(joint, names)}")
+    ids = [model.getJointId(j) for j in locked]
+    return pin.buildReducedModel(model, ids, _lock_configuration(model, locked))
+
+
+def _deepest_frame(model: pin.Model) -> str:
+    """Last-declared frame on the deepest moving joint: the tip of a serial chain."""
+    depth = np.zeros(model.njoints, dtype=int)
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    tip = int(np.argmax(depth))
+    candidates = [f for f in model.frames if f.parentJoint == tip and f.type in (pin.FrameType.BODY, pin.FrameType.FIXED_JOINT)]
+    return candidates[-1].name if candidates else model.frames[-1].name

@@ -1,0 +1,94 @@
+"""What nsmc keeps on disk between runs: the native plant's build and circle references.
+
+Both are pure functions of their inputs, so a cached copy is the same arrays (or the same
+binary) a fresh computation would give. The inverse kinematics of a 12 s circle takes 1.3 s
+on the paper's arm and several seconds on a 6- or 7-joint arm, the bulk of ``nsmc run``'s
+wall time; a reference is therefore kept under a key of everything it depends on (the
+robot's model, its end-effector frame, the circle, the grid, the source of
+``nsmc/sim/reference.py`` and the versions of Pinocchio and numpy), written atomically, and the
+oldest are dropped beyond ``KEEP`` files.
+
+``NSMC_CACHE_DIR`` moves the cache (default ``$XDG_CACHE_HOME/nsmc`` or ``~/.cache/nsmc``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.results.output import write_file
+from nsmc.robots.robot import Robot
+from nsmc.sim import reference as reference_module
+from nsmc.sim.reference import Reference, circle
+
+#: circle references kept (about 1 MB each for 12 s of a 2-joint arm, 2.5 MB for 7 joints)
+KEEP = 64
+
+
+def cache_dir() -> Path:
+    if os.environ.get("NSMC_CACHE_DIR"):
+        return Path(os.environ["NSMC_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsmc"
+
+
+def key(parts, length: int) -> str:
+    """The first ``length`` hex digits of a SHA-256 over ``parts`` (str or bytes), each ended
+    by a NUL so that text moved from one part to the next changes the key."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part if isinstance(part, bytes) else part.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:length]
+
+
+def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
+    """A digest of everything ``circle(robot, duration, dt, **args)`` depends on."""
+    parts = (
+        robot.model.saveToString(),
+        robot.ee_frame,
+        json.dumps(args, sort_keys=True, default=repr),  # TOML's lists, numbers and strings
+        repr((float(duration), float(dt))),
+        Path(reference_module.__file__).read_bytes(),
+        pin.__version__,
+        np.__version__,
+    )
+    return key(parts, 32)
+
+
+def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference:
+    """``reference.circle``, from the cache when this very circle was solved before."""
+    folder = cache_dir() / "references"
+    path = folder / f"{circle_key(robot, duration, dt, args)}.npz"
+    try:
+        with np.load(path) as stored:
+            ref = Reference(stored["t"], stored["q"], stored["v"], stored["a"], stored["p"], "circle")
+        os.utime(path)  # recently used: the last to be dropped
+        return ref
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        pass  # not there yet, or unreadable: solve it again and rewrite it
+    ref = circle(robot, duration=duration, dt=dt, **args)
+    _store(folder, path, ref)
+    return ref
+
+
+def _store(folder: Path, path: Path, ref: Reference) -> None:
+    """Write atomically (a reader sees no file or the whole one); a cache that cannot be
+    written is no error, only a slower next run."""
+
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as stream:  # a file object: given a path, np.savez would append .npz
+            np.savez(stream, t=ref.t, q=ref.q, v=ref.v, a=ref.a, p=ref.p)
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_file(path, save)
+        for old in sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime)[:-KEEP]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        pass

@@ -1,0 +1,271 @@
+// The plant step of nsmc.sim.plant.Plant in C++: one call per step instead of some thirty
+// small Python/numpy calls. Built and loaded by nsmc/sim/native_build.py, used through
+// nsmc.sim.plant.NativePlant.
+//
+// It is the same arithmetic, not an approximation of it: the same RK4 stages on the
+// manifold (q ⊕ h·q̇ by pinocchio::integrate), the same pinocchio::aba (the instantiation
+// compiled into the Pinocchio wheel's libpinocchio_default, LOCAL convention, which is what
+// pin.aba calls), and every vector operation in the order numpy does it, each rounded once
+// (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two steps
+// bit for bit.
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
+#include <cmath>
+#include <exception>
+#include <string>
+
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/serialization.hpp>
+
+namespace {
+
+using Vector = Eigen::VectorXd;
+using ConstRef = Eigen::Ref<const Vector>;
+
+// The state of one plant: its model, Pinocchio's workspace and the stages of a step.
+struct Stepper {
+  pinocchio::Model model;
+  pinocchio::Data data;
+  Vector damping, friction;
+  double v_smooth = 1.0;
+  bool lossless = true, has_friction = false;
+  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses;
+
+  Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_)
+      : v_smooth(v_smooth_) {
+    model.loadFromString(model_text);
+    data = pinocchio::Data(model);
+    const int n = model.nv;
+    damping = Eigen::Map<const Vector>(damping_, n);
+    has_friction = friction_ != nullptr;
+    friction = has_friction ? Vector(Eigen::Map<const Vector>(friction_, n)) : Vector::Zero(n);
+    lossless = !has_friction && (damping.array() == 0.0).all();
+    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses}) x->resize(n);
+    for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
+  }
+
+  // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and robot.joint_losses)
+  void accelerate(const Vector& q_, const Vector& v_, Vector& a) {
+    if (lossless) {
+      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau), pinocchio::Convention::LOCAL);
+    } else {
+      losses = damping.cwiseProduct(v_);
+      if (has_friction)
+        for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
+      tau_net = tau - losses;
+      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+    }
+    a = data.ddq;
+  }
+
+  // Plant.step: (q, v) ← one RK4 or semi-implicit Euler step of h with τ held
+  void step(double h, bool rk4) {
+    if (!rk4) {
+      accelerate(q, v, a1);
+      v2 = v + h * a1;
+      dq = v2 * h;
+      pinocchio::integrate(model, q, dq, q_next);
+      v = v2;
+      q = q_next;
+      return;
+    }
+    const double half = 0.5 * h, sixth = h / 6.0;
+    accelerate(q, v, a1);
+    v2 = v + half * a1;
+    dq = half * v;
+    pinocchio::integrate(model, q, dq, q_stage);
+    accelerate(q_stage, v2, a2);
+    v3 = v + half * a2;
+    dq = half * v2;
+    pinocchio::integrate(model, q, dq, q_stage);
+    accelerate(q_stage, v3, a3);
+    v4 = v + h * a3;
+    dq = h * v3;
+    pinocchio::integrate(model, q, dq, q_stage);
+    accelerate(q_stage, v4, a4);
+    dq = sixth * (v + 2.0 * v2 + 2.0 * v3 + v4);
+    pinocchio::integrate(model, q, dq, q_next);
+    v = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+    q = q_next;
+  }
+};
+
+struct StepperObject {
+  PyObject_HEAD Stepper* stepper;
+};
+
+// A float64 vector of the given size from any array-like, or nullptr with ValueError set.
+PyArrayObject* vector_arg(PyObject* obj, Eigen::Index size, const char* name) {
+  auto* array = reinterpret_cast<PyArrayObject*>(PyArray_FROMANY(obj, NPY_DOUBLE, 1, 1, NPY_ARRAY_IN_ARRAY));
+  if (array != nullptr && PyArray_SIZE(array) != size) {
+    PyErr_Format(PyExc_ValueError, "%s needs %zd values, got %zd", name, static_cast<Py_ssize_t>(size),
+                 static_cast<Py_ssize_t>(PyArray_SIZE(array)));
+    Py_DECREF(array);
+    return nullptr;
+  }
+  return array;
+}
+
+// The stepper of a Stepper object, or nullptr with RuntimeError set (its __init__ failed).
+Stepper* stepper_of(StepperObject* self) {
+  if (self->stepper == nullptr) PyErr_SetString(PyExc_RuntimeError, "native plant: Stepper was not initialised");
+  return self->stepper;
+}
+
+PyObject* new_vector(const Vector& x) {
+  npy_intp size = x.size();
+  PyObject* out = PyArray_SimpleNew(1, &size, NPY_DOUBLE);
+  if (out != nullptr) Eigen::Map<Vector>(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(out))), size) = x;
+  return out;
+}
+
+int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
+  const char* text = nullptr;
+  Py_ssize_t length = 0;
+  PyObject *damping_obj = nullptr, *friction_obj = nullptr;
+  double v_smooth = 1.0;
+  if (!PyArg_ParseTuple(args, "s#OOd", &text, &length, &damping_obj, &friction_obj, &v_smooth)) return -1;
+  try {
+    pinocchio::Model probe;
+    probe.loadFromString(std::string(text, length));
+    PyArrayObject* damping = vector_arg(damping_obj, probe.nv, "damping");
+    if (damping == nullptr) return -1;
+    PyArrayObject* friction = friction_obj == Py_None ? nullptr : vector_arg(friction_obj, probe.nv, "friction");
+    if (friction_obj != Py_None && friction == nullptr) {
+      Py_DECREF(damping);
+      return -1;
+    }
+    delete self->stepper;
+    self->stepper = new Stepper(std::string(text, length), static_cast<const double*>(PyArray_DATA(damping)),
+                                friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth);
+    Py_DECREF(damping);
+    Py_XDECREF(friction);
+  } catch (const std::exception& e) {
+    PyErr_Format(PyExc_RuntimeError, "native plant: %s", e.what());
+    return -1;
+  }
+  return 0;
+}
+
+void stepper_dealloc(StepperObject* self) {
+  delete self->stepper;
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+// step(q, v, tau, h, integrator[, substeps]) -> (q, v): `substeps` (default 1) steps of h
+// with τ held; with five arguments it is Plant.step's signature.
+PyObject* stepper_step(StepperObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 5 && nargs != 6) {
+    PyErr_SetString(PyExc_TypeError, "step(q, v, tau, h, integrator[, substeps]) takes 5 or 6 arguments");
+    return nullptr;
+  }
+  if (stepper_of(self) == nullptr) return nullptr;
+  Stepper& s = *self->stepper;
+  const double h = PyFloat_AsDouble(args[3]);
+  const long substeps = nargs == 6 ? PyLong_AsLong(args[5]) : 1;
+  const char* integrator = PyUnicode_AsUTF8(args[4]);
+  if (PyErr_Occurred()) return nullptr;
+  const bool rk4 = std::string(integrator) == "rk4";
+  if (!rk4 && std::string(integrator) != "euler") {
+    PyErr_Format(PyExc_ValueError, "unknown integrator '%s'", integrator);
+    return nullptr;
+  }
+  PyArrayObject* arrays[3] = {vector_arg(args[0], s.model.nq, "q"), vector_arg(args[1], s.model.nv, "v"),
+                              vector_arg(args[2], s.model.nv, "tau")};
+  PyObject* result = nullptr;
+  if (arrays[0] && arrays[1] && arrays[2]) {
+    s.q = Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(arrays[0])), s.model.nq);
+    s.v = Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(arrays[1])), s.model.nv);
+    s.tau = Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(arrays[2])), s.model.nv);
+    try {
+      for (long i = 0; i < substeps; ++i) s.step(h, rk4);
+      PyObject* q_out = new_vector(s.q);
+      PyObject* v_out = q_out ? new_vector(s.v) : nullptr;
+      if (v_out) result = PyTuple_Pack(2, q_out, v_out);
+      Py_XDECREF(q_out);
+      Py_XDECREF(v_out);
+    } catch (const std::exception& e) {
+      PyErr_Format(PyExc_RuntimeError, "native plant: %s", e.what());
+    }
+  }
+  for (PyArrayObject* a : arrays) Py_XDECREF(a);
+  return result;
+}
+
+// aba_loop(q_rows, v_rows, tau_rows, calls): pinocchio::aba `calls` times on each row and
+// nothing else, for nsmc bench's floor (what the plant's Pinocchio calls alone cost).
+PyObject* stepper_aba_loop(StepperObject* self, PyObject* args) {
+  PyObject *q_obj, *v_obj, *tau_obj;
+  long calls = 0;
+  if (stepper_of(self) == nullptr || !PyArg_ParseTuple(args, "OOOl", &q_obj, &v_obj, &tau_obj, &calls)) return nullptr;
+  Stepper& s = *self->stepper;
+  auto rows = [](PyObject* obj) {
+    return reinterpret_cast<PyArrayObject*>(PyArray_FROMANY(obj, NPY_DOUBLE, 2, 2, NPY_ARRAY_IN_ARRAY));
+  };
+  PyArrayObject* arrays[3] = {rows(q_obj), rows(v_obj), rows(tau_obj)};
+  PyObject* result = nullptr;
+  if (arrays[0] && arrays[1] && arrays[2]) {
+    const npy_intp count = PyArray_DIM(arrays[0], 0);
+    const bool shapes_ok = PyArray_DIM(arrays[0], 1) == s.model.nq && PyArray_DIM(arrays[1], 1) == s.model.nv &&
+                           PyArray_DIM(arrays[2], 1) == s.model.nv && PyArray_DIM(arrays[1], 0) == count &&
+                           PyArray_DIM(arrays[2], 0) == count;
+    if (!shapes_ok) {
+      PyErr_SetString(PyExc_ValueError, "aba_loop needs rows of q (nq), v (nv) and tau (nv), as many of each");
+    } else {
+      const auto* q = static_cast<const double*>(PyArray_DATA(arrays[0]));
+      const auto* v = static_cast<const double*>(PyArray_DATA(arrays[1]));
+      const auto* tau = static_cast<const double*>(PyArray_DATA(arrays[2]));
+      for (npy_intp k = 0; k < count; ++k) {
+        s.q = Eigen::Map<const Vector>(q + k * s.model.nq, s.model.nq);
+        s.v = Eigen::Map<const Vector>(v + k * s.model.nv, s.model.nv);
+        s.tau = Eigen::Map<const Vector>(tau + k * s.model.nv, s.model.nv);
+        for (long i = 0; i < calls; ++i)
+          pinocchio::aba(s.model, s.data, ConstRef(s.q), ConstRef(s.v), ConstRef(s.tau), pinocchio::Convention::LOCAL);
+      }
+      result = Py_None;
+      Py_INCREF(result);
+    }
+  }
+  for (PyArrayObject* a : arrays) Py_XDECREF(a);
+  return result;
+}
+
+PyMethodDef stepper_methods[] = {
+    {"step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(stepper_step)), METH_FASTCALL,
+     "step(q, v, tau, h, integrator[, substeps=1]) -> (q, v): plant steps of h [s] with tau held"},
+    {"aba_loop", reinterpret_cast<PyCFunction>(stepper_aba_loop), METH_VARARGS,
+     "aba_loop(q_rows, v_rows, tau_rows, calls): aba calls times per row, nothing else (bench floor)"},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyTypeObject StepperType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
+PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant", "nsmc's plant step in C++ (nsmc/sim/native/plant_step.cpp)", -1};
+
+}  // namespace
+
+PyMODINIT_FUNC PyInit__nsmc_plant() {
+  import_array();
+  StepperType.tp_name = "_nsmc_plant.Stepper";
+  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing): one plant";
+  StepperType.tp_basicsize = sizeof(StepperObject);
+  StepperType.tp_flags = Py_TPFLAGS_DEFAULT;
+  StepperType.tp_new = PyType_GenericNew;
+  StepperType.tp_init = reinterpret_cast<initproc>(stepper_init);
+  StepperType.tp_dealloc = reinterpret_cast<destructor>(stepper_dealloc);
+  StepperType.tp_methods = stepper_methods;
+  if (PyType_Ready(&StepperType) < 0) return nullptr;
+  PyObject* module = PyModule_Create(&module_def);
+  if (module == nullptr) return nullptr;
+  Py_INCREF(&StepperType);
+  if (PyModule_AddObject(module, "Stepper", reinterpret_cast<PyObject*>(&StepperType)) < 0) {
+    Py_DECREF(&StepperType);
+    Py_DECREF(module);
+    return nullptr;
+  }
+  return module;
+}

@@ -1,0 +1,177 @@
+"""Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) once per machine, and load it.
+
+The extension is compiled on first use against the Pinocchio that nsmc runs with (the pin
+wheel's headers and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and
+kept in a cache folder, one build per source, Pinocchio, numpy and Python version. A build
+takes about 20 s; it is announced on stderr, and concurrent processes (a sweep's workers,
+pytest) wait for one build under a file lock instead of each compiling.
+
+``NSMC_NATIVE=0`` turns the native step off. When it cannot be built (no C++ compiler, no
+Python headers), nsmc says why in one line and falls back to the Python step, which gives
+the same results bit for bit (tests/test_native_plant.py), only slower.
+
+Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (see
+``nsmc.sim.cache``), ``CXX`` (default ``c++``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import functools
+import importlib.machinery
+import importlib.metadata
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from nsmc.sim import cache
+
+SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
+MODULE = "_nsmc_plant"
+# What pinocchio's CMake target asks of its users, plus the explicit-instantiation switch so
+# aba and integrate are the wheel's own compiled code (extern templates), not a re-compile.
+DEFINES = (
+    "NDEBUG",
+    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
+    "BOOST_MPL_LIMIT_LIST_SIZE=30",
+    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+)
+# No -march: Eigen's objects must have the alignment the wheel was built with, and without
+# FMA instructions every product and sum is rounded once, as numpy does.
+FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-w")
+
+
+class NativeUnavailable(Exception):
+    """Why the native step cannot be built here (one line)."""
+
+
+def enabled() -> bool:
+    return os.environ.get("NSMC_NATIVE", "1") != "0"
+
+
+@functools.cache
+def plant_module() -> ModuleType | None:
+    """The compiled module (built now if need be), or None (off, or not buildable: said once)."""
+    if not enabled():
+        return None
+    try:
+        path = _build()
+        try:
+            return _load(path)
+        except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
+            path.unlink(missing_ok=True)
+            return _load(_build())
+    except NativeUnavailable as reason:
+        print(f"nsmc: native plant step unavailable ({reason}); using the Python step (same results, slower)", file=sys.stderr)
+        return None
+
+
+def _prefix() -> Path:
+    """The cmeel prefix of the installed pin wheel (include/, lib/)."""
+    try:
+        prefix = Path(str(importlib.metadata.distribution("pin").locate_file("cmeel.prefix")))
+    except importlib.metadata.PackageNotFoundError as error:
+        raise NativeUnavailable("the pin wheel is not installed") from error
+    return prefix
+
+
+def _command(output: Path) -> list[str]:
+    compiler = shutil.which(os.environ.get("CXX", "c++"))
+    if compiler is None:
+        raise NativeUnavailable(f"no C++ compiler '{os.environ.get('CXX', 'c++')}' on PATH")
+    prefix = _prefix()
+    python_include = Path(sysconfig.get_paths()["include"])
+    needed = {
+        "Python headers (Python.h)": python_include / "Python.h",
+        "Pinocchio headers": prefix / "include" / "pinocchio" / "algorithm" / "aba.hpp",
+        "Eigen headers (pip install cmeel-eigen)": prefix / "include" / "eigen3" / "Eigen" / "Core",
+        "libpinocchio_default": prefix / "lib" / "libpinocchio_default.so",
+    }
+    for what, path in needed.items():
+        if not path.exists():
+            raise NativeUnavailable(f"{what} not found at {path}")
+    lib = prefix / "lib"
+    return [
+        compiler,
+        *FLAGS,
+        *(f"-D{define}" for define in DEFINES),
+        f"-I{python_include}",
+        f"-I{np.get_include()}",
+        f"-I{prefix / 'include'}",
+        f"-I{prefix / 'include' / 'eigen3'}",
+        str(SOURCE),
+        "-o",
+        str(output),
+        f"-L{lib}",
+        f"-Wl,-rpath,{lib}",
+        "-lpinocchio_default",
+        "-lboost_serialization",
+    ]
+
+
+def _key() -> str:
+    """Everything the binary depends on: a change to any gives a new build."""
+    import pinocchio as pin
+
+    parts = [SOURCE.read_bytes(), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
+    return cache.key(parts, 16)
+
+
+def _build() -> Path:
+    """The built extension's path (compiled now unless a build with the same key exists)."""
+    folder = cache.cache_dir() / f"native-{_key()}"
+    target = folder / f"{MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
+    if target.exists():
+        return target
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise NativeUnavailable(f"cannot create the cache folder {folder}: {error.strerror}") from error
+    with _locked(folder / "build.lock"):
+        if target.exists():  # another process built it while this one waited
+            return target
+        with tempfile.TemporaryDirectory(dir=folder) as scratch:
+            partial = Path(scratch) / target.name
+            command = _command(partial)
+            print(f"nsmc: compiling the native plant step into {folder} (once, about 20 s)", file=sys.stderr)
+            tic = time.perf_counter()
+            done = subprocess.run(command, capture_output=True, text=True)
+            if done.returncode != 0:
+                first = next((line for line in done.stderr.splitlines() if "error" in line), "no message")
+                raise NativeUnavailable(f"the compiler failed (exit {done.returncode}): {first.strip()[:300]}")
+            os.replace(partial, target)  # atomic: a reader sees no file or the whole one
+            print(f"nsmc: native plant step built in {time.perf_counter() - tic:.0f} s", file=sys.stderr)
+    return target
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _load(path: Path) -> ModuleType:
+    loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
+    spec = importlib.util.spec_from_file_location(MODULE, path, loader=loader)
+    try:
+        module = importlib.util.module_from_spec(spec)  # dlopen happens here
+        loader.exec_module(module)
+    except ImportError as error:
+        raise NativeUnavailable(f"cannot load {path}: {error}") from error
+    return module

@@ -1,0 +1,274 @@
+"""The closed loop: a sampled controller (zero-order hold on τ) driving the exact plant.
+
+The simulator owns time and the plant. At each control instant t_k it measures the state
+(through the scenario's sensor), asks the controller for τ_k, saturates it at the effort
+limit, and integrates the plant over [t_k, t_k + T] with τ_k held, using ``pin.aba`` on
+the configuration manifold (RK4 or semi-implicit Euler, with optional substeps). The plant
+adds what ``aba`` leaves out: the URDF's viscous damping and smoothed dry friction, the
+payload and the disturbances of the scenario. The step itself is ``nsmc.sim.plant``'s: in C++
+when it can be built there, else in Python, with the same numbers either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import gc
+import math
+import time
+import weakref
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.control.controller import Controller, RefSample
+from nsmc.errors import BadParameter, SimulationDiverged
+from nsmc.results.provenance import versions
+from nsmc.results.result import Result
+from nsmc.robots.robot import Robot
+from nsmc.sim.plant import Plant, SimOptions, auto_substeps, make_plant
+from nsmc.sim.reference import Reference
+from nsmc.sim.scenario import Scenario, Sensor
+
+#: The RefSamples of each reference, cut once (views into its arrays): a study runs the
+#: same reference hundreds of times, and cutting 12 000 samples costs 0.7 µs per step.
+_SAMPLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _samples(reference: Reference) -> list[RefSample]:
+    samples = _SAMPLES.get(reference)
+    if samples is None:
+        samples = _SAMPLES[reference] = list(map(RefSample, reference.q, reference.v, reference.a))
+    return samples
+
+
+def _without_cyclic_gc(func: Callable) -> Callable:
+    """Run ``func`` with Python's cyclic garbage collector paused (and restored after).
+
+    The loop makes no reference cycles (its arrays and tuples are freed by reference
+    counting as they go), but the 12 000 reference samples of a 12 s run can trigger a full
+    collection of the whole heap mid-run: measured at about 90 ms, 8 µs per step, once
+    MuJoCo and the Robotics Toolbox are imported (170 000 tracked objects).
+    """
+
+    @functools.wraps(func)
+    def paused(*args, **kwargs):
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return func(*args, **kwargs)
+        finally:
+            if enabled:
+                gc.enable()
+
+    return paused
+
+
+@_without_cyclic_gc
+def simulate(
+    robot: Robot,
+    controller: Controller,
+    reference: Reference,
+    q0: np.ndarray,
+    v0: np.ndarray | None = None,
+    scenario: Scenario | None = None,
+    options: SimOptions | None = None,
+    controller_robot: Robot | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    plant: Plant | None = None,
+    observer: Callable[[int, float, np.ndarray], None] | None = None,
+) -> Result:
+    """Run the closed loop over the reference's time grid.
+
+    Args:
+        robot: the plant (its model is the exact dynamics).
+        controller: the law; reset here with ``controller_robot`` (default: ``robot``, i.e.
+            model-based laws get the exact model unless a nominal one is given).
+        reference: samples on the control grid; its spacing is the control period T.
+        q0, v0: initial state (nq, nv); v0 defaults to rest.
+        progress: called as progress(k, N) now and then.
+        plant: another plant with ``Plant``'s ``step`` and ``switch_payload`` (default:
+            ``make_plant``, the Pinocchio plant of ``robot`` under ``scenario``, native when it
+            can be built); used to compare simulators.
+        observer: called as observer(k, t_k, q_k) at every step (the live viewer's hook,
+            ``nsmc run --view``); None, the default, costs one test per step.
+
+    Raises:
+        SimulationDiverged: with the time and joint, carrying the partial Result.
+    """
+    scenario = scenario or Scenario()
+    options = options or SimOptions()
+    n, dt, steps = robot.n, reference.dt, reference.t.size - 1
+    q = np.array(q0, dtype=float)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    if q.shape != (robot.nq,) or v.shape != (n,):
+        raise BadParameter(f"initial state needs q of size {robot.nq} and v of size {n}, got {q.size} and {v.size}")
+
+    controller_robot = controller_robot or robot
+    if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
+        robot = scenario.friction.add_to(robot)
+    plant = plant if plant is not None else make_plant(robot, scenario, options)
+    sensor = Sensor(robot, scenario.sensing, dt)
+    ideal = scenario.sensing.ideal
+    disturbance = scenario.disturbance_torque(reference.t, n) if scenario.disturbances else None
+    limit = scenario.torque_limits(robot, options.saturate)
+    saturating = bool(np.any(np.isfinite(limit)))
+    actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
+    v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
+    substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
+    h = dt / substeps
+    integration = {"substeps_used": substeps, "plant": type(plant).__name__}  # for meta["simulation"]
+
+    # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
+    # from the logs after it (same formulas, one pass), and the reference samples are cut
+    # into RefSamples once per reference: a 12 s run is 12 000 steps of a few µs each.
+    log = Log(steps + 1, robot.nq, n)
+    times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
+    samples = _samples(reference)
+    clip_low, clip_high = -limit, limit
+    step, integrator = plant.step, options.integrator
+    log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
+    payload = scenario.payload is not None
+
+    q_meas, v_meas = sensor.measure(q, v)
+    controller.reset(controller_robot, 0.0, q_meas, v_meas, samples[0])
+    clock = time.perf_counter
+    wall_start = clock()
+    plant_time = 0.0
+    rows = steps + 1
+    for k in range(steps + 1):
+        t = times[k]
+        if k > 0 and not ideal:
+            q_meas, v_meas = sensor.measure(q, v)
+        elif k > 0:
+            q_meas, v_meas = q, v
+        tic = clock()
+        tau_cmd = controller.compute(t, q_meas, v_meas, samples[k])
+        tic_plant = clock()
+        ctrl_time[k] = tic_plant - tic
+        log_q[k] = q
+        log_v[k] = v
+        log_tau_cmd[k] = tau_cmd
+        if observer is not None:  # nsmc run --view
+            observer(k, t, q)
+        if progress is not None and k % 500 == 0:
+            progress(k, steps)
+        if k == steps:
+            break
+        # np.minimum/np.maximum give np.clip's values at a third of its call overhead
+        tau = np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd
+        if actuator is not None:
+            tau = tau * actuator[k]
+        if payload:
+            plant.switch_payload(t)
+        applied = tau if disturbance is None else tau + disturbance[k]
+        for _ in range(substeps):
+            q, v = step(q, v, applied, h, integrator)
+        plant_time += clock() - tic_plant
+        # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
+        # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
+        if not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
+            bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
+            joint = robot.dof_names[int(np.argmax(bad))]
+            rows = k + 1
+            message = (
+                f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
+            )
+            result = _result(
+                robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+            )
+            raise SimulationDiverged(message, result)
+    if progress is not None:
+        progress(steps, steps)
+    return _result(
+        robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+    )
+
+
+class Log:
+    """Preallocated per-step arrays of one run (rows = control instants)."""
+
+    def __init__(self, rows: int, nq: int, nv: int) -> None:
+        self.q = np.zeros((rows, nq))
+        self.v = np.zeros((rows, nv))
+        self.tau_cmd = np.zeros((rows, nv))
+        self.ctrl_time = np.zeros(rows)
+
+
+def _result(
+    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+) -> Result:
+    q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]
+    q_d, v_d = reference.q[:rows], reference.v[:rows]
+    model = robot.model
+    if _vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
+        e_q = q - q_d
+    else:
+        e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
+    p = np.array([_ee_position(robot, q_k) for q_k in q]).reshape(rows, 3)
+    tau = np.minimum(np.maximum(tau_cmd, -limit), limit)  # what the plant received
+    if actuator is not None:
+        tau = tau * actuator[:rows]
+    wall = time.perf_counter() - wall_start
+    controller_time = float(log.ctrl_time[:rows].sum())
+    meta = {
+        "robot": {
+            "name": robot.name,
+            "urdf": str(robot.urdf_path),
+            "n": robot.n,
+            "nq": robot.nq,
+            "ee_frame": robot.ee_frame,
+            "locked": dict(robot.locked),
+        },
+        "dof_names": robot.dof_names,
+        "controller": controller.describe(),
+        "scenario": dataclasses.asdict(scenario),
+        "simulation": {
+            **dataclasses.asdict(options),
+            **integration,  # substeps_used, and the plant that stepped: NativePlant, Plant or a peer
+            "dt": reference.dt,
+            "duration": float(reference.t[rows - 1]),
+        },
+        "reference": reference.kind,
+        "wall_time": wall,
+        "real_time_factor": float(reference.t[rows - 1]) / wall if wall > 0 else float("inf"),
+        # where the wall time went [s]: the law, the plant (all substeps), the rest (the
+        # loop's own bookkeeping and the logs' post-processing)
+        "timing": {"controller": controller_time, "plant": plant_time, "other": wall - controller_time - plant_time},
+        "partial": rows < reference.t.size,
+        "versions": versions(),
+    }
+    result = Result(
+        t=reference.t[:rows].copy(),
+        q=q,
+        v=v,
+        tau=tau,
+        tau_cmd=tau_cmd,
+        q_d=q_d.copy(),
+        v_d=v_d.copy(),
+        a_d=reference.a[:rows].copy(),
+        e_q=e_q,
+        e_v=v - v_d,
+        p=p,
+        p_d=reference.p[:rows].copy(),
+        ctrl_time=log.ctrl_time[:rows],
+        meta=meta,
+    )
+    return result
+
+
+#: Joints whose configuration space is the real line: pin.difference is q1 − q0 and
+#: pin.integrate is q + v there, the same floating-point operations as numpy's.
+EUCLIDEAN_JOINTS = {f"JointModel{k}" for k in ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned")}
+
+
+def _vector_space(model: pin.Model) -> bool:
+    return all(model.joints[j].shortname() in EUCLIDEAN_JOINTS for j in range(1, model.njoints))
+
+
+def _ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """``robot.ee_position`` without updating every other frame (same product oMi · placement)."""
+    pin.forwardKinematics(robot.model, robot.data, q)
+    # a view into the SE3 this call returns (a new object each call), copied by np.array
+    return pin.updateFramePlacement(robot.model, robot.data, robot.ee_frame_id).translation

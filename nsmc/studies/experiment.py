@@ -1,0 +1,388 @@
+"""Experiment files: TOML → robot, reference, scenario, controllers → runs → results folder.
+
+An experiment names one robot, one reference and one scenario, and lists one or more
+controllers (``[[controllers]]``), each run on the same plant and reference. Every table is
+checked against its schema below: an unknown key (with the nearest valid one) or a wrong
+type is an error naming the file and key. A relative URDF path is taken from the file's folder; the output folder (default
+``results/<file stem>``) from the working directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import tomllib
+
+from nsmc.control.registry import controller_class
+from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
+from nsmc.results.metrics import MetricOptions, compute_metrics
+from nsmc.results.result import Result
+from nsmc.robots.robot import Robot, load_robot
+from nsmc.sim.cache import cached_circle
+from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
+from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.sim.simulator import SimOptions, simulate
+
+NUMBER = (int, float)
+VECTOR = (int, float, list)
+
+#: table -> key -> accepted types (a key absent here is unknown).
+SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
+    "": {
+        "name": (str,),
+        "description": (str,),
+        "robot": (dict,),
+        "reference": (dict,),
+        "simulation": (dict,),
+        "initial": (dict,),
+        "scenario": (dict,),
+        "controllers": (list,),
+        "metrics": (dict,),
+        "output": (dict,),
+        "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
+    },
+    "cases": {"label": (str,), "scenario": (dict,)},
+    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
+    "reference": {
+        "kind": (str,),
+        "preset": (str,),
+        "centre": (list,),
+        "radius": NUMBER,
+        "period": NUMBER,
+        "plane": (str, list),
+        "posture": (list,),
+        "start": (list,),
+        "goal": (list,),
+        "move_time": NUMBER,
+        "amplitude": VECTOR,
+        "frequencies": (list,),
+        "seed": (int,),
+    },
+    "simulation": {
+        "duration": NUMBER,
+        "dt": NUMBER,
+        "integrator": (str,),
+        "substeps": (int,),
+        "saturate": (bool,),
+        "friction_smoothing": NUMBER,
+    },
+    "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
+    "scenario": {
+        "payload": (dict,),
+        "friction": (dict,),
+        "torque_limit": VECTOR,
+        "actuator_faults": (list,),
+        "disturbances": (list,),
+        "sensing": (dict,),
+    },
+    "scenario.actuator_faults": {"joint": (int, str), "t_on": NUMBER, "duration": NUMBER, "gain": NUMBER},
+    "scenario.friction": {"viscous": VECTOR, "coulomb": VECTOR},
+    "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
+    "scenario.disturbances": {"magnitude": VECTOR, "kind": (str,), "t_on": NUMBER, "t_off": NUMBER, "frequency": NUMBER},
+    "scenario.sensing": {"q_noise": NUMBER, "v_noise": NUMBER, "resolution": NUMBER, "velocity": (str,), "seed": (int,)},
+    "metrics": {"t_start": NUMBER, "cartesian_tol": NUMBER, "joint_tol": NUMBER, "hf_cutoff": NUMBER},
+    "output": {"folder": (str,)},
+}
+#: keys of a [[controllers]] entry besides the law's own parameters.
+CONTROLLER_KEYS = ("name", "label", "nominal")
+REFERENCE_KINDS = ("circle", "quintic", "multisine")
+PRESETS = {"paper": PAPER_CIRCLE}
+
+
+@dataclasses.dataclass
+class ControllerSpec:
+    """One [[controllers]] entry: the law's name, a label for tables, its parameters, its model."""
+
+    name: str
+    label: str
+    params: dict[str, Any]
+    nominal: str | dict = "exact"
+
+
+@dataclasses.dataclass
+class Experiment:
+    """A parsed, checked experiment file (the reference is built on demand: IK takes time)."""
+
+    path: Path
+    text: str
+    name: str
+    robot: Robot
+    reference_spec: dict[str, Any]
+    duration: float
+    dt: float
+    sim: SimOptions
+    initial: dict[str, Any]
+    scenario: Scenario
+    controllers: list[ControllerSpec]
+    metric_options: MetricOptions
+    output: Path
+
+    def reference(self) -> Reference:
+        return build_reference(self.robot, self.reference_spec, self.duration, self.dt, self.path)
+
+    def initial_state(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """(q0, v0): explicit ``q``, or q_d(0) ⊕ offset; ``v`` defaults to rest."""
+        robot = self.robot
+        where = f"{self.path}: [initial]"
+        if "q" in self.initial:
+            q0 = _floats(self.initial["q"], robot.nq, f"{where} q")
+        else:
+            q0 = pin.integrate(robot.model, ref.q[0], _floats(self.initial.get("offset", 0.0), robot.n, f"{where} offset"))
+        return q0, _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+
+
+def _schema_type_name(types: tuple[type, ...]) -> str:
+    return " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
+
+
+def check_keys(
+    table: Mapping,
+    keys: Mapping[str, tuple[type, ...]],
+    where: str,
+    path: Path,
+    type_name: Callable[[tuple[type, ...]], str] = _schema_type_name,
+) -> None:
+    """An unknown key (with the nearest valid one) or a value of the wrong type in a TOML
+    table is a BadExperimentFile naming the file, the table (``where``) and the key."""
+    for key, value in table.items():
+        if key not in keys:
+            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, keys)}; keys: {', '.join(keys)}")
+        types = keys[key]
+        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {type_name(types)}, got {value!r}")
+
+
+def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
+    check_keys(table, SCHEMA[schema_key], f"[{schema_key}]" if schema_key else "top level", path)
+
+
+def _floats(value, size: int, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise BadExperimentFile(f"{what} needs 1 or {size} values, got {arr.size}")
+    return arr
+
+
+def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
+    """(document, text) of a TOML file; BadExperimentFile names the file when it cannot be read."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise BadExperimentFile(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise BadExperimentFile(f"{path}: not valid TOML ({exc})") from None
+
+
+def load_experiment(path: Path | str) -> Experiment:
+    """Read and check an experiment file; NsmcError subclasses name the file and key."""
+    doc, text = read_toml(path)
+    return parse_experiment(doc, Path(path), text)
+
+
+def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
+    """Build an Experiment from a TOML document (already parsed)."""
+    _check_table(doc, "", path)
+    for key in ("robot", "reference", "controllers"):
+        if key not in doc:
+            raise BadExperimentFile(f"{path}: missing [{key}]")
+    for key in ("robot", "reference", "simulation", "initial", "scenario", "metrics", "output"):
+        _check_table(doc.get(key, {}), key, path)
+
+    robot_doc = doc["robot"]
+    if "name" not in robot_doc:
+        raise BadExperimentFile(f"{path}: [robot] needs a name (a robot name or a URDF path)")
+    spec = robot_doc["name"]
+    if spec.endswith(".urdf") and not Path(spec).is_absolute():
+        spec = str(path.parent / spec)
+    try:
+        robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+    except NsmcError as exc:
+        raise type(exc)(f"{path}: [robot] {exc}") from None
+
+    sim_doc = dict(doc.get("simulation", {}))
+    duration = float(sim_doc.pop("duration", 12.0))
+    dt = float(sim_doc.pop("dt", 1e-3))
+    if not (dt > 0 and duration > 0):
+        raise BadExperimentFile(f"{path}: [simulation] dt and duration must be positive, got dt = {dt}, duration = {duration}")
+    if duration < 2 * dt:
+        raise BadExperimentFile(f"{path}: [simulation] duration {duration} s is shorter than two periods dt = {dt} s")
+    try:
+        sim = SimOptions(**sim_doc)
+    except NsmcError as exc:
+        raise BadExperimentFile(f"{path}: [simulation] {exc}") from None
+
+    return Experiment(
+        path=path,
+        text=text,
+        name=doc.get("name", path.stem),
+        robot=robot,
+        reference_spec=dict(doc["reference"]),
+        duration=duration,
+        dt=dt,
+        sim=sim,
+        initial=dict(doc.get("initial", {})),
+        scenario=_scenario(doc.get("scenario", {}), robot, path),
+        controllers=_controllers(doc["controllers"], robot, path),
+        metric_options=MetricOptions(**doc.get("metrics", {})),
+        output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
+    )
+
+
+def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
+    def effect(cls: type, table: Any, schema_key: str):
+        """A [scenario.*] table (or an entry of its list) as its dataclass; lists become tuples."""
+        if not isinstance(table, Mapping):
+            raise BadExperimentFile(f"{path}: [{schema_key}] must be a table, got {table!r}")
+        _check_table(table, schema_key, path)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+
+    try:
+        limit = doc.get("torque_limit")
+        scenario = Scenario(
+            payload=effect(Payload, doc["payload"], "scenario.payload") if "payload" in doc else None,
+            friction=effect(Friction, doc["friction"], "scenario.friction") if "friction" in doc else None,
+            torque_limit=tuple(limit) if isinstance(limit, list) else limit,
+            actuator_faults=tuple(effect(ActuatorFault, e, "scenario.actuator_faults") for e in doc.get("actuator_faults", [])),
+            disturbances=tuple(effect(Disturbance, e, "scenario.disturbances") for e in doc.get("disturbances", [])),
+            sensing=effect(Sensing, doc["sensing"], "scenario.sensing") if "sensing" in doc else Sensing(),
+        )
+        scenario.check(robot)  # before any run
+    except BadExperimentFile:
+        raise
+    except (NsmcError, TypeError) as exc:
+        raise BadExperimentFile(f"{path}: [scenario] {exc}") from None
+    return scenario
+
+
+def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec]:
+    if not entries:
+        raise BadExperimentFile(f"{path}: [[controllers]] lists no controller")
+    specs, labels = [], set()
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict) or "name" not in entry:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} needs a name")
+        params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
+        try:
+            cls = controller_class(entry["name"])
+            cls.resolve_gains(cls.make_params(params), robot.n)  # lengths and signs, before any run
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
+        label = entry.get("label", entry["name"])
+        if label in labels:
+            raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
+        labels.add(label)
+        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", "exact")))
+        try:
+            nominal_robot(robot, specs[-1].nominal)
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
+    return specs
+
+
+def build_reference(robot: Robot, spec: Mapping[str, Any], duration: float, dt: float, path: Path) -> Reference:
+    """The reference of an experiment's [reference] table; errors name the file and table."""
+    try:
+        return _reference(robot, dict(spec), duration, dt, path)
+    except BadExperimentFile:
+        raise
+    except NsmcError as exc:
+        raise type(exc)(f"{path}: [reference] {exc}") from None
+
+
+def _reference(robot: Robot, spec: dict[str, Any], duration: float, dt: float, path: Path) -> Reference:
+    kind = spec.pop("kind", "circle")
+    if kind not in REFERENCE_KINDS:
+        raise BadExperimentFile(
+            f"{path}: unknown reference kind '{kind}'{close_matches(kind, REFERENCE_KINDS)}; kinds: {', '.join(REFERENCE_KINDS)}"
+        )
+    if kind == "circle":
+        preset = spec.pop("preset", None)
+        if preset is not None and preset not in PRESETS:
+            raise BadExperimentFile(f"{path}: unknown circle preset '{preset}'; presets: {', '.join(PRESETS)}")
+        args = {**PRESETS.get(preset, {}), **spec}
+        allowed = {"centre", "radius", "period", "plane", "posture"}
+        missing = {"centre", "radius", "period"} - set(args)
+        if missing:
+            raise BadExperimentFile(f'{path}: circle reference needs {", ".join(sorted(missing))} (or preset = "paper")')
+        _only(args, allowed, kind, path)
+        return cached_circle(robot, duration=duration, dt=dt, **args)
+    if kind == "quintic":
+        _only(spec, {"start", "goal", "move_time"}, kind, path)
+        if "goal" not in spec:
+            raise BadExperimentFile(f"{path}: quintic reference needs goal (a configuration, nq values)")
+        return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
+    _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
+    return multisine(
+        robot,
+        spec.get("posture", robot.neutral()),
+        spec.get("amplitude", 0.2),
+        spec.get("frequencies", [0.2, 0.5]),
+        duration,
+        dt,
+        spec.get("seed", 0),
+    )
+
+
+def _only(args: Mapping, allowed: set, kind: str, path: Path) -> None:
+    extra = set(args) - allowed
+    if extra:
+        raise BadExperimentFile(
+            f"{path}: key '{sorted(extra)[0]}' does not apply to a {kind} reference; it takes {', '.join(sorted(allowed))}"
+        )
+
+
+@dataclasses.dataclass
+class Run:
+    """One controller's outcome in an experiment: its Result and metrics, or its failure."""
+
+    label: str
+    result: Result | None
+    metrics: dict | None
+    error: str | None = None
+
+
+def run_experiment(
+    experiment: Experiment,
+    progress: Callable[[str, int, int], None] | None = None,
+    reference: Reference | None = None,
+    observe: Callable[[str], Callable[[int, float, np.ndarray], None]] | None = None,
+) -> list[Run]:
+    """Run every controller of the experiment on the same plant, reference and scenario.
+
+    ``observe(label)``, when given, returns the per-step observer of that run (the live
+    viewer, ``nsmc run --view``).
+
+    A diverged run is kept (partial Result, metrics of what was simulated, the error text)
+    and the others go on. Ctrl-C raises RunsInterrupted with the runs finished so far.
+    """
+    ref = reference if reference is not None else experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    runs = []
+    for i, spec in enumerate(experiment.controllers):
+        controller = controller_class(spec.name)(**spec.params)
+        known = nominal_robot(experiment.robot, spec.nominal)
+        step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
+        try:
+            observer = observe(spec.label) if observe else None
+            result = simulate(
+                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer=observer
+            )
+            error = None
+        except SimulationDiverged as exc:
+            result, error = exc.result, str(exc)
+        except KeyboardInterrupt:
+            raise RunsInterrupted(runs, [s.label for s in experiment.controllers[i:]]) from None
+        result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
+        runs.append(Run(spec.label, result, compute_metrics(result, experiment.metric_options), error))
+    return runs

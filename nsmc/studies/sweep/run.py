@@ -1,0 +1,283 @@
+"""Running a sweep on Dask: a LocalCluster on this machine (loopback only) or an existing cluster.
+
+Workers receive a point's resolved TOML document (small, picklable) and return its row: the
+experiment machinery (parse_experiment, run_experiment) does the rest there. A failed point
+(diverged, bad value, even a bug) comes back as a row with its status and message, and the
+sweep goes on. The driver stores each row as it arrives (sweep_store), so an interrupted
+sweep resumes where it stopped; a worker that dies mid-point has its point rescheduled by the
+scheduler, and the store, keyed by the point's hash, keeps it exactly once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import contextlib
+import dataclasses
+import json
+import logging
+import os
+import signal
+import socket
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from nsmc.errors import NsmcError
+
+if TYPE_CHECKING:  # this module is imported to build the CLI parser: keep that light
+    from nsmc.studies.sweep.spec import Point, Sweep
+
+#: Per worker process: references by (robot, reference, duration, dt). The circle's IK costs
+#: 1.7 s (planar2) to 3 s (ur5) per 12 s run, far more than many of the runs themselves; a
+#: payload, a gain or a nominal model does not change it, so most points of a sweep reuse one.
+_REFERENCES: collections.OrderedDict[str, Any] = collections.OrderedDict()
+_CACHE_SIZE = 8
+
+
+def _reference(experiment) -> tuple[Any, bool]:
+    key = json.dumps(
+        [str(experiment.robot.urdf_path), experiment.robot.name, experiment.robot.ee_frame, sorted(experiment.robot.locked)]
+        + [experiment.reference_spec, experiment.duration, experiment.dt],
+        sort_keys=True,
+        default=str,
+    )
+    if key in _REFERENCES:
+        _REFERENCES.move_to_end(key)
+        return _REFERENCES[key], True
+    ref = experiment.reference()
+    _REFERENCES[key] = ref
+    if len(_REFERENCES) > _CACHE_SIZE:
+        _REFERENCES.popitem(last=False)
+    return ref, False
+
+
+def run_point(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one point (on a worker): its row, never an exception."""
+    from nsmc.studies.experiment import parse_experiment, run_experiment
+
+    start, cpu = time.perf_counter(), time.process_time()
+    robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
+    robot = Path(robot).stem if robot.endswith(".urdf") else robot
+    row: dict[str, Any] = {"hash": task["hash"], "status": "error", "error": "", "metrics": None, "robot": robot}
+    try:
+        experiment = parse_experiment(task["doc"], Path(task["path"]))
+        row["robot"] = experiment.robot.name
+        ref, cached = _reference(experiment)
+        row["reference_cached"] = cached
+        (run,) = run_experiment(experiment, reference=ref)
+        row["metrics"] = run.metrics
+        row["status"] = "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
+        row["error"] = run.error or ""
+    except NsmcError as exc:
+        # A point holds one controller: name it by label, not as "entry 1" of the base file.
+        label = task["doc"]["controllers"][0].get("label", task["doc"]["controllers"][0].get("name"))
+        row["error"] = str(exc).replace("[[controllers]] entry 1", f"[[controllers]] '{label}'")
+    except Exception as exc:  # a bug in one point must not stop the other hundreds
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["wall_s"] = time.perf_counter() - start
+    row["cpu_s"] = time.process_time() - cpu  # well below wall_s: the worker waited for a core
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+def dask_setup(worker: Any) -> None:
+    """Worker preload of a local cluster: Ctrl-C on a terminal reaches the whole process group;
+    the driver shuts the cluster down, so the workers ignore it (no tracebacks, no lost point)."""
+    with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@dataclasses.dataclass
+class Outcome:
+    """What one invocation did: points in the sweep, skipped (already stored), run now, failed."""
+
+    total: int
+    skipped: int
+    ran: int
+    failed: int
+    interrupted: bool
+    wall: float
+
+
+class Progress:
+    """points done / total, failures, ETA: one rewritten line on a terminal, else a line per 10 %."""
+
+    def __init__(self, tty: bool, enabled: bool = True) -> None:
+        self.tty, self.enabled = tty, enabled
+        self.start = time.perf_counter()
+        self.last_decile = -1
+
+    def __call__(self, done: int, total: int, failed: int, ran: int, todo: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / ran * (todo - ran) if ran else float("nan")
+        line = f"  points {done}/{total}, {failed} failed, {_clock(elapsed)} elapsed, ETA {_clock(eta)}"
+        if self.tty:
+            sys.stderr.write("\r" + line + ("\n" if done >= total else ""))
+            sys.stderr.flush()
+        elif (decile := 10 * done // max(total, 1)) != self.last_decile:
+            self.last_decile = decile
+            print(line, file=sys.stderr, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    if seconds != seconds:
+        return "--:--"
+    minutes, secs = divmod(int(round(seconds)), 60)
+    return f"{minutes}:{secs:02d}"
+
+
+@contextlib.contextmanager
+def dask_client(
+    scheduler: str | None = None, workers: int | None = None, dashboard: str | None = "127.0.0.1:8787"
+) -> Iterator[Any]:
+    """A Client: to ``scheduler`` (tcp://HOST:PORT) or to a new LocalCluster on 127.0.0.1.
+
+    The local cluster has ``workers`` single-threaded worker processes (default: one per core):
+    the simulator is pure Python around Pinocchio and holds the GIL, so threads would not help.
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise NsmcError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        with client:
+            yield client
+        return
+    with (
+        LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=dashboard,
+            # Without a dashboard the scheduler still serves health routes: on a free loopback port.
+            scheduler_kwargs=None if dashboard else {"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+            preload=["nsmc.studies.sweep.run"],  # dask_setup below
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+def run_sweep(
+    sweep: Sweep,
+    folder: Path,
+    client: Any,
+    progress: Callable[[int, int, int, int, int], None] | None = None,
+) -> Outcome:
+    """Submit every point not yet stored in ``folder``, store each row as it arrives, write the table.
+
+    On KeyboardInterrupt the pending points are cancelled, the table is written from what is
+    stored, and the interrupt propagates; ``Outcome`` is then available as ``exc.outcome``.
+    """
+    from distributed import as_completed
+
+    from nsmc.studies.sweep.store import PointStore, frame, write_table
+
+    start = time.perf_counter()
+    store = PointStore(folder)
+    stored = store.done()
+    todo = [p for p in sweep.points if p.hash not in stored]
+    total, skipped = len(sweep.points), len(sweep.points) - len(todo)
+    failed = sum(1 for p in sweep.points if p.hash in stored and stored[p.hash]["status"] != "ok")
+    by_key: dict[str, Point] = {}
+    futures = []
+    for point in todo:
+        future = client.submit(run_point, point.task(), key=f"nsmc-point-{point.hash}", pure=False)
+        by_key[future.key] = point
+        futures.append(future)
+    ran = 0
+    if progress:
+        progress(skipped, total, failed, ran, len(todo))
+    interrupted = False
+    try:
+        for future in as_completed(futures):
+            point = by_key[future.key]
+            try:
+                row = future.result()
+            except Exception as exc:  # e.g. KilledWorker: the point took down its worker repeatedly
+                row = {"hash": point.hash, "status": "error", "error": f"{type(exc).__name__}: {exc}", "metrics": None}
+            store.put({**point.info(), **row, "values": point.values})
+            stored[point.hash] = row
+            ran += 1
+            failed += row["status"] != "ok"
+            if progress:
+                progress(skipped + ran, total, failed, ran, len(todo))
+    except KeyboardInterrupt as exc:
+        interrupted = True
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        stored = store.done()
+        write_table(frame(sweep.points, sweep.axes, stored), folder)
+        exc.outcome = Outcome(total, skipped, ran, failed, True, time.perf_counter() - start)  # type: ignore[attr-defined]
+        raise
+    write_table(frame(sweep.points, sweep.axes, stored), folder)
+    return Outcome(total, skipped, ran, failed, interrupted, time.perf_counter() - start)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``nsmc sweep``."""
+    parser.add_argument("sweep", help="sweep TOML (a base experiment and the axes to vary)")
+    parser.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
+    parser.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT (default: a local cluster)")
+    parser.add_argument("--workers", type=int, help="local cluster worker processes (default: one per core)")
+    parser.add_argument(
+        "--dashboard", default="127.0.0.1:8787", help="local cluster dashboard address (default 127.0.0.1:8787; 'none': off)"
+    )
+    parser.add_argument("--restart", action="store_true", help="forget the stored points and run every point again")
+    parser.add_argument("--no-plots", action="store_true", help="skip the summary figures")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """``nsmc sweep``: expand, run on Dask, store, tabulate, plot; an interrupt keeps what is done."""
+    from nsmc.studies.sweep.spec import load_sweep
+    from nsmc.studies.sweep.store import PointStore, frame
+
+    sweep = load_sweep(args.sweep)
+    folder = Path(args.out) if args.out else sweep.output
+    if args.workers is not None and args.workers < 1:
+        raise NsmcError(f"--workers must be at least 1, got {args.workers}")
+    store = PointStore(folder)
+    if args.restart:
+        store.clear()
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "sweep.toml").write_text(sweep.text)
+    dashboard = None if args.dashboard.lower() == "none" else args.dashboard
+    print(f"sweep {sweep.name}: {len(sweep.points)} points ({', '.join(sweep.axes) or 'controllers only'}); results in {folder}")
+    progress = Progress(sys.stderr.isatty(), not args.quiet)
+    try:
+        with dask_client(args.scheduler, args.workers, dashboard) as client:
+            info = client.scheduler_info()
+            workers = len(info.get("workers", {}))
+            where = args.scheduler or "local cluster on 127.0.0.1"
+            print(
+                f"dask: {where}, {workers} worker(s)"
+                + (f", dashboard {client.dashboard_link}" if not args.scheduler and dashboard else "")
+            )
+            sys.stdout.flush()
+            outcome = run_sweep(sweep, folder, client, progress)
+    except KeyboardInterrupt as exc:
+        outcome = getattr(exc, "outcome", None)
+        done = len([p for p in sweep.points if p.hash in store.done()])
+        print(f"\ninterrupted: {done} of {len(sweep.points)} points stored in {folder}; rerun the same command to resume")
+        return 130
+    print(
+        f"{outcome.total} points: {outcome.skipped} already done (skipped), {outcome.ran} run now, "
+        f"{outcome.failed} failed; wall time {outcome.wall:.1f} s on {workers} worker(s)"
+    )
+    if not args.no_plots:
+        from nsmc.studies.sweep.plots import summary_figures
+
+        for file in summary_figures(frame(sweep.points, sweep.axes, store.done()), sweep, folder):
+            print(f"  figure {file}")
+    print(f"table: {folder / 'sweep.csv'}, {folder / 'sweep.parquet'}")
+    return 0

@@ -1,0 +1,137 @@
+"""Live sessions of the browser viewer: ``nsmc view`` (replay a results folder, looping) and
+``nsmc run --view`` (show runs as they are simulated), each on its own meshcat server.
+
+The server is a child process bound to 127.0.0.1 (:mod:`nsmc.viewer.server`); it is stopped
+when the session ends, by Ctrl-C, SIGTERM or an exception too.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.errors import ViewerError
+from nsmc.viewer.scene import GHOST_COLOURS, Scene, Track, load_results_folder, robot_of, tracks_for
+from nsmc.viewer.server import MeshcatServer, sigterm_as_interrupt
+
+
+def _check_rate(rate: float) -> None:
+    if not rate > 0:
+        raise ViewerError(f"--rate must be positive, got {rate}")
+
+
+def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 7000, out=print) -> None:
+    """``nsmc view``: replay a results folder in real time × rate, looping, until Ctrl-C."""
+    _check_rate(rate)
+    runs = load_results_folder(Path(folder))
+    cache: dict = {}
+    tracks = tracks_for(runs, [robot_of(result, cache) for _, result in runs])
+    try:
+        with sigterm_as_interrupt(), MeshcatServer(port) as server:
+            out(server.announce())
+            scene = Scene(server.visualizer(), tracks).build()
+            server.show_legend(Path(folder).resolve().name, scene.legend())
+            for warning in scene.warnings:
+                out(f"warning: {warning}")
+            for label, colour, trail in scene.legend():
+                out(f"  {label}: {'ghost ' + colour if colour else 'robot in its own colours'}, trail {trail}")
+            out(f"replaying {len(tracks)} run(s) at {rate:g}x real time, looping; Ctrl-C to stop")
+            replay_live(scene, rate, loops)
+    except KeyboardInterrupt:
+        pass
+    out("viewer stopped")
+
+
+def run_with_view(experiment, progress=None, rate: float = 1.0, out=print) -> list:
+    """``nsmc run --view``: run the experiment while the viewer shows each run as it is simulated.
+
+    The server starts first and the run waits for a browser to connect, so nothing is missed.
+    """
+    from nsmc.studies.experiment import run_experiment
+
+    _check_rate(rate)
+    ref = experiment.reference()
+    q0, _ = experiment.initial_state(ref)
+    labels = [c.label for c in experiment.controllers]
+    several = len(labels) > 1
+    tracks = {
+        label: Track(
+            label, experiment.robot, ref.t, ref.q, ref.p, ref.p, GHOST_COLOURS[i % len(GHOST_COLOURS)] if several else None
+        )
+        for i, label in enumerate(labels)
+    }
+    with sigterm_as_interrupt(), MeshcatServer() as server:
+        out(server.announce())
+        vis = server.visualizer()
+        scene = Scene(vis, list(tracks.values())).build()
+        server.show_legend(experiment.name, scene.legend())
+        for track in tracks.values():
+            scene.pose(track, 0, q0)
+        out("open it in a browser: the run starts when one connects (Ctrl-C to stop)")
+        server.wait_for_browser()
+        return run_experiment(experiment, progress, ref, observe=lambda label: LiveObserver(scene, tracks[label], rate))
+
+
+def replay_live(scene: Scene, rate: float = 1.0, loops: int = 0, clock: Callable[[], float] = time.monotonic) -> int:
+    """Play the runs in real time (× ``rate``) at the scene's fps, looping; ``loops`` 0 = forever.
+
+    Returns the number of loops played (Ctrl-C ends it by KeyboardInterrupt).
+    """
+    _check_rate(rate)
+    end = max(float(t.t[-1]) for t in scene.tracks)
+    played = 0
+    while loops == 0 or played < loops:
+        start = clock()
+        trails = {id(t): [] for t in scene.tracks}
+        for track in scene.tracks:
+            scene.draw_trail(track, np.zeros((0, 3)))
+        while True:
+            sim_t = (clock() - start) * rate
+            for track in scene.tracks:
+                k = min(int(np.searchsorted(track.t, min(sim_t, end))), len(track.t) - 1)
+                scene.pose(track, k)
+                trails[id(track)].append(track.p[k])
+                scene.draw_trail(track, np.array(trails[id(track)]))
+            if sim_t >= end:
+                break
+            next_frame = start + (np.floor(sim_t * scene.fps) + 1) / scene.fps / rate
+            time.sleep(max(0.0, next_frame - clock()))
+        played += 1
+        time.sleep(min(1.0, 0.5 / rate))  # hold the last pose a moment before looping
+    return played
+
+
+class LiveObserver:
+    """The per-step hook of ``nsmc run --view``: shows the run as it is simulated.
+
+    Called by the simulator every step with (k, t, q); it redraws at most ``fps`` times a
+    second and sleeps so that simulated time does not run ahead of wall time × ``rate``
+    (the display never slows a run below real time × rate; without ``--view`` there is no
+    observer at all).
+    """
+
+    def __init__(self, scene: Scene, track: Track, rate: float = 1.0) -> None:
+        self.scene, self.track, self.rate = scene, track, rate
+        self.trail: list[np.ndarray] = []
+        self.next_t = 0.0
+        self.start: float | None = None
+        self.data = track.robot.model.createData()
+
+    def __call__(self, k: int, t: float, q: np.ndarray) -> None:
+        if t < self.next_t:
+            return
+        if self.start is None:
+            self.start = time.monotonic() - t / self.rate
+        self.next_t = t + 1.0 / self.scene.fps
+        robot = self.track.robot
+        self.scene.pose(self.track, 0, q)
+        pin.framesForwardKinematics(robot.model, self.data, q)  # own data: the plant's is the simulator's
+        self.trail.append(self.data.oMf[robot.ee_frame_id].translation.copy())
+        self.scene.draw_trail(self.track, np.array(self.trail))
+        ahead = self.start + t / self.rate - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)
