@@ -16,7 +16,8 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.controller import Controller, RefSample, gain
-from nsmc.robots.robot import Robot, joint_losses
+from nsmc.robots.robot import Robot
+from nsmc.sim.joint_losses import joint_losses
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,8 +24,8 @@ from random_chains import joints, load_chain, random_state
 
 import nsmc
 from nsmc.control.registry import controller_class
-from nsmc.robots.robot import FRICTION_SMOOTHING
 from nsmc.sim import native_build
+from nsmc.sim.joint_losses import FRICTION_SMOOTHING
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.plant import NativePlant, Plant, SimOptions, auto_substeps, make_plant
 from nsmc.sim.scenario import Payload, Scenario

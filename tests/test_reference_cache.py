@@ -1,4 +1,4 @@
-"""Circle references kept on disk (nsmc.sim.cache): a cached circle is the very arrays a fresh
+"""Circle references kept on disk (nsmc.sim.reference_cache): a cached circle is the very arrays a fresh
 solve gives, any change to what the circle depends on misses the cache, and a damaged or
 unwritable cache only costs a fresh solve."""
 
@@ -9,7 +9,8 @@ import pytest
 
 import nsmc
 from nsmc.errors import BadReference
-from nsmc.sim import cache, reference
+from nsmc.sim import reference
+from nsmc.sim import reference_cache as cache
 from nsmc.sim.reference import PAPER_CIRCLE as PAPER
 
 #: the paper's circle with experiments/paper_theorem1.toml's IK seed (q = 0 is singular)

@@ -24,22 +24,6 @@ from nsmc.robots.validate import check_urdf
 #: Robot descriptions this project ships (``urdf/`` at the project's root).
 URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
 
-#: Velocity scale of the tanh that smooths dry friction [rad/s] (the plant's default).
-FRICTION_SMOOTHING = 0.02
-
-
-def joint_losses(
-    damping: np.ndarray, friction: np.ndarray | None, v: np.ndarray, smoothing: float = FRICTION_SMOOTHING
-) -> np.ndarray:
-    """Torque the joints lose to the URDF's ``<dynamics>``: D q̇ + F tanh(q̇ / v_s) [N m].
-
-    ``pin.aba`` and ``pin.rnea`` know neither term; ``friction`` None skips the tanh.
-    """
-    losses = damping * v
-    if friction is not None:
-        losses = losses + friction * np.tanh(v / smoothing)
-    return losses
-
 
 @dataclasses.dataclass(frozen=True)
 class CatalogueEntry:

@@ -11,7 +11,7 @@ Python headers), nsmc says why in one line and falls back to the Python step, wh
 the same results bit for bit (tests/test_native_plant.py), only slower.
 
 Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (see
-``nsmc.sim.cache``), ``CXX`` (default ``c++``).
+``nsmc.results.cache``), ``CXX`` (default ``c++``).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from types import ModuleType
 
 import numpy as np
 
-from nsmc.sim import cache
+from nsmc.results import cache
 
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
 MODULE = "_nsmc_plant"

@@ -15,8 +15,9 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadParameter
-from nsmc.robots.robot import FRICTION_SMOOTHING, Robot, joint_losses
+from nsmc.robots.robot import Robot
 from nsmc.sim import native_build
+from nsmc.sim.joint_losses import FRICTION_SMOOTHING, joint_losses
 from nsmc.sim.scenario import Scenario
 
 INTEGRATORS = ("rk4", "euler")

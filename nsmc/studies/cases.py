@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.errors import BadExperimentFile, RunsInterrupted
-from nsmc.studies.experiment import Experiment, Run, _check_table, parse_experiment, run_experiment
+from nsmc.studies.experiment import Experiment, Run, check_table, parse_experiment, run_experiment
 
 
 @dataclasses.dataclass
@@ -38,7 +38,7 @@ def parse_cases(doc: Mapping[str, Any], path: Path, text: str = "") -> list[Case
         where = f"{path}: [[cases]] entry {i + 1}"
         if not isinstance(entry, Mapping):
             raise BadExperimentFile(f"{where} must be a table")
-        _check_table(entry, "cases", path)
+        check_table(entry, "cases", path)
         label = entry.get("label")
         if not label:
             raise BadExperimentFile(f"{where} needs a label")

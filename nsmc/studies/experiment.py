@@ -23,9 +23,9 @@ from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, Simulatio
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot
-from nsmc.sim.cache import cached_circle
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
+from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import SimOptions, simulate
 
@@ -158,7 +158,7 @@ def check_keys(
             raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {type_name(types)}, got {value!r}")
 
 
-def _check_table(table: Mapping, schema_key: str, path: Path) -> None:
+def check_table(table: Mapping, schema_key: str, path: Path) -> None:
     check_keys(table, SCHEMA[schema_key], f"[{schema_key}]" if schema_key else "top level", path)
 
 
@@ -192,12 +192,12 @@ def load_experiment(path: Path | str) -> Experiment:
 
 def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
     """Build an Experiment from a TOML document (already parsed)."""
-    _check_table(doc, "", path)
+    check_table(doc, "", path)
     for key in ("robot", "reference", "controllers"):
         if key not in doc:
             raise BadExperimentFile(f"{path}: missing [{key}]")
     for key in ("robot", "reference", "simulation", "initial", "scenario", "metrics", "output"):
-        _check_table(doc.get(key, {}), key, path)
+        check_table(doc.get(key, {}), key, path)
 
     robot_doc = doc["robot"]
     if "name" not in robot_doc:
@@ -244,7 +244,7 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         """A [scenario.*] table (or an entry of its list) as its dataclass; lists become tuples."""
         if not isinstance(table, Mapping):
             raise BadExperimentFile(f"{path}: [{schema_key}] must be a table, got {table!r}")
-        _check_table(table, schema_key, path)
+        check_table(table, schema_key, path)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
     try:

@@ -15,7 +15,8 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import ViewerError
-from nsmc.viewer.scene import GHOST_COLOURS, Scene, Track, load_results_folder, robot_of, tracks_for
+from nsmc.results.folder import load_results_folder
+from nsmc.viewer.scene import GHOST_COLOURS, Scene, Track, robot_of, tracks_for
 from nsmc.viewer.server import MeshcatServer, sigterm_as_interrupt
 
 

@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import tomllib
 
 from nsmc.errors import BadResults, NsmcError
+from nsmc.results.output import slug
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot
 from nsmc.robots.validate import resolve_mesh
@@ -53,10 +53,6 @@ def hex_rgb(colour: str) -> tuple[float, float, float]:
 
 def _hex_int(colour: str) -> int:
     return int(colour.lstrip("#"), 16)
-
-
-def _slug(label: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
 
 
 # --- what to show -------------------------------------------------------------------------
@@ -85,7 +81,7 @@ class Track:
 
     @property
     def node(self) -> str:
-        return f"/{ROOT}/{_slug(self.label)}"
+        return f"/{ROOT}/{slug(self.label)}"
 
 
 def tracks_for(results: Sequence[tuple[str, Result]], robots: Sequence[Robot]) -> list[Track]:
@@ -97,40 +93,6 @@ def tracks_for(results: Sequence[tuple[str, Result]], robots: Sequence[Robot]) -
         Track.of(label, robot, result, GHOST_COLOURS[i % len(GHOST_COLOURS)])
         for i, ((label, result), robot) in enumerate(zip(results, robots))
     ]
-
-
-def load_results_folder(folder: Path) -> list[tuple[str, Result]]:
-    """(label, Result) of every run in a results folder: a run folder, or a run/compare folder.
-
-    Raises:
-        BadResults: the folder is missing, holds no run, or a run cannot be read.
-    """
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise BadResults(f"{folder}: no such results folder")
-    if (folder / "meta.json").is_file():
-        runs = [folder]
-    else:
-        runs = _ordered([d for d in folder.iterdir() if (d / "meta.json").is_file()], folder)
-    if not runs:
-        raise BadResults(f"{folder}: not a results folder (no meta.json in it or in its sub-folders)")
-    out = []
-    for run in runs:
-        result = Result.load(run)
-        out.append((str(result.meta.get("label", run.name)), result))
-    return out
-
-
-def _ordered(runs: list[Path], folder: Path) -> list[Path]:
-    """Runs in the order of the experiment file's [[controllers]] (the table's order)."""
-    order: dict[str, int] = {}
-    try:
-        doc = tomllib.loads((folder / "experiment.toml").read_text())
-        for i, entry in enumerate(doc.get("controllers", [])):
-            order[_slug(str(entry.get("label", entry.get("name", ""))))] = i
-    except (OSError, tomllib.TOMLDecodeError, AttributeError):
-        pass
-    return sorted(runs, key=lambda d: (order.get(d.name, len(order)), d.name))
 
 
 def robot_of(result: Result, cache: dict | None = None) -> Robot:

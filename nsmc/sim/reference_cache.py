@@ -1,19 +1,16 @@
-"""What nsmc keeps on disk between runs: the native plant's build and circle references.
+"""Circle references kept on disk (in the cache folder of ``nsmc.results.cache``).
 
-Both are pure functions of their inputs, so a cached copy is the same arrays (or the same
-binary) a fresh computation would give. The inverse kinematics of a 12 s circle takes 1.3 s
+A reference is a pure function of its inputs, so a cached copy is the same arrays a fresh
+solve would give. The inverse kinematics of a 12 s circle takes 1.3 s
 on the paper's arm and several seconds on a 6- or 7-joint arm, the bulk of ``nsmc run``'s
 wall time; a reference is therefore kept under a key of everything it depends on (the
 robot's model, its end-effector frame, the circle, the grid, the source of
 ``nsmc/sim/reference.py`` and the versions of Pinocchio and numpy), written atomically, and the
 oldest are dropped beyond ``KEEP`` files.
-
-``NSMC_CACHE_DIR`` moves the cache (default ``$XDG_CACHE_HOME/nsmc`` or ``~/.cache/nsmc``).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import zipfile
@@ -22,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from nsmc.results.cache import cache_dir, key
 from nsmc.results.output import write_file
 from nsmc.robots.robot import Robot
 from nsmc.sim import reference as reference_module
@@ -29,22 +27,6 @@ from nsmc.sim.reference import Reference, circle
 
 #: circle references kept (about 1 MB each for 12 s of a 2-joint arm, 2.5 MB for 7 joints)
 KEEP = 64
-
-
-def cache_dir() -> Path:
-    if os.environ.get("NSMC_CACHE_DIR"):
-        return Path(os.environ["NSMC_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsmc"
-
-
-def key(parts, length: int) -> str:
-    """The first ``length`` hex digits of a SHA-256 over ``parts`` (str or bytes), each ended
-    by a NUL so that text moved from one part to the next changes the key."""
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(part if isinstance(part, bytes) else part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:length]
 
 
 def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
