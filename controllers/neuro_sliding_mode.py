@@ -34,6 +34,11 @@ INPUT_SETS = {
     "eq24": ("q", "v", "v_r", "a_cont"),  # the paper's eq. (24), 4n inputs
     "reference": ("v_r", "a_cont"),  # 2n: nominal reference and its continuous derivative
     "state": ("q", "v"),  # 2n: the measured state
+    # the other four pairings of two of eq. (24)'s blocks (2n each), for the ablation
+    "q+v_r": ("q", "v_r"),
+    "q+a_cont": ("q", "a_cont"),
+    "v+v_r": ("v", "v_r"),
+    "v+a_cont": ("v", "a_cont"),
 }
 
 
@@ -44,7 +49,7 @@ class NeuroSlidingModeParams:
     kd: K_d [N m s/rad]; alpha: α [1/s] (α0 with the TBG); ki: K_i [1/s];
     gamma: Adaline learning rate Γ (one value, or one per neuron = per DOF);
     k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
-    inputs: Adaline input set ('eq24', 'reference', 'state'); bias: add a constant input 1;
+    inputs: Adaline input set (a name of INPUT_SETS: 'eq24', 'reference', 'state', ...); bias: add a constant input 1;
     friction_inputs: add n inputs tanh(q̇_r,j / friction_velocity), so the linear Adaline can
         learn dry friction (a torque F_j sign(q̇_j), which no linear function of the paper's
         inputs represents); off by default, as in the paper;

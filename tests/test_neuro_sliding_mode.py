@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 
 import nsmc
+from controllers.neuro_sliding_mode import INPUT_SETS
 from nsmc.control.controller import RefSample
 from nsmc.control.tbg import TimeBaseGenerator
 from nsmc.errors import BadParameter
@@ -122,11 +123,11 @@ def test_adaline_is_sized_from_n_and_the_input_set():
         robot = nsmc.load_robot(name)
         q, v = robot.neutral(), np.zeros(robot.n)
         ref = _ref(q, v, v)
-        for inputs, blocks in (("eq24", 4), ("reference", 2), ("state", 2)):
+        for inputs, blocks in INPUT_SETS.items():
             for bias in (False, True):
                 c = nsmc.make_controller("neuro_sliding_mode", inputs=inputs, bias=bias)
                 c.reset(robot, 0.0, q, v, ref)
-                assert c.adaline.shape == (blocks * robot.n + bias, robot.n)
+                assert c.adaline.shape == (len(blocks) * robot.n + bias, robot.n)
                 assert c.compute(0.0, q, v, ref).shape == (robot.n,)
 
 
@@ -239,11 +240,11 @@ def circles():
 
 
 # Measured shortfall, kept visible: with the 2n `state` set the vertical arm's error stays
-# ultimately bounded near 2e-2 rad instead of converging (README ablation table).
+# ultimately bounded near 2e-2 rad instead of converging (docs/method.md, the ablation table).
 KNOWN_SHORTFALLS = {("planar2_vertical", "state")}
 
 
-@pytest.mark.parametrize("inputs", ["eq24", "reference", "state"])
+@pytest.mark.parametrize("inputs", ["eq24", "reference", "state", "q+a_cont"])
 @pytest.mark.parametrize("name", list(CASES))
 def test_tracking_converges_with_bounded_torque(circles, name, inputs, request):
     if (name, inputs) in KNOWN_SHORTFALLS:
