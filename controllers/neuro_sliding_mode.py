@@ -49,7 +49,10 @@ class NeuroSlidingModeParams:
     kd: K_d [N m s/rad]; alpha: α [1/s] (α0 with the TBG); ki: K_i [1/s];
     gamma: Adaline learning rate Γ (one value, or one per neuron = per DOF);
     k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
-    inputs: Adaline input set (a name of INPUT_SETS: 'eq24', 'reference', 'state', ...); bias: add a constant input 1;
+    inputs: Adaline input set, a name of INPUT_SETS (default 'q+a_cont' = [q, q̈_cont], 2n:
+        the one pairing that met the floors on the paper's arm, UR5 and Panda in the ablation,
+        docs/method.md; 'eq24' is the paper's 4n set); bias: add a constant input 1 (default on:
+        2n + 1 inputs; without it the UR5 sits at 1.98 mm against the 2 mm floor);
     friction_inputs: add n inputs tanh(q̇_r,j / friction_velocity), so the linear Adaline can
         learn dry friction (a torque F_j sign(q̇_j), which no linear function of the paper's
         inputs represents); off by default, as in the paper;
@@ -77,8 +80,8 @@ class NeuroSlidingModeParams:
     lam: float | tuple[float, ...] = gain(50.0)
     alpha_floor: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
     gamma: float | tuple[float, ...] = gain(10.0)
-    inputs: str = "eq24"
-    bias: bool = False
+    inputs: str = "q+a_cont"
+    bias: bool = True
     friction_inputs: bool = False
     friction_velocity: float = 0.1
     tbg_time: float = 0.0

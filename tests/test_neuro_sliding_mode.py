@@ -25,7 +25,9 @@ def _ref(q, v, a):
 
 def test_one_step_matches_hand_computation_of_eqs_9_to_28(planar2):
     kd, alpha, ki, k, lam, gamma, T = np.array([30.0, 1.8]), 5.0, 0.01, 20.0, 50.0, 10.0, 1e-3
-    c = nsmc.make_controller("neuro_sliding_mode", kd=list(kd), alpha=alpha, ki=ki, k=k, lam=lam, gamma=gamma)
+    c = nsmc.make_controller(
+        "neuro_sliding_mode", kd=list(kd), alpha=alpha, ki=ki, k=k, lam=lam, gamma=gamma, inputs="eq24", bias=False
+    )
     q0, v0 = np.array([0.3, 1.2]), np.array([0.1, -0.2])
     r0 = _ref([0.1, 1.0], [0.5, -0.4], [1.0, 2.0])
     c.reset(planar2, 0.0, q0, v0, r0)
@@ -134,8 +136,11 @@ def test_adaline_is_sized_from_n_and_the_input_set():
 def test_friction_inputs_add_n_inputs_tanh_of_the_reference_velocity(planar2):
     q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
     ref = _ref([0.25, 0.9], [0.1, -0.2], [0.0, 0.0])
-    plain = nsmc.make_controller("neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01)
-    rough = nsmc.make_controller("neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01, friction_inputs=True, friction_velocity=0.05)
+    eq24 = {"inputs": "eq24", "bias": False}
+    plain = nsmc.make_controller("neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01, **eq24)
+    rough = nsmc.make_controller(
+        "neuro_sliding_mode", kd=[30.0, 1.8], ki=0.01, friction_inputs=True, friction_velocity=0.05, **eq24
+    )
     for c in (plain, rough):
         c.reset(planar2, 0.0, q, v, ref)
         c.compute(0.0, q, v, ref)
@@ -239,19 +244,20 @@ def circles():
     return built
 
 
-# Measured shortfall, kept visible: with the 2n `state` set the vertical arm's error stays
-# ultimately bounded near 2e-2 rad instead of converging (docs/method.md, the ablation table).
-KNOWN_SHORTFALLS = {("planar2_vertical", "state")}
+# Measured shortfall, kept visible: with the 2n `state` set and no bias the vertical arm's
+# error stays ultimately bounded near 2e-2 rad instead of converging (docs/method.md, the
+# ablation table); a bias input, on by default, removes it.
+KNOWN_SHORTFALLS = {("planar2_vertical", "state", False)}
 
 
-@pytest.mark.parametrize("inputs", ["eq24", "reference", "state", "q+a_cont"])
+@pytest.mark.parametrize(("inputs", "bias"), [("eq24", False), ("reference", False), ("state", False), ("q+a_cont", True)])
 @pytest.mark.parametrize("name", list(CASES))
-def test_tracking_converges_with_bounded_torque(circles, name, inputs, request):
-    if (name, inputs) in KNOWN_SHORTFALLS:
+def test_tracking_converges_with_bounded_torque(circles, name, inputs, bias, request):
+    if (name, inputs, bias) in KNOWN_SHORTFALLS:
         request.applymarker(pytest.mark.xfail(strict=True, reason="state inputs cannot learn gravity here (ablation)"))
     robot, ref = circles[name]
     gains = CASES[name][3]
-    c = nsmc.make_controller("neuro_sliding_mode", inputs=inputs, **gains)
+    c = nsmc.make_controller("neuro_sliding_mode", inputs=inputs, bias=bias, **gains)
     q0 = pin.integrate(robot.model, ref.q[0], np.full(robot.n, 0.1))
     res = nsmc.simulate(robot, c, ref, q0)
     start = np.abs(res.e_q[0]).max()

@@ -36,7 +36,8 @@ def test_tbg_run_is_within_2_mm_from_t_g_on():
 @pytest.mark.parametrize("name", ["ur5_circle", "panda_circle"])
 def test_other_robots_meet_the_floors_with_the_default_input_set(name):
     run = _run(name)
-    assert run.result.meta["controller"]["inputs"] == "eq24"
+    assert run.result.meta["controller"]["inputs"] == "q+a_cont" and run.result.meta["controller"]["bias"] is True
+    assert run.result.meta["controller"]["adaline_shape"] == [2 * run.result.q.shape[1] + 1, run.result.q.shape[1]]
     assert run.metrics["window"][0] == pytest.approx(0.3 * 12.0)  # last 70 % of the run
     assert max(run.metrics["rms_joint_error"]) <= 1.5e-3
     assert run.metrics["max_cartesian_error"] <= 2e-3
