@@ -52,6 +52,10 @@ kd = [30.0, 1.8]
 alpha = 5.0
 ki = 0.01
 gamma = 10.0
+# eq24, the set this base was written with: in this 0.4 s window of a quintic's end the
+# default q+a_cont set puts 5-34 % of joint 2's torque power above 25 Hz ("chattering")
+inputs = "eq24"
+bias = false
 
 [[controllers]]
 name = "computed_torque"

@@ -2,8 +2,9 @@
 
 Over a window [t_a, t_end]: per-joint RMS and max |Δq|; RMS and max Cartesian error;
 settling time; RMS torque per joint and ∫τᵀτ dt; chattering as the total variation of τ per
-second and the fraction of τ's power above 25 Hz; controller µs per step and the run's
-real-time factor.
+second and the fraction of τ's power above 25 Hz; the share of steps at the torque limit;
+controller µs per step and the run's real-time factor. ``nsmc.results.status`` turns them
+into a run's status.
 """
 
 from __future__ import annotations
@@ -46,6 +47,17 @@ def high_frequency_fraction(signal: np.ndarray, dt: float, cutoff: float) -> np.
     return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
 
 
+def saturated_fraction(result: Result, window: np.ndarray) -> np.ndarray:
+    """Per joint, the share of the window's steps whose command was at or beyond the torque
+    limit in force (``meta["torque_limit"]``, None where a joint has none; zero for runs saved
+    before the limit was recorded)."""
+    limits = result.meta.get("torque_limit")
+    if limits is None:
+        return np.zeros(result.tau.shape[1])
+    limit = np.array([np.inf if x is None else float(x) for x in limits])
+    return np.mean(np.abs(result.tau_cmd[window]) >= limit, axis=0)
+
+
 def compute_metrics(result: Result, options: MetricOptions | None = None) -> dict:
     """All metrics as plain JSON values (lists are per DOF)."""
     options = options or MetricOptions()
@@ -72,6 +84,7 @@ def compute_metrics(result: Result, options: MetricOptions | None = None) -> dic
         "torque_energy": float(np.sum(tau**2) * dt),
         "torque_variation_per_s": (np.abs(np.diff(tau, axis=0)).sum(axis=0) / span).tolist(),
         "torque_hf_fraction": high_frequency_fraction(tau, dt, options.hf_cutoff).tolist(),
+        "saturated_fraction": saturated_fraction(result, window).tolist(),
         "controller_us_per_step": float(np.mean(result.ctrl_time) * 1e6),
         "real_time_factor": float(result.meta.get("real_time_factor", float("nan"))),
         "partial": result.partial,

@@ -6,6 +6,8 @@ import csv
 import io
 from collections.abc import Sequence
 
+from nsmc.results.status import run_status
+
 #: (column header, metrics key, how to reduce a per-DOF list, format)
 COLUMNS = (
     ("RMS Δq max joint [rad]", "rms_joint_error", max, ".3e"),
@@ -17,6 +19,7 @@ COLUMNS = (
     ("∫τᵀτ dt [N² m² s]", "torque_energy", None, ".4g"),
     ("TV(τ)/s max joint [N m/s]", "torque_variation_per_s", max, ".3g"),
     ("τ power >25 Hz max joint", "torque_hf_fraction", max, ".2e"),
+    ("at τ limit max joint", "saturated_fraction", max, ".3f"),
     ("ctrl [µs/step]", "controller_us_per_step", None, ".1f"),
     ("real-time factor", "real_time_factor", None, ".1f"),
 )
@@ -35,8 +38,7 @@ def rows(runs: Sequence) -> list[list[str]]:
     """Header row, then one row per run (label, status, then COLUMNS)."""
     table = [["run", "status", *(c[0] for c in COLUMNS)]]
     for run in runs:
-        status = "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
-        table.append([run.label, status, *(_cell(run.metrics, key, red, fmt) for _, key, red, fmt in COLUMNS)])
+        table.append([run.label, run_status(run.metrics, run.error), *(_cell(run.metrics, key, red, fmt) for _, key, red, fmt in COLUMNS)])
     return table
 
 

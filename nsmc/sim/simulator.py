@@ -222,6 +222,7 @@ def _result(
             "locked": dict(robot.locked),
         },
         "dof_names": robot.dof_names,
+        "torque_limit": [float(x) if np.isfinite(x) else None for x in limit],  # in force; None: none
         "controller": controller.describe(),
         "scenario": dataclasses.asdict(scenario),
         "simulation": {

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.errors import BadExperimentFile, close_matches
+from nsmc.results.status import run_status
 from nsmc.results.table import render_csv, render_markdown
 from nsmc.studies.experiment import Run, load_experiment, run_experiment
 
@@ -90,7 +91,7 @@ def table_rows(rows: list[AblationRow]) -> list[list[str]]:
                 r.inputs,
                 str(size),
                 "yes" if r.bias else "no",
-                "diverged" if r.run.error else "ok",
+                run_status(m, r.run.error),
                 f"{max(m['rms_joint_error']):.3e}",
                 f"{max(m['max_joint_error']):.3e}",
                 f"{m['max_cartesian_error'] * 1e3:.3f}",

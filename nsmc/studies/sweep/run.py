@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from nsmc.errors import NsmcError
+from nsmc.results.status import run_status
 
 if TYPE_CHECKING:  # this module is imported to build the CLI parser: keep that light
     from nsmc.studies.sweep.spec import Point, Sweep
@@ -69,7 +70,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
         row["reference_cached"] = cached
         (run,) = run_experiment(experiment, reference=ref)
         row["metrics"] = run.metrics
-        row["status"] = "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
+        row["status"] = run_status(run.metrics, run.error)
         row["error"] = run.error or ""
     except NsmcError as exc:
         # A point holds one controller: name it by label, not as "entry 1" of the base file.
