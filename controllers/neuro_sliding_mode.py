@@ -154,11 +154,23 @@ class NeuroSlidingMode(Controller):
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
         """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
         q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else None
-        if self._eq24_only:  # the default: no list to build
+        if self._eq24_only:  # eq. (24)'s set without extras: no list to build
             return np.concatenate((q_t, v, v_r, a_cont))
         values = (q_t, v, v_r, a_cont)
         friction = [np.tanh(v_r / self.friction_velocity)] if self.friction_velocity is not None else []
         return np.concatenate([values[i] for i in self._block_index] + friction + list(self._bias))
+
+    def first_input(self, robot: Robot, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> np.ndarray:
+        """X at t₀ for a run from (q0, v0): reset and one step of the law, as the loop would.
+
+        The largest X of a run off the reference is here, where Ṡ_d = −k S(t₀) is largest;
+        the auto-gain rule sizes Γ from it (``nsmc.control.auto_gains``). Leaves the law reset.
+        """
+        self.reset(robot, 0.0, q0, v0, ref0)
+        self.compute(0.0, q0, v0, ref0)
+        x = self._pending[2].copy()
+        self.reset(robot, 0.0, q0, v0, ref0)
+        return x
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         self._advance(t)

@@ -75,8 +75,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.studies.cases import parse_cases, run_cases
     from nsmc.studies.experiment import parse_experiment, read_toml, run_experiment
 
-    path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
-    doc, text = read_toml(path)
+    if getattr(args, "robot", None):
+        if args.experiment:
+            raise NsmcError(f"{args.experiment}: give an experiment file or --robot, not both")
+        path, doc, text = _default_experiment(args)
+    else:
+        path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
+        doc, text = read_toml(path)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
     cases = parse_cases(doc, path, text) if "cases" in doc else None
@@ -111,6 +116,24 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"  {run.label}: {run.error}")
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
     return 0
+
+
+def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
+    """``--robot``: the default experiment's document (and ``--write-experiment`` its TOML)."""
+    from nsmc.results.output import write_file
+    from nsmc.studies.default_experiment import build_doc, to_toml
+
+    print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
+    doc = build_doc(args.robot, lock=args.lock.split(",") if args.lock else None, ee_frame=args.ee_frame)
+    text = to_toml(doc)
+    path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
+    if args.write_experiment:
+        write_file(path, lambda tmp: tmp.write_text(text))
+        print(f"experiment written to {path}")
+    for entry in doc["controllers"]:
+        gains = ", ".join(f"{k} = {v}" for k, v in entry.items() if k not in ("name", "label"))
+        print(f"  {entry['label']} gains: {gains}")
+    return path, doc, text
 
 
 def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
@@ -280,6 +303,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")
         p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
         p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
+        p.add_argument(
+            "--robot", help="no file: the default experiment for this robot (a name or a URDF path), gains from the model"
+        )
+        p.add_argument("--lock", help="with --robot: comma-separated joints to lock")
+        p.add_argument("--ee-frame", help="with --robot: end-effector frame")
+        p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("view", help="replay a results folder in a live browser 3D viewer (127.0.0.1), until Ctrl-C")

@@ -1,0 +1,110 @@
+"""Gains from the model: α, ω and, for the NSMC, Γ_j and K_i, for any robot and control period.
+
+The rule reads the nominal model once, before the run (H(q_d(0)), the URDF's damping), and
+then hands every law its matched gains (``Controller.matched_gains``): the NSMC stays
+model-free in the loop.
+
+**The velocity loop.** With the matched K_d = diag(ω H_jj) the coupled loop H Ṡ_r = −K_d S_r
+runs at rates up to ρ = λ_max(H⁻¹ K_d) = ω λ_max(H⁻¹ diag H); sampled at T it was stable up
+to ρT ≈ 0.9 on every arm measured. The rule takes ω = ρT* / (T λ_max(H⁻¹ diag H)) with
+ρT* = ``RHO_T``, well inside that, and α = ω / ``POLE_RATIO`` (the two poles apart, as in the
+shipped files: α = 5, ω = 35). A joint whose URDF damping D_j exceeds the velocity loop's
+gain keeps K_d,j ≥ D_j / 2 (the xArm7's light wrist).
+
+**The Adaline's learning rate (eq. 28 sampled at T).** Per joint, decoupled, with the
+Adaline's torque u_j = Xᵀ Ŵ_j: S_{k+1} = (1 − a) S_k + (T/H_jj) u_k and
+u_{k+1} = u_k − T Γ_j |X_k|² S_k, two dimensionless loop gains a = K_d,j T / H_jj and
+b = Γ_j |X|² T² / H_jj. The characteristic polynomial λ² − (2 − a) λ + 1 − a + b is Schur
+stable (Jury) iff b < a and a < 2 + b/2: the learning rate must satisfy
+Γ_j |X|² T < K_d,j. The rule sets Γ_j = c K_d,j / (T X²) with the safety factor
+c = ``GAMMA_MARGIN`` and X² the largest |X|² the reference produces: along q_d, q̇_d, q̈_d
+and at the first sample, where Ṡ_d = −k S(t₀) is largest (the start offset).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.control.controller import RefSample
+from nsmc.robots.robot import Robot
+
+#: ρT the rule aims at (stable up to about 0.9 measured; margin for coupling away from q_d(0))
+RHO_T = 0.5
+#: ω / α: the velocity loop's pole this many times faster than the position error's
+POLE_RATIO = 7.0
+#: c in Γ_j = c K_d,j / (T X²): the share of the discrete stability bound b < a used
+GAMMA_MARGIN = 1.0
+
+
+def joint_inertia(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """H(q), symmetric (Pinocchio's crba fills the upper triangle only)."""
+    H = pin.crba(robot.model, robot.model.createData(), q)
+    return np.triu(H) + np.triu(H, 1).T
+
+
+def coupling(H: np.ndarray) -> float:
+    """λ_max(H⁻¹ diag H) ≥ 1: how much faster than ω the coupled velocity loop runs."""
+    root = np.sqrt(np.diag(H))
+    return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))
+
+
+def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple[float, float]:
+    """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q."""
+    omega = rho_t / (dt * coupling(joint_inertia(robot, q)))
+    return omega / POLE_RATIO, omega
+
+
+def velocity_gain(robot: Robot, q: np.ndarray, omega: float) -> np.ndarray:
+    """K_d,j = max(ω H_jj, D_j / 2) [N m s/rad]."""
+    return np.maximum(omega * np.diag(joint_inertia(robot, q)), robot.damping / 2)
+
+
+def learning_rate(kd: np.ndarray, x2: float, dt: float, margin: float = GAMMA_MARGIN) -> np.ndarray:
+    """Γ_j = c K_d,j / (T X²): the Adaline's rate per neuron, a share c of the bound Γ_j X² T < K_d,j."""
+    return margin * kd / (dt * x2)
+
+
+def largest_input(
+    inputs: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray], q_d, v_d, a_d, first: np.ndarray
+) -> float:
+    """max |X|² along the reference at perfect tracking (q = q_d, q̇ = q̇_r = q̇_d, q̈_cont = q̈_d)
+    and at the first sample ``first`` (the law's own X at t₀, the start offset included)."""
+    along = max(float(x @ x) for x in (inputs(q, v, v, a) for q, v, a in zip(q_d, v_d, a_d)))
+    return max(along, float(first @ first))
+
+
+#: K_i for every robot: the gain of the sign integral trades accuracy against ripple (σ moves
+#: by ±T each period, τ by K_d K_i T). Measured on the default experiments (docs/robots.md):
+#: 0.1 chatters (up to 24 % of a joint's torque power above 25 Hz in the second half of a 1 s
+#: run on the UR5), 0.05 still does on the UR10 (21 %), 0.03 stays below 3 % there and meets
+#: the floors over 12 s on every arm but the double pendulum; 0.02 leaves the Panda at the floor.
+SIGN_GAIN = 0.03
+
+
+def resolve(name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q0, v0, dt: float) -> dict:
+    """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives,
+    K_d ≥ D/2 on damped joints, and for the NSMC K_i and Γ_j from the bound above.
+
+    Args:
+        q_d, v_d, a_d: the reference's samples (rows: time); q0, v0: the start state; dt: T [s].
+    Returns: the law's parameters as plain floats and lists (TOML-ready).
+    """
+    from nsmc.control.registry import controller_class
+
+    alpha, omega = poles(robot, q_d[0], dt)
+    inertia = np.diag(joint_inertia(robot, q_d[0]))
+    cls = controller_class(name)
+    rule = cls.matched_gains(np.full(robot.n, alpha), np.full(robot.n, omega), inertia)
+    gains = {key: np.broadcast_to(np.asarray(value, float), (robot.n,)).copy() for key, value in rule.items()}
+    if "kd" in gains:
+        gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
+    if name == "neuro_sliding_mode":
+        gains["ki"] = np.full(robot.n, SIGN_GAIN)
+        law = cls(**{k: list(v) for k, v in gains.items()})
+        first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))
+        x2 = largest_input(law.inputs, q_d, v_d, a_d, first)
+        gains["gamma"] = learning_rate(gains["kd"], x2, dt)
+    return {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}

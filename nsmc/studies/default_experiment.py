@@ -1,0 +1,225 @@
+"""A default experiment for any robot, by one fixed rule (``nsmc run --robot``).
+
+The same rule for every arm, so that a robot nobody tuned for is judged as the shipped ones:
+
+- a posture away from joint limits and singularities: among the middle of every joint's range
+  and seeded draws from the middle half of each range, the one whose end effector moves best
+  in the horizontal plane (the largest smallest singular value of the x-y rows of its
+  translational Jacobian);
+- a horizontal Cartesian circle through the end effector at that posture, of radius 10 % of
+  the arm's reach there (the distance from the first moving joint to the end effector), at
+  least 0.05 m, one revolution per 2.5 s; where no circle is reachable (inverse kinematics
+  fails, or the arm cannot move horizontally), a joint multisine of the same period;
+- 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
+  last 70 % of the run;
+- the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.errors import BadReference
+from nsmc.robots.robot import Robot
+
+DURATION = 12.0
+DT = 1e-3
+PERIOD = 2.5
+OFFSET = 0.1
+#: circle radius as a share of the reach, and its floor [m]
+RADIUS_SHARE, RADIUS_MIN = 0.1, 0.05
+#: posture candidates drawn besides the middle of the ranges
+DRAWS = 64
+
+
+def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Per configuration coordinate, a finite (lower, upper) to draw postures from: the URDF's
+    limits, or ±π/2 about neutral for unbounded joints (continuous joints' cos/sin pairs excluded)."""
+    model = robot.model
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    neutral = pin.neutral(model)
+    unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
+    lower[unbounded], upper[unbounded] = neutral[unbounded] - np.pi / 2, neutral[unbounded] + np.pi / 2
+    return lower, upper
+
+
+def _candidates(robot: Robot, seed: int = 0) -> list[np.ndarray]:
+    """The middle of every range, then draws from the middle half (configurations on the manifold)."""
+    model = robot.model
+    lower, upper = _ranges(robot)
+    mid, half = (lower + upper) / 2, (upper - lower) / 4
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(DRAWS + 1):
+        x = mid if k == 0 else mid + rng.uniform(-half, half)
+        q = pin.neutral(model)
+        for joint in model.joints[1:]:
+            i, nq, nv = joint.idx_q, joint.nq, joint.nv
+            if nq == nv:
+                q[i : i + nq] = x[i : i + nq]
+            elif nq == 2 and nv == 1:  # continuous joint: an angle drawn about neutral
+                angle = 0.0 if k == 0 else rng.uniform(-np.pi / 2, np.pi / 2)
+                q[i : i + 2] = np.cos(angle), np.sin(angle)
+        out.append(q)
+    return out
+
+
+def dexterity(robot: Robot, q: np.ndarray, rows: slice = slice(0, 3)) -> float:
+    """Smallest singular value of the end effector's translational Jacobian (``rows`` of it) [m/rad]."""
+    data = robot.model.createData()
+    J = pin.computeFrameJacobian(robot.model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[rows]
+    return float(np.linalg.svd(J, compute_uv=False).min()) if robot.n >= J.shape[0] else 0.0
+
+
+def postures(robot: Robot) -> list[np.ndarray]:
+    """Candidates best first. Away from singularities: those within half of the best
+    dexterity (the smallest singular value of the translational Jacobian for a spatial arm,
+    of its x-y rows for a planar one); among them, least coupled first (the smallest
+    λ_max(H⁻¹ diag H), which lets the gain rule's velocity loop run fastest); the rest after."""
+    from nsmc.control.auto_gains import coupling, joint_inertia
+
+    candidates = _candidates(robot)
+    spatial = max(dexterity(robot, q) for q in candidates) > 1e-6
+    rows = slice(0, 3) if spatial else slice(0, 2)
+    scores = np.array([dexterity(robot, q, rows) for q in candidates])
+    dexterous = scores >= 0.5 * scores.max()
+    cost = np.array([coupling(joint_inertia(robot, q)) for q in candidates])
+    order = sorted(range(len(candidates)), key=lambda i: (not dexterous[i], cost[i] if dexterous[i] else -scores[i]))
+    return [candidates[i] for i in order]
+
+
+def posture(robot: Robot) -> np.ndarray:
+    return postures(robot)[0]
+
+
+def reach(robot: Robot, q: np.ndarray) -> float:
+    """Distance from the first moving joint to the end effector at q [m]."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    base = data.oMi[1].translation
+    return float(np.linalg.norm(data.oMf[robot.ee_frame_id].translation - base))
+
+
+def ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return data.oMf[robot.ee_frame_id].translation.copy()
+
+
+#: postures tried, best first, before falling back to a multisine
+TRIES = 5
+
+
+def circle_spec(robot: Robot, q: np.ndarray) -> dict:
+    """The circle through the end effector at q: radius 10 % of the reach (at least 5 cm)."""
+    radius = max(RADIUS_SHARE * reach(robot, q), RADIUS_MIN)
+    centre = ee_position(robot, q) - np.array([radius, 0.0, 0.0])  # the circle starts at the end effector
+    return {
+        "kind": "circle",
+        "centre": [round(float(c), 6) for c in centre],
+        "radius": round(radius, 6),
+        "period": PERIOD,
+        "plane": "xy",
+        "posture": [float(x) for x in q],
+    }
+
+
+def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
+    """The [reference] table of the default experiment: a circle where one is reachable from
+    one of the ``TRIES`` best postures, else a multisine about the best posture."""
+    from nsmc.sim.reference_cache import cached_circle
+
+    ranked = postures(robot)
+    for q in ranked[:TRIES]:
+        if dexterity(robot, q, slice(0, 2)) <= 1e-6:
+            continue  # the end effector cannot move horizontally here
+        spec = circle_spec(robot, q)
+        try:
+            args = {k: v for k, v in spec.items() if k != "kind"}
+            cached_circle(robot, duration, DT, **args)
+            return spec
+        except BadReference:
+            continue
+    lower, upper = _ranges(robot)
+    amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
+    return {
+        "kind": "multisine",
+        "posture": [float(x) for x in ranked[0]],
+        "amplitude": amplitude,
+        "frequencies": [1 / PERIOD],
+        "seed": 0,
+    }
+
+
+#: the laws of the default experiment, with their labels
+LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
+
+
+def build_doc(robot_name: str, lock: list[str] | None = None, ee_frame: str | None = None, duration: float = DURATION) -> dict:
+    """The whole experiment document for ``robot_name`` (a name or a URDF path), gains resolved
+    (to 6 significant digits, so that the written file runs exactly what was run)."""
+    from nsmc.control.auto_gains import resolve
+    from nsmc.robots.robot import load_robot
+    from nsmc.studies.experiment import parse_experiment
+
+    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame)
+    stem = robot_name.rsplit("/", 1)[-1].removesuffix(".urdf")
+    robot_table = {"name": robot_name, **({"lock": list(lock)} if lock else {}), **({"ee_frame": ee_frame} if ee_frame else {})}
+    doc = {
+        "name": f"{stem}_default",
+        "description": f"{robot.name}: the default experiment (nsmc run --robot), gains from the model",
+        "robot": robot_table,
+        "reference": reference_spec(robot, duration),
+        "simulation": {"duration": duration, "dt": DT},
+        "initial": {"offset": OFFSET},
+        "metrics": {"t_start": round(0.3 * duration, 6)},
+        "controllers": [{"name": "computed_torque", "label": "probe"}],
+    }
+    probe = parse_experiment(doc, Path(f"{doc['name']}.toml"))
+    ref = probe.reference()
+    q0, v0 = probe.initial_state(ref)
+    doc["controllers"] = [
+        {"name": name, "label": label, **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT))}
+        for name, label in LAWS
+    ]
+    return doc
+
+
+def _rounded(gains: dict) -> dict:
+    """6 significant digits; a list of equal values becomes one number."""
+    out = {}
+    for key, value in gains.items():
+        values = [float(f"{x:.6g}") for x in np.atleast_1d(value)]
+        out[key] = values[0] if len(set(values)) == 1 else values
+    return out
+
+
+def _value(x) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, str):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_value(v) for v in x) + "]"
+    return repr(float(x)) if isinstance(x, float) else str(x)
+
+
+def to_toml(doc: dict) -> str:
+    """TOML for a document of scalars, tables of scalars and arrays of such tables."""
+    lines = [f"# Written by nsmc run --robot: {doc.get('description', '')}"]
+    lines += [f"{k} = {_value(v)}" for k, v in doc.items() if not isinstance(v, (dict, list)) or _is_array(v)]
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            lines += ["", f"[{key}]", *(f"{k} = {_value(v)}" for k, v in value.items())]
+    for key, value in doc.items():
+        if isinstance(value, list) and value and isinstance(value[0], dict):
+            for entry in value:
+                lines += ["", f"[[{key}]]", *(f"{k} = {_value(v)}" for k, v in entry.items())]
+    return "\n".join(lines) + "\n"
+
+
+def _is_array(value) -> bool:
+    return isinstance(value, list) and not (value and isinstance(value[0], dict))
