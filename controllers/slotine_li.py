@@ -1,19 +1,22 @@
 """Slotine–Li adaptive control (the paper's Remark 2: regressor known, parameters estimated).
 
     Δq = q ⊖ q_d, Δq̇ = q̇ − q̇_d
-    S_r = Δq̇ + Λ Δq = q̇ − q̇_r
     q̇_r = q̇_d − Λ Δq,  q̈_r = q̈_d − Λ Δq̇
-    Y_r = Y(q, q̇, q̈_r)              (pin.computeJointTorqueRegressor)
+    S_r = q̇ − q̇_r = Δq̇ + Λ Δq
+    Y_r = Y(q, q̇, q̇_r, q̈_r):  Y_r π = H(q) q̈_r + C(q, q̇) q̇_r + g(q)   (nsmc.control.regressor)
     τ   = Y_r π̂ − K_d S_r
     dπ̂/dt = −Γ Y_rᵀ S_r              (forward Euler over each control period)
 
-Simplification: Pinocchio's regressor takes a single velocity, so Y_r π = H q̈_r + C(q, q̇) q̇
-+ g rather than Slotine–Li's H q̈_r + C(q, q̇) q̇_r + g; q̇ fills both velocity slots (the
-usual simplification; the two differ by C(q, q̇) S_r, which vanishes on the surface).
+C is the Christoffel-consistent matrix (Ḣ − 2C skew), so with π̃ = π̂ − π the closed loop
+H Ṡ_r + C S_r + K_d S_r = Y_r π̃ makes V = ½ S_rᵀ H S_r + ½ π̃ᵀ Γ⁻¹ π̃ non-increasing,
+V̇ = −S_rᵀ K_d S_r, for every Γ > 0 (the passivity argument of the law).
 
-π̂ stacks each moving body's 10 dynamic parameters (m, m c, I in Pinocchio's
-``Inertia.toDynamicParameters`` order, the regressor's column order) and starts at those of
-the model handed to ``reset`` (the nominal model; the plant's only when "exact").
+Γ = γ diag(s²), with s the scale of each parameter in its own unit from the model handed to
+``reset`` (``parameter_scales``: mass, mass × length, mass × length² of each body): the gain
+γ on the dimensionless parameters π_i / s_i. π̂ starts at the model's π (the nominal model;
+the plant's only when "exact").
+
+The older variant with q̇ in both velocity slots is ``slotine_li_simplified``.
 """
 
 from __future__ import annotations
@@ -24,38 +27,27 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.controller import Controller, RefSample, gain
+from nsmc.control.regressor import ReferenceRegressor, dynamic_parameters, parameter_scales
 from nsmc.errors import BadParameter
 from nsmc.robots.robot import Robot
 
 
-def dynamic_parameters(model: pin.Model) -> np.ndarray:
-    """π of a model: body j's 10 parameters for j = 1..njoints−1, stacked (regressor order)."""
-    return np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])
-
-
 @dataclasses.dataclass(frozen=True)
 class SlotineLiParams:
-    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: adaptation gain Γ (one scalar times the
-    identity on π; π mixes kg, kg m, kg m², so it is a compromise).
+    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/(J s)]: the
+    adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation).
 
-    Defaults, tuned on planar2 / planar2_vertical on the paper circle: with an exact π̂ the
-    loop is H Ṡ_r = −K_d S_r (Y_r π = H q̈_r + C q̇ + g), S_r = Δq̇ + ΛΔq. Λ = 10 [1/s] and
-    K_d ≈ 185 H_jj(q) at the posture [-0.5, 1.5] (H_11 ≈ 0.81, H_22 ≈ 0.043 kg m²), i.e. a
-    fast S_r loop and a slower Δq pole at Λ, bandwidth comparable to computed torque's
-    kp = 400, kv = 40 (poles at 20 rad/s). K_d this high because the gradient law is slow
-    on this reference (π is far from persistently excited): with masses 1.3× too large,
-    K_d ≈ 40 H_jj left 13 mrad RMS error in [3, 6] s with gravity in the plane.
-    Γ = 0.01: larger Γ (0.05 to 1) made things worse, the 0.3 rad start transient
-    (S_r ≈ 3 rad/s) throws π̂ far off and it recovers slowly; Γ = 0.002 barely adapts.
+    Defaults as ``slotine_li_simplified``'s Λ and K_d (tuned on planar2 on the paper circle);
+    γ = 1: see docs/head-to-head.md for the Γ sweep on the 2 kg payload case.
     """
 
     lam: float | tuple[float, ...] = gain(10.0)
     kd: float | tuple[float, ...] = gain([150.0, 8.0])
-    gamma: float = 0.01
+    gamma: float = 1.0
 
 
 class SlotineLi(Controller):
-    """τ = Y_r π̂ − K_d S_r with the gradient law dπ̂/dt = −Γ Y_rᵀ S_r."""
+    """τ = Y(q, q̇, q̇_r, q̈_r) π̂ − K_d S_r with the gradient law dπ̂/dt = −Γ Y_rᵀ S_r."""
 
     name = "slotine_li"
     Params = SlotineLiParams
@@ -63,7 +55,7 @@ class SlotineLi(Controller):
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):
-        # With π̂ exact, H Ṡ_r = −K_d S_r and S_r = Δq̇ + ΛΔq: the same poles as the NSMC
+        # With π̂ exact, H Ṡ_r + C S_r = −K_d S_r and S_r = Δq̇ + ΛΔq: the NSMC's poles
         return {"lam": alpha, "kd": omega * inertia}
 
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
@@ -71,20 +63,21 @@ class SlotineLi(Controller):
         if not (np.isfinite(gamma) and gamma >= 0):
             raise BadParameter(f"controller '{self.name}': gamma must be >= 0 (0: no adaptation), got {gamma}")
         self.model = robot.model
-        self.data = robot.model.createData()
+        self.Y = ReferenceRegressor(robot.model)
         self.lam, self.kd = self.gains["lam"], self.gains["kd"]
         self.pi_hat = dynamic_parameters(robot.model)  # π̂(t0): the nominal model's π
         self.pi0 = self.pi_hat.copy()
+        self.Gamma = gamma * parameter_scales(robot.model) ** 2  # diagonal of Γ
         self._pending: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def regressor(self, q: np.ndarray, v: np.ndarray, ref: RefSample) -> tuple[np.ndarray, np.ndarray]:
-        """Y_r = Y(q, q̇, q̈_r) and S_r for the measured state and reference sample."""
+        """Y_r = Y(q, q̇, q̇_r, q̈_r) and S_r for the measured state and reference sample."""
         dq = pin.difference(self.model, ref.q, q)
         dv = v - ref.v
         S_r = dv + self.lam * dq  # S_r = Δq̇ + ΛΔq
+        v_r = v - S_r  # q̇_r = q̇_d − ΛΔq
         a_r = ref.a - self.lam * dv  # q̈_r = q̈_d − ΛΔq̇
-        Y_r = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a_r)  # q̇ in the velocity slot
-        return Y_r, S_r
+        return self.Y(q, v, v_r, a_r), S_r
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         self._advance(t)
@@ -98,5 +91,5 @@ class SlotineLi(Controller):
         if self._pending is None:
             return
         t_prev, Y_r, S_r = self._pending
-        self.pi_hat -= (t - t_prev) * self.params.gamma * (Y_r.T @ S_r)
+        self.pi_hat -= (t - t_prev) * self.Gamma * (Y_r.T @ S_r)
         self._pending = None

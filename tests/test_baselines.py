@@ -1,7 +1,9 @@
-"""The baselines of METHOD.md: PD + gravity, first-order sliding mode, Slotine–Li adaptive.
+"""The baselines of METHOD.md: PD + gravity, first-order sliding mode, Slotine–Li adaptive
+(the law and its simplified variant), computed torque with integral action.
 
 Each law against a hand computation of one step, then closed loop on the paper circle on
 planar2 and planar2_vertical from a 0.3 rad offset: the error converges and τ stays finite.
+Slotine–Li's Lyapunov function is checked along a closed-loop run.
 """
 
 from __future__ import annotations
@@ -11,13 +13,18 @@ import pinocchio as pin
 import pytest
 
 import nsmc
+from controllers.computed_torque_integral import ComputedTorqueIntegral
 from controllers.pd_gravity import PDGravity
 from controllers.sliding_mode import SlidingMode
-from controllers.slotine_li import SlotineLi, dynamic_parameters
+from controllers.slotine_li import SlotineLi
+from controllers.slotine_li_simplified import SlotineLiSimplified
 from nsmc.control.controller import RefSample
+from nsmc.control.regressor import dynamic_parameters
 from nsmc.errors import BadParameter
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE
+from nsmc.sim.scenario import Payload, Scenario
+from nsmc.sim.simulator import SimOptions
 
 ROBOTS = ("planar2", "planar2_vertical")
 BASELINES = {
@@ -25,6 +32,8 @@ BASELINES = {
     "sliding_mode": SlidingMode,
     "sliding_mode_model_term": lambda: SlidingMode(model_term=True),
     "slotine_li": SlotineLi,
+    "slotine_li_simplified": SlotineLiSimplified,
+    "computed_torque_integral": ComputedTorqueIntegral,
 }
 
 
@@ -106,30 +115,55 @@ def test_regressor_columns_match_dynamic_parameters(robots, robot_name):
         np.testing.assert_allclose(Y @ pi, pin.rnea(model, data, q, v, a), atol=1e-10)
 
 
+def _symmetric(H):
+    return np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
+
+
 @pytest.mark.parametrize("robot_name", ROBOTS)
-def test_slotine_li_starts_at_the_exact_inverse_dynamics(robots, robot_name):
+def test_slotine_li_simplified_starts_at_the_exact_inverse_dynamics(robots, robot_name):
     robot = robots[robot_name]
-    c = SlotineLi()
+    c = SlotineLiSimplified()
     q, v = STATE
     c.reset(robot, 0.0, q, v, REF)
     Y_r, S_r = c.regressor(q, v, REF)
     lam = c.gains["lam"]
     a_r = REF.a - lam * (v - REF.v)
-    rnea = pin.rnea(robot.model, robot.model.createData(), q, v, a_r)
+    rnea = pin.rnea(robot.model, robot.model.createData(), q, v, a_r)  # C(q, q̇) q̇: q̇ in both slots
     np.testing.assert_allclose(Y_r @ c.pi_hat, rnea, atol=1e-10)
     np.testing.assert_allclose(c.compute(0.0, q, v, REF), rnea - c.gains["kd"] * S_r, atol=1e-10)
 
 
-def test_slotine_li_adaptation_step_by_hand(robots):
-    robot = robots["planar2"]
-    c = SlotineLi(gamma=0.5)
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_slotine_li_starts_at_the_two_velocity_inverse_dynamics(robots, robot_name):
+    robot = robots[robot_name]
+    c = SlotineLi(lam=3.0, kd=[20.0, 2.0])
     q, v = STATE
     c.reset(robot, 0.0, q, v, REF)
     Y_r, S_r = c.regressor(q, v, REF)
-    c.compute(0.0, q, v, REF)
-    pi0 = c.pi_hat.copy()
-    c.compute(2e-3, q, v, REF)
-    np.testing.assert_allclose(c.pi_hat, pi0 - 2e-3 * 0.5 * Y_r.T @ S_r, rtol=1e-12)
+    dq, dv = q - REF.q, v - REF.v
+    v_r, a_r = REF.v - 3.0 * dq, REF.a - 3.0 * dv
+    model, data = robot.model, robot.model.createData()
+    H = _symmetric(pin.crba(model, data, q))
+    C = pin.computeCoriolisMatrix(model, data, q, v).copy()
+    g = pin.computeGeneralizedGravity(model, data, q)
+    expected = H @ a_r + C @ v_r + g  # C(q, q̇) q̇_r, not C(q, q̇) q̇
+    np.testing.assert_allclose(S_r, v - v_r, rtol=1e-14)
+    np.testing.assert_allclose(Y_r @ c.pi_hat, expected, atol=1e-10)
+    np.testing.assert_allclose(c.compute(0.0, q, v, REF), expected - np.array([20.0, 2.0]) * S_r, atol=1e-10)
+    # it differs from the simplified law by C(q, q̇) S_r
+    assert np.abs(C @ S_r).max() > 1e-3
+
+
+def test_slotine_li_gamma_is_scaled_per_parameter_unit(robots):
+    robot = robots["planar2"]
+    c = SlotineLi(gamma=2.0)
+    c.reset(robot, 0.0, *STATE, REF)
+    m2 = robot.model.inertias[2].mass
+    body2 = c.Gamma[10:20]
+    assert body2[0] == pytest.approx(2.0 * m2**2)  # mass: [kg]
+    length = np.sqrt(body2[1] / body2[0])  # first moments: (m ℓ)²
+    assert body2[4] == pytest.approx(2.0 * (m2 * length**2) ** 2)  # inertias: (m ℓ²)²
+    assert 0.05 < length < 0.35  # the radius of gyration of a 0.35 m link
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
@@ -157,3 +191,98 @@ def test_sign_law_chatters_and_the_boundary_layer_does_not(robots):
     # Observed: ≈ 0.999 with φ = 0 against ≈ 1e-12 with φ = 0.1 (no power above 25 Hz).
     assert (hf[0.0] > 0.5).all()
     assert (hf[0.0] > 1e6 * hf[0.1]).all(), hf
+
+
+class _RecordingSlotineLi(SlotineLi):
+    """Slotine–Li that keeps (q, S_r, π̂) at every control instant, for the Lyapunov check."""
+
+    def _reset(self, robot, t0, q0, v0, ref0) -> None:
+        super()._reset(robot, t0, q0, v0, ref0)
+        self.trace = []
+
+    def compute(self, t, q, v, ref):
+        tau = super().compute(t, q, v, ref)  # π̂ has just been advanced to t
+        self.trace.append((q.copy(), self._pending[2].copy(), self.pi_hat.copy()))
+        return tau
+
+
+def test_slotine_li_lyapunov_function_does_not_increase(robots):
+    """V = ½ S_rᵀ H S_r + ½ π̃ᵀ Γ⁻¹ π̃ along a run: no damping or friction (planar2 has none), a
+    2 kg payload at the tip (inside the parameter space: body 2's inertia changes), T = 0.1 ms."""
+    robot = robots["planar2"]
+    assert not np.any(robot.damping) and not np.any(robot.friction)
+    payload = Payload(mass=2.0)
+    plant_model = payload.add_to(robot, robot.model)
+    pi_true = dynamic_parameters(plant_model)
+    ref = nsmc.circle(robot, duration=1.5, dt=1e-4, posture=[-0.5, 1.5], **PAPER_CIRCLE)
+    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=10.0)
+    nsmc.simulate(robot, c, ref, ref.q[0] + 0.1, scenario=Scenario(payload=payload), options=SimOptions(integrator="rk4"))
+    data = plant_model.createData()
+    V = np.array(
+        [
+            0.5 * S_r @ _symmetric(pin.crba(plant_model, data, q)) @ S_r + 0.5 * np.sum((pi - pi_true) ** 2 / c.Gamma)
+            for q, S_r, pi in c.trace
+        ]
+    )
+    rise = np.diff(V) / V[:-1]
+    # Observed: V falls from its start to a small fraction; the largest step-to-step rise is
+    # far below the bound (the O(T²) error of the sampled law).
+    assert V[-1] < 0.5 * V[0]
+    assert rise.max() <= 1e-9, f"largest relative rise {rise.max():.3g} at step {int(np.argmax(rise))}"
+
+
+def test_computed_torque_integral_one_step_by_hand(robots):
+    robot = robots["planar2_vertical"]
+    kp, kv, ki = np.array([300.0, 200.0]), np.array([30.0, 20.0]), np.array([1000.0, 500.0])
+    c = ComputedTorqueIntegral(kp=list(kp), kv=list(kv), ki=list(ki))
+    q, v = STATE
+    c.reset(robot, 0.0, q, v, REF)
+    data = robot.model.createData()
+    dq, dv = q - REF.q, v - REF.v
+    first = c.compute(0.0, q, v, REF)  # z = 0
+    np.testing.assert_allclose(first, pin.rnea(robot.model, data, q, v, REF.a - kv * dv - kp * dq), rtol=1e-12)
+    second = c.compute(2e-3, q, v, REF)  # z = T Δq
+    a_cmd = REF.a - kv * dv - kp * dq - ki * 2e-3 * dq
+    np.testing.assert_allclose(second, pin.rnea(robot.model, data, q, v, a_cmd), rtol=1e-12)
+
+
+def test_computed_torque_integral_clamps_at_the_effort_limits(robots):
+    robot = robots["planar2"]
+    q, v = STATE
+    c = ComputedTorqueIntegral(kp=1e6, kv=1.0, ki=10.0, tau_max=[1.0, 1e6])
+    c.reset(robot, 0.0, q, v, REF)
+    tau = c.compute(0.0, q, v, REF)
+    assert abs(tau[0]) >= 1.0 and -(q - REF.q)[0] * tau[0] > 0  # joint 1 at its limit, error pushing on
+    c.compute(1e-3, q, v, REF)
+    assert c.z[0] == 0.0  # held
+    assert c.z[1] == pytest.approx(1e-3 * (q - REF.q)[1])  # joint 2 below its limit integrates
+
+
+def test_computed_torque_integral_removes_the_payload_error_of_the_nominal_model(robots):
+    """An unknown 2 kg payload: plain computed torque keeps an error, the integral shrinks it."""
+    robot = robots["planar2"]
+    ref = _circle(robot)
+    scenario = Scenario(payload=Payload(mass=2.0))
+    alpha, omega = np.full(2, 20.0), np.array([360.0, 690.0])
+    rms = {}
+    for law in (ControllerLaws.ct, ControllerLaws.cti):
+        c = law(alpha, omega)
+        result = nsmc.simulate(robot, c, ref, ref.q[0] + 0.3, scenario=scenario)
+        late = result.t >= 3.0
+        rms[law.__name__] = np.sqrt(np.mean(result.e_q[late] ** 2, axis=0))
+    # Observed: about 8x smaller on both joints
+    assert np.all(rms["cti"] < 0.25 * rms["ct"]), rms
+
+
+class ControllerLaws:
+    """Computed torque with and without the integral at the same matched poles."""
+
+    @staticmethod
+    def ct(alpha, omega):
+        from controllers.computed_torque import ComputedTorque
+
+        return ComputedTorque(**{k: list(v) for k, v in ComputedTorque.matched_gains(alpha, omega, None).items()})
+
+    @staticmethod
+    def cti(alpha, omega):
+        return ComputedTorqueIntegral(**{k: list(v) for k, v in ComputedTorqueIntegral.matched_gains(alpha, omega, None).items()})

@@ -85,10 +85,14 @@ def test_matched_gains_place_the_poles():
         np.testing.assert_allclose(sorted(-ct), [alpha, omega[j]], rtol=1e-12)
         pd = np.roots([h[j], g["pd_gravity"]["kv"][j], g["pd_gravity"]["kp"][j]])
         np.testing.assert_allclose(sorted(-pd), [alpha, omega[j]], rtol=1e-12)
-        for law in ("neuro_sliding_mode", "slotine_li", "sliding_mode"):
+        cti = g["computed_torque_integral"]
+        roots = np.roots([1.0, cti["kv"][j], cti["kp"][j], cti["ki"][j]])  # (s + α)²(s + ω)
+        np.testing.assert_allclose(sorted(-roots.real), [alpha, alpha, omega[j]], rtol=1e-6)
+        assert np.abs(roots.imag).max() < 1e-3 * alpha  # the double root splits by rounding only
+        for law in ("neuro_sliding_mode", "slotine_li", "slotine_li_simplified", "sliding_mode"):
             assert g[law]["kd"][j] / h[j] == pytest.approx(omega[j])
     assert g["neuro_sliding_mode"]["alpha"] == [alpha, alpha]
-    assert g["slotine_li"]["lam"] == [alpha, alpha]
+    assert g["slotine_li"]["lam"] == g["slotine_li_simplified"]["lam"] == [alpha, alpha]
 
 
 def test_velocity_loop_rate_is_the_fastest_mode_of_the_coupled_loop():
