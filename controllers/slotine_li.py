@@ -6,6 +6,7 @@
     Y_r = Y(q, q̇, q̇_r, q̈_r):  Y_r π = H(q) q̈_r + C(q, q̇) q̇_r + g(q)   (nsmc.control.regressor)
     τ   = Y_r π̂ − K_d S_r
     dπ̂/dt = −Γ Y_rᵀ S_r              (forward Euler over each control period)
+    |π̂_i − π̂_i(0)| ≤ b s_i           (only with bound b > 0: projection onto a box)
 
 C is the Christoffel-consistent matrix (Ḣ − 2C skew), so with π̃ = π̂ − π the closed loop
 H Ṡ_r + C S_r + K_d S_r = Y_r π̃ makes V = ½ S_rᵀ H S_r + ½ π̃ᵀ Γ⁻¹ π̃ non-increasing,
@@ -15,6 +16,13 @@ V̇ = −S_rᵀ K_d S_r, for every Γ > 0 (the passivity argument of the law).
 ``reset`` (``parameter_scales``: mass, mass × length, mass × length² of each body): the gain
 γ on the dimensionless parameters π_i / s_i. π̂ starts at the model's π (the nominal model;
 the plant's only when "exact").
+
+Projection (``bound`` > 0): after each update π̂ is clipped to the box π̂(0) ± b s. With Γ
+diagonal this is the projection in Γ⁻¹'s metric, so when the true π lies in the box it only
+shortens π̃ and V stays non-increasing. It matters for a start far off the reference: the
+transient (S_r ≈ Λ Δq(0)) is the largest excitation of the run, and with the high Γ that the
+slow reference needs to adapt quickly it throws π̂ far off (V allows |π̃_i / s_i|² up to
+2γV(0)), from where it recovers slowly.
 
 The older variant with q̇ in both velocity slots is ``slotine_li_simplified``.
 """
@@ -35,7 +43,8 @@ from nsmc.robots.robot import Robot
 @dataclasses.dataclass(frozen=True)
 class SlotineLiParams:
     """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/(J s)]: the
-    adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation).
+    adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation);
+    bound: b of the projection box π̂(0) ± b s (0: none, the plain gradient law).
 
     Defaults as ``slotine_li_simplified``'s Λ and K_d (tuned on planar2 on the paper circle);
     γ = 1: see docs/head-to-head.md for the Γ sweep on the 2 kg payload case.
@@ -44,6 +53,7 @@ class SlotineLiParams:
     lam: float | tuple[float, ...] = gain(10.0)
     kd: float | tuple[float, ...] = gain([150.0, 8.0])
     gamma: float = 1.0
+    bound: float = 0.0
 
 
 class SlotineLi(Controller):
@@ -62,12 +72,17 @@ class SlotineLi(Controller):
         gamma = self.params.gamma
         if not (np.isfinite(gamma) and gamma >= 0):
             raise BadParameter(f"controller '{self.name}': gamma must be >= 0 (0: no adaptation), got {gamma}")
+        bound = self.params.bound
+        if not (np.isfinite(bound) and bound >= 0):
+            raise BadParameter(f"controller '{self.name}': bound must be >= 0 (0: no projection), got {bound}")
         self.model = robot.model
         self.Y = ReferenceRegressor(robot.model)
         self.lam, self.kd = self.gains["lam"], self.gains["kd"]
         self.pi_hat = dynamic_parameters(robot.model)  # π̂(t0): the nominal model's π
         self.pi0 = self.pi_hat.copy()
-        self.Gamma = gamma * parameter_scales(robot.model) ** 2  # diagonal of Γ
+        scales = parameter_scales(robot.model)
+        self.Gamma = gamma * scales**2  # diagonal of Γ
+        self.box = (self.pi0 - bound * scales, self.pi0 + bound * scales) if bound > 0 else None
         self._pending: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def regressor(self, q: np.ndarray, v: np.ndarray, ref: RefSample) -> tuple[np.ndarray, np.ndarray]:
@@ -87,9 +102,11 @@ class SlotineLi(Controller):
         return tau
 
     def _advance(self, t: float) -> None:
-        """Forward Euler over the period that just ended: π̂ −= T Γ Y_rᵀ S_r."""
+        """Forward Euler over the period that just ended: π̂ −= T Γ Y_rᵀ S_r (then the box)."""
         if self._pending is None:
             return
         t_prev, Y_r, S_r = self._pending
         self.pi_hat -= (t - t_prev) * self.Gamma * (Y_r.T @ S_r)
+        if self.box is not None:
+            np.clip(self.pi_hat, *self.box, out=self.pi_hat)
         self._pending = None

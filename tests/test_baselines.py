@@ -206,17 +206,21 @@ class _RecordingSlotineLi(SlotineLi):
         return tau
 
 
-def test_slotine_li_lyapunov_function_does_not_increase(robots):
+@pytest.mark.parametrize("bound", [0.0, 6.0])
+def test_slotine_li_lyapunov_function_does_not_increase(robots, bound):
     """V = ½ S_rᵀ H S_r + ½ π̃ᵀ Γ⁻¹ π̃ along a run: no damping or friction (planar2 has none), a
-    2 kg payload at the tip (inside the parameter space: body 2's inertia changes), T = 0.1 ms."""
+    2 kg payload at the tip (inside the parameter space: body 2's inertia changes; inside the
+    box of bound 6 too), T = 0.1 ms."""
     robot = robots["planar2"]
     assert not np.any(robot.damping) and not np.any(robot.friction)
     payload = Payload(mass=2.0)
     plant_model = payload.add_to(robot, robot.model)
     pi_true = dynamic_parameters(plant_model)
     ref = nsmc.circle(robot, duration=1.5, dt=1e-4, posture=[-0.5, 1.5], **PAPER_CIRCLE)
-    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=10.0)
+    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=10.0, bound=bound)
     nsmc.simulate(robot, c, ref, ref.q[0] + 0.1, scenario=Scenario(payload=payload), options=SimOptions(integrator="rk4"))
+    if bound:
+        assert np.all(np.abs(pi_true - c.pi0) <= bound * np.sqrt(c.Gamma / 10.0))
     data = plant_model.createData()
     V = np.array(
         [
@@ -286,3 +290,18 @@ class ControllerLaws:
     @staticmethod
     def cti(alpha, omega):
         return ComputedTorqueIntegral(**{k: list(v) for k, v in ComputedTorqueIntegral.matched_gains(alpha, omega, None).items()})
+
+
+def test_slotine_li_bound_projects_onto_the_box(robots):
+    robot = robots["planar2"]
+    q, v = STATE
+    c = SlotineLi(gamma=1e6, bound=0.5)
+    c.reset(robot, 0.0, q, v, REF)
+    c.compute(0.0, q, v, REF)
+    c.compute(1e-3, q, v, REF)  # a huge step: clipped
+    scales = np.sqrt(c.Gamma / 1e6)
+    moved = np.abs(c.pi_hat - c.pi0)
+    assert np.all(moved <= 0.5 * scales * (1 + 1e-12))
+    assert np.any(np.isclose(moved, 0.5 * scales))  # some parameters sit on the box
+    with pytest.raises(BadParameter, match="bound"):
+        SlotineLi(bound=-1.0).reset(robot, 0.0, q, v, REF)

@@ -35,7 +35,15 @@ def nominal():
 def payload():
     return _runs(
         "compare_planar2_payload",
-        ["NSMC", "CT nominal model", "CT exact (payload-aware)", "CT nominal (kp 400, kv 40)", "CT exact (kp 400, kv 40)"],
+        [
+            "NSMC",
+            "CT nominal model",
+            "CT+I nominal model",
+            "CT exact (payload-aware)",
+            "CT nominal (kp 400, kv 40)",
+            "CT exact (kp 400, kv 40)",
+            "Slotine-Li",
+        ],
     )
 
 
@@ -58,6 +66,30 @@ def test_payload_nsmc_is_within_3x_of_payload_aware_computed_torque_at_the_paper
     # see the README's head-to-head section. This floor holds against kp = 400, kv = 40.
     nsmc_rms = np.array(payload["NSMC"]["rms_joint_error"])
     assert np.all(nsmc_rms <= 3 * np.array(payload["CT exact (kp 400, kv 40)"]["rms_joint_error"]))
+
+
+def test_payload_integral_action_cuts_computed_torques_error(payload):
+    """Same poles plus an integral: observed 7.9x / 7.6x smaller than CT nominal model."""
+    ct = np.array(payload["CT nominal model"]["rms_joint_error"])
+    assert np.all(np.array(payload["CT+I nominal model"]["rms_joint_error"]) <= ct / 5)
+
+
+def test_payload_slotine_li_beats_computed_torque_with_the_nominal_model_tenfold(payload):
+    """The true Slotine–Li at its best Γ of the sweep below (γ = 3000, bound 6): observed 21x / 21x."""
+    ct = np.array(payload["CT nominal model"]["rms_joint_error"])
+    assert np.all(np.array(payload["Slotine-Li"]["rms_joint_error"]) <= ct / 10)
+
+
+def test_payload_slotine_li_error_falls_as_gamma_rises_over_two_decades():
+    """Worst-joint RMS at γ = 10, 100, 1000 (the file's bound): each decade no worse than the one
+    before. Observed 9.2e-4, 8.1e-5, 6.1e-5 rad (and 2.4e-5 at the file's γ = 3000)."""
+    experiment = load_experiment(EXPERIMENTS / "compare_planar2_payload.toml")
+    (spec,) = [c for c in experiment.controllers if c.label == "Slotine-Li"]
+    specs = [dataclasses.replace(spec, label=f"gamma {g:g}", params={**spec.params, "gamma": g}) for g in (10.0, 100.0, 1000.0)]
+    runs = run_experiment(dataclasses.replace(experiment, controllers=specs))
+    worst = [max(r.metrics["rms_joint_error"]) for r in runs]
+    assert all(r.error is None for r in runs)
+    assert worst[1] <= worst[0] and worst[2] <= worst[1], worst
 
 
 def test_sign_law_chatters_and_the_boundary_layer_does_not(nominal):

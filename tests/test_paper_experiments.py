@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,22 @@ def test_tbg_run_is_within_2_mm_from_t_g_on():
     assert run.metrics["window"][0] == pytest.approx(1.5)
     after = run.result.cartesian_error[run.result.t >= 1.5]
     assert after.max() <= 2e-3
+
+
+def test_tbg_at_matched_gains_meets_the_finite_time_claim():
+    """paper_tbg_finite_time's TBG run: from t_g on, |Δq| <= 1e-5 rad per joint, Cartesian error
+    <= 0.01 mm, torque power above 25 Hz <= 1 % over [t_g, 12] s. Observed 1.1e-6 / 3.5e-6 rad,
+    0.0013 mm, 0.73 %."""
+    experiment = load_experiment(EXPERIMENTS / "paper_tbg_finite_time.toml")
+    tbg = [c for c in experiment.controllers if c.params.get("tbg_time", 0) > 0]
+    (run,) = run_experiment(dataclasses.replace(experiment, controllers=tbg))
+    assert run.error is None
+    m, result = run.metrics, run.result
+    assert m["window"][0] == pytest.approx(1.5)
+    after = result.t >= 1.5 - 1e-12
+    assert np.all(np.abs(result.e_q[after]).max(axis=0) <= 1e-5)
+    assert result.cartesian_error[after].max() <= 1e-5
+    assert max(m["torque_hf_fraction"]) <= 0.01
 
 
 @pytest.mark.parametrize("name", ["ur5_circle", "panda_circle"])
