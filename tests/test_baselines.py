@@ -206,8 +206,8 @@ class _RecordingSlotineLi(SlotineLi):
         return tau
 
 
-@pytest.mark.parametrize("bound", [0.0, 6.0])
-def test_slotine_li_lyapunov_function_does_not_increase(robots, bound):
+@pytest.mark.parametrize("gamma, bound", [(10.0, 0.0), (100.0, 6.0)])
+def test_slotine_li_lyapunov_function_does_not_increase(robots, gamma, bound):
     """V = ½ S_rᵀ H S_r + ½ π̃ᵀ Γ⁻¹ π̃ along a run: no damping or friction (planar2 has none), a
     2 kg payload at the tip (inside the parameter space: body 2's inertia changes; inside the
     box of bound 6 too), T = 0.1 ms."""
@@ -217,10 +217,13 @@ def test_slotine_li_lyapunov_function_does_not_increase(robots, bound):
     plant_model = payload.add_to(robot, robot.model)
     pi_true = dynamic_parameters(plant_model)
     ref = nsmc.circle(robot, duration=1.5, dt=1e-4, posture=[-0.5, 1.5], **PAPER_CIRCLE)
-    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=10.0, bound=bound)
+    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=gamma, bound=bound)
     nsmc.simulate(robot, c, ref, ref.q[0] + 0.1, scenario=Scenario(payload=payload), options=SimOptions(integrator="rk4"))
     if bound:
-        assert np.all(np.abs(pi_true - c.pi0) <= bound * np.sqrt(c.Gamma / 10.0))
+        box = bound * np.sqrt(c.Gamma / gamma)
+        assert np.all(np.abs(pi_true - c.pi0) <= box)  # the projection's premise
+        on_box = [np.any(np.isclose(np.abs(pi - c.pi0), box)) for _, _, pi in c.trace]
+        assert sum(on_box) > 10  # the projection acted (observed: 94 steps)
     data = plant_model.createData()
     V = np.array(
         [
@@ -229,8 +232,10 @@ def test_slotine_li_lyapunov_function_does_not_increase(robots, bound):
         ]
     )
     rise = np.diff(V) / V[:-1]
-    # Observed: V falls from its start to a small fraction; the largest step-to-step rise is
-    # far below the bound (the O(T²) error of the sampled law).
+    # Observed: V falls 6.2 -> 2.5 (γ = 10) and 3.9 -> 0.30 (γ = 100, bound 6) and falls at
+    # every step (largest relative change -6e-8, -7e-7). At γ = 1000 the sampled law does
+    # rise (3e-4 in one step, T γ |Y|² no longer small against K_d), and with the true π
+    # outside the box (bound 1) by 1.7e-7: neither is the law's continuous-time property.
     assert V[-1] < 0.5 * V[0]
     assert rise.max() <= 1e-9, f"largest relative rise {rise.max():.3g} at step {int(np.argmax(rise))}"
 
