@@ -367,6 +367,8 @@ def test_gains_prints_matched_gains_as_toml_the_compare_files_use():
     assert proc.returncode == 0, proc.stderr
     entries = {c["name"]: c for c in tomllib.loads(proc.stdout)["controllers"]}
     assert entries["computed_torque"]["kp"] == [7200, 13800] and entries["computed_torque"]["kv"] == [380, 710]
+    cti = entries["computed_torque_integral"]  # (s + α)²(s + ω): compare_planar2_*.toml's CT+I rows
+    assert cti["kp"] == [14800, 28000] and cti["kv"] == [400, 730] and cti["ki"] == [144000, 276000]
     assert entries["neuro_sliding_mode"]["kd"] == pytest.approx([298.0, 29.82], rel=1e-3)  # compare_planar2_*.toml
     assert_one_line_error(nsmc("gains", EXPERIMENT, "--alpha", "20", "--omega", "1,2,3"), "--omega needs 1 or 2 values")
     assert "# coupled velocity loop: rho T = lambda_max(H^-1 K_d) T = 0.835" in proc.stdout

@@ -173,10 +173,20 @@ def test_added_controllers_and_the_shipped_studies_expand(tmp_path):
     )
     assert [(p.controller, p.values["controllers.SL.gamma"]) for p in sweep.points] == [("CT", None), ("SL", 0.0), ("SL", 0.01)]
     payload = load_sweep(EXPERIMENTS / "sweep_payload.toml")
-    assert len(payload.points) == 13 * 4 * 4
-    assert {p.controller for p in payload.points} == {"NSMC", "NSMC (paper gains)", "CT nominal model", "Slotine-Li"}
+    assert len(payload.points) == 13 * 4 * 5
+    assert {p.controller for p in payload.points} == {
+        "NSMC",
+        "NSMC (paper gains)",
+        "CT nominal model",
+        "CT+I nominal model",
+        "Slotine-Li",
+    }
     uncertainty = load_sweep(EXPERIMENTS / "sweep_uncertainty.toml")
-    assert len(uncertainty.points) == 2 * 100 * 3
+    assert len(uncertainty.points) == 2 * 100 * 4
+    cti = next(p for p in uncertainty.points if p.base == "compare_planar2_payload" and p.controller == "CT+I nominal model")
+    assert cti.doc["controllers"][0]["nominal"]["random_error"] == 0.3
+    gamma = load_sweep(EXPERIMENTS / "sweep_slotine_li_gamma.toml")
+    assert len(gamma.points) == 8 * 2 * 2 and {p.controller for p in gamma.points} == {"Slotine-Li"}
     ct = next(p for p in uncertainty.points if p.base == "compare_ur5_payload" and p.controller == "CT nominal model")
     assert ct.doc["controllers"][0]["nominal"]["random_error"] == 0.3 and "seed" in ct.doc["controllers"][0]["nominal"]
 
