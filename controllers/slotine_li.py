@@ -42,7 +42,7 @@ from nsmc.robots.robot import Robot
 
 @dataclasses.dataclass(frozen=True)
 class SlotineLiParams:
-    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/(J s)]: the
+    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/J]: the
     adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation);
     bound: b of the projection box π̂(0) ± b s (0: none, the plain gradient law).
 
