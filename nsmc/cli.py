@@ -14,8 +14,8 @@ from pathlib import Path
 
 from nsmc.errors import NsmcError, RunsInterrupted
 
-#: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment.
-DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[1] / "experiments" / "paper_theorem1.toml"
+#: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
+DEFAULT_EXPERIMENT = "paper_theorem1"
 
 
 class Progress:
@@ -61,10 +61,17 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from nsmc.robots.robot import load_robot
+    from nsmc.robots.urdf_report import urdf_report
 
     lock = args.lock.split(",") if args.lock else None
     robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame)
     print(robot.summary())
+    looks, complaints = urdf_report(robot.urdf_path)
+    print("  visuals (read by yourdfpy):" if looks else "  visuals: none")
+    for line in looks:
+        print(f"    {line}")
+    for warning in complaints:
+        print(f"  warning: {warning}")
     print("ok")
     return 0
 
@@ -73,9 +80,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.results import table
     from nsmc.results.output import ensure_free
     from nsmc.studies.cases import parse_cases, run_cases
-    from nsmc.studies.experiment import parse_experiment, read_toml, run_experiment
+    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml, run_experiment
 
-    path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
+    path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
     doc, text = read_toml(path)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
@@ -92,6 +99,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
         + (f" x {len(cases)} cases" if cases else "")
     )
+    _prepare_native()
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
     try:
@@ -114,25 +122,40 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
-    """The results folder, written atomically: runs, tables, figures, replay.html (and a note)."""
-    from nsmc.results import plots
-    from nsmc.results.output import save_runs, slug, write_folder
-    from nsmc.viewer.replay import write_run_replay
+    """The results folder (nsmc.workflow.write_results) with the command's options."""
+    from nsmc.workflow import write_results
 
-    def fill(tmp: Path) -> None:
-        save_runs(tmp, runs, experiment.text)
-        if note:
-            (tmp / "INTERRUPTED.txt").write_text(note)
-        if not args.no_plots:
-            for run in runs:
-                plots.run_figures(run.result, tmp / slug(run.label))
-            if len(runs) > 1:
-                plots.overlay_figures([r.result for r in runs], tmp)
-        if not args.no_html:
-            for warning in write_run_replay(tmp / "replay.html", runs, experiment):
-                print(f"  viewer warning: {warning}")
+    overwrite = args.overwrite or note is not None
+    write_results(folder, runs, experiment, plots=not args.no_plots, html=not args.no_html, overwrite=overwrite, note=note)
 
-    write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+
+def _prepare_native() -> None:
+    """Before simulating: compile the native plant step if this machine has none yet (said on
+    stderr: it takes about 20 s, once); the library itself never compiles."""
+    from nsmc.sim import native_build
+
+    if native_build.enabled() and native_build.built() is None:
+        print("nsmc: first run here: building the native plant step (`nsmc build` does it ahead)", file=sys.stderr)
+    native_build.prepare()
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    """``nsmc build [--force]``: compile the native plant step now; one status line."""
+    from nsmc.sim import native_build
+
+    if not native_build.enabled():
+        print("native plant step: off (NSMC_NATIVE=0); the Python step is used")
+        return 0
+    had = native_build.built()
+    try:
+        path = native_build.build(force=args.force)
+        native_build.plant_module()  # loads: a damaged file says so here, not in the next run
+    except native_build.NativeUnavailable as reason:
+        print(f"native plant step: unavailable ({reason}); the Python step is used (same results, slower)")
+        return 1
+    state = "rebuilt" if args.force and had else ("already built" if had else "built")
+    print(f"native plant step: {state}, {path}")
+    return 0
 
 
 def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: argparse.Namespace) -> int:
@@ -167,6 +190,7 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     spec = parse_ablation(doc["ablation"], path)
     folder = Path(args.out) if args.out else Path("results") / path.stem
     ensure_free(folder, args.overwrite)
+    _prepare_native()
     wall = time.perf_counter()
     rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
     holder = {}
@@ -184,6 +208,7 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
 def cmd_sweep(args: argparse.Namespace) -> int:
     from nsmc.studies.sweep.run import sweep_command
 
+    _prepare_native()  # the workers load the build; none of them compiles
     return sweep_command(args)
 
 
@@ -241,6 +266,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     options = bench.BenchOptions(
         **{**dataclasses.asdict(base), **{k: v for k, v in chosen.items() if v is not None}, "peers": not args.no_peers}
     )
+    _prepare_native()
     wall = time.perf_counter()
     rows = bench.run_bench(options)
     paths = bench.write(rows, Path(args.out))
@@ -251,7 +277,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from nsmc import __version__
+
     parser = argparse.ArgumentParser(prog="nsmc", description="Neuro-sliding-mode tracking control on exact Pinocchio dynamics.")
+    parser.add_argument("--version", action="version", version=f"nsmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("robots", help="list the robots that can be loaded by name")
@@ -271,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "experiment",
             nargs="?" if name == "run" else None,
-            help="experiment TOML (run's default: experiments/paper_theorem1.toml)",
+            help="experiment TOML path, or a shipped experiment's name (run's default: paper_theorem1)",
         )
         p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
@@ -281,6 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
         p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("build", help="compile the native C++ plant step now (run and compare do it on first use)")
+    p.add_argument("--force", action="store_true", help="compile again even if a build exists")
+    p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("view", help="replay a results folder in a live browser 3D viewer (127.0.0.1), until Ctrl-C")
     p.add_argument("results", help="a results folder: one run, or a run/compare folder with one sub-folder per run")

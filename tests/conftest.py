@@ -16,4 +16,4 @@ def pytest_sessionstart(session) -> None:
     test's subprocess, with its own timeout, pays for the compile in its place."""
     from nsmc.sim import native_build
 
-    native_build.plant_module()
+    native_build.prepare()

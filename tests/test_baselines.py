@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from nsmc.controllers.pd_gravity import PDGravity
+from nsmc.controllers.sliding_mode import SlidingMode
+from nsmc.controllers.slotine_li import SlotineLi, dynamic_parameters
 
 import nsmc
-from controllers.pd_gravity import PDGravity
-from controllers.sliding_mode import SlidingMode
-from controllers.slotine_li import SlotineLi, dynamic_parameters
 from nsmc.control.controller import RefSample
 from nsmc.errors import BadParameter
 from nsmc.sim.nominal import nominal_robot

@@ -174,7 +174,7 @@ def free_motion(robot: nsmc.Robot, q0, v0, integrator: str, duration: float = 2.
     q0 = np.asarray(q0, dtype=float)
     ref = nsmc.quintic(conservative, q0, q0, duration / 2, duration, dt)  # unused by the law
     result = nsmc.simulate(
-        conservative, ZeroTorque(), ref, q0, np.asarray(v0, float), options=nsmc.SimOptions(integrator, substeps=1)
+        conservative, ZeroTorque(), ref, q0, v0=np.asarray(v0, float), options=nsmc.SimOptions(integrator, substeps=1)
     )
     data = model.createData()
     kinetic = np.array([pin.computeKineticEnergy(model, data, q, v) for q, v in zip(result.q, result.v)])

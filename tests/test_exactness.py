@@ -70,7 +70,7 @@ def _every_path() -> dict:
             "neuro_sliding_mode", kd=5.0, alpha=3.0, ki=0.05, gamma=1.0, tbg_time=0.5, alpha_floor=2.0, bias=True
         )
         options = SimOptions(integrator=integrator, substeps=3)
-        out[integrator] = _fingerprint(nsmc.simulate(robot, law, ref, ref.q[0], None, scenario, options))
+        out[integrator] = _fingerprint(nsmc.simulate(robot, law, ref, ref.q[0], scenario=scenario, options=options))
     return out
 
 

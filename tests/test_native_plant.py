@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def module():
-    built = native_build.plant_module()
+    built = native_build.prepare()
     assert built is not None, "the native plant step did not build here (see the 'nsmc:' line on stderr)"
     return built
 
@@ -138,7 +138,11 @@ def test_whole_closed_loops_are_identical(module, experiment):
         for plant in (None, Plant(exp.robot, exp.scenario, exp.sim)):
             law = controller_class(spec.name)(**spec.params)
             known = nominal_robot(exp.robot, spec.nominal)
-            runs.append(simulate(exp.robot, law, ref, q0, v0, exp.scenario, exp.sim, known, plant=plant))
+            runs.append(
+                simulate(
+                    exp.robot, law, ref, q0, v0=v0, scenario=exp.scenario, options=exp.sim, controller_robot=known, plant=plant
+                )
+            )
         np.testing.assert_array_equal(runs[0].q, runs[1].q, err_msg=spec.label)
         np.testing.assert_array_equal(runs[0].tau, runs[1].tau, err_msg=spec.label)
         assert [run.meta["simulation"]["plant"] for run in runs] == ["NativePlant", "Plant"]  # recorded in meta.json
@@ -148,7 +152,7 @@ def test_whole_closed_loops_are_identical(module, experiment):
 def _start_probe(cache: Path, **env: str) -> subprocess.Popen:
     """A fresh process asking for the native module (it prints True or False) with a given
     cache and environment."""
-    code = "from nsmc.sim import native_build; print(native_build.plant_module() is not None)"
+    code = "from nsmc.sim import native_build; print(native_build.prepare() is not None)"
     environment = {**os.environ, "NSMC_CACHE_DIR": str(cache), **env}
     return subprocess.Popen(
         [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment
@@ -202,7 +206,7 @@ def test_two_processes_building_at_once_share_one_build(tmp_path):
 
 def test_a_damaged_build_in_the_cache_is_rebuilt(tmp_path):
     cache = tmp_path / "cache"
-    built = native_build._build()  # this process's build: the key does not depend on the folder
+    built = native_build.build()  # this process's build: the key does not depend on the folder
     damaged = cache / built.parent.name / built.name
     damaged.parent.mkdir(parents=True)
     damaged.write_bytes(b"not a shared object")

@@ -72,7 +72,7 @@ def test_rk4_conserves_energy_in_free_motion(chain, seed):
     robot = load_chain(chain)  # no damping, no friction in these chains
     q0, v0 = random_state(robot, seed, speed=0.5)
     ref = nsmc.quintic(robot, q0, q0, move_time=0.5, duration=0.5, dt=1e-3)
-    result = nsmc.simulate(robot, ZeroTorque(), ref, q0, v0, options=nsmc.SimOptions(saturate=False, substeps=4))
+    result = nsmc.simulate(robot, ZeroTorque(), ref, q0, v0=v0, options=nsmc.SimOptions(saturate=False, substeps=4))
     e = np.array([energy(robot, q, v) for q, v in zip(result.q, result.v)])
     scale = max(abs(e[0]), np.max(np.abs(e - e[0])), 1e-2)
     kinetic = max(pin.computeKineticEnergy(robot.model, robot.model.createData(), q, v) for q, v in zip(result.q, result.v))

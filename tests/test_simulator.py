@@ -234,7 +234,7 @@ def test_finite_difference_velocity_on_the_manifold():
     ref = nsmc.multisine(robot, centre, [0.5, 0.5], [0.5], 1.0, DT, seed=0)
     law = Recording()
     scenario = nsmc.Scenario(sensing=nsmc.Sensing(velocity="finite_difference"))
-    result = nsmc.simulate(robot, law, ref, ref.q[0], ref.v[0], scenario=scenario)
+    result = nsmc.simulate(robot, law, ref, ref.q[0], v0=ref.v[0], scenario=scenario)
     seen_q, seen_v = np.array(law.seen_q), np.array(law.seen_v)
     assert seen_v.shape == result.v.shape
     np.testing.assert_array_equal(seen_v[0], 0.0)  # no previous sample yet
@@ -301,7 +301,7 @@ def test_damping_and_friction_enter_one_step(rubbing, v0):
     q0, v0 = np.array([0.3, 0.8]), np.array(v0)
     ref = nsmc.quintic(rubbing, q0, q0, 0.01, 2 * DT, DT)
     law = ZeroTorque()
-    result = nsmc.simulate(rubbing, law, ref, q0, v0, options=nsmc.SimOptions(integrator="euler", substeps=1))
+    result = nsmc.simulate(rubbing, law, ref, q0, v0=v0, options=nsmc.SimOptions(integrator="euler", substeps=1))
     effort = -0.5 * v0 - 0.3 * np.tanh(v0 / 0.02)
     v1 = v0 + DT * pin.aba(rubbing.model, rubbing.model.createData(), q0, v0, effort)
     np.testing.assert_allclose(result.v[1], v1, rtol=0, atol=1e-14)
@@ -315,7 +315,7 @@ def test_damping_and_friction_dissipate_exactly_their_power(rubbing):
     q0, v0 = np.array([0.3, 0.8]), np.array([3.0, -2.0])
     ref = nsmc.quintic(rubbing, q0, q0, 0.5, 1.0, DT)
     opts = nsmc.SimOptions(substeps=4)
-    result = nsmc.simulate(rubbing, ZeroTorque(), ref, q0, v0, options=opts)
+    result = nsmc.simulate(rubbing, ZeroTorque(), ref, q0, v0=v0, options=opts)
     model, data = rubbing.model, rubbing.model.createData()
     kinetic = np.array([pin.computeKineticEnergy(model, data, q, v) for q, v in zip(result.q, result.v)])
     power = np.sum(result.v * (0.5 * result.v + 0.3 * np.tanh(result.v / 0.02)), axis=1)
@@ -329,7 +329,7 @@ def test_damping_and_friction_dissipate_exactly_their_power(rubbing):
     model_free.damping[:] = 0.0
     model_free.upperDryFrictionLimit[:] = 0.0
     model_free.lowerDryFrictionLimit[:] = 0.0
-    free = nsmc.simulate(rubbing.copy_with_model(model_free), ZeroTorque(), ref, q0, v0, options=opts)
+    free = nsmc.simulate(rubbing.copy_with_model(model_free), ZeroTorque(), ref, q0, v0=v0, options=opts)
     kinetic_free = np.array([pin.computeKineticEnergy(model_free, data, q, v) for q, v in zip(free.q, free.v)])
     assert np.abs(kinetic_free - kinetic_free[0]).max() < 1e-9 * kinetic_free[0]
 
@@ -383,12 +383,12 @@ def test_scenario_friction_reaches_the_plant_and_not_the_controller(planar2):
     ref = nsmc.quintic(planar2, [0.0, 0.5], [0.0, 0.5], move_time=0.5, duration=0.5, dt=1e-3)
     spin = np.array([2.0, -1.0])
     friction = nsmc.Friction(viscous=[0.3, 0.05], coulomb=0.0)
-    slowed = nsmc.simulate(planar2, Spy(), ref, ref.q[0], spin, scenario=nsmc.Scenario(friction=friction))
+    slowed = nsmc.simulate(planar2, Spy(), ref, ref.q[0], v0=spin, scenario=nsmc.Scenario(friction=friction))
     damped = friction.add_to(planar2)
-    same = nsmc.simulate(damped, ZeroTorque(), ref, ref.q[0], spin)
+    same = nsmc.simulate(damped, ZeroTorque(), ref, ref.q[0], v0=spin)
     np.testing.assert_allclose(slowed.q, same.q, atol=1e-12)
     np.testing.assert_array_equal(seen["damping"], planar2.damping)
-    free = nsmc.simulate(planar2, ZeroTorque(), ref, ref.q[0], spin)
+    free = nsmc.simulate(planar2, ZeroTorque(), ref, ref.q[0], v0=spin)
     assert np.abs(slowed.v[-1]).sum() < np.abs(free.v[-1]).sum()
 
 

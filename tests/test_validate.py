@@ -188,13 +188,12 @@ def test_missing_file_is_refused(tmp_path: Path) -> None:
         check_urdf(path)
 
 
-def test_yourdfpy_complaints_become_warnings(tmp_path: Path) -> None:
-    # A revolute limit without lower/upper is legal URDF (both default to 0); yourdfpy's
-    # validator rejects it, which must come back as warnings, not as an exception.
+def test_a_revolute_limit_without_range_is_a_warning(tmp_path: Path) -> None:
+    # A revolute limit without lower/upper is legal URDF (both default to 0): a warning.
+    # (yourdfpy's view of the same file: tests/test_urdf_report.py.)
     text = (REPO / "urdf" / "planar2.urdf").read_text()
     path = tmp_path / "no_range.urdf"
     path.write_text(text.replace('lower="-6.2832" upper="6.2832" effort="100"', 'effort="100"'))
     warnings = check_urdf(path)
     assert any("lacks lower or upper" in w for w in warnings)
-    assert any("yourdfpy:" in w and "'upper'" in w for w in warnings)
     assert all("\n" not in w for w in warnings)

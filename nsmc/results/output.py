@@ -14,8 +14,8 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from nsmc.results import table
 from nsmc.errors import NsmcError
+from nsmc.results import table
 
 
 class OutputExists(NsmcError):

@@ -9,13 +9,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from nsmc.results.result import Result  # noqa: E402
+from nsmc.results.result import Result
 
 FIGURES = ("torques", "path", "joint_errors", "cartesian_error", "phase_plane")
 
@@ -25,10 +22,17 @@ def _labels(result: Result) -> list[str]:
     return names if names else [f"joint {i + 1}" for i in range(result.tau.shape[1])]
 
 
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kwargs):
+    """(figure, axes) like ``pyplot.subplots``, through matplotlib's object API: no pyplot
+    state, no backend switched (a notebook that imports nsmc keeps showing its figures), and
+    nothing to close: the figure is freed with its last reference."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -46,7 +50,7 @@ def run_figures(result: Result, folder: Path, title: str = "") -> list[Path]:
     title = title or result.meta.get("label", "")
     out = []
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = subplots(figsize=(7, 3.6))
     for i, name in enumerate(labels):
         ax.plot(t, result.tau[:, i], label=name)
     ax.set(xlabel="time t [s]", ylabel="joint torque τ [N m]", title=f"{title}: joint torques")
@@ -56,7 +60,7 @@ def run_figures(result: Result, folder: Path, title: str = "") -> list[Path]:
 
     a, b = _path_plane(result)
     axis = "xyz"
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = subplots(figsize=(5, 5))
     ax.plot(result.p_d[:, a], result.p_d[:, b], "k--", lw=1.2, label="desired path")
     ax.plot(result.p[:, a], result.p[:, b], lw=1.0, label="end effector")
     ax.plot(result.p[0, a], result.p[0, b], "o", ms=5, label="start")
@@ -66,7 +70,7 @@ def run_figures(result: Result, folder: Path, title: str = "") -> list[Path]:
     ax.grid(alpha=0.3)
     out.append(_save(fig, folder / "path.png"))
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax1, ax2) = subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for i, name in enumerate(labels):
         ax1.plot(t, result.e_q[:, i], label=name)
         ax2.plot(t, result.e_v[:, i], label=name)
@@ -77,13 +81,13 @@ def run_figures(result: Result, folder: Path, title: str = "") -> list[Path]:
         ax.grid(alpha=0.3)
     out.append(_save(fig, folder / "joint_errors.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = subplots(figsize=(7, 3.6))
     ax.semilogy(t, np.maximum(result.cartesian_error, 1e-12) * 1e3)
     ax.set(xlabel="time t [s]", ylabel="Cartesian error ‖p − p_d‖ [mm]", title=f"{title}: Cartesian error")
     ax.grid(alpha=0.3, which="both")
     out.append(_save(fig, folder / "cartesian_error.png"))
 
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = subplots(figsize=(5, 5))
     for i, name in enumerate(labels):
         ax.plot(result.e_q[:, i], result.e_v[:, i], lw=0.8, label=name)
     ax.set(xlabel="position error Δq [rad]", ylabel="velocity error Δq̇ [rad/s]", title=f"{title}: phase plane")
@@ -96,7 +100,7 @@ def run_figures(result: Result, folder: Path, title: str = "") -> list[Path]:
 def overlay_figures(results: Sequence[Result], folder: Path) -> list[Path]:
     """Cartesian error and torques of several runs on shared axes."""
     folder = Path(folder)
-    fig, ax = plt.subplots(figsize=(7, 3.8))
+    fig, ax = subplots(figsize=(7, 3.8))
     for r in results:
         ax.semilogy(r.t, np.maximum(r.cartesian_error, 1e-12) * 1e3, lw=1.0, label=r.meta.get("label", "?"))
     ax.set(xlabel="time t [s]", ylabel="Cartesian error ‖p − p_d‖ [mm]", title="Cartesian error, all controllers")
@@ -105,7 +109,7 @@ def overlay_figures(results: Sequence[Result], folder: Path) -> list[Path]:
     paths = [_save(fig, folder / "overlay_cartesian_error.png")]
 
     n = results[0].tau.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    fig, axes = subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         for r in results:
             ax.plot(r.t, r.tau[:, i], lw=0.9, label=r.meta.get("label", "?"))

@@ -1,4 +1,8 @@
-"""The metrics table: one row per run, the same columns for every controller."""
+"""The metrics table: one row per run, the same columns for every controller.
+
+Two forms: ``markdown``/``plain`` for display (rounded, per-DOF values reduced to the worst
+joint), and ``to_csv`` for reading back (every metric and DOF its own column, full precision).
+"""
 
 from __future__ import annotations
 
@@ -57,8 +61,39 @@ def markdown(runs: Sequence) -> str:
     return render_markdown(rows(runs))
 
 
+def numeric_rows(runs: Sequence) -> list[list]:
+    """Header, then one row per run: ``run``, ``status``, then every metric as numbers, a
+    per-DOF metric as one column per DOF (``rms_joint_error[joint1]``), the window as
+    ``window[start]``/``window[end]``, ``partial`` as 0/1."""
+    header: dict[str, None] = {"run": None, "status": None}
+    records = []
+    for run in runs:
+        status = "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
+        record = {"run": run.label, "status": status, **_numeric_columns(run)}
+        header.update(dict.fromkeys(record))
+        records.append(record)
+    return [list(header), *([record.get(column, "") for column in header] for record in records)]
+
+
+def _numeric_columns(run) -> dict[str, float | int]:
+    dofs = run.result.meta.get("dof_names") or []
+    columns: dict[str, float | int] = {}
+    for key, value in run.metrics.items():
+        if key == "window":
+            columns["window[start]"], columns["window[end]"] = value
+        elif isinstance(value, bool):
+            columns[key] = int(value)
+        elif isinstance(value, list):
+            names = dofs if len(dofs) == len(value) else [str(i) for i in range(len(value))]
+            columns.update({f"{key}[{name}]": x for name, x in zip(names, value)})
+        elif isinstance(value, int | float):
+            columns[key] = value
+    return columns
+
+
 def to_csv(runs: Sequence) -> str:
-    return render_csv(rows(runs))
+    """metrics.csv: ``numeric_rows``, floats written with repr (they read back exactly)."""
+    return render_csv([[repr(x) if isinstance(x, float) else x for x in row] for row in numeric_rows(runs)])
 
 
 def plain(runs: Sequence) -> str:

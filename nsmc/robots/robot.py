@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.metadata
+import importlib.util
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -21,8 +23,19 @@ import pinocchio as pin
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
 from nsmc.robots.validate import check_urdf
 
-#: Robot descriptions this project ships (``urdf/`` at the project's root).
-URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
+
+def shipped_folder(package: str) -> Path:
+    """The folder of a data package installed with nsmc (``nsmc.urdf``, ``nsmc.experiments``):
+    inside the installed nsmc, or the checkout's top-level folder that pyproject.toml maps to it
+    (an editable install). Found through the import system, not by walking up from this file."""
+    spec = importlib.util.find_spec(package)
+    if spec is None or spec.origin is None:
+        raise ImportError(f"{package} is not installed with nsmc: reinstall it (pip install nsmc)")
+    return Path(spec.origin).resolve().parent
+
+
+#: Robot descriptions this project ships (``urdf/`` of the repository, ``nsmc/urdf`` installed).
+URDF_DIR = shipped_folder("nsmc.urdf")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,19 +96,72 @@ class Robot:
 
     Attributes:
         name: short name (file stem or catalogue name).
-        urdf_path: the URDF the model was built from.
+        urdf_path: the URDF the model was built from; None for a model built in memory
+            (:meth:`from_model`), which meta.json records as ``"in-memory model"``.
         model: Pinocchio model (after locking joints).
         ee_frame: name of the end-effector frame.
         warnings: what the checks found worth telling but not fatal.
+        given_visual: the visual geometry handed to :meth:`from_model`, if any.
     """
 
     name: str
-    urdf_path: Path
+    urdf_path: Path | None
     model: pin.Model
     ee_frame: str
     package_dirs: tuple[Path, ...] = ()
     locked: Mapping[str, float] = dataclasses.field(default_factory=dict)
     warnings: list[str] = dataclasses.field(default_factory=list)
+    given_visual: pin.GeometryModel | None = None
+
+    #: what meta.json says in place of a URDF path for a robot built from a model in memory
+    IN_MEMORY: ClassVar[str] = "in-memory model"
+
+    @classmethod
+    def from_model(
+        cls,
+        model: pin.Model | pin.RobotWrapper,
+        ee_frame: str | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        *,
+        name: str | None = None,
+    ) -> Robot:
+        """A robot from a Pinocchio model held in memory, or from a ``pin.RobotWrapper`` (its
+        model and visual model), e.g. ``pin.buildSampleModelManipulator()`` or
+        ``pin.RobotWrapper.BuildFromURDF(...)``.
+
+        The model is the plant as it is (copied, so the caller's model is not changed by a
+        payload or a nominal error). The viewer draws ``visual_model`` when given, else simple
+        geometry (a sphere per joint, a stick to each child). Sweeps need a file: their
+        workers rebuild the robot from its experiment document, so a model in memory runs in
+        ``simulate`` and ``run_experiment``, not in ``nsmc sweep``.
+
+        Args:
+            model: the model, or a RobotWrapper (whose ``visual_model`` is used unless one is given).
+            ee_frame: end-effector frame; default: the deepest frame of the chain.
+            visual_model: geometry for the viewer and replay.html.
+            name: a short name for tables and meta.json (default: the model's own name, else "model").
+
+        Raises:
+            FloatingBase, BadRobotFile: a floating base, no moving joint, an unknown frame.
+        """
+        if not isinstance(model, pin.Model):  # a RobotWrapper, or anything holding .model
+            wrapper = model
+            model = getattr(wrapper, "model", None)
+            if not isinstance(model, pin.Model):
+                raise BadRobotFile(f"Robot.from_model needs a pin.Model or a pin.RobotWrapper, got {type(wrapper).__name__}")
+            if visual_model is None:
+                visual_model = getattr(wrapper, "visual_model", None)
+        model = pin.Model(model)
+        name = name or model.name or "model"
+        where = f"{cls.IN_MEMORY} '{name}'"
+        _refuse_floating_base(model, where)
+        if model.nv == 0:
+            raise BadRobotFile(f"{where}: no movable joint")
+        frame = ee_frame or _deepest_frame(model)
+        if not model.existFrame(frame):
+            frames = [f.name for f in model.frames]
+            raise BadRobotFile(f"{where}: no frame '{frame}'{close_matches(frame, frames)}")
+        return cls(name, None, model, frame, given_visual=visual_model)
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
@@ -171,8 +237,18 @@ class Robot:
     # --- geometry (viewer only, so loaded on demand: meshes are slow to read) ----------
     @cached_property
     def visual_model(self) -> pin.GeometryModel:
-        """Visual geometry, reduced like the model when joints are locked."""
+        """Visual geometry, reduced like the model when joints are locked; for a model in
+        memory, the geometry it was given or simple geometry."""
+        if self.given_visual is not None:
+            return self.given_visual
+        if self.urdf_path is None:
+            return simple_geometry(self.model)
         return self._geometry(pin.GeometryType.VISUAL)
+
+    @property
+    def source(self) -> str:
+        """Where the model came from: the URDF's path, or ``"in-memory model"``."""
+        return str(self.urdf_path) if self.urdf_path is not None else self.IN_MEMORY
 
     def _geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
         full = pin.buildModelFromUrdf(str(self.urdf_path))
@@ -191,7 +267,7 @@ class Robot:
     def summary(self) -> str:
         """A human-readable description: joints, sizes, masses, limits, end effector, warnings."""
         lines = [
-            f"robot {self.name}  ({self.urdf_path})",
+            f"robot {self.name}  ({self.source})",
             f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'",
             f"  total moving mass {sum(self.masses.values()):.3f} kg",
         ]
@@ -212,6 +288,31 @@ class Robot:
             )
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def simple_geometry(model: pin.Model, radius: float = 0.03) -> pin.GeometryModel:
+    """Geometry for a model without any: a sphere at each joint and a capsule from each joint
+    to each child joint, so that the arm's shape shows in the viewer."""
+    import coal  # Pinocchio's collision library, installed with the pin wheel
+
+    geom = pin.GeometryModel()
+    for j in range(1, model.njoints):
+        geom.addGeometryObject(pin.GeometryObject(f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius)))
+        children = [c for c in range(j + 1, model.njoints) if model.parents[c] == j]
+        for c in children:
+            offset = model.jointPlacements[c].translation
+            length = float(np.linalg.norm(offset))
+            if length < 1e-9:
+                continue
+            # coal's capsule lies along its local z axis: turn z onto the offset, centre it halfway
+            rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), offset / length).matrix()
+            placement = pin.SE3(rotation, 0.5 * offset)
+            geom.addGeometryObject(
+                pin.GeometryObject(f"link_{model.names[j]}_{model.names[c]}", j, placement, coal.Capsule(0.4 * radius, length))
+            )
+    for obj in geom.geometryObjects:
+        obj.meshColor = np.array([0.6, 0.6, 0.65, 1.0])
+    return geom
 
 
 def _lock_configuration(model: pin.Model, locked: Mapping[str, float]) -> np.ndarray:
@@ -286,7 +387,7 @@ def load_robot(
     return Robot(name, urdf, model, frame, package_dirs, locked, warnings)
 
 
-def _refuse_floating_base(model: pin.Model, urdf: Path) -> None:
+def _refuse_floating_base(model: pin.Model, urdf: Path | str) -> None:
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
         if kind in ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical") and model.parents[j] == 0:

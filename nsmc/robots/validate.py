@@ -4,12 +4,12 @@ Pinocchio's URDF errors are vague ("The XML stream does not contain a valid URDF
 and it silently accepts unphysical input (negative masses, indefinite inertias), after
 which ``aba`` returns NaN. :func:`check_urdf` refuses such files with one-line messages
 that name the file and the link, joint or attribute at fault, and returns the harmless
-oddities (missing meshes, yourdfpy's complaints) as warnings.
+oddities (missing meshes) as warnings. (yourdfpy's cross-check is ``nsmc check``'s, in
+nsmc.robots.urdf_report: loading a robot does not pay for its import.)
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
@@ -65,7 +65,6 @@ def check_urdf(path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[
     massive = {name for name, link in links.items() if _check_link(path, name, link)}
     warnings += _check_motion(path, root_link, joints, locked, massive)
     warnings += _check_meshes(path, links, package_dirs)
-    warnings += _cross_check(path)
     return warnings
 
 
@@ -437,29 +436,3 @@ def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequen
             elif resolve_mesh(filename, path.parent, package_dirs) is None:
                 warnings.append(f"{path}: mesh {filename} of link {name!r} not found; the viewer will draw simple geometry")
     return warnings
-
-
-# --- cross-check -------------------------------------------------------------------
-
-
-def _cross_check(path: Path) -> list[str]:
-    """Run yourdfpy's loader and validator; return its complaints as warnings."""
-    import yourdfpy  # slow import (trimesh), only needed here
-
-    complaints: list[str] = []
-
-    def collect(errors: list[Exception]) -> bool:
-        complaints.extend(str(error) for error in errors)
-        return not errors
-
-    quiet = logging.getLogger("yourdfpy")
-    level = quiet.level
-    quiet.setLevel(logging.CRITICAL)
-    try:
-        model = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
-        model.validate(validation_fn=collect)
-    except Exception as exc:  # noqa: BLE001 - a cross-check must never raise
-        complaints.append(f"could not load the file: {type(exc).__name__}: {exc}")
-    finally:
-        quiet.setLevel(level)
-    return [f"{path}: yourdfpy: {' '.join(c.split())}" for c in complaints]

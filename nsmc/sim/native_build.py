@@ -1,14 +1,16 @@
 """Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) once per machine, and load it.
 
-The extension is compiled on first use against the Pinocchio that nsmc runs with (the pin
-wheel's headers and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and
-kept in a cache folder, one build per source, Pinocchio, numpy and Python version. A build
-takes about 20 s; it is announced on stderr, and concurrent processes (a sweep's workers,
-pytest) wait for one build under a file lock instead of each compiling.
+The extension is compiled against the Pinocchio that nsmc runs with (the pin wheel's headers
+and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and kept in a cache
+folder, one build per source, Pinocchio, numpy and Python version. A build takes about 20 s,
+so it is explicit: ``nsmc build`` (or :func:`build`), which the ``nsmc`` command also runs on
+first use with a message. A library call never compiles: :func:`plant_module` loads a build
+that exists, and until one does the simulator uses the Python step (same results bit for bit,
+tests/test_native_plant.py, only slower) and says so once. Concurrent builds (a sweep's
+workers, pytest) wait for one compile under a file lock (``filelock``: any platform).
 
 ``NSMC_NATIVE=0`` turns the native step off. When it cannot be built (no C++ compiler, no
-Python headers), nsmc says why in one line and falls back to the Python step, which gives
-the same results bit for bit (tests/test_native_plant.py), only slower.
+Python headers), :func:`prepare` says why in one line and nsmc falls back to the Python step.
 
 Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (see
 ``nsmc.results.cache``), ``CXX`` (default ``c++``).
@@ -16,8 +18,6 @@ Environment: ``NSMC_NATIVE`` (``0`` off, anything else on), ``NSMC_CACHE_DIR`` (
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import functools
 import importlib.machinery
 import importlib.metadata
@@ -63,19 +63,54 @@ def enabled() -> bool:
 
 @functools.cache
 def plant_module() -> ModuleType | None:
-    """The compiled module (built now if need be), or None (off, or not buildable: said once)."""
+    """The compiled module if a build exists, else None (said once); never compiles."""
     if not enabled():
         return None
     try:
-        path = _build()
-        try:
-            return _load(path)
-        except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
-            path.unlink(missing_ok=True)
-            return _load(_build())
+        path = _target()
     except NativeUnavailable as reason:
-        print(f"nsmc: native plant step unavailable ({reason}); using the Python step (same results, slower)", file=sys.stderr)
+        return _unavailable(reason)
+    if not path.exists():
+        print(
+            "nsmc: the native plant step is not built yet; using the Python step (same results, slower); "
+            "`nsmc build` compiles it (once, about 20 s)",
+            file=sys.stderr,
+        )
         return None
+    try:
+        return _load(path)
+    except NativeUnavailable as reason:
+        return _unavailable(f"{reason}; `nsmc build --force` rebuilds it")
+
+
+def prepare() -> ModuleType | None:
+    """The compiled module, built now (with a message) if need be: what the ``nsmc`` command
+    runs before it simulates. None when off, or not buildable here (the reason said once)."""
+    if not enabled():
+        return None
+    try:
+        path = build()
+        try:
+            _load(path)
+        except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
+            build(force=True)
+    except NativeUnavailable as reason:
+        return _unavailable(reason)
+    return plant_module()
+
+
+def _unavailable(reason: object) -> None:
+    print(f"nsmc: native plant step unavailable ({reason}); using the Python step (same results, slower)", file=sys.stderr)
+    return None
+
+
+def built() -> Path | None:
+    """The build for this Pinocchio, numpy and Python, if it exists."""
+    try:
+        path = _target()
+    except NativeUnavailable:
+        return None
+    return path if path.exists() else None
 
 
 def _prefix() -> Path:
@@ -129,18 +164,26 @@ def _key() -> str:
     return cache.key(parts, 16)
 
 
-def _build() -> Path:
-    """The built extension's path (compiled now unless a build with the same key exists)."""
-    folder = cache.cache_dir() / f"native-{_key()}"
-    target = folder / f"{MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
-    if target.exists():
+def _target() -> Path:
+    """Where the build for this source, Pinocchio, numpy and Python lives (it may not exist)."""
+    return cache.cache_dir() / f"native-{_key()}" / f"{MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
+
+
+def build(force: bool = False) -> Path:
+    """The built extension's path: compiled now unless a build with the same key exists
+    (``force``: compiled again, replacing it). Raises NativeUnavailable with the reason."""
+    from filelock import FileLock
+
+    target = _target()
+    folder = target.parent
+    if target.exists() and not force:
         return target
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise NativeUnavailable(f"cannot create the cache folder {folder}: {error.strerror}") from error
-    with _locked(folder / "build.lock"):
-        if target.exists():  # another process built it while this one waited
+    with FileLock(folder / "build.lock"):
+        if target.exists() and not force:  # another process built it while this one waited
             return target
         with tempfile.TemporaryDirectory(dir=folder) as scratch:
             partial = Path(scratch) / target.name
@@ -153,19 +196,11 @@ def _build() -> Path:
                 raise NativeUnavailable(f"the compiler failed (exit {done.returncode}): {first.strip()[:300]}")
             os.replace(partial, target)  # atomic: a reader sees no file or the whole one
             print(f"nsmc: native plant step built in {time.perf_counter() - tic:.0f} s", file=sys.stderr)
+    plant_module.cache_clear()  # a process that found no build before finds this one now
     return target
 
 
-@contextlib.contextmanager
-def _locked(path: Path):
-    with open(path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
+@functools.cache  # one module object per file, however many callers ask (a failed load is not kept)
 def _load(path: Path) -> ModuleType:
     loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
     spec = importlib.util.spec_from_file_location(MODULE, path, loader=loader)

@@ -67,14 +67,15 @@ def _without_cyclic_gc(func: Callable) -> Callable:
 
 @_without_cyclic_gc
 def simulate(
-    robot: Robot,
+    robot: Robot | pin.Model | pin.RobotWrapper,
     controller: Controller,
     reference: Reference,
     q0: np.ndarray,
+    *,
     v0: np.ndarray | None = None,
     scenario: Scenario | None = None,
     options: SimOptions | None = None,
-    controller_robot: Robot | None = None,
+    controller_robot: Robot | pin.Model | None = None,
     progress: Callable[[int, int], None] | None = None,
     plant: Plant | None = None,
     observer: Callable[[int, float, np.ndarray], None] | None = None,
@@ -82,11 +83,13 @@ def simulate(
     """Run the closed loop over the reference's time grid.
 
     Args:
-        robot: the plant (its model is the exact dynamics).
+        robot: the plant (its model is the exact dynamics): a Robot, or a ``pin.Model`` or
+            ``pin.RobotWrapper`` taken as it is (``Robot.from_model``).
         controller: the law; reset here with ``controller_robot`` (default: ``robot``, i.e.
             model-based laws get the exact model unless a nominal one is given).
         reference: samples on the control grid; its spacing is the control period T.
-        q0, v0: initial state (nq, nv); v0 defaults to rest.
+        q0, v0: initial state (nq, nv); v0 defaults to rest. Every argument after q0 is
+            keyword-only.
         progress: called as progress(k, N) now and then.
         plant: another plant with ``Plant``'s ``step`` and ``switch_payload`` (default:
             ``make_plant``, the Pinocchio plant of ``robot`` under ``scenario``, native when it
@@ -97,6 +100,10 @@ def simulate(
     Raises:
         SimulationDiverged: with the time and joint, carrying the partial Result.
     """
+    if not isinstance(robot, Robot):
+        robot = Robot.from_model(robot)
+    if controller_robot is not None and not isinstance(controller_robot, Robot):
+        controller_robot = Robot.from_model(controller_robot)
     scenario = scenario or Scenario()
     options = options or SimOptions()
     n, dt, steps = robot.n, reference.dt, reference.t.size - 1
@@ -215,7 +222,7 @@ def _result(
     meta = {
         "robot": {
             "name": robot.name,
-            "urdf": str(robot.urdf_path),
+            "urdf": robot.source,  # a path, or "in-memory model" (Robot.from_model)
             "n": robot.n,
             "nq": robot.nq,
             "ee_frame": robot.ee_frame,

@@ -49,7 +49,6 @@ from nsmc.sim.scenario import Scenario
 from nsmc.sim.simulator import SimOptions, simulate
 from nsmc.studies.experiment import load_experiment
 
-EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 #: Named robots of the bench and the experiment file that gives their reference and NSMC gains.
 NAMED = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
 DEFAULT_ROBOTS = ("planar2", "ur5", "panda", "chain2", "chain4", "chain8", "chain16", "chain32")
@@ -182,7 +181,7 @@ def make_setup(name: str, duration: float | None) -> Setup:
         return Setup(
             name, robot, ref, q0, np.zeros(n), {"nsmc": ("neuro_sliding_mode", CHAIN_NSMC), "ct": ("computed_torque", CT_GAINS)}
         )
-    experiment = load_experiment(EXPERIMENTS / f"{NAMED[name]}.toml")
+    experiment = load_experiment(NAMED[name])  # a shipped experiment
     if duration is not None:
         experiment.duration = duration
     ref = experiment.reference()
@@ -269,7 +268,7 @@ class Config:
         law = _law(self.setup, self.controller)
         options = SimOptions(integrator=self.integrator)
         tic, tic_cpu = time.perf_counter(), time.process_time()
-        result = simulate(self.setup.robot, law, self.reference, self.setup.q0, self.setup.v0, options=options, plant=plant)
+        result = simulate(self.setup.robot, law, self.reference, self.setup.q0, v0=self.setup.v0, options=options, plant=plant)
         return result, time.perf_counter() - tic, time.process_time() - tic_cpu, plant
 
     def run_once(self) -> None:
@@ -436,9 +435,9 @@ def write(rows: Sequence[Row], folder: Path, figure: bool = True) -> list[Path]:
 
 def _figure(rows: Sequence[Row], path: Path) -> Path:
     """µs per step against n for the RK4 rows: NSMC solid, computed torque dashed."""
-    from nsmc.results.plots import plt  # matplotlib with the Agg backend
+    from nsmc.results.plots import subplots  # matplotlib only when a figure is drawn
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = subplots(figsize=(6.4, 4.2))
     rk4 = [r for r in rows if r.integrator == "rk4"] or list(rows)
     floor_drawn = False
     for controller, style in (("nsmc", "-"), ("ct", "--")):
@@ -464,7 +463,6 @@ def _figure(rows: Sequence[Row], path: Path) -> Path:
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 

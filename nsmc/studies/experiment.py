@@ -10,19 +10,19 @@ type is an error naming the file and key. A relative URDF path is taken from the
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import tomllib
 
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.result import Result
-from nsmc.robots.robot import Robot, load_robot
+from nsmc.robots.robot import Robot, load_robot, shipped_folder
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
@@ -171,6 +171,32 @@ def _floats(value, size: int, what: str) -> np.ndarray:
     return arr
 
 
+#: The experiment files nsmc ships (``experiments/`` of the repository, ``nsmc/experiments`` installed).
+EXPERIMENTS_DIR = shipped_folder("nsmc.experiments")
+
+
+def shipped_experiments() -> dict[str, Path]:
+    """The shipped experiment files, by file stem (what ``nsmc run NAME`` accepts)."""
+    return {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.toml"))}
+
+
+def find_experiment(spec: Path | str) -> Path:
+    """A user's file by path (it wins when it exists), else a shipped experiment by name
+    (``paper_theorem1``, with or without ``.toml``)."""
+    path = Path(spec).expanduser()
+    if path.exists() or len(path.parts) > 1:
+        return path
+    shipped = shipped_experiments()
+    name = path.stem if path.suffix == ".toml" else path.name
+    if name in shipped:
+        return shipped[name]
+    if path.suffix == ".toml":
+        return path  # read_toml says it cannot be read, naming the file
+    raise BadExperimentFile(
+        f"{spec}: no such file, and no shipped experiment of that name{close_matches(name, shipped)}; shipped: {', '.join(shipped)}"
+    )
+
+
 def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
     """(document, text) of a TOML file; BadExperimentFile names the file when it cannot be read."""
     path = Path(path)
@@ -185,9 +211,11 @@ def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
 
 
 def load_experiment(path: Path | str) -> Experiment:
-    """Read and check an experiment file; NsmcError subclasses name the file and key."""
+    """Read and check an experiment file (a path, or a shipped experiment's name, see
+    ``find_experiment``); NsmcError subclasses name the file and key."""
+    path = find_experiment(path)
     doc, text = read_toml(path)
-    return parse_experiment(doc, Path(path), text)
+    return parse_experiment(doc, path, text)
 
 
 def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
@@ -376,7 +404,16 @@ def run_experiment(
         try:
             observer = observe(spec.label) if observe else None
             result = simulate(
-                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer=observer
+                experiment.robot,
+                controller,
+                ref,
+                q0,
+                v0=v0,
+                scenario=experiment.scenario,
+                options=experiment.sim,
+                controller_robot=known,
+                progress=step,
+                observer=observer,
             )
             error = None
         except SimulationDiverged as exc:

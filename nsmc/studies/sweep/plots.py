@@ -11,14 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from nsmc.studies.sweep.spec import Sweep  # noqa: E402
+from nsmc.results.plots import subplots
+from nsmc.studies.sweep.spec import Sweep
 
 #: (column, axis label, scale to display units)
 ERRORS = (("rms_joint_error_max", "RMS Δq, worst joint [rad]", 1.0), ("rms_cartesian_error", "RMS Cartesian error [mm]", 1e3))
@@ -72,7 +69,7 @@ def _per_controller(table: pd.DataFrame, axis: str, file: Path, title: str, draw
     """One row of panels per base, one panel per error, ``draw`` once per controller."""
     ok = table[table["status"] == "ok"]
     bases = list(dict.fromkeys(table["base"]))
-    fig, axes = plt.subplots(len(bases), len(ERRORS), figsize=(5.5 * len(ERRORS), 3.6 * len(bases)), squeeze=False)
+    fig, axes = subplots(len(bases), len(ERRORS), figsize=(5.5 * len(ERRORS), 3.6 * len(bases)), squeeze=False)
     for row, base in enumerate(bases):
         for col, (column, label, scale) in enumerate(ERRORS):
             ax = axes[row][col]
@@ -87,14 +84,13 @@ def _per_controller(table: pd.DataFrame, axis: str, file: Path, title: str, draw
     fig.suptitle(f"{title}{_failed(table)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(file, dpi=110)
-    plt.close(fig)
     return file
 
 
 def _distribution(table: pd.DataFrame, file: Path, name: str) -> Path:
     ok = table[table["status"] == "ok"]
     bases = list(dict.fromkeys(table["base"]))
-    fig, axes = plt.subplots(len(ERRORS), len(bases), figsize=(5.5 * len(bases), 3.6 * len(ERRORS)), squeeze=False)
+    fig, axes = subplots(len(ERRORS), len(bases), figsize=(5.5 * len(bases), 3.6 * len(ERRORS)), squeeze=False)
     for col, base in enumerate(bases):
         here = ok[ok["base"] == base]
         controllers = list(dict.fromkeys(table[table["base"] == base]["controller"]))
@@ -110,5 +106,4 @@ def _distribution(table: pd.DataFrame, file: Path, name: str) -> Path:
     fig.suptitle(f"{name}: distribution over the draws (box: quartiles, whiskers: 5–95 %){_failed(table)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(file, dpi=110)
-    plt.close(fig)
     return file
