@@ -11,6 +11,7 @@ the Python step with one line saying why.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -214,3 +215,53 @@ def test_a_damaged_build_in_the_cache_is_rebuilt(tmp_path):
     assert done.returncode == 0 and done.stdout.strip() == "True", done.stderr
     assert "compiling the native plant step" in done.stderr
     assert damaged.read_bytes()[:4] == b"\x7fELF"
+
+
+def test_a_library_call_never_compiles_it_uses_the_python_step_and_says_so_once(tmp_path):
+    code = (
+        "import nsmc\nfrom nsmc.sim import native_build\nfrom nsmc.sim.reference import PAPER_CIRCLE\n"
+        "robot = nsmc.load_robot('planar2')\n"
+        "ref = nsmc.circle(robot, duration=0.05, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)\n"
+        "for _ in range(2):\n"
+        "    result = nsmc.simulate(robot, nsmc.make_controller('computed_torque'), ref, ref.q[0])\n"
+        "print(result.meta['simulation']['plant'], native_build.built())"
+    )
+    environment = {**os.environ, "NSMC_CACHE_DIR": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environment, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["Plant", "None"]
+    lines = [line for line in done.stderr.splitlines() if line.startswith("nsmc:")]
+    assert len(lines) == 1 and "not built yet; using the Python step" in lines[0] and "`nsmc build`" in lines[0], done.stderr
+    assert not list((tmp_path / "cache").glob("native-*/*.so"))
+
+
+def test_nsmc_build_and_the_command_s_first_use(tmp_path):
+    """`nsmc run` builds on first use and says so; `nsmc build` then reports it, `--force` rebuilds."""
+    environment = {**os.environ, "NSMC_CACHE_DIR": str(tmp_path / "cache")}
+
+    def nsmc(*args: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, "-m", "nsmc", *args]
+        return subprocess.run(command, capture_output=True, text=True, env=environment, cwd=tmp_path, timeout=600)
+
+    experiment = tmp_path / "short.toml"
+    experiment.write_text((ROOT / "experiments" / "paper_theorem1.toml").read_text().replace("duration = 12.0", "duration = 0.1"))
+    run = nsmc("run", str(experiment), "--no-plots", "--no-html", "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert "nsmc: first run here: building the native plant step" in run.stderr
+    assert json.loads((tmp_path / "results" / "short" / "NSMC__Theorem_1_" / "meta.json").read_text())["simulation"]["plant"] == (
+        "NativePlant"
+    )
+    again = nsmc("build")
+    assert again.returncode == 0 and again.stdout.startswith("native plant step: already built, "), again
+    assert "compiling" not in again.stderr
+    forced = nsmc("build", "--force")
+    assert forced.returncode == 0 and forced.stdout.startswith("native plant step: rebuilt, "), forced
+    assert "compiling the native plant step" in forced.stderr
+    off = subprocess.run(
+        [sys.executable, "-m", "nsmc", "build"],
+        capture_output=True,
+        text=True,
+        env={**environment, "NSMC_NATIVE": "0"},
+        timeout=60,
+    )
+    assert off.returncode == 0 and off.stdout.strip() == "native plant step: off (NSMC_NATIVE=0); the Python step is used"

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The README's test command after its install step: the test suite, then what an editable
+# install cannot show: the wheel, installed with its core dependencies only into a fresh venv
+# outside the checkout, running from another directory (shipped robots, experiments by name,
+# the laws under nsmc.controllers, the native build from the shipped source, the README's
+# Python snippet). Run from anywhere, with the venv that has nsmc[test] active.
+#
+#   scripts/test.sh            the suite, then the wheel smoke test
+#   scripts/test.sh --wheel    the wheel smoke test only
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/.." && pwd)"
+python="${PYTHON:-python}"
+
+if [ "${1:-}" != "--wheel" ]; then
+    echo "== pytest"
+    (cd "$repo" && "$python" -m pytest -q)
+fi
+
+work="$(mktemp -d "${TMPDIR:-/tmp}/nsmc-wheel.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+step() { echo "== wheel: $*"; }
+fail() { echo "scripts/test.sh: wheel smoke test failed: $*" >&2; exit 1; }
+
+step "build"
+"$python" -m pip wheel --quiet --no-deps --wheel-dir "$work/dist" "$repo"
+wheel=("$work"/dist/nsmc-*.whl)
+[ -f "${wheel[0]}" ] || fail "no wheel was built"
+# what the wheel must hold: the robot files, the experiments, the laws, the native source
+listing="$("$python" -m zipfile -l "${wheel[0]}")"
+for needed in nsmc/urdf/planar2.urdf nsmc/experiments/paper_theorem1.toml nsmc/controllers/neuro_sliding_mode.py \
+    nsmc/sim/native/plant_step.cpp nsmc/py.typed; do
+    grep -q " *$needed " <<<"$listing" || fail "the wheel has no $needed"
+done
+if grep -qE " (controllers|urdf|experiments)/" <<<"$listing"; then fail "the wheel installs a top-level controllers/, urdf/ or experiments/"; fi
+
+step "install into a fresh venv (core dependencies only)"
+python3 -m venv "$work/venv"
+"$work/venv/bin/pip" install --quiet "${wheel[0]}"
+mkdir "$work/elsewhere"
+cd "$work/elsewhere"
+export PATH="$work/venv/bin:$PATH" NSMC_CACHE_DIR="$work/cache"
+# a user's own controllers package in the working directory must not shadow the laws
+mkdir controllers && echo 'raise ImportError("the user folder shadowed nsmc.controllers")' >controllers/__init__.py
+
+step "nsmc --version, nsmc build"
+nsmc --version
+nsmc build | tee build.txt
+grep -q "^native plant step: built, " build.txt || fail "nsmc build did not build from the wheel's source"
+
+step "nsmc run (the default experiment, shipped)"
+nsmc run --quiet >run.txt || { cat run.txt; fail "nsmc run"; }
+tail -n 1 run.txt
+for f in metrics.csv metrics.md experiment.toml replay.html; do
+    [ -s results/paper_theorem1/$f ] || fail "nsmc run wrote no $f"
+done
+ls results/paper_theorem1/*/torques.png >/dev/null || fail "nsmc run wrote no figures"
+
+step "nsmc compare of a shipped file, by name"
+nsmc compare compare_planar2_payload --quiet --no-html >compare.txt || { cat compare.txt; fail "nsmc compare"; }
+tail -n 1 compare.txt
+[ "$(wc -l <results/compare_planar2_payload/metrics.csv)" -ge 3 ] || fail "the comparison table has fewer than two runs"
+
+step "nsmc run of a user's file, by path (a copy of a shipped one)"
+"$work/venv/bin/python" -c "import nsmc.studies.experiment as e, shutil; shutil.copy(e.EXPERIMENTS_DIR / 'paper_tbg.toml', 'mine.toml')"
+nsmc run mine.toml --quiet --no-plots --no-html --out results/mine >mine.txt || { cat mine.txt; fail "nsmc run mine.toml"; }
+[ -s results/mine/metrics.csv ] || fail "nsmc run mine.toml wrote no table"
+
+step "the README's Python snippet"
+sed -n '/^## Python API/,/^```$/p' "$repo/README.md" | sed '1,/^```python$/d;/^```$/,$d' >snippet.py
+[ -s snippet.py ] || fail "no Python snippet found in README.md"
+"$work/venv/bin/python" snippet.py || fail "the README's snippet"
+[ -s results/my_run/meta.json ] || fail "the README's snippet saved no run"
+
+step "installed size"
+du -sh "$work/venv" | sed 's/^/  venv with the core install: /'
+echo "== wheel smoke test passed"
