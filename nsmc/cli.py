@@ -206,6 +206,11 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    missing = [name for name in ("dask", "distributed", "pandas", "pyarrow") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise NsmcError(f"nsmc sweep needs the sweep extra ({', '.join(missing)} not installed): pip install 'nsmc[sweep]'")
     from nsmc.studies.sweep.run import sweep_command
 
     _prepare_native()  # the workers load the build; none of them compiles
