@@ -15,7 +15,7 @@ from nsmc.errors import BadExperimentFile
 from nsmc.results.output import slug
 from nsmc.studies.experiment import EXPERIMENTS_DIR, find_experiment, shipped_experiments
 from nsmc.viewer.replay import write_replay
-from nsmc.viewer.scene import tracks_for
+from nsmc.viewer.scene import robot_of, tracks_for
 
 
 def test_shipped_experiments_are_found_by_name_and_user_files_by_path(tmp_path, monkeypatch):
@@ -53,3 +53,5 @@ def test_replay_of_a_robot_in_memory_draws_its_simple_geometry(tmp_path):
     assert warnings == [] and path.stat().st_size > 10_000
     result.save(tmp_path / "run")
     assert json.loads((tmp_path / "run" / "meta.json").read_text())["robot"]["urdf"] == "in-memory model"
+    with pytest.raises(nsmc.NsmcError, match="was a model in memory"):  # nsmc view of it: said, not guessed
+        robot_of(nsmc.Result.load(tmp_path / "run"))

@@ -101,6 +101,11 @@ def robot_of(result: Result, cache: dict | None = None) -> Robot:
     if not isinstance(spec, dict) or "name" not in spec:
         raise BadResults("meta.json has no robot description (robot.name / robot.urdf)")
     urdf = spec.get("urdf")
+    if urdf == Robot.IN_MEMORY:  # Robot.from_model: nothing on disk to rebuild it from
+        raise BadResults(
+            f"the run's robot '{spec['name']}' was a model in memory (Robot.from_model); "
+            "replay it from Python (nsmc.viewer.replay.write_replay with that robot) or save its URDF"
+        )
     source = urdf if urdf and Path(urdf).is_file() else spec["name"]
     lock = {str(k): float(v) for k, v in dict(spec.get("locked", {})).items()}
     key = (str(source), json.dumps(lock, sort_keys=True), spec.get("ee_frame"))
