@@ -89,3 +89,11 @@ def test_bad_models_are_refused_with_a_clear_message():
         Robot.from_model(pin.Model())
     with pytest.raises(BadRobotFile, match="needs a pin.Model or a pin.RobotWrapper"):
         Robot.from_model("planar2")  # type: ignore[arg-type]
+
+
+def test_the_peer_plants_say_that_they_need_a_file():
+    from nsmc.errors import BadParameter
+    from nsmc.sim.peers.mujoco_plant import mujoco_model
+
+    with pytest.raises(BadParameter, match="MuJoCo plant: model is a model in memory"):
+        mujoco_model(Robot.from_model(pin.buildSampleModelManipulator()))

@@ -27,6 +27,8 @@ except ImportError as exc:  # an optional extra: pip install -e ".[peers]"
 
 def mujoco_model(robot: Robot) -> mujoco.MjModel:
     """MuJoCo's model of the robot's URDF, without geometry, locked joints fixed, no constraints."""
+    if robot.urdf_path is None:
+        raise BadParameter(f"MuJoCo plant: {robot.name} is a model in memory; MuJoCo reads a URDF file")
     root = ET.parse(robot.urdf_path).getroot()
     for link in root.iter("link"):
         for tag in ("visual", "collision"):

@@ -26,6 +26,8 @@ def rtb_robot(robot: Robot):
     """The toolbox's model of the robot's URDF."""
     if robot.nq != robot.n:
         raise BadParameter(f"Robotics Toolbox plant: {robot.name} has continuous joints (nq {robot.nq} != nv {robot.n})")
+    if robot.urdf_path is None:
+        raise BadParameter(f"Robotics Toolbox plant: {robot.name} is a model in memory; the toolbox reads a URDF file")
     if robot.locked:
         raise BadParameter(f"Robotics Toolbox plant: {robot.name} has locked joints, which the toolbox's loader cannot lock")
     if np.any(robot.damping) or np.any(robot.friction):
