@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from nsmc.controllers.computed_torque_integral import ComputedTorqueIntegral
+from nsmc.controllers.pd_gravity import PDGravity
+from nsmc.controllers.sliding_mode import SlidingMode
+from nsmc.controllers.slotine_li import SlotineLi
+from nsmc.controllers.slotine_li_simplified import SlotineLiSimplified
 
 import nsmc
-from controllers.computed_torque_integral import ComputedTorqueIntegral
-from controllers.pd_gravity import PDGravity
-from controllers.sliding_mode import SlidingMode
-from controllers.slotine_li import SlotineLi
-from controllers.slotine_li_simplified import SlotineLiSimplified
 from nsmc.control.controller import RefSample
 from nsmc.control.regressor import dynamic_parameters
 from nsmc.errors import BadParameter

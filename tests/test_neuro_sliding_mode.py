@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from nsmc.controllers.neuro_sliding_mode import INPUT_SETS
 
 import nsmc
-from controllers.neuro_sliding_mode import INPUT_SETS
 from nsmc.control.controller import RefSample
 from nsmc.control.tbg import TimeBaseGenerator
 from nsmc.errors import BadParameter
