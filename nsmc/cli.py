@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from nsmc.errors import NsmcError, RunsInterrupted
+from nsmc.errors import NsmcError, RunsInterrupted, interrupts_deferred
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment.
 DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[1] / "experiments" / "paper_theorem1.toml"
@@ -61,19 +61,25 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from nsmc.robots.robot import load_robot
+    from nsmc.robots.validate import refused_meshes
 
     lock = args.lock.split(",") if args.lock else None
-    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame)
+    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, package_dirs=args.package_dir, max_bodies=args.max_bodies)
+    refused = refused_meshes(robot.urdf_path, robot.package_dirs)
+    if refused:  # a report: every refused mesh, one per line (run/view draw them as simple geometry)
+        for line in refused:
+            print(f"nsmc: error: {line}", file=sys.stderr)
+        return 2
     print(robot.summary())
     print("ok")
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from nsmc.results import table
+    from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
-    from nsmc.studies.cases import parse_cases, run_cases
-    from nsmc.studies.experiment import parse_experiment, read_toml, run_experiment
+    from nsmc.studies.cases import parse_cases
+    from nsmc.studies.experiment import parse_experiment, read_toml
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     doc, text = read_toml(path)
@@ -86,7 +92,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.command == "compare" and len(experiment.controllers) < 2 and not cases:
         raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
+    if not args.out:
+        check_inside(folder, args.allow_outside, str(path))
     ensure_free(folder, args.overwrite)
+    with claim(folder):  # one writer per folder, held until the folder is written
+        return _run_claimed(experiment, cases, folder, args)
+
+
+def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> int:
+    from nsmc.results import table
+    from nsmc.studies.cases import run_cases
+    from nsmc.studies.experiment import run_experiment
+
     print(
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
@@ -104,17 +121,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     except RunsInterrupted as stop:
         return _save_interrupted(stop, folder, experiment, args)
     wall = time.perf_counter() - wall
-    _write_results(folder, runs, experiment, args)
+    interrupted = _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
+    if interrupted:
+        print(
+            f"nsmc: interrupted while writing; every finished run is saved in {folder} (figures may be missing)", file=sys.stderr
+        )
+        return 130
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
     return 0
 
 
-def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
-    """The results folder, written atomically: runs, tables, figures, replay.html (and a note)."""
+def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> bool:
+    """The results folder, written atomically: runs, tables, figures, replay.html (and a note).
+
+    A Ctrl-C while it is written skips the figures and replay.html still to come but keeps
+    the runs (a second Ctrl-C abandons the folder); returns whether one came."""
     from nsmc.results import plots
     from nsmc.results.output import save_runs, slug, write_folder
     from nsmc.viewer.replay import write_run_replay
@@ -125,14 +150,18 @@ def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespac
             (tmp / "INTERRUPTED.txt").write_text(note)
         if not args.no_plots:
             for run in runs:
-                plots.run_figures(run.result, tmp / slug(run.label))
-            if len(runs) > 1:
+                if not deferred.requested:
+                    plots.run_figures(run.result, tmp / slug(run.label))
+            if len(runs) > 1 and not deferred.requested:
                 plots.overlay_figures([r.result for r in runs], tmp)
-        if not args.no_html:
+        if not args.no_html and not deferred.requested:
             for warning in write_run_replay(tmp / "replay.html", runs, experiment):
                 print(f"  viewer warning: {warning}")
 
-    write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+    notice = "nsmc: interrupted; saving the finished runs (Ctrl-C again to abandon them)"
+    with interrupts_deferred(notice) as deferred:
+        write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+    return deferred.requested
 
 
 def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: argparse.Namespace) -> int:
@@ -161,6 +190,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:
+    from nsmc.results.claim import claim
     from nsmc.results.output import ensure_free, write_folder
     from nsmc.studies.ablation import parse_ablation, run_ablation, write_tables
 
@@ -168,14 +198,15 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     folder = Path(args.out) if args.out else Path("results") / path.stem
     ensure_free(folder, args.overwrite)
     wall = time.perf_counter()
-    rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
     holder = {}
 
     def fill(tmp: Path) -> None:
         (tmp / "ablation.toml").write_text(text)
         holder["text"] = write_tables(rows, tmp)
 
-    write_folder(folder, fill, overwrite=args.overwrite)
+    with claim(folder):
+        rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
+        write_folder(folder, fill, overwrite=args.overwrite)
     print(holder["text"])
     print(f"wall time {time.perf_counter() - wall:.1f} s for {len(rows)} runs; results in {folder}")
     return 0
@@ -250,6 +281,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
+    """What a URDF may read and how big it may be (nsmc.robots.mesh_policy, validate.MAX_BODIES)."""
+    from nsmc.robots.validate import MAX_BODIES
+
+    p.add_argument(
+        "--package-dir", action="append", default=[], help="a folder package:// paths resolve against and meshes may be read from"
+    )
+    p.add_argument("--max-bodies", type=int, default=MAX_BODIES, help=f"refuse URDFs with more links (default {MAX_BODIES})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nsmc", description="Neuro-sliding-mode tracking control on exact Pinocchio dynamics.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -261,6 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("robot", help="URDF path, a name in urdf/ or an example-robot-data name")
     p.add_argument("--lock", help="comma-separated joints to lock (default: the catalogue's)")
     p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's or the deepest)")
+    _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
     for name, text in (
@@ -275,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
+        p.add_argument(
+            "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
+        )
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")

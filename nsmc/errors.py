@@ -6,7 +6,12 @@ one line and exit 2.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
 
 
 class NsmcError(Exception):
@@ -75,3 +80,44 @@ def close_matches(word: str, choices) -> str:
     """A ' (did you mean ...?)' hint, or '' when nothing is close."""
     matches = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.5)
     return f" (did you mean {', '.join(matches)}?)" if matches else ""
+
+
+class DeferredInterrupt:
+    """Ctrl-C held back while a block runs (:func:`interrupts_deferred`): ``requested`` says
+    whether one came; a second Ctrl-C stops the block at once (KeyboardInterrupt)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+
+@contextlib.contextmanager
+def interrupts_deferred(notice: str | None = None) -> Iterator[DeferredInterrupt]:
+    """Hold Ctrl-C back during the block, e.g. an import that would swallow it (trimesh's
+    ``except BaseException`` around optional imports) or the writing of a results folder
+    that must not be lost. Off the main thread (where signals cannot be handled) it is a no-op."""
+    state = DeferredInterrupt()
+    if threading.current_thread() is not threading.main_thread():
+        yield state
+        return
+
+    def handler(signum, frame) -> None:
+        if state.requested:
+            raise KeyboardInterrupt
+        state.requested = True
+        if notice:
+            print(notice, file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield state
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def uninterrupted_import() -> Iterator[None]:
+    """An import during which Ctrl-C is held back and raised after it (never swallowed)."""
+    with interrupts_deferred() as state:
+        yield
+    if state.requested:
+        raise KeyboardInterrupt

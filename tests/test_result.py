@@ -90,7 +90,7 @@ def test_arrays_of_different_lengths(run, saved):
     arrays = {name: getattr(result, name) for name in ARRAYS}
     arrays["tau"] = arrays["tau"][:-5]
     np.savez_compressed(saved / "arrays.npz", **arrays)
-    with pytest.raises(BadResults, match=r"result array 'tau' has \d+ rows, t has \d+"):
+    with pytest.raises(BadResults, match=r"array 'tau' has shape \(\d+, 2\), expected \(\d+, 2\)"):
         Result.load(saved)
 
 

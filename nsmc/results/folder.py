@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 from nsmc.errors import BadResults
 from nsmc.results.output import slug

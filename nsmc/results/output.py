@@ -14,8 +14,9 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from nsmc.results import table
 from nsmc.errors import NsmcError
+from nsmc.results import table
+from nsmc.results.claim import MARKER, check_output, folder_mode, mark
 
 
 class OutputExists(NsmcError):
@@ -23,9 +24,9 @@ class OutputExists(NsmcError):
 
 
 def ensure_free(folder: Path, overwrite: bool) -> None:
-    """Refuse an existing results folder unless overwriting was asked for (checked before a run)."""
-    if Path(folder).exists() and not overwrite:
-        raise OutputExists(f"{folder}: results folder exists; pass --overwrite to replace it (or --out another folder)")
+    """Refuse, before a run, an existing folder unless overwriting was asked for and it is a
+    results folder, and a location that cannot be written (:func:`nsmc.results.claim.check_output`)."""
+    check_output(folder, overwrite)
 
 
 def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = False) -> Path:
@@ -36,6 +37,8 @@ def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = F
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     try:
         fill(tmp)
+        mark(tmp)
+        folder_mode(tmp)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -75,6 +78,39 @@ def save_runs(folder: Path, runs: Sequence, experiment_text: str) -> None:
     (folder / "experiment.toml").write_text(experiment_text)
 
 
+#: Names a results folder holds at its top level, which no run's folder may take.
+TOP_LEVEL_NAMES = (
+    "metrics.md",
+    "metrics.csv",
+    "experiment.toml",
+    "replay.html",
+    "INTERRUPTED.txt",
+    "overlay_cartesian_error.png",
+    "overlay_torques.png",
+)
+SLUG_CHARS = 60
+
+
 def slug(label: str) -> str:
-    """A folder name for a run label."""
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+    """A folder name for a run label: letters, digits, ``-_.`` (others become ``_``), no
+    leading dot (``.``, ``..`` and hidden names cannot arise), at most SLUG_CHARS characters."""
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)[:SLUG_CHARS]
+    stripped = name.lstrip(".")
+    name = "_" * (len(name) - len(stripped)) + stripped
+    return name or "_"
+
+
+def check_run_names(labels: Sequence[str], where: str) -> None:
+    """Refuse labels whose folder names collide (after slugging, ignoring case: some file
+    systems do) or take a name the results folder uses itself."""
+    seen: dict[str, str] = {}
+    reserved = {name.lower() for name in TOP_LEVEL_NAMES} | {MARKER.lower()}
+    for label in labels:
+        name = slug(label)
+        if name.lower() in reserved:
+            raise NsmcError(f"{where}: label {label!r} would be saved as {name!r}, a name the results folder uses; rename it")
+        if name.lower() in seen:
+            raise NsmcError(
+                f"{where}: labels {seen[name.lower()]!r} and {label!r} would share the folder {name!r}; give them distinct labels"
+            )
+        seen[name.lower()] = label

@@ -18,6 +18,9 @@ import numpy as np
 from nsmc.errors import BadResults
 
 FORMAT_VERSION = 1
+#: A results file declaring more than this (all arrays) is refused from its header alone.
+MAX_ARRAY_BYTES = 4 * 2**30
+MAX_META_BYTES = 16 * 2**20
 ARRAYS = ("t", "q", "v", "tau", "tau_cmd", "q_d", "v_d", "a_d", "e_q", "e_v", "p", "p_d", "ctrl_time")
 
 
@@ -55,7 +58,10 @@ class Result:
 
     @property
     def dt(self) -> float:
-        return float(self.t[1] - self.t[0])
+        """The control period T [s]; from meta when the run has one sample (diverged on its first step)."""
+        if self.t.shape[0] >= 2:
+            return float(self.t[1] - self.t[0])
+        return float(dict(self.meta.get("simulation") or {}).get("dt", float("nan")))
 
     @property
     def cartesian_error(self) -> np.ndarray:
@@ -94,21 +100,23 @@ class Result:
         """Read a folder written by :meth:`save`; BadResults names what is wrong with it."""
         folder = Path(folder)
         try:
-            meta = json.loads((folder / "meta.json").read_text())
+            if (folder / "meta.json").stat().st_size > MAX_META_BYTES:
+                raise BadResults(f"{folder / 'meta.json'}: over {MAX_META_BYTES // 2**20} MB; not a meta.json nsmc wrote")
+            meta = json.loads((folder / "meta.json").read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise BadResults(f"{folder}: not a results folder (no meta.json)") from None
-        except json.JSONDecodeError as exc:
-            raise BadResults(f"{folder / 'meta.json'}: corrupted ({exc})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise BadResults(f"{folder / 'meta.json'}: corrupted ({' '.join(str(exc).split())[:200]})") from None
+        except OSError as exc:
+            raise BadResults(f"{folder / 'meta.json'}: cannot read ({exc.strerror})") from None
         if not isinstance(meta, dict):
             raise BadResults(f"{folder / 'meta.json'}: corrupted (a JSON object expected, got {type(meta).__name__})")
         version = meta.pop("format_version", None)
         if version != FORMAT_VERSION:
             raise BadResults(f"{folder}: results format version {version}, this nsmc reads version {FORMAT_VERSION}")
         try:
-            with np.load(folder / "arrays.npz") as npz:
-                missing = [name for name in ARRAYS if name not in npz.files]
-                if missing:
-                    raise BadResults(f"{folder / 'arrays.npz'}: array '{missing[0]}' is missing")
+            check_npz_header(folder / "arrays.npz")  # shapes and sizes, before anything is allocated
+            with np.load(folder / "arrays.npz", allow_pickle=False) as npz:
                 arrays = {name: npz[name] for name in ARRAYS}
         except FileNotFoundError:
             raise BadResults(f"{folder}: arrays.npz is missing") from None
@@ -117,6 +125,49 @@ class Result:
         result = cls(**arrays, meta=meta)
         result.check()
         return result
+
+
+def check_npz_header(path: Path) -> dict[str, tuple[int, ...]]:
+    """The shape of each array of a Result's ``arrays.npz``, read from the .npy headers only.
+
+    Raises BadResults, naming the array, for a missing array, a non-numeric or object dtype,
+    shapes that disagree (rows with ``t``; q and q_d alike; v, tau, ... alike; p, p_d with 3
+    columns), or more than MAX_ARRAY_BYTES in all: all before any array is read.
+    """
+    try:
+        archive = zipfile.ZipFile(path)
+    except FileNotFoundError:
+        raise BadResults(f"{path.parent}: arrays.npz is missing") from None
+    shapes: dict[str, tuple[int, ...]] = {}
+    total = 0
+    with archive:
+        members = set(archive.namelist())
+        for name in ARRAYS:
+            if f"{name}.npy" not in members:
+                raise BadResults(f"{path}: array '{name}' is missing")
+            with archive.open(f"{name}.npy") as stream:
+                try:
+                    version = np.lib.format.read_magic(stream)
+                    read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                    shape, _, dtype = read(stream)
+                except (ValueError, SyntaxError, TypeError) as exc:
+                    raise BadResults(f"{path}: array '{name}' has a corrupted header ({exc})") from None
+            if dtype.hasobject or dtype.kind not in "fiu":
+                raise BadResults(f"{path}: array '{name}' has dtype {dtype}, not numbers")
+            shapes[name] = tuple(int(x) for x in shape)
+            total += int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if total > MAX_ARRAY_BYTES:
+        raise BadResults(f"{path}: its arrays declare {total / 2**30:.1f} GiB, over the {MAX_ARRAY_BYTES / 2**30:.0f} GiB limit")
+    rows = shapes["t"][0] if len(shapes["t"]) == 1 else -1
+    if rows < 1:
+        raise BadResults(f"{path}: array 't' has shape {shapes['t']}; one row per sample (at least one) expected")
+    widths = {"q": shapes["q"][1:], "v": shapes["v"][1:], "p": (3,)}
+    for name, shape in shapes.items():
+        like = "t" if name in ("t", "ctrl_time") else "q" if name in ("q", "q_d") else "p" if name in ("p", "p_d") else "v"
+        expected = (rows,) if like == "t" else (rows, *widths[like])
+        if shape != expected or (like != "t" and len(shape) != 2):
+            raise BadResults(f"{path}: array '{name}' has shape {shape}, expected {expected if len(expected) > 1 else (rows,)}")
+    return shapes
 
 
 def _json_default(value):

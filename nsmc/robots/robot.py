@@ -19,7 +19,8 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
-from nsmc.robots.validate import check_urdf
+from nsmc.robots.geometry import build_visual_geometry
+from nsmc.robots.validate import MAX_BODIES, check_urdf
 
 #: Robot descriptions this project ships (``urdf/`` at the project's root).
 URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
@@ -171,12 +172,21 @@ class Robot:
     # --- geometry (viewer only, so loaded on demand: meshes are slow to read) ----------
     @cached_property
     def visual_model(self) -> pin.GeometryModel:
-        """Visual geometry, reduced like the model when joints are locked."""
+        """Visual geometry, reduced like the model when joints are locked; meshes the mesh rule
+        refuses, or that cannot be read, are simple geometry (``geometry_warnings`` says which)."""
         return self._geometry(pin.GeometryType.VISUAL)
 
+    @property
+    def geometry_warnings(self) -> list[str]:
+        """One line per mesh drawn as simple geometry (after ``visual_model`` is built)."""
+        self.visual_model  # noqa: B018 - builds it, once
+        return list(self._geometry_warnings)
+
     def _geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
+        if kind != pin.GeometryType.VISUAL:
+            raise ValueError("only the visual geometry is built (collision geometry is not used)")
         full = pin.buildModelFromUrdf(str(self.urdf_path))
-        geom = pin.buildGeomFromUrdf(full, str(self.urdf_path), kind, package_dirs=[str(d) for d in self.package_dirs])
+        geom, self._geometry_warnings = build_visual_geometry(full, self.urdf_path, self.package_dirs)
         if not self.locked:
             return geom
         ids = [full.getJointId(name) for name in self.locked]
@@ -251,6 +261,9 @@ def load_robot(
     spec: str | Path,
     lock: Sequence[str] | Mapping[str, float] | None = None,
     ee_frame: str | None = None,
+    *,
+    package_dirs: Sequence[Path | str] = (),
+    max_bodies: int = MAX_BODIES,
 ) -> Robot:
     """Load a fixed-base robot for exact-dynamics simulation.
 
@@ -260,15 +273,19 @@ def load_robot(
         lock: joints to lock (names, held at 0, or a mapping name -> value [rad or m]);
             None uses the catalogue's default (e.g. Panda's fingers), ``[]`` locks nothing.
         ee_frame: end-effector frame; default: the catalogue's, else the deepest frame.
+        package_dirs: more folders ``package://NAME/...`` resolves against and meshes may be
+            read from (the URDF's folder and the example-robot-data share always count).
+        max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
 
     Raises:
         UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
     """
-    name, urdf, package_dirs, entry = _resolve(spec)
+    name, urdf, found_dirs, entry = _resolve(spec)
+    package_dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
     if lock is None:
         lock = entry.lock if entry else ()
     locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
-    warnings = check_urdf(urdf, package_dirs, lock=tuple(locked))
+    warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail

@@ -15,14 +15,18 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from urllib.parse import unquote
 
 import numpy as np
 
-from nsmc.errors import BadRobotFile, FloatingBase, close_matches
+from nsmc.errors import BadRobotFile, FloatingBase, close_matches, uninterrupted_import
+from nsmc.robots.mesh_policy import MeshCheck, check_mesh
 
 MAX_BYTES = 50 * 1024 * 1024
 """Files larger than this are refused before they are read."""
+
+MAX_BODIES = 256
+"""Links a URDF may have (``[robot] max_bodies``, ``--max-bodies`` raise it): Pinocchio's model
+data grows about cubically with the bodies (0.24 / 0.70 / 1.9 GB at 100 / 200 / 300 links)."""
 
 MOVABLE_TYPES = frozenset({"revolute", "continuous", "prismatic"})
 FREE_TYPES = frozenset({"floating", "planar"})
@@ -44,17 +48,23 @@ class Joint:
     element: ET.Element
 
 
-def check_urdf(path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[str] = ()) -> list[str]:
+def check_urdf(
+    path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[str] = (), max_bodies: int = MAX_BODIES
+) -> list[str]:
     """Check a URDF file; return warnings (strings), raise BadRobotFile on a fatal fault.
 
     ``package_dirs`` resolve ``package://NAME/rest`` mesh paths as ``<dir>/NAME/rest``.
     ``lock`` names joints the caller will hold fixed (e.g. ``lock=[...]`` of a reduced
     model): they count as fixed, so a locked floating joint or one side of a mimic pair
     is accepted. Raises FloatingBase (a different subclass of NsmcError) for a floating
-    or planar joint that is not locked, BadRobotFile for a lock name not in the file.
+    or planar joint that is not locked, BadRobotFile for a lock name not in the file or
+    more than ``max_bodies`` links. Every check is a bounded number of passes over the tree.
+    A mesh the mesh rule refuses is a warning here (it is drawn as simple geometry);
+    :func:`refused_meshes` lists them for ``nsmc check``.
     """
     path = Path(path)
     root = _parse(path)
+    _check_size(path, root, max_bodies)
     links = _links(path, root)
     joints = _joints(path, root, links)
     root_link = _check_tree(path, links, joints)
@@ -107,6 +117,16 @@ def _parse(path: Path) -> ET.Element:
     if not root.get("name"):
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
     return root
+
+
+def _check_size(path: Path, root: ET.Element, max_bodies: int) -> None:
+    """Refuse more links than ``max_bodies`` before anything is built from them."""
+    count = len(root.findall("link"))
+    if count > max_bodies:
+        raise BadRobotFile(
+            f"{path}: {count} links, over the limit of {max_bodies} bodies (Pinocchio's memory grows about cubically"
+            " with them); raise it with [robot] max_bodies or --max-bodies if you mean it"
+        )
 
 
 def _links(path: Path, root: ET.Element) -> dict[str, ET.Element]:
@@ -384,12 +404,24 @@ def _check_inertia_matrix(path: Path, where: str, values: list[float]) -> None:
 
 
 def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> list[str]:
-    """Refuse a model with no movable joint or no moving mass; warn on massless joints."""
+    """Refuse a model with no movable joint or no moving mass; warn on massless joints.
+
+    Two passes over the tree (no walk per joint): top-down for which links move, bottom-up
+    for which subtrees carry mass.
+    """
     movable = [j for j in joints.values() if j.type in MOVABLE_TYPES and j.name not in locked]
     if not movable:
         raise BadRobotFile(f"{path}: no movable joint (all {len(joints)} joints are fixed or locked); nothing to simulate")
-    moving = {link for joint in movable for link in _descendants(joint.child, joints)}
-    if not moving & massive:
+    order = _descendants(root, joints)  # parents before children
+    into = {joint.child: joint for joint in joints.values()}
+    moves: dict[str, bool] = {root: False}
+    for link in order[1:]:
+        joint = into[link]
+        moves[link] = moves[joint.parent] or (joint.type in MOVABLE_TYPES and joint.name not in locked)
+    heavy = {link: link in massive for link in order}  # the subtree below the link carries mass
+    for link in reversed(order[1:]):
+        heavy[into[link].parent] = heavy[into[link].parent] or heavy[link]
+    if not any(moves[link] and link in massive for link in order):
         raise BadRobotFile(
             f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links)"
         )
@@ -397,46 +429,50 @@ def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[s
         f"{path}: joint {joint.name!r} moves no mass (every link below it is massless);"
         " its mass-matrix row is zero, so forward dynamics will fail unless it is locked"
         for joint in movable
-        if not set(_descendants(joint.child, joints)) & massive
+        if not heavy[joint.child]
     ]
 
 
 # --- meshes ------------------------------------------------------------------------
 
 
-def resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[Path] = ()) -> Path | None:
-    """The existing file a URDF mesh filename points to, or None.
-
-    Plain paths are relative to the URDF's folder, ``package://NAME/rest`` is tried as
-    ``<dir>/NAME/rest`` for each package dir, ``file://`` is an absolute path.
-    """
-    if filename.startswith("package://"):
-        rest = filename[len("package://") :]
-        candidates = [Path(d) / rest for d in package_dirs]
-    elif filename.startswith("file://"):
-        candidates = [Path(unquote(filename[len("file://") :]))]
-    elif "://" in filename:
-        candidates = []
-    else:
-        candidates = [urdf_dir / filename]
-    return next((c for c in candidates if c.is_file()), None)
+def resolve_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> Path | None:
+    """The file a URDF mesh filename points to, if it exists and the mesh rule lets it be read
+    (:func:`nsmc.robots.mesh_policy.check_mesh`), else None."""
+    return check_mesh(filename, urdf, package_dirs).path
 
 
-def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequence[Path]) -> list[str]:
-    """Warn once per (link, mesh filename) that does not resolve to a file."""
-    warnings: list[str] = []
+def _mesh_checks(path: Path, links: dict[str, ET.Element], package_dirs: Sequence[Path]) -> list[tuple[str, MeshCheck]]:
+    """(link, check) once per (link, mesh filename) of the visuals and collisions."""
+    checks: list[tuple[str, MeshCheck]] = []
     seen: set[tuple[str, str]] = set()
     for name, link in links.items():
         for mesh in link.findall("visual/geometry/mesh") + link.findall("collision/geometry/mesh"):
             filename = mesh.get("filename", "")
-            if (name, filename) in seen:
-                continue
-            seen.add((name, filename))
-            if not filename:
-                warnings.append(f"{path}: a mesh of link {name!r} has no filename; the viewer will draw simple geometry")
-            elif resolve_mesh(filename, path.parent, package_dirs) is None:
-                warnings.append(f"{path}: mesh {filename} of link {name!r} not found; the viewer will draw simple geometry")
-    return warnings
+            if (name, filename) not in seen:
+                seen.add((name, filename))
+                checks.append((name, check_mesh(filename, path, package_dirs)))
+    return checks
+
+
+def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequence[Path]) -> list[str]:
+    """Warn once per (link, mesh filename) that is missing, unreadable or refused."""
+    return [
+        f"{path}: mesh {check.filename or '(no filename)'} of link {name!r} {check.problem}; the viewer will draw simple geometry"
+        for name, check in _mesh_checks(path, links, package_dirs)
+        if check.problem
+    ]
+
+
+def refused_meshes(path: Path, package_dirs: Sequence[Path] = ()) -> list[str]:
+    """One line per mesh or texture of the URDF that the mesh rule refuses (``nsmc check`` fails on them)."""
+    path = Path(path)
+    links = _links(path, _parse(path))
+    return [
+        f"{path}: link {name!r}: mesh {check.filename} {check.problem}"
+        for name, check in _mesh_checks(path, links, package_dirs)
+        if check.refused
+    ]
 
 
 # --- cross-check -------------------------------------------------------------------
@@ -444,7 +480,8 @@ def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequen
 
 def _cross_check(path: Path) -> list[str]:
     """Run yourdfpy's loader and validator; return its complaints as warnings."""
-    import yourdfpy  # slow import (trimesh), only needed here
+    with uninterrupted_import():  # trimesh, imported by yourdfpy, swallows a Ctrl-C that lands in it
+        import yourdfpy  # slow import, only needed here
 
     complaints: list[str] = []
 

@@ -46,8 +46,8 @@ class SimOptions:
     def __post_init__(self) -> None:
         if self.integrator not in INTEGRATORS:
             raise BadParameter(f"unknown integrator '{self.integrator}'; choose from {', '.join(INTEGRATORS)}")
-        if not (isinstance(self.substeps, int) and self.substeps >= 0):
-            raise BadParameter(f"substeps must be a non-negative integer (0: automatic), got {self.substeps!r}")
+        if not (isinstance(self.substeps, int) and 0 <= self.substeps <= 10_000):
+            raise BadParameter(f"substeps must be an integer from 0 (automatic) to 10000, got {self.substeps!r}")
         if self.friction_smoothing <= 0 or self.divergence_factor <= 0:
             raise BadParameter("friction_smoothing and divergence_factor must be positive")
 

@@ -36,6 +36,27 @@ from nsmc.sim.scenario import Scenario, Sensor
 _SAMPLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+#: The most a run's arrays may take [bytes]: a 600 s run at 1 kHz of a 7-DOF arm is about 0.3 GB.
+MAX_LOG_BYTES = 4 * 2**30
+#: Plant steps per control period; more is a typo (or a run that would never end).
+MAX_SUBSTEPS = 10_000
+
+
+def log_bytes(rows: int, nq: int, nv: int) -> int:
+    """Bytes of a run's Result arrays (t, q, v, tau, tau_cmd, q_d, v_d, a_d, e_q, e_v, p, p_d, ctrl_time)."""
+    return 8 * rows * (2 * nq + 7 * nv + 8)
+
+
+def check_log_size(rows: float, nq: int, nv: int) -> None:
+    """Refuse a run whose arrays would pass MAX_LOG_BYTES, before anything is allocated."""
+    need = log_bytes(int(min(rows, 2**62)), nq, nv)
+    if need > MAX_LOG_BYTES:
+        raise BadParameter(
+            f"the run would log {need / 2**30:.3g} GiB ({rows:.3g} samples), over the {MAX_LOG_BYTES / 2**30:.0f} GiB limit;"
+            " shorten duration or lengthen dt"
+        )
+
+
 def _samples(reference: Reference) -> list[RefSample]:
     samples = _SAMPLES.get(reference)
     if samples is None:
@@ -104,6 +125,9 @@ def simulate(
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
     if q.shape != (robot.nq,) or v.shape != (n,):
         raise BadParameter(f"initial state needs q of size {robot.nq} and v of size {n}, got {q.size} and {v.size}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise BadParameter(f"initial state is not finite: q = {q.tolist()}, v = {v.tolist()}")
+    check_log_size(steps + 1, robot.nq, n)
 
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
@@ -117,6 +141,8 @@ def simulate(
     actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
     substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
+    if substeps > MAX_SUBSTEPS:
+        raise BadParameter(f"{substeps} substeps per period, over the limit of {MAX_SUBSTEPS}; lower dt or the damping")
     h = dt / substeps
     integration = {"substeps_used": substeps, "plant": type(plant).__name__}  # for meta["simulation"]
 

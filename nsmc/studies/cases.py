@@ -15,7 +15,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadExperimentFile, RunsInterrupted
+from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted
+from nsmc.results.output import check_run_names
 from nsmc.studies.experiment import Experiment, Run, check_table, parse_experiment, run_experiment
 
 
@@ -48,6 +49,11 @@ def parse_cases(doc: Mapping[str, Any], path: Path, text: str = "") -> list[Case
         case_doc = copy.deepcopy(base)
         case_doc["scenario"] = copy.deepcopy(entry.get("scenario", {}))
         cases.append(Case(label, parse_experiment(case_doc, path, text)))
+    names = [f"{case.label}: {spec.label}" for case in cases for spec in case.experiment.controllers]
+    try:
+        check_run_names(names, f"{path}: [[cases]]")
+    except NsmcError as exc:
+        raise BadExperimentFile(str(exc)) from None
     return cases
 
 

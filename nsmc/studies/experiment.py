@@ -10,6 +10,7 @@ type is an error naming the file and key. A relative URDF path is taken from the
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -21,13 +22,15 @@ import tomllib
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.results.metrics import MetricOptions, compute_metrics
+from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot
+from nsmc.robots.validate import MAX_BODIES
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
-from nsmc.sim.simulator import SimOptions, simulate
+from nsmc.sim.simulator import SimOptions, check_log_size, simulate
 
 NUMBER = (int, float)
 VECTOR = (int, float, list)
@@ -48,7 +51,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
     },
     "cases": {"label": (str,), "scenario": (dict,)},
-    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
+    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,), "package_dirs": (list,), "max_bodies": (int,)},
     "reference": {
         "kind": (str,),
         "preset": (str,),
@@ -134,7 +137,11 @@ class Experiment:
             q0 = _floats(self.initial["q"], robot.nq, f"{where} q")
         else:
             q0 = pin.integrate(robot.model, ref.q[0], _floats(self.initial.get("offset", 0.0), robot.n, f"{where} offset"))
-        return q0, _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+        v0 = _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+        for key, value in (("q", q0), ("v", v0)):
+            if not np.all(np.isfinite(value)):
+                raise BadExperimentFile(f"{where} {key}: the initial {key} = {value.tolist()} is not finite")
+        return q0, v0
 
 
 def _schema_type_name(types: tuple[type, ...]) -> str:
@@ -163,7 +170,10 @@ def check_table(table: Mapping, schema_key: str, path: Path) -> None:
 
 
 def _floats(value, size: int, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise BadExperimentFile(f"{what} must be a number or a list of {size} numbers, got {value!r}"[:300]) from None
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     if arr.shape != (size,):
@@ -205,8 +215,20 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
     spec = robot_doc["name"]
     if spec.endswith(".urdf") and not Path(spec).is_absolute():
         spec = str(path.parent / spec)
+    dirs = robot_doc.get("package_dirs", [])
+    if not all(isinstance(d, str) for d in dirs):
+        raise BadExperimentFile(f"{path}: key 'package_dirs' in [robot] must be a list of folder names, got {dirs!r}")
+    bodies = robot_doc.get("max_bodies", MAX_BODIES)
+    if bodies < 1:
+        raise BadExperimentFile(f"{path}: key 'max_bodies' in [robot] must be a positive integer, got {bodies!r}")
     try:
-        robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+        robot = load_robot(
+            spec,
+            lock=robot_doc.get("lock"),
+            ee_frame=robot_doc.get("ee_frame"),
+            package_dirs=[path.parent / d for d in dirs],
+            max_bodies=bodies,
+        )
     except NsmcError as exc:
         raise type(exc)(f"{path}: [robot] {exc}") from None
 
@@ -217,10 +239,17 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         raise BadExperimentFile(f"{path}: [simulation] dt and duration must be positive, got dt = {dt}, duration = {duration}")
     if duration < 2 * dt:
         raise BadExperimentFile(f"{path}: [simulation] duration {duration} s is shorter than two periods dt = {dt} s")
+    if not (math.isfinite(dt) and math.isfinite(duration)):
+        raise BadExperimentFile(f"{path}: [simulation] dt and duration must be finite, got dt = {dt}, duration = {duration}")
     try:
+        check_log_size(duration / dt + 1, robot.nq, robot.n)
         sim = SimOptions(**sim_doc)
     except NsmcError as exc:
         raise BadExperimentFile(f"{path}: [simulation] {exc}") from None
+    metrics_doc = doc.get("metrics", {})
+    t_start = metrics_doc.get("t_start")
+    if t_start is not None and not 0 <= t_start < duration:
+        raise BadExperimentFile(f"{path}: key 't_start' in [metrics] is {t_start} s, outside the run (0 to {duration:g} s)")
 
     return Experiment(
         path=path,
@@ -234,7 +263,7 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         initial=dict(doc.get("initial", {})),
         scenario=_scenario(doc.get("scenario", {}), robot, path),
         controllers=_controllers(doc["controllers"], robot, path),
-        metric_options=MetricOptions(**doc.get("metrics", {})),
+        metric_options=MetricOptions(**metrics_doc),
         output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
     )
 
@@ -287,6 +316,10 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
             nominal_robot(robot, specs[-1].nominal)
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
+    try:
+        check_run_names([spec.label for spec in specs], f"{path}: [[controllers]]")
+    except NsmcError as exc:
+        raise BadExperimentFile(str(exc)) from None
     return specs
 
 

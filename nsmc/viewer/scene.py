@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import tempfile
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -30,8 +28,8 @@ import pinocchio as pin
 from nsmc.errors import BadResults, NsmcError
 from nsmc.results.output import slug
 from nsmc.results.result import Result
+from nsmc.robots.mesh_policy import MeshCheck, check_mesh, collada_images
 from nsmc.robots.robot import Robot, load_robot
-from nsmc.robots.validate import resolve_mesh
 
 #: Ghost colours: matplotlib's default cycle, the colours the overlay figures give the runs.
 GHOST_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -119,76 +117,9 @@ def robot_of(result: Result, cache: dict | None = None) -> Robot:
 
 
 def visual_model(robot: Robot) -> tuple[pin.GeometryModel, list[str]]:
-    """The robot's visual geometry and warnings; missing meshes become simple geometry.
-
-    Pinocchio refuses a URDF whose mesh file is missing; the fallback rewrites the URDF
-    with a sphere in place of each missing mesh and a stick from the link to each child
-    joint, so the arm's shape still shows.
-    """
-    try:
-        return robot.visual_model, []
-    except ValueError:
-        pass
-    patched, warnings = _simple_geometry_urdf(robot)
-    with tempfile.TemporaryDirectory(prefix="nsmc-viewer-") as tmp:
-        path = Path(tmp) / robot.urdf_path.name
-        path.write_text(patched)
-        geom = dataclasses.replace(robot, urdf_path=path)._geometry(pin.GeometryType.VISUAL)
-    return geom, warnings
-
-
-def _simple_geometry_urdf(robot: Robot) -> tuple[str, list[str]]:
-    tree = ET.parse(robot.urdf_path)
-    root = tree.getroot()
-    children: dict[str, list[np.ndarray]] = {}
-    for joint in root.findall("joint"):
-        parent, origin = joint.find("parent"), joint.find("origin")
-        xyz = np.fromstring(origin.get("xyz", "0 0 0"), sep=" ") if origin is not None else np.zeros(3)
-        if parent is not None:
-            children.setdefault(parent.get("link", ""), []).append(xyz)
-    warnings = []
-    for link in root.findall("link"):
-        replaced = False
-        for visual in link.findall("visual"):
-            geometry = visual.find("geometry")
-            mesh = geometry.find("mesh") if geometry is not None else None
-            if mesh is None:
-                continue
-            filename = mesh.get("filename", "")
-            found = resolve_mesh(filename, robot.urdf_path.parent, robot.package_dirs) if filename else None
-            if found is not None:
-                mesh.set("filename", str(found))  # the copy lives elsewhere: absolute paths
-                continue
-            geometry.remove(mesh)
-            ET.SubElement(geometry, "sphere", radius="0.03")
-            replaced = True
-            warnings.append(
-                f"mesh {filename or '(no filename)'} of link '{link.get('name')}' not found: drawn as simple geometry"
-            )
-        if replaced:
-            for xyz in children.get(link.get("name", ""), []):
-                _add_stick(link, xyz)
-        for collision in link.findall("collision"):  # not drawn; keep Pinocchio from looking for it
-            link.remove(collision)
-    return ET.tostring(root, encoding="unicode"), warnings
-
-
-def _add_stick(link: ET.Element, tip: np.ndarray, radius: float = 0.012) -> None:
-    length = float(np.linalg.norm(tip))
-    if length < 1e-3:
-        return
-    # A URDF cylinder lies along z: rotate z onto the link-to-joint direction.
-    z = tip / length
-    axis = np.cross([0.0, 0.0, 1.0], z)
-    angle = float(np.arccos(np.clip(z[2], -1.0, 1.0)))
-    rot = pin.AngleAxis(angle, axis / np.linalg.norm(axis)).matrix() if np.linalg.norm(axis) > 1e-9 else np.eye(3)
-    if np.linalg.norm(axis) <= 1e-9 and z[2] < 0:
-        rot = np.diag([1.0, -1.0, -1.0])
-    rpy = pin.rpy.matrixToRpy(rot)
-    visual = ET.SubElement(link, "visual")
-    ET.SubElement(visual, "origin", xyz=" ".join(f"{v:.6g}" for v in tip / 2), rpy=" ".join(f"{v:.6g}" for v in rpy))
-    geometry = ET.SubElement(visual, "geometry")
-    ET.SubElement(geometry, "cylinder", radius=f"{radius}", length=f"{length:.6g}")
+    """The robot's visual geometry and warnings: meshes the mesh rule refuses or that cannot be
+    read are simple geometry (:mod:`nsmc.robots.geometry`), one warning each."""
+    return robot.visual_model, robot.geometry_warnings
 
 
 def _material(colour: str | None, rgba: np.ndarray, ghost: bool):
@@ -204,8 +135,11 @@ def _material(colour: str | None, rgba: np.ndarray, ghost: bool):
     return material
 
 
-def _meshcat_object(obj: pin.GeometryObject, colour: str | None):
-    """(meshcat object, whether the URDF scale still applies) for one visual; (None, False) if none."""
+def _meshcat_object(obj: pin.GeometryObject, colour: str | None, robot: Robot, warnings: list[str]):
+    """(meshcat object, whether the URDF scale still applies) for one visual; (None, False) if none.
+
+    Mesh files are read again here (the browser gets their bytes), so each is checked against
+    the mesh rule again; a file that fails is drawn from the triangles Pinocchio loaded."""
     import coal
     import meshcat.geometry as mg
 
@@ -220,21 +154,51 @@ def _meshcat_object(obj: pin.GeometryObject, colour: str | None):
         return mg.Mesh(_z_cylinder(2.0 * geom.halfLength, geom.radius), material), True
     if isinstance(geom, coal.BVHModelBase):
         suffix = Path(obj.meshPath).suffix.lower()
-        if not ghost and suffix == ".dae":
-            from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
-
-            dae = DaeMeshGeometry(obj.meshPath)  # keeps the file's own materials and textures
-            if obj.overrideMaterial:
-                dae.material = material
-            return dae, True
-        if not ghost and suffix in (".stl", ".obj"):
-            loader = mg.StlMeshGeometry if suffix == ".stl" else mg.ObjMeshGeometry
-            return mg.Mesh(loader.from_file(obj.meshPath), material), True
+        try:
+            if not ghost and suffix == ".dae":
+                dae = _collada(Path(obj.meshPath), robot)  # keeps the file's own materials and textures
+                if obj.overrideMaterial:
+                    dae.material = material
+                return dae, True
+            if not ghost and suffix in (".stl", ".obj"):
+                _checked(Path(obj.meshPath), robot)
+                loader = mg.StlMeshGeometry if suffix == ".stl" else mg.ObjMeshGeometry
+                return mg.Mesh(loader.from_file(obj.meshPath), material), True
+        except (OSError, ValueError, NsmcError) as exc:  # e.g. a texture gone since the check
+            warnings.append(f"mesh {obj.meshPath} of {robot.name} cannot be drawn as it is ({exc}): drawn from its triangles")
         # Ghosts: the triangles Pinocchio already loaded (scaled), compact and recoloured.
         vertices = np.asarray(geom.vertices(), dtype=np.float32)
         faces = np.array([[t[0], t[1], t[2]] for t in (geom.tri_indices(i) for i in range(geom.num_tris))], dtype=np.uint32)
         return mg.Mesh(mg.TriangularMeshGeometry(vertices, faces), material), False
     return None, False
+
+
+def _checked(path: Path, robot: Robot) -> MeshCheck:
+    checked = check_mesh(str(path), robot.urdf_path, robot.package_dirs)
+    if checked.path is None:
+        raise NsmcError(checked.problem)
+    return checked
+
+
+def _collada(path: Path, robot: Robot):
+    """Pinocchio's DaeMeshGeometry (the Collada text plus its images as data: URLs), with only
+    the images the mesh rule accepts (its own reader would inline any file an ``<init_from>`` names)."""
+    import base64
+
+    import meshcat.geometry as mg
+    from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
+
+    _checked(path, robot)
+    dae = DaeMeshGeometry.__new__(DaeMeshGeometry)
+    mg.ReferenceSceneElement.__init__(dae)
+    dae.path, dae.material, dae.intrinsic_transform = None, None, mg.tf.identity_matrix()
+    dae.dae_raw = path.read_text(encoding="utf-8", errors="replace")
+    dae.img_resources = {}
+    for text, image in collada_images(path):
+        data = base64.b64encode(image.read_bytes()).decode("ascii")
+        for key in dict.fromkeys((str(Path(text)), str(Path(text.strip())))):  # as the loader may ask for it
+            dae.img_resources[key] = f"data:image/png;base64,{data}"
+    return dae
 
 
 def _z_cylinder(height: float, radius: float):
@@ -289,7 +253,7 @@ class Scene:
         self._joints[id(track)] = [j for j in used if j > 0]
         model = track.robot.model
         for g in geom_model.geometryObjects:
-            obj, scaled = _meshcat_object(g, track.colour)
+            obj, scaled = _meshcat_object(g, track.colour, track.robot, self.warnings)
             if obj is None:
                 self.warnings.append(f"geometry '{g.name}' of {track.robot.name} is of a kind the viewer cannot draw")
                 continue

@@ -1,0 +1,168 @@
+"""Which files a URDF may make nsmc read: meshes and the files meshes point to.
+
+A URDF is data that travels (results folders point at theirs, replay.html is made to be
+shared), so a mesh path is not trusted to name any file on disk. A mesh or texture is read
+only from
+
+- the URDF's own folder tree,
+- its parent folder's tree (the usual ``urdf/`` beside ``meshes/`` layout), unless that
+  parent is a folder too broad to stand for one robot (``/``, the home folder, the temporary
+  folder, the folder holding the home folders),
+- the package folders the caller declares (``package_dirs``: the example-robot-data share,
+  ``[robot] package_dirs`` / ``--package-dir``), against which alone ``package://NAME/...``
+  resolves.
+
+Paths are resolved (symlinks and ``..`` included) before the check, and the same rule holds
+for the files a mesh names: a Collada file's images (``<init_from>``) and an OBJ file's
+material libraries (``mtllib``). Every place that builds geometry (Pinocchio, coal and assimp
+through :mod:`nsmc.robots.geometry`, the viewer and replay.html) reads meshes only through
+:func:`check_mesh`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+from urllib.parse import unquote
+
+#: Mesh formats nsmc draws; others (glTF with external buffers, ...) could name further files.
+MESH_FORMATS = (".stl", ".dae", ".obj")
+#: A mesh file larger than this is not read (Pinocchio and the browser would hold it whole).
+MAX_MESH_BYTES = 200 * 2**20
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshCheck:
+    """What became of one mesh filename: ``path`` to read, or why not (``problem``).
+
+    ``refused`` is True when the file lies outside the folders a URDF may read (or names a
+    file that does); False with a problem when it is missing or unreadable.
+    """
+
+    filename: str
+    path: Path | None
+    problem: str | None = None
+    refused: bool = False
+
+
+def broad_folders() -> set[Path]:
+    """Folders too broad to be a robot's own tree: the parent rule skips them."""
+    folders = {Path("/"), Path.home(), Path(tempfile.gettempdir()), Path.home().parent}
+    return {f.resolve() for f in folders}
+
+
+def allowed_roots(urdf: Path, package_dirs: Sequence[Path] = ()) -> tuple[Path, ...]:
+    """The resolved folders whose trees a URDF's meshes may be read from."""
+    own = Path(urdf).resolve().parent
+    roots = [own]
+    if own.parent not in broad_folders():
+        roots.append(own.parent)
+    roots += [Path(d).resolve() for d in package_dirs]
+    return tuple(dict.fromkeys(roots))
+
+
+def inside(path: Path, roots: Sequence[Path]) -> bool:
+    """Whether the resolved ``path`` lies in one of the (resolved) ``roots``' trees."""
+    return any(path == root or path.is_relative_to(root) for root in roots)
+
+
+def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> MeshCheck:
+    """Resolve a URDF mesh filename and check it, and the files it names, against the rule."""
+    urdf = Path(urdf)
+    roots = allowed_roots(urdf, package_dirs)
+    if not filename.strip():
+        return MeshCheck(filename, None, "has no filename")
+    if filename.startswith("package://"):
+        rest = filename[len("package://") :]
+        candidates = [Path(d) / rest for d in package_dirs]
+        if not candidates:
+            return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
+    elif filename.startswith("file://"):
+        candidates = [Path(unquote(filename[len("file://") :]))]
+    elif "://" in filename:
+        return MeshCheck(filename, None, "is a URL; only files are read", refused=True)
+    else:
+        candidates = [urdf.parent / filename]
+    resolved = [c.resolve() for c in candidates]
+    allowed = [r for r in resolved if inside(r, roots)]
+    if not allowed:
+        return MeshCheck(filename, None, f"resolves to {resolved[0]}, outside the folders a URDF may read", refused=True)
+    found = next((r for r in allowed if r.is_file()), None)
+    if found is None:
+        return MeshCheck(filename, None, "not found")
+    if found.suffix.lower() not in MESH_FORMATS:
+        return MeshCheck(filename, None, f"is a {found.suffix or 'suffix-less'} file; nsmc reads {', '.join(MESH_FORMATS)}")
+    try:
+        size = found.stat().st_size
+        if size > MAX_MESH_BYTES:
+            return MeshCheck(filename, None, f"is {size / 2**20:.0f} MB, over the {MAX_MESH_BYTES // 2**20} MB limit")
+        if not os.access(found, os.R_OK):
+            return MeshCheck(filename, None, "cannot be read (permission denied)")
+        named = _named_files(found)
+    except _Unreadable as exc:
+        return MeshCheck(filename, None, f"cannot be read ({exc})")
+    except OSError as exc:
+        return MeshCheck(filename, None, f"cannot be read ({exc.strerror})")
+    for reference, target in named:
+        if not inside(target, roots):
+            return MeshCheck(filename, None, f"names {reference}, outside the folders a URDF may read", refused=True)
+        if not target.is_file():
+            return MeshCheck(filename, None, f"names {reference}, which is not found")
+    return MeshCheck(filename, found)
+
+
+class _Unreadable(OSError):
+    """A mesh file that cannot be parsed far enough to list the files it names."""
+
+
+def _named_files(mesh: Path) -> list[tuple[str, Path]]:
+    """(as written, resolved path) of every file a mesh names: Collada images, OBJ material libraries."""
+    suffix = mesh.suffix.lower()
+    if suffix == ".dae":
+        return collada_images(mesh)
+    if suffix == ".obj":
+        names = []
+        with mesh.open("rb") as stream:
+            for line in stream:
+                words = line.split(maxsplit=1)
+                if len(words) == 2 and words[0] == b"mtllib":
+                    text = words[1].decode("utf-8", "replace").strip()
+                    names.append((text, _resolve_reference(text, mesh.parent)))
+        return names
+    return []
+
+
+def collada_images(mesh: Path) -> list[tuple[str, Path]]:
+    """(as written, resolved path) of the images a Collada file's ``<library_images>`` names
+    (1.4 ``init_from``, 1.5 ``ref``); raises _Unreadable (an OSError subclass) if it cannot be parsed."""
+    raw = mesh.read_bytes()
+    head = raw.upper()
+    if b"<!DOCTYPE" in head or b"<!ENTITY" in head:
+        raise _Unreadable("a DOCTYPE or ENTITY declaration")
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise _Unreadable(f"not valid XML: {exc}") from None
+    texts = []
+    for library in root.iter():
+        if isinstance(library.tag, str) and library.tag.endswith("library_images"):
+            for element in library.iter():
+                tag = element.tag if isinstance(element.tag, str) else ""
+                if (tag.endswith("init_from") or tag.endswith("}ref") or tag == "ref") and (element.text or "").strip():
+                    texts.append(element.text)
+    return [(text, _resolve_reference(text, mesh.parent)) for text in texts]
+
+
+def _resolve_reference(text: str, folder: Path) -> Path:
+    """A file reference inside a mesh file, resolved like the viewer's loader does (relative
+    to the mesh's folder; ``file://`` URIs as paths), symlinks included."""
+    name = text.strip()
+    if name.startswith("file://"):
+        name = unquote(name[len("file://") :])
+    path = Path(name)
+    # Pinocchio's Collada reader uses the text unstripped; a stripped name that resolves is the same file.
+    return (path if path.is_absolute() else folder / path).resolve()
