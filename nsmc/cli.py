@@ -109,6 +109,8 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
         + (f" x {len(cases)} cases" if cases else "")
     )
+    for warning in experiment.warnings:
+        print(f"  warning: {warning}")
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
     try:

@@ -153,19 +153,25 @@ def test_panda_without_package_dirs_warns_about_meshes() -> None:
     path = erd_urdf("panda_description/urdf/panda.urdf")
     warnings = check_urdf(path, lock=["panda_finger_joint2"])
     assert warnings
-    assert all("not found; the viewer will draw simple geometry" in w for w in warnings)
+    assert all("package:// path, but no package folder is declared" in w and "draw simple geometry" in w for w in warnings)
     assert any("of link 'panda_link0'" in w for w in warnings)
 
 
 def test_resolve_mesh_schemes(tmp_path: Path) -> None:
+    """resolve_mesh answers only inside the folders a URDF may read (the URDF's tree, its
+    parent's tree, the package dirs): file:// and absolute paths elsewhere are refused."""
     mesh = tmp_path / "pkg" / "meshes" / "a.stl"
     mesh.parent.mkdir(parents=True)
     mesh.write_text("solid a\nendsolid a\n")
-    assert resolve_mesh("package://pkg/meshes/a.stl", Path("/nowhere"), [Path("/x"), tmp_path]) == mesh
-    assert resolve_mesh("package://pkg/meshes/a.stl", Path("/nowhere")) is None
-    assert resolve_mesh(f"file://{mesh}", Path("/nowhere")) == mesh
-    assert resolve_mesh("meshes/a.stl", tmp_path / "pkg") == mesh
-    assert resolve_mesh("http://example.com/a.stl", tmp_path) is None
+    elsewhere = Path("/nowhere/robot.urdf")
+    assert resolve_mesh("package://pkg/meshes/a.stl", elsewhere, [Path("/x"), tmp_path]) == mesh
+    assert resolve_mesh("package://pkg/meshes/a.stl", elsewhere) is None
+    assert resolve_mesh(f"file://{mesh}", tmp_path / "pkg" / "robot.urdf") == mesh
+    assert resolve_mesh(f"file://{mesh}", elsewhere) is None  # outside the allowed folders
+    assert resolve_mesh(str(mesh), elsewhere) is None
+    assert resolve_mesh("meshes/a.stl", tmp_path / "pkg" / "robot.urdf") == mesh
+    assert resolve_mesh("../meshes/a.stl", tmp_path / "pkg" / "urdf" / "robot.urdf") == mesh  # parent's tree
+    assert resolve_mesh("http://example.com/a.stl", tmp_path / "robot.urdf") is None
 
 
 def test_huge_file_is_refused_quickly(tmp_path: Path) -> None:

@@ -33,6 +33,8 @@ from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Sce
 from nsmc.sim.simulator import SimOptions, check_log_size, simulate
 
 NUMBER = (int, float)
+MAX_TOML_BYTES = 16 * 2**20
+MAX_TOML_DEPTH = 32
 VECTOR = (int, float, list)
 
 #: table -> key -> accepted types (a key absent here is unknown).
@@ -125,6 +127,7 @@ class Experiment:
     controllers: list[ControllerSpec]
     metric_options: MetricOptions
     output: Path
+    warnings: list[str] = dataclasses.field(default_factory=list)  #: what the checks found worth telling
 
     def reference(self) -> Reference:
         return build_reference(self.robot, self.reference_spec, self.duration, self.dt, self.path)
@@ -185,13 +188,38 @@ def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
     """(document, text) of a TOML file; BadExperimentFile names the file when it cannot be read."""
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.stat().st_size > MAX_TOML_BYTES:
+            raise BadExperimentFile(f"{path}: over {MAX_TOML_BYTES // 2**20} MB; not an experiment file")
+        raw = path.read_bytes()
     except OSError as exc:
         raise BadExperimentFile(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        return tomllib.loads(text), text
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise BadExperimentFile(f"{path}: line {line}: not UTF-8 text (TOML files are UTF-8)") from None
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise BadExperimentFile(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise BadExperimentFile(f"{path}: nested too deeply to read (more than {MAX_TOML_DEPTH} levels)") from None
+    _check_depth(doc, path)
+    return doc, text
+
+
+def _check_depth(doc: Mapping, path: Path) -> None:
+    """Refuse tables and arrays nested deeper than MAX_TOML_DEPTH (no experiment key needs it,
+    and deep values break what copies or prints them later)."""
+    stack: list[tuple[Any, int, str]] = [(doc, 0, "")]
+    while stack:
+        value, depth, key = stack.pop()
+        if depth > MAX_TOML_DEPTH:
+            raise BadExperimentFile(f"{path}: key '{key}' is nested more than {MAX_TOML_DEPTH} levels deep")
+        if isinstance(value, Mapping):
+            stack += [(v, depth + 1, f"{key}.{k}" if key else str(k)) for k, v in value.items()]
+        elif isinstance(value, list):
+            stack += [(v, depth + 1, key) for v in value]
 
 
 def load_experiment(path: Path | str) -> Experiment:
@@ -248,8 +276,14 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         raise BadExperimentFile(f"{path}: [simulation] {exc}") from None
     metrics_doc = doc.get("metrics", {})
     t_start = metrics_doc.get("t_start")
-    if t_start is not None and not 0 <= t_start < duration:
-        raise BadExperimentFile(f"{path}: key 't_start' in [metrics] is {t_start} s, outside the run (0 to {duration:g} s)")
+    if t_start is not None and t_start < 0:
+        raise BadExperimentFile(f"{path}: key 't_start' in [metrics] is {t_start} s; the run starts at 0 s")
+    warnings = []
+    window_start = MetricOptions().t_start if t_start is None else t_start
+    if window_start > duration - 2 * dt:  # compute_metrics needs two samples in the window
+        warnings.append(
+            f"{path}: [metrics] t_start = {window_start:g} s leaves no window in a {duration:g} s run: metrics are over the whole run"
+        )
 
     return Experiment(
         path=path,
@@ -265,6 +299,7 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         controllers=_controllers(doc["controllers"], robot, path),
         metric_options=MetricOptions(**metrics_doc),
         output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
+        warnings=warnings,
     )
 
 
@@ -407,15 +442,17 @@ def run_experiment(
         known = nominal_robot(experiment.robot, spec.nominal)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
         try:
-            observer = observe(spec.label) if observe else None
-            result = simulate(
-                experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer=observer
-            )
-            error = None
-        except SimulationDiverged as exc:
-            result, error = exc.result, str(exc)
-        except KeyboardInterrupt:
+            try:
+                observer = observe(spec.label) if observe else None
+                result = simulate(
+                    experiment.robot, controller, ref, q0, v0, experiment.scenario, experiment.sim, known, step, observer=observer
+                )
+                error = None
+            except SimulationDiverged as exc:
+                result, error = exc.result, str(exc)
+            result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
+            metrics = compute_metrics(result, experiment.metric_options)
+        except KeyboardInterrupt:  # also between runs, in the metrics: the finished runs are kept
             raise RunsInterrupted(runs, [s.label for s in experiment.controllers[i:]]) from None
-        result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
-        runs.append(Run(spec.label, result, compute_metrics(result, experiment.metric_options), error))
+        runs.append(Run(spec.label, result, metrics, error))
     return runs

@@ -21,13 +21,17 @@ from nsmc.viewer.server import MeshcatServer, sigterm_as_interrupt
 
 
 def _check_rate(rate: float) -> None:
-    if not rate > 0:
+    if not 0 < rate < float("inf"):
         raise ViewerError(f"--rate must be positive, got {rate}")
 
 
 def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 7000, out=print) -> None:
     """``nsmc view``: replay a results folder in real time × rate, looping, until Ctrl-C."""
     _check_rate(rate)
+    if not 1 <= port <= 65535:
+        raise ViewerError(f"--port must be from 1 to 65535, got {port}")
+    if loops < 0:
+        raise ViewerError(f"--loops must be 0 (until Ctrl-C) or more, got {loops}")
     runs = load_results_folder(Path(folder))
     cache: dict = {}
     tracks = tracks_for(runs, [robot_of(result, cache) for _, result in runs])

@@ -96,20 +96,28 @@ def tracks_for(results: Sequence[tuple[str, Result]], robots: Sequence[Robot]) -
 def robot_of(result: Result, cache: dict | None = None) -> Robot:
     """The robot a saved run was simulated on, from its meta.json (URDF path, else name)."""
     spec = result.meta.get("robot")
-    if not isinstance(spec, dict) or "name" not in spec:
+    if not isinstance(spec, dict) or not isinstance(spec.get("name"), str):
         raise BadResults("meta.json has no robot description (robot.name / robot.urdf)")
-    urdf = spec.get("urdf")
+    urdf, ee_frame, locked = spec.get("urdf"), spec.get("ee_frame"), spec.get("locked", {})
+    if not (isinstance(urdf, str | None) and isinstance(ee_frame, str | None) and isinstance(locked, dict)):
+        raise BadResults("meta.json: robot.urdf and robot.ee_frame must be text, robot.locked a table of numbers")
     source = urdf if urdf and Path(urdf).is_file() else spec["name"]
-    lock = {str(k): float(v) for k, v in dict(spec.get("locked", {})).items()}
-    key = (str(source), json.dumps(lock, sort_keys=True), spec.get("ee_frame"))
-    if cache is not None and key in cache:
-        return cache[key]
     try:
-        robot = load_robot(source, lock=lock, ee_frame=spec.get("ee_frame"))
-    except NsmcError as exc:
-        raise BadResults(f"cannot reload the run's robot: {exc}") from None
-    if cache is not None:
-        cache[key] = robot
+        lock = {str(k): float(v) for k, v in locked.items()}
+    except (TypeError, ValueError):
+        raise BadResults(f"meta.json: robot.locked must map joint names to numbers, got {locked!r}"[:300]) from None
+    key = (str(source), json.dumps(lock, sort_keys=True), ee_frame)
+    if cache is not None and key in cache:
+        robot = cache[key]
+    else:
+        try:
+            robot = load_robot(source, lock=lock, ee_frame=ee_frame)
+        except NsmcError as exc:
+            raise BadResults(f"cannot reload the run's robot: {exc}") from None
+        if cache is not None:
+            cache[key] = robot
+    if result.q.shape[1:] != (robot.nq,):
+        raise BadResults(f"the run's q has {result.q.shape[1:]} columns, its robot {robot.name} has nq = {robot.nq}")
     return robot
 
 

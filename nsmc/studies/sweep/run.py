@@ -145,8 +145,8 @@ def dask_client(
     if scheduler:
         try:
             client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise NsmcError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise NsmcError(f"cannot reach the Dask scheduler at {scheduler} ({' '.join(str(exc).split())[:200]})") from None
         with client:
             yield client
         return
@@ -232,6 +232,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dashboard", default="127.0.0.1:8787", help="local cluster dashboard address (default 127.0.0.1:8787; 'none': off)"
     )
+    parser.add_argument(
+        "--dashboard-public",
+        action="store_true",
+        help="let --dashboard bind an address other than loopback (others can reach it)",
+    )
+    parser.add_argument(
+        "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
+    )
     parser.add_argument("--restart", action="store_true", help="forget the stored points and run every point again")
     parser.add_argument("--no-plots", action="store_true", help="skip the summary figures")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
@@ -239,19 +247,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def sweep_command(args: argparse.Namespace) -> int:
     """``nsmc sweep``: expand, run on Dask, store, tabulate, plot; an interrupt keeps what is done."""
+    from nsmc.results.claim import check_inside, check_output, claim
+    from nsmc.studies.sweep.addresses import check_dashboard, check_scheduler
     from nsmc.studies.sweep.spec import load_sweep
-    from nsmc.studies.sweep.store import PointStore, frame
 
     sweep = load_sweep(args.sweep)
     folder = Path(args.out) if args.out else sweep.output
     if args.workers is not None and args.workers < 1:
         raise NsmcError(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler:
+        check_scheduler(args.scheduler)
+    dashboard = None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
+    if not args.out:
+        check_inside(folder, args.allow_outside, str(args.sweep))
+    if not folder.is_dir():
+        check_output(folder, overwrite=False)  # writable, before any point runs
+    with claim(folder):  # one driver per sweep folder; a resumed sweep (this process gone) claims it again
+        return _sweep_claimed(sweep, folder, dashboard, args)
+
+
+def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Namespace) -> int:
+    from nsmc.studies.sweep.store import PointStore, frame
+
     store = PointStore(folder)
     if args.restart:
         store.clear()
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sweep.toml").write_text(sweep.text)
-    dashboard = None if args.dashboard.lower() == "none" else args.dashboard
     print(f"sweep {sweep.name}: {len(sweep.points)} points ({', '.join(sweep.axes) or 'controllers only'}); results in {folder}")
     progress = Progress(sys.stderr.isatty(), not args.quiet)
     try:
@@ -261,7 +283,7 @@ def sweep_command(args: argparse.Namespace) -> int:
             where = args.scheduler or "local cluster on 127.0.0.1"
             print(
                 f"dask: {where}, {workers} worker(s)"
-                + (f", dashboard {client.dashboard_link}" if not args.scheduler and dashboard else "")
+                + (f", dashboard bound to {dashboard} ({client.dashboard_link})" if not args.scheduler and dashboard else "")
             )
             sys.stdout.flush()
             outcome = run_sweep(sweep, folder, client, progress)

@@ -37,9 +37,15 @@ class PointStore:
         if self.points.is_dir():
             for file in self.points.glob("*.json"):
                 try:
-                    row = json.loads(file.read_text())
-                except (OSError, json.JSONDecodeError) as exc:
-                    raise BadResults(f"{file}: unreadable point file ({exc}); delete it to rerun that point") from None
+                    row = json.loads(file.read_text(encoding="utf-8"))
+                except (OSError, ValueError, RecursionError) as exc:  # ValueError: JSON and UTF-8 errors
+                    reason = " ".join(str(exc).split())[:200]
+                    raise BadResults(f"{file}: unreadable point file ({reason}); delete it to rerun that point") from None
+                if not (isinstance(row, dict) and row.get("hash") == file.stem and isinstance(row.get("status"), str)):
+                    raise BadResults(
+                        f"{file}: not a sweep point (a JSON object with this file's hash and a status);"
+                        " delete it to rerun that point"
+                    )
                 rows[row["hash"]] = row
         return rows
 
