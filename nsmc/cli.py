@@ -140,28 +140,28 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
 def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> bool:
     """The results folder, written atomically: runs, tables, figures, replay.html (and a note).
 
-    A Ctrl-C while it is written skips the figures and replay.html still to come but keeps
-    the runs (a second Ctrl-C abandons the folder); returns whether one came."""
-    from nsmc.results import plots
-    from nsmc.results.output import save_runs, slug, write_folder
-    from nsmc.viewer.replay import write_run_replay
-
-    def fill(tmp: Path) -> None:
-        save_runs(tmp, runs, experiment.text)
-        if note:
-            (tmp / "INTERRUPTED.txt").write_text(note)
-        if not args.no_plots:
-            for run in runs:
-                if not deferred.requested:
-                    plots.run_figures(run.result, tmp / slug(run.label))
-            if len(runs) > 1 and not deferred.requested:
-                plots.overlay_figures([r.result for r in runs], tmp)
-        if not args.no_html and not deferred.requested:
-            for warning in write_run_replay(tmp / "replay.html", runs, experiment):
-                print(f"  viewer warning: {warning}")
-
+    A Ctrl-C while it is written (imports included) skips the figures and replay.html still
+    to come but keeps the runs (a second Ctrl-C abandons the folder); returns whether one came."""
     notice = "nsmc: interrupted; saving the finished runs (Ctrl-C again to abandon them)"
     with interrupts_deferred(notice) as deferred:
+        from nsmc.results import plots
+        from nsmc.results.output import save_runs, slug, write_folder
+        from nsmc.viewer.replay import write_run_replay
+
+        def fill(tmp: Path) -> None:
+            save_runs(tmp, runs, experiment.text)
+            if note:
+                (tmp / "INTERRUPTED.txt").write_text(note)
+            if not args.no_plots:
+                for run in runs:
+                    if not deferred.requested:
+                        plots.run_figures(run.result, tmp / slug(run.label))
+                if len(runs) > 1 and not deferred.requested:
+                    plots.overlay_figures([r.result for r in runs], tmp)
+            if not args.no_html and not deferred.requested:
+                for warning in write_run_replay(tmp / "replay.html", runs, experiment):
+                    print(f"  viewer warning: {warning}")
+
         write_folder(folder, fill, overwrite=args.overwrite or note is not None)
     return deferred.requested
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from nsmc.robots.mesh_policy import check_mesh
+from nsmc.robots.mesh_policy import check_mesh, shown
 
 
 def geometry_urdf(urdf: Path, package_dirs: Sequence[Path], broken: frozenset[str] = frozenset()) -> tuple[str, list[str]]:
@@ -54,7 +54,7 @@ def geometry_urdf(urdf: Path, package_dirs: Sequence[Path], broken: frozenset[st
             ET.SubElement(geometry, "sphere", radius="0.03")
             replaced = True
             warnings.append(
-                f"{urdf}: mesh {filename or '(no filename)'} of link '{link.get('name')}' {problem}: drawn as simple geometry"
+                f"mesh {shown(filename) or '(no filename)'} of link '{link.get('name')}' {problem}: drawn as simple geometry"
             )
         if replaced:
             for xyz in children.get(link.get("name", ""), []):
@@ -76,7 +76,7 @@ def build_visual_geometry(model: pin.Model, urdf: Path, package_dirs: Sequence[P
     try:
         return pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL), warnings
     except (ValueError, RuntimeError) as exc:  # not a mesh: keep the robot, draw nothing
-        return pin.GeometryModel(), [*warnings, f"{urdf}: its visual geometry cannot be built ({exc}); nothing drawn"]
+        return pin.GeometryModel(), [*warnings, f"the visual geometry of {urdf} cannot be built ({exc}); nothing drawn"]
 
 
 def _unloadable_meshes(text: str) -> list[str]:

@@ -90,7 +90,9 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
     resolved = [c.resolve() for c in candidates]
     allowed = [r for r in resolved if inside(r, roots)]
     if not allowed:
-        return MeshCheck(filename, None, f"resolves to {resolved[0]}, outside the folders a URDF may read", refused=True)
+        return MeshCheck(
+            filename, None, f"resolves to {shown(str(resolved[0]))}, outside the folders a URDF may read", refused=True
+        )
     found = next((r for r in allowed if r.is_file()), None)
     if found is None:
         return MeshCheck(filename, None, "not found")
@@ -109,10 +111,16 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
         return MeshCheck(filename, None, f"cannot be read ({exc.strerror})")
     for reference, target in named:
         if not inside(target, roots):
-            return MeshCheck(filename, None, f"names {reference}, outside the folders a URDF may read", refused=True)
+            return MeshCheck(filename, None, f"names {shown(reference)}, outside the folders a URDF may read", refused=True)
         if not target.is_file():
-            return MeshCheck(filename, None, f"names {reference}, which is not found")
+            return MeshCheck(filename, None, f"names {shown(reference)}, which is not found")
     return MeshCheck(filename, found)
+
+
+def shown(text: str, limit: int = 200) -> str:
+    """A file name as a message shows it: on one line (a name may hold newlines), not too long."""
+    flat = " ".join(text.split()) if any(c in text for c in "\n\r\t") else text
+    return flat if len(flat) <= limit else flat[:limit] + "..."
 
 
 class _Unreadable(OSError):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from nsmc.errors import BadRobotFile, FloatingBase, close_matches, uninterrupted_import
-from nsmc.robots.mesh_policy import MeshCheck, check_mesh
+from nsmc.robots.mesh_policy import MeshCheck, check_mesh, shown
 
 MAX_BYTES = 50 * 1024 * 1024
 """Files larger than this are refused before they are read."""
@@ -458,7 +458,7 @@ def _mesh_checks(path: Path, links: dict[str, ET.Element], package_dirs: Sequenc
 def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequence[Path]) -> list[str]:
     """Warn once per (link, mesh filename) that is missing, unreadable or refused."""
     return [
-        f"{path}: mesh {check.filename or '(no filename)'} of link {name!r} {check.problem}; the viewer will draw simple geometry"
+        f"{path}: mesh {shown(check.filename) or '(no filename)'} of link {name!r} {check.problem}; the viewer will draw simple geometry"
         for name, check in _mesh_checks(path, links, package_dirs)
         if check.problem
     ]
@@ -469,7 +469,7 @@ def refused_meshes(path: Path, package_dirs: Sequence[Path] = ()) -> list[str]:
     path = Path(path)
     links = _links(path, _parse(path))
     return [
-        f"{path}: link {name!r}: mesh {check.filename} {check.problem}"
+        f"{path}: link {name!r}: mesh {shown(check.filename)} {check.problem}"
         for name, check in _mesh_checks(path, links, package_dirs)
         if check.refused
     ]

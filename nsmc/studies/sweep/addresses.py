@@ -67,3 +67,14 @@ def check_scheduler(text: str) -> None:
         raise NsmcError(f"--scheduler {text!r}: cannot connect ({exc.strerror or exc})") from None
     if not first:
         raise NsmcError(f"--scheduler {text!r}: the connection was closed at once; not a Dask scheduler")
+
+
+def bound_link(link: str, dashboard: str) -> str:
+    """The dashboard's URL with the host it is bound to (Dask's own link says 127.0.0.1 even
+    for 0.0.0.0) and the port it took (the asked one may have been busy)."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(link)
+    host = dashboard.rpartition(":")[0]
+    host = f"[{host}]" if ":" in host else host
+    return f"{parts.scheme or 'http'}://{host}:{parts.port}{parts.path}"

@@ -267,6 +267,7 @@ def sweep_command(args: argparse.Namespace) -> int:
 
 
 def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Namespace) -> int:
+    from nsmc.studies.sweep.addresses import bound_link
     from nsmc.studies.sweep.store import PointStore, frame
 
     store = PointStore(folder)
@@ -283,7 +284,7 @@ def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Na
             where = args.scheduler or "local cluster on 127.0.0.1"
             print(
                 f"dask: {where}, {workers} worker(s)"
-                + (f", dashboard bound to {dashboard} ({client.dashboard_link})" if not args.scheduler and dashboard else "")
+                + (f", dashboard {bound_link(client.dashboard_link, dashboard)}" if not args.scheduler and dashboard else "")
             )
             sys.stdout.flush()
             outcome = run_sweep(sweep, folder, client, progress)
