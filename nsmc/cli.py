@@ -148,22 +148,39 @@ def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespac
         from nsmc.results.output import save_runs, slug, write_folder
         from nsmc.viewer.replay import write_run_replay
 
+        def extra(what: str, make) -> None:
+            """A figure or replay.html: one that fails is a warning, never the runs' loss."""
+            if deferred.requested:
+                return
+            try:
+                make()
+            except OSError:
+                raise  # the disk: nothing more can be written
+            except Exception as exc:  # noqa: BLE001 - the runs are worth more than one figure
+                print(f"  warning: {what} not written ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})")
+
         def fill(tmp: Path) -> None:
             save_runs(tmp, runs, experiment.text)
             if note:
                 (tmp / "INTERRUPTED.txt").write_text(note)
             if not args.no_plots:
                 for run in runs:
-                    if not deferred.requested:
-                        plots.run_figures(run.result, tmp / slug(run.label))
-                if len(runs) > 1 and not deferred.requested:
-                    plots.overlay_figures([r.result for r in runs], tmp)
-            if not args.no_html and not deferred.requested:
-                for warning in write_run_replay(tmp / "replay.html", runs, experiment):
-                    print(f"  viewer warning: {warning}")
+                    extra(f"the figures of {run.label}", lambda run=run: plots.run_figures(run.result, tmp / slug(run.label)))
+                if len(runs) > 1:
+                    extra("the overlay figures", lambda: plots.overlay_figures([r.result for r in runs], tmp))
+            if not args.no_html:
+                extra("replay.html", lambda: _say_viewer_warnings(write_run_replay(tmp / "replay.html", runs, experiment)))
 
-        write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+        try:
+            write_folder(folder, fill, overwrite=args.overwrite or note is not None)
+        except OSError as exc:  # disk full, file size limit, a location gone read-only since the check
+            raise NsmcError(f"{folder}: cannot write the results folder ({exc.strerror or exc}); nothing was saved") from None
     return deferred.requested
+
+
+def _say_viewer_warnings(warnings: list[str]) -> None:
+    for warning in warnings:
+        print(f"  viewer warning: {warning}")
 
 
 def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: argparse.Namespace) -> int:

@@ -598,6 +598,24 @@ def test_an_unwritable_output_is_refused_before_the_simulation(tmp_path):
     assert time.perf_counter() - start < 30  # found at once, not after the runs
 
 
+def test_a_file_size_limit_hit_while_writing_is_one_error_and_leaves_no_partial_folder(tmp_path):
+    """The disk cannot take the folder (here RLIMIT_FSIZE: replay.html is over 1 MB): one error
+    naming the folder, no traceback, no .partial left behind."""
+    import resource
+
+    path = write(tmp_path, "ok.toml", experiment(duration=0.05))
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (256 * 1024, 256 * 1024))
+
+    proc = nsmc_process("run", path, "--out", "out", "--no-plots", "--quiet", cwd=tmp_path, preexec_fn=limit)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "out: cannot write the results folder (File too large)" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.toml"]
+
+
 def sigint_after(proc: subprocess.Popen, seconds: float) -> tuple[int, str, str]:
     time.sleep(seconds)
     proc.send_signal(signal.SIGINT)
@@ -895,7 +913,7 @@ def test_a_scheduler_port_where_something_else_listens_is_one_error(tmp_path, mo
         closed.bind(("127.0.0.1", 0))
         port = closed.getsockname()[1]  # bound, not listening: connection refused
     line = refused_without_writing(("sweep", sweep, "--out", "out", "--scheduler", f"127.0.0.1:{port}"), tmp_path)
-    assert "cannot connect" in line
+    assert f"cannot reach the Dask scheduler at 127.0.0.1:{port}" in line
 
 
 @pytest.mark.parametrize(

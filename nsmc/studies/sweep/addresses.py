@@ -64,7 +64,7 @@ def check_scheduler(text: str) -> None:
             f"--scheduler {text!r}: something listens there but says nothing in {HANDSHAKE_SECONDS:g} s; not a Dask scheduler"
         ) from None
     except OSError as exc:
-        raise NsmcError(f"--scheduler {text!r}: cannot connect ({exc.strerror or exc})") from None
+        raise NsmcError(f"cannot reach the Dask scheduler at {text} ({exc.strerror or exc})") from None
     if not first:
         raise NsmcError(f"--scheduler {text!r}: the connection was closed at once; not a Dask scheduler")
 
