@@ -61,10 +61,11 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from nsmc.robots.robot import load_robot
-    from nsmc.robots.validate import refused_meshes
+    from nsmc.robots.validate import MAX_BODIES, refused_meshes
 
     lock = args.lock.split(",") if args.lock else None
-    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, package_dirs=args.package_dir, max_bodies=args.max_bodies)
+    bodies = MAX_BODIES if args.max_bodies is None else args.max_bodies
+    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, package_dirs=args.package_dir, max_bodies=bodies)
     refused = refused_meshes(robot.urdf_path, robot.package_dirs)
     if refused:  # a report: every refused mesh, one per line (run/view draw them as simple geometry)
         for line in refused:
@@ -83,6 +84,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     path = Path(args.experiment) if args.experiment else DEFAULT_EXPERIMENT
     doc, text = read_toml(path)
+    _robot_options(doc, args)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
     cases = parse_cases(doc, path, text) if "cases" in doc else None
@@ -307,7 +309,20 @@ def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--package-dir", action="append", default=[], help="a folder package:// paths resolve against and meshes may be read from"
     )
-    p.add_argument("--max-bodies", type=int, default=MAX_BODIES, help=f"refuse URDFs with more links (default {MAX_BODIES})")
+    p.add_argument("--max-bodies", type=int, help=f"refuse URDFs with more links (default {MAX_BODIES}, or [robot] max_bodies)")
+
+
+def _robot_options(doc: dict, args: argparse.Namespace) -> None:
+    """--max-bodies and --package-dir of run/compare, as the file's [robot] keys (folders absolute:
+    the file's own are taken from its folder, these from the working directory)."""
+    robot = doc.get("robot")
+    if not isinstance(robot, dict):
+        return  # the file's checks say what is wrong
+    if args.max_bodies is not None:
+        robot["max_bodies"] = args.max_bodies
+    existing = robot.get("package_dirs", [])
+    if args.package_dir and isinstance(existing, list):
+        robot["package_dirs"] = [*existing, *(str(Path(d).resolve()) for d in args.package_dir)]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
         )
+        _robot_file_arguments(p)
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")

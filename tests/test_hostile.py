@@ -422,6 +422,8 @@ def test_body_limit_is_settable_on_the_command_line_and_in_robot(tmp_path):
     assert cli("check", "chain8.urdf", "--max-bodies", "9", cwd=tmp_path)[0] == 0
     path = write(tmp_path, "few.toml", experiment(extra="robot.max_bodies = 3"))
     refused_without_writing(("run", path, "--out", "out"), tmp_path, "few.toml: [robot]", "over the limit of 3 bodies")
+    path = write(tmp_path, "ok.toml", experiment())
+    refused_without_writing(("run", path, "--out", "out", "--max-bodies", "4"), tmp_path, "over the limit of 4 bodies")
 
 
 def test_the_urdf_checks_make_a_bounded_number_of_passes(tmp_path):
@@ -588,6 +590,10 @@ def test_a_run_that_diverges_on_its_first_step_is_a_diverged_row(edit, appended,
     assert re.search(r"status\s+diverged", out), out
     rows = (tmp_path / "out" / "metrics.csv").read_text().splitlines()
     assert len(rows) == 2 and ",diverged," in rows[1]
+    from nsmc.results.folder import load_results_folder
+
+    ((label, result),) = load_results_folder(tmp_path / "out")  # nsmc view can read it back
+    assert label == "CT" and result.partial and result.t.shape[0] >= 1
 
 
 def test_an_unwritable_output_is_refused_before_the_simulation(tmp_path):

@@ -69,13 +69,18 @@ class Result:
         return np.linalg.norm(self.p - self.p_d, axis=1)
 
     def check(self) -> None:
-        """Raise BadResults when arrays disagree in length or hold non-finite values."""
+        """Raise BadResults when arrays disagree in length or hold non-finite values.
+
+        A partial run (diverged) may hold non-finite torques and errors in its last row (the
+        step that diverged); its times, configurations and paths must still be finite, so
+        that it can be shown."""
         rows = self.t.shape[0]
+        finite = ("t", "q", "q_d", "p", "p_d") if self.partial else ARRAYS
         for name in ARRAYS:
             arr = getattr(self, name)
             if arr.shape[0] != rows:
                 raise BadResults(f"result array '{name}' has {arr.shape[0]} rows, t has {rows}")
-            if not np.all(np.isfinite(arr)):
+            if name in finite and not np.all(np.isfinite(arr)):
                 raise BadResults(f"result array '{name}' holds non-finite values")
 
     def truncated(self, rows: int) -> Result:
