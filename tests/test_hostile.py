@@ -807,6 +807,17 @@ def test_an_output_folder_outside_with_the_flag_is_written(tmp_path):
     assert (tmp_path / "outside" / "CT" / "arrays.npz").is_file()
 
 
+def test_a_sweep_name_cannot_place_its_figures_outside_its_folder(tmp_path):
+    (tmp_path / "work").mkdir()
+    write(tmp_path / "work", "base.toml", experiment(duration=0.05))
+    sweep = write(tmp_path / "work", "sweep.toml", SWEEP.replace('name = "hostile_sweep"', 'name = "../../escape"'))
+    code, out, err = cli("sweep", sweep, "--out", "out", "--workers", "1", "--dashboard", "none", cwd=tmp_path / "work")
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
+    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == ["base.toml", "out", "sweep.toml"]
+    assert (tmp_path / "work" / "out" / "___.._escape_vs_kp.png").is_file()
+
+
 def test_results_folders_follow_the_umask(tmp_path):
     path = write(tmp_path, "ok.toml", experiment(duration=0.05))
     old = os.umask(0o027)

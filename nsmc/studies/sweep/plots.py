@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from nsmc.results.output import slug  # noqa: E402
 from nsmc.studies.sweep.spec import Sweep  # noqa: E402
 
 #: (column, axis label, scale to display units)
@@ -32,17 +33,18 @@ def summary_figures(table: pd.DataFrame, sweep: Sweep, folder: Path) -> list[Pat
     numeric = [a for a in sweep.axes if a in table and pd.api.types.is_numeric_dtype(table[a]) and table[a].nunique() > 1]
     grid_axes = [a for a in numeric if a in sweep.grid_axes]
     if grid_axes:
-        files.append(_against(table, grid_axes[0], folder / f"{sweep.name}_vs_{_slug(grid_axes[0])}.png", sweep.name))
+        files.append(_against(table, grid_axes[0], folder / f"{slug(sweep.name)}_vs_{_slug(grid_axes[0])}.png", sweep.name))
     if sweep.draws and not grid_axes:  # with a grid axis the draws are the spread of its figure
-        files.append(_distribution(table, folder / f"{sweep.name}_distribution.png", sweep.name))
+        files.append(_distribution(table, folder / f"{slug(sweep.name)}_distribution.png", sweep.name))
         drawn = [a for a in numeric if a in sweep.random_axes and table[a].notna().all()]
         if drawn:  # which drawn value the error follows
-            files.append(_scatter(table, drawn[0], folder / f"{sweep.name}_vs_{_slug(drawn[0])}.png", sweep.name))
+            files.append(_scatter(table, drawn[0], folder / f"{slug(sweep.name)}_vs_{_slug(drawn[0])}.png", sweep.name))
     return files
 
 
 def _slug(key: str) -> str:
-    return key.rsplit(".", 1)[-1]
+    """The last part of an axis key, as a safe file-name part (a key or name may hold '/' or '..')."""
+    return slug(key.rsplit(".", 1)[-1])
 
 
 def _failed(table: pd.DataFrame) -> str:
