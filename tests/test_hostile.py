@@ -362,6 +362,28 @@ def test_no_planted_secret_reaches_any_output(tmp_path):
     assert SECRET not in sent_by_scene(robot_of(again), again, ghosts=False)
 
 
+def test_a_urdf_saved_straight_into_home_reads_nothing_of_it(tmp_path, monkeypatch):
+    """The URDF's own tree and its parent's do not count when they are the home folder (or /, or
+    the temporary folder): ~/robot.urdf cannot name ~/.ssh/id_rsa."""
+    home = tmp_path / "home"
+    monkeypatch.setenv("HOME", str(home))
+    write(home, ".ssh/id.stl", STL.replace(b"solid s", b"solid " + SECRET))
+    urdf = write(home, "robot.urdf", PLANAR2.read_text().replace('<box size="0.5 0.05 0.05"/>', '<mesh filename=".ssh/id.stl"/>'))
+    line = refused_without_writing(
+        ("check", urdf), tmp_path, "link 'link1'", ".ssh/id.stl", "outside the folders a URDF may read"
+    )
+    assert SECRET.decode() not in line
+
+
+def test_a_results_folder_with_an_unreadable_experiment_toml_still_loads(tmp_path):
+    from nsmc.results.folder import load_results_folder
+
+    saved_run(tmp_path / "compare" if (tmp_path / "compare").mkdir() is None else tmp_path)
+    write(tmp_path / "compare", "experiment.toml", b"\xff\xfe not UTF-8 [[[")
+    ((label, _),) = load_results_folder(tmp_path / "compare")
+    assert label == "run"
+
+
 def test_meshes_beside_the_urdf_and_in_package_dirs_are_read(tmp_path):
     """The rule lets the usual layouts through: meshes/ beside urdf/, and a declared package dir."""
     from nsmc.robots.robot import load_robot

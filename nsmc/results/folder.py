@@ -40,6 +40,6 @@ def _ordered(runs: list[Path], folder: Path) -> list[Path]:
         doc = tomllib.loads((folder / "experiment.toml").read_text())
         for i, entry in enumerate(doc.get("controllers", [])):
             order[slug(str(entry.get("label", entry.get("name", ""))))] = i
-    except (OSError, tomllib.TOMLDecodeError, AttributeError):
+    except (OSError, ValueError, TypeError, AttributeError, RecursionError):  # a file it cannot use: folder-name order
         pass
     return sorted(runs, key=lambda d: (order.get(d.name, len(order)), d.name))

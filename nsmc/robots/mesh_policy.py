@@ -5,9 +5,10 @@ shared), so a mesh path is not trusted to name any file on disk. A mesh or textu
 only from
 
 - the URDF's own folder tree,
-- its parent folder's tree (the usual ``urdf/`` beside ``meshes/`` layout), unless that
-  parent is a folder too broad to stand for one robot (``/``, the home folder, the temporary
-  folder, the folder holding the home folders),
+- its parent folder's tree (the usual ``urdf/`` beside ``meshes/`` layout),
+- except a folder too broad to stand for one robot (``/``, the home folder, the temporary
+  folder, the folder holding the home folders): a URDF saved straight into ``~`` or ``/tmp``
+  does not get to read everything below it,
 - the package folders the caller declares (``package_dirs``: the example-robot-data share,
   ``[robot] package_dirs`` / ``--package-dir``), against which alone ``package://NAME/...``
   resolves.
@@ -58,9 +59,8 @@ def broad_folders() -> set[Path]:
 def allowed_roots(urdf: Path, package_dirs: Sequence[Path] = ()) -> tuple[Path, ...]:
     """The resolved folders whose trees a URDF's meshes may be read from."""
     own = Path(urdf).resolve().parent
-    roots = [own]
-    if own.parent not in broad_folders():
-        roots.append(own.parent)
+    broad = broad_folders()
+    roots = [folder for folder in (own, own.parent) if folder not in broad]
     roots += [Path(d).resolve() for d in package_dirs]
     return tuple(dict.fromkeys(roots))
 

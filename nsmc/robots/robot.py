@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
 from nsmc.robots.geometry import build_visual_geometry
+from nsmc.robots.mesh_policy import broad_folders
 from nsmc.robots.validate import MAX_BODIES, check_urdf
 
 #: Robot descriptions this project ships (``urdf/`` at the project's root).
@@ -242,7 +243,8 @@ def _resolve(spec: str | Path) -> tuple[str, Path, tuple[Path, ...], CatalogueEn
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():
             raise UnknownRobot(f"{spec}: no such file")
-        return path.stem, path.resolve(), (path.resolve().parent, *package_dirs), None
+        own = path.resolve().parent  # package:// also resolves beside the file, unless that is ~ or /tmp
+        return path.stem, path.resolve(), (*([own] if own not in broad_folders() else []), *package_dirs), None
     name = str(spec)
     shipped = shipped_robots()
     if name in shipped:
