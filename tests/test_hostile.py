@@ -956,6 +956,26 @@ def test_a_scheduler_port_where_something_else_listens_is_one_error(tmp_path, mo
 
 
 @pytest.mark.parametrize(
+    ("axes", "fragment"),
+    [
+        ('[random]\ndraws = 1000000000000\n"initial.offset" = { uniform = [0.0, 0.1] }\n', "draws = N (1 <= N <= 100000)"),
+        ('[grid]\n"initial.offset" = { start = 0.0, stop = 1.0, num = 1000000000000 }\n', "num must be from 1 to 100000"),
+        ('[grid]\n"initial.offset" = { start = 0.0, stop = 1.0, step = 1e-12 }\n', "over the limit of 100000"),
+        (
+            '[grid]\n"initial.offset" = { start = 0.0, stop = 1.0, num = 1000 }\n'
+            '"controllers.CT.kp" = { start = 100.0, stop = 400.0, num = 1000 }\n',
+            "the sweep makes up to 1e+06 points, over the limit of 100000",
+        ),
+    ],
+    ids=["draws_1e12", "num_1e12", "step_1e-12", "product_1e6"],
+)
+def test_sweep_sizes_are_refused_before_the_points_are_made(axes, fragment, tmp_path):
+    write(tmp_path, "base.toml", experiment(duration=0.05))
+    sweep = write(tmp_path, "big.toml", 'name = "big"\nbase = "base.toml"\n' + axes)
+    refused_without_writing(("sweep", sweep, "--out", "out"), tmp_path, "big.toml", fragment)
+
+
+@pytest.mark.parametrize(
     "content",
     ["[1, 2, 3]", '"text"', '{"status": "ok"}', '{"hash": "other", "status": "ok"}', '{"hash": "HASH", "status": 3}'],
     ids=["list", "string", "no_hash", "wrong_hash", "status_number"],

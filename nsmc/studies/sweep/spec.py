@@ -26,6 +26,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,8 @@ KEYS: dict[str, tuple[type, ...]] = {
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "integers", "choice")
 #: Bumped when the meaning of a resolved document changes, so old stored points are not reused.
 HASH_VERSION = "nsmc-sweep-1"
+#: Points (and grid values, draws) a sweep may make: each is a run and a file; more is a typo.
+MAX_POINTS = 100_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,6 +160,10 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     for base, base_doc in base_docs.items():
         _dry_check(base, base_doc, fixed, path)
 
+    total = len(base_docs) * math.prod(len(v) for v in grid.values()) * (draws or 1)
+    total *= max(len(d["controllers"]) for d in base_docs.values())
+    if total > MAX_POINTS:
+        raise BadExperimentFile(f"{path}: the sweep makes up to {total:.3g} points, over the limit of {MAX_POINTS}; split it")
     points: list[Point] = []
     seen: set[str] = set()
     combos = list(itertools.product(*grid.values()))
@@ -246,14 +253,18 @@ def _grid_values(key: str, spec: Any, path: Path) -> list[Any]:
     if "start" not in spec or "stop" not in spec or ("num" in spec) == ("step" in spec):
         raise BadExperimentFile(f"{path}: {where} needs start, stop and one of num, step")
     start, stop = float(spec["start"]), float(spec["stop"])
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise BadExperimentFile(f"{path}: {where} start and stop must be finite, got {spec}")
     if "num" in spec:
-        if spec["num"] < 1:
-            raise BadExperimentFile(f"{path}: {where} num must be at least 1, got {spec['num']}")
+        if not 1 <= spec["num"] <= MAX_POINTS:
+            raise BadExperimentFile(f"{path}: {where} num must be from 1 to {MAX_POINTS}, got {spec['num']}")
         values = np.linspace(start, stop, spec["num"])
     else:
         step = float(spec["step"])
         if step <= 0 or stop < start:
             raise BadExperimentFile(f"{path}: {where} needs step > 0 and stop >= start, got {spec}")
+        if (stop - start) / step >= MAX_POINTS:
+            raise BadExperimentFile(f"{path}: {where} makes {(stop - start) / step:.3g} values, over the limit of {MAX_POINTS}")
         values = start + step * np.arange(int(np.floor((stop - start) / step + 1e-9)) + 1)
     return [round(float(v), 12) for v in values]  # 0.75, not 0.7500000000000001
 
@@ -265,8 +276,8 @@ def _random_values(spec: Mapping | None, path: Path) -> tuple[int | None, dict[s
     for key in ("draws", "seed"):
         if key in spec:
             _check_type(spec[key], (int,), f"[random] {key}", path)
-    if "draws" not in spec or spec["draws"] < 1:
-        raise BadExperimentFile(f"{path}: [random] needs draws = N (N >= 1), got {spec.get('draws')!r}")
+    if "draws" not in spec or not 1 <= spec["draws"] <= MAX_POINTS:
+        raise BadExperimentFile(f"{path}: [random] needs draws = N (1 <= N <= {MAX_POINTS}), got {spec.get('draws')!r}")
     axes = {k: v for k, v in spec.items() if k not in ("draws", "seed")}
     if not axes:
         raise BadExperimentFile(
