@@ -420,8 +420,9 @@ def test_a_1000_link_urdf_is_refused_before_pinocchio_in_its_own_process(tmp_pat
     """The 340 KB file that drove the process to 22 GB: refused, the child's peak memory small."""
     path = write(tmp_path, "chain1000.urdf", long_chain(1000))
     probe = (
-        "import resource, sys\nfrom nsmc.cli import main\ncode = main(sys.argv[1:])\n"
-        "print('peak_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\nsys.exit(code)\n"
+        "import re, sys\nfrom nsmc.cli import main\ncode = main(sys.argv[1:])\n"  # VmHWM: ru_maxrss would keep pytest's from before exec
+        "hwm = re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read()).group(1)\n"
+        "print('peak_kb', hwm, file=sys.stderr)\nsys.exit(code)\n"
     )
     proc = subprocess.run([sys.executable, "-c", probe, "check", str(path)], capture_output=True, text=True, timeout=120)
     lines = proc.stderr.strip().splitlines()
