@@ -480,6 +480,27 @@ def test_run_sizes_are_refused_before_anything_is_allocated(edit, fragments, tmp
     refused_without_writing(("run", path, "--out", "out"), tmp_path, "big.toml", *expected)
 
 
+MULTISINE = '[reference]\nkind = "multisine"\nfrequencies = {}\n'
+CIRCLE = '[reference]\nkind = "circle"\npreset = "paper"\nposture = [-0.5, 1.5]\n'
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragments"),
+    [
+        ((CIRCLE, MULTISINE.format([0.5] * 101)), ("multisine frequencies: at most 100, got 101",)),
+        ((CIRCLE, MULTISINE.format([0.5] * 100)), ("multisine of 100 frequencies", "over the 4 GiB limit")),
+        (("[metrics]", "[[scenario.disturbances]]\nmagnitude = 1.0\n" * 101 + "[metrics]"), ("lists 101 entries",)),
+    ],
+    ids=["multisine_101", "multisine_memory", "disturbances_101"],
+)
+def test_reference_and_scenario_sizes_are_refused(edit, fragments, tmp_path):
+    text = experiment(duration=600.0).replace(*edit, 1)
+    path = write(
+        tmp_path, "big.toml", text.replace("duration = 600.0", "duration = 600.0\ndt = 0.0005").replace("dt = 0.001\n", "")
+    )
+    refused_without_writing(("run", path, "--out", "out"), tmp_path, "big.toml", *fragments)
+
+
 def npz_member(name: str, shape: tuple, descr: str = "<f8", extra: bytes = b"") -> bytes:
     """An .npy member with a header declaring ``shape`` and (almost) no data."""
     header = repr({"descr": descr, "fortran_order": False, "shape": shape}).encode()
@@ -930,6 +951,15 @@ def sweep_files(tmp: Path) -> Path:
 def test_sweep_addresses_are_checked_before_dask(argv, fragment, tmp_path):
     sweep = sweep_files(tmp_path)
     refused_without_writing(("sweep", sweep, "--out", "out", *argv), tmp_path, fragment)
+
+
+def test_the_printed_dashboard_link_names_the_host_it_binds():
+    """Dask's link says 127.0.0.1 even for a dashboard bound to 0.0.0.0 (--dashboard-public)."""
+    from nsmc.studies.sweep.addresses import bound_link, check_dashboard
+
+    assert check_dashboard("0.0.0.0:8787", public=True) == "0.0.0.0:8787"
+    assert bound_link("http://127.0.0.1:8790/status", "0.0.0.0:8787") == "http://0.0.0.0:8790/status"
+    assert bound_link("http://127.0.0.1:8787/status", "::1:8787") == "http://[::1]:8787/status"
 
 
 def test_a_scheduler_port_where_something_else_listens_is_one_error(tmp_path, monkeypatch):

@@ -30,11 +30,15 @@ from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
-from nsmc.sim.simulator import SimOptions, check_log_size, simulate
+from nsmc.sim.simulator import MAX_LOG_BYTES, SimOptions, check_log_size, simulate
 
 NUMBER = (int, float)
 MAX_TOML_BYTES = 16 * 2**20
 MAX_TOML_DEPTH = 32
+#: A multisine's frequencies (each one costs a (samples, joints) array while the sum is built).
+MAX_FREQUENCIES = 100
+#: Entries of a [[scenario.*]] list (each one costs arrays of the run's length).
+MAX_EFFECTS = 100
 VECTOR = (int, float, list)
 
 #: table -> key -> accepted types (a key absent here is unknown).
@@ -311,6 +315,9 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         check_table(table, schema_key, path)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
+    for key in ("actuator_faults", "disturbances"):
+        if isinstance(doc.get(key), list) and len(doc[key]) > MAX_EFFECTS:
+            raise BadExperimentFile(f"{path}: [[scenario.{key}]] lists {len(doc[key])} entries, over the limit of {MAX_EFFECTS}")
     try:
         limit = doc.get("torque_limit")
         scenario = Scenario(
@@ -391,6 +398,16 @@ def _reference(robot: Robot, spec: dict[str, Any], duration: float, dt: float, p
             raise BadExperimentFile(f"{path}: quintic reference needs goal (a configuration, nq values)")
         return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
     _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
+    frequencies = spec.get("frequencies", [0.2, 0.5])
+    if isinstance(frequencies, list):  # the sum is built over (samples, joints, frequencies) at once
+        if len(frequencies) > MAX_FREQUENCIES:
+            raise BadExperimentFile(f"{path}: multisine frequencies: at most {MAX_FREQUENCIES}, got {len(frequencies)}")
+        need = 3 * 8 * (duration / dt + 1) * robot.n * len(frequencies)
+        if need > MAX_LOG_BYTES:
+            raise BadExperimentFile(
+                f"{path}: multisine of {len(frequencies)} frequencies over {duration / dt + 1:.3g} samples would take"
+                f" {need / 2**30:.3g} GiB while it is built, over the {MAX_LOG_BYTES / 2**30:.0f} GiB limit"
+            )
     return multisine(
         robot,
         spec.get("posture", robot.neutral()),
