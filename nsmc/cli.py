@@ -62,9 +62,16 @@ def cmd_robots(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     from nsmc.robots.robot import load_robot
     from nsmc.robots.urdf_report import urdf_report
+    from nsmc.robots.validate import MAX_BODIES, refused_meshes
 
     lock = args.lock.split(",") if args.lock else None
-    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame)
+    bodies = MAX_BODIES if args.max_bodies is None else args.max_bodies
+    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, package_dirs=args.package_dir, max_bodies=bodies)
+    refused = refused_meshes(robot.urdf_path, robot.package_dirs)
+    if refused:  # a report: every refused mesh, one per line (run/view draw them as simple geometry)
+        for line in refused:
+            print(f"nsmc: error: {line}", file=sys.stderr)
+        return 2
     print(robot.summary())
     looks, complaints = urdf_report(robot.urdf_path)
     print("  visuals (read by yourdfpy):" if looks else "  visuals: none")
@@ -77,10 +84,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from nsmc.results import table
+    from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
-    from nsmc.studies.cases import parse_cases, run_cases
-    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml, run_experiment
+    from nsmc.studies.cases import parse_cases
+    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml
 
     if getattr(args, "robot", None):
         if args.experiment:
@@ -89,6 +96,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
         doc, text = read_toml(path)
+    _robot_options(doc, args)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
     cases = parse_cases(doc, path, text) if "cases" in doc else None
@@ -98,12 +106,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.command == "compare" and len(experiment.controllers) < 2 and not cases:
         raise NsmcError(f"{path}: nsmc compare needs at least two [[controllers]], the file lists {len(experiment.controllers)}")
     folder = Path(args.out) if args.out else experiment.output
+    if not args.out:
+        check_inside(folder, args.allow_outside, str(path))
     ensure_free(folder, args.overwrite)
+    with claim(folder):  # one writer per folder, held until the folder is written
+        return _run_claimed(experiment, cases, folder, args)
+
+
+def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> int:
+    from nsmc.results import table
+    from nsmc.studies.cases import run_cases
+    from nsmc.studies.experiment import run_experiment
+
     print(
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
         f"{experiment.duration:g} s at T = {experiment.dt * 1e3:g} ms, {len(experiment.controllers)} controller(s)"
         + (f" x {len(cases)} cases" if cases else "")
     )
+    for warning in experiment.warnings:
+        print(f"  warning: {warning}")
     _prepare_native()
     wall = time.perf_counter()
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
@@ -117,11 +138,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     except RunsInterrupted as stop:
         return _save_interrupted(stop, folder, experiment, args)
     wall = time.perf_counter() - wall
-    _write_results(folder, runs, experiment, args)
+    interrupted = _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
+    if interrupted:
+        print(
+            f"nsmc: interrupted while writing; every finished run is saved in {folder} (figures may be missing)", file=sys.stderr
+        )
+        return 130
     print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
     return 0
 
@@ -144,12 +170,16 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     return path, doc, text
 
 
-def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> None:
-    """The results folder (nsmc.workflow.write_results) with the command's options."""
-    from nsmc.workflow import write_results
+def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> bool:
+    """The results folder (nsmc.workflow) with the command's options; whether a Ctrl-C came
+    while it was written (the runs are kept, figures still to come are skipped)."""
+    from nsmc.workflow import write_results_folder
 
     overwrite = args.overwrite or note is not None
-    write_results(folder, runs, experiment, plots=not args.no_plots, html=not args.no_html, overwrite=overwrite, note=note)
+    _, interrupted = write_results_folder(
+        folder, runs, experiment, plots=not args.no_plots, html=not args.no_html, overwrite=overwrite, note=note
+    )
+    return interrupted
 
 
 def _prepare_native() -> None:
@@ -207,6 +237,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) -> int:
+    from nsmc.results.claim import claim
     from nsmc.results.output import ensure_free, write_folder
     from nsmc.studies.ablation import parse_ablation, run_ablation, write_tables
 
@@ -215,14 +246,15 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     ensure_free(folder, args.overwrite)
     _prepare_native()
     wall = time.perf_counter()
-    rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
     holder = {}
 
     def fill(tmp: Path) -> None:
         (tmp / "ablation.toml").write_text(text)
         holder["text"] = write_tables(rows, tmp)
 
-    write_folder(folder, fill, overwrite=args.overwrite)
+    with claim(folder):
+        rows = run_ablation(spec, Progress(sys.stderr.isatty() and not args.quiet))
+        write_folder(folder, fill, overwrite=args.overwrite)
     print(holder["text"])
     print(f"wall time {time.perf_counter() - wall:.1f} s for {len(rows)} runs; results in {folder}")
     return 0
@@ -304,6 +336,29 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
+    """What a URDF may read and how big it may be (nsmc.robots.mesh_policy, limits.MAX_BODIES)."""
+    from nsmc.robots.limits import MAX_BODIES
+
+    p.add_argument(
+        "--package-dir", action="append", default=[], help="a folder package:// paths resolve against and meshes may be read from"
+    )
+    p.add_argument("--max-bodies", type=int, help=f"refuse URDFs with more links (default {MAX_BODIES}, or [robot] max_bodies)")
+
+
+def _robot_options(doc: dict, args: argparse.Namespace) -> None:
+    """--max-bodies and --package-dir of run/compare, as the file's [robot] keys (folders absolute:
+    the file's own are taken from its folder, these from the working directory)."""
+    robot = doc.get("robot")
+    if not isinstance(robot, dict):
+        return  # the file's checks say what is wrong
+    if args.max_bodies is not None:
+        robot["max_bodies"] = args.max_bodies
+    existing = robot.get("package_dirs", [])
+    if args.package_dir and isinstance(existing, list):
+        robot["package_dirs"] = [*existing, *(str(Path(d).resolve()) for d in args.package_dir)]
+
+
 def build_parser() -> argparse.ArgumentParser:
     from nsmc import __version__
 
@@ -318,6 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("robot", help="URDF path, a name in urdf/ or an example-robot-data name")
     p.add_argument("--lock", help="comma-separated joints to lock (default: the catalogue's)")
     p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's or the deepest)")
+    _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
     for name, text in (
@@ -332,6 +388,10 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
+        p.add_argument(
+            "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
+        )
+        _robot_file_arguments(p)
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")

@@ -16,7 +16,10 @@ from pathlib import Path
 def urdf_report(path: Path) -> tuple[list[str], list[str]]:
     """(lines, warnings) for ``nsmc check``: one line per link with visuals (geometry and
     material), and yourdfpy's complaints about the file, each a one-line warning naming it."""
-    import yourdfpy
+    from nsmc.errors import uninterrupted_import
+
+    with uninterrupted_import():  # trimesh, imported by yourdfpy, swallows a Ctrl-C that lands in it
+        import yourdfpy
 
     complaints: list[str] = []
 

@@ -10,6 +10,7 @@ type is an error naming the file and key. A relative URDF path is taken from the
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -21,15 +22,23 @@ import pinocchio as pin
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.results.metrics import MetricOptions, compute_metrics
+from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot, shipped_folder
+from nsmc.robots.validate import MAX_BODIES
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
-from nsmc.sim.simulator import SimOptions, simulate
+from nsmc.sim.simulator import MAX_LOG_BYTES, SimOptions, check_log_size, simulate
 
 NUMBER = (int, float)
+MAX_TOML_BYTES = 16 * 2**20
+MAX_TOML_DEPTH = 32
+#: A multisine's frequencies (each one costs a (samples, joints) array while the sum is built).
+MAX_FREQUENCIES = 100
+#: Entries of a [[scenario.*]] list (each one costs arrays of the run's length).
+MAX_EFFECTS = 100
 VECTOR = (int, float, list)
 
 #: table -> key -> accepted types (a key absent here is unknown).
@@ -48,7 +57,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
     },
     "cases": {"label": (str,), "scenario": (dict,)},
-    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,)},
+    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,), "package_dirs": (list,), "max_bodies": (int,)},
     "reference": {
         "kind": (str,),
         "preset": (str,),
@@ -122,6 +131,7 @@ class Experiment:
     controllers: list[ControllerSpec]
     metric_options: MetricOptions
     output: Path
+    warnings: list[str] = dataclasses.field(default_factory=list)  #: what the checks found worth telling
 
     def reference(self) -> Reference:
         return build_reference(self.robot, self.reference_spec, self.duration, self.dt, self.path)
@@ -134,7 +144,11 @@ class Experiment:
             q0 = _floats(self.initial["q"], robot.nq, f"{where} q")
         else:
             q0 = pin.integrate(robot.model, ref.q[0], _floats(self.initial.get("offset", 0.0), robot.n, f"{where} offset"))
-        return q0, _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+        v0 = _floats(self.initial.get("v", 0.0), robot.n, f"{where} v")
+        for key, value in (("q", q0), ("v", v0)):
+            if not np.all(np.isfinite(value)):
+                raise BadExperimentFile(f"{where} {key}: the initial {key} = {value.tolist()} is not finite")
+        return q0, v0
 
 
 def _schema_type_name(types: tuple[type, ...]) -> str:
@@ -163,7 +177,10 @@ def check_table(table: Mapping, schema_key: str, path: Path) -> None:
 
 
 def _floats(value, size: int, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise BadExperimentFile(f"{what} must be a number or a list of {size} numbers, got {value!r}"[:300]) from None
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     if arr.shape != (size,):
@@ -201,13 +218,38 @@ def read_toml(path: Path | str) -> tuple[dict[str, Any], str]:
     """(document, text) of a TOML file; BadExperimentFile names the file when it cannot be read."""
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.stat().st_size > MAX_TOML_BYTES:
+            raise BadExperimentFile(f"{path}: over {MAX_TOML_BYTES // 2**20} MB; not an experiment file")
+        raw = path.read_bytes()
     except OSError as exc:
         raise BadExperimentFile(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        return tomllib.loads(text), text
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise BadExperimentFile(f"{path}: line {line}: not UTF-8 text (TOML files are UTF-8)") from None
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise BadExperimentFile(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise BadExperimentFile(f"{path}: nested too deeply to read (more than {MAX_TOML_DEPTH} levels)") from None
+    _check_depth(doc, path)
+    return doc, text
+
+
+def _check_depth(doc: Mapping, path: Path) -> None:
+    """Refuse tables and arrays nested deeper than MAX_TOML_DEPTH (no experiment key needs it,
+    and deep values break what copies or prints them later)."""
+    stack: list[tuple[Any, int, str]] = [(doc, 0, "")]
+    while stack:
+        value, depth, key = stack.pop()
+        if depth > MAX_TOML_DEPTH:
+            raise BadExperimentFile(f"{path}: key '{key}' is nested more than {MAX_TOML_DEPTH} levels deep")
+        if isinstance(value, Mapping):
+            stack += [(v, depth + 1, f"{key}.{k}" if key else str(k)) for k, v in value.items()]
+        elif isinstance(value, list):
+            stack += [(v, depth + 1, key) for v in value]
 
 
 def load_experiment(path: Path | str) -> Experiment:
@@ -233,8 +275,20 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
     spec = robot_doc["name"]
     if spec.endswith(".urdf") and not Path(spec).is_absolute():
         spec = str(path.parent / spec)
+    dirs = robot_doc.get("package_dirs", [])
+    if not all(isinstance(d, str) for d in dirs):
+        raise BadExperimentFile(f"{path}: key 'package_dirs' in [robot] must be a list of folder names, got {dirs!r}")
+    bodies = robot_doc.get("max_bodies", MAX_BODIES)
+    if bodies < 1:
+        raise BadExperimentFile(f"{path}: key 'max_bodies' in [robot] must be a positive integer, got {bodies!r}")
     try:
-        robot = load_robot(spec, lock=robot_doc.get("lock"), ee_frame=robot_doc.get("ee_frame"))
+        robot = load_robot(
+            spec,
+            lock=robot_doc.get("lock"),
+            ee_frame=robot_doc.get("ee_frame"),
+            package_dirs=[path.parent / d for d in dirs],
+            max_bodies=bodies,
+        )
     except NsmcError as exc:
         raise type(exc)(f"{path}: [robot] {exc}") from None
 
@@ -245,10 +299,23 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         raise BadExperimentFile(f"{path}: [simulation] dt and duration must be positive, got dt = {dt}, duration = {duration}")
     if duration < 2 * dt:
         raise BadExperimentFile(f"{path}: [simulation] duration {duration} s is shorter than two periods dt = {dt} s")
+    if not (math.isfinite(dt) and math.isfinite(duration)):
+        raise BadExperimentFile(f"{path}: [simulation] dt and duration must be finite, got dt = {dt}, duration = {duration}")
     try:
+        check_log_size(duration / dt + 1, robot.nq, robot.n)
         sim = SimOptions(**sim_doc)
     except NsmcError as exc:
         raise BadExperimentFile(f"{path}: [simulation] {exc}") from None
+    metrics_doc = doc.get("metrics", {})
+    t_start = metrics_doc.get("t_start")
+    if t_start is not None and t_start < 0:
+        raise BadExperimentFile(f"{path}: key 't_start' in [metrics] is {t_start} s; the run starts at 0 s")
+    warnings = []
+    window_start = MetricOptions().t_start if t_start is None else t_start
+    if window_start > duration - 2 * dt:  # compute_metrics needs two samples in the window
+        warnings.append(
+            f"{path}: [metrics] t_start = {window_start:g} s leaves no window in a {duration:g} s run: metrics are over the whole run"
+        )
 
     return Experiment(
         path=path,
@@ -262,8 +329,9 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         initial=dict(doc.get("initial", {})),
         scenario=_scenario(doc.get("scenario", {}), robot, path),
         controllers=_controllers(doc["controllers"], robot, path),
-        metric_options=MetricOptions(**doc.get("metrics", {})),
+        metric_options=MetricOptions(**metrics_doc),
         output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
+        warnings=warnings,
     )
 
 
@@ -275,6 +343,9 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         check_table(table, schema_key, path)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
+    for key in ("actuator_faults", "disturbances"):
+        if isinstance(doc.get(key), list) and len(doc[key]) > MAX_EFFECTS:
+            raise BadExperimentFile(f"{path}: [[scenario.{key}]] lists {len(doc[key])} entries, over the limit of {MAX_EFFECTS}")
     try:
         limit = doc.get("torque_limit")
         scenario = Scenario(
@@ -315,6 +386,10 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
             nominal_robot(robot, specs[-1].nominal)
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{label}'): {exc}") from None
+    try:
+        check_run_names([spec.label for spec in specs], f"{path}: [[controllers]]")
+    except NsmcError as exc:
+        raise BadExperimentFile(str(exc)) from None
     return specs
 
 
@@ -351,6 +426,16 @@ def _reference(robot: Robot, spec: dict[str, Any], duration: float, dt: float, p
             raise BadExperimentFile(f"{path}: quintic reference needs goal (a configuration, nq values)")
         return quintic(robot, spec.get("start", robot.neutral()), spec["goal"], spec.get("move_time", duration / 2), duration, dt)
     _only(spec, {"posture", "amplitude", "frequencies", "seed"}, kind, path)
+    frequencies = spec.get("frequencies", [0.2, 0.5])
+    if isinstance(frequencies, list):  # the sum is built over (samples, joints, frequencies) at once
+        if len(frequencies) > MAX_FREQUENCIES:
+            raise BadExperimentFile(f"{path}: multisine frequencies: at most {MAX_FREQUENCIES}, got {len(frequencies)}")
+        need = 3 * 8 * (duration / dt + 1) * robot.n * len(frequencies)
+        if need > MAX_LOG_BYTES:
+            raise BadExperimentFile(
+                f"{path}: multisine of {len(frequencies)} frequencies over {duration / dt + 1:.3g} samples would take"
+                f" {need / 2**30:.3g} GiB while it is built, over the {MAX_LOG_BYTES / 2**30:.0f} GiB limit"
+            )
     return multisine(
         robot,
         spec.get("posture", robot.neutral()),
@@ -402,24 +487,26 @@ def run_experiment(
         known = nominal_robot(experiment.robot, spec.nominal)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
         try:
-            observer = observe(spec.label) if observe else None
-            result = simulate(
-                experiment.robot,
-                controller,
-                ref,
-                q0,
-                v0=v0,
-                scenario=experiment.scenario,
-                options=experiment.sim,
-                controller_robot=known,
-                progress=step,
-                observer=observer,
-            )
-            error = None
-        except SimulationDiverged as exc:
-            result, error = exc.result, str(exc)
-        except KeyboardInterrupt:
+            try:
+                observer = observe(spec.label) if observe else None
+                result = simulate(
+                    experiment.robot,
+                    controller,
+                    ref,
+                    q0,
+                    v0=v0,
+                    scenario=experiment.scenario,
+                    options=experiment.sim,
+                    controller_robot=known,
+                    progress=step,
+                    observer=observer,
+                )
+                error = None
+            except SimulationDiverged as exc:
+                result, error = exc.result, str(exc)
+            result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
+            metrics = compute_metrics(result, experiment.metric_options)
+        except KeyboardInterrupt:  # also between runs, in the metrics: the finished runs are kept
             raise RunsInterrupted(runs, [s.label for s in experiment.controllers[i:]]) from None
-        result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
-        runs.append(Run(spec.label, result, compute_metrics(result, experiment.metric_options), error))
+        runs.append(Run(spec.label, result, metrics, error))
     return runs
