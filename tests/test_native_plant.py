@@ -46,7 +46,7 @@ def _march(plant: Plant, q: np.ndarray, v: np.ndarray, integrator: str, steps: i
     """(q, v) after ``steps`` plant steps (h as simulate picks it for T = 1 ms) under a random
     torque held for 10 steps at a time."""
     rng = np.random.default_rng(seed)
-    h = 1e-3 / auto_substeps(plant.robot, q, 1e-3, FRICTION_SMOOTHING)
+    h = 1e-3 / auto_substeps(plant.robot, q, 1e-3, FRICTION_SMOOTHING, integrator)
     for k in range(steps):
         if k % 10 == 0:
             tau = rng.uniform(-2.0, 2.0, v.size)
@@ -55,8 +55,8 @@ def _march(plant: Plant, q: np.ndarray, v: np.ndarray, integrator: str, steps: i
     return q, v
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "euler"])
-@pytest.mark.parametrize("name", ["planar2", "ur5", "double_pendulum_continuous", "xarm7"])
+@pytest.mark.parametrize("integrator", ["rk4", "euler", "rosenbrock"])
+@pytest.mark.parametrize("name", ["planar2", "ur5", "double_pendulum_continuous"])
 def test_native_step_equals_the_python_step_bit_for_bit(module, name, integrator):
     robot = nsmc.load_robot(name)
     python = Plant(robot, Scenario(), SimOptions(integrator=integrator))
@@ -69,6 +69,41 @@ def test_native_step_equals_the_python_step_bit_for_bit(module, name, integrator
     np.testing.assert_array_equal(v_c, v_py)
 
 
+@pytest.mark.parametrize("integrator", ["rk4", "euler", "rosenbrock"])
+@pytest.mark.parametrize("name", ["xarm7", "z1", "rubbing_planar2"])
+def test_native_step_is_within_1e_12_of_the_python_one_with_friction(module, name, integrator):
+    """With dry friction the two steps differ in the last bits: numpy's tanh is its own SIMD
+    code, C++'s the C library's (they differ by an ulp on about a quarter of arguments inside
+    the band; outside it both are ±1 exactly). Held to 1e-12 rad (and rad/s) per step, from the
+    Python step's states, at speeds inside the tanh band where the friction is stiff
+    (measured with ROS2 at h = 1 ms: about 1e-17 rad, 5e-15 rad/s)."""
+    robot = _rubbing_planar2() if name == "rubbing_planar2" else nsmc.load_robot(name)
+    assert np.any(robot.friction)
+    python, native = Plant(robot, Scenario(), SimOptions()), NativePlant(robot, Scenario(), SimOptions(), module)
+    rng = np.random.default_rng(7)
+    q, v = random_state(robot, seed=3, speed=0.01)
+    h = 1e-3 / auto_substeps(robot, q, 1e-3, FRICTION_SMOOTHING, integrator) if integrator != "rosenbrock" else 1e-3
+    worst_q = worst_v = 0.0
+    for k in range(300):
+        if k % 10 == 0:
+            tau = rng.uniform(-2.0, 2.0, robot.n)
+        q_py, v_py = python.step(q, v, tau, h, integrator)
+        q_c, v_c = native.step(q, v, tau, h, integrator)
+        worst_q, worst_v = max(worst_q, np.abs(q_c - q_py).max()), max(worst_v, np.abs(v_c - v_py).max())
+        q, v = q_py, v_py
+    assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-4
+    assert worst_q <= 1e-12 and worst_v <= 1e-12, (worst_q, worst_v)
+
+
+def _rubbing_planar2() -> nsmc.Robot:
+    """planar2 with damping and dry friction on both joints (a heavy arm: not stiff)."""
+    model = nsmc.load_robot("planar2").model.copy()
+    model.damping[:] = 0.5
+    model.upperDryFrictionLimit[:] = 0.3
+    model.lowerDryFrictionLimit[:] = -0.3
+    return nsmc.load_robot("planar2").copy_with_model(model)
+
+
 def test_the_named_robots_cover_losses_and_continuous_joints():
     """What the test above relies on: xarm7 has URDF damping and friction (the lossy branch),
     double_pendulum_continuous has nq > nv (integrate is not q + v there)."""
@@ -78,7 +113,7 @@ def test_the_named_robots_cover_losses_and_continuous_joints():
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(joints(), st.integers(0, 2**31), st.sampled_from(["rk4", "euler"]))
+@given(joints(), st.integers(0, 2**31), st.sampled_from(["rk4", "euler", "rosenbrock"]))
 def test_native_step_on_random_chains(module, chain, seed, integrator):
     robot = load_chain(chain)
     q0, v0 = random_state(robot, seed)
@@ -101,7 +136,8 @@ def test_substeps_in_one_call_equal_substeps_calls(module):
     np.testing.assert_array_equal(v7, v1)
 
 
-def test_payload_switch_reaches_a_step_bound_before_it(module):
+@pytest.mark.parametrize("integrator", ["rk4", "rosenbrock"])
+def test_payload_switch_reaches_a_step_bound_before_it(module, integrator):
     """simulate binds plant.step once; the payload must still take effect mid-run."""
     robot = nsmc.load_robot("planar2")
     scenario = Scenario(payload=Payload(mass=2.0, t_on=0.05))
@@ -116,9 +152,9 @@ def test_payload_switch_reaches_a_step_bound_before_it(module):
         native.switch_payload(t)
         tau = np.array([10.0, 2.0])
         states = {
-            "py": step_py(*states["py"], tau, 1e-3, "rk4"),
-            "c": step_c(*states["c"], tau, 1e-3, "rk4"),
-            "free": step_free(*states["free"], tau, 1e-3, "rk4"),
+            "py": step_py(*states["py"], tau, 1e-3, integrator),
+            "c": step_c(*states["c"], tau, 1e-3, integrator),
+            "free": step_free(*states["free"], tau, 1e-3, integrator),
         }
     np.testing.assert_array_equal(states["c"][0], states["py"][0])
     np.testing.assert_array_equal(states["c"][1], states["py"][1])

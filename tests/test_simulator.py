@@ -408,3 +408,66 @@ def test_weak_actuators_saturate_below_the_effort_limits(planar2, circle3):
     result = ct_run(planar2, circle3, offset(planar2, circle3, 0.3), scenario=nsmc.Scenario(torque_limit=(3.0, 0.5)))
     np.testing.assert_allclose(np.abs(result.tau).max(axis=0), [3.0, 0.5])
     assert np.abs(result.tau_cmd).max(axis=0)[0] > 3.0
+
+
+# --- the integrator: "auto", ROS2 and what meta.json records ------------------------------------
+@pytest.fixture(scope="module")
+def xarm7() -> nsmc.Robot:
+    return nsmc.load_robot("xarm7")
+
+
+def _hold(robot: nsmc.Robot, periods: int) -> nsmc.Reference:
+    q = robot.neutral()
+    return nsmc.quintic(robot, q, q, 0.01, periods * DT, DT)
+
+
+def test_auto_records_its_choice_and_substeps_in_meta(xarm7, planar2):
+    stiff = nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 20), xarm7.neutral())
+    sim = stiff.meta["simulation"]
+    assert (sim["integrator"], sim["integrator_used"], sim["substeps_used"]) == ("auto", "rosenbrock", 1)
+    ref = _hold(planar2, 20)
+    light = nsmc.simulate(planar2, ZeroTorque(), ref, planar2.neutral())
+    assert (light.meta["simulation"]["integrator_used"], light.meta["simulation"]["substeps_used"]) == ("rk4", 1)
+    # an explicit "rk4" is today's step: the same numbers as before "auto" existed
+    explicit = nsmc.simulate(planar2, ZeroTorque(), ref, planar2.neutral(), options=nsmc.SimOptions(integrator="rk4"))
+    np.testing.assert_array_equal(explicit.q, light.q)
+    rk4 = nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 2), xarm7.neutral(), options=nsmc.SimOptions(integrator="rk4"))
+    assert rk4.meta["simulation"]["integrator_used"] == "rk4" and rk4.meta["simulation"]["substeps_used"] > 100
+
+
+def test_a_run_of_over_1000_substeps_says_so_before_it_starts(xarm7, capsys):
+    options = nsmc.SimOptions(integrator="rk4", friction_smoothing=0.001)  # 20× steeper friction: ~2700 substeps
+    result = nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 1), xarm7.neutral(), options=options)
+    err = capsys.readouterr().err
+    used = result.meta["simulation"]["substeps_used"]
+    assert used > 1000
+    assert f"nsmc: xarm7: {used} rk4 substeps per 1 ms period" in err and len(err.splitlines()) == 1
+    nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 1), xarm7.neutral())  # auto: ROS2, nothing said
+    assert capsys.readouterr().err == ""
+
+
+def test_rosenbrock_runs_detect_divergence(planar2, circle3):
+    with pytest.raises(SimulationDiverged, match="simulation diverged at t = "):
+        nsmc.simulate(
+            planar2,
+            PositiveFeedback(k=1e4),
+            circle3,
+            offset(planar2, circle3, 0.01),
+            options=nsmc.SimOptions(integrator="rosenbrock"),
+        )
+
+
+def test_rosenbrock_runs_saturate_and_track(planar2, circle3):
+    limit = np.array([60.0, 5.0])
+    model = planar2.model.copy()
+    model.upperEffortLimit[:] = limit
+    weak = planar2.copy_with_model(model)
+    q0 = offset(weak, circle3, [1.0, 1.5])
+    options = nsmc.SimOptions(integrator="rosenbrock")
+    result = ct_run(weak, circle3, q0, options=options)
+    assert result.meta["simulation"]["integrator_used"] == "rosenbrock"
+    over = np.abs(result.tau_cmd) > limit
+    assert over[:, 0].any() and over[:, 1].any()
+    np.testing.assert_array_equal(result.tau, np.clip(result.tau_cmd, -limit, limit))
+    rk4 = ct_run(weak, circle3, q0, options=nsmc.SimOptions(integrator="rk4"))
+    assert np.abs(result.q - rk4.q).max() < 1e-3  # second order at 1 ms on a heavy arm: close to RK4

@@ -1,15 +1,32 @@
 """The plant: the robot's exact forward dynamics, integrated over one step with τ held.
 
-``Plant`` is the reference implementation in Python (``pin.aba`` at each RK4 stage, ``q ⊕ h·q̇``
+``Plant`` is the reference implementation in Python (``pin.aba`` at each stage, ``q ⊕ h·q̇``
 by ``pin.integrate``); ``NativePlant`` runs the very same step in C++ (nsmc/sim/native/plant_step.cpp,
 built once per machine by ``nsmc.sim.native_build``), bit for bit the same, about five times
 faster on the paper's arm. ``make_plant`` picks the native one when it can be built.
+
+Three integrators (``INTEGRATORS``), and ``"auto"`` to choose between the first two:
+
+- ``rk4``: classic explicit RK4. Explicit in the joint losses too, so a damped or frictional
+  light joint needs substeps (``auto_substeps``).
+- ``rosenbrock``: ROS2, the second-order, L-stable linearly implicit Rosenbrock-W method of
+  Verwer, Spee, Blom & Hundsdorfer (SIAM J. Sci. Comput. 20, 1999), implicit in the joint
+  losses only. Their Jacobian ∂(D q̇ + F tanh(q̇/v_s))/∂q̇ is diagonal, J = D + (F/v_s)·sech²(q̇/v_s),
+  so the stage matrix H + γhJ is H with γhJ added to the joint armature, and ``aba`` (which
+  honours ``model.armature``) does the implicit solve: two ``aba`` per step, no matrix built.
+  ROS2 is of order 2 for any W, here W = I + γh H⁻¹J (the rigid-body terms stay explicit).
+- ``euler``: semi-implicit Euler (q̇ then q), explicit in the losses.
+
+``auto`` is RK4 unless the losses are stiff for it (RK4 would need more than
+``RK4_AUTO_MAX_SUBSTEPS`` substeps per period), then ROS2 at ``ROSENBROCK_SUBSTEPS`` per period;
+docs/speed.md gives the measurements behind both numbers.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -20,7 +37,20 @@ from nsmc.sim import native_build
 from nsmc.sim.joint_losses import FRICTION_SMOOTHING, joint_losses
 from nsmc.sim.scenario import Scenario
 
-INTEGRATORS = ("rk4", "euler")
+INTEGRATORS = ("rk4", "euler", "rosenbrock")
+#: What ``SimOptions.integrator`` accepts: an integrator, or "auto" (``choose_integration``).
+CHOICES = ("auto", *INTEGRATORS)
+#: RK4's stability limit on the negative real axis: |1 + z + z²/2 + z³/6 + z⁴/24| ≤ 1 for
+#: −2.785 ≤ z ≤ 0; a substep h keeps the loss term's fastest rate ρ at h·ρ within it.
+RK4_REAL_LIMIT = 2.785
+#: "auto" keeps RK4 up to this many substeps per period; beyond, the losses are stiff.
+RK4_AUTO_MAX_SUBSTEPS = 4
+#: ROS2 steps per control period under "auto" (docs/speed.md: the error against substeps).
+ROSENBROCK_SUBSTEPS = 1
+#: γ = 1 + 1/√2 of ROS2 (the L-stable choice).
+ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: More plant substeps per period than this and simulate says so before the run starts.
+MANY_SUBSTEPS = 1000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,24 +58,27 @@ class SimOptions:
     """How the plant is integrated.
 
     Attributes:
-        integrator: 'rk4' (default) or 'euler' (semi-implicit: v then q).
-        substeps: plant steps per control period (τ held across them); 0 picks the fewest
-            that keep the URDF's damping and smoothed friction stable (see ``auto_substeps``).
+        integrator: 'auto' (default: RK4, or ROS2 where the joint losses are stiff for RK4;
+            ``choose_integration``), 'rk4', 'rosenbrock' (ROS2, implicit in the losses) or
+            'euler' (semi-implicit: v then q).
+        substeps: plant steps per control period (τ held across them); 0 picks them: for RK4
+            and Euler the fewest that keep the URDF's damping and smoothed friction stable
+            (``auto_substeps``), for ROS2 ``ROSENBROCK_SUBSTEPS``.
         saturate: clip τ at the URDF's effort limits (where it gives one).
         friction_smoothing: velocity scale of the tanh that smooths dry friction [rad/s].
         divergence_factor: a speed above this many times the velocity limit is divergence
             (1000 rad/s where the URDF gives no limit).
     """
 
-    integrator: str = "rk4"
+    integrator: str = "auto"
     substeps: int = 0
     saturate: bool = True
     friction_smoothing: float = FRICTION_SMOOTHING
     divergence_factor: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.integrator not in INTEGRATORS:
-            raise BadParameter(f"unknown integrator '{self.integrator}'; choose from {', '.join(INTEGRATORS)}")
+        if self.integrator not in CHOICES:
+            raise BadParameter(f"unknown integrator '{self.integrator}'; choose from {', '.join(CHOICES)}")
         if not (isinstance(self.substeps, int) and self.substeps >= 0):
             raise BadParameter(f"substeps must be a non-negative integer (0: automatic), got {self.substeps!r}")
         if self.friction_smoothing <= 0 or self.divergence_factor <= 0:
@@ -71,14 +104,18 @@ class Plant:
         # Without damping and friction τ goes to aba as it is: skips two array operations
         # per stage (τ − 0·q̇ = τ exactly), a third of a microsecond each.
         self.lossless = self.friction is None and not np.any(self.damping)
+        self.friction_slope = None if self.friction is None else self.friction / self.v_smooth  # F / v_s
         self._factors_h, self._factors = None, (np.zeros(0),)
         self._bind()
 
     def _bind(self) -> None:
         """``self.forward(q, v, tau)``: the acceleration, with aba bound to the current model
         in the lossless case (a Python method call per RK4 stage is as dear as a small numpy
-        operation, and a step is nothing but small operations)."""
+        operation, and a step is nothing but small operations). ROS2 changes the armature of
+        a model, so it gets a copy of the current one (the robot's own stays as it is)."""
         self.forward = functools.partial(pin.aba, self.model, self.data) if self.lossless else self.acceleration
+        self.implicit_model = pin.Model(self.model)
+        self.armature = self.model.armature.copy()
 
     def switch_payload(self, t: float) -> None:
         """Carry the payload from its pick time on (the model object is swapped once)."""
@@ -95,6 +132,8 @@ class Plant:
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q, q̇) by h [s] with τ held (RK4 stages on the manifold: q ⊕ h·q̇)."""
         model, integrate, f = self.model, pin.integrate, self.forward
+        if integrator == "rosenbrock":
+            return self.rosenbrock_step(q, v, tau, h)
         if integrator == "euler":
             v_next = v + h * f(q, v, tau)
             return integrate(model, q, v_next * h), v_next
@@ -109,6 +148,43 @@ class Plant:
         q_next = integrate(model, q, sixth * (v + two * v2 + two * v3 + v4))
         return q_next, v + sixth * (a1 + two * a2 + two * a3 + a4)
 
+    def rosenbrock_step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """One ROS2 step of h, linearly implicit in the joint losses L(q̇) = D q̇ + F tanh(q̇/v_s).
+
+        ROS2 on y = (q, q̇): (I − γhA) k1 = f(y), (I − γhA) k2 = f(y + h k1) − 2 k1,
+        y⁺ = y + h (3/2 k1 + 1/2 k2), with A the stiff part of ∂f/∂y only: ∂q̇/∂q̇ = I and
+        ∂q̈/∂q̇ = −H⁻¹J, J = ∂L/∂q̇ (diagonal, at the step's start). The rigid-body terms stay
+        explicit. Solving with that A, H_γ = H + γhJ (the armature plus γhJ):
+            k1_v = H_γ(q)⁻¹ (τ − C q̇ − g − L(q̇))                              aba at (q, q̇)
+            k1_q = q̇ + γh k1_v
+            q₂ = q ⊕ h k1_q,  q̇₂ = q̇ + h k1_v
+            k2_v = H_γ(q₂)⁻¹ (τ − C₂ q̇₂ − g₂ − L(q̇₂) + 2γhJ k1_v) − 2 k1_v      aba at (q₂, q̇₂)
+            k2_q = q̇₂ − 2 k1_q + γh k2_v
+        H⁻¹ of stage 2 is taken at q₂ (k2 then differs by O(h²), the step by O(h³): still order
+        2). The q-rows of A make q take the relaxed speed: where hJ/H → ∞ (a joint stuck in its
+        friction) q⁺ = q ⊕ h q̇* with q̇* the quasi-static speed, not the step's start speed.
+        The C++ step (plant_step.cpp) does the same operations in the same order.
+        """
+        model, data, aba, integrate = self.implicit_model, self.data, pin.aba, pin.integrate
+        gh = ROS2_GAMMA * h
+        damping, friction = self.damping, self.friction
+        if friction is None:
+            losses, jac = damping * v, damping
+        else:
+            t = np.tanh(v / self.v_smooth)
+            losses = damping * v + friction * t
+            jac = damping + self.friction_slope * (1.0 - t * t)
+        model.armature = self.armature + gh * jac
+        k1_v = aba(model, data, q, v, tau - losses)
+        k1_q = v + gh * k1_v
+        v2 = v + h * k1_v
+        q2 = integrate(model, q, h * k1_q)
+        tau2 = tau - joint_losses(damping, friction, v2, self.v_smooth) + (2.0 * gh) * (jac * k1_v)
+        k2_v = aba(model, data, q2, v2, tau2) - 2.0 * k1_v
+        k2_q = v2 - 2.0 * k1_q + gh * k2_v
+        q_next = integrate(model, q, h * (1.5 * k1_q + 0.5 * k2_q))
+        return q_next, v + h * (1.5 * k1_v + 0.5 * k2_v)
+
     def _rk4_factors(self, h: float, n: int) -> tuple[np.ndarray, ...]:
         """0.5 h, h, h/6 and 2 as n-vectors, made once per step size.
 
@@ -122,19 +198,43 @@ class Plant:
         return self._factors
 
 
-def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float) -> int:
-    """Fewest plant steps per period with h·ρ ≤ 1, ρ the fastest dissipative rate at q.
+def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float, integrator: str) -> int:
+    """Fewest explicit plant steps per period that keep the joint losses stable at q.
 
-    Joint damping d and the tanh friction (slope f / v_s at rest) act like a damper whose
-    rate on DOF i is (d_i + f_i / v_s)·(H⁻¹)_ii [1/s]; explicit RK4 (and Euler) lose
-    stability when h·ρ grows past about 2, so light wrists with URDF damping need substeps.
+    Joint damping d and the tanh friction (slope f / v_s at rest) act like a damper
+    J = diag(d + f / v_s). Euler keeps h·ρ ≤ 1 with ρ = max_i J_i (H⁻¹)_ii [1/s] (its limit is
+    2; the rule as it always was). RK4 keeps h·ρ ≤ 2.785, its own real-axis stability limit,
+    with ρ the largest eigenvalue of H⁻¹J (the fastest decay rate of q̈ = −H⁻¹J q̇, which the
+    diagonal underestimates where joints couple).
     """
     rate_damping = robot.damping + robot.friction / friction_smoothing
     if not np.any(rate_damping):
         return 1
     Minv = pin.computeMinverse(robot.model, robot.model.createData(), q)
-    rho = float(np.max(rate_damping * np.diag(Minv)))
-    return max(1, int(np.ceil(dt * rho)))
+    if integrator != "rk4":
+        rho = float(np.max(rate_damping * np.diag(Minv)))
+        return max(1, int(np.ceil(dt * rho)))
+    root = np.sqrt(rate_damping)  # eig(H⁻¹J) = eig(√J H⁻¹ √J), a symmetric matrix
+    Minv = np.triu(Minv) + np.triu(Minv, 1).T  # computeMinverse fills the upper triangle
+    rho = float(np.linalg.eigvalsh(root[:, None] * Minv * root[None, :])[-1])
+    return max(1, int(np.ceil(dt * rho / RK4_REAL_LIMIT)))
+
+
+def choose_integration(robot: Robot, q: np.ndarray, dt: float, options: SimOptions) -> tuple[str, int]:
+    """(integrator, substeps per period) for a run from q; ``options``' own where given.
+
+    "auto" is RK4 where its automatic substeps are at most ``RK4_AUTO_MAX_SUBSTEPS``, else ROS2
+    (the losses are stiff: RK4 would spend its substeps on stability, not on accuracy).
+    """
+    integrator, substeps = options.integrator, options.substeps
+    if integrator == "auto":
+        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4") > RK4_AUTO_MAX_SUBSTEPS
+        integrator = "rosenbrock" if stiff else "rk4"
+    if substeps:
+        return integrator, substeps
+    if integrator == "rosenbrock":
+        return integrator, ROSENBROCK_SUBSTEPS
+    return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator)
 
 
 class NativePlant(Plant):
@@ -152,7 +252,7 @@ class NativePlant(Plant):
 
     def _bind(self) -> None:
         super()._bind()
-        self._stepper.__init__(self.model.saveToString(), self.damping, self.friction, self.v_smooth)
+        self._stepper.__init__(self.model.saveToString(), self.damping, self.friction, self.v_smooth, ROS2_GAMMA)
 
     def aba_loop(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, calls: int) -> None:
         """``calls`` aba per row of (q, v, tau) from C++, nothing else (``nsmc bench``'s floor)."""

@@ -3,9 +3,9 @@
 The simulator owns time and the plant. At each control instant t_k it measures the state
 (through the scenario's sensor), asks the controller for τ_k, saturates it at the effort
 limit, and integrates the plant over [t_k, t_k + T] with τ_k held, using ``pin.aba`` on
-the configuration manifold (RK4 or semi-implicit Euler, with optional substeps). The plant
-adds what ``aba`` leaves out: the URDF's viscous damping and smoothed dry friction, the
-payload and the disturbances of the scenario. The step itself is ``nsmc.sim.plant``'s: in C++
+the configuration manifold (RK4, ROS2 implicit in the joint losses, or semi-implicit Euler,
+with optional substeps). The plant adds what ``aba`` leaves out: the URDF's viscous damping
+and smoothed dry friction, the payload and the disturbances of the scenario. The step itself is ``nsmc.sim.plant``'s: in C++
 when it can be built there, else in Python, with the same numbers either way.
 """
 
@@ -15,6 +15,7 @@ import dataclasses
 import functools
 import gc
 import math
+import sys
 import time
 import weakref
 from collections.abc import Callable
@@ -27,7 +28,7 @@ from nsmc.errors import BadParameter, SimulationDiverged
 from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
-from nsmc.sim.plant import Plant, SimOptions, auto_substeps, make_plant
+from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario, Sensor
 
@@ -116,9 +117,18 @@ def simulate(
     saturating = bool(np.any(np.isfinite(limit)))
     actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
-    substeps = options.substeps or auto_substeps(robot, q, dt, options.friction_smoothing)
+    integrator, substeps = choose_integration(robot, q, dt, options)
+    if options.integrator == "auto" and integrator not in getattr(plant, "integrators", INTEGRATORS):
+        integrator, substeps = choose_integration(robot, q, dt, dataclasses.replace(options, integrator="rk4"))  # a peer
+    if substeps > MANY_SUBSTEPS:
+        print(
+            f"nsmc: {robot.name}: {substeps} {integrator} substeps per {dt * 1e3:g} ms period (stiff joint losses); "
+            "this run will be slow (integrator = 'auto' or 'rosenbrock' treats them implicitly)",
+            file=sys.stderr,
+        )
     h = dt / substeps
-    integration = {"substeps_used": substeps, "plant": type(plant).__name__}  # for meta["simulation"]
+    # for meta["simulation"]: what "auto" chose, the substeps, and the plant that stepped
+    integration = {"integrator_used": integrator, "substeps_used": substeps, "plant": type(plant).__name__}
 
     # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
     # from the logs after it (same formulas, one pass), and the reference samples are cut
@@ -127,7 +137,7 @@ def simulate(
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     samples = _samples(reference)
     clip_low, clip_high = -limit, limit
-    step, integrator = plant.step, options.integrator
+    step = plant.step
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
     payload = scenario.payload is not None
 
@@ -226,7 +236,7 @@ def _result(
         "scenario": dataclasses.asdict(scenario),
         "simulation": {
             **dataclasses.asdict(options),
-            **integration,  # substeps_used, and the plant that stepped: NativePlant, Plant or a peer
+            **integration,  # integrator_used, substeps_used, and the plant: NativePlant, Plant or a peer
             "dt": reference.dt,
             "duration": float(reference.t[rows - 1]),
         },

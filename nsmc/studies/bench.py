@@ -8,7 +8,7 @@ the Result from the logs — over the whole reference. Building the robot and th
 (``other``). The floor is what the plant's Pinocchio calls alone cost: ``aba`` four times
 per RK4 substep (once per Euler substep), replayed on the run's own states in a bare loop,
 from C++ for the native plant (``pinocchio``) and through ``pin.aba`` for the Python one
-(``pinocchio-py``). For a peer plant the floor column holds that simulator's own stepping
+(``pinocchio-py``); twice per ROS2 substep. For a peer plant the floor column holds that simulator's own stepping
 cost alone.
 
 Clocks: the machine this runs on may be shared, and a process that waits for a core still
@@ -51,7 +51,15 @@ from nsmc.studies.experiment import load_experiment
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 #: Named robots of the bench and the experiment file that gives their reference and NSMC gains.
-NAMED = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
+NAMED = {
+    "planar2": "paper_theorem1",
+    "ur5": "ur5_circle",
+    "panda": "panda_circle",
+    "xarm7": "xarm7_circle",  # URDF damping and dry friction: stiff for RK4 (ROS2's case)
+    "z1": "z1_circle",
+}
+#: The robots whose NSMC RK4 row also runs on the comparison plants (the Python step, the peers)
+COMPARED = ("planar2", "ur5", "panda")
 DEFAULT_ROBOTS = ("planar2", "ur5", "panda", "chain2", "chain4", "chain8", "chain16", "chain32")
 CONTROLLERS = ("nsmc", "ct")
 #: computed torque's gains everywhere (those of experiments/paper_computed_torque.toml)
@@ -87,6 +95,7 @@ class Row:
     controller: str
     integrator: str
     plant: str
+    substeps: int
     steps: int
     reps: int
     total: float
@@ -112,6 +121,7 @@ HEADER = (
     "controller",
     "integrator",
     "plant",
+    "substeps",
     "steps",
     "reps",
     "total [µs/step]",
@@ -136,6 +146,7 @@ def _cells(row: Row) -> list[str]:
         row.controller,
         row.integrator,
         row.plant,
+        str(row.substeps),
         str(row.steps),
         str(row.reps),
         f"{row.total:.1f}",
@@ -217,7 +228,7 @@ def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object
     ``mj_step`` from Python.
     """
     steps = result.t.size - 1
-    calls = (4 if integrator == "rk4" else 1) * substeps
+    calls = {"rk4": 4, "rosenbrock": 2, "euler": 1}[integrator] * substeps
     if isinstance(plant, NativePlant):
         tic = time.process_time()
         plant.aba_loop(result.q[:-1], result.v[:-1], result.tau[:-1], calls)
@@ -258,6 +269,7 @@ class Config:
     reps: int
     samples: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     q: np.ndarray | None = None  # the last run's joint trajectory
+    substeps: int = 0  # plant steps per control period, as simulate chose them
     error: str | None = None
 
     @property
@@ -288,6 +300,7 @@ class Config:
         ):
             self.samples.setdefault(key, []).append(value)
         self.q = result.q
+        self.substeps = result.meta["simulation"]["substeps_used"]
 
     def peak_memory(self) -> float:
         """tracemalloc's peak over one untimed run [MiB]."""
@@ -311,6 +324,7 @@ class Config:
             controller=self.controller,
             integrator=self.integrator,
             plant=self.plant,
+            substeps=self.substeps,
             steps=self.reference.t.size - 1,
             reps=len(totals),
             total=med["total"],
@@ -380,7 +394,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
         for controller in options.controllers:
             for integrator in options.integrators:
                 configs.append(Config(setup, controller, integrator, "pinocchio", options.reps))
-                if controller != "nsmc" or integrator != "rk4" or name not in NAMED:
+                if controller != "nsmc" or integrator != "rk4" or name not in COMPARED:
                     continue
                 for peer in comparisons:
                     if peer == "rtb" and name != "planar2":
@@ -416,7 +430,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
 
 def _line(row: Row) -> str:
     return (
-        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<5} {row.plant:<12} {row.total:8.1f} µs/step "
+        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<10} x{row.substeps:<4} {row.plant:<12} {row.total:8.1f} µs/step "
         f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f} (wall {row.rtf_wall:.1f})"
     )
 

@@ -2,8 +2,8 @@
 // small Python/numpy calls. Built and loaded by nsmc/sim/native_build.py, used through
 // nsmc.sim.plant.NativePlant.
 //
-// It is the same arithmetic, not an approximation of it: the same RK4 stages on the
-// manifold (q ⊕ h·q̇ by pinocchio::integrate), the same pinocchio::aba (the instantiation
+// It is the same arithmetic, not an approximation of it: the same RK4 (and ROS2, Euler) stages
+// on the manifold (q ⊕ h·q̇ by pinocchio::integrate), the same pinocchio::aba (the instantiation
 // compiled into the Pinocchio wheel's libpinocchio_default, LOCAL convention, which is what
 // pin.aba calls), and every vector operation in the order numpy does it, each rounded once
 // (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two steps
@@ -27,45 +27,95 @@ namespace {
 using Vector = Eigen::VectorXd;
 using ConstRef = Eigen::Ref<const Vector>;
 
+enum class Integrator { rk4, euler, rosenbrock };
+
 // The state of one plant: its model, Pinocchio's workspace and the stages of a step.
 struct Stepper {
   pinocchio::Model model;
   pinocchio::Data data;
-  Vector damping, friction;
-  double v_smooth = 1.0;
+  Vector damping, friction, friction_slope, armature;
+  double v_smooth = 1.0, gamma = 1.0;
   bool lossless = true, has_friction = false;
-  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses;
+  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
 
-  Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_)
-      : v_smooth(v_smooth_) {
+  Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
+      : v_smooth(v_smooth_), gamma(gamma_) {
     model.loadFromString(model_text);
     data = pinocchio::Data(model);
     const int n = model.nv;
+    armature = model.armature;  // ROS2 adds γhJ to it per step and puts it back after
     damping = Eigen::Map<const Vector>(damping_, n);
     has_friction = friction_ != nullptr;
     friction = has_friction ? Vector(Eigen::Map<const Vector>(friction_, n)) : Vector::Zero(n);
+    friction_slope.resize(n);
+    for (Eigen::Index i = 0; i < n; ++i) friction_slope[i] = friction[i] / v_smooth;  // Plant.friction_slope
     lossless = !has_friction && (damping.array() == 0.0).all();
-    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses}) x->resize(n);
+    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac}) x->resize(n);
     for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
   }
 
-  // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and robot.joint_losses)
+  // D q̇ + F tanh(q̇/v_s) into `losses` (nsmc.sim.joint_losses)
+  void joint_losses(const Vector& v_) {
+    losses = damping.cwiseProduct(v_);
+    if (has_friction)
+      for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
+  }
+
+  // Plant.rosenbrock_step: ROS2, the joint losses' diagonal Jacobian J folded into the
+  // armature (H + γhJ), so that aba solves each stage; the q-rows take γh k_v (see there)
+  void rosenbrock(double h) {
+    const double gh = gamma * h;
+    if (has_friction) {
+      for (Eigen::Index i = 0; i < v.size(); ++i) {
+        const double t = std::tanh(v[i] / v_smooth);
+        losses[i] = damping[i] * v[i] + friction[i] * t;
+        jac[i] = damping[i] + friction_slope[i] * (1.0 - t * t);
+      }
+    } else {
+      losses = damping.cwiseProduct(v);
+      jac = damping;
+    }
+    model.armature = armature + gh * jac;
+    tau_net = tau - losses;
+    pinocchio::aba(model, data, ConstRef(q), ConstRef(v), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+    a1 = data.ddq;         // k1_v
+    a3 = v + gh * a1;      // k1_q
+    v2 = v + h * a1;
+    dq = h * a3;
+    pinocchio::integrate(model, q, dq, q_stage);
+    joint_losses(v2);
+    tau_net = tau - losses;
+    tau_net = tau_net + (2.0 * gh) * jac.cwiseProduct(a1);
+    pinocchio::aba(model, data, ConstRef(q_stage), ConstRef(v2), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+    a2 = data.ddq - 2.0 * a1;  // k2_v
+    a4 = v2 - 2.0 * a3;        // k2_q, in numpy's order: (v2 − 2 k1_q) + γh k2_v
+    a4 = a4 + gh * a2;
+    model.armature = armature;
+    dq = h * (1.5 * a3 + 0.5 * a4);
+    pinocchio::integrate(model, q, dq, q_next);
+    v = v + h * (1.5 * a1 + 0.5 * a2);
+    q = q_next;
+  }
+
+  // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and nsmc.sim.joint_losses)
   void accelerate(const Vector& q_, const Vector& v_, Vector& a) {
     if (lossless) {
       pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau), pinocchio::Convention::LOCAL);
     } else {
-      losses = damping.cwiseProduct(v_);
-      if (has_friction)
-        for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
+      joint_losses(v_);
       tau_net = tau - losses;
       pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau_net), pinocchio::Convention::LOCAL);
     }
     a = data.ddq;
   }
 
-  // Plant.step: (q, v) ← one RK4 or semi-implicit Euler step of h with τ held
-  void step(double h, bool rk4) {
-    if (!rk4) {
+  // Plant.step: (q, v) ← one RK4, ROS2 or semi-implicit Euler step of h with τ held
+  void step(double h, Integrator integrator) {
+    if (integrator == Integrator::rosenbrock) {
+      rosenbrock(h);
+      return;
+    }
+    if (integrator == Integrator::euler) {
       accelerate(q, v, a1);
       v2 = v + h * a1;
       dq = v2 * h;
@@ -128,8 +178,8 @@ int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
   const char* text = nullptr;
   Py_ssize_t length = 0;
   PyObject *damping_obj = nullptr, *friction_obj = nullptr;
-  double v_smooth = 1.0;
-  if (!PyArg_ParseTuple(args, "s#OOd", &text, &length, &damping_obj, &friction_obj, &v_smooth)) return -1;
+  double v_smooth = 1.0, gamma = 1.0;
+  if (!PyArg_ParseTuple(args, "s#OOdd", &text, &length, &damping_obj, &friction_obj, &v_smooth, &gamma)) return -1;
   try {
     pinocchio::Model probe;
     probe.loadFromString(std::string(text, length));
@@ -142,7 +192,7 @@ int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
     }
     delete self->stepper;
     self->stepper = new Stepper(std::string(text, length), static_cast<const double*>(PyArray_DATA(damping)),
-                                friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth);
+                                friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth, gamma);
     Py_DECREF(damping);
     Py_XDECREF(friction);
   } catch (const std::exception& e) {
@@ -170,8 +220,13 @@ PyObject* stepper_step(StepperObject* self, PyObject* const* args, Py_ssize_t na
   const long substeps = nargs == 6 ? PyLong_AsLong(args[5]) : 1;
   const char* integrator = PyUnicode_AsUTF8(args[4]);
   if (PyErr_Occurred()) return nullptr;
-  const bool rk4 = std::string(integrator) == "rk4";
-  if (!rk4 && std::string(integrator) != "euler") {
+  const std::string name(integrator);
+  Integrator which = Integrator::rk4;
+  if (name == "euler") {
+    which = Integrator::euler;
+  } else if (name == "rosenbrock") {
+    which = Integrator::rosenbrock;
+  } else if (name != "rk4") {
     PyErr_Format(PyExc_ValueError, "unknown integrator '%s'", integrator);
     return nullptr;
   }
@@ -183,7 +238,7 @@ PyObject* stepper_step(StepperObject* self, PyObject* const* args, Py_ssize_t na
     s.v = Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(arrays[1])), s.model.nv);
     s.tau = Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(arrays[2])), s.model.nv);
     try {
-      for (long i = 0; i < substeps; ++i) s.step(h, rk4);
+      for (long i = 0; i < substeps; ++i) s.step(h, which);
       PyObject* q_out = new_vector(s.q);
       PyObject* v_out = q_out ? new_vector(s.v) : nullptr;
       if (v_out) result = PyTuple_Pack(2, q_out, v_out);
@@ -251,7 +306,7 @@ PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant", "nsmc's plant st
 PyMODINIT_FUNC PyInit__nsmc_plant() {
   import_array();
   StepperType.tp_name = "_nsmc_plant.Stepper";
-  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing): one plant";
+  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing, ros2_gamma): one plant";
   StepperType.tp_basicsize = sizeof(StepperObject);
   StepperType.tp_flags = Py_TPFLAGS_DEFAULT;
   StepperType.tp_new = PyType_GenericNew;
