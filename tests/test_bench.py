@@ -92,7 +92,7 @@ def test_bad_chain_and_bench_options_are_errors():
 
 def test_growth_exponent_of_a_linear_cost_is_one():
     rows = [
-        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0)
+        bench.Row(f"chain{n}", n, "nsmc", "rk4", "pinocchio", 1, 1, 1, 1.0, 0.0, 3.0 * n, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0)
         for n in (2, 4, 8)
     ]
     assert [round(e, 12) for _, _, e in bench.growth_exponents(rows)] == [1.0, 1.0]
@@ -121,7 +121,7 @@ def test_cli_bench_writes_the_folder_and_rejects_bad_input(tmp_path):
         str(out),
     )
     assert proc.returncode == 0, proc.stderr
-    assert "| chain2 | 2 | ct | euler | pinocchio | 20 | 1 |" in proc.stdout
+    assert "| chain2 | 2 | ct | euler | pinocchio | 1 | 20 | 1 |" in proc.stdout
     assert (out / "bench.csv").is_file() and (out / "bench_vs_n.png").is_file()
     proc = run("--robots", "ur6", "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

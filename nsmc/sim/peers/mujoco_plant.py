@@ -71,7 +71,13 @@ class MujocoPlant:
         self.identity = not any(self.continuous) and np.array_equal(self.dof, np.arange(robot.n))
         self._last: tuple[np.ndarray, np.ndarray] | None = None
         self._options: tuple[float, str] | None = None
-        self.integrators = {"rk4": mujoco.mjtIntegrator.mjINT_RK4, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+        # nsmc's integrator names → MuJoCo's; "rosenbrock" (implicit in the joint losses) maps to
+        # implicitfast, MuJoCo's counterpart: implicit in the joint damping, the rest explicit
+        self.integrators = {
+            "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+            "euler": mujoco.mjtIntegrator.mjINT_EULER,
+            "rosenbrock": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        }
 
     def switch_payload(self, t: float) -> None:
         """No payload on this plant (refused at construction)."""
