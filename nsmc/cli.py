@@ -306,7 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="planar2 and two small chains, RK4, 0.5 s, 2 repetitions (seconds)")
     p.add_argument("--reps", type=int, help="repetitions per configuration (default 5; medians are reported)")
     p.add_argument(
-        "--robots", help="comma-separated: planar2, ur5, panda, xarm7, z1, chain<n> (default: planar2, ur5, panda, chain2..chain32)"
+        "--robots",
+        help="comma-separated: planar2, ur5, panda, xarm7, z1, chain<n> (default: planar2, ur5, panda, chain2..chain32)",
     )
     p.add_argument("--controllers", help="comma-separated: nsmc, ct (default: both)")
     p.add_argument("--integrators", help="comma-separated: rk4, euler, rosenbrock (default: all three)")

@@ -61,7 +61,9 @@ def mujoco_check() -> None:
             options = dataclasses.replace(experiment.sim, integrator=integrator, substeps=substeps)
             law = controller_class(spec.name)(**spec.params)
             tic = time.process_time()
-            result = simulate(robot, law, reference, q0, v0, experiment.scenario, options, nominal_robot(robot, spec.nominal), plant=plant)
+            result = simulate(
+                robot, law, reference, q0, v0, experiment.scenario, options, nominal_robot(robot, spec.nominal), plant=plant
+            )
             runs[label] = (result, time.process_time() - tic)
         ref = runs["reference"][0].q
         print(f"{experiment.name} without dry friction (damping kept), reference RK4 x {4 * rk4}:")
@@ -97,9 +99,18 @@ def tiago_check() -> None:
             f" max |e_q| after 1 s {np.abs(result.e_q[1000:]).max():.2e} rad"
         )
     _, rk4 = choose_integration(robot, reference.q[0], 1e-3, nsmc.SimOptions(integrator="rk4"))
-    head = nsmc.Reference(reference.t[:501], reference.q[:501], reference.v[:501], reference.a[:501], reference.p[:501], reference.kind)
+    head = nsmc.Reference(
+        reference.t[:501], reference.q[:501], reference.v[:501], reference.a[:501], reference.p[:501], reference.kind
+    )
     tic = time.process_time()
-    exact = simulate(robot, nsmc.make_controller("computed_torque", kp=400.0, kv=40.0), head, head.q[0], None, options=nsmc.SimOptions(integrator="rk4"))
+    exact = simulate(
+        robot,
+        nsmc.make_controller("computed_torque", kp=400.0, kv=40.0),
+        head,
+        head.q[0],
+        None,
+        options=nsmc.SimOptions(integrator="rk4"),
+    )
     cpu = time.process_time() - tic
     print(
         f"  RK4 x {rk4} (its automatic substeps) over the first 0.5 s: {cpu:.1f} s CPU ({12.0 / 0.5 * cpu:.0f} s for 12 s);"
@@ -120,7 +131,7 @@ def speed_check(rounds: int = 5) -> None:
         spec = experiment.controllers[0]
         robot = experiment.robot
         before = auto_substeps(robot, q0, experiment.dt, experiment.sim.friction_smoothing, "euler")
-        settings = {"before: RK4 x %d" % before: ("rk4", before), "after: auto": ("auto", 0)}
+        settings = {f"before: RK4 x {before}": ("rk4", before), "after: auto": ("auto", 0)}
         cpu = {label: [] for label in settings}
         used = {}
         for _ in range(rounds):
