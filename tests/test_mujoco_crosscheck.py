@@ -70,3 +70,31 @@ def test_mass_matrix_and_bias_agree_with_mujoco(name):
         np.testing.assert_allclose(M, np.triu(H) + np.triu(H, 1).T, atol=1e-12)
         np.testing.assert_allclose(data.qfrc_bias, pin.nonLinearEffects(robot.model, robot.data, q, v), atol=1e-12)
         np.testing.assert_allclose(model.dof_damping, robot.damping)
+
+
+def test_auto_on_mujoco_takes_implicitfast_where_the_damping_is_stiff():
+    """xArm7 without its dry friction: the damping alone is stiff for RK4 (6 substeps), so "auto"
+    takes nsmc's ROS2 and, on the MuJoCo plant, its counterpart implicitfast, one step each per
+    1 ms period. Against RK4 at 4× its substeps, ROS2 (second order) is the closer of the two."""
+    xarm7 = nsmc.load_robot("xarm7")
+    model = xarm7.model.copy()
+    model.upperDryFrictionLimit[:] = 0.0
+    model.lowerDryFrictionLimit[:] = 0.0
+    damped = xarm7.copy_with_model(model)
+    q0 = damped.neutral() + 0.2
+    ref = nsmc.quintic(damped, q0, q0 + 0.1, 0.2, 0.3, 1e-3)
+    law = nsmc.make_controller("computed_torque", kp=100.0, kv=20.0)
+    ours = nsmc.simulate(damped, law, ref, q0)
+    theirs = nsmc.simulate(damped, nsmc.make_controller("computed_torque", kp=100.0, kv=20.0), ref, q0, plant=MujocoPlant(damped))
+    for run in (ours, theirs):
+        assert (run.meta["simulation"]["integrator_used"], run.meta["simulation"]["substeps_used"]) == ("rosenbrock", 1)
+    assert MujocoPlant(damped).integrators["rosenbrock"] == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    fine = nsmc.simulate(
+        damped,
+        nsmc.make_controller("computed_torque", kp=100.0, kv=20.0),
+        ref,
+        q0,
+        options=SimOptions(integrator="rk4", substeps=24),
+    )
+    error_ours, error_theirs = np.abs(ours.q - fine.q).max(), np.abs(theirs.q - fine.q).max()
+    assert error_ours < error_theirs < 1e-2, (error_ours, error_theirs)

@@ -51,26 +51,34 @@ def mujoco_check() -> None:
         q0, v0 = experiment.initial_state(reference)
         spec = experiment.controllers[0]
         _, rk4 = choose_integration(robot, q0, experiment.dt, dataclasses.replace(experiment.sim, integrator="rk4"))
-        runs = {}
-        for label, integrator, substeps, plant in (
-            ("reference", "rk4", 4 * rk4, None),
-            ("nsmc ROS2 x1", "rosenbrock", 1, None),
-            ("MuJoCo implicitfast 1 ms", "rosenbrock", 1, MujocoPlant(robot)),  # its "rosenbrock" is implicitfast
-            ("nsmc RK4 auto", "rk4", rk4, None),
-        ):
-            options = dataclasses.replace(experiment.sim, integrator=integrator, substeps=substeps)
-            law = controller_class(spec.name)(**spec.params)
-            tic = time.process_time()
-            result = simulate(
-                robot, law, reference, q0, v0, experiment.scenario, options, nominal_robot(robot, spec.nominal), plant=plant
-            )
-            runs[label] = (result, time.process_time() - tic)
-        ref = runs["reference"][0].q
-        print(f"{experiment.name} without dry friction (damping kept), reference RK4 x {4 * rk4}:")
-        for label, (result, cpu) in runs.items():
-            print(f"  {label:<26} max |q - q_ref| {np.abs(result.q - ref).max():.2e} rad   CPU {cpu:6.2f} s")
-        ours, theirs = runs["nsmc ROS2 x1"][0].q, runs["MuJoCo implicitfast 1 ms"][0].q
-        print(f"  ROS2 x1 against MuJoCo implicitfast: max |dq| {np.abs(ours - theirs).max():.2e} rad")
+        for law_name, params in ((spec.name, spec.params), ("computed_torque", {"kp": 400.0, "kv": 40.0})):
+            _compare_with_mujoco(experiment, robot, reference, q0, v0, law_name, params, rk4)
+
+
+def _compare_with_mujoco(experiment, robot, reference, q0, v0, law_name, params, rk4) -> None:
+    """One law's 12 s run on the reference, nsmc's ROS2, MuJoCo's implicitfast and nsmc's RK4."""
+    runs = {}
+    for label, integrator, substeps, plant in (
+        ("reference", "rk4", 4 * rk4, None),
+        ("nsmc ROS2 x1", "rosenbrock", 1, None),
+        ("MuJoCo implicitfast 1 ms", "rosenbrock", 1, MujocoPlant(robot)),  # its "rosenbrock" is implicitfast
+        ("nsmc RK4 auto", "rk4", rk4, None),
+    ):
+        options = dataclasses.replace(experiment.sim, integrator=integrator, substeps=substeps)
+        law = controller_class(law_name)(**params)
+        tic = time.process_time()
+        result = simulate(robot, law, reference, q0, v0, experiment.scenario, options, plant=plant)
+        runs[label] = (result, time.process_time() - tic)
+    ref = runs["reference"][0].q
+    late = runs["reference"][0].t >= 1.0
+    print(
+        f"{experiment.name} without dry friction (damping kept), {law_name}, reference RK4 x {4 * rk4}"
+        f" (its max |e_q| after 1 s: {np.abs(runs['reference'][0].e_q[late]).max():.2e} rad):"
+    )
+    for label, (result, cpu) in runs.items():
+        print(f"  {label:<26} max |q - q_ref| {np.abs(result.q - ref).max():.2e} rad   CPU {cpu:6.2f} s")
+    ours, theirs = runs["nsmc ROS2 x1"][0].q, runs["MuJoCo implicitfast 1 ms"][0].q
+    print(f"  ROS2 x1 against MuJoCo implicitfast: max |dq| {np.abs(ours - theirs).max():.2e} rad")
 
 
 def tiago_check() -> None:
