@@ -2,8 +2,9 @@
 
 ``Plant`` is the reference implementation in Python (``pin.aba`` at each stage, ``q ⊕ h·q̇``
 by ``pin.integrate``); ``NativePlant`` runs the very same step in C++ (nsmc/sim/native/plant_step.cpp,
-built once per machine by ``nsmc.sim.native_build``), bit for bit the same, about five times
-faster on the paper's arm. ``make_plant`` picks the native one when it can be built.
+built once per machine by ``nsmc.sim.native_build``), bit for bit the same without dry friction
+(to 1e-12 per step with it: numpy's tanh is not the C library's), about five times faster on
+the paper's arm. ``make_plant`` picks the native one when it can be built.
 
 Three integrators (``INTEGRATORS``), and ``"auto"`` to choose between the first two:
 
@@ -15,6 +16,10 @@ Three integrators (``INTEGRATORS``), and ``"auto"`` to choose between the first 
   so the stage matrix H + γhJ is H with γhJ added to the joint armature, and ``aba`` (which
   honours ``model.armature``) does the implicit solve: two ``aba`` per step, no matrix built.
   ROS2 is of order 2 for any W, here W = I + γh H⁻¹J (the rigid-body terms stay explicit).
+  Chosen by measurement (docs/speed.md) over a linearly implicit Euler step (one ``aba``;
+  diverges on the Z1 circle) and implicit Euler with Newton (three ``aba``; no more accurate).
+  Its limit: J is taken at the step's start, so a joint sliding into its friction band can
+  jump across it; a light wrist then cycles at about ±0.2 rad/s instead of sticking.
 - ``euler``: semi-implicit Euler (q̇ then q), explicit in the losses.
 
 ``auto`` is RK4 unless the losses are stiff for it (RK4 would need more than
