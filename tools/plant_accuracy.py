@@ -70,7 +70,39 @@ class NewtonImplicitEuler(Plant):
         return pin.integrate(self.model, q, h * V), V
 
 
-ALTERNATIVES = {"lie": LinearlyImplicitEuler, "ie-newton": NewtonImplicitEuler}
+class SecantRosenbrock(Plant):
+    """ROS2 twice: the second time with the friction's secant slope over the first step's
+    [q̇, q̇⁺] in J instead of its tangent at q̇ (a trial, four aba per step)."""
+
+    def step(self, q, v, tau, h, integrator):
+        q1, v1 = self.rosenbrock_step(q, v, tau, h)
+        if self.friction is None:
+            return q1, v1
+        dv = v1 - v
+        t0, t1 = np.tanh(v / self.v_smooth), np.tanh(v1 / self.v_smooth)
+        tangent = self.friction_slope * (1.0 - t0 * t0)
+        safe = np.abs(dv) > 1e-9
+        secant = np.where(safe, self.friction * (t1 - t0) / np.where(safe, dv, 1.0), tangent)
+        return self._ros2(q, v, tau, h, self.damping + secant)
+
+    def _ros2(self, q, v, tau, h, jac):
+        from nsmc.sim.plant import ROS2_GAMMA
+
+        model, data, aba, integrate = self.implicit_model, self.data, pin.aba, pin.integrate
+        gh = ROS2_GAMMA * h
+        losses = joint_losses(self.damping, self.friction, v, self.v_smooth)
+        model.armature = self.armature + gh * jac
+        k1_v = aba(model, data, q, v, tau - losses)
+        k1_q = v + gh * k1_v
+        v2 = v + h * k1_v
+        q2 = integrate(model, q, h * k1_q)
+        tau2 = tau - joint_losses(self.damping, self.friction, v2, self.v_smooth) + (2.0 * gh) * (jac * k1_v)
+        k2_v = aba(model, data, q2, v2, tau2) - 2.0 * k1_v
+        k2_q = v2 - 2.0 * k1_q + gh * k2_v
+        return integrate(model, q, h * (1.5 * k1_q + 0.5 * k2_q)), v + h * (1.5 * k1_v + 0.5 * k2_v)
+
+
+ALTERNATIVES = {"lie": LinearlyImplicitEuler, "ie-newton": NewtonImplicitEuler, "ros2-secant": SecantRosenbrock}
 
 
 def run(experiment, reference, integrator: str, substeps: int):
