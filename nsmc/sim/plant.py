@@ -94,8 +94,11 @@ class Plant:
     """Forward dynamics of the robot plus the effects ``aba`` ignores.
 
     Any object with the same ``step`` and ``switch_payload`` can stand in for it in
-    ``simulate`` (e.g. a MuJoCo model of the same URDF, ``nsmc.sim.peers``).
+    ``simulate`` (e.g. a MuJoCo model of the same URDF, ``nsmc.sim.peers``); its
+    ``integrators``, where it has them, are those "auto" may choose for it.
     """
+
+    integrators = INTEGRATORS
 
     def __init__(self, robot: Robot, scenario: Scenario, options: SimOptions) -> None:
         self.robot = robot

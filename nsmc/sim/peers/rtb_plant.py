@@ -38,6 +38,10 @@ def rtb_robot(robot: Robot):
 class RtbPlant(Plant):
     """nsmc's Plant with the toolbox's forward dynamics in place of ``pin.aba``."""
 
+    #: ROS2's stages are Pinocchio's aba with a changed armature, which the toolbox has not:
+    #: "auto" stays with RK4 on this plant
+    integrators = ("rk4", "euler")
+
     def __init__(self, robot: Robot, scenario: Scenario | None = None, options: SimOptions | None = None) -> None:
         scenario = scenario or Scenario()
         if scenario.payload is not None:
