@@ -441,7 +441,8 @@ def test_a_run_of_over_1000_substeps_says_so_before_it_starts(xarm7, capsys):
     err = capsys.readouterr().err
     used = result.meta["simulation"]["substeps_used"]
     assert used > 1000
-    assert f"nsmc: xarm7: {used} rk4 substeps per 1 ms period" in err and len(err.splitlines()) == 1
+    assert err.startswith(f"nsmc: xarm7: {used} rk4 substeps per 1 ms period, a slow run (stiff joint losses;")
+    assert len(err.splitlines()) == 1
     nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 1), xarm7.neutral())  # auto: ROS2, nothing said
     assert capsys.readouterr().err == ""
 

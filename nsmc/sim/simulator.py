@@ -5,8 +5,9 @@ The simulator owns time and the plant. At each control instant t_k it measures t
 limit, and integrates the plant over [t_k, t_k + T] with τ_k held, using ``pin.aba`` on
 the configuration manifold (RK4, ROS2 implicit in the joint losses, or semi-implicit Euler,
 with optional substeps). The plant adds what ``aba`` leaves out: the URDF's viscous damping
-and smoothed dry friction, the payload and the disturbances of the scenario. The step itself is ``nsmc.sim.plant``'s: in C++
-when it can be built there, else in Python, with the same numbers either way.
+and smoothed dry friction, the payload and the disturbances of the scenario. The step itself
+is ``nsmc.sim.plant``'s: in C++ when it can be built there, else in Python, with the same
+numbers either way.
 """
 
 from __future__ import annotations
@@ -120,10 +121,10 @@ def simulate(
     integrator, substeps = choose_integration(robot, q, dt, options)
     if options.integrator == "auto" and integrator not in getattr(plant, "integrators", INTEGRATORS):
         integrator, substeps = choose_integration(robot, q, dt, dataclasses.replace(options, integrator="rk4"))  # a peer
-    if substeps > MANY_SUBSTEPS:
+    if substeps > MANY_SUBSTEPS:  # said before the run: it may take minutes
+        why = "as set" if options.substeps else "stiff joint losses; integrator 'auto' or 'rosenbrock' treats them implicitly"
         print(
-            f"nsmc: {robot.name}: {substeps} {integrator} substeps per {dt * 1e3:g} ms period (stiff joint losses); "
-            "this run will be slow (integrator = 'auto' or 'rosenbrock' treats them implicitly)",
+            f"nsmc: {robot.name}: {substeps} {integrator} substeps per {dt * 1e3:g} ms period, a slow run ({why})",
             file=sys.stderr,
         )
     h = dt / substeps
