@@ -65,6 +65,11 @@ step "nsmc run of a user's file, by path (a copy of a shipped one)"
 nsmc run mine.toml --quiet --no-plots --no-html --out results/mine >mine.txt || { cat mine.txt; fail "nsmc run mine.toml"; }
 [ -s results/mine/metrics.csv ] || fail "nsmc run mine.toml wrote no table"
 
+step "nsmc run --robot ur5: a robot without a file, gains from the model"
+nsmc run --robot ur5 --quiet --no-plots --no-html --write-experiment ur5.toml >robot.txt || { cat robot.txt; fail "nsmc run --robot ur5"; }
+[ -s results/ur5_default/metrics.csv ] && [ -s ur5.toml ] || fail "nsmc run --robot ur5 wrote no table or no experiment file"
+grep -q "^  status *ok" robot.txt || { cat robot.txt; fail "nsmc run --robot ur5: a run was not ok"; }
+
 step "the README's Python snippet"
 sed -n '/^## Python API/,/^```$/p' "$repo/README.md" | sed '1,/^```python$/d;/^```$/,$d' >snippet.py
 [ -s snippet.py ] || fail "no Python snippet found in README.md"

@@ -1,0 +1,90 @@
+"""The robot table of docs/robots.md: every arm through `nsmc run --robot`, gains from the model.
+
+Runs each robot's default experiment in a subprocess (as a user would), reads the results
+folder and prints a Markdown table: n, nq, the command, per law the status, the worst joint's
+RMS Δq and the max Cartesian error over the last 70 %, and the real-time factor; whether the
+NSMC meets the floors (RMS ≤ 1.5e-3 rad per joint, max Cartesian ≤ 2 mm). Takes minutes.
+
+    python tools/robot_table.py [--out DIR] [ROBOT ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+#: (robot argument, extra CLI arguments, developed on it (True) or held out)
+ARMS = [
+    ("planar2", [], True),
+    ("ur5", [], True),
+    ("panda", [], True),
+    ("ur3", [], False),
+    ("ur10", [], False),
+    ("kinova", [], False),
+    ("planar2_vertical", [], False),
+    ("double_pendulum", [], False),
+    ("double_pendulum_continuous", [], False),
+    ("xarm7", [], False),
+    ("z1", [], False),
+]
+FLOORS = (1.5e-3, 2e-3)
+
+
+def run(robot: str, extra: list[str], out: Path) -> tuple[dict, float, str]:
+    folder = out / robot.replace("/", "_")
+    cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", robot, *extra, "--no-plots", "--no-html", "--quiet", "--overwrite"]
+    start = time.perf_counter()
+    done = subprocess.run([*cmd, "--out", str(folder)], capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        return {}, wall, done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit {done.returncode}"
+    runs = {}
+    for label in ("NSMC", "CT"):
+        meta = json.loads((folder / label / "meta.json").read_text())
+        metrics = json.loads((folder / label / "metrics.json").read_text())
+        runs[label] = (meta, metrics)
+    return runs, wall, ""
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("robots", nargs="*", help="default: every arm of the table")
+    parser.add_argument("--out", default="results/robot_table")
+    args = parser.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from nsmc.results.status import run_status
+
+    arms = [a for a in ARMS if not args.robots or a[0] in args.robots]
+    head = "| robot | n | nq | command | set | NSMC status | NSMC RMS Δq [rad] | NSMC max cart [mm] | NSMC RTF | CT status | CT RMS Δq [rad] | CT max cart [mm] | floors (NSMC) | wall [s] |"
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for robot, extra, developed in arms:
+        runs, wall, error = run(robot, extra, Path(args.out))
+        command = f"`nsmc run --robot {robot}{' ' + ' '.join(extra) if extra else ''}`"
+        if error:
+            print(
+                f"| {robot} | | | {command} | {'dev' if developed else 'held out'} | failed: {error} | | | | | | | | {wall:.0f} |",
+                flush=True,
+            )
+            continue
+        cells = []
+        for label in ("NSMC", "CT"):
+            meta, m = runs[label]
+            cells.append((run_status(m), max(m["rms_joint_error"]), m["max_cartesian_error"] * 1e3, m["real_time_factor"]))
+        meta = runs["NSMC"][0]
+        (s1, r1, c1, f1), (s2, r2, c2, _) = cells
+        met = "met" if s1 == "ok" and r1 <= FLOORS[0] and c1 <= FLOORS[1] * 1e3 else "missed"
+        print(
+            f"| {robot} | {meta['robot']['n']} | {meta['robot']['nq']} | {command} | {'dev' if developed else 'held out'} | "
+            f"{s1} | {r1:.2e} | {c1:.3f} | {f1:.1f} | {s2} | {r2:.2e} | {c2:.3f} | {met} | {wall:.0f} |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
