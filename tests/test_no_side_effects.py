@@ -27,7 +27,10 @@ def test_the_matplotlib_backend_is_unchanged_after_importing_every_nsmc_module()
     code = (
         "import importlib, json, matplotlib\n"
         "matplotlib.use('svg')  # a backend nsmc would not pick itself\n"
-        f"for name in {modules!r}:\n    importlib.import_module(name)\n"
+        f"for name in {modules!r}:\n"
+        "    try:\n        importlib.import_module(name)\n"
+        "    except ImportError as exc:  # only the peers' optional extras may be missing\n"
+        "        if not (name.startswith('nsmc.sim.peers.') and 'pip install' in str(exc)):\n            raise\n"
         "import matplotlib.pyplot\n"
         "print(json.dumps([matplotlib.get_backend(), 'fcntl' in __import__('sys').modules]))"
     )
@@ -36,6 +39,7 @@ def test_the_matplotlib_backend_is_unchanged_after_importing_every_nsmc_module()
     backend, fcntl_loaded = json.loads(done.stdout.strip().splitlines()[-1])
     assert backend == "svg"
     assert "fcntl" not in (NSMC / "sim" / "native_build.py").read_text()
+    assert "\nimport fcntl" not in (NSMC / "results" / "claim.py").read_text()  # only inside claim()
     del fcntl_loaded  # other libraries (subprocess, dask) may import fcntl themselves; nsmc does not
 
 

@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -88,6 +87,8 @@ def check_inside(folder: Path, anywhere: bool, source: str) -> None:
 @contextlib.contextmanager
 def claim(folder: Path) -> Iterator[None]:
     """Hold the exclusive claim on ``folder`` (and its ``.partial``/``.interrupted`` siblings) for the block."""
+    import fcntl  # here, not at import: importing nsmc stays portable (the claim itself is POSIX's flock)
+
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True, mode=0o777)
     lock = folder.parent / f".{folder.name}.lock"
