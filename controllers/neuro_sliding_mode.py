@@ -13,7 +13,7 @@
 The law never reads H, C, g or the regressor: the model handed to ``reset`` serves only its
 size n and the manifold operations (⊖ for continuous joints). The Adaline's input vector X
 is one of the named sets below, sized from n at reset. With ``tbg_time`` > 0, α becomes the
-time base generator's α(t) (finite-time convergence by t_g; METHOD.md).
+time base generator's α(t) (finite-time convergence by t_g; docs/method.md).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """End-to-end wall time of ``nsmc run --no-plots --no-html`` (the paper's run) for two source
-trees, alternated, in one script (DECISIONS.md "Before/after speed claims").
+trees, alternated, in one script (min and median of at least 5 alternations, warm caches).
 
     python scripts/run_speed.py OLD_TREE NEW_TREE [--reps 7]
 

@@ -1,4 +1,4 @@
-"""The baselines of METHOD.md: PD + gravity, first-order sliding mode, Slotine–Li adaptive
+"""The baselines of docs/method.md: PD + gravity, first-order sliding mode, Slotine–Li adaptive
 (the law and its simplified variant), computed torque with integral action.
 
 Each law against a hand computation of one step, then closed loop on the paper circle on

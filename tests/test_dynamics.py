@@ -16,7 +16,7 @@ import nsmc
 REPO = Path(__file__).resolve().parents[1]
 CHAIN = REPO / "tests" / "data" / "chain_continuous_prismatic.urdf"
 
-# The paper's arm (METHOD.md): I1, I2 about each link's COM, around the joint axis.
+# The paper's arm (docs/method.md): I1, I2 about each link's COM, around the joint axis.
 M1, M2, L1, LC1, LC2, I1, I2 = 7.19, 1.89, 0.5, 0.19, 0.12, 0.02, 0.016
 G0 = 9.81
 

@@ -201,7 +201,7 @@ def test_scalar_gains_broadcast(planar2):
 
 
 def test_time_base_generator_reaches_its_bound():
-    """With α_c = 0, ẏ = −α(t) y leaves (δ/(1+δ))^α0 of y at t_g (METHOD.md)."""
+    """With α_c = 0, ẏ = −α(t) y leaves (δ/(1+δ))^α0 of y at t_g (docs/method.md)."""
     alpha0, delta, t_g = 3.0, 1e-3, 1.5
     tbg = TimeBaseGenerator(t_g, np.array([alpha0]), np.array([0.0]), delta)
     t = np.linspace(0.0, t_g, 200001)

@@ -1,4 +1,4 @@
-"""The issue's floors, measured on the shipped experiment files with the METHOD.md metrics."""
+"""The issue's floors, measured on the shipped experiment files with the metrics of docs/method.md."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- The paper's 2-DOF planar arm turned into the vertical x-z plane (gravity acts).
-     Parameters from ../shared/METHOD.md (the paper's experiment): m1 = 7.19 kg, m2 = 1.89 kg,
+     Parameters of the paper's experiment (docs/method.md): m1 = 7.19 kg, m2 = 1.89 kg,
      l1 = 0.5 m, l2 = 0.35 m, lc1 = 0.19 m, lc2 = 0.12 m, I1 = 0.02 kg m^2, I2 = 0.016 kg m^2
      (about each link's centre of mass, around the joint axis). The off-axis moments only
      keep the inertia physically valid (triangle inequality); planar motion never excites them.

@@ -2,7 +2,7 @@
 
 ξ(t) = 10r³ − 15r⁴ + 6r⁵ with r = (t − t0)/t_g (ξ = 1 after t_g), and
 α(t) = α0 ξ̇ / (1 − ξ + δ) + α_c. With α_c = 0, ẏ = −α(t) y gives
-y(t_g)/y(t0) = (δ/(1 + δ))^α0 (METHOD.md); α_c keeps position feedback after t_g, where ξ̇ = 0.
+y(t_g)/y(t0) = (δ/(1 + δ))^α0 (docs/method.md); α_c keeps position feedback after t_g, where ξ̇ = 0.
 """
 
 from __future__ import annotations

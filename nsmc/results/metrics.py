@@ -1,4 +1,4 @@
-"""The metrics of METHOD.md, computed from a Result only (same definitions for every law).
+"""The metrics of docs/method.md, computed from a Result only (same definitions for every law).
 
 Over a window [t_a, t_end]: per-joint RMS and max |Δq|; RMS and max Cartesian error;
 settling time; RMS torque per joint and ∫τᵀτ dt; chattering as the total variation of τ per

@@ -1,4 +1,4 @@
-"""Figures of a run (METHOD.md's set) and overlays of several runs, as PNG files.
+"""Figures of a run (the paper's set, docs/paper.md) and overlays of several runs, as PNG files.
 
 Torques (paper figs. 5, 9); end-effector path against its reference (6); joint position and
 velocity errors (7, 11); Cartesian error (8, 10); phase plane Δq̇ against Δq (12).

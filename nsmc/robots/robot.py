@@ -51,7 +51,7 @@ class CatalogueEntry:
 
 #: example-robot-data robots that are fixed-base arms (or become one by locking joints).
 #: The files are resolved from the installed package, which ships no loader of its own
-#: for every version (DESIGN.md), so the table lives here.
+#: for every version, so the table lives here.
 EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
     "double_pendulum": CatalogueEntry("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
     "double_pendulum_continuous": CatalogueEntry("double_pendulum_description/urdf/double_pendulum_continuous.urdf", "link2"),
