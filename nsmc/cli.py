@@ -143,6 +143,9 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
+        if run.result is not None and run.result.meta.get("gains_from_model"):
+            gains = ", ".join(f"{k} = {v}" for k, v in run.result.meta["gains_from_model"].items())
+            print(f"  {run.label}: gains from the model: {gains}")
     if interrupted:
         print(
             f"nsmc: interrupted while writing; every finished run is saved in {folder} (figures may be missing)", file=sys.stderr
@@ -273,28 +276,41 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_gains(args: argparse.Namespace) -> int:
-    """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML."""
-    from nsmc.control.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
-    from nsmc.sim.scenario import per_dof
-    from nsmc.studies.experiment import load_experiment
+    """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML:
+    complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
+    import numpy as np
 
-    experiment = load_experiment(Path(args.experiment))
+    from nsmc.control import auto_gains
+    from nsmc.control.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
+    from nsmc.control.registry import controller_class
+    from nsmc.sim.nominal import nominal_robot
+    from nsmc.sim.scenario import per_dof
+    from nsmc.studies.experiment import find_experiment, load_experiment
+
+    experiment = load_experiment(find_experiment(args.experiment))
     robot = experiment.robot
+    ref = experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
 
     def poles(option: str, text: str):
         values = [float(x) for x in text.split(",")]
         return per_dof(values if len(values) > 1 else values[0], robot.n, option, 0.0)
 
-    try:
-        alpha, omega = poles("--alpha", args.alpha), poles("--omega", args.omega)
-    except ValueError:
-        raise NsmcError(f"--alpha and --omega take a number or {robot.n} comma-separated numbers [1/s]") from None
-    # q_d(0) alone: two periods of reference give it without the whole circle's IK
-    q0 = dataclasses.replace(experiment, duration=2 * experiment.dt).reference().q[0]
+    if (args.alpha is None) != (args.omega is None):
+        raise NsmcError("give both --alpha and --omega, or neither (the poles from the model)")
+    if args.alpha is None:
+        alpha, omega = (per_dof(x, robot.n, "pole", 0.0) for x in auto_gains.poles(robot, ref.q[0], experiment.dt))
+        where = f"from the model (rho T = {auto_gains.RHO_T}, omega / alpha = {auto_gains.POLE_RATIO:g})"
+    else:
+        try:
+            alpha, omega = poles("--alpha", args.alpha), poles("--omega", args.omega)
+        except ValueError:
+            raise NsmcError(f"--alpha and --omega take a number or {robot.n} comma-separated numbers [1/s]") from None
+        where = "as given"
     names = [x.strip() for x in args.controllers.split(",")] if args.controllers else None
-    print(f"# matched gains for {robot.name} at q_d(0) of {args.experiment}: poles -alpha and -omega per joint")
-    print(f"# alpha = {alpha.tolist()} 1/s, omega = {omega.tolist()} 1/s (omega T should stay <= 0.7)")
-    rho_t = velocity_loop_rate(robot, q0, omega) * experiment.dt
+    print(f"# matched gains for {robot.name} at q_d(0) of {args.experiment}: poles -alpha and -omega per joint, {where}")
+    print(f"# alpha = {[round(x, 6) for x in alpha.tolist()]} 1/s, omega = {[round(x, 6) for x in omega.tolist()]} 1/s")
+    rho_t = velocity_loop_rate(robot, ref.q[0], omega) * experiment.dt
     print(
         f"# coupled velocity loop: rho T = lambda_max(H^-1 K_d) T = {rho_t:.3g} (runs measured were stable up to {STABLE_RHO_T})"
     )
@@ -302,7 +318,30 @@ def cmd_gains(args: argparse.Namespace) -> int:
         print(
             f"# warning: rho T = {rho_t:.3g} > {STABLE_RHO_T}: the joints' coupling makes this velocity loop faster than any omega; lower omega"
         )
-    for name, params in matched_gains(robot, q0, alpha, omega, names).items():
+    for spec in experiment.controllers:  # the file's own NSMC learning rates against the sampled loop's bound
+        if spec.name != "neuro_sliding_mode" or spec.auto:
+            continue
+        law = controller_class(spec.name)(**spec.params)
+        known = nominal_robot(robot, spec.nominal)
+        ratio = auto_gains.learning_rate_ratio(law, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
+        print(
+            f"# '{spec.label}': Gamma_j X^2 T / K_d,j = {[float(f'{x:.3g}') for x in ratio]} (the sampled loop is stable below 1)"
+        )
+        if ratio.max() > 1:
+            joints = [int(j) + 1 for j in (ratio > 1).nonzero()[0]]
+            print(
+                f"# warning: '{spec.label}': Gamma_j X^2 T > K_d,j on joint(s) {joints} at the run's largest |X| (its first"
+                " sample): the sampled loop is unstable while |X| stays that large (brief excursions survived in the runs"
+                " measured; Gamma sized on the reference alone diverged)"
+            )
+    for name, params in matched_gains(robot, ref.q[0], alpha, omega, names).items():
+        if name == "neuro_sliding_mode":
+            kd = np.maximum(np.asarray(params["kd"]), robot.damping / 2)
+            params["kd"] = kd.tolist()
+            params["ki"] = [auto_gains.SIGN_GAIN] * robot.n
+            law = controller_class(name)(**params)
+            x2 = auto_gains.run_input_size(law, robot, ref.q, ref.v, ref.a, q0, v0)
+            params["gamma"] = auto_gains.learning_rate(kd, x2, experiment.dt).tolist()
         print(f'\n[[controllers]]\nname = "{name}"')
         for key, value in params.items():
             print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
@@ -424,8 +463,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")
     p.add_argument("experiment", help="experiment TOML: its robot, and its reference's start q_d(0) where H(q) is taken")
-    p.add_argument("--alpha", required=True, help="position-error pole alpha [1/s]: one number or one per joint (a,b,...)")
-    p.add_argument("--omega", required=True, help="velocity-loop pole omega [1/s]: one number or one per joint")
+    p.add_argument("--alpha", help="position-error pole alpha [1/s]: one number or one per joint (default: from the model)")
+    p.add_argument("--omega", help="velocity-loop pole omega [1/s]: one number or one per joint (default: from the model)")
     p.add_argument("--controllers", help="comma-separated controller names (default: every registered one)")
     p.set_defaults(func=cmd_gains)
 

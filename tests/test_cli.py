@@ -381,7 +381,10 @@ def test_gains_warns_when_the_coupled_velocity_loop_is_too_fast():
     proc = nsmc("gains", xarm7, "--alpha", "5", "--omega", "70", "--controllers", "neuro_sliding_mode")
     assert proc.returncode == 0, proc.stderr
     assert "# warning: rho T = 1.3 > 0.9" in proc.stdout
-    assert "warning" not in nsmc("gains", xarm7, "--alpha", "5", "--omega", "35").stdout
+    calm = nsmc("gains", xarm7, "--alpha", "5", "--omega", "35").stdout
+    assert "warning: rho T" not in calm and "# coupled velocity loop: rho T" in calm
+    # the file's own Γ = 10 is over the learning-rate bound on the light wrist at the start
+    assert "warning: 'NSMC': Gamma_j X^2 T > K_d,j on joint(s) [5, 6, 7]" in calm
 
 
 def test_view_refuses_a_case_study_before_running(tmp_path):

@@ -112,3 +112,77 @@ def test_load_experiment_reads_a_written_default(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text(dx.to_toml(dx.build_doc("planar2", duration=0.5)))
     assert load_experiment(path).robot.name == "planar2"
+
+
+AUTO = """
+name = "auto"
+[robot]
+name = "planar2"
+[reference]
+kind = "circle"
+preset = "paper"
+posture = [-0.5, 1.5]
+[simulation]
+duration = 2.0
+dt = 0.001
+[initial]
+offset = 0.1
+[metrics]
+t_start = 1.0   # in [0.5, 1] s joint 1's torque varies by 0.07 N m only: K_i's ripple is 13 % of it
+[[controllers]]
+name = "neuro_sliding_mode"
+label = "auto"
+gains = "auto"
+[[controllers]]
+name = "neuro_sliding_mode"
+label = "kd given"
+gains = "auto"
+kd = [30.0, 1.8]
+[[controllers]]
+name = "computed_torque"
+label = "no gains"
+[[controllers]]
+name = "computed_torque"
+label = "some gains"
+kp = 400.0
+"""
+
+
+def test_gains_auto_and_entries_without_gains_get_gains_from_the_model(tmp_path):
+    path = tmp_path / "auto.toml"
+    path.write_text(AUTO)
+    experiment = load_experiment(path)
+    assert [spec.auto for spec in experiment.controllers] == [True, True, True, False]
+    ref = experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    runs = {run.label: run for run in run_experiment(experiment)}
+    assert all(run_status(r.metrics, r.error) == "ok" for r in runs.values())
+    expected = auto_gains.resolve("neuro_sliding_mode", experiment.robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    assert runs["auto"].result.meta["gains_from_model"] == expected
+    assert runs["auto"].result.meta["controller"]["gamma"] == expected["gamma"]
+    # a given K_d is kept, and Γ_j is sized for it (the bound Γ_j X² T < K_d,j)
+    given = runs["kd given"].result.meta
+    assert given["controller"]["kd"] == [30.0, 1.8] and "kd" not in given["gains_from_model"]
+    assert given["gains_from_model"]["gamma"] != expected["gamma"]
+    assert "gains_from_model" not in runs["some gains"].result.meta  # some gains, no gains = "auto": the law's defaults
+    assert runs["no gains"].result.meta["controller"]["kp"] == runs["no gains"].result.meta["gains_from_model"]["kp"]
+
+
+def test_gains_other_than_auto_are_refused(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(AUTO.replace('gains = "auto"', 'gains = "manual"', 1))
+    with pytest.raises(nsmc.NsmcError, match=r'bad.toml: \[\[controllers\]\] entry 1: gains must be "auto"'):
+        load_experiment(path)
+
+
+def test_nsmc_gains_prints_complete_blocks_and_warns_above_the_bound():
+    done = subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", "gains", "paper_theorem1", "--controllers", "neuro_sliding_mode"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    block = tomllib.loads(done.stdout.split("[[controllers]]", 1)[1].join(["", ""]).replace("#", "# "))
+    assert set(block) == {"name", "alpha", "kd", "ki", "gamma"}
+    # Table 1's Γ = 10 on the light joint 2 exceeds the bound at the start (docs/robots.md)
+    assert "warning: 'NSMC (Theorem 1)': Gamma_j X^2 T > K_d,j on joint(s) [2]" in done.stdout

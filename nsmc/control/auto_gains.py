@@ -84,13 +84,17 @@ def largest_input(
 SIGN_GAIN = 0.03
 
 
-def resolve(name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q0, v0, dt: float) -> dict:
+def resolve(
+    name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q0, v0, dt: float, given: dict | None = None
+) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives,
     K_d ≥ D/2 on damped joints, and for the NSMC K_i and Γ_j from the bound above.
 
     Args:
         q_d, v_d, a_d: the reference's samples (rows: time); q0, v0: the start state; dt: T [s].
-    Returns: the law's parameters as plain floats and lists (TOML-ready).
+        given: parameters the entry gives itself; they are kept, and the NSMC's Γ_j is sized
+            for them (its bound depends on K_d, α and the input set).
+    Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     from nsmc.control.registry import controller_class
 
@@ -101,10 +105,28 @@ def resolve(name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.n
     gains = {key: np.broadcast_to(np.asarray(value, float), (robot.n,)).copy() for key, value in rule.items()}
     if "kd" in gains:
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
+    given = dict(given or {})
     if name == "neuro_sliding_mode":
         gains["ki"] = np.full(robot.n, SIGN_GAIN)
-        law = cls(**{k: list(v) for k, v in gains.items()})
-        first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))
-        x2 = largest_input(law.inputs, q_d, v_d, a_d, first)
-        gains["gamma"] = learning_rate(gains["kd"], x2, dt)
-    return {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
+        if "gamma" not in given:
+            law = cls(**{**{k: list(v) for k, v in gains.items()}, **given})
+            kd = law.resolve_gains(law.params, robot.n)["kd"]
+            gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
+    out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
+    return {**out, **given}
+
+
+def run_input_size(law, robot: Robot, q_d, v_d, a_d, q0, v0) -> float:
+    """X² of ``learning_rate``: the largest |X|² an NSMC ``law`` (its input set, α, k, ...) sees
+    on this reference from (q0, v0): along the reference and at its first sample."""
+    first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))
+    return largest_input(law.inputs, q_d, v_d, a_d, first)
+
+
+def learning_rate_ratio(law, robot: Robot, q_d, v_d, a_d, q0, v0, dt: float) -> np.ndarray:
+    """Per neuron, Γ_j X² T / K_d,j of an NSMC ``law``: the sampled loop is stable below 1."""
+    x2 = run_input_size(law, robot, q_d, v_d, a_d, q0, v0)
+    gains = law.resolve_gains(law.params, robot.n)
+    kd = gains["kd"] * (np.diag(joint_inertia(robot, q0)) if law.params.inertia_scaling else 1.0)
+    gamma = gains["gamma"] * (np.diag(joint_inertia(robot, q0)) if law.params.inertia_scaling else 1.0)
+    return gamma * x2 * dt / kd

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from nsmc.control.auto_gains import resolve
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
 from nsmc.results.metrics import MetricOptions, compute_metrics
@@ -99,7 +100,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
     "output": {"folder": (str,)},
 }
 #: keys of a [[controllers]] entry besides the law's own parameters.
-CONTROLLER_KEYS = ("name", "label", "nominal")
+CONTROLLER_KEYS = ("name", "label", "nominal", "gains")
 REFERENCE_KINDS = ("circle", "quintic", "multisine")
 PRESETS = {"paper": PAPER_CIRCLE}
 
@@ -112,6 +113,9 @@ class ControllerSpec:
     label: str
     params: dict[str, Any]
     nominal: str | dict = "exact"
+    #: gains from the model (``gains = "auto"``, or an entry that gives no gain at all): the
+    #: gains the entry does not give are resolved at run time by ``nsmc.control.auto_gains``
+    auto: bool = False
 
 
 @dataclasses.dataclass
@@ -372,16 +376,21 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         if not isinstance(entry, dict) or "name" not in entry:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} needs a name")
         params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
+        if entry.get("gains", "auto") != "auto":
+            raise BadExperimentFile(
+                f'{path}: [[controllers]] entry {i + 1}: gains must be "auto" (gains from the model), got {entry["gains"]!r}'
+            )
         try:
             cls = controller_class(entry["name"])
-            cls.resolve_gains(cls.make_params(params), robot.n)  # lengths and signs, before any run
+            given = cls.resolve_gains(cls.make_params(params), robot.n)  # lengths and signs, before any run
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
+        auto = "gains" in entry or not set(given) & set(params)
         label = entry.get("label", entry["name"])
         if label in labels:
             raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
         labels.add(label)
-        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", "exact")))
+        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", "exact"), auto))
         try:
             nominal_robot(robot, specs[-1].nominal)
         except NsmcError as exc:
@@ -483,8 +492,13 @@ def run_experiment(
     q0, v0 = experiment.initial_state(ref)
     runs = []
     for i, spec in enumerate(experiment.controllers):
-        controller = controller_class(spec.name)(**spec.params)
         known = nominal_robot(experiment.robot, spec.nominal)
+        params, from_model = spec.params, {}
+        if spec.auto:  # from the nominal model at q_d(0), read once: the loop stays as model-free as the law
+            resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params)
+            from_model = {k: v for k, v in resolved.items() if k not in params}
+            params = {**from_model, **params}
+        controller = controller_class(spec.name)(**params)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
         try:
             try:
@@ -505,6 +519,8 @@ def run_experiment(
             except SimulationDiverged as exc:
                 result, error = exc.result, str(exc)
             result.meta.update({"label": spec.label, "experiment": experiment.name, "nominal": spec.nominal})
+            if spec.auto:
+                result.meta["gains_from_model"] = from_model
             metrics = compute_metrics(result, experiment.metric_options)
         except KeyboardInterrupt:  # also between runs, in the metrics: the finished runs are kept
             raise RunsInterrupted(runs, [s.label for s in experiment.controllers[i:]]) from None
