@@ -3,13 +3,13 @@
 The same rule for every arm, so that a robot nobody tuned for is judged as the shipped ones:
 
 - a posture away from joint limits and singularities: among the middle of every joint's range
-  and seeded draws from the middle half of each range, the one whose end effector moves best
-  in the horizontal plane (the largest smallest singular value of the x-y rows of its
-  translational Jacobian);
+  and seeded draws from the middle half of each range, those within half of the best
+  dexterity (``postures``), least coupled first;
 - a horizontal Cartesian circle through the end effector at that posture, of radius 10 % of
   the arm's reach there (the distance from the first moving joint to the end effector), at
-  least 0.05 m, one revolution per 2.5 s; where no circle is reachable (inverse kinematics
-  fails, or the arm cannot move horizontally), a joint multisine of the same period;
+  least 0.05 m, one revolution per 2.5 s; the next posture where the inverse kinematics
+  fails (``TRIES`` of them), and a joint multisine of the same period where none works or the
+  arm cannot move horizontally;
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
 - the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``).
