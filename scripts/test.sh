@@ -1,23 +1,65 @@
 #!/usr/bin/env bash
-# The README's test command after its install step: the test suite, then what an editable
-# install cannot show: the wheel, installed with its core dependencies only into a fresh venv
-# outside the checkout, running from another directory (shipped robots, experiments by name,
-# the laws under nsmc.controllers, the native build from the shipped source, the README's
-# Python snippet). Run from anywhere, with the venv that has nsmc[test] active.
+# The README's test command after its install step: the test suite, the docs site, the examples,
+# the type check, then what an editable install cannot show: the wheel, installed with its core
+# dependencies only into a fresh venv outside the checkout, running from another directory
+# (shipped robots, experiments by name, the laws under nsmc.controllers, the native build from
+# the shipped source, the README's Python snippet). Run from anywhere, with the venv that has
+# nsmc[test] active.
 #
-#   scripts/test.sh            the suite, then the wheel smoke test
-#   scripts/test.sh --wheel    the wheel smoke test only
+#   scripts/test.sh                  every stage: pytest docs examples types wheel
+#   scripts/test.sh STAGE...         those stages only, e.g. `scripts/test.sh docs types`
+#   scripts/test.sh --wheel          the wheel smoke test only (same as `scripts/test.sh wheel`)
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 python="${PYTHON:-python}"
 
-if [ "${1:-}" != "--wheel" ]; then
+stages=("$@")
+[ ${#stages[@]} -eq 0 ] && stages=(pytest docs examples types wheel)
+[ "${stages[0]}" = "--wheel" ] && stages=(wheel)
+for s in "${stages[@]}"; do
+    case "$s" in pytest | docs | examples | types | wheel) ;; *) echo "scripts/test.sh: unknown stage '$s' (pytest, docs, examples, types, wheel)" >&2; exit 2 ;; esac
+done
+wants() { [[ " ${stages[*]} " == *" $1 "* ]]; }
+
+work="$(mktemp -d "${TMPDIR:-/tmp}/nsmc-test.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+
+if wants pytest; then
     echo "== pytest"
     (cd "$repo" && "$python" -m pytest -q)
 fi
 
-work="$(mktemp -d "${TMPDIR:-/tmp}/nsmc-wheel.XXXXXX")"
-trap 'rm -rf "$work"' EXIT
+if wants docs; then
+    # warnings are errors: a broken link, a missing anchor, a page left out of the nav
+    echo "== docs: mkdocs build --strict"
+    (cd "$repo" && "$python" -m mkdocs build --strict --quiet --site-dir "$work/site")
+    [ -s "$work/site/index.html" ] || { echo "scripts/test.sh: mkdocs wrote no index.html" >&2; exit 1; }
+fi
+
+if wants examples; then
+    # from a scratch folder, with a scratch cache: the examples write nothing into the checkout or ~/.cache
+    echo "== examples"
+    mkdir -p "$work/examples"
+    (
+        cd "$work/examples"
+        export NSMC_CACHE_DIR="$work/examples/cache" MPLBACKEND=Agg
+        "$python" "$repo/examples/compare_nsmc_ct.py" script --duration 3
+        for f in NSMC/arrays.npz computed_torque/metrics.json cartesian_error.png replay.html; do
+            [ -s "script/$f" ] || { echo "scripts/test.sh: examples/compare_nsmc_ct.py wrote no $f" >&2; exit 1; }
+        done
+        "$python" "$repo/scripts/run_notebook.py" "$repo/examples/quickstart.ipynb" "$work/examples"
+        for f in NSMC/arrays.npz computed_torque/metrics.json cartesian_error.png replay.html; do
+            [ -s "results/quickstart/$f" ] || { echo "scripts/test.sh: examples/quickstart.ipynb wrote no $f" >&2; exit 1; }
+        done
+    )
+fi
+
+if wants types; then
+    echo "== types: mypy (configuration in pyproject.toml)"
+    (cd "$repo" && "$python" -m mypy)
+fi
+
+wants wheel || exit 0
 step() { echo "== wheel: $*"; }
 fail() { echo "scripts/test.sh: wheel smoke test failed: $*" >&2; exit 1; }
 
