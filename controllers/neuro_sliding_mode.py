@@ -29,6 +29,9 @@ from nsmc.control.tbg import TimeBaseGenerator
 from nsmc.errors import BadParameter
 from nsmc.robots.robot import Robot
 
+#: stands for a block of X left out of the input set (never concatenated)
+_NO_BLOCK = np.zeros(0)
+
 #: Named Adaline input sets and the blocks of n values each is made of.
 INPUT_SETS = {
     "eq24": ("q", "v", "v_r", "a_cont"),  # the paper's eq. (24), 4n inputs
@@ -153,9 +156,9 @@ class NeuroSlidingMode(Controller):
 
     def inputs(self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_cont: np.ndarray) -> np.ndarray:
         """The Adaline's input vector X for the chosen set (q in tangent coordinates)."""
-        q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else None
         if self._eq24_only:  # eq. (24)'s set without extras: no list to build
-            return np.concatenate((q_t, v, v_r, a_cont))
+            return np.concatenate((pin.difference(self.model, self.origin, q), v, v_r, a_cont))
+        q_t = pin.difference(self.model, self.origin, q) if "q" in self.blocks else _NO_BLOCK
         values = (q_t, v, v_r, a_cont)
         friction = [np.tanh(v_r / self.friction_velocity)] if self.friction_velocity is not None else []
         return np.concatenate([values[i] for i in self._block_index] + friction + list(self._bias))
@@ -168,6 +171,7 @@ class NeuroSlidingMode(Controller):
         """
         self.reset(robot, 0.0, q0, v0, ref0)
         self.compute(0.0, q0, v0, ref0)
+        assert self._pending is not None  # compute() leaves the step's (t, sign S_q, X, S_r) pending
         x = self._pending[2].copy()
         self.reset(robot, 0.0, q0, v0, ref0)
         return x

@@ -11,6 +11,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from nsmc.errors import NsmcError, RunsInterrupted
 
@@ -246,7 +247,7 @@ def _run_ablation(path: Path, doc: dict, text: str, args: argparse.Namespace) ->
     ensure_free(folder, args.overwrite)
     _prepare_native()
     wall = time.perf_counter()
-    holder = {}
+    holder: dict[str, Any] = {}
 
     def fill(tmp: Path) -> None:
         (tmp / "ablation.toml").write_text(text)

@@ -24,6 +24,7 @@ and at the first sample, where Ṡ_d = −k S(t₀) is largest (the start offset
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -103,7 +104,7 @@ def resolve(name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.n
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
     if name == "neuro_sliding_mode":
         gains["ki"] = np.full(robot.n, SIGN_GAIN)
-        law = cls(**{k: list(v) for k, v in gains.items()})
+        law: Any = cls(**{k: list(v) for k, v in gains.items()})  # the NSMC's first_input and inputs, not Controller's
         first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))
         x2 = largest_input(law.inputs, q_d, v_d, a_d, first)
         gains["gamma"] = learning_rate(gains["kd"], x2, dt)

@@ -53,7 +53,7 @@ def write_folder(folder: Path, fill: Callable[[Path], None], overwrite: bool = F
     return folder
 
 
-def write_file(path: Path, write: Callable[[Path], None]) -> Path:
+def write_file(path: Path, write: Callable[[Path], object]) -> Path:  # its return value is ignored
     """Create or replace the file ``path`` atomically: ``write(tmp)`` writes it under a
     temporary name beside it (unique to this process and thread), which is then renamed onto
     ``path``. A reader sees the old file or the whole new one; if ``write`` fails, the

@@ -69,7 +69,8 @@ def plant_module() -> ModuleType | None:
     try:
         path = _target()
     except NativeUnavailable as reason:
-        return _unavailable(reason)
+        _unavailable(reason)
+        return None
     if not path.exists():
         print(
             "nsmc: the native plant step is not built yet; using the Python step (same results, slower); "
@@ -80,7 +81,8 @@ def plant_module() -> ModuleType | None:
     try:
         return _load(path)
     except NativeUnavailable as reason:
-        return _unavailable(f"{reason}; `nsmc build --force` rebuilds it")
+        _unavailable(f"{reason}; `nsmc build --force` rebuilds it")
+        return None
 
 
 def prepare() -> ModuleType | None:
@@ -95,13 +97,13 @@ def prepare() -> ModuleType | None:
         except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
             build(force=True)
     except NativeUnavailable as reason:
-        return _unavailable(reason)
+        _unavailable(reason)
+        return None
     return plant_module()
 
 
 def _unavailable(reason: object) -> None:
     print(f"nsmc: native plant step unavailable ({reason}); using the Python step (same results, slower)", file=sys.stderr)
-    return None
 
 
 def built() -> Path | None:
@@ -204,6 +206,8 @@ def build(force: bool = False) -> Path:
 def _load(path: Path) -> ModuleType:
     loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
     spec = importlib.util.spec_from_file_location(MODULE, path, loader=loader)
+    if spec is None:
+        raise NativeUnavailable(f"cannot load {path}: not an extension module")
     try:
         module = importlib.util.module_from_spec(spec)  # dlopen happens here
         loader.exec_module(module)

@@ -98,7 +98,7 @@ class Plant:
     ``integrators``, where it has them, are those "auto" may choose for it.
     """
 
-    integrators = INTEGRATORS
+    integrators: tuple[str, ...] = INTEGRATORS
 
     def __init__(self, robot: Robot, scenario: Scenario, options: SimOptions) -> None:
         self.robot = robot
@@ -113,7 +113,8 @@ class Plant:
         # per stage (τ − 0·q̇ = τ exactly), a third of a microsecond each.
         self.lossless = self.friction is None and not np.any(self.damping)
         self.friction_slope = None if self.friction is None else self.friction / self.v_smooth  # F / v_s
-        self._factors_h, self._factors = None, (np.zeros(0),)
+        self._factors_h: float | None = None
+        self._factors: tuple[np.ndarray, ...] = (np.zeros(0),)
         self._bind()
 
     def _bind(self) -> None:
@@ -175,13 +176,13 @@ class Plant:
         """
         model, data, aba, integrate = self.implicit_model, self.data, pin.aba, pin.integrate
         gh = ROS2_GAMMA * h
-        damping, friction = self.damping, self.friction
-        if friction is None:
+        damping, friction, slope = self.damping, self.friction, self.friction_slope
+        if friction is None or slope is None:  # both None or neither (__init__)
             losses, jac = damping * v, damping
         else:
             t = np.tanh(v / self.v_smooth)
             losses = damping * v + friction * t
-            jac = damping + self.friction_slope * (1.0 - t * t)
+            jac = damping + slope * (1.0 - t * t)
         model.armature = self.armature + gh * jac
         k1_v = aba(model, data, q, v, tau - losses)
         k1_q = v + gh * k1_v
@@ -256,7 +257,8 @@ class NativePlant(Plant):
     def __init__(self, robot: Robot, scenario: Scenario, options: SimOptions, module) -> None:
         self._stepper = module.Stepper.__new__(module.Stepper)
         super().__init__(robot, scenario, options)
-        self.step = self._stepper.step  # (q, v, tau, h, integrator[, substeps]) -> (q, v)
+        # (q, v, tau, h, integrator[, substeps]) -> (q, v): the C++ method replaces the Python one per instance
+        self.step = self._stepper.step  # type: ignore[method-assign]
 
     def _bind(self) -> None:
         super()._bind()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -27,7 +28,7 @@ PLANES = {
 }
 
 #: The paper's task: radius 0.1 m, one revolution per 2.5 s, centred at (0.55, 0) m.
-PAPER_CIRCLE = {"centre": (0.55, 0.0, 0.0), "radius": 0.1, "period": 2.5, "plane": "xy"}
+PAPER_CIRCLE: dict[str, Any] = {"centre": (0.55, 0.0, 0.0), "radius": 0.1, "period": 2.5, "plane": "xy"}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

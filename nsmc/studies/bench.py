@@ -32,6 +32,7 @@ import time
 import tracemalloc
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -219,7 +220,7 @@ def _law(setup: Setup, controller: str) -> Controller:
     return controller_class(name)(**params)
 
 
-def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: object) -> float:
+def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: Any) -> float:  # Any: the plants are duck-typed
     """CPU µs per control step of the plant's own dynamics calls alone, on the run's states.
 
     Each plant's calls are made the way it makes them: the native plant's ``aba`` from C++,

@@ -91,7 +91,7 @@ def replay_live(scene: Scene, rate: float = 1.0, loops: int = 0, clock: Callable
     played = 0
     while loops == 0 or played < loops:
         start = clock()
-        trails = {id(t): [] for t in scene.tracks}
+        trails: dict[int, list[np.ndarray]] = {id(t): [] for t in scene.tracks}
         for track in scene.tracks:
             scene.draw_trail(track, np.zeros((0, 3)))
         while True:

@@ -16,13 +16,14 @@ import struct
 from collections.abc import Sequence
 from pathlib import Path
 
+import meshcat
 import umsgpack
 
 from nsmc.results.output import write_file
 from nsmc.viewer import legend
 from nsmc.viewer.scene import FPS, Scene, Track, tracks_for
 
-_VIEWER_JS = Path(__import__("meshcat").__file__).parent / "viewer" / "dist" / "main.min.js"
+_VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
 
 
 class RecordingWindow:

@@ -138,7 +138,7 @@ def visual_model(robot: Robot) -> tuple[pin.GeometryModel, list[str]]:
 def _material(colour: str | None, rgba: np.ndarray, ghost: bool):
     import meshcat.geometry as mg
 
-    if ghost:
+    if ghost and colour is not None:  # a ghost always has its run's colour (tracks_for)
         # depthWrite off: overlapping ghosts blend instead of striping each other (z-fighting).
         return mg.MeshPhongMaterial(color=_hex_int(colour), opacity=GHOST_OPACITY, transparent=True, depthWrite=False)
     r, g, b, a = (float(x) for x in rgba)
@@ -187,6 +187,8 @@ def _meshcat_object(obj: pin.GeometryObject, colour: str | None, robot: Robot, w
 
 
 def _checked(path: Path, robot: Robot) -> MeshCheck:
+    if robot.urdf_path is None:  # a model handed over in memory: the mesh rule has no folder to check against
+        raise NsmcError(f"{robot.name} has no URDF file to check the mesh against")
     checked = check_mesh(str(path), robot.urdf_path, robot.package_dirs)
     if checked.path is None:
         raise NsmcError(checked.problem)

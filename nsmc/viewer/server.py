@@ -52,7 +52,7 @@ class MeshcatServer:
         self.zmq_url = ""
         self.web_url = ""
         self.web_port = 0
-        self._log = None
+        self._log: tempfile.TemporaryDirectory[str] | None = None
 
     @property
     def pid(self) -> int:
@@ -157,6 +157,8 @@ def _read_lines(proc: subprocess.Popen, count: int, timeout: float) -> list[str]
     # os.read, not readline: a buffered readline may swallow the next line too, and the
     # selector would then wait for bytes that already arrived.
     buffer = b""
+    if proc.stdout is None:
+        raise ValueError("_read_lines needs a child started with stdout=subprocess.PIPE")
     fd = proc.stdout.fileno()
     deadline = time.monotonic() + timeout
     with selectors.DefaultSelector() as sel:

@@ -35,7 +35,7 @@ def mujoco_model(robot: Robot) -> mujoco.MjModel:
             for element in link.findall(tag):
                 link.remove(element)
     for joint in root.iter("joint"):
-        name = joint.get("name")
+        name = joint.get("name", "")  # URDF joints are named; "" matches no locked joint
         if name in robot.locked:
             if robot.locked[name] != 0.0:
                 raise BadParameter(

@@ -289,8 +289,7 @@ def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Na
             )
             sys.stdout.flush()
             outcome = run_sweep(sweep, folder, client, progress)
-    except KeyboardInterrupt as exc:
-        outcome = getattr(exc, "outcome", None)
+    except KeyboardInterrupt:
         done = len([p for p in sweep.points if p.hash in store.done()])
         print(f"\ninterrupted: {done} of {len(sweep.points)} points stored in {folder}; rerun the same command to resume")
         return 130

@@ -255,6 +255,7 @@ def _grid_values(key: str, spec: Any, path: Path) -> list[Any]:
     start, stop = float(spec["start"]), float(spec["stop"])
     if not (np.isfinite(start) and np.isfinite(stop)):
         raise BadExperimentFile(f"{path}: {where} start and stop must be finite, got {spec}")
+    values: np.ndarray
     if "num" in spec:
         if not 1 <= spec["num"] <= MAX_POINTS:
             raise BadExperimentFile(f"{path}: {where} num must be from 1 to {MAX_POINTS}, got {spec['num']}")
