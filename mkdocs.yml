@@ -29,3 +29,4 @@ nav:
   - Bench table: bench.md
   - Viewer: viewer.md
   - Hardening: hardening.md
+  - Experiment files: experiment-files.md

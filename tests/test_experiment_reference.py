@@ -1,0 +1,37 @@
+"""docs/experiment-files.md is what tools/experiment_reference.py makes from the parser's schema."""
+
+from __future__ import annotations
+
+import runpy
+from pathlib import Path
+
+from nsmc.studies.experiment import SCHEMA
+
+TOOL = Path(__file__).resolve().parent.parent / "tools" / "experiment_reference.py"
+
+
+def _generator() -> dict:
+    return runpy.run_path(str(TOOL))
+
+
+def test_the_page_is_what_the_code_gives():
+    gen = _generator()
+    assert gen["PAGE"].read_text(encoding="utf-8") == gen["page"](), "run python tools/experiment_reference.py"
+
+
+def _section(text: str, title: str) -> str:
+    return text.split(f"\n## {title}\n")[1].split("\n## ")[0]
+
+
+def test_every_key_of_every_table_is_on_the_page():
+    gen = _generator()
+    text = gen["page"]()
+    for table, keys in SCHEMA.items():
+        section = _section(text, gen["_table_title"](table))
+        for key in keys:
+            assert f"| `{key}` |" in section, (table, key)
+
+
+def test_a_dataclass_default_is_shown():
+    payload = _section(_generator()["page"](), "`[scenario.payload]`")
+    assert "| `mass` | number | required |" in payload and "| `t_on` | number | `0.0` |" in payload
