@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# The README's test command after its install step: the test suite, the docs site, the examples,
-# the type check, then what an editable install cannot show: the wheel, installed with its core
-# dependencies only into a fresh venv outside the checkout, running from another directory
-# (shipped robots, experiments by name, the laws under nsmc.controllers, the native build from
-# the shipped source, the README's Python snippet). Run from anywhere, with the venv that has
-# nsmc[test] active.
+# The README's test command after its install step: the test suite, the docs site (mkdocs
+# --strict), the examples (the script and the notebook), what an editable install cannot show
+# (the wheel, installed with its core dependencies only into a fresh venv outside the checkout,
+# running from another directory: shipped robots, experiments by name, the laws under
+# nsmc.controllers, the native build from the shipped source, the README's Python snippet), and
+# last the type check (mypy). Run from anywhere, with the venv that has nsmc[test] active.
 #
-#   scripts/test.sh                  every stage: pytest docs examples types wheel
+#   scripts/test.sh                  every stage: pytest docs examples wheel types
 #   scripts/test.sh STAGE...         those stages only, e.g. `scripts/test.sh docs types`
 #   scripts/test.sh --wheel          the wheel smoke test only (same as `scripts/test.sh wheel`)
 set -euo pipefail
@@ -14,7 +14,7 @@ repo="$(cd "$(dirname "$0")/.." && pwd)"
 python="${PYTHON:-python}"
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(pytest docs examples types wheel)
+[ ${#stages[@]} -eq 0 ] && stages=(pytest docs examples wheel types)
 [ "${stages[0]}" = "--wheel" ] && stages=(wheel)
 for s in "${stages[@]}"; do
     case "$s" in pytest | docs | examples | types | wheel) ;; *) echo "scripts/test.sh: unknown stage '$s' (pytest, docs, examples, types, wheel)" >&2; exit 2 ;; esac
@@ -54,12 +54,8 @@ if wants examples; then
     )
 fi
 
-if wants types; then
-    echo "== types: mypy (configuration in pyproject.toml)"
-    (cd "$repo" && "$python" -m mypy)
-fi
-
-wants wheel || exit 0
+# the wheel smoke test: a function run in a subshell, since it changes directory and PATH
+wheel_smoke_test() {
 step() { echo "== wheel: $*"; }
 fail() { echo "scripts/test.sh: wheel smoke test failed: $*" >&2; exit 1; }
 
@@ -121,3 +117,11 @@ sed -n '/^## Python API/,/^```$/p' "$repo/README.md" | sed '1,/^```python$/d;/^`
 step "installed size"
 du -sh "$work/venv" | sed 's/^/  venv with the core install: /'
 echo "== wheel smoke test passed"
+}
+if wants wheel; then (wheel_smoke_test); fi
+
+# last: its findings do not hide the other stages' results
+if wants types; then
+    echo "== types: mypy (configuration in pyproject.toml)"
+    (cd "$repo" && "$python" -m mypy)
+fi

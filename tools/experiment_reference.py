@@ -51,9 +51,12 @@ def _types(types: tuple[type, ...]) -> str:
 def _default(field: dataclasses.Field | None) -> str:
     if field is None:
         return ""
-    if field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
+    if field.default is not dataclasses.MISSING:
+        value = field.default
+    elif field.default_factory is not dataclasses.MISSING:
+        value = field.default_factory()
+    else:
         return "required"
-    value = field.default if field.default is not dataclasses.MISSING else field.default_factory()
     if value is None:
         return "none"
     if isinstance(value, float) and math.isinf(value):
@@ -102,7 +105,7 @@ def page() -> str:
         out += ["| key | type | default |", "|---|---|---|"]
         out += [f"| `{key}` | {_types(types)} | {_default(fields.get(key))} |" for key, types in keys.items()]
         unset = [name for name in fields if name not in keys]
-        if unset:
+        if cls is not None and unset:
             out += ["", f"Fields of `{cls.__name__}` that no key sets: {', '.join(f'`{n}`' for n in unset)}."]
         out.append("")
     out += [
