@@ -24,6 +24,7 @@ and at the first sample, where Ṡ_d = −k S(t₀) is largest (the start offset
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -109,7 +110,9 @@ def resolve(
     if name == "neuro_sliding_mode":
         gains["ki"] = np.full(robot.n, SIGN_GAIN)
         if "gamma" not in given:
-            law = cls(**{**{k: list(v) for k, v in gains.items()}, **given})
+            law: Any = cls(
+                **{**{k: list(v) for k, v in gains.items()}, **given}
+            )  # the NSMC's first_input and inputs, not Controller's
             kd = law.resolve_gains(law.params, robot.n)["kd"]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}

@@ -29,7 +29,11 @@ STABLE_RHO_T = 0.9
 
 
 def matched_gains(
-    robot: Robot, q: np.ndarray, alpha: float | list[float], omega: float | list[float], names: list[str] | None = None
+    robot: Robot,
+    q: np.ndarray,
+    alpha: float | list[float] | np.ndarray,
+    omega: float | list[float] | np.ndarray,
+    names: list[str] | None = None,
 ) -> dict[str, dict[str, list[float]]]:
     """Per controller name (default: every registered one), gains with poles −α and −ω.
 
@@ -49,7 +53,7 @@ def matched_gains(
     return gains
 
 
-def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float]) -> float:
+def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float] | np.ndarray) -> float:
     """ρ = λ_max(H⁻¹ diag(ω_j H_jj)) [1/s]: the fastest rate of the coupled velocity loop that
     the rule's K_d gives at q (ω itself when H is diagonal)."""
     H = pin.crba(robot.model, robot.model.createData(), q)

@@ -386,7 +386,7 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
         auto = "gains" in entry or not set(given) & set(params)
-        label = entry.get("label", entry["name"])
+        label: str = entry["label"] if "label" in entry else entry["name"]  # text: checked with the table
         if label in labels:
             raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
         labels.add(label)
@@ -466,11 +466,12 @@ def _only(args: Mapping, allowed: set, kind: str, path: Path) -> None:
 
 @dataclasses.dataclass
 class Run:
-    """One controller's outcome in an experiment: its Result and metrics, or its failure."""
+    """One controller's outcome in an experiment: its Result and metrics, and the error text of
+    a run that diverged (whose Result then holds what was simulated)."""
 
     label: str
-    result: Result | None
-    metrics: dict | None
+    result: Result
+    metrics: dict
     error: str | None = None
 
 
@@ -490,7 +491,7 @@ def run_experiment(
     """
     ref = reference if reference is not None else experiment.reference()
     q0, v0 = experiment.initial_state(ref)
-    runs = []
+    runs: list[Run] = []
     for i, spec in enumerate(experiment.controllers):
         known = nominal_robot(experiment.robot, spec.nominal)
         params, from_model = spec.params, {}
