@@ -6,9 +6,11 @@ import importlib.metadata
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from nsmc.errors import BadRobotFile, FloatingBase, NsmcError
+from nsmc.robots.robot import load_robot
 from nsmc.robots.validate import MAX_BYTES, check_urdf, resolve_mesh
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,7 +46,6 @@ HOSTILE = {
     "bad_negative_velocity": "joint 'joint2' <limit>: velocity=-10 is negative",
     "bad_negative_damping": "joint 'joint2' <dynamics>: damping=-0.1",
     "bad_zero_axis": "joint 'joint2' has a zero <axis xyz>",
-    "bad_mimic": ("joint joint2 mimics joint1; mimic joints are not supported: lock one of them or remove the mimic tag"),
     "bad_no_movable_joint": "no movable joint",
 }
 
@@ -80,9 +81,25 @@ def test_hostile_file_is_refused(name: str, fragment: str) -> None:
     assert fragment in message
 
 
+#: fixtures that were refused once and now load with a warning (DECISIONS.md "Mimic joints")
+LOADED_WITH_WARNING = {"bad_mimic"}
+
+
 def test_each_hostile_file_has_its_own_message() -> None:
     assert len(set(HOSTILE.values())) == len(HOSTILE)
-    assert {p.stem for p in DATA.glob("bad_*.urdf")} == set(HOSTILE)
+    assert {p.stem for p in DATA.glob("bad_*.urdf")} == set(HOSTILE) | LOADED_WITH_WARNING
+
+
+def test_mimic_joint_is_locked_at_neutral_with_one_warning() -> None:
+    path = DATA / "bad_mimic.urdf"
+    (warning,) = check_urdf(path)
+    assert warning == (
+        f"{path}: joint 'joint2' mimics 'joint1'; mimic joints are not simulated: it is locked at neutral"
+        " (lock it or its leader at a value to choose)"
+    )
+    robot = load_robot(path)
+    assert robot.locked == {"joint2": 0.0} and robot.joint_names == ["joint1"]
+    assert robot.warnings == [warning]
 
 
 @pytest.mark.parametrize(("name", "fragment"), sorted(FLOATING.items()))
@@ -124,14 +141,15 @@ def test_locking_every_joint_leaves_nothing_movable() -> None:
         check_urdf(CHAIN, lock=["joint1", "joint2", "joint3"])
 
 
-def test_joint_moving_no_mass_is_a_warning(tmp_path: Path) -> None:
+def test_joint_moving_no_mass_is_refused(tmp_path: Path) -> None:
     text = (REPO / "urdf" / "planar2.urdf").read_text()
     start = text.index("<inertial>", text.index('<link name="link2">'))
     end = text.index("</inertial>", start) + len("</inertial>")
     path = tmp_path / "massless_tip.urdf"
     path.write_text(text[:start] + text[end:])
-    (warning,) = check_urdf(path)
-    assert "joint 'joint2' moves no mass" in warning
+    with pytest.raises(BadRobotFile, match="joint 'joint2' moves no mass"):
+        check_urdf(path)
+    assert check_urdf(path, lock=["joint2"]) == []  # locked, the massless link is a leaf of link1's body
 
 
 def test_ur5_passes_and_finds_its_meshes() -> None:
@@ -144,9 +162,12 @@ def test_panda_passes_with_fingers_locked() -> None:
     assert check_urdf(path, [erd_share()], lock=fingers) == []
 
 
-def test_panda_mimic_fingers_are_refused_unlocked() -> None:
-    with pytest.raises(BadRobotFile, match="panda_finger_joint2 mimics panda_finger_joint1"):
-        check_urdf(erd_urdf("panda_description/urdf/panda.urdf"), [erd_share()])
+def test_panda_mimic_finger_is_locked_with_a_warning() -> None:
+    warnings = check_urdf(erd_urdf("panda_description/urdf/panda.urdf"), [erd_share()])
+    assert [w for w in warnings if "mimic" in w] == [
+        f"{erd_urdf('panda_description/urdf/panda.urdf')}: joint 'panda_finger_joint2' mimics 'panda_finger_joint1';"
+        " mimic joints are not simulated: it is locked at neutral (lock it or its leader at a value to choose)"
+    ]
 
 
 def test_panda_without_package_dirs_warns_about_meshes() -> None:
@@ -203,3 +224,87 @@ def test_a_revolute_limit_without_range_is_a_warning(tmp_path: Path) -> None:
     warnings = check_urdf(path)
     assert any("lacks lower or upper" in w for w in warnings)
     assert all("\n" not in w for w in warnings)
+
+
+def _planar2_with(tmp_path: Path, name: str, link1_inertia: str, tool_inertial: str = "") -> Path:
+    """planar2 with link1's inertia replaced and, optionally, an <inertial> on the welded tool link."""
+    text = (REPO / "urdf" / "planar2.urdf").read_text()
+    text = text.replace('<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>', link1_inertia, 1)
+    if tool_inertial:
+        text = text.replace('<link name="tool">', f'<link name="tool">{tool_inertial}', 1)
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(text)
+    return path
+
+
+def test_numerically_zero_negative_eigenvalue_is_zero(tmp_path: Path) -> None:
+    # a rod: ixx = 0 written as -2e-12 beside 0.02 (−1e-10 of the largest: rounding, not physics)
+    path = _planar2_with(tmp_path, "rod", '<inertia ixx="-2e-12" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>')
+    assert check_urdf(path) == []
+    worse = _planar2_with(tmp_path, "neg", '<inertia ixx="-2e-6" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>')
+    with pytest.raises(BadRobotFile, match="link 'link1': inertia is not positive definite"):
+        check_urdf(worse)
+
+
+def test_small_triangle_excess_warns_and_balance_inertia_repairs_it(tmp_path: Path) -> None:
+    # 0.0103 > 0.005 + 0.005 by 2.9 % of 0.0103: accepted with one line
+    path = _planar2_with(tmp_path, "tri3", '<inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.0103"/>')
+    (warning,) = check_urdf(path)
+    assert "link 'link1': inertia violates the triangle inequality" in warning and "by 2.9 % of it" in warning
+    assert "accepted, balance_inertia repairs it" in warning
+    assert load_robot(path).model.inertias[1].inertia[2, 2] == pytest.approx(0.0103)
+    robot = load_robot(path, balance_inertia=True)
+    assert robot.model.inertias[1].inertia == pytest.approx(0.0203 / 3 * np.eye(3))
+    assert robot.warnings[-1].endswith("set to their mean 0.00676667 (balance_inertia)")
+    over = _planar2_with(tmp_path, "tri10", '<inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.0112"/>')
+    with pytest.raises(BadRobotFile, match=r"by 11 % of it; up to 5 % is accepted"):
+        check_urdf(over)
+
+
+def test_welded_links_bad_inertia_is_a_warning_and_the_merged_body_is_checked(tmp_path: Path) -> None:
+    bad = '<inertial><mass value="0.01"/><inertia ixx="-1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>'
+    path = _planar2_with(tmp_path, "antenna", '<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>', bad)
+    (warning,) = check_urdf(path)
+    assert "link 'tool': own inertia has a negative eigenvalue" in warning and "welded to 'link2'" in warning
+    robot = load_robot(path)
+    assert np.linalg.eigvalsh(robot.model.inertias[2].inertia).min() > 0  # Pinocchio's merged body is fine
+    heavy = bad.replace('ixx="-1e-5"', 'ixx="-1"')
+    with pytest.raises(BadRobotFile, match=r"link 'link2' \(with welded tool\): inertia is not positive definite"):
+        check_urdf(_planar2_with(tmp_path, "heavy", '<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>', heavy))
+
+
+def test_merged_inertia_matches_pinocchio_on_tiago() -> None:
+    import pinocchio as pin
+
+    from nsmc.robots import validate
+
+    path = erd_urdf("tiago_description/robots/tiago.urdf")
+    root = validate._parse(path)
+    links = validate._links(path, root)
+    joints = validate._joints(path, root, links)
+    inertials = {name: validate._check_inertial(path, name, link) for name, link in links.items()}
+    model = pin.buildModelFromUrdf(str(path))
+    compared = 0
+    for j in range(1, model.njoints):
+        body = model.frames[model.getFrameId(model.names[j])].name  # the joint's frame; its child link follows
+        child = next(joint.child for joint in joints.values() if joint.name == body)
+        members = [child]
+        frontier = [child]
+        placement = {child: (np.eye(3), np.zeros(3))}
+        while frontier:
+            link = frontier.pop()
+            for joint in joints.values():
+                if joint.parent == link and joint.type == "fixed":
+                    r, t = validate._joint_placement(path, joint)
+                    up_r, up_t = placement[link]
+                    placement[joint.child] = (up_r @ r, up_r @ t + up_t)
+                    members.append(joint.child)
+                    frontier.append(joint.child)
+        parts = [(*placement[m], inertials[m]) for m in members if inertials[m] is not None]
+        if not parts:
+            continue
+        mass, matrix = validate.merged_inertia(parts)
+        assert mass == pytest.approx(model.inertias[j].mass)
+        assert matrix == pytest.approx(model.inertias[j].inertia, abs=1e-9)
+        compared += 1
+    assert compared >= 10

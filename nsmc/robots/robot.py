@@ -23,7 +23,7 @@ import pinocchio as pin
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
 from nsmc.robots.geometry import build_visual_geometry
 from nsmc.robots.mesh_policy import broad_folders
-from nsmc.robots.validate import MAX_BODIES, check_urdf
+from nsmc.robots.validate import MAX_BODIES, TRIANGLE_RTOL, check_urdf, inertia_problem, mimic_locks
 
 
 def shipped_folder(package: str) -> Path:
@@ -367,6 +367,7 @@ def load_robot(
     *,
     package_dirs: Sequence[Path | str] = (),
     max_bodies: int = MAX_BODIES,
+    balance_inertia: bool = False,
 ) -> Robot:
     """Load a fixed-base robot for exact-dynamics simulation.
 
@@ -379,6 +380,9 @@ def load_robot(
         package_dirs: more folders ``package://NAME/...`` resolves against and meshes may be
             read from (the URDF's folder and the example-robot-data share always count).
         max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
+        balance_inertia: set the principal moments of every body that breaks the triangle
+            inequality (by up to 5 %, the most the check accepts) to their mean, like MuJoCo's
+            ``balanceinertia``; a warning says which bodies changed and how.
 
     Raises:
         UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
@@ -389,6 +393,7 @@ def load_robot(
         lock = entry.lock if entry else ()
     locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
     warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
+    locked.update({joint: 0.0 for joint in mimic_locks(urdf, locked)})  # check_urdf warned about each
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail
@@ -398,12 +403,33 @@ def load_robot(
     _refuse_floating_base(model, urdf)
     if model.nv == 0:
         raise BadRobotFile(f"{urdf}: no movable joint left (locked: {', '.join(locked) or 'none'})")
+    if balance_inertia:
+        warnings += _balance_inertias(model, urdf)
 
     frame = ee_frame or (entry.ee_frame if entry else _deepest_frame(model))
     if not model.existFrame(frame):
         frames = [f.name for f in model.frames]
         raise BadRobotFile(f"{urdf}: no frame '{frame}'{close_matches(frame, frames)}")
     return Robot(name, urdf, model, frame, package_dirs, locked, warnings)
+
+
+def _balance_inertias(model: pin.Model, urdf: Path) -> list[str]:
+    """Set the principal moments of each body breaking the triangle inequality to their mean
+    (mass, centre of mass and trace kept: the body becomes isotropic about its centre of mass); one line each."""
+    changed = []
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        problem = inertia_problem(inertia.inertia)
+        if problem is None or problem[0] != "triangle" or problem[1] <= TRIANGLE_RTOL:
+            continue
+        moments = np.linalg.eigvalsh(inertia.inertia)
+        mean = float(np.mean(moments))
+        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, mean * np.eye(3))
+        changed.append(
+            f"{urdf}: body of joint '{model.names[j]}': principal moments {', '.join(f'{m:.6g}' for m in moments)}"
+            f" set to their mean {mean:.6g} (balance_inertia)"
+        )
+    return changed
 
 
 def _refuse_floating_base(model: pin.Model, urdf: Path | str) -> None:

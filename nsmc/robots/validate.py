@@ -27,7 +27,16 @@ FREE_TYPES = frozenset({"floating", "planar"})
 JOINT_TYPES = MOVABLE_TYPES | FREE_TYPES | {"fixed"}
 LIMITED_TYPES = frozenset({"revolute", "prismatic"})
 INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+#: eigenvalues of an inertia at or above -ZERO_RTOL x the largest count as zero (rounding in the file)
+ZERO_RTOL = 1e-9
+#: an inertia whose moments are all within this of 0 [kg m²] is zero (a point mass); 1e-12 is a
+#: gram at 30 µm, far below any real link, far above rounding
+ZERO_ATOL = 1e-12
+#: a triangle-inequality excess below this fraction of the largest moment is rounding
 TRIANGLE_RTOL = 1e-9
+#: excesses up to this fraction of the largest moment are accepted with a warning (camera and finger
+#: links of real files exceed by a few per cent); larger ones are refused
+TRIANGLE_ACCEPT = 0.05
 XACRO_NS = "{http://www.ros.org/wiki/xacro}"
 
 
@@ -64,12 +73,25 @@ def check_urdf(
     root_link = _check_tree(path, links, joints)
     locked = _check_lock(path, joints, lock)
     _check_free_joints(path, joints, locked)
-    _check_mimic(path, joints, locked)
-    warnings = _check_joint_values(path, joints)
-    massive = {name for name, link in links.items() if _check_link(path, name, link)}
-    warnings += _check_motion(path, root_link, joints, locked, massive)
+    warnings = _lock_mimics(path, joints, locked)
+    warnings += _check_joint_values(path, joints)
+    inertials = {name: _check_link(path, name, link) for name, link in links.items()}
+    warnings += check_bodies(path, root_link, joints, locked, inertials)
+    massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
+    _check_motion(path, root_link, joints, locked, massive)
     warnings += _check_meshes(path, links, package_dirs)
     return warnings
+
+
+def mimic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
+    """The ``<mimic>`` joints :func:`check_urdf` locks at neutral by default: every mimic joint
+    of which neither side is in ``lock`` (pin's aba/Minv/regressor reject mimic joints)."""
+    path = Path(path)
+    root = _parse(path)
+    joints = _joints(path, root, _links(path, root))
+    locked = set(lock)
+    _lock_mimics(path, joints, locked)
+    return sorted(locked - set(lock))
 
 
 # --- parsing -----------------------------------------------------------------------
@@ -230,18 +252,21 @@ def _check_free_joints(path: Path, joints: dict[str, Joint], locked: set[str]) -
             )
 
 
-def _check_mimic(path: Path, joints: dict[str, Joint], locked: set[str]) -> None:
-    """Refuse ``<mimic>`` joints unless one side of the pair is locked."""
+def _lock_mimics(path: Path, joints: dict[str, Joint], locked: set[str]) -> list[str]:
+    """Lock (add to ``locked``) every ``<mimic>`` joint of which neither side is locked; one warning each."""
+    warnings = []
     for joint in joints.values():
         mimic = joint.element.find("mimic")
-        if mimic is None:
+        if mimic is None or joint.type not in MOVABLE_TYPES:  # a fixed joint's <mimic> (Talos) is moot
             continue
         leader = mimic.get("joint", "")
         if joint.name not in locked and leader not in locked:
-            raise BadRobotFile(
-                f"{path}: joint {joint.name} mimics {leader}; mimic joints are not supported:"
-                " lock one of them or remove the mimic tag"
+            locked.add(joint.name)
+            warnings.append(
+                f"{path}: joint {joint.name!r} mimics {leader!r}; mimic joints are not simulated: it is locked at neutral"
+                " (lock it or its leader at a value to choose)"
             )
+    return warnings
 
 
 # --- numbers -----------------------------------------------------------------------
@@ -346,22 +371,32 @@ def _check_dynamics(path: Path, joint: Joint) -> None:
 # --- links -------------------------------------------------------------------------
 
 
-def _check_link(path: Path, name: str, link: ET.Element) -> bool:
-    """Check a link's origins and inertial; return whether the link carries mass."""
+@dataclass(frozen=True)
+class Inertial:
+    """A link's own ``<inertial>``: mass [kg], centre of mass and rotation of the inertia frame
+    in the link frame, inertia matrix about the centre of mass in that frame [kg m²]."""
+
+    mass: float
+    com: np.ndarray
+    rotation: np.ndarray
+    inertia: np.ndarray
+
+
+def _check_link(path: Path, name: str, link: ET.Element) -> Inertial | None:
+    """Check a link's origins and inertial; its Inertial, or None for a massless link."""
     for part in link.findall("visual") + link.findall("collision"):
         _check_origin(path, f"link {name!r} <{part.tag}>", part)
     return _check_inertial(path, name, link)
 
 
-def _check_inertial(path: Path, name: str, link: ET.Element) -> bool:
-    """Check a link's ``<inertial>``; return whether the link carries mass.
-
-    No ``<inertial>``, or mass 0 with an all-zero inertia (the usual way to write a
-    massless frame, e.g. ur5's tool0), is a massless link.
-    """
+def _check_inertial(path: Path, name: str, link: ET.Element) -> Inertial | None:
+    """Read a link's ``<inertial>``; refuse what no body can have (negative, NaN or infinite mass,
+    non-finite inertia). No ``<inertial>``, or mass 0 with an all-zero inertia (the usual way to
+    write a massless frame, e.g. ur5's tool0), is a massless link (None). Whether the inertia
+    itself is physical is decided per body (:func:`check_bodies`)."""
     inertial = link.find("inertial")
     if inertial is None:
-        return False
+        return None
     where = f"link {name!r}"
     _check_origin(path, where + " <inertial>", inertial)
     mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
@@ -371,33 +406,156 @@ def _check_inertial(path: Path, name: str, link: ET.Element) -> bool:
     mass = _number(path, where + " <mass>", mass_el, "value")
     values = [_number(path, where + " <inertia>", inertia_el, key) for key in INERTIA_KEYS]
     if mass == 0 and not any(values):
-        return False
-    if not 0 < mass < math.inf:
+        return None
+    if not 0 <= mass < math.inf:
         raise BadRobotFile(f"{path}: {where} has mass {mass:g}; it must be finite and > 0 (omit <inertial> for a massless link)")
     for key, value in zip(INERTIA_KEYS, values, strict=True):
         if not math.isfinite(value):
             raise BadRobotFile(f"{path}: {where} <inertia>: {key}={value:g} is not finite")
-    _check_inertia_matrix(path, where, values)
-    return True
-
-
-def _check_inertia_matrix(path: Path, where: str, values: list[float]) -> None:
-    """Refuse an inertia that is not positive definite or breaks the triangle inequality."""
     ixx, ixy, ixz, iyy, iyz, izz = values
+    origin = inertial.find("origin")
+    com = _vector(path, where + " <inertial> <origin>", origin, "xyz")
+    rpy = _vector(path, where + " <inertial> <origin>", origin, "rpy")
     matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return Inertial(mass, np.zeros(3) if com is None else com, rpy_matrix(rpy), matrix)
+
+
+def rpy_matrix(rpy: np.ndarray | None) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw as a rotation matrix, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    if rpy is None:
+        return np.eye(3)
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _joint_placement(path: Path, joint: Joint) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, translation) of a joint's ``<origin>``: the child frame in the parent frame."""
+    origin = joint.element.find("origin")
+    xyz = _vector(path, f"joint {joint.name!r} <origin>", origin, "xyz")
+    rpy = _vector(path, f"joint {joint.name!r} <origin>", origin, "rpy")
+    return rpy_matrix(rpy), np.zeros(3) if xyz is None else xyz
+
+
+def merged_inertia(parts: Sequence[tuple[np.ndarray, np.ndarray, Inertial]]) -> tuple[float, np.ndarray]:
+    """Total mass and inertia about the common centre of mass of links welded together, each
+    given as (rotation, translation) of its frame in the body frame and its Inertial (what
+    Pinocchio does when it merges links joined by fixed joints: parallel-axis theorem)."""
+    mass = sum(part.mass for _, _, part in parts)
+    coms = [rotation @ part.com + translation for rotation, translation, part in parts]
+    centre = sum(part.mass * c for (_, _, part), c in zip(parts, coms, strict=True)) / mass if mass > 0 else np.zeros(3)
+    total = np.zeros((3, 3))
+    for (rotation, _, part), com in zip(parts, coms, strict=True):
+        turn = rotation @ part.rotation
+        offset = com - centre
+        total += turn @ part.inertia @ turn.T + part.mass * (offset @ offset * np.eye(3) - np.outer(offset, offset))
+    return mass, total
+
+
+def inertia_problem(matrix: np.ndarray) -> tuple[str, float] | None:
+    """What is wrong with an inertia matrix about the centre of mass: ("negative", 0) for an
+    eigenvalue below -ZERO_RTOL x the largest (smaller ones count as zero), ("triangle", excess)
+    when the largest principal moment exceeds the sum of the other two by more than rounding
+    (excess as a fraction of the largest), else None."""
     moments = np.sort(np.linalg.eigvalsh(matrix))
-    shown = ", ".join(f"{m:.6g}" for m in moments)
-    if moments[0] <= 0:
-        raise BadRobotFile(f"{path}: {where}: inertia is not positive definite (eigenvalues {shown})")
-    if moments[2] > moments[0] + moments[1] + TRIANGLE_RTOL * moments[2]:
-        raise BadRobotFile(
-            f"{path}: {where}: inertia violates the triangle inequality (principal moments"
-            f" {shown}: the largest exceeds the sum of the other two)"
+    if max(abs(moments[2]), abs(moments[0])) <= ZERO_ATOL:
+        return None  # a point mass, up to rounding (iCub's frames: moments of 1e-35 and -5e-20)
+    if moments[0] < -ZERO_RTOL * moments[2]:
+        return "negative", 0.0
+    excess = (moments[2] - moments[0] - moments[1]) / moments[2]
+    return ("triangle", float(excess)) if excess > TRIANGLE_RTOL else None
+
+
+def _moments(matrix: np.ndarray) -> str:
+    return ", ".join(f"{m:.6g}" for m in np.sort(np.linalg.eigvalsh(matrix)))
+
+
+def check_bodies(
+    path: Path, root: str, joints: dict[str, Joint], locked: set[str], inertials: dict[str, Inertial | None]
+) -> list[str]:
+    """Check each body as Pinocchio builds it; return warnings, refuse what cannot be simulated.
+
+    A body is a link moved by a joint (not locked) together with every link welded below it by
+    fixed or locked joints, merged into one inertia. A moving body must be physical: mass 0 with
+    a non-zero inertia, a negative eigenvalue, or a triangle-inequality excess over
+    TRIANGLE_ACCEPT of its largest moment is refused; a smaller excess is one warning
+    (``balance_inertia`` repairs it). A welded link's own inertia, or a body that does not move,
+    only gets warnings: Pinocchio merges the first, and the second never enters the dynamics.
+    """
+    order = _descendants(root, joints)  # parents before children
+    into = {joint.child: joint for joint in joints.values()}
+    owner: dict[str, str] = {root: root}
+    placement: dict[str, tuple[np.ndarray, np.ndarray]] = {root: (np.eye(3), np.zeros(3))}
+    moves: dict[str, bool] = {root: False}
+    for link in order[1:]:
+        joint = into[link]
+        moving = joint.type in MOVABLE_TYPES and joint.name not in locked
+        moves[link] = moves[joint.parent] or moving
+        if moving:
+            owner[link], placement[link] = link, (np.eye(3), np.zeros(3))
+        else:
+            owner[link] = owner[joint.parent]
+            rotation, translation = _joint_placement(path, joint)
+            up_rotation, up_translation = placement[joint.parent]
+            placement[link] = (up_rotation @ rotation, up_rotation @ translation + up_translation)
+    warnings: list[str] = []
+    bodies: dict[str, list[str]] = {}
+    for link in order:
+        bodies.setdefault(owner[link], []).append(link)
+        inertial = inertials.get(link)
+        if inertial is None or (link == owner[link] and moves[link]):
+            continue
+        problem = "mass 0 with a non-zero inertia" if inertial.mass == 0 else _describe(inertia_problem(inertial.inertia))
+        if problem:
+            why = f"welded to {owner[link]!r}, whose merged body is checked" if link != owner[link] else "it does not move"
+            warnings.append(f"{path}: link {link!r}: own inertia has {problem} (moments {_moments(inertial.inertia)}); {why}")
+    for body, members in bodies.items():
+        if not moves[body]:
+            continue
+        parts = [(*placement[link], inertials[link]) for link in members if inertials.get(link) is not None]
+        if not parts:
+            continue
+        mass, matrix = merged_inertia(parts)  # type: ignore[arg-type]
+        where = f"link {body!r}" + (f" (with welded {', '.join(m for m in members if m != body)})" if len(members) > 1 else "")
+        if mass == 0:
+            if np.any(matrix):
+                raise BadRobotFile(
+                    f"{path}: {where} has mass 0; with a non-zero inertia on a moving body it must be > 0"
+                    " (omit <inertial> for a massless link)"
+                )
+            continue
+        problem = inertia_problem(matrix)
+        if problem is None:
+            continue
+        kind, excess = problem
+        if kind == "negative":
+            raise BadRobotFile(f"{path}: {where}: inertia is not positive definite (eigenvalues {_moments(matrix)})")
+        message = (
+            f"{where}: inertia violates the triangle inequality (principal moments {_moments(matrix)}: the largest"
+            f" exceeds the sum of the other two by {100 * excess:.2g} % of it"
         )
+        if excess > TRIANGLE_ACCEPT:
+            raise BadRobotFile(f"{path}: {message}; up to {100 * TRIANGLE_ACCEPT:g} % is accepted)")
+        warnings.append(f"{path}: {message}); accepted, balance_inertia repairs it")
+    return warnings
 
 
-def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> list[str]:
-    """Refuse a model with no movable joint or no moving mass; warn on massless joints.
+def _describe(problem: tuple[str, float] | None) -> str:
+    if problem is None:
+        return ""
+    kind, excess = problem
+    return "a negative eigenvalue" if kind == "negative" else f"a triangle-inequality excess of {100 * excess:.2g} %"
+
+
+def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> None:
+    """Refuse a model with no movable joint, no moving mass, or a moving joint that moves no
+    mass (its mass-matrix row is zero: forward dynamics divides by it). Massless leaf links
+    under a joint that also moves mass are fine.
 
     Two passes over the tree (no walk per joint): top-down for which links move, bottom-up
     for which subtrees carry mass.
@@ -418,12 +576,12 @@ def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[s
         raise BadRobotFile(
             f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links)"
         )
-    return [
-        f"{path}: joint {joint.name!r} moves no mass (every link below it is massless);"
-        " its mass-matrix row is zero, so forward dynamics will fail unless it is locked"
-        for joint in movable
-        if not heavy[joint.child]
-    ]
+    for joint in movable:
+        if not heavy[joint.child]:
+            raise BadRobotFile(
+                f"{path}: joint {joint.name!r} moves no mass (every link below it is massless): its mass-matrix row is"
+                " zero, so forward dynamics fails; lock it or give a link below it an <inertial>"
+            )
 
 
 # --- meshes ------------------------------------------------------------------------
