@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from nsmc.errors import NsmcError, RunsInterrupted
+from nsmc.errors import BadRobotFile, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -60,19 +60,28 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from nsmc.robots.robot import load_robot
+    """A report: every problem of the file, one per line (exit 2), else the summary, the visuals
+    and the end-effector position at the posture ``nsmc run --robot`` would use."""
+    from nsmc.robots.robot import load_robot, robot_problems
     from nsmc.robots.urdf_report import urdf_report
     from nsmc.robots.validate import MAX_BODIES, refused_meshes
 
     lock = args.lock.split(",") if args.lock else None
     bodies = MAX_BODIES if args.max_bodies is None else args.max_bodies
-    robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, package_dirs=args.package_dir, max_bodies=bodies)
-    refused = refused_meshes(robot.urdf_path, robot.package_dirs)
-    if refused:  # a report: every refused mesh, one per line (run/view draw them as simple geometry)
-        for line in refused:
+    options = {"chain": args.chain, "package_dirs": args.package_dir, "max_bodies": bodies}
+    try:
+        robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, balance_inertia=args.balance_inertia, **options)
+        problems = refused_meshes(robot.urdf_path, robot.package_dirs)
+    except BadRobotFile as first:
+        problems = robot_problems(args.robot, lock, **options) or [str(first)]
+    if problems:  # run/view draw refused meshes as simple geometry; check fails on them
+        for line in problems:
             print(f"nsmc: error: {line}", file=sys.stderr)
+        if len(problems) > 1:
+            print(f"nsmc: {len(problems)} problems", file=sys.stderr)
         return 2
     print(robot.summary())
+    _print_posture(robot)
     looks, complaints = urdf_report(robot.urdf_path)
     print("  visuals (read by yourdfpy):" if looks else "  visuals: none")
     for line in looks:
@@ -81,6 +90,20 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"  warning: {warning}")
     print("ok")
     return 0
+
+
+def _print_posture(robot) -> None:
+    """The end-effector position at the default experiment's posture (where a circle is placed)."""
+    from nsmc.studies.default_experiment import posture
+
+    try:
+        q = posture(robot)
+    except NsmcError as exc:
+        print(f"  warning: no default posture: {exc}")
+        return
+    x, y, z = robot.ee_position(q)
+    print(f"  end effector '{robot.ee_frame}' at ({x:.4f}, {y:.4f}, {z:.4f}) m, at the posture nsmc run --robot uses:")
+    print(f"    q = [{', '.join(f'{v:.4g}' for v in q)}]")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -158,7 +181,7 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.studies.default_experiment import build_doc, to_toml
 
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
-    doc = build_doc(args.robot, lock=args.lock.split(",") if args.lock else None, ee_frame=args.ee_frame)
+    doc = build_doc(args.robot, lock=args.lock.split(",") if args.lock else None, ee_frame=args.ee_frame, chain=args.chain)
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -372,7 +395,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate a robot file or name and print its summary")
     p.add_argument("robot", help="URDF path, a name in urdf/ or an example-robot-data name")
     p.add_argument("--lock", help="comma-separated joints to lock (default: the catalogue's)")
-    p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's or the deepest)")
+    p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's, to_link of --chain, or the deepest)")
+    p.add_argument(
+        "--chain", metavar="FROM..TO", help="keep the joints between two links (an arm of a humanoid), lock the rest at neutral"
+    )
+    p.add_argument(
+        "--balance-inertia", action="store_true", help="repair small triangle-inequality excesses (moments to their mean)"
+    )
     _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
@@ -402,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--lock", help="with --robot: comma-separated joints to lock")
         p.add_argument("--ee-frame", help="with --robot: end-effector frame")
+        p.add_argument("--chain", metavar="FROM..TO", help="with --robot: keep the joints between two links, lock the rest")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.set_defaults(func=cmd_run)
 

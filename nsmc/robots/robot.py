@@ -23,7 +23,16 @@ import pinocchio as pin
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
 from nsmc.robots.geometry import build_visual_geometry
 from nsmc.robots.mesh_policy import broad_folders
-from nsmc.robots.validate import MAX_BODIES, TRIANGLE_RTOL, check_urdf, inertia_problem, mimic_locks
+from nsmc.robots.validate import (
+    MAX_BODIES,
+    TRIANGLE_RTOL,
+    check_urdf,
+    inertia_problem,
+    mimic_locks,
+    refused_meshes,
+    sub_chain,
+    urdf_problems,
+)
 
 
 def shipped_folder(package: str) -> Path:
@@ -61,6 +70,10 @@ EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
         "panda_hand_tcp",
         ("panda_finger_joint1", "panda_finger_joint2"),
     ),
+    # whole robots whose arms load with chain = "from..to" (docs/robots.md lists the chains)
+    "baxter": CatalogueEntry("baxter_description/urdf/baxter.urdf", "left_wrist"),
+    "talos": CatalogueEntry("talos_data/robots/talos_reduced.urdf", "arm_left_7_link"),
+    "tiago": CatalogueEntry("tiago_description/robots/tiago.urdf", "arm_7_link"),
     "ur3": CatalogueEntry("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": CatalogueEntry("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur10": CatalogueEntry("ur_description/urdf/ur10_robot.urdf", "tool0"),
@@ -114,6 +127,7 @@ class Robot:
     locked: Mapping[str, float] = dataclasses.field(default_factory=dict)
     warnings: list[str] = dataclasses.field(default_factory=list)
     given_visual: pin.GeometryModel | None = None
+    chain: str | None = None  #: ``from_link..to_link`` when the robot is a sub-chain of its file
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -282,8 +296,12 @@ class Robot:
             f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'",
             f"  total moving mass {sum(self.masses.values()):.3f} kg",
         ]
+        if self.chain:
+            lines.append(f"  sub-chain {self.chain}: {self.n} joints kept, {len(self.locked)} locked")
         if self.locked:
-            lines.append("  locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
+            shown = [f"{k} = {v:g}" for k, v in self.locked.items()]
+            more = f" and {len(shown) - 8} more at their given value or neutral" if len(shown) > 8 else ""
+            lines.append("  locked: " + ", ".join(shown[:8]) + more)
         lines.append(
             f"  {'joint':<28} {'type':<12} {'mass[kg]':>9} {'lower':>9} {'upper':>9} {'effort':>8} {'vel':>7} {'damp':>6} {'fric':>6}"
         )
@@ -368,6 +386,7 @@ def load_robot(
     package_dirs: Sequence[Path | str] = (),
     max_bodies: int = MAX_BODIES,
     balance_inertia: bool = False,
+    chain: str | None = None,
 ) -> Robot:
     """Load a fixed-base robot for exact-dynamics simulation.
 
@@ -383,15 +402,16 @@ def load_robot(
         balance_inertia: set the principal moments of every body that breaks the triangle
             inequality (by up to 5 %, the most the check accepts) to their mean, like MuJoCo's
             ``balanceinertia``; a warning says which bodies changed and how.
+        chain: ``"from_link..to_link"``: keep only the movable joints between the two links
+            (an arm of a humanoid or a mobile manipulator); every other joint is locked at
+            neutral, or at its value in ``lock`` (a mapping), a floating base in place; the
+            end-effector frame defaults to ``to_link``.
 
     Raises:
         UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
     """
-    name, urdf, found_dirs, entry = _resolve(spec)
-    package_dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
-    if lock is None:
-        lock = entry.lock if entry else ()
-    locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
+    name, urdf, package_dirs, entry, locked, tip = _prepare(spec, lock, chain, package_dirs)
+    ee_frame = ee_frame or tip
     warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
     locked.update({joint: 0.0 for joint in mimic_locks(urdf, locked)})  # check_urdf warned about each
     try:
@@ -410,7 +430,41 @@ def load_robot(
     if not model.existFrame(frame):
         frames = [f.name for f in model.frames]
         raise BadRobotFile(f"{urdf}: no frame '{frame}'{close_matches(frame, frames)}")
-    return Robot(name, urdf, model, frame, package_dirs, locked, warnings)
+    return Robot(name, urdf, model, frame, package_dirs, locked, warnings, chain=chain or None)
+
+
+def _prepare(
+    spec: str | Path, lock: Sequence[str] | Mapping[str, float] | None, chain: str | None, package_dirs: Sequence[Path | str]
+) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None]:
+    """(name, urdf, package dirs, catalogue entry, joints to lock -> value, the chain's tip link)."""
+    name, urdf, found_dirs, entry = _resolve(spec)
+    dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
+    if lock is None:
+        lock = entry.lock if entry else ()
+    locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
+    tip = None
+    if chain:
+        part = sub_chain(urdf, chain)
+        locked = {**{joint: 0.0 for joint in part.others}, **locked}
+        tip = part.tip
+    return name, urdf, dirs, entry, locked, tip
+
+
+def robot_problems(
+    spec: str | Path,
+    lock: Sequence[str] | Mapping[str, float] | None = None,
+    *,
+    chain: str | None = None,
+    package_dirs: Sequence[Path | str] = (),
+    max_bodies: int = MAX_BODIES,
+) -> list[str]:
+    """Every problem :func:`load_robot` would refuse the robot's URDF for, one line each (its
+    first would be raised), and every mesh the mesh rule refuses; [] when the file is sound."""
+    _, urdf, dirs, _, locked, _ = _prepare(spec, lock, chain, package_dirs)
+    problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies)
+    if not problems:
+        problems = refused_meshes(urdf, dirs)
+    return problems
 
 
 def _balance_inertias(model: pin.Model, urdf: Path) -> list[str]:

@@ -58,27 +58,70 @@ def check_urdf(
 
     ``package_dirs`` resolve ``package://NAME/rest`` mesh paths as ``<dir>/NAME/rest``.
     ``lock`` names joints the caller will hold fixed (e.g. ``lock=[...]`` of a reduced
-    model): they count as fixed, so a locked floating joint or one side of a mimic pair
-    is accepted. Raises FloatingBase (a different subclass of NsmcError) for a floating
-    or planar joint that is not locked, BadRobotFile for a lock name not in the file or
-    more than ``max_bodies`` links. Every check is a bounded number of passes over the tree.
-    A mesh the mesh rule refuses is a warning here (it is drawn as simple geometry);
-    :func:`refused_meshes` lists them for ``nsmc check``.
+    model): they count as fixed, so a locked floating joint is accepted. A ``<mimic>`` joint
+    of which neither side is locked is locked at neutral, with a warning. Raises FloatingBase
+    (a different subclass of NsmcError) for a floating or planar joint that is not locked,
+    BadRobotFile for a lock name not in the file or more than ``max_bodies`` links. Every
+    check is a bounded number of passes over the tree. A mesh the mesh rule refuses is a
+    warning here (it is drawn as simple geometry); :func:`refused_meshes` lists them for
+    ``nsmc check``.
     """
-    path = Path(path)
+    return _check(Path(path), package_dirs, lock, max_bodies, None)
+
+
+def urdf_problems(
+    path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[str] = (), max_bodies: int = MAX_BODIES
+) -> tuple[list[str], list[str]]:
+    """(problems, warnings) of a URDF for ``nsmc check``: every refusal :func:`check_urdf` would
+    raise, one line each, instead of the first. A file that cannot be read as one tree (XML,
+    duplicate or dangling links, cycles) stops at that problem: nothing after it can be checked."""
+    problems: list[str] = []
+    try:
+        warnings = _check(Path(path), package_dirs, lock, max_bodies, problems)
+    except BadRobotFile as exc:  # FloatingBase included
+        return [*problems, str(exc)], []
+    return problems, warnings
+
+
+def _fail(problems: list[str] | None, exc: BadRobotFile) -> None:
+    """Raise ``exc``, or, when collecting (``nsmc check``), note it and go on."""
+    if problems is None:
+        raise exc
+    problems.append(str(exc))
+
+
+def _check(
+    path: Path, package_dirs: Sequence[Path], lock: Iterable[str], max_bodies: int, problems: list[str] | None
+) -> list[str]:
     root = _parse(path)
     _check_size(path, root, max_bodies)
     links = _links(path, root)
     joints = _joints(path, root, links)
     root_link = _check_tree(path, links, joints)
     locked = _check_lock(path, joints, lock)
-    _check_free_joints(path, joints, locked)
+    for joint in joints.values():
+        try:
+            _check_free_joint(path, joint, locked)
+        except BadRobotFile as exc:
+            _fail(problems, exc)
     warnings = _lock_mimics(path, joints, locked)
-    warnings += _check_joint_values(path, joints)
-    inertials = {name: _check_link(path, name, link) for name, link in links.items()}
-    warnings += check_bodies(path, root_link, joints, locked, inertials)
+    inertials: dict[str, Inertial | None] = {}
+    for joint in joints.values():
+        try:
+            warnings += _check_joint(path, joint)
+        except BadRobotFile as exc:
+            _fail(problems, exc)
+    for name, link in links.items():
+        try:
+            inertials[name] = _check_link(path, name, link)
+        except BadRobotFile as exc:
+            _fail(problems, exc)
+            inertials[name] = None
+    if problems:  # bodies and motion need sound joints and links
+        return warnings
+    warnings += check_bodies(path, root_link, joints, locked, inertials, problems)
     massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
-    _check_motion(path, root_link, joints, locked, massive)
+    _check_motion(path, root_link, joints, locked, massive, problems)
     warnings += _check_meshes(path, links, package_dirs)
     return warnings
 
@@ -92,6 +135,48 @@ def mimic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
     locked = set(lock)
     _lock_mimics(path, joints, locked)
     return sorted(locked - set(lock))
+
+
+@dataclass(frozen=True)
+class SubChain:
+    """The joints of ``chain = "from_link..to_link"``: the movable ones between the two links
+    (kept, root to tip) and every other movable or free joint of the file (to lock)."""
+
+    start: str
+    tip: str
+    kept: tuple[str, ...]
+    others: tuple[str, ...]
+
+
+def sub_chain(path: Path, chain: str) -> SubChain:
+    """Read ``from_link..to_link`` against the file's tree; refuse unknown links and a
+    ``to_link`` that is not below ``from_link``."""
+    path = Path(path)
+    start, sep, tip = chain.partition("..")
+    start, tip = start.strip(), tip.strip()
+    if not sep or not start or not tip:
+        raise BadRobotFile(f"{path}: chain {chain!r} is not 'from_link..to_link'")
+    root = _parse(path)
+    links = _links(path, root)
+    joints = _joints(path, root, links)
+    for link in (start, tip):
+        if link not in links:
+            raise BadRobotFile(f"{path}: chain {chain!r}: no link {link!r}" + close_matches(link, links))
+    into = {joint.child: joint for joint in joints.values()}
+    path_joints: list[str] = []
+    link = tip
+    while link != start:
+        if link not in into:
+            raise BadRobotFile(f"{path}: chain {chain!r}: link {tip!r} is not below link {start!r}")
+        joint = into[link]
+        if joint.type in MOVABLE_TYPES:
+            path_joints.append(joint.name)
+        link = joint.parent
+    if not path_joints:
+        raise BadRobotFile(f"{path}: chain {chain!r}: no movable joint between {start!r} and {tip!r}")
+    kept = tuple(reversed(path_joints))
+    others = tuple(j.name for j in joints.values() if j.type in MOVABLE_TYPES | FREE_TYPES and j.name not in kept)
+    return SubChain(start, tip, kept, others)
 
 
 # --- parsing -----------------------------------------------------------------------
@@ -241,15 +326,14 @@ def _check_lock(path: Path, joints: dict[str, Joint], lock: Iterable[str]) -> se
     return locked
 
 
-def _check_free_joints(path: Path, joints: dict[str, Joint], locked: set[str]) -> None:
+def _check_free_joint(path: Path, joint: Joint, locked: set[str]) -> None:
     """Raise FloatingBase for an unlocked floating or planar joint."""
-    for joint in joints.values():
-        if joint.type in FREE_TYPES and joint.name not in locked:
-            raise FloatingBase(
-                f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base:"
-                f" attach the root link to the world with a fixed joint, or pass"
-                f" lock=[{joint.name!r}] to hold it"
-            )
+    if joint.type in FREE_TYPES and joint.name not in locked:
+        raise FloatingBase(
+            f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base:"
+            f" attach the root link to the world with a fixed joint, or pass"
+            f" lock=[{joint.name!r}] to hold it (or chain = 'from_link..to_link')"
+        )
 
 
 def _lock_mimics(path: Path, joints: dict[str, Joint], locked: set[str]) -> list[str]:
@@ -312,18 +396,16 @@ def _check_origin(path: Path, where: str, element: ET.Element) -> None:
 # --- joints ------------------------------------------------------------------------
 
 
-def _check_joint_values(path: Path, joints: dict[str, Joint]) -> list[str]:
-    """Check origins, axes, limits and dynamics of every joint; return warnings."""
-    warnings: list[str] = []
-    for joint in joints.values():
-        where = f"joint {joint.name!r}"
-        _check_origin(path, where, joint.element)
-        if joint.type in MOVABLE_TYPES:
-            axis = _vector(path, where + " <axis>", joint.element.find("axis"), "xyz")
-            if axis is not None and np.linalg.norm(axis) < 1e-12:
-                raise BadRobotFile(f"{path}: {where} has a zero <axis xyz>")
-        warnings += _check_limit(path, joint)
-        _check_dynamics(path, joint)
+def _check_joint(path: Path, joint: Joint) -> list[str]:
+    """Check a joint's origin, axis, limits and dynamics; return warnings."""
+    where = f"joint {joint.name!r}"
+    _check_origin(path, where, joint.element)
+    if joint.type in MOVABLE_TYPES:
+        axis = _vector(path, where + " <axis>", joint.element.find("axis"), "xyz")
+        if axis is not None and np.linalg.norm(axis) < 1e-12:
+            raise BadRobotFile(f"{path}: {where} has a zero <axis xyz>")
+    warnings = _check_limit(path, joint)
+    _check_dynamics(path, joint)
     return warnings
 
 
@@ -476,7 +558,12 @@ def _moments(matrix: np.ndarray) -> str:
 
 
 def check_bodies(
-    path: Path, root: str, joints: dict[str, Joint], locked: set[str], inertials: dict[str, Inertial | None]
+    path: Path,
+    root: str,
+    joints: dict[str, Joint],
+    locked: set[str],
+    inertials: dict[str, Inertial | None],
+    problems: list[str] | None = None,
 ) -> list[str]:
     """Check each body as Pinocchio builds it; return warnings, refuse what cannot be simulated.
 
@@ -524,23 +611,25 @@ def check_bodies(
         where = f"link {body!r}" + (f" (with welded {', '.join(m for m in members if m != body)})" if len(members) > 1 else "")
         if mass == 0:
             if np.any(matrix):
-                raise BadRobotFile(
-                    f"{path}: {where} has mass 0; with a non-zero inertia on a moving body it must be > 0"
-                    " (omit <inertial> for a massless link)"
+                message = (
+                    "has mass 0; with a non-zero inertia on a moving body it must be > 0 (omit <inertial> for a massless link)"
                 )
+                _fail(problems, BadRobotFile(f"{path}: {where} {message}"))
             continue
         problem = inertia_problem(matrix)
         if problem is None:
             continue
         kind, excess = problem
         if kind == "negative":
-            raise BadRobotFile(f"{path}: {where}: inertia is not positive definite (eigenvalues {_moments(matrix)})")
+            _fail(problems, BadRobotFile(f"{path}: {where}: inertia is not positive definite (eigenvalues {_moments(matrix)})"))
+            continue
         message = (
             f"{where}: inertia violates the triangle inequality (principal moments {_moments(matrix)}: the largest"
             f" exceeds the sum of the other two by {100 * excess:.2g} % of it"
         )
         if excess > TRIANGLE_ACCEPT:
-            raise BadRobotFile(f"{path}: {message}; up to {100 * TRIANGLE_ACCEPT:g} % is accepted)")
+            _fail(problems, BadRobotFile(f"{path}: {message}; up to {100 * TRIANGLE_ACCEPT:g} % is accepted)"))
+            continue
         warnings.append(f"{path}: {message}); accepted, balance_inertia repairs it")
     return warnings
 
@@ -552,7 +641,9 @@ def _describe(problem: tuple[str, float] | None) -> str:
     return "a negative eigenvalue" if kind == "negative" else f"a triangle-inequality excess of {100 * excess:.2g} %"
 
 
-def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> None:
+def _check_motion(
+    path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str], problems: list[str] | None = None
+) -> None:
     """Refuse a model with no movable joint, no moving mass, or a moving joint that moves no
     mass (its mass-matrix row is zero: forward dynamics divides by it). Massless leaf links
     under a joint that also moves mass are fine.
@@ -578,10 +669,11 @@ def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[s
         )
     for joint in movable:
         if not heavy[joint.child]:
-            raise BadRobotFile(
+            message = (
                 f"{path}: joint {joint.name!r} moves no mass (every link below it is massless): its mass-matrix row is"
                 " zero, so forward dynamics fails; lock it or give a link below it an <inertial>"
             )
+            _fail(problems, BadRobotFile(message))
 
 
 # --- meshes ------------------------------------------------------------------------

@@ -165,12 +165,26 @@ def solve_ik(robot: Robot, target: np.ndarray, q_guess: np.ndarray, posture: np.
     Damped least squares (λ shrinking to 0) keeps the first steps bounded near singularities.
     Returns None when it does not converge.
     """
+    q, converged = _ik(robot, target, q_guess, posture, tol)
+    return q if converged else None
+
+
+#: below this ratio of the smallest to the largest singular value (in the circle's plane) the
+#: Jacobian counts as near singular in an IK failure's message
+NEAR_SINGULAR = 0.05
+
+
+def _ik(robot: Robot, target: np.ndarray, q_guess: np.ndarray, posture: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
+    """solve_ik's iteration: (the converged configuration, True), or (the closest one it met, False)."""
     model, data, frame = robot.model, robot.data, robot.ee_frame_id
     q = q_guess.copy()
     damping = 1e-3
+    closest, gap = q, np.inf
     for _ in range(200):
         pin.framesForwardKinematics(model, data, q)
         err = target - data.oMf[frame].translation
+        if np.linalg.norm(err) < gap:
+            closest, gap = q, np.linalg.norm(err)
         J = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
         J_pinv = np.linalg.pinv(J, rcond=1e-10) if damping == 0 else J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(3))
         null = np.eye(robot.n) - J_pinv @ J
@@ -179,9 +193,29 @@ def solve_ik(robot: Robot, target: np.ndarray, q_guess: np.ndarray, posture: np.
         if np.linalg.norm(step) < tol:
             pin.framesForwardKinematics(model, data, q)
             residual = np.linalg.norm(target - data.oMf[frame].translation)
-            return q if residual < 1e-9 else None
+            if residual < 1e-9:
+                return q, True
+            return closest, False
         damping = 0.0 if np.linalg.norm(err) < 1e-4 else damping
-    return None
+    return closest, False
+
+
+def _ik_failure(robot: Robot, target: np.ndarray, guess: np.ndarray, rest: np.ndarray, basis: np.ndarray) -> str:
+    """Why the IK stopped short of ``target``: the conditioning of the Jacobian, in the circle's
+    plane (rows ``basis``), where the iteration stopped, and how far off it was."""
+    q, _ = _ik(robot, target, guess, rest, 1e-12)
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    short = np.linalg.norm(target - robot.data.oMf[robot.ee_frame_id].translation)
+    J = pin.computeFrameJacobian(robot.model, robot.data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+    sigma = np.linalg.svd(basis @ J, compute_uv=False)
+    ratio = float(sigma.min() / sigma.max()) if sigma.max() > 0 else 0.0
+    where = f"at the closest point the solver reached ({1e3 * short:.3g} mm short; smallest/largest singular value in the circle's plane {ratio:.2g})"
+    if ratio < NEAR_SINGULAR:
+        return (
+            f"the Jacobian is near singular {where}: the circle leaves the workspace, or the posture sits at a singularity"
+            " (arm stretched out or folded): move the centre, lower the radius or change the posture"
+        )
+    return f"the circle leaves the workspace or the posture picks a bad branch (the Jacobian is well conditioned {where})"
 
 
 def circle(
@@ -217,9 +251,10 @@ def circle(
         q_k = solve_ik(robot, points[k], guess, rest)
         if q_k is None:
             x, y, z = points[k]
+            basis = np.linalg.svd(points - points.mean(axis=0))[2][:2]  # the circle's plane
             raise BadReference(
                 f"inverse kinematics fails for frame '{robot.ee_frame}' of {robot.name} at t = {t_ext[k]:.3f} s, "
-                f"point ({x:.3f}, {y:.3f}, {z:.3f}) m: the circle leaves the workspace or the posture picks a bad branch"
+                f"point ({x:.3f}, {y:.3f}, {z:.3f}) m: {_ik_failure(robot, points[k], guess, rest, basis)}"
             )
         q_ext[k] = guess = q_k
     u = np.vstack(

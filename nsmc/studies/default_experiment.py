@@ -158,16 +158,25 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
 LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 
 
-def build_doc(robot_name: str, lock: list[str] | None = None, ee_frame: str | None = None, duration: float = DURATION) -> dict:
+def build_doc(
+    robot_name: str,
+    lock: list[str] | None = None,
+    ee_frame: str | None = None,
+    duration: float = DURATION,
+    chain: str | None = None,
+) -> dict:
     """The whole experiment document for ``robot_name`` (a name or a URDF path), gains resolved
     (to 6 significant digits, so that the written file runs exactly what was run)."""
     from nsmc.control.auto_gains import resolve
     from nsmc.robots.robot import load_robot
     from nsmc.studies.experiment import parse_experiment
 
-    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame)
+    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame, chain=chain)
     stem = robot_name.rsplit("/", 1)[-1].removesuffix(".urdf")
     robot_table = {"name": robot_name, **({"lock": list(lock)} if lock else {}), **({"ee_frame": ee_frame} if ee_frame else {})}
+    if chain:
+        robot_table["chain"] = chain
+        stem += "_" + chain.partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
     doc = {
         "name": f"{stem}_default",
         "description": f"{robot.name}: the default experiment (nsmc run --robot), gains from the model",

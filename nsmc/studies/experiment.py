@@ -57,7 +57,15 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
     },
     "cases": {"label": (str,), "scenario": (dict,)},
-    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,), "package_dirs": (list,), "max_bodies": (int,)},
+    "robot": {
+        "name": (str,),
+        "lock": (list, dict),
+        "ee_frame": (str,),
+        "package_dirs": (list,),
+        "max_bodies": (int,),
+        "chain": (str,),
+        "balance_inertia": (bool,),
+    },
     "reference": {
         "kind": (str,),
         "preset": (str,),
@@ -288,6 +296,8 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
             ee_frame=robot_doc.get("ee_frame"),
             package_dirs=[path.parent / d for d in dirs],
             max_bodies=bodies,
+            chain=robot_doc.get("chain"),
+            balance_inertia=robot_doc.get("balance_inertia", False),
         )
     except NsmcError as exc:
         raise type(exc)(f"{path}: [robot] {exc}") from None
