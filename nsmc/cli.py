@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from nsmc.errors import BadRobotFile, NsmcError, RunsInterrupted
+from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -72,7 +72,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     try:
         robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, balance_inertia=args.balance_inertia, **options)
         problems = refused_meshes(robot.urdf_path, robot.package_dirs)
-    except BadRobotFile as first:
+    except (BadRobotFile, FloatingBase) as first:
         problems = robot_problems(args.robot, lock, **options) or [str(first)]
     if problems:  # run/view draw refused meshes as simple geometry; check fails on them
         for line in problems:

@@ -388,3 +388,43 @@ def test_view_refuses_a_case_study_before_running(tmp_path):
     proc = nsmc("run", REPO / "experiments" / "faults.toml", "--view", "--out", tmp_path / "out")
     assert_one_line_error(proc, "faults.toml: --view shows one experiment, this file has [[cases]]")
     assert not (tmp_path / "out").exists()
+
+
+def test_check_lists_every_problem_one_per_line(tmp_path):
+    text = (DATA / "bad_negative_mass.urdf").read_text()
+    text = text.replace('<joint name="joint2" type="revolute">', '<joint name="joint2" type="revolute"><dynamics damping="-1"/>')
+    path = tmp_path / "two_problems.urdf"
+    path.write_text(text)
+    proc = nsmc("check", path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines[0].startswith(f"nsmc: error: {path}: joint 'joint2' <dynamics>: damping=-1")
+    assert lines[1].startswith(f"nsmc: error: {path}: link 'link1' has mass -7.19")
+    assert lines[2] == "nsmc: 2 problems"
+
+
+def test_check_prints_the_end_effector_at_the_default_posture():
+    proc = nsmc("check", "planar2")
+    found = re.search(
+        r"end effector 'tool' at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) m, at the posture nsmc run --robot uses", proc.stdout
+    )
+    assert found, proc.stdout
+    from nsmc.robots.robot import load_robot
+    from nsmc.studies.default_experiment import posture
+
+    robot = load_robot("planar2")
+    np.testing.assert_allclose([float(x) for x in found.groups()], robot.ee_position(posture(robot)), atol=1e-4)
+
+
+def test_check_an_arm_with_chain():
+    proc = nsmc("check", "talos", "--chain", "torso_2_link..arm_left_7_link")
+    assert proc.returncode == 0, proc.stderr
+    assert "n = nv = 7, nq = 7, end-effector frame 'arm_left_7_link'" in proc.stdout
+    assert "sub-chain torso_2_link..arm_left_7_link: 7 joints kept, 25 locked" in proc.stdout
+
+
+def test_run_refuses_with_the_first_problem_and_points_at_check(tmp_path):
+    experiment = tmp_path / "bad.toml"
+    experiment.write_text(EXPERIMENT.read_text().replace('name = "planar2"', f'name = "{DATA / "bad_negative_mass.urdf"}"', 1))
+    line = assert_one_line_error(nsmc("run", experiment, cwd=tmp_path), "link 'link1' has mass -7.19")
+    assert line.endswith(f"(nsmc check {DATA / 'bad_negative_mass.urdf'} lists every problem)")

@@ -217,3 +217,16 @@ def test_circle_outside_the_workspace_names_time_and_point(planar2):
     np.testing.assert_allclose(point, circle_points(centre, radius, period, "xy", np.array([t_fail]))[0], atol=2e-3)
     assert 0.2 < t_fail < 0.4
     assert np.linalg.norm(point) > 0.84
+
+
+def test_ik_failure_says_whether_the_jacobian_is_near_singular(planar2):
+    """Beyond the 0.85 m reach the closest the solver gets is the arm stretched out: singular.
+    Within reach but on a bad branch it is not: the message says which."""
+    with pytest.raises(BadReference) as info:
+        nsmc.circle(planar2, (0.85, 0.0, 0.0), 0.1, 2.5, duration=0.05, dt=DT, posture=[0.3, 1.2])
+    message = str(info.value)
+    assert "the Jacobian is near singular at the closest point the solver reached" in message
+    found = re.search(r"\(([\d.]+) mm short; smallest/largest singular value in the circle's plane ([\d.e-]+)\)", message)
+    assert found, message
+    assert 90 < float(found.group(1)) < 110  # 0.95 m asked, 0.85 m reached
+    assert float(found.group(2)) < 0.05

@@ -3,6 +3,8 @@ simulator, meta.json and viewer geometry on them."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -10,6 +12,8 @@ import pytest
 import nsmc
 from nsmc.errors import BadRobotFile, FloatingBase
 from nsmc.robots.robot import URDF_DIR, Robot
+
+REPO_DATA = Path(__file__).resolve().parent / "data"
 
 
 def _quintic(robot: Robot, duration: float = 0.5):
@@ -97,3 +101,59 @@ def test_the_peer_plants_say_that_they_need_a_file():
 
     with pytest.raises(BadParameter, match="MuJoCo plant: model is a model in memory"):
         mujoco_model(Robot.from_model(pin.buildSampleModelManipulator()))
+
+
+# --- sub-chains: chain = "from_link..to_link" ------------------------------------------------
+
+ARMS = [
+    ("talos", "torso_2_link..arm_left_7_link", "arm_left_1_joint", "arm_left_7_joint"),
+    ("tiago", "torso_lift_link..arm_7_link", "arm_1_joint", "arm_7_joint"),
+    ("baxter", "torso..left_wrist", "left_s0", "left_w2"),
+]
+
+
+@pytest.mark.parametrize(("name", "chain", "first", "last"), ARMS, ids=[a[0] for a in ARMS])
+def test_an_arm_of_a_bigger_robot_loads_with_one_chain(name, chain, first, last):
+    whole = nsmc.load_robot(name)
+    robot = nsmc.load_robot(name, chain=chain)
+    assert robot.n == 7 and robot.joint_names[0] == first and robot.joint_names[-1] == last
+    assert robot.ee_frame == chain.split("..")[1] and robot.chain == chain
+    assert len(robot.locked) == whole.n + len(whole.locked) - 7  # every other movable joint is locked
+    # the arm moves as the same joints of the whole robot (the rest at neutral)
+    q = whole.neutral()
+    x = 0.1 * np.arange(1, 8)
+    for k, joint in enumerate(robot.joint_names):
+        q[whole.model.joints[whole.model.getJointId(joint)].idx_q] = x[k]
+    tip = whole.model.getFrameId(robot.ee_frame)
+    pin.framesForwardKinematics(whole.model, whole.data, q)
+    np.testing.assert_allclose(robot.ee_position(x), whole.data.oMf[tip].translation, atol=1e-12)
+    assert "sub-chain " + chain in robot.summary()
+
+
+def test_chain_takes_lock_values_by_name():
+    robot = nsmc.load_robot("baxter", lock={"right_s0": 0.5}, chain="torso..left_wrist")
+    assert robot.locked["right_s0"] == 0.5 and robot.locked["right_s1"] == 0.0
+
+
+def test_chain_fixes_a_floating_base_in_place():
+    path = REPO_DATA / "floating_base.urdf"
+    with pytest.raises(FloatingBase):
+        nsmc.load_robot(path)
+    robot = nsmc.load_robot(path, chain="base..tool")
+    assert robot.joint_names == ["joint1", "joint2"] and robot.locked == {"base_mount": 0.0} and robot.ee_frame == "tool"
+
+
+@pytest.mark.parametrize(
+    ("chain", "fragment"),
+    [
+        ("base-tool", "chain 'base-tool' is not 'from_link..to_link'"),
+        ("base..tol", "chain 'base..tol': no link 'tol' (did you mean tool"),
+        ("link2..link1", "link 'link1' is not below link 'link2'"),
+        ("link2..tool", "no movable joint between 'link2' and 'tool'"),
+    ],
+)
+def test_bad_chains_are_refused_naming_the_link(chain, fragment):
+    path = REPO_DATA / "floating_base.urdf"
+    with pytest.raises(BadRobotFile) as caught:
+        nsmc.load_robot(path, chain=chain)
+    assert str(caught.value).startswith(f"{path.resolve()}: ") and fragment in str(caught.value)

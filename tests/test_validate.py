@@ -308,3 +308,18 @@ def test_merged_inertia_matches_pinocchio_on_tiago() -> None:
         assert matrix == pytest.approx(model.inertias[j].inertia, abs=1e-9)
         compared += 1
     assert compared >= 10
+
+
+def test_urdf_problems_lists_every_problem_at_once(tmp_path: Path) -> None:
+    from nsmc.robots.validate import urdf_problems
+
+    text = (DATA / "bad_negative_mass.urdf").read_text()
+    text = text.replace('<joint name="joint2" type="revolute">', '<joint name="joint2" type="revolute"><dynamics damping="-1"/>')
+    path = tmp_path / "two_problems.urdf"
+    path.write_text(text)
+    problems, warnings = urdf_problems(path)
+    assert len(problems) == 2 and warnings == []
+    assert "joint 'joint2' <dynamics>: damping=-1" in problems[0] and "link 'link1' has mass -7.19" in problems[1]
+    with pytest.raises(BadRobotFile, match="damping=-1"):  # check_urdf raises the first
+        check_urdf(path)
+    assert urdf_problems(REPO / "urdf" / "planar2.urdf") == ([], [])

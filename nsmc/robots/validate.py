@@ -78,12 +78,12 @@ def urdf_problems(
     problems: list[str] = []
     try:
         warnings = _check(Path(path), package_dirs, lock, max_bodies, problems)
-    except BadRobotFile as exc:  # FloatingBase included
+    except (BadRobotFile, FloatingBase) as exc:
         return [*problems, str(exc)], []
     return problems, warnings
 
 
-def _fail(problems: list[str] | None, exc: BadRobotFile) -> None:
+def _fail(problems: list[str] | None, exc: BadRobotFile | FloatingBase) -> None:
     """Raise ``exc``, or, when collecting (``nsmc check``), note it and go on."""
     if problems is None:
         raise exc
@@ -102,8 +102,9 @@ def _check(
     for joint in joints.values():
         try:
             _check_free_joint(path, joint, locked)
-        except BadRobotFile as exc:
+        except FloatingBase as exc:
             _fail(problems, exc)
+    known = len(problems or ())  # a free base does not stop the body checks below
     warnings = _lock_mimics(path, joints, locked)
     inertials: dict[str, Inertial | None] = {}
     for joint in joints.values():
@@ -117,7 +118,7 @@ def _check(
         except BadRobotFile as exc:
             _fail(problems, exc)
             inertials[name] = None
-    if problems:  # bodies and motion need sound joints and links
+    if problems and len(problems) > known:  # bodies and motion need sound joints and links
         return warnings
     warnings += check_bodies(path, root_link, joints, locked, inertials, problems)
     massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}

@@ -20,7 +20,15 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.registry import controller_class
-from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
+from nsmc.errors import (
+    BadExperimentFile,
+    BadRobotFile,
+    FloatingBase,
+    NsmcError,
+    RunsInterrupted,
+    SimulationDiverged,
+    close_matches,
+)
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
@@ -299,6 +307,8 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
             chain=robot_doc.get("chain"),
             balance_inertia=robot_doc.get("balance_inertia", False),
         )
+    except (BadRobotFile, FloatingBase) as exc:  # check is the report; a run stops at the first problem
+        raise type(exc)(f"{path}: [robot] {exc} (nsmc check {spec} lists every problem)") from None
     except NsmcError as exc:
         raise type(exc)(f"{path}: [robot] {exc}") from None
 
