@@ -377,6 +377,8 @@ def _robot_options(doc: dict, args: argparse.Namespace) -> None:
         return  # the file's checks say what is wrong
     if args.max_bodies is not None:
         robot["max_bodies"] = args.max_bodies
+    if args.chain and not args.robot:  # with --robot, build_doc has put it there
+        robot["chain"] = args.chain
     existing = robot.get("package_dirs", [])
     if args.package_dir and isinstance(existing, list):
         robot["package_dirs"] = [*existing, *(str(Path(d).resolve()) for d in args.package_dir)]
@@ -431,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--lock", help="with --robot: comma-separated joints to lock")
         p.add_argument("--ee-frame", help="with --robot: end-effector frame")
-        p.add_argument("--chain", metavar="FROM..TO", help="with --robot: keep the joints between two links, lock the rest")
+        p.add_argument("--chain", metavar="FROM..TO", help="keep the joints between two links, lock the rest ([robot] chain)")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.set_defaults(func=cmd_run)
 

@@ -45,7 +45,7 @@ def check(path: Path) -> tuple[int, str]:
     if status:
         lines = [line for line in err.getvalue().splitlines() if line.startswith("nsmc: error:")]
         first = lines[0].removeprefix("nsmc: error: ").removeprefix(f"{path}: ") if lines else err.getvalue().strip()
-        return status, first + (f" (and {len(lines) - 1} more like it)" if len(lines) > 1 else "")
+        return status, first + (f" (and {len(lines) - 1} more problems)" if len(lines) > 1 else "")
     warnings = sum(1 for line in out.getvalue().splitlines() if line.strip().startswith("warning:"))
     return status, f"{warnings} warning(s)"
 
