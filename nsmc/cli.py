@@ -77,8 +77,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     if problems:  # run/view draw refused meshes as simple geometry; check fails on them
         for line in problems:
             print(f"nsmc: error: {line}", file=sys.stderr)
-        if len(problems) > 1:
-            print(f"nsmc: {len(problems)} problems", file=sys.stderr)
         return 2
     print(robot.summary())
     _print_posture(robot)

@@ -400,7 +400,7 @@ def test_check_lists_every_problem_one_per_line(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert lines[0].startswith(f"nsmc: error: {path}: joint 'joint2' <dynamics>: damping=-1")
     assert lines[1].startswith(f"nsmc: error: {path}: link 'link1' has mass -7.19")
-    assert lines[2] == "nsmc: 2 problems"
+    assert len(lines) == 2
 
 
 def test_check_prints_the_end_effector_at_the_default_posture():

@@ -112,3 +112,15 @@ def test_load_experiment_reads_a_written_default(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text(dx.to_toml(dx.build_doc("planar2", duration=0.5)))
     assert load_experiment(path).robot.name == "planar2"
+
+
+def test_a_sub_chain_default_experiment_keeps_its_chain(tmp_path):
+    """--robot with --chain: the document's [robot] carries the chain, so the written file
+    (and a sweep worker) rebuilds the same 7-joint arm."""
+    chain = "torso..left_wrist"
+    doc = dx.build_doc("baxter", chain=chain, duration=1.0)
+    assert doc["robot"] == {"name": "baxter", "chain": chain} and doc["name"] == "baxter_left_wrist_default"
+    path = tmp_path / "baxter_arm.toml"
+    path.write_text(dx.to_toml(doc))
+    experiment = load_experiment(path)
+    assert experiment.robot.n == 7 and experiment.robot.ee_frame == "left_wrist" and experiment.robot.chain == chain
