@@ -30,6 +30,12 @@ ARMS = [
     ("double_pendulum_continuous", [], False),
     ("xarm7", [], False),
     ("z1", [], False),
+    ("bravo7", [], False),
+    ("asr_twodof", [], False),
+    ("tiago", ["--chain", "torso_lift_link..arm_7_link"], False),
+    ("talos", ["--chain", "torso_2_link..arm_left_7_link"], False),
+    ("baxter", ["--chain", "torso..left_wrist"], False),
+    ("tests/data/chain_continuous_prismatic.urdf", [], False),  # outside example-robot-data: 3 joints, one prismatic
 ]
 FLOORS = (1.5e-3, 2e-3)
 

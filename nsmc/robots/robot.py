@@ -70,6 +70,8 @@ EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
         "panda_hand_tcp",
         ("panda_finger_joint1", "panda_finger_joint2"),
     ),
+    "asr_twodof": CatalogueEntry("asr_twodof_description/urdf/TwoDofs.urdf", "Tip"),
+    "bravo7": CatalogueEntry("bravo7_description/urdf/bravo7_no_ee.urdf", "end_effector_ball"),
     # whole robots whose arms load with chain = "from..to" (docs/robots.md lists the chains)
     "baxter": CatalogueEntry("baxter_description/urdf/baxter.urdf", "left_wrist"),
     "talos": CatalogueEntry("talos_data/robots/talos_reduced.urdf", "arm_left_7_link"),
