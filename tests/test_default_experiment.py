@@ -186,3 +186,15 @@ def test_nsmc_gains_prints_complete_blocks_and_warns_above_the_bound():
     assert set(block) == {"name", "alpha", "kd", "ki", "gamma"}
     # Table 1's Γ = 10 on the light joint 2 exceeds the bound at the start (docs/robots.md)
     assert "warning: 'NSMC (Theorem 1)': Gamma_j X^2 T > K_d,j on joint(s) [2]" in done.stdout
+
+
+def test_a_sub_chain_default_experiment_keeps_its_chain(tmp_path):
+    """--robot with --chain: the document's [robot] carries the chain, so the written file
+    (and a sweep worker) rebuilds the same 7-joint arm."""
+    chain = "torso..left_wrist"
+    doc = dx.build_doc("baxter", chain=chain, duration=1.0)
+    assert doc["robot"] == {"name": "baxter", "chain": chain} and doc["name"] == "baxter_left_wrist_default"
+    path = tmp_path / "baxter_arm.toml"
+    path.write_text(dx.to_toml(doc))
+    experiment = load_experiment(path)
+    assert experiment.robot.n == 7 and experiment.robot.ee_frame == "left_wrist" and experiment.robot.chain == chain

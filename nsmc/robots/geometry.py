@@ -40,7 +40,7 @@ def geometry_urdf(urdf: Path, package_dirs: Sequence[Path], broken: frozenset[st
         for visual in link.findall("visual"):
             geometry = visual.find("geometry")
             mesh = geometry.find("mesh") if geometry is not None else None
-            if mesh is None:
+            if geometry is None or mesh is None:
                 continue
             filename = mesh.get("filename", "")
             checked = check_mesh(filename, urdf, package_dirs)

@@ -160,8 +160,9 @@ def collada_images(mesh: Path) -> list[tuple[str, Path]]:
         if isinstance(library.tag, str) and library.tag.endswith("library_images"):
             for element in library.iter():
                 tag = element.tag if isinstance(element.tag, str) else ""
-                if (tag.endswith("init_from") or tag.endswith("}ref") or tag == "ref") and (element.text or "").strip():
-                    texts.append(element.text)
+                text = (element.text or "").strip()
+                if (tag.endswith("init_from") or tag.endswith("}ref") or tag == "ref") and text:
+                    texts.append(element.text or "")
     return [(text, _resolve_reference(text, mesh.parent)) for text in texts]
 
 

@@ -23,7 +23,16 @@ import pinocchio as pin
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
 from nsmc.robots.geometry import build_visual_geometry
 from nsmc.robots.mesh_policy import broad_folders
-from nsmc.robots.validate import MAX_BODIES, check_urdf
+from nsmc.robots.validate import (
+    MAX_BODIES,
+    TRIANGLE_RTOL,
+    check_urdf,
+    inertia_problem,
+    mimic_locks,
+    refused_meshes,
+    sub_chain,
+    urdf_problems,
+)
 
 
 def shipped_folder(package: str) -> Path:
@@ -61,6 +70,12 @@ EXAMPLE_ROBOTS: dict[str, CatalogueEntry] = {
         "panda_hand_tcp",
         ("panda_finger_joint1", "panda_finger_joint2"),
     ),
+    "asr_twodof": CatalogueEntry("asr_twodof_description/urdf/TwoDofs.urdf", "Tip"),
+    "bravo7": CatalogueEntry("bravo7_description/urdf/bravo7_no_ee.urdf", "end_effector_ball"),
+    # whole robots whose arms load with chain = "from..to" (docs/robots.md lists the chains)
+    "baxter": CatalogueEntry("baxter_description/urdf/baxter.urdf", "left_wrist"),
+    "talos": CatalogueEntry("talos_data/robots/talos_reduced.urdf", "arm_left_7_link"),
+    "tiago": CatalogueEntry("tiago_description/robots/tiago.urdf", "arm_7_link"),
     "ur3": CatalogueEntry("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": CatalogueEntry("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur10": CatalogueEntry("ur_description/urdf/ur10_robot.urdf", "tool0"),
@@ -114,6 +129,7 @@ class Robot:
     locked: Mapping[str, float] = dataclasses.field(default_factory=dict)
     warnings: list[str] = dataclasses.field(default_factory=list)
     given_visual: pin.GeometryModel | None = None
+    chain: str | None = None  #: ``from_link..to_link`` when the robot is a sub-chain of its file
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -262,6 +278,8 @@ class Robot:
     def _geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
         if kind != pin.GeometryType.VISUAL:
             raise ValueError("only the visual geometry is built (collision geometry is not used)")
+        if self.urdf_path is None:  # a model in memory: nothing to build from (visual_model says what it draws)
+            return simple_geometry(self.model)
         full = pin.buildModelFromUrdf(str(self.urdf_path))
         geom, self._geometry_warnings = build_visual_geometry(full, self.urdf_path, self.package_dirs)
         if not self.locked:
@@ -282,8 +300,12 @@ class Robot:
             f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'",
             f"  total moving mass {sum(self.masses.values()):.3f} kg",
         ]
+        if self.chain:
+            lines.append(f"  sub-chain {self.chain}: {self.n} joints kept, {len(self.locked)} locked")
         if self.locked:
-            lines.append("  locked: " + ", ".join(f"{k} = {v:g}" for k, v in self.locked.items()))
+            shown = [f"{k} = {v:g}" for k, v in self.locked.items()]
+            more = f" and {len(shown) - 8} more at their given value or neutral" if len(shown) > 8 else ""
+            lines.append("  locked: " + ", ".join(shown[:8]) + more)
         lines.append(
             f"  {'joint':<28} {'type':<12} {'mass[kg]':>9} {'lower':>9} {'upper':>9} {'effort':>8} {'vel':>7} {'damp':>6} {'fric':>6}"
         )
@@ -367,6 +389,8 @@ def load_robot(
     *,
     package_dirs: Sequence[Path | str] = (),
     max_bodies: int = MAX_BODIES,
+    balance_inertia: bool = False,
+    chain: str | None = None,
 ) -> Robot:
     """Load a fixed-base robot for exact-dynamics simulation.
 
@@ -379,16 +403,21 @@ def load_robot(
         package_dirs: more folders ``package://NAME/...`` resolves against and meshes may be
             read from (the URDF's folder and the example-robot-data share always count).
         max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
+        balance_inertia: set the principal moments of every body that breaks the triangle
+            inequality (by up to 5 %, the most the check accepts) to their mean, like MuJoCo's
+            ``balanceinertia``; a warning says which bodies changed and how.
+        chain: ``"from_link..to_link"``: keep only the movable joints between the two links
+            (an arm of a humanoid or a mobile manipulator); every other joint is locked at
+            neutral, or at its value in ``lock`` (a mapping), a floating base in place; the
+            end-effector frame defaults to ``to_link``.
 
     Raises:
         UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
     """
-    name, urdf, found_dirs, entry = _resolve(spec)
-    package_dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
-    if lock is None:
-        lock = entry.lock if entry else ()
-    locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
+    name, urdf, package_dirs, entry, locked, tip = _prepare(spec, lock, chain, package_dirs)
+    ee_frame = ee_frame or tip
     warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
+    locked.update({joint: 0.0 for joint in mimic_locks(urdf, locked)})  # check_urdf warned about each
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail
@@ -398,12 +427,67 @@ def load_robot(
     _refuse_floating_base(model, urdf)
     if model.nv == 0:
         raise BadRobotFile(f"{urdf}: no movable joint left (locked: {', '.join(locked) or 'none'})")
+    if balance_inertia:
+        warnings += _balance_inertias(model, urdf)
 
     frame = ee_frame or (entry.ee_frame if entry else _deepest_frame(model))
     if not model.existFrame(frame):
         frames = [f.name for f in model.frames]
         raise BadRobotFile(f"{urdf}: no frame '{frame}'{close_matches(frame, frames)}")
-    return Robot(name, urdf, model, frame, package_dirs, locked, warnings)
+    return Robot(name, urdf, model, frame, package_dirs, locked, warnings, chain=chain or None)
+
+
+def _prepare(
+    spec: str | Path, lock: Sequence[str] | Mapping[str, float] | None, chain: str | None, package_dirs: Sequence[Path | str]
+) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None]:
+    """(name, urdf, package dirs, catalogue entry, joints to lock -> value, the chain's tip link)."""
+    name, urdf, found_dirs, entry = _resolve(spec)
+    dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
+    if lock is None:
+        lock = entry.lock if entry else ()
+    locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
+    tip = None
+    if chain:
+        part = sub_chain(urdf, chain)
+        locked = {**{joint: 0.0 for joint in part.others}, **locked}
+        tip = part.tip
+    return name, urdf, dirs, entry, locked, tip
+
+
+def robot_problems(
+    spec: str | Path,
+    lock: Sequence[str] | Mapping[str, float] | None = None,
+    *,
+    chain: str | None = None,
+    package_dirs: Sequence[Path | str] = (),
+    max_bodies: int = MAX_BODIES,
+) -> list[str]:
+    """Every problem :func:`load_robot` would refuse the robot's URDF for, one line each (its
+    first would be raised), and every mesh the mesh rule refuses; [] when the file is sound."""
+    _, urdf, dirs, _, locked, _ = _prepare(spec, lock, chain, package_dirs)
+    problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies)
+    if not problems:
+        problems = refused_meshes(urdf, dirs)
+    return problems
+
+
+def _balance_inertias(model: pin.Model, urdf: Path) -> list[str]:
+    """Set the principal moments of each body breaking the triangle inequality to their mean
+    (mass, centre of mass and trace kept: the body becomes isotropic about its centre of mass); one line each."""
+    changed = []
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        problem = inertia_problem(inertia.inertia)
+        if problem is None or problem[0] != "triangle" or problem[1] <= TRIANGLE_RTOL:
+            continue
+        moments = np.linalg.eigvalsh(inertia.inertia)
+        mean = float(np.mean(moments))
+        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, mean * np.eye(3))
+        changed.append(
+            f"{urdf}: body of joint '{model.names[j]}': principal moments {', '.join(f'{m:.6g}' for m in moments)}"
+            f" set to their mean {mean:.6g} (balance_inertia)"
+        )
+    return changed
 
 
 def _refuse_floating_base(model: pin.Model, urdf: Path | str) -> None:

@@ -21,7 +21,15 @@ import pinocchio as pin
 
 from nsmc.control.auto_gains import resolve
 from nsmc.control.registry import controller_class
-from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted, SimulationDiverged, close_matches
+from nsmc.errors import (
+    BadExperimentFile,
+    BadRobotFile,
+    FloatingBase,
+    NsmcError,
+    RunsInterrupted,
+    SimulationDiverged,
+    close_matches,
+)
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
@@ -58,7 +66,15 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
     },
     "cases": {"label": (str,), "scenario": (dict,)},
-    "robot": {"name": (str,), "lock": (list, dict), "ee_frame": (str,), "package_dirs": (list,), "max_bodies": (int,)},
+    "robot": {
+        "name": (str,),
+        "lock": (list, dict),
+        "ee_frame": (str,),
+        "package_dirs": (list,),
+        "max_bodies": (int,),
+        "chain": (str,),
+        "balance_inertia": (bool,),
+    },
     "reference": {
         "kind": (str,),
         "preset": (str,),
@@ -292,7 +308,11 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
             ee_frame=robot_doc.get("ee_frame"),
             package_dirs=[path.parent / d for d in dirs],
             max_bodies=bodies,
+            chain=robot_doc.get("chain"),
+            balance_inertia=robot_doc.get("balance_inertia", False),
         )
+    except (BadRobotFile, FloatingBase) as exc:  # check is the report; a run stops at the first problem
+        raise type(exc)(f"{path}: [robot] {exc} (nsmc check {spec} lists every problem)") from None
     except NsmcError as exc:
         raise type(exc)(f"{path}: [robot] {exc}") from None
 
