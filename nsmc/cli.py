@@ -25,7 +25,7 @@ class Progress:
     def __init__(self, enabled: bool, lines: bool = False) -> None:
         self.enabled, self.lines = enabled, lines
         self.start = time.perf_counter()
-        self.finished: str | None = None  # simulate reports a run's last step twice: say it once
+        self.finished: str | None = None  # a run's last step is said once, however often it is reported
 
     def __call__(self, label: str, k: int, total: int) -> None:
         if k < total:

@@ -198,7 +198,7 @@ def simulate(
         log_tau_cmd[k] = tau_cmd
         if observer is not None:  # nsmc run --view
             observer(k, t, q)
-        if progress is not None and k % 500 == 0:
+        if progress is not None and k % 500 == 0 and k < steps:
             progress(k, steps)
         if k == steps:
             break
@@ -225,11 +225,12 @@ def simulate(
                 robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
             )
             raise SimulationDiverged(message, result)
-    if progress is not None:
-        progress(steps, steps)
-    return _result(
+    result = _result(
         robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
     )
+    if progress is not None:  # after the Result is built: "simulated" means the run is complete
+        progress(steps, steps)
+    return result
 
 
 class Log:
