@@ -300,7 +300,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_gains(args: argparse.Namespace) -> int:
     """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML:
     complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
-    import numpy as np
 
     from nsmc.control import auto_gains
     from nsmc.control.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
@@ -357,13 +356,8 @@ def cmd_gains(args: argparse.Namespace) -> int:
                 " measured; Gamma sized on the reference alone diverged)"
             )
     for name, params in matched_gains(robot, ref.q[0], alpha, omega, names).items():
-        if name == "neuro_sliding_mode":
-            kd = np.maximum(np.asarray(params["kd"]), robot.damping / 2)
-            params["kd"] = kd.tolist()
-            params["ki"] = [auto_gains.SIGN_GAIN] * robot.n
-            law = controller_class(name)(**params)
-            x2 = auto_gains.run_input_size(law, robot, ref.q, ref.v, ref.a, q0, v0)
-            params["gamma"] = auto_gains.learning_rate(kd, x2, experiment.dt).tolist()
+        if name == "neuro_sliding_mode":  # complete: K_d ≥ D/2, K_i, and Γ_j from the bound
+            params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=(alpha, omega))
         print(f'\n[[controllers]]\nname = "{name}"')
         for key, value in params.items():
             print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")

@@ -12,6 +12,7 @@ import pytest
 
 import nsmc
 from nsmc.control import auto_gains
+from nsmc.control.gain_rule import joint_inertia
 from nsmc.results.status import run_status
 from nsmc.studies import default_experiment as dx
 from nsmc.studies.experiment import load_experiment, parse_experiment, run_experiment
@@ -37,7 +38,7 @@ def test_poles_keep_the_coupled_velocity_loop_at_the_target_rate():
     robot = nsmc.load_robot("ur5")
     q = robot.neutral() + 0.4
     alpha, omega = auto_gains.poles(robot, q, 1e-3)
-    H = auto_gains.joint_inertia(robot, q)
+    H = joint_inertia(robot, q)
     rho = np.max(np.real(np.linalg.eigvals(np.linalg.solve(H, omega * np.diag(np.diag(H))))))
     assert rho * 1e-3 == pytest.approx(auto_gains.RHO_T)
     assert omega / alpha == pytest.approx(auto_gains.POLE_RATIO)

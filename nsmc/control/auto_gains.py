@@ -27,9 +27,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from nsmc.control.controller import RefSample
+from nsmc.control.gain_rule import coupled_rate, joint_inertia, matched_gains
 from nsmc.robots.robot import Robot
 
 #: ρT the rule aims at (stable up to about 0.9 measured; margin for coupling away from q_d(0))
@@ -40,27 +40,15 @@ POLE_RATIO = 7.0
 GAMMA_MARGIN = 1.0
 
 
-def joint_inertia(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """H(q), symmetric (Pinocchio's crba fills the upper triangle only)."""
-    H = pin.crba(robot.model, robot.model.createData(), q)
-    return np.triu(H) + np.triu(H, 1).T
-
-
 def coupling(H: np.ndarray) -> float:
     """λ_max(H⁻¹ diag H) ≥ 1: how much faster than ω the coupled velocity loop runs."""
-    root = np.sqrt(np.diag(H))
-    return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))
+    return coupled_rate(H, np.diag(H))
 
 
 def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple[float, float]:
     """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q."""
     omega = rho_t / (dt * coupling(joint_inertia(robot, q)))
     return omega / POLE_RATIO, omega
-
-
-def velocity_gain(robot: Robot, q: np.ndarray, omega: float) -> np.ndarray:
-    """K_d,j = max(ω H_jj, D_j / 2) [N m s/rad]."""
-    return np.maximum(omega * np.diag(joint_inertia(robot, q)), robot.damping / 2)
 
 
 def learning_rate(kd: np.ndarray, x2: float, dt: float, margin: float = GAMMA_MARGIN) -> np.ndarray:
@@ -86,7 +74,16 @@ SIGN_GAIN = 0.03
 
 
 def resolve(
-    name: str, robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q0, v0, dt: float, given: dict | None = None
+    name: str,
+    robot: Robot,
+    q_d: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    q0,
+    v0,
+    dt: float,
+    given: dict | None = None,
+    pole_pair: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives,
     K_d ≥ D/2 on damped joints, and for the NSMC K_i and Γ_j from the bound above.
@@ -95,24 +92,22 @@ def resolve(
         q_d, v_d, a_d: the reference's samples (rows: time); q0, v0: the start state; dt: T [s].
         given: parameters the entry gives itself; they are kept, and the NSMC's Γ_j is sized
             for them (its bound depends on K_d, α and the input set).
+        pole_pair: (α, ω) per joint [1/s] instead of ``poles`` (``nsmc gains --alpha --omega``).
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     from nsmc.control.registry import controller_class
 
-    alpha, omega = poles(robot, q_d[0], dt)
-    inertia = np.diag(joint_inertia(robot, q_d[0]))
-    cls = controller_class(name)
-    rule = cls.matched_gains(np.full(robot.n, alpha), np.full(robot.n, omega), inertia)
-    gains = {key: np.broadcast_to(np.asarray(value, float), (robot.n,)).copy() for key, value in rule.items()}
+    alpha, omega = pole_pair if pole_pair is not None else poles(robot, q_d[0], dt)
+    rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
+    gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
     given = dict(given or {})
     if name == "neuro_sliding_mode":
         gains["ki"] = np.full(robot.n, SIGN_GAIN)
         if "gamma" not in given:
-            law: Any = cls(
-                **{**{k: list(v) for k, v in gains.items()}, **given}
-            )  # the NSMC's first_input and inputs, not Controller's
+            # Any: the NSMC's first_input and inputs, not Controller's
+            law: Any = controller_class(name)(**{**{k: list(v) for k, v in gains.items()}, **given})
             kd = law.resolve_gains(law.params, robot.n)["kd"]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
@@ -130,6 +125,5 @@ def learning_rate_ratio(law, robot: Robot, q_d, v_d, a_d, q0, v0, dt: float) -> 
     """Per neuron, Γ_j X² T / K_d,j of an NSMC ``law``: the sampled loop is stable below 1."""
     x2 = run_input_size(law, robot, q_d, v_d, a_d, q0, v0)
     gains = law.resolve_gains(law.params, robot.n)
-    kd = gains["kd"] * (np.diag(joint_inertia(robot, q0)) if law.params.inertia_scaling else 1.0)
-    gamma = gains["gamma"] * (np.diag(joint_inertia(robot, q0)) if law.params.inertia_scaling else 1.0)
-    return gamma * x2 * dt / kd
+    # with inertia_scaling both K_d and Γ are multiplied by H_jj(q0): the ratio does not change
+    return gains["gamma"] * x2 * dt / gains["kd"]

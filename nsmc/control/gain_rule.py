@@ -53,12 +53,21 @@ def matched_gains(
     return gains
 
 
-def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float] | np.ndarray) -> float:
-    """ρ = λ_max(H⁻¹ diag(ω_j H_jj)) [1/s]: the fastest rate of the coupled velocity loop that
-    the rule's K_d gives at q (ω itself when H is diagonal)."""
+def joint_inertia(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """H(q), symmetric (Pinocchio's crba fills the upper triangle only)."""
     H = pin.crba(robot.model, robot.model.createData(), q)
-    H = np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
-    kd = broadcast_gain("gain rule", "omega", omega, robot.n) * np.diag(H)
+    return np.triu(H) + np.triu(H, 1).T
+
+
+def coupled_rate(H: np.ndarray, kd: np.ndarray) -> float:
+    """λ_max(H⁻¹ K_d) [1/s] for a diagonal K_d (given as its diagonal)."""
     # H⁻¹ K_d is similar to the symmetric K_d^½ H⁻¹ K_d^½: real, positive eigenvalues
     root = np.sqrt(kd)
     return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))
+
+
+def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float] | np.ndarray) -> float:
+    """ρ = λ_max(H⁻¹ diag(ω_j H_jj)) [1/s]: the fastest rate of the coupled velocity loop that
+    the rule's K_d gives at q (ω itself when H is diagonal)."""
+    H = joint_inertia(robot, q)
+    return coupled_rate(H, broadcast_gain("gain rule", "omega", omega, robot.n) * np.diag(H))

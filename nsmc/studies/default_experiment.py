@@ -79,7 +79,8 @@ def postures(robot: Robot) -> list[np.ndarray]:
     dexterity (the smallest singular value of the translational Jacobian for a spatial arm,
     of its x-y rows for a planar one); among them, least coupled first (the smallest
     λ_max(H⁻¹ diag H), which lets the gain rule's velocity loop run fastest); the rest after."""
-    from nsmc.control.auto_gains import coupling, joint_inertia
+    from nsmc.control.auto_gains import coupling
+    from nsmc.control.gain_rule import joint_inertia
 
     candidates = _candidates(robot)
     spatial = max(dexterity(robot, q) for q in candidates) > 1e-6
