@@ -100,6 +100,8 @@ class NeuroSlidingMode(Controller):
 
     name = "neuro_sliding_mode"
     Params = NeuroSlidingModeParams
+    # S_d(t0) = S(t0) (12), σ(t0) = 0 and Ŵ(t0) = 0: τ(t0) = 0 whatever the start error
+    feeds_back_start_error = False
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):

@@ -348,17 +348,24 @@ def cmd_gains(args: argparse.Namespace) -> int:
         print(
             f"# '{spec.label}': Gamma_j X^2 T / K_d,j = {[float(f'{x:.3g}') for x in ratio]} (the sampled loop is stable below 1)"
         )
-        if ratio.max() > 1:
-            joints = [int(j) + 1 for j in (ratio > 1).nonzero()[0]]
+        over = ratio > 1 + 1e-5  # not the rounding of a file written at the bound (auto gains' c = 1)
+        if over.any():
+            joints = [int(j) + 1 for j in over.nonzero()[0]]
             print(
                 f"# warning: '{spec.label}': Gamma_j X^2 T > K_d,j on joint(s) {joints} at the run's largest |X| (its first"
                 " sample): the sampled loop is unstable while |X| stays that large (brief excursions survived in the runs"
                 " measured; Gamma sized on the reference alone diverged)"
             )
-    for name, params in matched_gains(robot, ref.q[0], alpha, omega, names).items():
-        if name == "neuro_sliding_mode":  # complete: K_d ≥ D/2, K_i, and Γ_j from the bound
-            params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=(alpha, omega))
+    for name in matched_gains(robot, ref.q[0], alpha, omega, names):
+        # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)
+        # the effort-limit scale of a law that feeds back the start error
+        pole_pair = None if args.alpha is None else (alpha, omega)
+        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair)
         print(f'\n[[controllers]]\nname = "{name}"')
+        if pole_pair is None and controller_class(name).feeds_back_start_error:
+            scale = auto_gains.effort_scale(robot, ref.q, ref.v, ref.a, q0, v0, alpha, omega)
+            if scale < 1:
+                print(f"# poles x {scale:.3g}: its start torque within the effort limits")
         for key, value in params.items():
             print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
     return 0

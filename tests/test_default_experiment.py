@@ -44,6 +44,33 @@ def test_poles_keep_the_coupled_velocity_loop_at_the_target_rate():
     assert omega / alpha == pytest.approx(auto_gains.POLE_RATIO)
 
 
+def test_auto_poles_keep_a_feedback_laws_start_torque_within_the_effort_limits(tmp_path):
+    """Bravo7 (9 N m on three joints): at the velocity-loop poles computed torque would start
+    at 14x its limit (it diverged); the rule scales α and ω so that the start torque of a law
+    that feeds back the start error meets the binding joint's limit exactly, and leaves the
+    NSMC (τ(t0) = 0) alone."""
+    import pinocchio as pin
+
+    experiment = parse_experiment(dx.build_doc("bravo7", duration=1.0), tmp_path / "x.toml")
+    robot, ref = experiment.robot, experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    alpha, omega = auto_gains.poles(robot, ref.q[0], 1e-3)
+    scale = auto_gains.effort_scale(robot, ref.q, ref.v, ref.a, q0, v0, alpha, omega)
+    assert scale < 0.1
+    H = joint_inertia(robot, ref.q[0])
+    dq0, dv0 = pin.difference(robot.model, ref.q[0], q0), v0 - ref.v[0]
+    a, w = scale * alpha, scale * omega
+    bound = np.abs(H @ (a * w * dq0)) + np.abs(H @ ((a + w) * dv0))
+    spare = robot.effort_limit - np.abs(pin.rnea(robot.model, robot.data, ref.q[0], ref.v[0], ref.a[0]))
+    limited = np.isfinite(spare)
+    assert np.all(bound[limited] <= spare[limited] * (1 + 1e-12))
+    assert np.max(bound[limited] / spare[limited]) == pytest.approx(1.0)
+    ct = auto_gains.resolve("computed_torque", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    assert ct["kp"] == pytest.approx([a * w] * robot.n) and ct["kv"] == pytest.approx([a + w] * robot.n)
+    nsmc_gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    assert nsmc_gains["alpha"] == pytest.approx([alpha] * robot.n)
+
+
 def test_the_planar_arm_gets_a_circle_through_its_end_effector_and_the_file_runs_what_was_run(tmp_path):
     doc = dx.build_doc("planar2", duration=2.0)
     spec = doc["reference"]
@@ -97,13 +124,30 @@ def test_nsmc_run_robot_writes_the_experiment_and_the_file_reproduces_the_run(tm
     assert both.returncode == 2 and "not both" in both.stderr
 
 
-#: example-robot-data arms by name, each loaded and run 1 s with gains from the model
-ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "double_pendulum", "double_pendulum_continuous"]
+#: every example-robot-data arm of docs/robots.md's table, by name or (name, chain), each
+#: loaded and run 1 s with gains from the model (tools/robot_table.py runs them for 12 s)
+ARMS = [
+    "ur3",
+    "ur5",
+    "ur10",
+    "panda",
+    "kinova",
+    "double_pendulum",
+    "double_pendulum_continuous",
+    "xarm7",
+    "z1",
+    "bravo7",
+    "asr_twodof",
+    ("tiago", "torso_lift_link..arm_7_link"),
+    ("talos", "torso_2_link..arm_left_7_link"),
+    ("baxter", "torso..left_wrist"),
+]
 
 
-@pytest.mark.parametrize("name", ARMS)
-def test_every_catalogue_arm_runs_with_gains_from_the_model(name, tmp_path):
-    doc = dx.build_doc(name, duration=1.0)
+@pytest.mark.parametrize("arm", ARMS, ids=lambda arm: arm if isinstance(arm, str) else arm[0])
+def test_every_catalogue_arm_runs_with_gains_from_the_model(arm, tmp_path):
+    name, chain = (arm, None) if isinstance(arm, str) else arm
+    doc = dx.build_doc(name, duration=1.0, chain=chain)
     doc["metrics"] = {"t_start": 0.5}
     runs = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
     assert [(r.label, run_status(r.metrics, r.error)) for r in runs] == [("NSMC", "ok"), ("CT", "ok")]

@@ -403,6 +403,25 @@ def test_meshes_beside_the_urdf_and_in_package_dirs_are_read(tmp_path):
     assert len(without.geometry_warnings) == 1 and "package://mypkg" in without.geometry_warnings[0]
 
 
+def test_a_package_path_with_an_empty_name_stays_inside_the_package_dirs(tmp_path):
+    """package:///a/b is read the way Pinocchio opens it, as package_dir/a/b (talos_full_v2 of
+    example-robot-data writes its meshes so): a mesh there is found, and an absolute path
+    behind the empty name never reaches the file it names."""
+    from nsmc.robots.mesh_policy import check_mesh
+
+    tree = secret_tree(tmp_path)
+    pkg = tmp_path / "elsewhere" / "mypkg" / "meshes"
+    pkg.mkdir(parents=True)
+    write(pkg, "part.stl", STL)
+    urdf = robot_with_meshes(tree, {"empty_name": "package:///mypkg/meshes/part.stl"})
+    code, out, err = cli("check", urdf, "--package-dir", tmp_path / "elsewhere", cwd=tmp_path)
+    assert code == 0 and out.strip().endswith("ok"), err
+    found = check_mesh(f"package://{tree['stl']}", urdf, [tmp_path / "elsewhere"])
+    assert found.path is None and "not found" in found.problem
+    code, out, err = cli("check", robot_with_meshes(tree, {"abs": f"package://{tree['stl']}"}), cwd=tmp_path)
+    assert SECRET.decode() not in out + err
+
+
 # --- class 2: size limits, before anything large is built -------------------------------------------
 def long_chain(n: int) -> str:
     parts = ['<robot name="long"><link name="l0"/>']

@@ -11,6 +11,15 @@ to ρT ≈ 0.9 on every arm measured. The rule takes ω = ρT* / (T λ_max(H⁻�
 shipped files: α = 5, ω = 35). A joint whose URDF damping D_j exceeds the velocity loop's
 gain keeps K_d,j ≥ D_j / 2 (the xArm7's light wrist).
 
+**The effort limits.** A law that feeds the whole start error back at t₀ (every law but the
+NSMC, whose S_d(t₀) = S(t₀), eq. 12, makes its start torque zero) commands at t₀, with the
+matched poles, τ(t₀) = H(αω Δq₀ + (α + ω) Δq̇₀) + τ_ref(t₀), τ_ref = H q̈_d + C q̇_d + g. Where
+that exceeds a joint's effort limit, the law starts saturated: a loop at 14× its limit diverged
+(computed torque on the Bravo7, 9 N m joints). For such laws the rule scales α and ω down
+together, by the largest s ≤ 1 with |H(s²αω Δq₀ + s(α + ω) Δq̇₀)|_j ≤ τ_lim,j − |τ_ref,j| on
+every joint whose limit is finite (``effort_scale``); a joint whose reference alone needs more
+than its limit is left out (no gain can help it).
+
 **The Adaline's learning rate (eq. 28 sampled at T).** Per joint, decoupled, with the
 Adaline's torque u_j = Xᵀ Ŵ_j: S_{k+1} = (1 − a) S_k + (T/H_jj) u_k and
 u_{k+1} = u_k − T Γ_j |X_k|² S_k, two dimensionless loop gains a = K_d,j T / H_jj and
@@ -27,6 +36,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from nsmc.control.controller import RefSample
 from nsmc.control.gain_rule import coupled_rate, joint_inertia, matched_gains
@@ -49,6 +59,28 @@ def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple
     """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q."""
     omega = rho_t / (dt * coupling(joint_inertia(robot, q)))
     return omega / POLE_RATIO, omega
+
+
+def effort_scale(
+    robot: Robot, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q0, v0, alpha: np.ndarray, omega: np.ndarray
+) -> float:
+    """The largest s ≤ 1 such that the poles sα, sω keep the start torque of a law that feeds
+    back the start error within the effort limits (module docstring, "The effort limits")."""
+    model = robot.model
+    H = joint_inertia(robot, q_d[0])
+    dq0 = pin.difference(model, q_d[0], np.asarray(q0, dtype=float))
+    dv0 = np.asarray(v0, dtype=float) - v_d[0]
+    a = np.abs(H @ (alpha * omega * dq0))  # s² term
+    b = np.abs(H @ ((alpha + omega) * dv0))  # s term
+    spare = robot.effort_limit - np.abs(pin.rnea(model, robot.data, q_d[0], v_d[0], a_d[0]))
+    scale = 1.0
+    for j in np.flatnonzero(np.isfinite(spare) & (spare > 0)):
+        if a[j] + b[j] <= spare[j]:
+            continue
+        # positive root of a s² + b s − spare = 0 (a bound on |s² A + s B| ≤ spare)
+        root = 2 * spare[j] / (b[j] + np.sqrt(b[j] ** 2 + 4 * a[j] * spare[j]))
+        scale = min(scale, float(root))
+    return scale
 
 
 def learning_rate(kd: np.ndarray, x2: float, dt: float, margin: float = GAMMA_MARGIN) -> np.ndarray:
@@ -85,19 +117,30 @@ def resolve(
     given: dict | None = None,
     pole_pair: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict:
-    """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives,
-    K_d ≥ D/2 on damped joints, and for the NSMC K_i and Γ_j from the bound above.
+    """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
+    (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
+    joints, and for the NSMC K_i and Γ_j from the bound above.
 
     Args:
         q_d, v_d, a_d: the reference's samples (rows: time); q0, v0: the start state; dt: T [s].
         given: parameters the entry gives itself; they are kept, and the NSMC's Γ_j is sized
             for them (its bound depends on K_d, α and the input set).
-        pole_pair: (α, ω) per joint [1/s] instead of ``poles`` (``nsmc gains --alpha --omega``).
+        pole_pair: (α, ω) per joint [1/s] instead of ``poles`` (``nsmc gains --alpha --omega``),
+            used as given.
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     from nsmc.control.registry import controller_class
 
-    alpha, omega = pole_pair if pole_pair is not None else poles(robot, q_d[0], dt)
+    law_class = controller_class(name)
+    alpha: float | np.ndarray
+    omega: float | np.ndarray
+    if pole_pair is not None:
+        alpha, omega = pole_pair
+    else:
+        alpha, omega = poles(robot, q_d[0], dt)
+        if law_class.feeds_back_start_error:
+            scale = effort_scale(robot, q_d, v_d, a_d, q0, v0, np.full(robot.n, alpha), np.full(robot.n, omega))
+            alpha, omega = scale * alpha, scale * omega
     rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
     gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:
@@ -107,7 +150,7 @@ def resolve(
         gains["ki"] = np.full(robot.n, SIGN_GAIN)
         if "gamma" not in given:
             # Any: the NSMC's first_input and inputs, not Controller's
-            law: Any = controller_class(name)(**{**{k: list(v) for k, v in gains.items()}, **given})
+            law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
             kd = law.resolve_gains(law.params, robot.n)["kd"]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}

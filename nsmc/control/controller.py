@@ -47,6 +47,9 @@ class Controller(abc.ABC):
     Params: ClassVar[type]
     #: True when the law uses H, C, g or the regressor of the model given to reset.
     uses_model: ClassVar[bool] = False
+    #: True when the law's feedback acts on the whole start error at t0 (auto gains then keep
+    #: that start torque within the effort limits: nsmc.control.auto_gains.effort_scale).
+    feeds_back_start_error: ClassVar[bool] = True
 
     def __init__(self, **params: Any) -> None:
         self.params = self.make_params(params)

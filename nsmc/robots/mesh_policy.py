@@ -77,7 +77,9 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
     if not filename.strip():
         return MeshCheck(filename, None, "has no filename")
     if filename.startswith("package://"):
-        rest = filename[len("package://") :]
+        # joined as text, the way Pinocchio opens it ("dir" + "/" + rest): package:///a/b is
+        # dir/a/b, never the absolute /a/b that Path(dir) / "/a/b" would give
+        rest = filename[len("package://") :].lstrip("/")
         candidates = [Path(d) / rest for d in package_dirs]
         if not candidates:
             return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
