@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -69,6 +70,25 @@ def test_auto_poles_keep_a_feedback_laws_start_torque_within_the_effort_limits(t
     assert ct["kp"] == pytest.approx([a * w] * robot.n) and ct["kv"] == pytest.approx([a + w] * robot.n)
     nsmc_gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
     assert nsmc_gains["alpha"] == pytest.approx([alpha] * robot.n)
+
+
+def test_the_sign_gain_sizes_each_joints_ripple_to_a_share_of_its_reference_torque(tmp_path):
+    """K_d,j K_i,j T = RIPPLE_SHARE x std(τ_ref,j) where not clipped; a joint whose reference
+    torque does not vary (the prismatic file's last joint) gets the floor."""
+    import pinocchio as pin
+
+    prismatic = str(Path(__file__).parent / "data" / "chain_continuous_prismatic.urdf")
+    for urdf, clipped_low in (("ur5", set()), (prismatic, {2})):
+        experiment = parse_experiment(dx.build_doc(urdf, duration=1.0), tmp_path / "x.toml")
+        robot, ref = experiment.robot, experiment.reference()
+        kd = np.linspace(5.0, 50.0, robot.n)
+        ki = auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3)
+        tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(ref.q, ref.v, ref.a)])
+        share = kd * ki * 1e-3 / tau.std(axis=0)
+        inside = (ki > auto_gains.SIGN_GAIN_MIN) & (ki < auto_gains.SIGN_GAIN_MAX)
+        assert share[inside] == pytest.approx(auto_gains.RIPPLE_SHARE, rel=0.02)  # τ_ref sampled sparsely by the rule
+        assert {int(j) for j in np.flatnonzero(ki == auto_gains.SIGN_GAIN_MIN)} >= clipped_low
+        assert inside.any() or clipped_low
 
 
 def test_the_planar_arm_gets_a_circle_through_its_end_effector_and_the_file_runs_what_was_run(tmp_path):

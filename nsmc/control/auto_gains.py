@@ -97,12 +97,20 @@ def largest_input(
     return max(along, float(first @ first))
 
 
-#: K_i for every robot: the gain of the sign integral trades accuracy against ripple (σ moves
-#: by ±T each period, τ by K_d K_i T). Measured on the default experiments (docs/robots.md):
-#: 0.1 chatters (up to 24 % of a joint's torque power above 25 Hz in the second half of a 1 s
-#: run on the UR5), 0.05 still does on the UR10 (21 %), 0.03 stays below 3 % there and meets
-#: the floors over 12 s on every arm but the double pendulum; 0.02 leaves the Panda at the floor.
-SIGN_GAIN = 0.03
+#: K_i: the sign integral's gain trades accuracy against ripple: σ moves by ±T each period, so
+#: τ_j steps by K_d,j K_i,j T. The rule sizes that step to a share of the joint's own torque
+#: variation along the reference, K_d,j K_i,j T = RIPPLE_SHARE × std(τ_ref,j), so that the
+#: ripple's share of the torque's power stays alike on every joint of every arm (docs/robots.md:
+#: measured on planar2, the UR5 and the Panda), within [SIGN_GAIN_MIN, SIGN_GAIN_MAX] [1/s].
+RIPPLE_SHARE = 0.01
+SIGN_GAIN_MIN, SIGN_GAIN_MAX = 0.003, 0.1
+
+
+def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float) -> np.ndarray:
+    """K_i per joint from the ripple rule above; τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model."""
+    stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
+    tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
+    return np.clip(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN, SIGN_GAIN_MAX)
 
 
 def resolve(
@@ -147,11 +155,13 @@ def resolve(
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
     given = dict(given or {})
     if name == "neuro_sliding_mode":
-        gains["ki"] = np.full(robot.n, SIGN_GAIN)
+        # Any: the NSMC's first_input and inputs, not Controller's
+        law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
+        kd = law.resolve_gains(law.params, robot.n)["kd"]  # the K_d it runs with (given, scaled)
+        if "ki" not in given:
+            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt)
         if "gamma" not in given:
-            # Any: the NSMC's first_input and inputs, not Controller's
-            law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
-            kd = law.resolve_gains(law.params, robot.n)["kd"]
+            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     return {**out, **given}
