@@ -3,8 +3,8 @@
 The last two terms compensate the joint damping D and dry friction F the model declares
 (``rnea`` knows neither), with the simulator's default smoothing v_s = 0.02 rad/s.
 
-Model-based: H, C q̇ + g come from the model handed to ``reset``, which is the plant's only
-when the experiment says ``nominal = "exact"``; otherwise a nominal model with the stated
+Model-based: H, C q̇ + g come from the model handed to ``reset``, which is the URDF's own only
+when the experiment says ``nominal = "urdf"``; otherwise a nominal model with the stated
 errors (nsmc.sim.nominal).
 """
 

@@ -4,7 +4,7 @@
     τ  = −K_p Δq − K_v Δq̇ + g(q)
 
 Model-based only through g(q), the generalized gravity of the model handed to ``reset``
-(the plant's only when the experiment says ``nominal = "exact"``). No feedforward of q̈_d,
+(the URDF's own when the experiment says ``nominal = "urdf"``). No feedforward of q̈_d,
 so on a moving reference the error does not vanish: it is driven by H q̈_d + C q̇ and
 shrinks as K_p grows.
 """

@@ -27,7 +27,7 @@ from nsmc.robots.robot import Robot
 
 @dataclasses.dataclass(frozen=True)
 class SlidingModeParams:
-    """lam: Λ [1/s]; kd: K_d [N m s/rad]; k: switching gain K [N m]; phi: boundary-layer
+    """surface_rate: Λ [1/s]; kd: K_d [N m s/rad]; switching_gain: K [N m]; phi: boundary-layer
     width φ [rad/s] (0: sign law); model_term: add the nominal H(q)(q̈_d − ΛΔq̇) + C q̇ + g.
 
     Defaults, tuned on planar2 / planar2_vertical on the paper circle without the model term:
@@ -40,9 +40,9 @@ class SlidingModeParams:
     0.41 / 0.63. Without the model term the error is then of order τ_needed φ / (K Λ).
     """
 
-    lam: float | tuple[float, ...] = gain(20.0)
+    surface_rate: float | tuple[float, ...] = gain(20.0)
     kd: float | tuple[float, ...] = gain([35.0, 2.0])
-    k: float | tuple[float, ...] = gain([30.0, 2.5])
+    switching_gain: float | tuple[float, ...] = gain([30.0, 2.5])
     phi: float = 0.1
     model_term: bool = False
 
@@ -53,6 +53,8 @@ class SlidingMode(Controller):
     name = "sliding_mode"
     Params = SlidingModeParams
     uses_model = True  # only when model_term is true
+    #: old names, kept working: the NSMC's lam (a tanh slope) and k (the S_d decay) mean other things
+    renamed = {"lam": "surface_rate", "k": "switching_gain"}
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):
@@ -60,7 +62,7 @@ class SlidingMode(Controller):
         # adds K/φ = 0.5 K_d inside the default layer φ = 0.1 rad/s, which keeps
         # (K_d + K/φ) T / H_jj = 1.5 ω T below 1 for ω up to about 650 rad/s at T = 1 ms.
         kd = omega * inertia
-        return {"lam": alpha, "kd": kd, "k": 0.05 * kd}
+        return {"surface_rate": alpha, "kd": kd, "switching_gain": 0.05 * kd}
 
     def _reset(self, robot: Robot, t0, q0, v0, ref0: RefSample) -> None:
         p = self.params
@@ -68,15 +70,16 @@ class SlidingMode(Controller):
             raise BadParameter(f"controller '{self.name}': phi must be >= 0 (0: sign law), got {p.phi}")
         self.model = robot.model
         self.data = robot.model.createData()
-        self.lam, self.kd, self.k = self.gains["lam"], self.gains["kd"], self.gains["k"]
+        self.surface_rate, self.kd = self.gains["surface_rate"], self.gains["kd"]
+        self.switching_gain = self.gains["switching_gain"]
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
         dq = pin.difference(self.model, ref.q, q)
         dv = v - ref.v
-        s = dv + self.lam * dq  # s = Δq̇ + ΛΔq
+        s = dv + self.surface_rate * dq  # s = Δq̇ + ΛΔq
         phi = self.params.phi
         switch = np.sign(s) if phi == 0 else np.clip(s / phi, -1.0, 1.0)  # sign(s) or sat(s/φ)
-        tau = -self.kd * s - self.k * switch
+        tau = -self.kd * s - self.switching_gain * switch
         if self.params.model_term:
-            tau = tau + pin.rnea(self.model, self.data, q, v, ref.a - self.lam * dv)  # H(q̈_d − ΛΔq̇) + C q̇ + g
+            tau = tau + pin.rnea(self.model, self.data, q, v, ref.a - self.surface_rate * dv)  # H(q̈_d − ΛΔq̇) + C q̇ + g
         return tau

@@ -15,7 +15,7 @@ V̇ = −S_rᵀ K_d S_r, for every Γ > 0 (the passivity argument of the law).
 Γ = γ diag(s²), with s the scale of each parameter in its own unit from the model handed to
 ``reset`` (``parameter_scales``: mass, mass × length, mass × length² of each body): the gain
 γ on the dimensionless parameters π_i / s_i. π̂ starts at the model's π (the nominal model;
-the plant's only when "exact").
+the URDF's own with nominal = "urdf").
 
 Projection (``bound`` > 0): after each update π̂ is clipped to the box π̂(0) ± b s. With Γ
 diagonal this is the projection in Γ⁻¹'s metric, so when the true π lies in the box it only
@@ -42,7 +42,7 @@ from nsmc.robots.robot import Robot
 
 @dataclasses.dataclass(frozen=True)
 class SlotineLiParams:
-    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/J]: the
+    """surface_rate: Λ [1/s]; kd: K_d [N m s/rad]; gamma: γ of Γ = γ diag(s²) [1/J]: the
     adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation);
     bound: b of the projection box π̂(0) ± b s (0: none, the plain gradient law).
 
@@ -50,7 +50,7 @@ class SlotineLiParams:
     γ = 1: see docs/head-to-head.md for the Γ sweep on the 2 kg payload case.
     """
 
-    lam: float | tuple[float, ...] = gain(10.0)
+    surface_rate: float | tuple[float, ...] = gain(10.0)
     kd: float | tuple[float, ...] = gain([150.0, 8.0])
     gamma: float = 1.0
     bound: float = 0.0
@@ -62,11 +62,13 @@ class SlotineLi(Controller):
     name = "slotine_li"
     Params = SlotineLiParams
     uses_model = True
+    #: old name, kept working: the NSMC's lam is a tanh slope, not Λ
+    renamed = {"lam": "surface_rate"}
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):
         # With π̂ exact, H Ṡ_r + C S_r = −K_d S_r and S_r = Δq̇ + ΛΔq: the NSMC's poles
-        return {"lam": alpha, "kd": omega * inertia}
+        return {"surface_rate": alpha, "kd": omega * inertia}
 
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
         gamma = self.params.gamma
@@ -77,7 +79,7 @@ class SlotineLi(Controller):
             raise BadParameter(f"controller '{self.name}': bound must be >= 0 (0: no projection), got {bound}")
         self.model = robot.model
         self.Y = ReferenceRegressor(robot.model)
-        self.lam, self.kd = self.gains["lam"], self.gains["kd"]
+        self.surface_rate, self.kd = self.gains["surface_rate"], self.gains["kd"]
         self.pi_hat = dynamic_parameters(robot.model)  # π̂(t0): the nominal model's π
         self.pi0 = self.pi_hat.copy()
         scales = parameter_scales(robot.model)
@@ -89,9 +91,9 @@ class SlotineLi(Controller):
         """Y_r = Y(q, q̇, q̇_r, q̈_r) and S_r for the measured state and reference sample."""
         dq = pin.difference(self.model, ref.q, q)
         dv = v - ref.v
-        S_r = dv + self.lam * dq  # S_r = Δq̇ + ΛΔq
+        S_r = dv + self.surface_rate * dq  # S_r = Δq̇ + ΛΔq
         v_r = v - S_r  # q̇_r = q̇_d − ΛΔq
-        a_r = ref.a - self.lam * dv  # q̈_r = q̈_d − ΛΔq̇
+        a_r = ref.a - self.surface_rate * dv  # q̈_r = q̈_d − ΛΔq̇
         return self.Y(q, v, v_r, a_r), S_r
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:

@@ -15,7 +15,7 @@ law: raising Γ made it worse on the 2 kg payload case. The law itself is ``slot
 
 π̂ stacks each moving body's 10 dynamic parameters (m, m c, I in Pinocchio's
 ``Inertia.toDynamicParameters`` order, the regressor's column order) and starts at those of
-the model handed to ``reset`` (the nominal model; the plant's only when "exact").
+the model handed to ``reset`` (the nominal model; the URDF's own with nominal = "urdf").
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from nsmc.robots.robot import Robot
 
 @dataclasses.dataclass(frozen=True)
 class SlotineLiSimplifiedParams:
-    """lam: Λ [1/s]; kd: K_d [N m s/rad]; gamma: adaptation gain Γ (one scalar times the
+    """surface_rate: Λ [1/s]; kd: K_d [N m s/rad]; gamma: adaptation gain Γ (one scalar times the
     identity on π; π mixes kg, kg m, kg m², so it is a compromise).
 
     Defaults, tuned on planar2 / planar2_vertical on the paper circle: with an exact π̂ the
@@ -47,7 +47,7 @@ class SlotineLiSimplifiedParams:
     (S_r ≈ 3 rad/s) throws π̂ far off and it recovers slowly; Γ = 0.002 barely adapts.
     """
 
-    lam: float | tuple[float, ...] = gain(10.0)
+    surface_rate: float | tuple[float, ...] = gain(10.0)
     kd: float | tuple[float, ...] = gain([150.0, 8.0])
     gamma: float = 0.01
 
@@ -58,11 +58,13 @@ class SlotineLiSimplified(Controller):
     name = "slotine_li_simplified"
     Params = SlotineLiSimplifiedParams
     uses_model = True
+    #: old name, kept working: the NSMC's lam is a tanh slope, not Λ
+    renamed = {"lam": "surface_rate"}
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):
         # With π̂ exact, H Ṡ_r = −K_d S_r and S_r = Δq̇ + ΛΔq: the same poles as the NSMC
-        return {"lam": alpha, "kd": omega * inertia}
+        return {"surface_rate": alpha, "kd": omega * inertia}
 
     def _reset(self, robot: Robot, t0: float, q0: np.ndarray, v0: np.ndarray, ref0: RefSample) -> None:
         gamma = self.params.gamma
@@ -70,7 +72,7 @@ class SlotineLiSimplified(Controller):
             raise BadParameter(f"controller '{self.name}': gamma must be >= 0 (0: no adaptation), got {gamma}")
         self.model = robot.model
         self.data = robot.model.createData()
-        self.lam, self.kd = self.gains["lam"], self.gains["kd"]
+        self.surface_rate, self.kd = self.gains["surface_rate"], self.gains["kd"]
         self.pi_hat = dynamic_parameters(robot.model)  # π̂(t0): the nominal model's π
         self.pi0 = self.pi_hat.copy()
         self._pending: tuple[float, np.ndarray, np.ndarray] | None = None
@@ -79,8 +81,8 @@ class SlotineLiSimplified(Controller):
         """Y_r = Y(q, q̇, q̈_r) and S_r for the measured state and reference sample."""
         dq = pin.difference(self.model, ref.q, q)
         dv = v - ref.v
-        S_r = dv + self.lam * dq  # S_r = Δq̇ + ΛΔq
-        a_r = ref.a - self.lam * dv  # q̈_r = q̈_d − ΛΔq̇
+        S_r = dv + self.surface_rate * dq  # S_r = Δq̇ + ΛΔq
+        a_r = ref.a - self.surface_rate * dv  # q̈_r = q̈_d − ΛΔq̇
         Y_r = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a_r)  # q̇ in the velocity slot
         return Y_r, S_r
 

@@ -76,6 +76,19 @@ class ViewerError(NsmcError):
     """The browser viewer cannot start or go on (meshcat server failed, bad --rate, ...)."""
 
 
+#: deprecation notices already printed in this process (each is said once)
+_SAID: set[str] = set()
+
+
+def deprecated(where: str, old: str, new: str) -> None:
+    """A renamed spelling that still works: one line on stderr, once per process for the same
+    place and spelling (a sweep parses its base many times), naming the new spelling."""
+    line = f"nsmc: warning: {where}: {old} is deprecated; write {new}"
+    if line not in _SAID:
+        _SAID.add(line)
+        print(line, file=sys.stderr, flush=True)
+
+
 def close_matches(word: str, choices) -> str:
     """A ' (did you mean ...?)' hint, or '' when nothing is close."""
     matches = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.5)

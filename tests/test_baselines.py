@@ -83,7 +83,7 @@ def test_sliding_mode_one_step_by_hand(robots, phi):
     lam, kd, k = 3.0, np.array([4.0, 2.0]), np.array([6.0, 1.0])
     q, v = STATE
     for model_term in (False, True):
-        c = SlidingMode(lam=lam, kd=list(kd), k=list(k), phi=phi, model_term=model_term)
+        c = SlidingMode(surface_rate=lam, kd=list(kd), switching_gain=list(k), phi=phi, model_term=model_term)
         c.reset(robot, 0.0, q, v, REF)
         dq, dv = q - REF.q, v - REF.v
         s = dv + lam * dq
@@ -95,6 +95,24 @@ def test_sliding_mode_one_step_by_hand(robots, phi):
             H = np.triu(H) + np.triu(H, 1).T
             expected += H @ (REF.a - lam * dv) + pin.nonLinearEffects(robot.model, data, q, v)
         np.testing.assert_allclose(c.compute(0.0, q, v, REF), expected, rtol=1e-12)
+
+
+def test_old_parameter_names_still_work_with_one_notice(capfd, monkeypatch):
+    monkeypatch.setattr("nsmc.errors._SAID", set())  # as in a fresh process
+    old = SlidingMode(lam=3.0, k=[6.0, 1.0])
+    assert old.params == SlidingMode(surface_rate=3.0, switching_gain=[6.0, 1.0]).params
+    SlidingMode(lam=3.0)  # the same notice again: said once per process
+    err = capfd.readouterr().err.splitlines()
+    assert err == [
+        "nsmc: warning: SlidingMode: sliding_mode parameter 'lam' is deprecated; write 'surface_rate'",
+        "nsmc: warning: SlidingMode: sliding_mode parameter 'k' is deprecated; write 'switching_gain'",
+    ]
+    assert SlotineLi(lam=2.0).params.surface_rate == 2.0
+
+
+def test_old_and_new_parameter_name_together_is_an_error():
+    with pytest.raises(BadParameter, match="'lam' is the old name of 'surface_rate'; give only 'surface_rate'"):
+        SlidingMode(lam=3.0, surface_rate=3.0)
 
 
 def test_sliding_mode_rejects_negative_phi(robots):
@@ -126,7 +144,7 @@ def test_slotine_li_simplified_starts_at_the_exact_inverse_dynamics(robots, robo
     q, v = STATE
     c.reset(robot, 0.0, q, v, REF)
     Y_r, S_r = c.regressor(q, v, REF)
-    lam = c.gains["lam"]
+    lam = c.gains["surface_rate"]
     a_r = REF.a - lam * (v - REF.v)
     rnea = pin.rnea(robot.model, robot.model.createData(), q, v, a_r)  # C(q, q̇) q̇: q̇ in both slots
     np.testing.assert_allclose(Y_r @ c.pi_hat, rnea, atol=1e-10)
@@ -136,7 +154,7 @@ def test_slotine_li_simplified_starts_at_the_exact_inverse_dynamics(robots, robo
 @pytest.mark.parametrize("robot_name", ROBOTS)
 def test_slotine_li_starts_at_the_two_velocity_inverse_dynamics(robots, robot_name):
     robot = robots[robot_name]
-    c = SlotineLi(lam=3.0, kd=[20.0, 2.0])
+    c = SlotineLi(surface_rate=3.0, kd=[20.0, 2.0])
     q, v = STATE
     c.reset(robot, 0.0, q, v, REF)
     Y_r, S_r = c.regressor(q, v, REF)
@@ -217,7 +235,7 @@ def test_slotine_li_lyapunov_function_does_not_increase(robots, gamma, bound):
     plant_model = payload.add_to(robot, robot.model)
     pi_true = dynamic_parameters(plant_model)
     ref = nsmc.circle(robot, duration=1.5, dt=1e-4, posture=[-0.5, 1.5], **PAPER_CIRCLE)
-    c = _RecordingSlotineLi(lam=20.0, kd=[298.0, 29.82], gamma=gamma, bound=bound)
+    c = _RecordingSlotineLi(surface_rate=20.0, kd=[298.0, 29.82], gamma=gamma, bound=bound)
     nsmc.simulate(robot, c, ref, ref.q[0] + 0.1, scenario=Scenario(payload=payload), options=SimOptions(integrator="rk4"))
     if bound:
         box = bound * np.sqrt(c.Gamma / gamma)

@@ -4,6 +4,7 @@ stderr, exit 2, no traceback)."""
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 import signal
 import subprocess
@@ -188,6 +189,37 @@ def test_experiment_errors_name_the_file_and_come_before_the_run(case, tmp_path)
     path.write_text(BAD_EXPERIMENTS[case][0])
     with pytest.raises(NsmcError, match=re.escape(str(path))):
         load_experiment(path)
+
+
+OLD_SPELLINGS = edited('nominal = "urdf"', 'nominal = "exact"') + (
+    '\n[[controllers]]\nname = "sliding_mode"\nlam = 20.0\nkd = [35.0, 2.0]\nk = [30.0, 2.5]\n'
+)
+
+
+def test_an_old_file_still_runs_with_one_deprecation_line_per_old_spelling(tmp_path):
+    path = tmp_path / "old.toml"
+    path.write_text(OLD_SPELLINGS)
+    proc = nsmc("run", path, "--out", tmp_path / "out", "--no-plots", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    notices = [line for line in proc.stderr.splitlines() if "deprecated" in line]
+    assert notices == [
+        f'nsmc: warning: {path}: [[controllers]] entry 1: nominal = "exact" is deprecated; write nominal = "urdf" (the URDF\'s own model)',
+        f"nsmc: warning: {path}: [[controllers]] entry 2: sliding_mode parameter 'lam' is deprecated; write 'surface_rate'",
+        f"nsmc: warning: {path}: [[controllers]] entry 2: sliding_mode parameter 'k' is deprecated; write 'switching_gain'",
+    ]
+    meta = json.loads((tmp_path / "out" / "sliding_mode" / "meta.json").read_text())
+    assert meta["controller"]["surface_rate"] == 20.0 and meta["nominal"] == "urdf"
+    assert "lam" not in meta["controller"]
+
+
+def test_an_old_and_a_new_spelling_together_exit_2_naming_the_file_and_key(tmp_path):
+    path = tmp_path / "both.toml"
+    path.write_text(BASE + '\n[[controllers]]\nname = "sliding_mode"\nlam = 20.0\nsurface_rate = 20.0\n')
+    assert_one_line_error(
+        nsmc("run", path, "--out", tmp_path / "out", cwd=tmp_path),
+        f"{path}: [[controllers]] entry 2: 'lam' is the old name of 'surface_rate'; give only 'surface_rate'",
+    )
+    assert not (tmp_path / "out").exists()
 
 
 # --- nsmc run ------------------------------------------------------------------------------------

@@ -92,7 +92,8 @@ def test_matched_gains_place_the_poles():
         for law in ("neuro_sliding_mode", "slotine_li", "slotine_li_simplified", "sliding_mode"):
             assert g[law]["kd"][j] / h[j] == pytest.approx(omega[j])
     assert g["neuro_sliding_mode"]["alpha"] == [alpha, alpha]
-    assert g["slotine_li"]["lam"] == g["slotine_li_simplified"]["lam"] == [alpha, alpha]
+    assert g["slotine_li"]["surface_rate"] == g["slotine_li_simplified"]["surface_rate"] == [alpha, alpha]
+    assert g["sliding_mode"]["switching_gain"] == pytest.approx([0.05 * kd for kd in g["sliding_mode"]["kd"]])
 
 
 def test_velocity_loop_rate_is_the_fastest_mode_of_the_coupled_loop():

@@ -195,6 +195,28 @@ def test_added_controllers_and_the_shipped_studies_expand(tmp_path):
     assert ct.doc["controllers"][0]["nominal"]["random_error"] == 0.3 and "seed" in ct.doc["controllers"][0]["nominal"]
 
 
+def test_old_spellings_in_a_sweep_give_the_points_of_the_new_ones(tmp_path, capfd, monkeypatch):
+    """lam/k of sliding mode and nominal = "exact": a notice naming the sweep file and key, and
+    the points (documents and hashes) of the file written with the new spellings."""
+    monkeypatch.setattr("nsmc.errors._SAID", set())
+    smc = '[[controllers]]\nname = "sliding_mode"\nlabel = "SMC"\n{keys}\n'
+    sweep = '[set]\n"controllers.CT.nominal" = "{nominal}"\n[grid]\n"controllers.SMC.{name}" = [10.0, 20.0]\n'
+    old = load_sweep(write(tmp_path, smc.format(keys="k = 5.0") + sweep.format(nominal="exact", name="lam")))
+    err = capfd.readouterr().err
+    new = load_sweep(write(tmp_path, smc.format(keys="switching_gain = 5.0") + sweep.format(nominal="urdf", name="surface_rate")))
+    assert [p.hash for p in old.points] == [p.hash for p in new.points]
+    smc_doc = next(p.doc for p in new.points if p.controller == "SMC")["controllers"][0]
+    assert smc_doc == {"name": "sliding_mode", "label": "SMC", "switching_gain": 5.0, "surface_rate": 10.0}
+    s = tmp_path / "s.toml"
+    assert err.splitlines() == [
+        f"nsmc: warning: {s}: [[controllers]] entry 1: sliding_mode parameter 'k' is deprecated; write 'switching_gain'",
+        f'nsmc: warning: {s}: [set] key \'controllers.CT.nominal\': "exact" is deprecated; write "urdf" (the URDF\'s own model)',
+        f"nsmc: warning: {s}: [grid] key 'controllers.SMC.lam': sliding_mode parameter 'lam' is deprecated; write 'surface_rate'",
+    ]
+    with pytest.raises(BadExperimentFile, match="entry 1: 'k' is the old name of 'switching_gain'; give only 'switching_gain'"):
+        load_sweep(write(tmp_path, smc.format(keys="k = 5.0\nswitching_gain = 5.0") + sweep.format(nominal="urdf", name="kd")))
+
+
 # --- one point, in this process ----------------------------------------------------------
 
 

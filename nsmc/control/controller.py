@@ -2,7 +2,7 @@
 
 A controller sees what a real one would: time, the measured state, the reference sample,
 its own parameters and, where its law needs one, a nominal model (the ``robot`` handed to
-``reset``, which is the plant's model only when an experiment says "exact").
+``reset``, which is the plant's URDF model only when an experiment says ``nominal = "urdf"``).
 
 Subclasses declare a frozen dataclass ``Params``; fields whose metadata says ``gain`` accept
 a scalar (broadcast to n) or one value per DOF and are checked once here.
@@ -18,7 +18,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from nsmc.errors import BadParameter, close_matches
+from nsmc.errors import BadParameter, close_matches, deprecated
 from nsmc.robots.robot import Robot
 
 
@@ -47,6 +47,8 @@ class Controller(abc.ABC):
     Params: ClassVar[type]
     #: True when the law uses H, C, g or the regressor of the model given to reset.
     uses_model: ClassVar[bool] = False
+    #: old parameter name -> its new name: still accepted, with a deprecation notice
+    renamed: ClassVar[Mapping[str, str]] = {}
 
     def __init__(self, **params: Any) -> None:
         self.params = self.make_params(params)
@@ -54,8 +56,22 @@ class Controller(abc.ABC):
         self.gains: dict[str, np.ndarray] = {}
 
     @classmethod
+    def current_names(cls, params: Mapping[str, Any], where: str) -> dict[str, Any]:
+        """``params`` with every renamed parameter under its new name (a deprecation notice
+        naming ``where`` for each old one); an old and a new spelling together are an error."""
+        out = dict(params)
+        for old, new in cls.renamed.items():
+            if old in out:
+                if new in out:
+                    raise BadParameter(f"{where}: '{old}' is the old name of '{new}'; give only '{new}'")
+                deprecated(where, f"{cls.name} parameter '{old}'", f"'{new}'")
+                out[new] = out.pop(old)
+        return out
+
+    @classmethod
     def make_params(cls, params: Mapping[str, Any]):
         """Build ``Params`` from a mapping; unknown names are errors naming the nearest one."""
+        params = cls.current_names(params, cls.__name__)
         fields = {f.name: f for f in dataclasses.fields(cls.Params)}
         for key in params:
             if key not in fields:

@@ -1,7 +1,7 @@
 """Nominal models: what a model-based controller believes, built from the robot with errors.
 
-A nominal model is never the plant's model object: even "exact" is a copy, so a controller
-cannot change the plant through it.
+A nominal model is never the plant's model object: even "urdf" (the URDF's own parameters)
+is a copy, so a controller cannot change the plant through it.
 """
 
 from __future__ import annotations
@@ -12,28 +12,36 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from nsmc.errors import BadParameter, close_matches
+from nsmc.errors import BadParameter, close_matches, deprecated
 from nsmc.robots.robot import Robot
 from nsmc.sim.scenario import Payload
 
 KEYS = ("mass_scale", "inertia_scale", "random_error", "seed", "payload")
+#: the URDF's own model, errors none (the plant's parameters without the scenario's effects)
+URDF = "urdf"
+#: URDF's old spelling, still accepted with a deprecation notice
+OLD_URDF = "exact"
 
 
-def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = "exact") -> Robot:
+def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = URDF) -> Robot:
     """The robot as a model-based controller knows it.
 
     Args:
-        spec: "exact" (a copy of the plant's parameters), or a table with any of
+        spec: "urdf" (a copy of the URDF's parameters; "exact", its old name, still works),
+            or a table with any of
             mass_scale / inertia_scale (scalar or one per moving body: link masses and
             rotational inertias scaled), random_error (each body's mass and inertia scaled
             by an independent factor uniform in [1 − e, 1 + e], drawn with ``seed``), and
             payload (a Payload table the controller believes is held from the start).
     """
     model = robot.model.copy()
-    if spec == "exact":
+    if spec == OLD_URDF:
+        deprecated("nominal_robot", f'nominal "{OLD_URDF}"', f'"{URDF}"')
+        spec = URDF
+    if spec == URDF:
         return robot.copy_with_model(model)
     if not isinstance(spec, Mapping):
-        raise BadParameter(f'nominal model must be "exact" or a table of {", ".join(KEYS)}, got {spec!r}')
+        raise BadParameter(f'nominal model must be "{URDF}" (the URDF\'s own) or a table of {", ".join(KEYS)}, got {spec!r}')
     for key in spec:
         if key not in KEYS:
             raise BadParameter(f"nominal model has no key '{key}'{close_matches(key, KEYS)}; keys: {', '.join(KEYS)}")

@@ -70,7 +70,7 @@ class Friction:
     Attributes:
         viscous: extra damping per DOF [N m s/rad]; coulomb: extra dry friction [N m]
         (scalars broadcast). The simulator adds them to the plant only; a controller's
-        model, "exact" included, keeps the URDF's values.
+        model, "urdf" included, keeps the URDF's values.
     """
 
     viscous: float | tuple[float, ...] = 0.0

@@ -29,13 +29,14 @@ from nsmc.errors import (
     RunsInterrupted,
     SimulationDiverged,
     close_matches,
+    deprecated,
 )
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot, shipped_folder
 from nsmc.robots.validate import MAX_BODIES
-from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
@@ -128,7 +129,7 @@ class ControllerSpec:
     name: str
     label: str
     params: dict[str, Any]
-    nominal: str | dict = "exact"
+    nominal: str | dict = URDF
     #: gains from the model (``gains = "auto"``, or an entry that gives no gain at all): the
     #: gains the entry does not give are resolved at run time by ``nsmc.control.auto_gains``
     auto: bool = False
@@ -388,6 +389,27 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
     return scenario
 
 
+def current_spellings(entry: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """A [[controllers]] entry with renamed keys and values under their new spelling (a
+    deprecation notice naming ``where`` for each old one): the law's renamed parameters
+    (``Controller.renamed``) and ``nominal = "exact"`` (now ``"urdf"``). Giving a parameter
+    under both its old and its new name is a BadExperimentFile."""
+    out = dict(entry)
+    if out.get("nominal") == OLD_URDF:
+        deprecated(where, f'nominal = "{OLD_URDF}"', f'nominal = "{URDF}" (the URDF\'s own model)')
+        out["nominal"] = URDF
+    try:
+        cls = controller_class(out["name"]) if isinstance(out.get("name"), str) else None
+    except NsmcError:
+        return out  # an unknown law: its own check names it
+    if cls is not None:
+        try:
+            out = cls.current_names(out, where)
+        except NsmcError as exc:
+            raise BadExperimentFile(str(exc)) from None
+    return out
+
+
 def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec]:
     if not entries:
         raise BadExperimentFile(f"{path}: [[controllers]] lists no controller")
@@ -395,6 +417,7 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
     for i, entry in enumerate(entries):
         if not isinstance(entry, dict) or "name" not in entry:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} needs a name")
+        entry = current_spellings(entry, f"{path}: [[controllers]] entry {i + 1}")
         params = {k: v for k, v in entry.items() if k not in CONTROLLER_KEYS}
         if entry.get("gains", "auto") != "auto":
             raise BadExperimentFile(
@@ -410,7 +433,7 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
         if label in labels:
             raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
         labels.add(label)
-        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", "exact"), auto))
+        specs.append(ControllerSpec(entry["name"], label, params, entry.get("nominal", URDF), auto))
         try:
             nominal_robot(robot, specs[-1].nominal)
         except NsmcError as exc:

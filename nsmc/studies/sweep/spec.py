@@ -34,9 +34,10 @@ from typing import Any
 import numpy as np
 
 from nsmc.control.registry import controller_class
-from nsmc.errors import BadExperimentFile, NsmcError, close_matches
+from nsmc.errors import BadExperimentFile, NsmcError, close_matches, deprecated
 from nsmc.sim.nominal import KEYS as NOMINAL_KEYS
-from nsmc.studies.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, check_keys, parse_experiment, read_toml
+from nsmc.sim.nominal import OLD_URDF, URDF
+from nsmc.studies.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, check_keys, current_spellings, parse_experiment, read_toml
 
 #: key -> accepted types, for the top level of a sweep file.
 KEYS: dict[str, tuple[type, ...]] = {
@@ -157,6 +158,9 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     for section, keys in (("[set]", fixed), ("[grid]", grid), ("[random]", random_values)):
         for key in keys:
             check_key(key, labels, section, path)
+            values = keys[key] if section != "[set]" else [keys[key]]
+            if key.startswith("controllers.") and key.endswith(".nominal") and OLD_URDF in values:
+                deprecated(f"{path}: {section} key '{key}'", f'"{OLD_URDF}"', f'"{URDF}" (the URDF\'s own model)')
     for base, base_doc in base_docs.items():
         _dry_check(base, base_doc, fixed, path)
 
@@ -199,6 +203,10 @@ def _base_doc(base: Path, path: Path) -> dict[str, Any]:
         robot["name"] = str((base.parent / name).resolve())  # the point no longer depends on the file's folder
     for key in ("name", "description", "output"):  # not part of a run: points of two sweeps may coincide
         doc.pop(key, None)
+    # new spellings only in the points: an old file and its rewrite give the same hashes
+    doc["controllers"] = [
+        current_spellings(e, f"{base}: [[controllers]] entry {i + 1}") for i, e in enumerate(doc["controllers"])
+    ]
     return doc
 
 
@@ -208,7 +216,7 @@ def _add_controllers(entries: list, base_docs: dict[Path, dict], path: Path) -> 
         where = f"[[controllers]] entry {i + 1}"
         if not isinstance(entry, dict) or "name" not in entry:
             raise BadExperimentFile(f"{path}: {where} needs a name")
-        entry = dict(entry)
+        entry = current_spellings(entry, f"{path}: {where}")
         only = entry.pop("base", None)
         if only is not None and Path(str(only)).stem not in stems:
             raise BadExperimentFile(
@@ -357,9 +365,13 @@ def _check_controller_key(key: str, parts: list[str], labels: Mapping[str, str],
     allowed = set(CONTROLLER_KEYS)
     for law in laws:
         try:
-            allowed |= {f.name for f in dataclasses.fields(controller_class(law).Params)}
+            cls = controller_class(law)
         except NsmcError:
-            pass  # an unknown law is reported by the base's own check
+            continue  # an unknown law is reported by the base's own check
+        allowed |= {f.name for f in dataclasses.fields(cls.Params)}
+        if name in cls.renamed:  # ``apply`` sets the new name
+            deprecated(f"{path}: {section} key '{key}'", f"{law} parameter '{name}'", f"'{cls.renamed[name]}'")
+            allowed.add(name)
     if name not in allowed:
         raise BadExperimentFile(
             f"{path}: {section} key '{key}': controller '{label}' has no parameter '{name}'{close_matches(name, allowed)}; "
@@ -386,6 +398,9 @@ def apply(doc: dict[str, Any], key: str, value: Any, path: Path) -> bool:
         if parts[1] not in ("*", _label(entry), entry["name"]):
             return False
         table, parts = entry, parts[2:]
+        parts[0] = _renamed(entry["name"]).get(parts[0], parts[0])  # an old spelling (check_key said so)
+        if parts == ["nominal"] and value == OLD_URDF:
+            value = URDF
     for part in parts[:-1]:
         sub = table.setdefault(part, {})
         if not isinstance(sub, dict):
@@ -393,6 +408,14 @@ def apply(doc: dict[str, Any], key: str, value: Any, path: Path) -> bool:
         table = sub
     table[parts[-1]] = copy.deepcopy(value)
     return True
+
+
+def _renamed(law: str) -> Mapping[str, str]:
+    """The law's old parameter names -> new (none for a law that is not registered)."""
+    try:
+        return controller_class(law).renamed
+    except NsmcError:
+        return {}
 
 
 def _dry_check(base: Path, base_doc: dict, fixed: Mapping[str, Any], path: Path) -> None:
