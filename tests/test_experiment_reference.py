@@ -1,11 +1,12 @@
-"""docs/experiment-files.md is what tools/experiment_reference.py makes from the parser's schema."""
+"""docs/experiment-files.md is what tools/experiment_reference.py makes from the parser's typed schema."""
 
 from __future__ import annotations
 
 import runpy
 from pathlib import Path
 
-from nsmc.studies.experiment import SCHEMA
+from nsmc.control.registry import controller_class, controller_names
+from nsmc.studies.schema import TABLES, table_keys
 
 TOOL = Path(__file__).resolve().parent.parent / "tools" / "experiment_reference.py"
 
@@ -26,10 +27,26 @@ def _section(text: str, title: str) -> str:
 def test_every_key_of_every_table_is_on_the_page():
     gen = _generator()
     text = gen["page"]()
-    for table, keys in SCHEMA.items():
+    for table, cls in TABLES.items():
         section = _section(text, gen["_table_title"](table))
-        for key in keys:
+        for key in table_keys(cls):
             assert f"| `{key}` |" in section, (table, key)
+
+
+def test_every_law_parameter_and_old_spelling_is_on_the_page():
+    text = _generator()["page"]()
+    for name in controller_names():
+        law = controller_class(name)
+        section = text.split(f"\n### `{name}`\n")[1].split("\n## ")[0].split("\n### ")[0]
+        for key in table_keys(law.Params):
+            assert f"| `{key}` |" in section, (name, key)
+        for old, new in law.renamed.items():
+            assert f"`{old}` (now `{new}`)" in section
+
+
+def test_divergence_factor_is_a_key_of_simulation():
+    simulation = _section(_generator()["page"](), "`[simulation]`")
+    assert "| `divergence_factor` | number | `10.0` |" in simulation
 
 
 def test_a_dataclass_default_is_shown():

@@ -17,7 +17,8 @@ from typing import Any
 
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted
 from nsmc.results.output import check_run_names
-from nsmc.studies.experiment import Experiment, Run, check_table, parse_experiment, run_experiment
+from nsmc.studies.experiment import Experiment, Run, parse_experiment, run_experiment
+from nsmc.studies.schema import check_experiment_table
 
 
 @dataclasses.dataclass
@@ -39,7 +40,7 @@ def parse_cases(doc: Mapping[str, Any], path: Path, text: str = "") -> list[Case
         where = f"{path}: [[cases]] entry {i + 1}"
         if not isinstance(entry, Mapping):
             raise BadExperimentFile(f"{where} must be a table")
-        check_table(entry, "cases", path)
+        check_experiment_table(entry, "cases", path)
         label = entry.get("label")
         if not label:
             raise BadExperimentFile(f"{where} needs a label")

@@ -2,8 +2,8 @@
 
 An experiment names one robot, one reference and one scenario, and lists one or more
 controllers (``[[controllers]]``), each run on the same plant and reference. Every table is
-checked against its schema below: an unknown key (with the nearest valid one) or a wrong
-type is an error naming the file and key. A relative URDF path is taken from the file's folder; the output folder (default
+checked against its dataclass in ``nsmc.studies.schema``: an unknown key (with the nearest
+valid one) or a wrong type is an error naming the file and key. A relative URDF path is taken from the file's folder; the output folder (default
 ``results/<file stem>``) from the working directory.
 """
 
@@ -35,89 +35,27 @@ from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot, load_robot, shipped_folder
-from nsmc.robots.validate import MAX_BODIES
 from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import MAX_LOG_BYTES, SimOptions, check_log_size, simulate
+from nsmc.studies.schema import (
+    CONTROLLER_KEYS,
+    ExperimentFile,
+    RobotTable,
+    SimulationTable,
+    check_experiment_table,
+    default,
+    required_keys,
+)
 
-NUMBER = (int, float)
 MAX_TOML_BYTES = 16 * 2**20
 MAX_TOML_DEPTH = 32
 #: A multisine's frequencies (each one costs a (samples, joints) array while the sum is built).
 MAX_FREQUENCIES = 100
 #: Entries of a [[scenario.*]] list (each one costs arrays of the run's length).
 MAX_EFFECTS = 100
-VECTOR = (int, float, list)
-
-#: table -> key -> accepted types (a key absent here is unknown).
-SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
-    "": {
-        "name": (str,),
-        "description": (str,),
-        "robot": (dict,),
-        "reference": (dict,),
-        "simulation": (dict,),
-        "initial": (dict,),
-        "scenario": (dict,),
-        "controllers": (list,),
-        "metrics": (dict,),
-        "output": (dict,),
-        "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
-    },
-    "cases": {"label": (str,), "scenario": (dict,)},
-    "robot": {
-        "name": (str,),
-        "lock": (list, dict),
-        "ee_frame": (str,),
-        "package_dirs": (list,),
-        "max_bodies": (int,),
-        "chain": (str,),
-        "balance_inertia": (bool,),
-    },
-    "reference": {
-        "kind": (str,),
-        "preset": (str,),
-        "centre": (list,),
-        "radius": NUMBER,
-        "period": NUMBER,
-        "plane": (str, list),
-        "posture": (list,),
-        "start": (list,),
-        "goal": (list,),
-        "move_time": NUMBER,
-        "amplitude": VECTOR,
-        "frequencies": (list,),
-        "seed": (int,),
-    },
-    "simulation": {
-        "duration": NUMBER,
-        "dt": NUMBER,
-        "integrator": (str,),
-        "substeps": (int,),
-        "saturate": (bool,),
-        "friction_smoothing": NUMBER,
-    },
-    "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
-    "scenario": {
-        "payload": (dict,),
-        "friction": (dict,),
-        "torque_limit": VECTOR,
-        "actuator_faults": (list,),
-        "disturbances": (list,),
-        "sensing": (dict,),
-    },
-    "scenario.actuator_faults": {"joint": (int, str), "t_on": NUMBER, "duration": NUMBER, "gain": NUMBER},
-    "scenario.friction": {"viscous": VECTOR, "coulomb": VECTOR},
-    "scenario.payload": {"mass": NUMBER, "com": (list,), "inertia": (list,), "frame": (str,), "t_on": NUMBER},
-    "scenario.disturbances": {"magnitude": VECTOR, "kind": (str,), "t_on": NUMBER, "t_off": NUMBER, "frequency": NUMBER},
-    "scenario.sensing": {"q_noise": NUMBER, "v_noise": NUMBER, "resolution": NUMBER, "velocity": (str,), "seed": (int,)},
-    "metrics": {"t_start": NUMBER, "cartesian_tol": NUMBER, "joint_tol": NUMBER, "hf_cutoff": NUMBER},
-    "output": {"folder": (str,)},
-}
-#: keys of a [[controllers]] entry besides the law's own parameters.
-CONTROLLER_KEYS = ("name", "label", "nominal", "gains")
 REFERENCE_KINDS = ("circle", "quintic", "multisine")
 PRESETS = {"paper": PAPER_CIRCLE}
 
@@ -170,31 +108,6 @@ class Experiment:
             if not np.all(np.isfinite(value)):
                 raise BadExperimentFile(f"{where} {key}: the initial {key} = {value.tolist()} is not finite")
         return q0, v0
-
-
-def _schema_type_name(types: tuple[type, ...]) -> str:
-    return " or ".join(dict.fromkeys("number" if t in NUMBER else t.__name__.replace("dict", "table") for t in types))
-
-
-def check_keys(
-    table: Mapping,
-    keys: Mapping[str, tuple[type, ...]],
-    where: str,
-    path: Path,
-    type_name: Callable[[tuple[type, ...]], str] = _schema_type_name,
-) -> None:
-    """An unknown key (with the nearest valid one) or a value of the wrong type in a TOML
-    table is a BadExperimentFile naming the file, the table (``where``) and the key."""
-    for key, value in table.items():
-        if key not in keys:
-            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, keys)}; keys: {', '.join(keys)}")
-        types = keys[key]
-        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
-            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {type_name(types)}, got {value!r}")
-
-
-def check_table(table: Mapping, schema_key: str, path: Path) -> None:
-    check_keys(table, SCHEMA[schema_key], f"[{schema_key}]" if schema_key else "top level", path)
 
 
 def _floats(value, size: int, what: str) -> np.ndarray:
@@ -283,15 +196,15 @@ def load_experiment(path: Path | str) -> Experiment:
 
 def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
     """Build an Experiment from a TOML document (already parsed)."""
-    check_table(doc, "", path)
-    for key in ("robot", "reference", "controllers"):
+    check_experiment_table(doc, "", path)
+    for key in required_keys(ExperimentFile):
         if key not in doc:
             raise BadExperimentFile(f"{path}: missing [{key}]")
     for key in ("robot", "reference", "simulation", "initial", "scenario", "metrics", "output"):
-        check_table(doc.get(key, {}), key, path)
+        check_experiment_table(doc.get(key, {}), key, path)
 
     robot_doc = doc["robot"]
-    if "name" not in robot_doc:
+    if "name" not in robot_doc:  # the one required key of RobotTable
         raise BadExperimentFile(f"{path}: [robot] needs a name (a robot name or a URDF path)")
     spec = robot_doc["name"]
     if spec.endswith(".urdf") and not Path(spec).is_absolute():
@@ -299,7 +212,7 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
     dirs = robot_doc.get("package_dirs", [])
     if not all(isinstance(d, str) for d in dirs):
         raise BadExperimentFile(f"{path}: key 'package_dirs' in [robot] must be a list of folder names, got {dirs!r}")
-    bodies = robot_doc.get("max_bodies", MAX_BODIES)
+    bodies = robot_doc.get("max_bodies", default(RobotTable, "max_bodies"))
     if bodies < 1:
         raise BadExperimentFile(f"{path}: key 'max_bodies' in [robot] must be a positive integer, got {bodies!r}")
     try:
@@ -310,7 +223,7 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
             package_dirs=[path.parent / d for d in dirs],
             max_bodies=bodies,
             chain=robot_doc.get("chain"),
-            balance_inertia=robot_doc.get("balance_inertia", False),
+            balance_inertia=robot_doc.get("balance_inertia", default(RobotTable, "balance_inertia")),
         )
     except (BadRobotFile, FloatingBase) as exc:  # check is the report; a run stops at the first problem
         raise type(exc)(f"{path}: [robot] {exc} (nsmc check {spec} lists every problem)") from None
@@ -318,8 +231,8 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
         raise type(exc)(f"{path}: [robot] {exc}") from None
 
     sim_doc = dict(doc.get("simulation", {}))
-    duration = float(sim_doc.pop("duration", 12.0))
-    dt = float(sim_doc.pop("dt", 1e-3))
+    duration = float(sim_doc.pop("duration", default(SimulationTable, "duration")))
+    dt = float(sim_doc.pop("dt", default(SimulationTable, "dt")))
     if not (dt > 0 and duration > 0):
         raise BadExperimentFile(f"{path}: [simulation] dt and duration must be positive, got dt = {dt}, duration = {duration}")
     if duration < 2 * dt:
@@ -365,7 +278,7 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         """A [scenario.*] table (or an entry of its list) as its dataclass; lists become tuples."""
         if not isinstance(table, Mapping):
             raise BadExperimentFile(f"{path}: [{schema_key}] must be a table, got {table!r}")
-        check_table(table, schema_key, path)
+        check_experiment_table(table, schema_key, path)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
     for key in ("actuator_faults", "disturbances"):

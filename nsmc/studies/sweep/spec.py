@@ -37,20 +37,10 @@ from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches, deprecated
 from nsmc.sim.nominal import KEYS as NOMINAL_KEYS
 from nsmc.sim.nominal import OLD_URDF, URDF
-from nsmc.studies.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, check_keys, current_spellings, parse_experiment, read_toml
+from nsmc.studies.experiment import current_spellings, parse_experiment, read_toml
+from nsmc.studies.schema import CONTROLLER_KEYS, TABLES, OutputTable, SweepFile, check_table, table_keys, toml_types
 
-#: key -> accepted types, for the top level of a sweep file.
-KEYS: dict[str, tuple[type, ...]] = {
-    "name": (str,),
-    "description": (str,),
-    "base": (str, list),
-    "keep": (list,),
-    "controllers": (list,),
-    "set": (dict,),
-    "grid": (dict,),
-    "random": (dict,),
-    "output": (dict,),
-}
+NUMBER = (int, float)
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "integers", "choice")
 #: Bumped when the meaning of a resolved document changes, so old stored points are not reused.
 HASH_VERSION = "nsmc-sweep-1"
@@ -120,8 +110,18 @@ def _check_type(value: Any, types: tuple[type, ...], what: str, path: Path) -> N
         raise BadExperimentFile(f"{path}: {what} must be {_type_name(types)}, got {value!r}")
 
 
-def _check_keys(table: Mapping, keys: Mapping[str, tuple[type, ...]], where: str, path: Path) -> None:
-    check_keys(table, keys, where, path, _type_name)
+@dataclasses.dataclass(frozen=True)
+class GridRange:
+    """A [grid] key's values as a range: start, stop and one of num (linspace) or step."""
+
+    start: float
+    stop: float
+    num: int | None = None
+    step: float | None = None
+
+
+def _check_keys(table: Mapping, cls: type, where: str, path: Path) -> None:
+    check_table(table, cls, where, path, _type_name)
 
 
 def load_sweep(path: Path | str) -> Sweep:
@@ -131,7 +131,7 @@ def load_sweep(path: Path | str) -> Sweep:
 
 
 def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
-    _check_keys(doc, KEYS, "the top level", path)
+    _check_keys(doc, SweepFile, "the top level", path)
     if "base" not in doc:
         raise BadExperimentFile(f'{path}: a sweep needs base = "EXPERIMENT.toml" (or a list of experiment files)')
     base_files = [doc["base"]] if isinstance(doc["base"], str) else list(doc["base"])
@@ -149,7 +149,7 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     _keep_controllers(doc.get("keep"), base_docs, path)
     labels = {_label(e): e["name"] for d in base_docs.values() for e in d["controllers"]}
 
-    _check_keys(doc.get("output", {}), {"folder": (str,)}, "[output]", path)
+    _check_keys(doc.get("output", {}), OutputTable, "[output]", path)
     fixed = doc.get("set", {})
     grid = {key: _grid_values(key, spec, path) for key, spec in doc.get("grid", {}).items()}
     draws, random_values = _random_values(doc.get("random"), path)
@@ -257,7 +257,7 @@ def _grid_values(key: str, spec: Any, path: Path) -> list[Any]:
         return list(spec)
     if not isinstance(spec, dict):
         raise BadExperimentFile(f"{path}: {where} must be a list of values or a table {{start, stop, num | step}}, got {spec!r}")
-    _check_keys(spec, {"start": NUMBER, "stop": NUMBER, "num": (int,), "step": NUMBER}, where, path)
+    _check_keys(spec, GridRange, where, path)
     if "start" not in spec or "stop" not in spec or ("num" in spec) == ("step" in spec):
         raise BadExperimentFile(f"{path}: {where} needs start, stop and one of num, step")
     start, stop = float(spec["start"]), float(spec["stop"])
@@ -338,16 +338,16 @@ def check_key(key: str, labels: Mapping[str, str], section: str, path: Path) -> 
         return
     table = ""
     for i, part in enumerate(parts):
-        schema = SCHEMA[table]
+        keys = table_keys(TABLES[table])
         where = f"[{table}]" if table else "the top level of an experiment"
-        if part not in schema:
+        if part not in keys:
             raise BadExperimentFile(
-                f"{path}: {section} key '{key}': no '{part}' in {where}{close_matches(part, schema)}; keys: {', '.join(schema)}"
+                f"{path}: {section} key '{key}': no '{part}' in {where}{close_matches(part, keys)}; keys: {', '.join(keys)}"
             )
         sub = f"{table}.{part}" if table else part
-        if i < len(parts) - 1 and sub not in SCHEMA:
+        if i < len(parts) - 1 and sub not in TABLES:
             raise BadExperimentFile(f"{path}: {section} key '{key}': '{part}' is a value, not a table")
-        if i == len(parts) - 1 and sub in SCHEMA and dict not in schema[part]:
+        if i == len(parts) - 1 and sub in TABLES and dict not in toml_types(keys[part]):
             raise BadExperimentFile(f"{path}: {section} key '{key}': '{part}' is a list of tables; it cannot be swept by key")
         table = sub
 
@@ -385,7 +385,7 @@ def _check_controller_key(key: str, parts: list[str], labels: Mapping[str, str],
             f"{path}: {section} key '{key}': no '{rest[0]}' in a nominal model{close_matches(rest[0], NOMINAL_KEYS)}; "
             f"keys: {', '.join(NOMINAL_KEYS)}"
         )
-    if len(rest) > 1 and (rest[0] != "payload" or len(rest) > 2 or rest[1] not in SCHEMA["scenario.payload"]):
+    if len(rest) > 1 and (rest[0] != "payload" or len(rest) > 2 or rest[1] not in table_keys(TABLES["scenario.payload"])):
         raise BadExperimentFile(f"{path}: {section} key '{key}' does not name a key of the nominal model")
 
 

@@ -1,0 +1,233 @@
+"""The typed schema of experiment and sweep files: one dataclass per TOML table.
+
+A table that builds an object is described by that object's own dataclass (``[simulation]``
+by ``SimOptions`` plus the run's duration and period, ``[scenario.payload]`` by ``Payload``,
+``[metrics]`` by ``MetricOptions``, ...); the tables that build none (``[robot]``,
+``[reference]``, ``[initial]``, ``[output]``, the top levels) have theirs here. A key is a
+field; its type annotation says which TOML values it takes and its default is the default.
+
+``check_table`` validates a table against its dataclass with msgspec: an unknown key (with
+the nearest known one) or a value of the wrong TOML type is a BadExperimentFile naming the
+file, the table and the key. Only the TOML type is checked here (number, string, array,
+table, ...); lengths per joint, signs and names are checked by what the table builds, whose
+messages say what a value must be for this robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Callable, Mapping
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from nsmc.errors import BadExperimentFile, close_matches
+from nsmc.results.metrics import MetricOptions
+from nsmc.robots.limits import MAX_BODIES
+from nsmc.sim.plant import SimOptions
+from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+
+#: a number or one per joint (the dataclasses' own spelling)
+Vector = float | tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotTable:
+    """``[robot]``: what ``nsmc.load_robot`` takes. name: a robot name or a URDF path (relative
+    to the experiment file); package_dirs: folders relative to the file."""
+
+    name: str
+    lock: tuple[str, ...] | dict[str, float] | None = None
+    ee_frame: str | None = None
+    package_dirs: tuple[str, ...] = ()
+    max_bodies: int = MAX_BODIES
+    chain: str | None = None
+    balance_inertia: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceTable:
+    """``[reference]``: the desired motion. A circle takes preset (``"paper"``) or centre,
+    radius, period, with plane and posture; a quintic start, goal, move_time; a multisine
+    posture, amplitude, frequencies, seed. Unset: start and posture are the robot's neutral
+    configuration, move_time half the run."""
+
+    kind: str = "circle"
+    preset: str | None = None
+    centre: tuple[float, float, float] | None = None
+    radius: float | None = None
+    period: float | None = None
+    plane: str | tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    posture: tuple[float, ...] | None = None
+    start: tuple[float, ...] | None = None
+    goal: tuple[float, ...] | None = None
+    move_time: float | None = None
+    amplitude: Vector = 0.2
+    frequencies: tuple[float, ...] = (0.2, 0.5)
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationTable(SimOptions):
+    """``[simulation]``: the run's length and control period, and how the plant is integrated
+    (every field of ``SimOptions``)."""
+
+    duration: float = 12.0
+    dt: float = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialTable:
+    """``[initial]``: the start state. q (nq values) or q_d(0) ⊕ offset; v defaults to rest."""
+
+    offset: Vector = 0.0
+    q: tuple[float, ...] | None = None
+    v: Vector = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputTable:
+    """``[output]``: folder, relative to the working directory (default ``results/<file stem>``)."""
+
+    folder: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseTable:
+    """``[[cases]]``: one case of a case study, the base experiment under another scenario."""
+
+    label: str
+    scenario: Scenario = Scenario()
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentFile:
+    """The top level of an experiment file. name: default the file's stem; controllers: the
+    laws' entries (``CONTROLLER_KEYS`` plus each law's own parameters)."""
+
+    robot: RobotTable
+    reference: ReferenceTable
+    controllers: tuple[dict[str, Any], ...]
+    name: str | None = None
+    description: str = ""
+    simulation: SimulationTable = SimulationTable()
+    initial: InitialTable = InitialTable()
+    scenario: Scenario = Scenario()
+    metrics: MetricOptions = MetricOptions()
+    output: OutputTable = OutputTable()
+    cases: tuple[CaseTable, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepFile:
+    """The top level of a sweep file (nsmc.studies.sweep.spec): base experiment(s), the
+    controllers kept or added, and fixed ([set]), grid and random overrides by dotted key."""
+
+    base: str | tuple[str, ...]
+    name: str | None = None
+    description: str = ""
+    keep: tuple[str, ...] | None = None
+    controllers: tuple[dict[str, Any], ...] = ()
+    set: dict[str, Any] = dataclasses.field(default_factory=dict)
+    grid: dict[str, Any] = dataclasses.field(default_factory=dict)
+    random: dict[str, Any] | None = None
+    output: OutputTable = OutputTable()
+
+
+#: Every table of an experiment file by its dotted name ("" the top level), as its dataclass.
+TABLES: dict[str, type] = {
+    "": ExperimentFile,
+    "cases": CaseTable,
+    "robot": RobotTable,
+    "reference": ReferenceTable,
+    "simulation": SimulationTable,
+    "initial": InitialTable,
+    "scenario": Scenario,
+    "scenario.actuator_faults": ActuatorFault,
+    "scenario.friction": Friction,
+    "scenario.payload": Payload,
+    "scenario.disturbances": Disturbance,
+    "scenario.sensing": Sensing,
+    "metrics": MetricOptions,
+    "output": OutputTable,
+}
+#: keys of a [[controllers]] entry besides the law's own parameters.
+CONTROLLER_KEYS = ("name", "label", "nominal", "gains")
+#: The TOML type of each Python type a field may have (dataclasses and mappings are tables).
+TOML_TYPES: dict[type, type] = {float: float, int: int, str: str, bool: bool, tuple: list, list: list, dict: dict}
+
+
+@cache
+def table_keys(cls: type) -> dict[str, Any]:
+    """A table's keys (its dataclass's fields, in order) and their type annotations."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def required_keys(cls: type) -> list[str]:
+    """The keys a table must give (fields without a default)."""
+    return [
+        f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+
+
+@cache
+def toml_types(hint: Any) -> tuple[type, ...]:
+    """The TOML types a field of type ``hint`` accepts: float (a number: TOML integers too),
+    int, str, bool, list (an array) or dict (a table: a nested dataclass or a mapping)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return tuple(dict.fromkeys(t for arg in typing.get_args(hint) if arg is not type(None) for t in toml_types(arg)))
+    if dataclasses.is_dataclass(hint):
+        return (dict,)
+    origin = typing.get_origin(hint) or hint
+    if origin is Any:
+        return (object,)
+    return (TOML_TYPES[origin],)
+
+
+@cache
+def _validator(types_: tuple[type, ...]) -> Any:
+    """The msgspec type that accepts exactly these TOML types."""
+    return typing.Union[tuple(Any if t is object else t for t in types_)]  # noqa: UP007  (a tuple built at run time)
+
+
+def type_name(types_: tuple[type, ...]) -> str:
+    """How an error message names the TOML types: number, int, str, bool, list, table."""
+    return " or ".join(dict.fromkeys("number" if t is float else t.__name__.replace("dict", "table") for t in types_))
+
+
+def check_table(
+    table: Mapping,
+    cls: type,
+    where: str,
+    path: Path,
+    name_types: Callable[[tuple[type, ...]], str] = type_name,
+) -> None:
+    """An unknown key (with the nearest valid one) or a value of the wrong TOML type in
+    ``table`` is a BadExperimentFile naming the file, the table (``where``) and the key."""
+    keys = table_keys(cls)
+    for key, value in table.items():
+        if key not in keys:
+            raise BadExperimentFile(f"{path}: unknown key '{key}' in {where}{close_matches(key, keys)}; keys: {', '.join(keys)}")
+        accepted = toml_types(keys[key])
+        try:
+            msgspec.convert(value, _validator(accepted))
+        except msgspec.ValidationError:
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {name_types(accepted)}, got {value!r}") from None
+
+
+def check_experiment_table(table: Mapping, name: str, path: Path) -> None:
+    """``check_table`` for the experiment table of dotted ``name`` ("" the top level)."""
+    check_table(table, TABLES[name], f"[{name}]" if name else "top level", path)
+
+
+def default(cls: type, key: str) -> Any:
+    """The default of a table's key (its field's default)."""
+    field = next(f for f in dataclasses.fields(cls) if f.name == key)
+    if field.default_factory is not dataclasses.MISSING:
+        return field.default_factory()
+    return field.default
