@@ -33,7 +33,6 @@ class ComputedTorque(Controller):
 
     name = "computed_torque"
     Params = ComputedTorqueParams
-    uses_model = True
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):

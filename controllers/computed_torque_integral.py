@@ -46,7 +46,6 @@ class ComputedTorqueIntegral(Controller):
 
     name = "computed_torque_integral"
     Params = ComputedTorqueIntegralParams
-    uses_model = True
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):

@@ -53,15 +53,13 @@ class NeuroSlidingModeParams:
     gamma: Adaline learning rate Γ (one value, or one per neuron = per DOF);
     k: decay of S_d [1/s]; lam: λ of tanh(λ S_q) [s/rad];
     inputs: Adaline input set, a name of INPUT_SETS (default 'q+a_cont' = [q, q̈_cont], 2n:
-        the one pairing that met the floors on the paper's arm, UR5 and Panda in the ablation,
-        docs/method.md; 'eq24' is the paper's 4n set); bias: add a constant input 1 (default on:
-        2n + 1 inputs; without it the UR5 sits at 1.98 mm against the 2 mm floor);
+        the pairing the ablation of docs/method.md chose; 'eq24' is the paper's 4n set);
+        bias: add a constant input 1 (default on: 2n + 1 inputs, docs/method.md says why);
     friction_inputs: add n inputs tanh(q̇_r,j / friction_velocity), so the linear Adaline can
         learn dry friction (a torque F_j sign(q̇_j), which no linear function of the paper's
         inputs represents); off by default, as in the paper;
-    friction_velocity: the speed scale of those inputs [rad/s]; at 0.02 rad/s (the plant's
-        own smoothing) the light wrists of the xArm7 and Z1 chattered (8 % and 2 % of the
-        torque's power above 25 Hz), at 0.1 none did;
+    friction_velocity: the speed scale of those inputs [rad/s]; wider than the plant's own
+        smoothing, which made light wrists chatter (docs/robots.md);
     tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
     anti_windup: while joint j's command is at or beyond its torque limit, hold σ_j and
         neuron j's weights (the saturated plant does not respond to τ_j, so learning from

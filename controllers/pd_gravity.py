@@ -39,7 +39,6 @@ class PDGravity(Controller):
 
     name = "pd_gravity"
     Params = PDGravityParams
-    uses_model = True
 
     @classmethod
     def matched_gains(cls, alpha, omega, inertia):

@@ -9,8 +9,7 @@ sat(x) = clip(x, −1, 1) per DOF. With ``model_term`` false the law is model-fr
 handed to ``reset`` serves only its size n and the manifold operations (⊖), and the switching
 gain K must dominate the whole H q̈ + C q̇ + g the robot needs. With ``model_term`` true the
 nominal inverse dynamics (``pin.rnea`` with q̇ in the velocity slot and q̈_d − Λ Δq̇ as the
-acceleration) are added and K need only dominate the model error. ``uses_model`` is True for
-the class since it may read the model; it matters only when ``model_term`` is on.
+acceleration) are added and K need only dominate the model error.
 """
 
 from __future__ import annotations
@@ -30,14 +29,9 @@ class SlidingModeParams:
     """surface_rate: Λ [1/s]; kd: K_d [N m s/rad]; switching_gain: K [N m]; phi: boundary-layer
     width φ [rad/s] (0: sign law); model_term: add the nominal H(q)(q̈_d − ΛΔq̇) + C q̇ + g.
 
-    Defaults, tuned on planar2 / planar2_vertical on the paper circle without the model term:
-    K_d ≈ 40 H_jj(q) at the posture [-0.5, 1.5] (H_11 ≈ 0.81, H_22 ≈ 0.043 kg m²), the
-    damping of computed torque's kv = 40 [1/s]; Λ = 20 [1/s]; K above the peak torque the
-    circle needs with gravity in the plane (≈ 20.5 / 1.6 N m). φ is bounded below by the
-    1 kHz sampling: inside the layer the gain on s is K_d + K/φ, and (K_d + K/φ) T / H_jj
-    must stay well below 1 or the sampled loop chatters anyway (φ = 0.05 with K = [40, 8]
-    did: 99 % of the torque's power above 25 Hz); φ = 0.1 gives (K_d + K/φ) T / H_jj ≈
-    0.41 / 0.63. Without the model term the error is then of order τ_needed φ / (K Λ).
+    The defaults are planar2's on the paper circle (docs/head-to-head.md, "The baselines'
+    defaults"). φ has a floor: inside the layer the gain on s is K_d + K/φ, and the sampled
+    loop chatters unless (K_d + K/φ) T / H_jj stays well below 1.
     """
 
     surface_rate: float | tuple[float, ...] = gain(20.0)
@@ -52,7 +46,6 @@ class SlidingMode(Controller):
 
     name = "sliding_mode"
     Params = SlidingModeParams
-    uses_model = True  # only when model_term is true
     #: old names, kept working: the NSMC's lam (a tanh slope) and k (the S_d decay) mean other things
     renamed = {"lam": "surface_rate", "k": "switching_gain"}
 

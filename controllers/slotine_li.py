@@ -46,8 +46,8 @@ class SlotineLiParams:
     adaptation rate of the dimensionless parameters π_i / s_i (0: no adaptation);
     bound: b of the projection box π̂(0) ± b s (0: none, the plain gradient law).
 
-    Defaults as ``slotine_li_simplified``'s Λ and K_d (tuned on planar2 on the paper circle);
-    γ = 1: see docs/head-to-head.md for the Γ sweep on the 2 kg payload case.
+    Defaults: ``slotine_li_simplified``'s Λ and K_d; γ = 1 (docs/head-to-head.md has the Γ
+    sweep that chose the shipped files' values).
     """
 
     surface_rate: float | tuple[float, ...] = gain(10.0)
@@ -61,7 +61,6 @@ class SlotineLi(Controller):
 
     name = "slotine_li"
     Params = SlotineLiParams
-    uses_model = True
     #: old name, kept working: the NSMC's lam is a tanh slope, not Λ
     renamed = {"lam": "surface_rate"}
 

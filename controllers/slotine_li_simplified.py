@@ -10,7 +10,7 @@
 Simplification: Pinocchio's regressor takes a single velocity, so Y_r π = H q̈_r + C(q, q̇) q̇
 + g rather than Slotine–Li's H q̈_r + C(q, q̇) q̇_r + g; q̇ fills both velocity slots. The two
 differ by C(q, q̇) S_r, which vanishes on the surface but breaks the passivity argument of the
-law: raising Γ made it worse on the 2 kg payload case. The law itself is ``slotine_li``
+law (docs/head-to-head.md). The law itself is ``slotine_li``
 (controllers/slotine_li.py); this variant stays only to show the difference.
 
 π̂ stacks each moving body's 10 dynamic parameters (m, m c, I in Pinocchio's
@@ -36,15 +36,9 @@ class SlotineLiSimplifiedParams:
     """surface_rate: Λ [1/s]; kd: K_d [N m s/rad]; gamma: adaptation gain Γ (one scalar times the
     identity on π; π mixes kg, kg m, kg m², so it is a compromise).
 
-    Defaults, tuned on planar2 / planar2_vertical on the paper circle: with an exact π̂ the
-    loop is H Ṡ_r = −K_d S_r (Y_r π = H q̈_r + C q̇ + g), S_r = Δq̇ + ΛΔq. Λ = 10 [1/s] and
-    K_d ≈ 185 H_jj(q) at the posture [-0.5, 1.5] (H_11 ≈ 0.81, H_22 ≈ 0.043 kg m²), i.e. a
-    fast S_r loop and a slower Δq pole at Λ, bandwidth comparable to computed torque's
-    kp = 400, kv = 40 (poles at 20 rad/s). K_d this high because the gradient law is slow
-    on this reference (π is far from persistently excited): with masses 1.3× too large,
-    K_d ≈ 40 H_jj left 13 mrad RMS error in [3, 6] s with gravity in the plane.
-    Γ = 0.01: larger Γ (0.05 to 1) made things worse, the 0.3 rad start transient
-    (S_r ≈ 3 rad/s) throws π̂ far off and it recovers slowly; Γ = 0.002 barely adapts.
+    The defaults are planar2's on the paper circle (docs/head-to-head.md, "The baselines'
+    defaults"): a fast S_r loop, because the gradient law adapts slowly on a reference that
+    excites π little.
     """
 
     surface_rate: float | tuple[float, ...] = gain(10.0)
@@ -57,7 +51,6 @@ class SlotineLiSimplified(Controller):
 
     name = "slotine_li_simplified"
     Params = SlotineLiSimplifiedParams
-    uses_model = True
     #: old name, kept working: the NSMC's lam is a tanh slope, not Λ
     renamed = {"lam": "surface_rate"}
 

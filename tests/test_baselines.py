@@ -134,7 +134,7 @@ def test_regressor_columns_match_dynamic_parameters(robots, robot_name):
 
 
 def _symmetric(H):
-    return np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
+    return np.triu(H) + np.triu(H, 1).T  # whichever triangles the binding fills
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)

@@ -408,7 +408,7 @@ def test_gains_prints_matched_gains_as_toml_the_compare_files_use():
 
 
 def test_gains_warns_when_the_coupled_velocity_loop_is_too_fast():
-    """xArm7 at ω = 70: ρT = 1.3, and that run diverged (README "Other robots")."""
+    """xArm7 at ω = 70: ρT = 1.3, and that run diverged (docs/robots.md, "Other robots")."""
     xarm7 = REPO / "experiments" / "xarm7_circle.toml"
     proc = nsmc("gains", xarm7, "--alpha", "5", "--omega", "70", "--controllers", "neuro_sliding_mode")
     assert proc.returncode == 0, proc.stderr

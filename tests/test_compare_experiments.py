@@ -63,7 +63,7 @@ def test_payload_nsmc_is_five_times_better_than_computed_torque_with_the_nominal
 
 def test_payload_nsmc_is_within_3x_of_payload_aware_computed_torque_at_the_paper_gains(payload):
     # At the matched (much higher) gains CT exact is 4x / 16x better than the NSMC per joint:
-    # see the README's head-to-head section. This floor holds against kp = 400, kv = 40.
+    # see docs/head-to-head.md. This floor holds against kp = 400, kv = 40.
     nsmc_rms = np.array(payload["NSMC"]["rms_joint_error"])
     assert np.all(nsmc_rms <= 3 * np.array(payload["CT exact (kp 400, kv 40)"]["rms_joint_error"]))
 
@@ -102,7 +102,7 @@ def test_sign_law_chatters_and_the_boundary_layer_does_not(nominal):
 
 def test_on_the_vertical_arm_the_nsmc_learns_gravity_and_meets_its_floors():
     """Gravity on both links, unknown to the law: at matched gains the NSMC meets the floors
-    that its paper gains miss there (README "Head to head": 0.0018 against 6.4 mm)."""
+    that its paper gains miss there (docs/head-to-head.md: 0.0018 against 6.4 mm)."""
     m = _runs("compare_planar2_vertical", ["NSMC"])["NSMC"]
     assert max(m["rms_joint_error"]) <= 1.5e-3
     assert m["max_cartesian_error"] <= 2e-3

@@ -64,7 +64,7 @@ def test_other_robots_meet_the_floors_with_the_default_input_set(name):
 @pytest.mark.parametrize("name", ["xarm7_circle", "z1_circle"])
 def test_damped_arms_track_without_saturating(name):
     """xArm7 and Z1: URDF damping and dry friction the law does not know. With the gain rule
-    K_d = max(35 H_jj, D_j / 2) and a posture away from collinear axes they track (README
+    K_d = max(35 H_jj, D_j / 2) and a posture away from collinear axes they track (docs/robots.md,
     "Other robots": they do not meet the UR5's floors; dry friction is what remains)."""
     experiment = load_experiment(EXPERIMENTS / f"{name}.toml")
     experiment.duration = 3.0

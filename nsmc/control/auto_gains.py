@@ -65,11 +65,8 @@ def largest_input(
     return max(along, float(first @ first))
 
 
-#: K_i for every robot: the gain of the sign integral trades accuracy against ripple (σ moves
-#: by ±T each period, τ by K_d K_i T). Measured on the default experiments (docs/robots.md):
-#: 0.1 chatters (up to 24 % of a joint's torque power above 25 Hz in the second half of a 1 s
-#: run on the UR5), 0.05 still does on the UR10 (21 %), 0.03 stays below 3 % there and meets
-#: the floors over 12 s on every arm but the double pendulum; 0.02 leaves the Panda at the floor.
+#: K_i for every robot: the sign integral's gain trades accuracy against ripple (τ moves by
+#: K_d K_i T each period); the largest that chattered on no arm measured (docs/robots.md's table)
 SIGN_GAIN = 0.03
 
 

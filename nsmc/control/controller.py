@@ -45,8 +45,6 @@ class Controller(abc.ABC):
 
     name: ClassVar[str]
     Params: ClassVar[type]
-    #: True when the law uses H, C, g or the regressor of the model given to reset.
-    uses_model: ClassVar[bool] = False
     #: old parameter name -> its new name: still accepted, with a deprecation notice
     renamed: ClassVar[Mapping[str, str]] = {}
 

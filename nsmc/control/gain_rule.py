@@ -10,9 +10,8 @@ H_jj at a configuration (the reference's start) and asks every law for its gains
 At T = 1 ms the velocity loop of the model-free laws is stable for ω_j T up to about 0.7
 (K_d T / H_jj is the discrete loop gain), which bounds ω, but only where the joints are
 decoupled. The coupled loop H Ṡ_r = −K_d S_r with K_d = diag(ω_j H_jj) runs at rates up to
-ρ = λ_max(H⁻¹ K_d), which can be far above every ω_j: ``velocity_loop_rate``. The runs
-measured (README "Other robots") were stable up to ρT = 0.89 and diverged at 1.30 (xArm7,
-ω = 70) and 1.90 (Z1, ω = 150); the Panda's own ω = 35 gives ρT = 0.83.
+ρ = λ_max(H⁻¹ K_d), which can be far above every ω_j: ``velocity_loop_rate``, whose limit
+``STABLE_RHO_T`` comes from the runs of docs/robots.md ("Other robots").
 """
 
 from __future__ import annotations
@@ -54,7 +53,8 @@ def matched_gains(
 
 
 def joint_inertia(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """H(q), symmetric (Pinocchio's crba fills the upper triangle only)."""
+    """H(q), symmetric whichever triangles the binding fills (pin 4.1's Python crba fills both;
+    the C++ one, and older bindings, the upper only)."""
     H = pin.crba(robot.model, robot.model.createData(), q)
     return np.triu(H) + np.triu(H, 1).T
 
