@@ -218,9 +218,7 @@ def experiment_docs(draw) -> dict:
                     entry[field.name] = usually(draw, st.floats(0.0, 1.0), st.floats(-1, 0))
                 elif isinstance(default, str):
                     entry[field.name] = usually(draw, st.just(default), st.just("nonsense"))
-            nominal = st.sampled_from(
-                ["exact", {"mass_scale": 1.2}, {"random_error": 0.3, "seed": 1}, {"payload": {"mass": 1.0}}]
-            )
+            nominal = st.sampled_from(["urdf", {"mass_scale": 1.2}, {"random_error": 0.3, "seed": 1}, {"payload": {"mass": 1.0}}])
             maybe(draw, entry, "nominal", nominal, st.sampled_from(["perfect", {"bogus": 1}]))
         controllers.append(entry)
     doc = {

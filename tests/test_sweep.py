@@ -215,6 +215,11 @@ def test_old_spellings_in_a_sweep_give_the_points_of_the_new_ones(tmp_path, capf
     ]
     with pytest.raises(BadExperimentFile, match="entry 1: 'k' is the old name of 'switching_gain'; give only 'switching_gain'"):
         load_sweep(write(tmp_path, smc.format(keys="k = 5.0\nswitching_gain = 5.0") + sweep.format(nominal="urdf", name="kd")))
+    both = sweep.format(nominal="urdf", name="lam") + '"controllers.SMC.surface_rate" = [1.0]\n'
+    with pytest.raises(
+        BadExperimentFile, match=r"\[grid\] key 'controllers.SMC.surface_rate' and 'controllers.SMC.lam' name the same"
+    ):
+        load_sweep(write(tmp_path, smc.format(keys="") + both))
 
 
 # --- one point, in this process ----------------------------------------------------------

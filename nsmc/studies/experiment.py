@@ -3,8 +3,9 @@
 An experiment names one robot, one reference and one scenario, and lists one or more
 controllers (``[[controllers]]``), each run on the same plant and reference. Every table is
 checked against its dataclass in ``nsmc.studies.schema``: an unknown key (with the nearest
-valid one) or a wrong type is an error naming the file and key. A relative URDF path is taken from the file's folder; the output folder (default
-``results/<file stem>``) from the working directory.
+valid one) or a wrong type is an error naming the file and key. A relative URDF path is taken
+from the file's folder; the output folder (default ``results/<file stem>``) from the working
+directory.
 """
 
 from __future__ import annotations

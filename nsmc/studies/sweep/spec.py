@@ -155,12 +155,19 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     draws, random_values = _random_values(doc.get("random"), path)
     for key in set(grid) & set(random_values):
         raise BadExperimentFile(f"{path}: key '{key}' is both in [grid] and in [random]; sweep it in one of them")
+    spelled: dict[str, str] = {}  # a key under its new spelling -> as the file wrote it
     for section, keys in (("[set]", fixed), ("[grid]", grid), ("[random]", random_values)):
         for key in keys:
             check_key(key, labels, section, path)
             values = keys[key] if section != "[set]" else [keys[key]]
             if key.startswith("controllers.") and key.endswith(".nominal") and OLD_URDF in values:
                 deprecated(f"{path}: {section} key '{key}'", f'"{OLD_URDF}"', f'"{URDF}" (the URDF\'s own model)')
+            new = _new_spelling(key, labels)
+            if new in spelled and spelled[new] != key:
+                raise BadExperimentFile(
+                    f"{path}: {section} key '{key}' and '{spelled[new]}' name the same parameter; give only '{new}'"
+                )
+            spelled[new] = key
     for base, base_doc in base_docs.items():
         _dry_check(base, base_doc, fixed, path)
 
@@ -408,6 +415,15 @@ def apply(doc: dict[str, Any], key: str, value: Any, path: Path) -> bool:
         table = sub
     table[parts[-1]] = copy.deepcopy(value)
     return True
+
+
+def _new_spelling(key: str, labels: Mapping[str, str]) -> str:
+    """A dotted key with an old parameter name of a labelled controller under its new name."""
+    parts = key.split(".")
+    if parts[0] != "controllers" or len(parts) < 3 or parts[1] == "*":
+        return key
+    parts[2] = _renamed(labels.get(parts[1], parts[1])).get(parts[2], parts[2])
+    return ".".join(parts)
 
 
 def _renamed(law: str) -> Mapping[str, str]:
