@@ -108,6 +108,16 @@ def test_old_parameter_names_still_work_with_one_notice(capfd, monkeypatch):
         "nsmc: warning: SlidingMode: sliding_mode parameter 'k' is deprecated; write 'switching_gain'",
     ]
     assert SlotineLi(lam=2.0).params.surface_rate == 2.0
+    assert nsmc.make_controller("slotine_li_simplified", lam=2.0).params.surface_rate == 2.0
+
+
+def test_nominal_exact_is_the_urdf_model_with_one_notice(robots, capfd, monkeypatch):
+    monkeypatch.setattr("nsmc.errors._SAID", set())
+    robot = robots["planar2"]
+    old, new = nominal_robot(robot, "exact"), nominal_robot(robot, "urdf")
+    assert old.model is not robot.model and old.model == new.model == robot.model
+    err = capfd.readouterr().err.splitlines()
+    assert err == ['nsmc: warning: nominal_robot: nominal "exact" is deprecated; write "urdf"']
 
 
 def test_old_and_new_parameter_name_together_is_an_error():
