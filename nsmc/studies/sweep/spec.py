@@ -34,22 +34,13 @@ from typing import Any
 import numpy as np
 
 from nsmc.control.registry import controller_class
-from nsmc.errors import BadExperimentFile, NsmcError, close_matches
+from nsmc.errors import BadExperimentFile, NsmcError, close_matches, deprecated
 from nsmc.sim.nominal import KEYS as NOMINAL_KEYS
-from nsmc.studies.experiment import CONTROLLER_KEYS, NUMBER, SCHEMA, check_keys, parse_experiment, read_toml
+from nsmc.sim.nominal import OLD_URDF, URDF
+from nsmc.studies.experiment import current_spellings, parse_experiment, read_toml
+from nsmc.studies.schema import CONTROLLER_KEYS, TABLES, OutputTable, SweepFile, check_table, table_keys, toml_types
 
-#: key -> accepted types, for the top level of a sweep file.
-KEYS: dict[str, tuple[type, ...]] = {
-    "name": (str,),
-    "description": (str,),
-    "base": (str, list),
-    "keep": (list,),
-    "controllers": (list,),
-    "set": (dict,),
-    "grid": (dict,),
-    "random": (dict,),
-    "output": (dict,),
-}
+NUMBER = (int, float)
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "integers", "choice")
 #: Bumped when the meaning of a resolved document changes, so old stored points are not reused.
 HASH_VERSION = "nsmc-sweep-1"
@@ -119,8 +110,18 @@ def _check_type(value: Any, types: tuple[type, ...], what: str, path: Path) -> N
         raise BadExperimentFile(f"{path}: {what} must be {_type_name(types)}, got {value!r}")
 
 
-def _check_keys(table: Mapping, keys: Mapping[str, tuple[type, ...]], where: str, path: Path) -> None:
-    check_keys(table, keys, where, path, _type_name)
+@dataclasses.dataclass(frozen=True)
+class GridRange:
+    """A [grid] key's values as a range: start, stop and one of num (linspace) or step."""
+
+    start: float
+    stop: float
+    num: int | None = None
+    step: float | None = None
+
+
+def _check_keys(table: Mapping, cls: type, where: str, path: Path) -> None:
+    check_table(table, cls, where, path, _type_name)
 
 
 def load_sweep(path: Path | str) -> Sweep:
@@ -130,7 +131,7 @@ def load_sweep(path: Path | str) -> Sweep:
 
 
 def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
-    _check_keys(doc, KEYS, "the top level", path)
+    _check_keys(doc, SweepFile, "the top level", path)
     if "base" not in doc:
         raise BadExperimentFile(f'{path}: a sweep needs base = "EXPERIMENT.toml" (or a list of experiment files)')
     base_files = [doc["base"]] if isinstance(doc["base"], str) else list(doc["base"])
@@ -148,15 +149,25 @@ def parse_sweep(doc: Mapping[str, Any], path: Path, text: str = "") -> Sweep:
     _keep_controllers(doc.get("keep"), base_docs, path)
     labels = {_label(e): e["name"] for d in base_docs.values() for e in d["controllers"]}
 
-    _check_keys(doc.get("output", {}), {"folder": (str,)}, "[output]", path)
+    _check_keys(doc.get("output", {}), OutputTable, "[output]", path)
     fixed = doc.get("set", {})
     grid = {key: _grid_values(key, spec, path) for key, spec in doc.get("grid", {}).items()}
     draws, random_values = _random_values(doc.get("random"), path)
     for key in set(grid) & set(random_values):
         raise BadExperimentFile(f"{path}: key '{key}' is both in [grid] and in [random]; sweep it in one of them")
+    spelled: dict[str, str] = {}  # a key under its new spelling -> as the file wrote it
     for section, keys in (("[set]", fixed), ("[grid]", grid), ("[random]", random_values)):
         for key in keys:
             check_key(key, labels, section, path)
+            values = keys[key] if section != "[set]" else [keys[key]]
+            if key.startswith("controllers.") and key.endswith(".nominal") and OLD_URDF in values:
+                deprecated(f"{path}: {section} key '{key}'", f'"{OLD_URDF}"', f'"{URDF}" (the URDF\'s own model)')
+            new = _new_spelling(key, labels)
+            if new in spelled and spelled[new] != key:
+                raise BadExperimentFile(
+                    f"{path}: {section} key '{key}' and '{spelled[new]}' name the same parameter; give only '{new}'"
+                )
+            spelled[new] = key
     for base, base_doc in base_docs.items():
         _dry_check(base, base_doc, fixed, path)
 
@@ -199,6 +210,10 @@ def _base_doc(base: Path, path: Path) -> dict[str, Any]:
         robot["name"] = str((base.parent / name).resolve())  # the point no longer depends on the file's folder
     for key in ("name", "description", "output"):  # not part of a run: points of two sweeps may coincide
         doc.pop(key, None)
+    # new spellings only in the points: an old file and its rewrite give the same hashes
+    doc["controllers"] = [
+        current_spellings(e, f"{base}: [[controllers]] entry {i + 1}") for i, e in enumerate(doc["controllers"])
+    ]
     return doc
 
 
@@ -208,7 +223,7 @@ def _add_controllers(entries: list, base_docs: dict[Path, dict], path: Path) -> 
         where = f"[[controllers]] entry {i + 1}"
         if not isinstance(entry, dict) or "name" not in entry:
             raise BadExperimentFile(f"{path}: {where} needs a name")
-        entry = dict(entry)
+        entry = current_spellings(entry, f"{path}: {where}")
         only = entry.pop("base", None)
         if only is not None and Path(str(only)).stem not in stems:
             raise BadExperimentFile(
@@ -249,7 +264,7 @@ def _grid_values(key: str, spec: Any, path: Path) -> list[Any]:
         return list(spec)
     if not isinstance(spec, dict):
         raise BadExperimentFile(f"{path}: {where} must be a list of values or a table {{start, stop, num | step}}, got {spec!r}")
-    _check_keys(spec, {"start": NUMBER, "stop": NUMBER, "num": (int,), "step": NUMBER}, where, path)
+    _check_keys(spec, GridRange, where, path)
     if "start" not in spec or "stop" not in spec or ("num" in spec) == ("step" in spec):
         raise BadExperimentFile(f"{path}: {where} needs start, stop and one of num, step")
     start, stop = float(spec["start"]), float(spec["stop"])
@@ -330,16 +345,16 @@ def check_key(key: str, labels: Mapping[str, str], section: str, path: Path) -> 
         return
     table = ""
     for i, part in enumerate(parts):
-        schema = SCHEMA[table]
+        keys = table_keys(TABLES[table])
         where = f"[{table}]" if table else "the top level of an experiment"
-        if part not in schema:
+        if part not in keys:
             raise BadExperimentFile(
-                f"{path}: {section} key '{key}': no '{part}' in {where}{close_matches(part, schema)}; keys: {', '.join(schema)}"
+                f"{path}: {section} key '{key}': no '{part}' in {where}{close_matches(part, keys)}; keys: {', '.join(keys)}"
             )
         sub = f"{table}.{part}" if table else part
-        if i < len(parts) - 1 and sub not in SCHEMA:
+        if i < len(parts) - 1 and sub not in TABLES:
             raise BadExperimentFile(f"{path}: {section} key '{key}': '{part}' is a value, not a table")
-        if i == len(parts) - 1 and sub in SCHEMA and dict not in schema[part]:
+        if i == len(parts) - 1 and sub in TABLES and dict not in toml_types(keys[part]):
             raise BadExperimentFile(f"{path}: {section} key '{key}': '{part}' is a list of tables; it cannot be swept by key")
         table = sub
 
@@ -357,9 +372,13 @@ def _check_controller_key(key: str, parts: list[str], labels: Mapping[str, str],
     allowed = set(CONTROLLER_KEYS)
     for law in laws:
         try:
-            allowed |= {f.name for f in dataclasses.fields(controller_class(law).Params)}
+            cls = controller_class(law)
         except NsmcError:
-            pass  # an unknown law is reported by the base's own check
+            continue  # an unknown law is reported by the base's own check
+        allowed |= {f.name for f in dataclasses.fields(cls.Params)}
+        if name in cls.renamed:  # ``apply`` sets the new name
+            deprecated(f"{path}: {section} key '{key}'", f"{law} parameter '{name}'", f"'{cls.renamed[name]}'")
+            allowed.add(name)
     if name not in allowed:
         raise BadExperimentFile(
             f"{path}: {section} key '{key}': controller '{label}' has no parameter '{name}'{close_matches(name, allowed)}; "
@@ -373,7 +392,7 @@ def _check_controller_key(key: str, parts: list[str], labels: Mapping[str, str],
             f"{path}: {section} key '{key}': no '{rest[0]}' in a nominal model{close_matches(rest[0], NOMINAL_KEYS)}; "
             f"keys: {', '.join(NOMINAL_KEYS)}"
         )
-    if len(rest) > 1 and (rest[0] != "payload" or len(rest) > 2 or rest[1] not in SCHEMA["scenario.payload"]):
+    if len(rest) > 1 and (rest[0] != "payload" or len(rest) > 2 or rest[1] not in table_keys(TABLES["scenario.payload"])):
         raise BadExperimentFile(f"{path}: {section} key '{key}' does not name a key of the nominal model")
 
 
@@ -386,6 +405,9 @@ def apply(doc: dict[str, Any], key: str, value: Any, path: Path) -> bool:
         if parts[1] not in ("*", _label(entry), entry["name"]):
             return False
         table, parts = entry, parts[2:]
+        parts[0] = _renamed(entry["name"]).get(parts[0], parts[0])  # an old spelling (check_key said so)
+        if parts == ["nominal"] and value == OLD_URDF:
+            value = URDF
     for part in parts[:-1]:
         sub = table.setdefault(part, {})
         if not isinstance(sub, dict):
@@ -393,6 +415,23 @@ def apply(doc: dict[str, Any], key: str, value: Any, path: Path) -> bool:
         table = sub
     table[parts[-1]] = copy.deepcopy(value)
     return True
+
+
+def _new_spelling(key: str, labels: Mapping[str, str]) -> str:
+    """A dotted key with an old parameter name of a labelled controller under its new name."""
+    parts = key.split(".")
+    if parts[0] != "controllers" or len(parts) < 3 or parts[1] == "*":
+        return key
+    parts[2] = _renamed(labels.get(parts[1], parts[1])).get(parts[2], parts[2])
+    return ".".join(parts)
+
+
+def _renamed(law: str) -> Mapping[str, str]:
+    """The law's old parameter names -> new (none for a law that is not registered)."""
+    try:
+        return controller_class(law).renamed
+    except NsmcError:
+        return {}
 
 
 def _dry_check(base: Path, base_doc: dict, fixed: Mapping[str, Any], path: Path) -> None:
