@@ -24,6 +24,7 @@ nav:
   - The paper's experiment: paper.md
   - Robots: robots.md
   - Head to head: head-to-head.md
+  - Tuning: tune.md
   - Sweeps: sweeps.md
   - Speed: speed.md
   - Bench table: bench.md

@@ -1,4 +1,4 @@
-"""The ``nsmc`` command: robots, check, run, compare, view, sweep, gains, bench.
+"""The ``nsmc`` command: robots, check, run, compare, view, sweep, tune, gains, bench.
 
 Bad input prints one line ``nsmc: error: ...`` and exits with status 2, never a traceback.
 """
@@ -297,6 +297,53 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(args)
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    """``nsmc tune FILE``: every law's gains searched with the same budget (nsmc.studies.tune)."""
+    import importlib.util
+
+    if importlib.util.find_spec("optuna") is None:
+        raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'")
+    from nsmc.results.claim import check_inside, claim
+    from nsmc.studies import tune as tuning
+
+    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
+    folder = tune.output
+    if not args.out:
+        check_inside(folder, args.allow_outside, str(tune.path))
+    with claim(folder):
+        resumed = tuning.prepare_folder(tune, folder, args.overwrite)
+        print(
+            f"tune {tune.path.name}: robot {tune.base.robot.name}, {len(tune.laws)} law(s) x {tune.trials} trials x"
+            f" {len(tune.draws)} draw(s) ({len(tune.held_out)} held out), seed {tune.seed}, objective {tune.objective}"
+            f" ({tuning.AGGREGATES[tune.aggregate]})" + (f"; resuming the study in {folder}" if resumed else "")
+        )
+        for warning in tune.base.warnings:
+            print(f"  warning: {warning}")
+        _prepare_native()
+        wall = time.perf_counter()
+        tty = sys.stderr.isatty() and not args.quiet
+
+        def progress(label: str, k: int, total: int) -> None:
+            if tty:
+                sys.stderr.write(f"\r  {label:<24} trial {k}/{total}" + ("\n" if k >= total else ""))
+                sys.stderr.flush()
+            elif k >= total and not args.quiet:
+                print(f"  {label}: {total} trials ({time.perf_counter() - wall:.1f} s)", file=sys.stderr, flush=True)
+
+        try:
+            results = tuning.run_tune(tune, folder, progress)
+        except KeyboardInterrupt:
+            print(
+                f"\nnsmc: interrupted; the finished trials are kept in {folder / tuning.STUDY_FILE}: the same command resumes",
+                file=sys.stderr,
+            )
+            return 130
+        tuning.write_outputs(tune, results, folder, plots=not args.no_plots, resumed=resumed)
+    print((folder / "tune.md").read_text(encoding="utf-8"))
+    print(f"wall time {time.perf_counter() - wall:.1f} s; results in {folder} (best gains: {folder / tuning.TUNED_FILE})")
+    return 0
+
+
 def cmd_gains(args: argparse.Namespace) -> int:
     """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML:
     complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
@@ -485,6 +532,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="many runs on Dask: grids and random draws over any experiment key, one table")
     sweep_arguments(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("tune", help="search every law's gains with the same trial budget (Optuna), on the file's [tune] draws")
+    p.add_argument("experiment", help="experiment TOML with a [tune] table, or a shipped experiment's name")
+    p.add_argument("--trials", type=int, help="trials per law (default: [tune] trials, else 30)")
+    p.add_argument("--seed", type=int, help="the sampler's seed (default: [tune] seed, else 0)")
+    p.add_argument("--out", help="folder of the study and results (default: the file's [output] folder or results/<name>)")
+    p.add_argument("--overwrite", action="store_true", help="start over: replace the folder's study and results")
+    p.add_argument(
+        "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")
     p.add_argument("experiment", help="experiment TOML: its robot, and its reference's start q_d(0) where H(q) is taken")

@@ -71,7 +71,7 @@ def _default(field: dataclasses.Field | None) -> str:
 def _table_title(table: str) -> str:
     if not table:
         return "Top level"
-    if table in ("cases", "scenario.disturbances", "scenario.actuator_faults"):
+    if table in ("cases", "scenario.disturbances", "scenario.actuator_faults", "tune.draws", "tune.held_out"):
         return f"`[[{table}]]`"
     return f"`[{table}]`"
 
@@ -102,6 +102,11 @@ def page() -> str:
             out += [f"Builds `{cls.__module__}.{cls.__name__}`.", ""]
         if table == "reference":
             out += [f"`kind` is one of {', '.join(f'`{k}`' for k in REFERENCE_KINDS)}.", ""]
+        if table == "tune":
+            from nsmc.studies.tune import DEFAULTS
+
+            defaults = ", ".join(f"`{k} = {v!r}`" for k, v in DEFAULTS.items()).replace("'", '"')
+            out += [f"Read by `nsmc tune` only ([tune.md](tune.md)); defaults: {defaults}.", ""]
         out += ["| key | type | default |", "|---|---|---|"]
         out += [f"| `{key}` | {_types(types)} | {_default(fields.get(key))} |" for key, types in keys.items()]
         unset = [name for name in fields if name not in keys]

@@ -64,6 +64,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "metrics": (dict,),
         "output": (dict,),
         "cases": (list,),  # a case study (nsmc.studies.cases); parse_experiment itself ignores it
+        "tune": (dict,),  # nsmc tune's settings (nsmc.studies.tune); parse_experiment itself ignores it
     },
     "cases": {"label": (str,), "scenario": (dict,)},
     "robot": {
@@ -114,6 +115,19 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
     "scenario.sensing": {"q_noise": NUMBER, "v_noise": NUMBER, "resolution": NUMBER, "velocity": (str,), "seed": (int,)},
     "metrics": {"t_start": NUMBER, "cartesian_tol": NUMBER, "joint_tol": NUMBER, "hf_cutoff": NUMBER},
     "output": {"folder": (str,)},
+    "tune": {
+        "trials": (int,),
+        "seed": (int,),
+        "objective": (str,),
+        "aggregate": (str,),
+        "low": NUMBER,
+        "high": NUMBER,
+        "draws": (list,),
+        "held_out": (list,),
+        "also": (dict,),
+    },
+    "tune.draws": {"label": (str,), "scenario": (dict,)},
+    "tune.held_out": {"label": (str,), "scenario": (dict,)},
 }
 #: keys of a [[controllers]] entry besides the law's own parameters.
 CONTROLLER_KEYS = ("name", "label", "nominal", "gains")

@@ -1,0 +1,751 @@
+"""``nsmc tune``: every law's gains searched with the same trial budget (Optuna's TPE sampler).
+
+An experiment file with a ``[tune]`` table is tuned law by law. For each ``[[controllers]]``
+entry (gains from the model: it gives no gain, or ``gains = "auto"``) the tune searches one
+multiplier per gain name on the matched gains (``nsmc.control.auto_gains.resolve``), on a log
+scale between ``low`` and ``high`` (×0.1 to ×10); the names are whatever the law's gain rule
+returns, so a law's renamed gain is tuned under its new name.
+
+- Objective (``[tune] objective``, default ``rms_joint_error``): the metric over the metrics
+  window, its worst joint for a per-joint metric, then the worst (``aggregate = "max"``) or
+  the mean of the tuning draws.
+- Constraint: every tuning draw's status ``ok`` (``nsmc.results.status``: not diverged, not
+  saturated, not chattering). A trial with a draw that is not ok is infeasible: TPE is told
+  so (``Trial.set_constraint``: the number of such draws), and it is never the best. A trial with
+  a diverged draw has the value ``PENALTY``.
+- Budget: ``trials`` complete trials for every law; trial 0 is the matched gains themselves
+  (every multiplier 1). Trial k of a law samples with ``TPESampler(seed = seed + k)`` given
+  the trials before it, so a tune is deterministic given its seed, interrupted or not.
+- The study is an Optuna journal in the output folder (``study.journal``): an interrupted tune
+  resumes from its finished trials when the same command runs again.
+- ``[tune] also = { LABEL = ["name", ...] }`` adds a law's parameters that the gain rule does
+  not set (Slotine–Li's adaptation gain γ), each with a multiplier on the entry's value.
+- Draws: ``[[tune.draws]]`` (tuned on) and ``[[tune.held_out]]`` (judged on), each a label and
+  a ``scenario`` table whose keys replace the file's ``[scenario]`` keys (tables merged key by
+  key); without draws the file's scenario is the one tuning draw.
+
+Outputs (``write_outputs``): ``tuned.toml`` (the best gains, one ``[[cases]]`` per draw: a plain
+``nsmc run`` of it reproduces the tune's numbers), ``tune.md``/``tune.csv`` (one row per law:
+matched and tuned, on the tuning and the held-out draws, with statuses), ``runs.md`` (the
+tuned gains on every draw, the metrics table's columns), ``trials.csv``, ``convergence.png``
+and ``meta.json`` (wall and CPU time, trial counts).
+
+Every run goes through :func:`_evaluate`, the one place a run is executed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import shutil
+import sys
+import time
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from nsmc.control.auto_gains import resolve
+from nsmc.errors import BadExperimentFile, NsmcError, close_matches
+from nsmc.results.status import run_status
+from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.reference import Reference
+from nsmc.studies.experiment import (
+    ControllerSpec,
+    Experiment,
+    check_table,
+    find_experiment,
+    parse_experiment,
+    read_toml,
+    run_experiment,
+)
+
+#: [tune] objective -> what it measures (a per-joint metric is reduced to its worst joint)
+OBJECTIVES = {
+    "rms_joint_error": "worst joint's RMS |Δq| over the metrics window [rad]",
+    "max_joint_error": "worst joint's max |Δq| over the metrics window [rad]",
+    "rms_cartesian_error": "RMS Cartesian error over the metrics window [m]",
+    "max_cartesian_error": "max Cartesian error over the metrics window [m]",
+}
+AGGREGATES = {"max": "the worst tuning draw", "mean": "the mean over the tuning draws"}
+DEFAULTS = {"trials": 30, "seed": 0, "objective": "rms_joint_error", "aggregate": "max", "low": 0.1, "high": 10.0}
+#: the value of a trial in which a draw diverged (in the objective's unit; every such trial is infeasible too)
+PENALTY = 1e3
+#: TPE's random start: this many trials (at most a third of the budget) before its model is used
+STARTUP_TRIALS = 10
+STUDY_FILE = "study.journal"
+SETTINGS_FILE = "tune.json"
+TUNED_FILE = "tuned.toml"
+MAX_TRIALS = 100_000
+MAX_DRAWS = 100
+
+
+@dataclasses.dataclass
+class Draw:
+    """One scenario of the tune: its label, its experiment (the file with the draw's scenario),
+    the merged ``[scenario]`` document (written into tuned.toml) and whether it is held out."""
+
+    label: str
+    experiment: Experiment
+    scenario: dict[str, Any]
+    held_out: bool
+
+
+@dataclasses.dataclass
+class Law:
+    """One [[controllers]] entry to tune: its spec, its matched gains and the tuned names."""
+
+    spec: ControllerSpec
+    matched: dict[str, Any]  #: gain name -> matched value (a float or one per DOF)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.matched)
+
+    def gains(self, multipliers: Mapping[str, float]) -> dict[str, Any]:
+        """The law's parameters at these multipliers: its own keys, then every tuned gain scaled."""
+        scaled = {
+            name: [float(x * multipliers[name]) for x in value] if isinstance(value, list) else float(value * multipliers[name])
+            for name, value in self.matched.items()
+        }
+        return {**self.spec.params, **scaled}
+
+    def at(self, multipliers: Mapping[str, float]) -> ControllerSpec:
+        """The [[controllers]] entry with explicit gains, as tuned.toml's parses to."""
+        return ControllerSpec(self.spec.name, self.spec.label, self.gains(multipliers), self.spec.nominal, auto=False)
+
+
+@dataclasses.dataclass
+class Tune:
+    """A parsed, checked tune: the file, the [tune] settings, the draws and the laws."""
+
+    path: Path
+    doc: dict[str, Any]
+    trials: int
+    seed: int
+    objective: str
+    aggregate: str
+    low: float
+    high: float
+    draws: list[Draw]
+    held_out: list[Draw]
+    laws: list[Law]
+    reference: Reference
+    output: Path
+
+    @property
+    def base(self) -> Experiment:
+        return self.draws[0].experiment
+
+    def settings(self) -> dict[str, Any]:
+        """What a stored study must have been made with to be resumed (the budget may grow)."""
+        doc = {k: v for k, v in self.doc.items() if k not in ("tune", "output", "name", "description")}
+        tune = {k: v for k, v in self.doc["tune"].items() if k != "trials"}
+        text = json.dumps(
+            [doc, tune, self.seed, self.objective, self.aggregate, self.low, self.high], sort_keys=True, default=str
+        )
+        return {"fingerprint": hashlib.sha256(text.encode()).hexdigest(), "file": str(self.path), "seed": self.seed}
+
+
+def _merge(base: Mapping[str, Any], change: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``change``'s keys replaced; tables merged key by key, anything else replaced."""
+    out = copy.deepcopy(dict(base))
+    for key, value in change.items():
+        out[key] = (
+            _merge(out[key], value) if isinstance(value, Mapping) and isinstance(out.get(key), Mapping) else copy.deepcopy(value)
+        )
+    return out
+
+
+def load_tune(path: Path | str, trials: int | None = None, seed: int | None = None, out: Path | None = None) -> Tune:
+    """Read and check a tune (a file with ``[tune]``); ``trials``/``seed`` override the table's.
+    BadExperimentFile names the file and the key at fault."""
+    path = find_experiment(path)
+    doc, _ = read_toml(path)
+    return parse_tune(doc, path, trials, seed, out)
+
+
+def parse_tune(
+    doc: Mapping[str, Any], path: Path, trials: int | None = None, seed: int | None = None, out: Path | None = None
+) -> Tune:
+    doc = dict(doc)
+    check_table(doc, "", path)  # a misspelt [tune] is named as such
+    if "tune" not in doc:
+        raise BadExperimentFile(f"{path}: no [tune] table; nsmc tune needs one (trials, seed, objective, draws, ...)")
+    if "cases" in doc:
+        raise BadExperimentFile(f"{path}: [[cases]] cannot be tuned; give the scenarios as [[tune.draws]] and [[tune.held_out]]")
+    table = doc["tune"]
+    if not isinstance(table, Mapping):
+        raise BadExperimentFile(f"{path}: [tune] must be a table, got {table!r}")
+    check_table(table, "tune", path)
+    settings = {**DEFAULTS, **table}
+    if trials is not None:
+        settings["trials"] = trials
+    if seed is not None:
+        settings["seed"] = seed
+    if not 1 <= settings["trials"] <= MAX_TRIALS:
+        raise BadExperimentFile(f"{path}: key 'trials' in [tune] must be between 1 and {MAX_TRIALS}, got {settings['trials']}")
+    if not 0 <= settings["seed"] < 2**31:
+        raise BadExperimentFile(f"{path}: key 'seed' in [tune] must be between 0 and 2^31 - 1, got {settings['seed']}")
+    for key, choices in (("objective", OBJECTIVES), ("aggregate", AGGREGATES)):
+        if settings[key] not in choices:
+            raise BadExperimentFile(f"{path}: key '{key}' in [tune] is '{settings[key]}'; choose from {', '.join(choices)}")
+    low, high = float(settings["low"]), float(settings["high"])
+    if not (0 < low < high and math.isfinite(high)):
+        raise BadExperimentFile(f"{path}: keys 'low' and 'high' in [tune] need 0 < low < high (finite), got {low:g} and {high:g}")
+
+    base = {k: v for k, v in doc.items() if k != "tune"}
+    draws = _draws(table.get("draws"), "draws", base, path, held_out=False)
+    held = _draws(table.get("held_out", []), "held_out", base, path, held_out=True)
+    labels = [d.label for d in draws + held]
+    for label in labels:
+        if labels.count(label) > 1:
+            raise BadExperimentFile(f"{path}: [tune] draw label '{label}' is used twice; give each draw its own label")
+    experiment = draws[0].experiment
+    reference = experiment.reference()
+    q0, v0 = experiment.initial_state(reference)
+    laws = []
+    for i, spec in enumerate(experiment.controllers):
+        if not spec.auto:
+            raise BadExperimentFile(
+                f"{path}: [[controllers]] entry {i + 1} ('{spec.label}') gives its gains; nsmc tune multiplies the matched"
+                ' gains: give no gain (or gains = "auto")'
+            )
+        known = nominal_robot(experiment.robot, spec.nominal)
+        resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
+        matched = {k: v for k, v in resolved.items() if k not in spec.params}
+        laws.append(Law(spec, {**matched, **_also(table.get("also", {}), spec, matched, path)}))
+    unknown = set(table.get("also", {})) - {law.spec.label for law in laws}
+    if unknown:
+        label = sorted(unknown)[0]
+        raise BadExperimentFile(
+            f"{path}: key '{label}' in [tune.also] is no [[controllers]] label; labels: {', '.join(law.spec.label for law in laws)}"
+        )
+    return Tune(
+        path=path,
+        doc=doc,
+        trials=int(settings["trials"]),
+        seed=int(settings["seed"]),
+        objective=settings["objective"],
+        aggregate=settings["aggregate"],
+        low=low,
+        high=high,
+        draws=draws,
+        held_out=held,
+        laws=laws,
+        reference=reference,
+        output=Path(out) if out else experiment.output,
+    )
+
+
+def _also(table: Mapping[str, Any], spec: ControllerSpec, matched: Mapping[str, Any], path: Path) -> dict[str, float]:
+    """The parameters ``[tune] also`` adds to this law's tuned names, at the entry's value (or
+    the law's default): positive numbers the gain rule does not set (Slotine–Li's γ, say)."""
+    from nsmc.control.registry import controller_class
+
+    names = table.get(spec.label, [])
+    where = f"{path}: key '{spec.label}' in [tune.also]"
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise BadExperimentFile(f"{where} must be a list of parameter names, got {names!r}")
+    params = controller_class(spec.name).make_params(spec.params)
+    fields = {f.name: f for f in dataclasses.fields(params)}
+    out = {}
+    for name in names:
+        value = getattr(params, name, None)
+        if name in matched:
+            raise BadExperimentFile(f"{where}: '{name}' is tuned already (a matched gain of {spec.name})")
+        if name not in fields or isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise BadExperimentFile(
+                f"{where}: '{name}' is not a positive number parameter of {spec.name}{close_matches(name, fields)}"
+            )
+        out[name] = float(value)
+    return out
+
+
+def _draws(entries: Any, key: str, base: Mapping[str, Any], path: Path, held_out: bool) -> list[Draw]:
+    """The draws of [[tune.<key>]]; no tuning draw: the file's own scenario."""
+    if entries is None:
+        entries = [{"label": "file's scenario"}]
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
+        raise BadExperimentFile(f"{path}: key '{key}' in [tune] must be a list of tables ([[tune.{key}]])")
+    if key == "draws" and not entries:
+        raise BadExperimentFile(f"{path}: [[tune.draws]] lists no draw; give at least one (or none for the file's scenario)")
+    if len(entries) > MAX_DRAWS:
+        raise BadExperimentFile(f"{path}: [[tune.{key}]] lists {len(entries)} draws, over the limit of {MAX_DRAWS}")
+    out = []
+    for i, entry in enumerate(entries):
+        check_table(entry, f"tune.{key}", path)
+        label = entry.get("label") or f"{'held-out' if held_out else 'draw'} {i + 1}"
+        scenario = _merge(base.get("scenario", {}), entry.get("scenario", {}))
+        try:
+            experiment = parse_experiment({**base, "scenario": scenario}, path)
+        except NsmcError as exc:
+            raise type(exc)(f"{exc} (in [[tune.{key}]] '{label}')") from None
+        out.append(Draw(label, experiment, scenario, held_out))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RunCase:
+    """One run: a draw's experiment with one controller entry (explicit gains)."""
+
+    experiment: Experiment
+    controller: ControllerSpec
+
+
+def _evaluate(cases: Sequence[RunCase], reference: Reference) -> list[tuple[str, dict | None, str | None]]:
+    """(status, metrics, error text) of every case, in order: the one place the tune runs anything.
+
+    Today each case runs as ``nsmc run`` runs an experiment (run_experiment, one controller);
+    a batch engine replaces this loop. A run that refuses its parameters is ``diverged`` with
+    the refusal as its error; Ctrl-C propagates.
+    """
+    out: list[tuple[str, dict | None, str | None]] = []
+    for case in cases:
+        try:
+            (run,) = run_experiment(dataclasses.replace(case.experiment, controllers=[case.controller]), reference=reference)
+        except NsmcError as exc:
+            out.append(("diverged", None, str(exc)))
+            continue
+        out.append((run_status(run.metrics, run.error), run.metrics, run.error))
+    return out
+
+
+def objective_value(metrics: Mapping | None, objective: str) -> float:
+    """One run's objective: the metric, its worst joint for a per-joint metric."""
+    if metrics is None:
+        return math.inf
+    value = metrics[objective]
+    return float(max(value) if isinstance(value, list) else value)
+
+
+def aggregate_value(values: Sequence[float], how: str) -> float:
+    return max(values) if how == "max" else sum(values) / len(values)
+
+
+def score(outcomes: Sequence[tuple[str, dict | None, str | None]], tune: Tune) -> tuple[float, int, list[float]]:
+    """(trial value, draws not ok, per-draw objective) of a trial's outcomes on the tuning draws."""
+    statuses = [status for status, _, _ in outcomes]
+    values = [objective_value(metrics, tune.objective) for _, metrics, _ in outcomes]
+    bad = sum(status != "ok" for status in statuses)
+    if "diverged" in statuses or not all(math.isfinite(v) for v in values):
+        return PENALTY, bad, values
+    return aggregate_value(values, tune.aggregate), bad, values
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:
+        raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+def open_storage(folder: Path):
+    """The study's Optuna journal in ``folder`` (created on first use)."""
+    _optuna()  # the extra's message when optuna is missing
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    return JournalStorage(JournalFileBackend(str(folder / STUDY_FILE)))
+
+
+def _sampler(tune: Tune, k: int):
+    """Trial k's sampler: seeded by k, so the k-th trial depends only on the trials before it."""
+    optuna = _optuna()
+    with warnings.catch_warnings():  # multivariate TPE is marked experimental
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(
+            seed=(tune.seed + k) % 2**32,
+            n_startup_trials=min(STARTUP_TRIALS, max(1, tune.trials // 3)),
+            multivariate=True,
+        )
+
+
+def _complete(study) -> list:
+    """The study's complete trials in the order they ran (trial k of the budget is the k-th)."""
+    from optuna.trial import TrialState
+
+    return sorted((t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE), key=lambda t: t.number)
+
+
+def tune_law(
+    study, law: Law, tune: Tune, progress: Callable[[str, int, int], None] | None = None, evaluate: Callable | None = None
+) -> None:
+    """Run ``law``'s trials until ``tune.trials`` are complete (resuming a stored study)."""
+    evaluate = evaluate or _evaluate
+    _optuna()
+    from optuna.trial import TrialState
+
+    for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # an interrupted run's trial
+        study.tell(stale.number, state=TrialState.FAIL)
+    done = len(_complete(study))
+    if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        study.enqueue_trial(dict.fromkeys(law.names, 1.0))  # trial 0: the matched gains
+    while done < tune.trials:
+        study.sampler = _sampler(tune, done)
+        trial = study.ask()
+        multipliers = {name: trial.suggest_float(name, tune.low, tune.high, log=True) for name in law.names}
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            outcomes = evaluate([RunCase(d.experiment, law.at(multipliers)) for d in tune.draws], tune.reference)
+        except BaseException:
+            study.tell(trial, state=TrialState.FAIL)  # not counted: the next run does it again
+            raise
+        value, bad, values = score(outcomes, tune)
+        trial.set_constraint("draws_not_ok", float(bad))  # TPE ranks feasible trials (<= 0) first
+        trial.set_user_attr("not_ok", bad)
+        trial.set_user_attr("statuses", [status for status, _, _ in outcomes])
+        trial.set_user_attr("values", [v if math.isfinite(v) else None for v in values])
+        trial.set_user_attr("wall_s", time.perf_counter() - wall)
+        trial.set_user_attr("cpu_s", time.process_time() - cpu)
+        study.tell(trial, value)
+        done += 1
+        if progress:
+            progress(law.spec.label, done, tune.trials)
+
+
+def trials_time(trials: Sequence, key: str = "wall_s") -> float:
+    """The time the trials took [s], summed over every invocation that ran them."""
+    return float(sum(t.user_attrs.get(key, 0.0) for t in trials))
+
+
+def best_trial(study):
+    """The feasible complete trial of lowest value (the earliest of equals); else the least
+    infeasible one (fewest draws not ok, then lowest value); None before any trial."""
+    trials = _complete(study)
+    if not trials:
+        return None
+    return min(trials, key=lambda t: (t.user_attrs.get("not_ok", 0) > 0, t.user_attrs.get("not_ok", 0), t.value, t.number))
+
+
+def multipliers_of(trial, law: Law) -> dict[str, float]:
+    return {name: float(trial.params[name]) for name in law.names}
+
+
+def run_tune(
+    tune: Tune,
+    folder: Path,
+    progress: Callable[[str, int, int], None] | None = None,
+    evaluate: Callable | None = None,
+) -> dict[str, Any]:
+    """Tune every law into ``folder`` (the study is created or resumed there), then evaluate the
+    matched and the best gains on every draw. Returns what ``write_outputs`` writes.
+
+    ``evaluate`` (default :func:`_evaluate`, looked up at call time) runs a list of RunCase."""
+    evaluate = evaluate or _evaluate
+    optuna = _optuna()
+    storage = open_storage(folder)
+    wall, cpu = time.perf_counter(), time.process_time()
+    studies = {}
+    for law in tune.laws:
+        study = optuna.create_study(storage=storage, study_name=law.spec.label, direction="minimize", load_if_exists=True)
+        tune_law(study, law, tune, progress, evaluate)
+        studies[law.spec.label] = study
+    tuned_s = time.perf_counter() - wall
+    every = tune.draws + tune.held_out
+    summary = []
+    for law in tune.laws:
+        study = studies[law.spec.label]
+        best = best_trial(study)
+        matched = dict.fromkeys(law.names, 1.0)
+        chosen = multipliers_of(best, law)
+        outcomes = evaluate(
+            [RunCase(d.experiment, law.at(matched)) for d in every] + [RunCase(d.experiment, law.at(chosen)) for d in every],
+            tune.reference,
+        )
+        summary.append(
+            {
+                "law": law,
+                "best": best,
+                "multipliers": chosen,
+                "matched_outcomes": outcomes[: len(every)],
+                "tuned_outcomes": outcomes[len(every) :],
+                "trials": _complete(study),
+            }
+        )
+    return {
+        "summary": summary,
+        "tuning_wall_s": tuned_s,
+        "wall_s": time.perf_counter() - wall,
+        "cpu_s": time.process_time() - cpu,
+        "optuna": optuna.__version__,
+    }
+
+
+def prepare_folder(tune: Tune, folder: Path, overwrite: bool) -> bool:
+    """Create ``folder`` for a new study, or check that the study in it is this tune's; whether
+    it resumes. ``overwrite`` starts over (only in a results folder)."""
+    from nsmc.results.claim import check_output, mark
+
+    folder = Path(folder)
+    settings_file = folder / SETTINGS_FILE
+    if folder.is_dir() and (folder / STUDY_FILE).is_file() and settings_file.is_file() and not overwrite:
+        try:
+            stored = json.loads(settings_file.read_text())
+        except (OSError, ValueError):
+            stored = {}
+        if stored.get("fingerprint") != tune.settings()["fingerprint"]:
+            raise NsmcError(
+                f"{folder}: holds the study of another tune (its file, [tune] settings or seed differ from {tune.path});"
+                " pass --overwrite to start over, or --out another folder"
+            )
+        return True
+    check_output(folder, overwrite)
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    mark(folder)
+    settings_file.write_text(json.dumps(tune.settings(), indent=2) + "\n")
+    return False
+
+
+# ------------------------------------------------------------------ outputs
+
+
+def _toml_value(x: Any) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, str):
+        return json.dumps(x, ensure_ascii=False)  # a JSON string is a TOML basic string
+    if isinstance(x, Mapping):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in x.items()) + " }"
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in x) + "]"
+    if isinstance(x, float):
+        return repr(x) if math.isfinite(x) else ("nan" if x != x else ("inf" if x > 0 else "-inf"))
+    return str(x)
+
+
+def _toml_key(key: str) -> str:
+    return key if key.replace("_", "").replace("-", "").isalnum() and key.isascii() else json.dumps(key)
+
+
+def _absolute_paths(doc: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The [robot] paths the file gave relative to its folder, made absolute (tuned.toml lives elsewhere)."""
+    robot = dict(doc.get("robot", {}))
+    name = robot.get("name", "")
+    if isinstance(name, str) and name.endswith(".urdf") and not Path(name).is_absolute():
+        robot["name"] = str((path.parent / name).resolve())
+    if isinstance(robot.get("package_dirs"), list):
+        robot["package_dirs"] = [str((path.parent / d).resolve()) for d in robot["package_dirs"]]
+    return {**doc, "robot": robot}
+
+
+def tuned_toml(tune: Tune, results: dict[str, Any]) -> str:
+    """The best gains as a ready experiment file: one [[cases]] per draw, explicit gains."""
+    doc = _absolute_paths(
+        {k: v for k, v in tune.doc.items() if k not in ("tune", "scenario", "output", "controllers")}, tune.path
+    )
+    name = f"{tune.base.name}_tuned"
+    lines = [
+        f"# Written by nsmc tune {tune.path.name}: the best gains of every law ({tune.trials} trials each, seed {tune.seed},",
+        f"# objective {tune.objective}, {AGGREGATES[tune.aggregate]}). `nsmc run` this file to reproduce them: the cases",
+        "# 'tune: ...' are the draws the gains were tuned on, 'held-out: ...' the others.",
+        f"name = {_toml_value(name)}",
+        f"description = {_toml_value('tuned gains of ' + tune.base.name)}",
+    ]
+    for key, value in doc.items():
+        if key in ("name", "description"):
+            continue
+        if isinstance(value, Mapping):
+            lines += ["", f"[{key}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())]
+        else:
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    for draw in tune.draws + tune.held_out:
+        lines += ["", "[[cases]]", f"label = {_toml_value(case_label(draw))}", f"scenario = {_toml_value(draw.scenario)}"]
+    for item in results["summary"]:
+        law, chosen = item["law"], item["multipliers"]
+        spec = law.at(chosen)
+        lines += ["", "[[controllers]]", f"# x {', '.join(f'{k} {v:.4g}' for k, v in chosen.items())} of the matched gains"]
+        entry: dict[str, Any] = {"name": spec.name, "label": spec.label}
+        if spec.nominal != "exact":
+            entry["nominal"] = spec.nominal
+        entry.update(spec.params)
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in entry.items()]
+    return "\n".join(lines) + "\n"
+
+
+def case_label(draw: Draw) -> str:
+    return f"{'held-out' if draw.held_out else 'tune'}: {draw.label}"
+
+
+def _status_summary(statuses: Sequence[str]) -> str:
+    """'ok', or the statuses that are not, counted ('2 chattering, 1 diverged')."""
+    bad = [s for s in statuses if s != "ok"]
+    if not bad:
+        return "ok"
+    return ", ".join(f"{bad.count(s)} {s}" for s in dict.fromkeys(bad))
+
+
+def summary_rows(tune: Tune, results: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per law: its trials, and the matched and tuned gains on the tuning and held-out draws."""
+    n = len(tune.draws)
+    rows = []
+    for item in results["summary"]:
+        law, trials = item["law"], item["trials"]
+        row: dict[str, Any] = {"law": law.spec.label, "controller": law.spec.name, "tuned gains": " ".join(law.names)}
+        row["trials"] = len(trials)
+        row["feasible"] = sum(t.user_attrs.get("not_ok", 0) == 0 for t in trials)
+        row["best trial"] = trials.index(item["best"])  # its place in the budget (interrupted trials not counted)
+        for which in ("matched", "tuned"):
+            outcomes = item[f"{which}_outcomes"]
+            for part, chunk in (("tune", outcomes[:n]), ("held-out", outcomes[n:])):
+                if not chunk:
+                    continue
+                values = [objective_value(m, tune.objective) for _, m, _ in chunk]
+                row[f"{which} {part}"] = aggregate_value(values, tune.aggregate) if all(map(math.isfinite, values)) else math.inf
+                row[f"{which} {part} status"] = _status_summary([s for s, _, _ in chunk])
+        row["multipliers"] = " ".join(f"{k}×{v:.3g}" for k, v in item["multipliers"].items())
+        rows.append(row)
+    return rows
+
+
+def summary_markdown(tune: Tune, rows: list[dict[str, Any]]) -> str:
+    keys = [k for k in rows[0] if k != "controller"]
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for row in rows:
+        lines.append(
+            "| " + " | ".join(f"{row[k]:.3g}" if isinstance(row[k], float) else str(row.get(k, "")) for k in keys) + " |"
+        )
+    note = (
+        f"\nObjective: {OBJECTIVES[tune.objective]}, {AGGREGATES[tune.aggregate]} ('tune': the {len(tune.draws)} draw(s) tuned on,"
+        f" 'held-out': the {len(tune.held_out)} other(s), {AGGREGATES[tune.aggregate].replace('tuning', 'held-out')}). Status: every"
+        f" draw ok, else the draws that are not. {tune.trials} trials per law, seed {tune.seed}, multipliers ×{tune.low:g} to"
+        f" ×{tune.high:g} (log scale) on the matched gains.\n"
+    )
+    return "\n".join(lines) + "\n" + note
+
+
+def _csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    import csv
+    import io
+
+    header: dict[str, None] = {}
+    for row in rows:
+        header.update(dict.fromkeys(row))
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(list(header))
+    for row in rows:
+        writer.writerow([repr(row[k]) if isinstance(row.get(k), float) else row.get(k, "") for k in header])
+    return buffer.getvalue()
+
+
+def trial_rows(results: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for item in results["summary"]:
+        for k, trial in enumerate(item["trials"]):
+            row: dict[str, Any] = {"law": item["law"].spec.label, "trial": k, "value": float(trial.value)}
+            row["feasible"] = int(trial.user_attrs.get("not_ok", 0) == 0)
+            row["statuses"] = " ".join(trial.user_attrs.get("statuses", []))
+            row.update({f"x {k}": float(v) for k, v in trial.params.items()})
+            rows.append(row)
+    return rows
+
+
+def runs_markdown(tune: Tune, results: dict[str, Any]) -> str:
+    """The metrics table (nsmc.results.table's columns) of the tuned gains on every draw."""
+    from nsmc.results import table
+
+    @dataclasses.dataclass
+    class _Row:  # what table.rows reads of a run
+        label: str
+        metrics: dict
+        error: str | None
+
+    runs = []
+    for item in results["summary"]:
+        for draw, (_, metrics, error) in zip(tune.draws + tune.held_out, item["tuned_outcomes"]):
+            if metrics is not None:
+                runs.append(_Row(f"{case_label(draw)}: {item['law'].spec.label}", metrics, error))
+    return table.markdown(runs)
+
+
+def convergence_figure(results: dict[str, Any], tune: Tune, path: Path) -> Path:
+    """Best feasible objective so far against the trial number, one line per law."""
+    from nsmc.results.plots import subplots
+
+    fig, ax = subplots(figsize=(7, 4))
+    for item in results["summary"]:
+        best, xs, ys = math.inf, [], []
+        for i, trial in enumerate(item["trials"]):
+            if trial.user_attrs.get("not_ok", 0) == 0:
+                best = min(best, trial.value)
+            if math.isfinite(best):
+                xs.append(i)
+                ys.append(best)
+        ax.step(xs, ys, where="post", label=item["law"].spec.label)
+    ax.set_yscale("log")
+    ax.set(xlabel="trial", ylabel=f"best feasible {tune.objective}", title=f"nsmc tune {tune.path.stem}: convergence")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
+    return path
+
+
+def _writer(text: str) -> Callable[[Path], int]:
+    return lambda tmp: tmp.write_text(text, encoding="utf-8")
+
+
+def write_outputs(tune: Tune, results: dict[str, Any], folder: Path, plots: bool = True, resumed: bool = False) -> list[Path]:
+    """tuned.toml, tune.md/.csv, runs.md, trials.csv, convergence.png, meta.json (each written atomically)."""
+    from nsmc import __version__
+    from nsmc.results.output import write_file
+
+    folder = Path(folder)
+    rows = summary_rows(tune, results)
+    texts = {
+        TUNED_FILE: tuned_toml(tune, results),
+        "tune.md": summary_markdown(tune, rows),
+        "tune.csv": _csv(rows),
+        "runs.md": runs_markdown(tune, results),
+        "trials.csv": _csv(trial_rows(results)),
+    }
+    meta = {
+        "file": str(tune.path),
+        "objective": tune.objective,
+        "objective_text": OBJECTIVES[tune.objective],
+        "aggregate": tune.aggregate,
+        "constraint": "status ok on every tuning draw (not diverged, saturated or chattering)",
+        "penalty": PENALTY,
+        "trials_per_law": tune.trials,
+        "seed": tune.seed,
+        "multiplier_range": [tune.low, tune.high],
+        "sampler": {
+            "name": "TPESampler",
+            "multivariate": True,
+            "n_startup_trials": min(STARTUP_TRIALS, max(1, tune.trials // 3)),
+        },
+        "draws": [d.label for d in tune.draws],
+        "held_out": [d.label for d in tune.held_out],
+        "laws": {
+            row["law"]: {
+                "trials": row["trials"],
+                "feasible": row["feasible"],
+                "best_trial": row["best trial"],
+                "tuned": row["tuned gains"],
+            }
+            for row in rows
+        },
+        "wall_s": results["wall_s"],  # this invocation: its trials and the final evaluation
+        "tuning_wall_s": results["tuning_wall_s"],
+        "cpu_s": results["cpu_s"],
+        "trials_wall_s": sum(trials_time(item["trials"]) for item in results["summary"]),  # every invocation's trials
+        "trials_cpu_s": sum(trials_time(item["trials"], "cpu_s") for item in results["summary"]),
+        "resumed": resumed,
+        "optuna": results["optuna"],
+        "nsmc": __version__,
+    }
+    texts["meta.json"] = json.dumps(meta, indent=2) + "\n"
+    written = [write_file(folder / name, _writer(text)) for name, text in texts.items()]
+    if plots:
+        try:
+            written.append(write_file(folder / "convergence.png", lambda tmp: convergence_figure(results, tune, tmp)))
+        except Exception as exc:  # a figure that fails is a warning, never the tune's loss
+            print(f"nsmc: warning: convergence figure not written ({type(exc).__name__}: {exc})", file=sys.stderr)
+    return written
