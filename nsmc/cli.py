@@ -305,6 +305,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'")
     from nsmc.results.claim import check_inside, claim
     from nsmc.studies import tune as tuning
+    from nsmc.studies.tune_report import write_outputs
 
     tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
     folder = tune.output
@@ -338,7 +339,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 130
-        tuning.write_outputs(tune, results, folder, plots=not args.no_plots, resumed=resumed)
+        write_outputs(tune, results, folder, plots=not args.no_plots, resumed=resumed)
     print((folder / "tune.md").read_text(encoding="utf-8"))
     print(f"wall time {time.perf_counter() - wall:.1f} s; results in {folder} (best gains: {folder / tuning.TUNED_FILE})")
     return 0
