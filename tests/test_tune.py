@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import re
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -172,6 +173,17 @@ def test_an_interrupted_tune_resumes_to_the_budget_and_the_same_result(small_tun
     # the trial cut short is not counted, and every trial is the one an uninterrupted tune made
     assert _trial_values(out) == _trial_values(uninterrupted)
     assert (out / "tuned.toml").read_text() == (uninterrupted / "tuned.toml").read_text()
+
+
+def test_a_smaller_budget_on_a_stored_study_reports_its_first_trials(small_tune, tmp_path):
+    path, out = small_tune
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    assert main(["tune", str(path), "--out", str(copy), "--trials", "3", "--quiet", "--no-plots"]) == 0
+    trials = _csv(copy / "trials.csv")
+    assert [(row["law"], row["trial"]) for row in trials] == [(law, str(k)) for law in LAWS for k in range(3)]
+    assert _trial_values(copy) == [row for row in _trial_values(out) if int(row[1]) < 3]
+    assert all(int(row["best trial"]) < 3 for row in _csv(copy / "tune.csv"))
 
 
 def test_a_folder_holding_another_tune_is_refused(small_tune, capsys):

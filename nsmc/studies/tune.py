@@ -412,10 +412,9 @@ def trials_time(trials: Sequence, key: str = "wall_s") -> float:
     return float(sum(t.user_attrs.get(key, 0.0) for t in trials))
 
 
-def best_trial(study):
-    """The feasible complete trial of lowest value (the earliest of equals); else the least
-    infeasible one (fewest draws not ok, then lowest value); None before any trial."""
-    trials = _complete(study)
+def best_trial(trials: Sequence):
+    """The feasible trial of lowest value (the earliest of equals); else the least infeasible
+    one (fewest draws not ok, then lowest value); None when there is no trial."""
     if not trials:
         return None
     return min(trials, key=lambda t: (t.user_attrs.get("not_ok", 0) > 0, t.user_attrs.get("not_ok", 0), t.value, t.number))
@@ -449,7 +448,8 @@ def run_tune(
     summary = []
     for law in tune.laws:
         study = studies[law.spec.label]
-        best = best_trial(study)
+        trials = _complete(study)[: tune.trials]  # a smaller --trials than a stored study has: its first ones
+        best = best_trial(trials)
         matched = dict.fromkeys(law.names, 1.0)
         chosen = multipliers_of(best, law)
         outcomes = evaluate(
@@ -463,7 +463,7 @@ def run_tune(
                 "multipliers": chosen,
                 "matched_outcomes": outcomes[: len(every)],
                 "tuned_outcomes": outcomes[len(every) :],
-                "trials": _complete(study),
+                "trials": trials,
             }
         )
     return {
