@@ -8,6 +8,9 @@ import json
 import math
 import re
 import shutil
+import signal
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -292,3 +295,25 @@ def test_score_penalises_divergence_and_counts_draws_not_ok(small_tune):
     assert (value, bad) == (3e-4, 1)
     value, bad, values = tuning.score([("ok", ok, None), ("diverged", None, "boom")], tune)
     assert (value, bad) == (tuning.PENALTY, 1) and math.isinf(values[1])
+
+
+def test_ctrl_c_in_a_real_process_exits_130_and_the_same_command_resumes(tmp_path):
+    """SIGINT (a terminal's Ctrl-C) while the second law's trials run: exit 130, no results yet,
+    the finished trials kept; the same command then completes every law's budget."""
+    path = _write(tmp_path, SMALL.replace("duration = 1.0", "duration = 3.0").replace("trials = 5", "trials = 3"))
+    command = [sys.executable, "-u", "-m", "nsmc.cli", "tune", str(path), "--out", "out", "--no-plots"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if "CT: 3 trials" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "the same command resumes" in err
+    assert not (tmp_path / "out" / "tuned.toml").exists() and (tmp_path / "out" / tuning.STUDY_FILE).is_file()
+    done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "resuming the study" in done.stdout
+    trials = _csv(tmp_path / "out" / "trials.csv")
+    assert {law: sum(row["law"] == law for row in trials) for law in LAWS} == dict.fromkeys(LAWS, 3)
