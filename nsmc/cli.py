@@ -538,7 +538,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("experiment", help="experiment TOML with a [tune] table, or a shipped experiment's name")
     p.add_argument("--trials", type=int, help="trials per law (default: [tune] trials, else 30)")
     p.add_argument("--seed", type=int, help="the sampler's seed (default: [tune] seed, else 0)")
-    p.add_argument("--out", help="folder of the study and results (default: the file's [output] folder or results/<name>)")
+    p.add_argument(
+        "--out", help="folder of the study and results (default: the file's [output] folder or results/<name>, + .tune)"
+    )
     p.add_argument("--overwrite", action="store_true", help="start over: replace the folder's study and results")
     p.add_argument(
         "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"

@@ -121,6 +121,7 @@ def test_nsmc_run_of_the_written_file_reproduces_the_best_trial(small_tune, tmp_
     _, out = small_tune
     tuned = out / "tuned.toml"
     doc = tomllib.loads(tuned.read_text())
+    assert doc["output"]["folder"] == "results/small_tuned"
     assert "tune" not in doc and [c["label"] for c in doc["cases"]] == ["tune: 1 kg", "tune: 2 kg", "held-out: 3 kg"]
     assert main(["run", str(tuned), "--out", str(tmp_path / "run"), "--no-plots", "--no-html", "--quiet"]) == 0
     runs = {row["run"]: row for row in _csv(tmp_path / "run" / "metrics.csv")}

@@ -236,7 +236,8 @@ def parse_tune(
         held_out=held,
         laws=laws,
         reference=reference,
-        output=Path(out) if out else experiment.output,
+        # beside the folder `nsmc run` of the file writes, so that its --overwrite cannot take the study
+        output=Path(out) if out else experiment.output.with_name(f"{experiment.output.name}.tune"),
     )
 
 

@@ -81,6 +81,8 @@ def tuned_toml(tune: Tune, results: dict[str, Any]) -> str:
             lines += ["", f"[{key}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())]
         else:
             lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    # results/<name>, not results/tuned (the file's stem) that every tune's file would share
+    lines += ["", "[output]", f"folder = {_toml_value(str(Path('results') / name))}"]
     for draw in tune.draws + tune.held_out:
         lines += ["", "[[cases]]", f"label = {_toml_value(case_label(draw))}", f"scenario = {_toml_value(draw.scenario)}"]
     for item in results["summary"]:
