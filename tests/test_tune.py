@@ -318,3 +318,16 @@ def test_ctrl_c_in_a_real_process_exits_130_and_the_same_command_resumes(tmp_pat
     assert "resuming the study" in done.stdout
     trials = _csv(tmp_path / "out" / "trials.csv")
     assert {law: sum(row["law"] == law for row in trials) for law in LAWS} == dict.fromkeys(LAWS, 3)
+
+
+def test_a_law_without_a_gain_rule_is_refused_naming_its_entry(tmp_path, monkeypatch, capsys):
+    from laws import ZeroTorque
+
+    from nsmc.control import registry
+
+    monkeypatch.setitem(registry._REGISTERED, "zero_torque", ZeroTorque)  # this test only
+    text = SMALL.replace('name = "pd_gravity"\nlabel = "PD + g"', 'name = "zero_torque"\nlabel = "free"')
+    path = _write(tmp_path, text)
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{path}: [[controllers]] entry 2 ('free')" in err[0] and "no pole-matching gain rule" in err[0]

@@ -214,7 +214,10 @@ def parse_tune(
                 ' gains: give no gain (or gains = "auto")'
             )
         known = nominal_robot(experiment.robot, spec.nominal)
-        resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
+        try:  # a law without a gain rule cannot be tuned by multipliers on it
+            resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
         matched = {k: v for k, v in resolved.items() if k not in spec.params}
         laws.append(Law(spec, {**matched, **_also(table.get("also", {}), spec, matched, path)}))
     unknown = set(table.get("also", {})) - {law.spec.label for law in laws}
