@@ -25,7 +25,8 @@ from nsmc.studies.experiment import EXPERIMENTS_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: planar2 on the paper circle for 1 s: two laws, two tuning draws and one held out
+#: planar2 on the paper circle for 1 s: two laws, two tuning draws and one held out (with a
+#: disturbance list: tuned.toml writes it, and CT's table-valued nominal model, as TOML)
 SMALL = """
 name = "small"
 [robot]
@@ -56,10 +57,11 @@ label = "2 kg"
 scenario = { payload = { mass = 2.0 }, sensing = { seed = 2 } }
 [[tune.held_out]]
 label = "3 kg"
-scenario = { payload = { mass = 3.0 }, sensing = { seed = 7 } }
+scenario = { payload = { mass = 3.0 }, sensing = { seed = 7 }, disturbances = [{ magnitude = [0.5, 0.1], t_on = 0.7 }] }
 [[controllers]]
 name = "computed_torque"
 label = "CT"
+nominal = { payload = { mass = 1.5 } }
 [[controllers]]
 name = "pd_gravity"
 label = "PD + g"
