@@ -333,3 +333,26 @@ def test_a_law_without_a_gain_rule_is_refused_naming_its_entry(tmp_path, monkeyp
     assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{path}: [[controllers]] entry 2 ('free')" in err[0] and "no pole-matching gain rule" in err[0]
+
+
+@pytest.mark.parametrize(
+    "argv, fragment", [(["--trials", "0"], "--trials must be between 1 and"), (["--seed", "-1"], "--seed must be between 0 and")]
+)
+def test_bad_options_are_one_line_naming_the_option(tmp_path, capsys, argv, fragment):
+    path = _write(tmp_path)
+    assert main(["tune", str(path), "--out", str(tmp_path / "out"), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_folder_that_is_not_a_results_folder_is_never_taken(tmp_path, capsys):
+    path = _write(tmp_path)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    for extra in ([], ["--overwrite"]):
+        assert main(["tune", str(path), "--out", str(mine), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(mine) in err[0]
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]

@@ -186,9 +186,11 @@ def parse_tune(
     if seed is not None:
         settings["seed"] = seed
     if not 1 <= settings["trials"] <= MAX_TRIALS:
-        raise BadExperimentFile(f"{path}: key 'trials' in [tune] must be between 1 and {MAX_TRIALS}, got {settings['trials']}")
+        where = "--trials" if trials is not None else "key 'trials' in [tune]"
+        raise BadExperimentFile(f"{path}: {where} must be between 1 and {MAX_TRIALS}, got {settings['trials']}")
     if not 0 <= settings["seed"] < 2**31:
-        raise BadExperimentFile(f"{path}: key 'seed' in [tune] must be between 0 and 2^31 - 1, got {settings['seed']}")
+        where = "--seed" if seed is not None else "key 'seed' in [tune]"
+        raise BadExperimentFile(f"{path}: {where} must be between 0 and 2^31 - 1, got {settings['seed']}")
     for key, choices in (("objective", OBJECTIVES), ("aggregate", AGGREGATES)):
         if settings[key] not in choices:
             raise BadExperimentFile(f"{path}: key '{key}' in [tune] is '{settings[key]}'; choose from {', '.join(choices)}")
@@ -482,11 +484,12 @@ def run_tune(
 def prepare_folder(tune: Tune, folder: Path, overwrite: bool) -> bool:
     """Create ``folder`` for a new study, or check that the study in it is this tune's; whether
     it resumes. ``overwrite`` starts over (only in a results folder)."""
-    from nsmc.results.claim import check_output, mark
+    from nsmc.results.claim import check_output, is_results_folder, mark
 
     folder = Path(folder)
     settings_file = folder / SETTINGS_FILE
-    if folder.is_dir() and (folder / STUDY_FILE).is_file() and settings_file.is_file() and not overwrite:
+    stored = folder.is_dir() and is_results_folder(folder) and (folder / STUDY_FILE).is_file() and settings_file.is_file()
+    if stored and not overwrite:
         try:
             stored = json.loads(settings_file.read_text())
         except (OSError, ValueError):
