@@ -488,13 +488,13 @@ def prepare_folder(tune: Tune, folder: Path, overwrite: bool) -> bool:
 
     folder = Path(folder)
     settings_file = folder / SETTINGS_FILE
-    stored = folder.is_dir() and is_results_folder(folder) and (folder / STUDY_FILE).is_file() and settings_file.is_file()
-    if stored and not overwrite:
+    has_study = folder.is_dir() and is_results_folder(folder) and (folder / STUDY_FILE).is_file() and settings_file.is_file()
+    if has_study and not overwrite:
         try:
             stored = json.loads(settings_file.read_text())
         except (OSError, ValueError):
             stored = {}
-        if stored.get("fingerprint") != tune.settings()["fingerprint"]:
+        if not isinstance(stored, dict) or stored.get("fingerprint") != tune.settings()["fingerprint"]:
             raise NsmcError(
                 f"{folder}: holds the study of another tune (its file, [tune] settings or seed differ from {tune.path});"
                 " pass --overwrite to start over, or --out another folder"
