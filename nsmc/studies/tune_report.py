@@ -141,7 +141,8 @@ def summary_markdown(tune: Tune, rows: list[dict[str, Any]]) -> str:
         )
     note = (
         f"\nObjective: {OBJECTIVES[tune.objective]}, {AGGREGATES[tune.aggregate]} ('tune': the {len(tune.draws)} draw(s) tuned on,"
-        f" 'held-out': the {len(tune.held_out)} other(s), {AGGREGATES[tune.aggregate].replace('tuning', 'held-out')}). Status: every"
+        f" 'held-out': the {len(tune.held_out)} other(s), {AGGREGATES[tune.aggregate].replace('tuning', 'held-out')}); 'matched':"
+        " the matched gains (trial 0), 'tuned': the best trial's (feasible trials first). Status: every"
         f" draw ok, else the draws that are not. {tune.trials} trials per law, seed {tune.seed}, multipliers ×{tune.low:g} to"
         f" ×{tune.high:g} (log scale) on the matched gains.\n"
     )
