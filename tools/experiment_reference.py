@@ -55,7 +55,7 @@ def _default(field: dataclasses.Field) -> str:
 def _table_title(table: str) -> str:
     if not table:
         return "Top level"
-    if table in ("cases", "scenario.disturbances", "scenario.actuator_faults"):
+    if table in ("cases", "scenario.disturbances", "scenario.actuator_faults", "tune.draws", "tune.held_out"):
         return f"`[[{table}]]`"
     return f"`[{table}]`"
 

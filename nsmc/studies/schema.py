@@ -105,6 +105,33 @@ class CaseTable:
 
 
 @dataclasses.dataclass(frozen=True)
+class TuneDraw:
+    """``[[tune.draws]]`` and ``[[tune.held_out]]``: one scenario draw of ``nsmc tune``, the
+    file's [scenario] with these keys replaced (sub-tables merged key by key)."""
+
+    label: str | None = None
+    scenario: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneTable:
+    """``[tune]``: read by ``nsmc tune`` only (nsmc.studies.tune). trials per law; seed; the
+    objective (a per-joint metric, its worst joint) and how the draws combine (max or mean);
+    each gain's multiplier range [low, high]; the tuning and held-out draws; also: per law,
+    parameters its gain rule does not set, searched the same way."""
+
+    trials: int = 30
+    seed: int = 0
+    objective: str = "rms_joint_error"
+    aggregate: str = "max"
+    low: float = 0.1
+    high: float = 10.0
+    draws: tuple[TuneDraw, ...] = ()
+    held_out: tuple[TuneDraw, ...] = ()
+    also: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
 class ExperimentFile:
     """The top level of an experiment file. name: default the file's stem; controllers: the
     laws' entries (``CONTROLLER_KEYS`` plus each law's own parameters)."""
@@ -120,6 +147,7 @@ class ExperimentFile:
     metrics: MetricOptions = MetricOptions()
     output: OutputTable = OutputTable()
     cases: tuple[CaseTable, ...] = ()
+    tune: TuneTable | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,6 +182,9 @@ TABLES: dict[str, type] = {
     "scenario.sensing": Sensing,
     "metrics": MetricOptions,
     "output": OutputTable,
+    "tune": TuneTable,
+    "tune.draws": TuneDraw,
+    "tune.held_out": TuneDraw,
 }
 #: keys of a [[controllers]] entry besides the law's own parameters.
 CONTROLLER_KEYS = ("name", "label", "nominal", "gains")

@@ -1,0 +1,510 @@
+"""``nsmc tune``: every law's gains searched with the same trial budget (Optuna's TPE sampler).
+
+An experiment file with a ``[tune]`` table is tuned law by law. For each ``[[controllers]]``
+entry (gains from the model: it gives no gain, or ``gains = "auto"``) the tune searches one
+multiplier per gain name on the matched gains (``nsmc.control.auto_gains.resolve``), on a log
+scale between ``low`` and ``high`` (×0.1 to ×10); the names are whatever the law's gain rule
+returns, so a law's renamed gain is tuned under its new name.
+
+- Objective (``[tune] objective``, default ``rms_joint_error``): the metric over the metrics
+  window, its worst joint for a per-joint metric, then the worst (``aggregate = "max"``) or
+  the mean of the tuning draws.
+- Constraint: every tuning draw's status ``ok`` (``nsmc.results.status``: not diverged, not
+  saturated, not chattering). A trial with a draw that is not ok is infeasible: TPE is told
+  so (``Trial.set_constraint``: the number of such draws), and it is never the best. A trial with
+  a diverged draw has the value ``PENALTY``.
+- Budget: ``trials`` complete trials for every law; trial 0 is the matched gains themselves
+  (every multiplier 1). Trial k of a law samples with ``TPESampler(seed = seed + k)`` given
+  the trials before it, so a tune is deterministic given its seed, interrupted or not.
+- The study is an Optuna journal in the output folder (``study.journal``): an interrupted tune
+  resumes from its finished trials when the same command runs again.
+- ``[tune] also = { LABEL = ["name", ...] }`` adds a law's parameters that the gain rule does
+  not set (Slotine–Li's adaptation gain γ), each with a multiplier on the entry's value.
+- Draws: ``[[tune.draws]]`` (tuned on) and ``[[tune.held_out]]`` (judged on), each a label and
+  a ``scenario`` table whose keys replace the file's ``[scenario]`` keys (tables merged key by
+  key); without draws the file's scenario is the one tuning draw.
+
+Outputs (``nsmc.studies.tune_report``): ``tuned.toml`` (the best gains, one ``[[cases]]`` per draw: a plain
+``nsmc run`` of it reproduces the tune's numbers), ``tune.md``/``tune.csv`` (one row per law:
+matched and tuned, on the tuning and the held-out draws, with statuses), ``runs.md`` (the
+tuned gains on every draw, the metrics table's columns), ``trials.csv``, ``convergence.png``
+and ``meta.json`` (wall and CPU time, trial counts).
+
+Every run goes through :func:`_evaluate`, the one place a run is executed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import shutil
+import time
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from nsmc.control.auto_gains import resolve
+from nsmc.errors import BadExperimentFile, NsmcError, close_matches
+from nsmc.results.status import run_status
+from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.reference import Reference
+from nsmc.studies.experiment import (
+    ControllerSpec,
+    Experiment,
+    find_experiment,
+    parse_experiment,
+    read_toml,
+    run_experiment,
+)
+from nsmc.studies.schema import TuneTable, check_experiment_table, default
+
+#: [tune] objective -> what it measures (a per-joint metric is reduced to its worst joint)
+OBJECTIVES = {
+    "rms_joint_error": "worst joint's RMS |Δq| over the metrics window [rad]",
+    "max_joint_error": "worst joint's max |Δq| over the metrics window [rad]",
+    "rms_cartesian_error": "RMS Cartesian error over the metrics window [m]",
+    "max_cartesian_error": "max Cartesian error over the metrics window [m]",
+}
+AGGREGATES = {"max": "the worst tuning draw", "mean": "the mean over the tuning draws"}
+#: [tune]'s scalar settings and their defaults (the schema's TuneTable)
+DEFAULTS = {key: default(TuneTable, key) for key in ("trials", "seed", "objective", "aggregate", "low", "high")}
+#: the value of a trial in which a draw diverged (in the objective's unit; every such trial is infeasible too)
+PENALTY = 1e3
+#: TPE's random start: this many trials (at most a third of the budget) before its model is used
+STARTUP_TRIALS = 10
+STUDY_FILE = "study.journal"
+SETTINGS_FILE = "tune.json"
+TUNED_FILE = "tuned.toml"
+MAX_TRIALS = 100_000
+MAX_DRAWS = 100
+
+
+@dataclasses.dataclass
+class Draw:
+    """One scenario of the tune: its label, its experiment (the file with the draw's scenario),
+    the merged ``[scenario]`` document (written into tuned.toml) and whether it is held out."""
+
+    label: str
+    experiment: Experiment
+    scenario: dict[str, Any]
+    held_out: bool
+
+
+@dataclasses.dataclass
+class Law:
+    """One [[controllers]] entry to tune: its spec, its matched gains and the tuned names."""
+
+    spec: ControllerSpec
+    matched: dict[str, Any]  #: gain name -> matched value (a float or one per DOF)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.matched)
+
+    def gains(self, multipliers: Mapping[str, float]) -> dict[str, Any]:
+        """The law's parameters at these multipliers: its own keys, then every tuned gain scaled."""
+        scaled = {
+            name: [float(x * multipliers[name]) for x in value] if isinstance(value, list) else float(value * multipliers[name])
+            for name, value in self.matched.items()
+        }
+        return {**self.spec.params, **scaled}
+
+    def at(self, multipliers: Mapping[str, float]) -> ControllerSpec:
+        """The [[controllers]] entry with explicit gains, as tuned.toml's parses to."""
+        return ControllerSpec(self.spec.name, self.spec.label, self.gains(multipliers), self.spec.nominal, auto=False)
+
+
+@dataclasses.dataclass
+class Tune:
+    """A parsed, checked tune: the file, the [tune] settings, the draws and the laws."""
+
+    path: Path
+    doc: dict[str, Any]
+    trials: int
+    seed: int
+    objective: str
+    aggregate: str
+    low: float
+    high: float
+    draws: list[Draw]
+    held_out: list[Draw]
+    laws: list[Law]
+    reference: Reference
+    output: Path
+
+    @property
+    def base(self) -> Experiment:
+        return self.draws[0].experiment
+
+    def settings(self) -> dict[str, Any]:
+        """What a stored study must have been made with to be resumed (the budget may grow)."""
+        doc = {k: v for k, v in self.doc.items() if k not in ("tune", "output", "name", "description")}
+        tune = {k: v for k, v in self.doc["tune"].items() if k != "trials"}
+        text = json.dumps(
+            [doc, tune, self.seed, self.objective, self.aggregate, self.low, self.high], sort_keys=True, default=str
+        )
+        return {"fingerprint": hashlib.sha256(text.encode()).hexdigest(), "file": str(self.path), "seed": self.seed}
+
+
+def _merge(base: Mapping[str, Any], change: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``change``'s keys replaced; tables merged key by key, anything else replaced."""
+    out = copy.deepcopy(dict(base))
+    for key, value in change.items():
+        out[key] = (
+            _merge(out[key], value) if isinstance(value, Mapping) and isinstance(out.get(key), Mapping) else copy.deepcopy(value)
+        )
+    return out
+
+
+def load_tune(path: Path | str, trials: int | None = None, seed: int | None = None, out: Path | None = None) -> Tune:
+    """Read and check a tune (a file with ``[tune]``); ``trials``/``seed`` override the table's.
+    BadExperimentFile names the file and the key at fault."""
+    path = find_experiment(path)
+    doc, _ = read_toml(path)
+    return parse_tune(doc, path, trials, seed, out)
+
+
+def parse_tune(
+    doc: Mapping[str, Any], path: Path, trials: int | None = None, seed: int | None = None, out: Path | None = None
+) -> Tune:
+    doc = dict(doc)
+    check_experiment_table(doc, "", path)  # a misspelt [tune] is named as such
+    if "tune" not in doc:
+        raise BadExperimentFile(f"{path}: no [tune] table; nsmc tune needs one (trials, seed, objective, draws, ...)")
+    if "cases" in doc:
+        raise BadExperimentFile(f"{path}: [[cases]] cannot be tuned; give the scenarios as [[tune.draws]] and [[tune.held_out]]")
+    table = doc["tune"]
+    if not isinstance(table, Mapping):
+        raise BadExperimentFile(f"{path}: [tune] must be a table, got {table!r}")
+    check_experiment_table(table, "tune", path)
+    settings = {**DEFAULTS, **table}
+    if trials is not None:
+        settings["trials"] = trials
+    if seed is not None:
+        settings["seed"] = seed
+    if not 1 <= settings["trials"] <= MAX_TRIALS:
+        where = "--trials" if trials is not None else "key 'trials' in [tune]"
+        raise BadExperimentFile(f"{path}: {where} must be between 1 and {MAX_TRIALS}, got {settings['trials']}")
+    if not 0 <= settings["seed"] < 2**31:
+        where = "--seed" if seed is not None else "key 'seed' in [tune]"
+        raise BadExperimentFile(f"{path}: {where} must be between 0 and 2^31 - 1, got {settings['seed']}")
+    for key, choices in (("objective", OBJECTIVES), ("aggregate", AGGREGATES)):
+        if settings[key] not in choices:
+            raise BadExperimentFile(f"{path}: key '{key}' in [tune] is '{settings[key]}'; choose from {', '.join(choices)}")
+    low, high = float(settings["low"]), float(settings["high"])
+    if not (0 < low < high and math.isfinite(high)):
+        raise BadExperimentFile(f"{path}: keys 'low' and 'high' in [tune] need 0 < low < high (finite), got {low:g} and {high:g}")
+
+    base = {k: v for k, v in doc.items() if k != "tune"}
+    draws = _draws(table.get("draws"), "draws", base, path, held_out=False)
+    held = _draws(table.get("held_out", []), "held_out", base, path, held_out=True)
+    labels = [d.label for d in draws + held]
+    for label in labels:
+        if labels.count(label) > 1:
+            raise BadExperimentFile(f"{path}: [tune] draw label '{label}' is used twice; give each draw its own label")
+    experiment = draws[0].experiment
+    reference = experiment.reference()
+    q0, v0 = experiment.initial_state(reference)
+    laws = []
+    for i, spec in enumerate(experiment.controllers):
+        if not spec.auto:
+            raise BadExperimentFile(
+                f"{path}: [[controllers]] entry {i + 1} ('{spec.label}') gives its gains; nsmc tune multiplies the matched"
+                ' gains: give no gain (or gains = "auto")'
+            )
+        known = nominal_robot(experiment.robot, spec.nominal)
+        try:  # a law without a gain rule cannot be tuned by multipliers on it
+            resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
+        except NsmcError as exc:
+            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
+        matched = {k: v for k, v in resolved.items() if k not in spec.params}
+        laws.append(Law(spec, {**matched, **_also(table.get("also", {}), spec, matched, path)}))
+    unknown = set(table.get("also", {})) - {law.spec.label for law in laws}
+    if unknown:
+        label = sorted(unknown)[0]
+        raise BadExperimentFile(
+            f"{path}: key '{label}' in [tune.also] is no [[controllers]] label; labels: {', '.join(law.spec.label for law in laws)}"
+        )
+    return Tune(
+        path=path,
+        doc=doc,
+        trials=int(settings["trials"]),
+        seed=int(settings["seed"]),
+        objective=settings["objective"],
+        aggregate=settings["aggregate"],
+        low=low,
+        high=high,
+        draws=draws,
+        held_out=held,
+        laws=laws,
+        reference=reference,
+        # beside the folder `nsmc run` of the file writes, so that its --overwrite cannot take the study
+        output=Path(out) if out else experiment.output.with_name(f"{experiment.output.name}.tune"),
+    )
+
+
+def _also(table: Mapping[str, Any], spec: ControllerSpec, matched: Mapping[str, Any], path: Path) -> dict[str, float]:
+    """The parameters ``[tune] also`` adds to this law's tuned names, at the entry's value (or
+    the law's default): positive numbers the gain rule does not set (Slotine–Li's γ, say)."""
+    from nsmc.control.registry import controller_class
+
+    names = table.get(spec.label, [])
+    where = f"{path}: key '{spec.label}' in [tune.also]"
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise BadExperimentFile(f"{where} must be a list of parameter names, got {names!r}")
+    params = controller_class(spec.name).make_params(spec.params)
+    fields = {f.name: f for f in dataclasses.fields(params)}
+    out = {}
+    for name in names:
+        value = getattr(params, name, None)
+        if name in matched:
+            raise BadExperimentFile(f"{where}: '{name}' is tuned already (a matched gain of {spec.name})")
+        if name not in fields or isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise BadExperimentFile(
+                f"{where}: '{name}' is not a positive number parameter of {spec.name}{close_matches(name, fields)}"
+            )
+        out[name] = float(value)
+    return out
+
+
+def _draws(entries: Any, key: str, base: Mapping[str, Any], path: Path, held_out: bool) -> list[Draw]:
+    """The draws of [[tune.<key>]]; no tuning draw: the file's own scenario."""
+    if entries is None:
+        entries = [{"label": "file's scenario"}]
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
+        raise BadExperimentFile(f"{path}: key '{key}' in [tune] must be a list of tables ([[tune.{key}]])")
+    if key == "draws" and not entries:
+        raise BadExperimentFile(f"{path}: [[tune.draws]] lists no draw; give at least one (or none for the file's scenario)")
+    if len(entries) > MAX_DRAWS:
+        raise BadExperimentFile(f"{path}: [[tune.{key}]] lists {len(entries)} draws, over the limit of {MAX_DRAWS}")
+    out = []
+    for i, entry in enumerate(entries):
+        check_experiment_table(entry, f"tune.{key}", path)
+        label = entry.get("label") or f"{'held-out' if held_out else 'draw'} {i + 1}"
+        scenario = _merge(base.get("scenario", {}), entry.get("scenario", {}))
+        try:
+            experiment = parse_experiment({**base, "scenario": scenario}, path)
+        except NsmcError as exc:
+            raise type(exc)(f"{exc} (in [[tune.{key}]] '{label}')") from None
+        out.append(Draw(label, experiment, scenario, held_out))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RunCase:
+    """One run: a draw's experiment with one controller entry (explicit gains)."""
+
+    experiment: Experiment
+    controller: ControllerSpec
+
+
+def _evaluate(cases: Sequence[RunCase], reference: Reference) -> list[tuple[str, dict | None, str | None]]:
+    """(status, metrics, error text) of every case, in order: the one place the tune runs anything.
+
+    Today each case runs as ``nsmc run`` runs an experiment (run_experiment, one controller);
+    a batch engine replaces this loop. A run that refuses its parameters is ``diverged`` with
+    the refusal as its error; Ctrl-C propagates.
+    """
+    out: list[tuple[str, dict | None, str | None]] = []
+    for case in cases:
+        try:
+            (run,) = run_experiment(dataclasses.replace(case.experiment, controllers=[case.controller]), reference=reference)
+        except NsmcError as exc:
+            out.append(("diverged", None, str(exc)))
+            continue
+        out.append((run_status(run.metrics, run.error), run.metrics, run.error))
+    return out
+
+
+def objective_value(metrics: Mapping | None, objective: str) -> float:
+    """One run's objective: the metric, its worst joint for a per-joint metric."""
+    if metrics is None:
+        return math.inf
+    value = metrics[objective]
+    return float(max(value) if isinstance(value, list) else value)
+
+
+def aggregate_value(values: Sequence[float], how: str) -> float:
+    return max(values) if how == "max" else sum(values) / len(values)
+
+
+def score(outcomes: Sequence[tuple[str, dict | None, str | None]], tune: Tune) -> tuple[float, int, list[float]]:
+    """(trial value, draws not ok, per-draw objective) of a trial's outcomes on the tuning draws."""
+    statuses = [status for status, _, _ in outcomes]
+    values = [objective_value(metrics, tune.objective) for _, metrics, _ in outcomes]
+    bad = sum(status != "ok" for status in statuses)
+    if "diverged" in statuses or not all(math.isfinite(v) for v in values):
+        return PENALTY, bad, values
+    return aggregate_value(values, tune.aggregate), bad, values
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:
+        raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+def open_storage(folder: Path):
+    """The study's Optuna journal in ``folder`` (created on first use)."""
+    _optuna()  # the extra's message when optuna is missing
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    return JournalStorage(JournalFileBackend(str(folder / STUDY_FILE)))
+
+
+def _sampler(tune: Tune, k: int):
+    """Trial k's sampler: seeded by k, so the k-th trial depends only on the trials before it."""
+    optuna = _optuna()
+    with warnings.catch_warnings():  # multivariate TPE is marked experimental
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(
+            seed=(tune.seed + k) % 2**32,
+            n_startup_trials=min(STARTUP_TRIALS, max(1, tune.trials // 3)),
+            multivariate=True,
+        )
+
+
+def _complete(study) -> list:
+    """The study's complete trials in the order they ran (trial k of the budget is the k-th)."""
+    from optuna.trial import TrialState
+
+    return sorted((t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE), key=lambda t: t.number)
+
+
+def tune_law(
+    study, law: Law, tune: Tune, progress: Callable[[str, int, int], None] | None = None, evaluate: Callable | None = None
+) -> None:
+    """Run ``law``'s trials until ``tune.trials`` are complete (resuming a stored study)."""
+    evaluate = evaluate or _evaluate
+    _optuna()
+    from optuna.trial import TrialState
+
+    for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # an interrupted run's trial
+        study.tell(stale.number, state=TrialState.FAIL)
+    done = len(_complete(study))
+    if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        study.enqueue_trial(dict.fromkeys(law.names, 1.0))  # trial 0: the matched gains
+    while done < tune.trials:
+        study.sampler = _sampler(tune, done)
+        trial = study.ask()
+        multipliers = {name: trial.suggest_float(name, tune.low, tune.high, log=True) for name in law.names}
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            outcomes = evaluate([RunCase(d.experiment, law.at(multipliers)) for d in tune.draws], tune.reference)
+        except BaseException:
+            study.tell(trial, state=TrialState.FAIL)  # not counted: the next run does it again
+            raise
+        value, bad, values = score(outcomes, tune)
+        trial.set_constraint("draws_not_ok", float(bad))  # TPE ranks feasible trials (<= 0) first
+        trial.set_user_attr("not_ok", bad)
+        trial.set_user_attr("statuses", [status for status, _, _ in outcomes])
+        trial.set_user_attr("values", [v if math.isfinite(v) else None for v in values])
+        trial.set_user_attr("wall_s", time.perf_counter() - wall)
+        trial.set_user_attr("cpu_s", time.process_time() - cpu)
+        study.tell(trial, value)
+        done += 1
+        if progress:
+            progress(law.spec.label, done, tune.trials)
+
+
+def trials_time(trials: Sequence, key: str = "wall_s") -> float:
+    """The time the trials took [s], summed over every invocation that ran them."""
+    return float(sum(t.user_attrs.get(key, 0.0) for t in trials))
+
+
+def best_trial(trials: Sequence):
+    """The feasible trial of lowest value (the earliest of equals); else the least infeasible
+    one (fewest draws not ok, then lowest value); None when there is no trial."""
+    if not trials:
+        return None
+    return min(trials, key=lambda t: (t.user_attrs.get("not_ok", 0) > 0, t.user_attrs.get("not_ok", 0), t.value, t.number))
+
+
+def multipliers_of(trial, law: Law) -> dict[str, float]:
+    return {name: float(trial.params[name]) for name in law.names}
+
+
+def run_tune(
+    tune: Tune,
+    folder: Path,
+    progress: Callable[[str, int, int], None] | None = None,
+    evaluate: Callable | None = None,
+) -> dict[str, Any]:
+    """Tune every law into ``folder`` (the study is created or resumed there), then evaluate the
+    matched and the best gains on every draw. Returns what ``write_outputs`` writes.
+
+    ``evaluate`` (default :func:`_evaluate`, looked up at call time) runs a list of RunCase."""
+    evaluate = evaluate or _evaluate
+    optuna = _optuna()
+    storage = open_storage(folder)
+    wall, cpu = time.perf_counter(), time.process_time()
+    studies = {}
+    for law in tune.laws:
+        study = optuna.create_study(storage=storage, study_name=law.spec.label, direction="minimize", load_if_exists=True)
+        tune_law(study, law, tune, progress, evaluate)
+        studies[law.spec.label] = study
+    tuned_s = time.perf_counter() - wall
+    every = tune.draws + tune.held_out
+    summary = []
+    for law in tune.laws:
+        study = studies[law.spec.label]
+        trials = _complete(study)[: tune.trials]  # a smaller --trials than a stored study has: its first ones
+        best = best_trial(trials)
+        matched = dict.fromkeys(law.names, 1.0)
+        chosen = multipliers_of(best, law)
+        outcomes = evaluate(
+            [RunCase(d.experiment, law.at(matched)) for d in every] + [RunCase(d.experiment, law.at(chosen)) for d in every],
+            tune.reference,
+        )
+        summary.append(
+            {
+                "law": law,
+                "best": best,
+                "multipliers": chosen,
+                "matched_outcomes": outcomes[: len(every)],
+                "tuned_outcomes": outcomes[len(every) :],
+                "trials": trials,
+            }
+        )
+    return {
+        "summary": summary,
+        "tuning_wall_s": tuned_s,
+        "wall_s": time.perf_counter() - wall,
+        "cpu_s": time.process_time() - cpu,
+        "optuna": optuna.__version__,
+    }
+
+
+def prepare_folder(tune: Tune, folder: Path, overwrite: bool) -> bool:
+    """Create ``folder`` for a new study, or check that the study in it is this tune's; whether
+    it resumes. ``overwrite`` starts over (only in a results folder)."""
+    from nsmc.results.claim import check_output, is_results_folder, mark
+
+    folder = Path(folder)
+    settings_file = folder / SETTINGS_FILE
+    has_study = folder.is_dir() and is_results_folder(folder) and (folder / STUDY_FILE).is_file() and settings_file.is_file()
+    if has_study and not overwrite:
+        try:
+            stored = json.loads(settings_file.read_text())
+        except (OSError, ValueError):
+            stored = {}
+        if not isinstance(stored, dict) or stored.get("fingerprint") != tune.settings()["fingerprint"]:
+            raise NsmcError(
+                f"{folder}: holds the study of another tune (its file, [tune] settings or seed differ from {tune.path});"
+                " pass --overwrite to start over, or --out another folder"
+            )
+        return True
+    check_output(folder, overwrite)
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    mark(folder)
+    settings_file.write_text(json.dumps(tune.settings(), indent=2) + "\n")
+    return False
