@@ -280,8 +280,14 @@ def load_experiment(path: Path | str) -> Experiment:
     return parse_experiment(doc, path, text)
 
 
-def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Experiment:
-    """Build an Experiment from a TOML document (already parsed)."""
+def parse_experiment(
+    doc: Mapping[str, Any], path: Path, text: str = "", *, load: Callable[..., Robot] = load_robot
+) -> Experiment:
+    """Build an Experiment from a TOML document (already parsed).
+
+    ``load`` is ``load_robot`` or a stand-in with its signature: a batch of runs passes one
+    that loads each robot once (``nsmc.studies.batch``).
+    """
     check_table(doc, "", path)
     for key in ("robot", "reference", "controllers"):
         if key not in doc:
@@ -302,7 +308,7 @@ def parse_experiment(doc: Mapping[str, Any], path: Path, text: str = "") -> Expe
     if bodies < 1:
         raise BadExperimentFile(f"{path}: key 'max_bodies' in [robot] must be a positive integer, got {bodies!r}")
     try:
-        robot = load_robot(
+        robot = load(
             spec,
             lock=robot_doc.get("lock"),
             ee_frame=robot_doc.get("ee_frame"),
@@ -495,6 +501,23 @@ class Run:
     error: str | None = None
 
 
+def law_setup(
+    experiment: Experiment, spec: ControllerSpec, ref: Reference, q0: np.ndarray, v0: np.ndarray
+) -> tuple[Robot, dict[str, Any], dict[str, Any]]:
+    """(the model the law knows, its parameters, the gains taken from that model) of one entry.
+
+    Gains from the model (``spec.auto``) are read once, from the nominal model at q_d(0): the
+    loop stays as model-free as the law.
+    """
+    known = nominal_robot(experiment.robot, spec.nominal)
+    params, from_model = spec.params, {}
+    if spec.auto:
+        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params)
+        from_model = {k: v for k, v in resolved.items() if k not in params}
+        params = {**from_model, **params}
+    return known, params, from_model
+
+
 def run_experiment(
     experiment: Experiment,
     progress: Callable[[str, int, int], None] | None = None,
@@ -513,12 +536,7 @@ def run_experiment(
     q0, v0 = experiment.initial_state(ref)
     runs: list[Run] = []
     for i, spec in enumerate(experiment.controllers):
-        known = nominal_robot(experiment.robot, spec.nominal)
-        params, from_model = spec.params, {}
-        if spec.auto:  # from the nominal model at q_d(0), read once: the loop stays as model-free as the law
-            resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params)
-            from_model = {k: v for k, v in resolved.items() if k not in params}
-            params = {**from_model, **params}
+        known, params, from_model = law_setup(experiment, spec, ref, q0, v0)
         controller = controller_class(spec.name)(**params)
         step = (lambda k, total, label=spec.label: progress(label, k, total)) if progress else None
         try:

@@ -1,11 +1,17 @@
-"""Running a sweep on Dask: a LocalCluster on this machine (loopback only) or an existing cluster.
+"""Running a sweep: in this process for a few points, else on Dask (a LocalCluster on this
+machine, loopback only, or an existing cluster).
 
-Workers receive a point's resolved TOML document (small, picklable) and return its row: the
-experiment machinery (parse_experiment, run_experiment) does the rest there. A failed point
-(diverged, bad value, even a bug) comes back as a row with its status and message, and the
-sweep goes on. The driver stores each row as it arrives (sweep_store), so an interrupted
-sweep resumes where it stopped; a worker that dies mid-point has its point rescheduled by the
-scheduler, and the store, keyed by the point's hash, keeps it exactly once.
+Points go out in batches (``nsmc.studies.batch``): a batch is a list of points' resolved TOML
+documents (small, picklable) and comes back as their rows; the experiment machinery does the
+rest where it runs, loading each robot once per batch. A failed point (diverged, bad value,
+even a bug) comes back as a row with its status and message, and the sweep goes on. The
+driver stores each row as it arrives (sweep_store), so an interrupted sweep resumes where it
+stopped; a worker that dies mid-batch has its batch rescheduled by the scheduler, and the
+store, keyed by the point's hash, keeps each point exactly once.
+
+A sweep of at most ``IN_PROCESS_POINTS`` points to run, with neither ``--scheduler`` nor
+``--workers``, runs in this process on threads: a LocalCluster costs seconds to start
+(measured in docs/speed.md), more than a few runs.
 """
 
 from __future__ import annotations
@@ -16,17 +22,18 @@ import contextlib
 import dataclasses
 import json
 import logging
+import math
 import os
 import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from nsmc.errors import NsmcError
-from nsmc.results.status import run_status
 
 if TYPE_CHECKING:  # this module is imported to build the CLI parser: keep that light
     from nsmc.studies.sweep.spec import Point, Sweep
@@ -36,6 +43,14 @@ if TYPE_CHECKING:  # this module is imported to build the CLI parser: keep that 
 #: payload, a gain or a nominal model does not change it, so most points of a sweep reuse one.
 _REFERENCES: collections.OrderedDict[str, Any] = collections.OrderedDict()
 _CACHE_SIZE = 8
+_REFERENCES_LOCK = threading.Lock()  # the threads of a batch share the cache; one IK per reference
+
+#: At most this many points to run, and neither --scheduler nor --workers: in this process.
+IN_PROCESS_POINTS = 8
+#: Batches per worker thread (so a slow batch does not leave the others idle at the end), and
+#: the most points in one (an interrupted or killed batch is run again whole).
+BATCHES_PER_THREAD = 4
+MAX_BATCH_POINTS = 25
 
 
 def _reference(experiment) -> tuple[Any, bool]:
@@ -45,43 +60,74 @@ def _reference(experiment) -> tuple[Any, bool]:
         sort_keys=True,
         default=str,
     )
-    if key in _REFERENCES:
-        _REFERENCES.move_to_end(key)
-        return _REFERENCES[key], True
-    ref = experiment.reference()
-    _REFERENCES[key] = ref
-    if len(_REFERENCES) > _CACHE_SIZE:
-        _REFERENCES.popitem(last=False)
-    return ref, False
+    with _REFERENCES_LOCK:
+        if key in _REFERENCES:
+            _REFERENCES.move_to_end(key)
+            return _REFERENCES[key], True
+        ref = experiment.reference()
+        _REFERENCES[key] = ref
+        if len(_REFERENCES) > _CACHE_SIZE:
+            _REFERENCES.popitem(last=False)
+        return ref, False
 
 
 def run_point(task: dict[str, Any]) -> dict[str, Any]:
-    """Run one point (on a worker): its row, never an exception."""
-    from nsmc.studies.experiment import parse_experiment, run_experiment
-
-    start, cpu = time.perf_counter(), time.process_time()
-    robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
-    robot = Path(robot).stem if robot.endswith(".urdf") else robot
-    row: dict[str, Any] = {"hash": task["hash"], "status": "error", "error": "", "metrics": None, "robot": robot}
-    try:
-        experiment = parse_experiment(task["doc"], Path(task["path"]))
-        row["robot"] = experiment.robot.name
-        ref, cached = _reference(experiment)
-        row["reference_cached"] = cached
-        (run,) = run_experiment(experiment, reference=ref)
-        row["metrics"] = run.metrics
-        row["status"] = run_status(run.metrics, run.error)
-        row["error"] = run.error or ""
-    except NsmcError as exc:
-        # A point holds one controller: name it by label, not as "entry 1" of the base file.
-        label = task["doc"]["controllers"][0].get("label", task["doc"]["controllers"][0].get("name"))
-        row["error"] = str(exc).replace("[[controllers]] entry 1", f"[[controllers]] '{label}'")
-    except Exception as exc:  # a bug in one point must not stop the other hundreds
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    row["wall_s"] = time.perf_counter() - start
-    row["cpu_s"] = time.process_time() - cpu  # well below wall_s: the worker waited for a core
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    """Run one point (in this process): its row, never an exception."""
+    (row,) = run_points([task], threads=1)
     return row
+
+
+def run_points(
+    tasks: list[dict[str, Any]], threads: int | None = 1, done: Callable[[dict[str, Any]], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run a batch of points (on a worker, or here): their rows in order, never an exception.
+
+    ``threads``: runs at once (``run_batch``; 1 on a Dask worker, whose own threads are the
+    cluster's share of the cores); ``done(row)`` is called as each row is ready.
+    """
+    from nsmc.studies.batch import RobotLoader, RunOutcome, experiment_specs, run_batch
+    from nsmc.studies.experiment import parse_experiment
+
+    loader = RobotLoader()  # each robot once per batch
+    rows: list[dict[str, Any]] = []
+    for task in tasks:
+        robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
+        rows.append({"hash": task["hash"], "robot": Path(robot).stem if robot.endswith(".urdf") else robot})
+
+    def maker(i: int) -> Callable:
+        def make():
+            task = tasks[i]
+            experiment = parse_experiment(task["doc"], Path(task["path"]), load=loader)
+            rows[i]["robot"] = experiment.robot.name
+            ref, rows[i]["reference_cached"] = _reference(experiment)
+            (spec,) = experiment_specs(experiment, ref)
+            return spec
+
+        return make
+
+    def finish(i: int, outcome: RunOutcome) -> dict[str, Any]:
+        row = rows[i]
+        error = outcome.error
+        if outcome.status == "error":  # a point holds one controller: name it by label, not as "entry 1" of the base file
+            entry = tasks[i]["doc"]["controllers"][0]
+            error = error.replace("[[controllers]] entry 1", f"[[controllers]] '{entry.get('label', entry.get('name'))}'")
+        row.update(status=outcome.status, error=error, metrics=outcome.metrics)
+        row["wall_s"] = outcome.wall_s
+        row["cpu_s"] = outcome.cpu_s  # below wall_s when the run waited for a core
+        row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+        if done is not None:
+            done(row)
+        return row
+
+    run_batch([maker(i) for i in range(len(tasks))], threads=threads, done=finish)
+    return rows
+
+
+def batches(points: list[Point], threads: int) -> list[list[Point]]:
+    """Consecutive points (the same base, so the same robot and reference) in batches: about
+    ``BATCHES_PER_THREAD`` per worker thread, at most ``MAX_BATCH_POINTS`` points each."""
+    size = max(1, min(MAX_BATCH_POINTS, math.ceil(len(points) / (BATCHES_PER_THREAD * max(1, threads)))))
+    return [points[i : i + size] for i in range(0, len(points), size)]
 
 
 def dask_setup(worker: Any) -> None:
@@ -173,55 +219,77 @@ def run_sweep(
     folder: Path,
     client: Any,
     progress: Callable[[int, int, int, int, int], None] | None = None,
+    threads: int | None = None,
 ) -> Outcome:
-    """Submit every point not yet stored in ``folder``, store each row as it arrives, write the table.
+    """Run every point not yet stored in ``folder``, store each row as it arrives, write the table.
+
+    ``client``: a Dask Client, whose workers get the points in batches; None runs them in this
+    process, on ``threads`` threads (default: every core).
 
     On KeyboardInterrupt the pending points are cancelled, the table is written from what is
     stored, and the interrupt propagates; ``Outcome`` is then available as ``exc.outcome``.
     """
-    from distributed import as_completed
-
     from nsmc.studies.sweep.store import PointStore, frame, write_table
 
     start = time.perf_counter()
     store = PointStore(folder)
     stored = store.done()
     todo = [p for p in sweep.points if p.hash not in stored]
+    by_hash = {p.hash: p for p in todo}
     total, skipped = len(sweep.points), len(sweep.points) - len(todo)
-    failed = sum(1 for p in sweep.points if p.hash in stored and stored[p.hash]["status"] != "ok")
-    by_key: dict[str, Point] = {}
-    futures = []
-    for point in todo:
-        future = client.submit(run_point, point.task(), key=f"nsmc-point-{point.hash}", pure=False)
-        by_key[future.key] = point
-        futures.append(future)
-    ran = 0
+    counts = {"ran": 0, "failed": sum(1 for p in sweep.points if p.hash in stored and stored[p.hash]["status"] != "ok")}
+
+    def keep(row: dict[str, Any]) -> None:
+        point = by_hash[row["hash"]]
+        store.put({**point.info(), **row, "values": point.values})
+        stored[point.hash] = row
+        counts["ran"] += 1
+        counts["failed"] += row["status"] != "ok"
+        if progress:
+            progress(skipped + counts["ran"], total, counts["failed"], counts["ran"], len(todo))
+
     if progress:
-        progress(skipped, total, failed, ran, len(todo))
-    interrupted = False
+        progress(skipped, total, counts["failed"], 0, len(todo))
     try:
-        for future in as_completed(futures):
-            point = by_key[future.key]
-            try:
-                row = future.result()
-            except Exception as exc:  # e.g. KilledWorker: the point took down its worker repeatedly
-                row = {"hash": point.hash, "status": "error", "error": f"{type(exc).__name__}: {exc}", "metrics": None}
-            store.put({**point.info(), **row, "values": point.values})
-            stored[point.hash] = row
-            ran += 1
-            failed += row["status"] != "ok"
-            if progress:
-                progress(skipped + ran, total, failed, ran, len(todo))
+        if client is None:
+            run_points([p.task() for p in todo], threads=threads, done=keep)
+        else:
+            _on_dask(client, todo, keep)
     except KeyboardInterrupt as exc:
-        interrupted = True
-        with contextlib.suppress(Exception):
-            client.cancel(futures)
         stored = store.done()
         write_table(frame(sweep.points, sweep.axes, stored), folder)
-        exc.outcome = Outcome(total, skipped, ran, failed, True, time.perf_counter() - start)  # type: ignore[attr-defined]
+        exc.outcome = Outcome(total, skipped, counts["ran"], counts["failed"], True, time.perf_counter() - start)  # type: ignore[attr-defined]
         raise
     write_table(frame(sweep.points, sweep.axes, stored), folder)
-    return Outcome(total, skipped, ran, failed, interrupted, time.perf_counter() - start)
+    return Outcome(total, skipped, counts["ran"], counts["failed"], False, time.perf_counter() - start)
+
+
+def _on_dask(client: Any, todo: list[Point], keep: Callable[[dict[str, Any]], None]) -> None:
+    """Submit the points in batches, ``keep`` each row as its batch comes back."""
+    from distributed import as_completed
+
+    threads = sum(w.get("nthreads", 1) for w in client.scheduler_info().get("workers", {}).values())
+    by_key: dict[str, list[Point]] = {}
+    futures = []
+    for batch in batches(todo, threads):
+        key = f"nsmc-batch-{batch[0].hash}-{len(batch)}"
+        future = client.submit(run_points, [p.task() for p in batch], key=key, pure=False)
+        by_key[future.key] = batch
+        futures.append(future)
+    try:
+        for future in as_completed(futures):
+            batch = by_key[future.key]
+            try:
+                rows = future.result()
+            except Exception as exc:  # e.g. KilledWorker: the batch took down its worker repeatedly
+                error = f"{type(exc).__name__}: {exc}"
+                rows = [{"hash": p.hash, "status": "error", "error": error, "metrics": None} for p in batch]
+            for row in rows:
+                keep(row)
+    except KeyboardInterrupt:
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -241,6 +309,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
     )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help=f"run every point in this process on threads, no Dask (the default up to {IN_PROCESS_POINTS} points to run)",
+    )
     parser.add_argument("--restart", action="store_true", help="forget the stored points and run every point again")
     parser.add_argument("--no-plots", action="store_true", help="skip the summary figures")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
@@ -258,6 +331,8 @@ def sweep_command(args: argparse.Namespace) -> int:
         raise NsmcError(f"--workers must be at least 1, got {args.workers}")
     if args.scheduler:
         check_scheduler(args.scheduler)
+    if args.in_process and (args.scheduler or args.workers is not None):
+        raise NsmcError("--in-process runs without Dask: it takes neither --scheduler nor --workers")
     dashboard = None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
     if not args.out:
         check_inside(folder, args.allow_outside, str(args.sweep))
@@ -278,24 +353,34 @@ def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Na
     (folder / "sweep.toml").write_text(sweep.text)
     print(f"sweep {sweep.name}: {len(sweep.points)} points ({', '.join(sweep.axes) or 'controllers only'}); results in {folder}")
     progress = Progress(sys.stderr.isatty(), not args.quiet)
+    todo = sum(p.hash not in store.done() for p in sweep.points)
+    in_process = args.in_process or (not args.scheduler and args.workers is None and todo <= IN_PROCESS_POINTS)
     try:
-        with dask_client(args.scheduler, args.workers, dashboard) as client:
-            info = client.scheduler_info()
-            workers = len(info.get("workers", {}))
-            where = args.scheduler or "local cluster on 127.0.0.1"
-            print(
-                f"dask: {where}, {workers} worker(s)"
-                + (f", dashboard {bound_link(client.dashboard_link, dashboard)}" if not args.scheduler and dashboard else "")
-            )
+        if in_process:  # no cluster to start: seconds saved, more than a few runs take
+            from nsmc.studies.batch import cores
+
+            workers, unit = min(cores(), max(1, todo)), "thread(s)"
+            print(f"in this process: {workers} thread(s), {todo} point(s) to run (no Dask cluster)")
             sys.stdout.flush()
-            outcome = run_sweep(sweep, folder, client, progress)
+            outcome = run_sweep(sweep, folder, None, progress, threads=workers)
+        else:
+            with dask_client(args.scheduler, args.workers, dashboard) as client:
+                info = client.scheduler_info()
+                workers, unit = len(info.get("workers", {})), "worker(s)"
+                where = args.scheduler or "local cluster on 127.0.0.1"
+                print(
+                    f"dask: {where}, {workers} worker(s)"
+                    + (f", dashboard {bound_link(client.dashboard_link, dashboard)}" if not args.scheduler and dashboard else "")
+                )
+                sys.stdout.flush()
+                outcome = run_sweep(sweep, folder, client, progress)
     except KeyboardInterrupt:
         done = len([p for p in sweep.points if p.hash in store.done()])
         print(f"\ninterrupted: {done} of {len(sweep.points)} points stored in {folder}; rerun the same command to resume")
         return 130
     print(
         f"{outcome.total} points: {outcome.skipped} already done (skipped), {outcome.ran} run now, "
-        f"{outcome.failed} failed; wall time {outcome.wall:.1f} s on {workers} worker(s)"
+        f"{outcome.failed} failed; wall time {outcome.wall:.1f} s on {workers} {unit}"
     )
     if not args.no_plots:
         from nsmc.studies.sweep.plots import summary_figures
