@@ -5,7 +5,7 @@ loop: the run's status (``nsmc.results.status``; ``error`` for a run refused bef
 started, with its one-line reason), its metrics and the engine that ran it, not its arrays
 (600 UR5 runs of 12 000 steps would be gigabytes): ``keep_arrays=True`` keeps each Result.
 
-Threads: one run per thread at a time, never more threads in the whole process than the
+Threads: one run per thread at a time, never more runs at once in the whole process than the
 cores this process may run on (``os.sched_getaffinity``), however many batches run at once.
 The Python loop holds the GIL, so its threads take turns (correct, not faster); a loop that
 releases it (a compiled engine, ``SimOptions.engine``) runs them side by side. The robots
@@ -119,22 +119,9 @@ def cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-_budget_lock = threading.Lock()
-_threads_in_use = 0
-
-
-@contextlib.contextmanager
-def _thread_budget(wanted: int) -> Iterator[int]:
-    """Reserve up to ``wanted`` threads of the process's ``cores()``; at least one (the caller's own)."""
-    global _threads_in_use
-    with _budget_lock:
-        granted = max(1, min(wanted, cores() - _threads_in_use))
-        _threads_in_use += granted
-    try:
-        yield granted
-    finally:
-        with _budget_lock:
-            _threads_in_use -= granted
+#: One slot per core: a run holds one while it runs, so however many batches run at once (from
+#: several threads of the caller), no more runs go at once than there are cores.
+_CORE_SLOTS = threading.BoundedSemaphore(cores())
 
 
 @contextlib.contextmanager
@@ -164,7 +151,8 @@ def run_batch(
     Args:
         items: RunSpecs, or functions that make one (see ``Item``).
         threads: at most this many runs at once (default: every core); never more than the
-            cores left by the other batches of this process, never fewer than one.
+            cores, and the runs of all the batches of this process share them (a run waits
+            for a free core). A function in ``items`` must not start a batch of its own.
         keep_arrays: keep each run's Result in its outcome (a diverged run's partial one).
         engine: the closed loop for every run (``SimOptions.engine``: "auto", "python",
             "compiled"); None keeps each spec's options.
@@ -179,33 +167,38 @@ def run_batch(
         raise BadParameter(f"a batch needs at least one thread, got {threads}")
     one = functools.partial(_run_one, keep_arrays=keep_arrays, engine=engine)
     outcomes: list[RunOutcome | None] = [None] * len(items)
-    with _thread_budget(min(threads or cores(), max(1, len(items)))) as granted:
-        if granted == 1:  # in the calling thread: no pool to start
-            for i, item in enumerate(items):
-                outcomes[i] = one(item)
-                if done is not None:
-                    done(i, outcomes[i])
-        else:
-            with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=granted, thread_name_prefix="nsmc-batch") as pool:
-                futures: dict[Future, int] = {pool.submit(one, item): i for i, item in enumerate(items)}
-                pending = set(futures)
-                try:
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for future in sorted(finished, key=futures.__getitem__):
-                            i = futures[future]
-                            outcomes[i] = future.result()
-                            if done is not None:
-                                done(i, outcomes[i])
-                except BaseException:
-                    for future in pending:
-                        future.cancel()
-                    raise
+    size = min(threads or cores(), cores(), max(1, len(items)))
+    if size == 1:  # in the calling thread: no pool to start
+        for i, item in enumerate(items):
+            outcomes[i] = one(item)
+            if done is not None:
+                done(i, outcomes[i])
+    else:
+        with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
+            futures: dict[Future, int] = {pool.submit(one, item): i for i, item in enumerate(items)}
+            pending = set(futures)
+            try:
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in sorted(finished, key=futures.__getitem__):
+                        i = futures[future]
+                        outcomes[i] = future.result()
+                        if done is not None:
+                            done(i, outcomes[i])
+            except BaseException:
+                for future in pending:
+                    future.cancel()
+                raise
     return [o for o in outcomes if o is not None]
 
 
 def _run_one(item: Item, *, keep_arrays: bool, engine: str | None) -> RunOutcome:
     """One run, in whatever thread: its outcome, never an exception (but Ctrl-C)."""
+    with _CORE_SLOTS:
+        return _run_in_slot(item, keep_arrays=keep_arrays, engine=engine)
+
+
+def _run_in_slot(item: Item, *, keep_arrays: bool, engine: str | None) -> RunOutcome:
     wall, cpu = time.perf_counter(), time.thread_time()
     label = item.label if isinstance(item, RunSpec) else ""
     try:
