@@ -21,7 +21,7 @@ import pytest
 
 from nsmc.cli import main
 from nsmc.errors import BadExperimentFile
-from nsmc.studies.sweep.run import dask_client, run_point, run_sweep
+from nsmc.studies.sweep.run import IN_PROCESS_POINTS, MAX_BATCH_POINTS, batches, dask_client, run_point, run_points, run_sweep
 from nsmc.studies.sweep.spec import load_sweep, run_hash
 from nsmc.studies.sweep.store import PointStore
 
@@ -211,6 +211,58 @@ def test_failed_points_come_back_as_rows(tmp_path):
     )  # kv T > 2, no saturation: the sampled loop is unstable
     assert rows[-1.0]["status"] == "error" and rows[-1.0]["metrics"] is None
     assert "base.toml: [[controllers]] 'CT': controller 'computed_torque': gain 'kv' must be positive" in rows[-1.0]["error"]
+
+
+def test_a_batch_of_points_gives_the_rows_of_single_points(tmp_path):
+    sweep = load_sweep(
+        write(
+            tmp_path,
+            '[set]\n"simulation.saturate" = false\n[grid]\n"controllers.CT.kv" = [40.0, 5000.0, -1.0]\n'
+            '"scenario.payload.mass" = [0.0, 0.5]\n',
+            duration=0.3,
+        )
+    )
+    tasks = [p.task() for p in sweep.points]
+    arrived = []
+    together = run_points(tasks, threads=2, done=arrived.append)
+    alone = [run_point(task) for task in tasks]
+    assert [r["hash"] for r in together] == [p.hash for p in sweep.points] and sorted(map(id, arrived)) == sorted(
+        map(id, together)
+    )
+    timing = ("wall_s", "cpu_s", "reference_cached")
+    for a, b in zip(together, alone):
+        assert {k: v for k, v in a.items() if k not in (*timing, "metrics")} == {
+            k: v for k, v in b.items() if k not in (*timing, "metrics")
+        }
+        if b["metrics"] is None:
+            assert a["metrics"] is None
+        else:
+            drop = ("controller_us_per_step", "real_time_factor")  # the machine's, not the run's
+            assert {k: v for k, v in a["metrics"].items() if k not in drop} == {
+                k: v for k, v in b["metrics"].items() if k not in drop
+            }
+    assert {r["status"] for r in together} == {"ok", "diverged", "error"}
+
+
+def test_points_go_out_in_batches():
+    points = list(range(24))
+    assert [len(b) for b in batches(points, 2)] == [3] * 8  # about four per worker thread
+    assert sum(batches(list(range(1000)), 2), []) == list(range(1000))
+    assert max(len(b) for b in batches(list(range(1000)), 2)) == MAX_BATCH_POINTS
+    assert batches([], 2) == [] and batches([1], 8) == [[1]]
+
+
+def test_a_few_points_run_in_this_process(tmp_path, capsys):
+    file = write(tmp_path, '[grid]\n"scenario.payload.mass" = [0.0, 0.5]\n', duration=0.3)
+    assert len(load_sweep(file).points) <= IN_PROCESS_POINTS
+    assert main(["sweep", str(file), "--out", str(tmp_path / "out"), "--quiet", "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "in this process:" in out and "dask:" not in out
+    assert "4 points: 0 already done (skipped), 4 run now, 0 failed" in out
+    table = check_table(tmp_path / "out", load_sweep(file))
+    assert set(table.status) == {"ok"} and table.worker.nunique() == 1
+    assert main(["sweep", str(file), "--in-process", "--workers", "2"]) == 2
+    assert "--in-process runs without Dask" in capsys.readouterr().err
 
 
 # --- on a real LocalCluster --------------------------------------------------------------

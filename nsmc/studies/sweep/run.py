@@ -78,12 +78,16 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_points(
-    tasks: list[dict[str, Any]], threads: int | None = 1, done: Callable[[dict[str, Any]], None] | None = None
+    tasks: list[dict[str, Any]],
+    threads: int | None = 1,
+    done: Callable[[dict[str, Any]], None] | None = None,
+    engine: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run a batch of points (on a worker, or here): their rows in order, never an exception.
 
     ``threads``: runs at once (``run_batch``; 1 on a Dask worker, whose own threads are the
-    cluster's share of the cores); ``done(row)`` is called as each row is ready.
+    cluster's share of the cores); ``done(row)`` is called as each row is ready; ``engine``:
+    the closed loop of every point (None: each point's own ``[simulation]``).
     """
     from nsmc.studies.batch import RobotLoader, RunOutcome, experiment_specs, run_batch
     from nsmc.studies.experiment import parse_experiment
@@ -111,7 +115,7 @@ def run_points(
         if outcome.status == "error":  # a point holds one controller: name it by label, not as "entry 1" of the base file
             entry = tasks[i]["doc"]["controllers"][0]
             error = error.replace("[[controllers]] entry 1", f"[[controllers]] '{entry.get('label', entry.get('name'))}'")
-        row.update(status=outcome.status, error=error, metrics=outcome.metrics)
+        row.update(status=outcome.status, error=error, metrics=outcome.metrics, engine=outcome.engine)
         row["wall_s"] = outcome.wall_s
         row["cpu_s"] = outcome.cpu_s  # below wall_s when the run waited for a core
         row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
@@ -119,7 +123,7 @@ def run_points(
             done(row)
         return row
 
-    run_batch([maker(i) for i in range(len(tasks))], threads=threads, done=finish)
+    run_batch([maker(i) for i in range(len(tasks))], threads=threads, done=finish, engine=engine)
     return rows
 
 
@@ -220,11 +224,13 @@ def run_sweep(
     client: Any,
     progress: Callable[[int, int, int, int, int], None] | None = None,
     threads: int | None = None,
+    engine: str | None = None,
 ) -> Outcome:
     """Run every point not yet stored in ``folder``, store each row as it arrives, write the table.
 
     ``client``: a Dask Client, whose workers get the points in batches; None runs them in this
-    process, on ``threads`` threads (default: every core).
+    process, on ``threads`` threads (default: every core). ``engine``: the closed loop of every
+    point (``SimOptions.engine``; None: the points' own).
 
     On KeyboardInterrupt the pending points are cancelled, the table is written from what is
     stored, and the interrupt propagates; ``Outcome`` is then available as ``exc.outcome``.
@@ -252,9 +258,9 @@ def run_sweep(
         progress(skipped, total, counts["failed"], 0, len(todo))
     try:
         if client is None:
-            run_points([p.task() for p in todo], threads=threads, done=keep)
+            run_points([p.task() for p in todo], threads=threads, done=keep, engine=engine)
         else:
-            _on_dask(client, todo, keep)
+            _on_dask(client, todo, keep, engine)
     except KeyboardInterrupt as exc:
         stored = store.done()
         write_table(frame(sweep.points, sweep.axes, stored), folder)
@@ -264,7 +270,7 @@ def run_sweep(
     return Outcome(total, skipped, counts["ran"], counts["failed"], False, time.perf_counter() - start)
 
 
-def _on_dask(client: Any, todo: list[Point], keep: Callable[[dict[str, Any]], None]) -> None:
+def _on_dask(client: Any, todo: list[Point], keep: Callable[[dict[str, Any]], None], engine: str | None) -> None:
     """Submit the points in batches, ``keep`` each row as its batch comes back."""
     from distributed import as_completed
 
@@ -273,7 +279,7 @@ def _on_dask(client: Any, todo: list[Point], keep: Callable[[dict[str, Any]], No
     futures = []
     for batch in batches(todo, threads):
         key = f"nsmc-batch-{batch[0].hash}-{len(batch)}"
-        future = client.submit(run_points, [p.task() for p in batch], key=key, pure=False)
+        future = client.submit(run_points, [p.task() for p in batch], 1, None, engine, key=key, pure=False)
         by_key[future.key] = batch
         futures.append(future)
     try:
@@ -314,6 +320,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help=f"run every point in this process on threads, no Dask (the default up to {IN_PROCESS_POINTS} points to run)",
     )
+    parser.add_argument(
+        "--engine", help="the closed loop of every point: auto, python or compiled (default: each point's [simulation])"
+    )
     parser.add_argument("--restart", action="store_true", help="forget the stored points and run every point again")
     parser.add_argument("--no-plots", action="store_true", help="skip the summary figures")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
@@ -331,6 +340,11 @@ def sweep_command(args: argparse.Namespace) -> int:
         raise NsmcError(f"--workers must be at least 1, got {args.workers}")
     if args.scheduler:
         check_scheduler(args.scheduler)
+    if args.engine is not None:  # refused here, not in every point's row
+        from nsmc.sim.simulator import SimOptions
+        from nsmc.studies.batch import with_engine
+
+        with_engine(SimOptions(), args.engine)
     if args.in_process and (args.scheduler or args.workers is not None):
         raise NsmcError("--in-process runs without Dask: it takes neither --scheduler nor --workers")
     dashboard = None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
@@ -362,7 +376,7 @@ def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Na
             workers, unit = min(cores(), max(1, todo)), "thread(s)"
             print(f"in this process: {workers} thread(s), {todo} point(s) to run (no Dask cluster)")
             sys.stdout.flush()
-            outcome = run_sweep(sweep, folder, None, progress, threads=workers)
+            outcome = run_sweep(sweep, folder, None, progress, threads=workers, engine=args.engine)
         else:
             with dask_client(args.scheduler, args.workers, dashboard) as client:
                 info = client.scheduler_info()
@@ -373,7 +387,7 @@ def _sweep_claimed(sweep, folder: Path, dashboard: str | None, args: argparse.Na
                     + (f", dashboard {bound_link(client.dashboard_link, dashboard)}" if not args.scheduler and dashboard else "")
                 )
                 sys.stdout.flush()
-                outcome = run_sweep(sweep, folder, client, progress)
+                outcome = run_sweep(sweep, folder, client, progress, engine=args.engine)
     except KeyboardInterrupt:
         done = len([p for p in sweep.points if p.hash in store.done()])
         print(f"\ninterrupted: {done} of {len(sweep.points)} points stored in {folder}; rerun the same command to resume")

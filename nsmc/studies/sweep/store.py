@@ -60,8 +60,8 @@ def frame(points: Sequence[Point], axes: Sequence[str], rows: dict[str, dict[str
     """One row per point that has a stored result, in the sweep's order.
 
     Columns: point, hash, base, robot, controller, draw, the swept keys, status, error, every
-    metric (per-DOF ones as lists plus ``<name>_max``), wall and CPU time, worker, and whether the
-    worker had the reference cached.
+    metric (per-DOF ones as lists plus ``<name>_max``), the closed loop that ran it (engine), wall
+    and CPU time, worker, and whether the worker had the reference cached.
     """
     records = []
     for p in points:
@@ -75,7 +75,7 @@ def frame(points: Sequence[Point], axes: Sequence[str], rows: dict[str, dict[str
             record[key] = value
             if isinstance(value, list) and key != "window":
                 record[f"{key}_max"] = max(value) if value else float("nan")
-        for key in ("wall_s", "cpu_s", "worker", "reference_cached"):
+        for key in ("engine", "wall_s", "cpu_s", "worker", "reference_cached"):
             record[key] = row.get(key)
         records.append(record)
     return pd.DataFrame.from_records(records)
