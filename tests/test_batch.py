@@ -158,7 +158,7 @@ def test_engine_option(planar2, reference):
     if "engine" in {f.name for f in dataclasses.fields(SimOptions)}:  # the compiled loop is there
         assert with_engine(options, "python").engine == "python"  # type: ignore[attr-defined]
     else:
-        assert with_engine(options, "python") is options
+        assert with_engine(options, "python") is options and with_engine(options, "auto") is options
         with pytest.raises(BadParameter, match="only the Python closed loop"):
             with_engine(options, "compiled")
     (outcome,) = run_batch(specs(planar2, reference)[:1], engine="python")

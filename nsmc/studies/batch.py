@@ -257,7 +257,7 @@ def with_engine(options: SimOptions, engine: str | None) -> SimOptions:
     if engine is None:
         return options
     if "engine" not in {f.name for f in dataclasses.fields(options)}:
-        if engine == "python":  # the only loop this build has
+        if engine in ("auto", "python"):  # the only loop this build has
             return options
         raise BadParameter(f"engine '{engine}': this nsmc has only the Python closed loop (engine 'python')")
     return dataclasses.replace(options, engine=engine)  # type: ignore[call-arg]
