@@ -387,6 +387,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     paths = bench.write(rows, Path(args.out))
     print()
     print(bench.render_markdown(bench.table(rows)))
+    if args.batch:  # whole runs on the batch entry point, after the per-step table
+        from nsmc.studies import bench_batch
+
+        batch_rows = bench_batch.run_batch_bench(options)
+        paths += bench_batch.write(batch_rows, Path(args.out))
+        print()
+        print(bench.render_markdown(bench_batch.table(batch_rows)))
     print(f"wall time {time.perf_counter() - wall:.1f} s; written: {', '.join(str(p) for p in paths)}")
     return 0
 
@@ -505,6 +512,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: each experiment's; chains 2 s)")
     p.add_argument(
         "--no-peers", action="store_true", help="skip the comparison plants: the Python step, MuJoCo and the Robotics Toolbox"
+    )
+    p.add_argument(
+        "--batch",
+        action="store_true",
+        help="also whole runs on the batch entry point: runs per CPU second (metrics included), batch.csv and batch.md",
     )
     p.add_argument("--out", default="results/bench", help="folder for bench.csv, bench.md, bench_vs_n.png (files replaced)")
     p.set_defaults(func=cmd_bench)

@@ -126,3 +126,19 @@ def test_cli_bench_writes_the_folder_and_rejects_bad_input(tmp_path):
     proc = run("--robots", "ur6", "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [proc.stderr.strip()] and "unknown robot 'ur6'" in proc.stderr
+
+
+def test_batch_rows_time_whole_runs_on_the_batch_entry_point(tmp_path):
+    from nsmc.studies import bench_batch
+    from nsmc.studies.batch import cores
+
+    options = bench.BenchOptions(robots=("planar2",), controllers=("nsmc", "ct"), integrators=("rk4",), reps=2, duration=0.05)
+    rows = bench_batch.run_batch_bench(options, report=lambda line: None)
+    assert [(r.robot, r.controller) for r in rows] == [("planar2", "nsmc"), ("planar2", "ct")]
+    for r in rows:
+        assert r.reps == 2 and r.duration == pytest.approx(0.05) and r.status != "error" and r.engine
+        assert r.cpu_s > 0 and r.runs_per_cpu_s == pytest.approx(1 / r.cpu_s) and r.runs_per_wall_s > 0
+        assert r.threads == cores()
+    paths = bench_batch.write(rows, tmp_path)
+    lines = (tmp_path / "batch.md").read_text().splitlines()
+    assert [p.name for p in paths] == ["batch.csv", "batch.md"] and len(lines) == 4 and "runs per CPU second" in lines[0]
