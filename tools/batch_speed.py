@@ -161,8 +161,8 @@ def whole_sweep(sweep: Path, engines: list[str], reps: int, before: Path | None,
     rows: dict[str, list[dict]] = {}
     for rep in range(reps):
         for label, engine, old in variants:
-            out = tmp / f"sweep-{rep}-{len(rows.get(label, []))}-{label.split(',')[0].split()[0]}-{engine}"
-            rows.setdefault(label, []).append(_sweep_once(sweep, out, engine, old, []))
+            folder = tmp / f"sweep-{rep}-{label.split(',')[0].split()[0]}-{engine}"
+            rows.setdefault(label, []).append(_sweep_once(sweep, folder, engine, old, []))
             print(f"  {label}: {rows[label][-1]['wall_s']:.1f} s wall ({rows[label][-1]['where']})", flush=True)
     print(f"\nwhole sweep: {sweep.name}, {rows[variants[0][0]][0]['points']} points")
     print("| path | engine used | wall s (median) | min | points' CPU s (median) | statuses |")

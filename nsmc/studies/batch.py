@@ -144,7 +144,7 @@ def run_batch(
     threads: int | None = None,
     keep_arrays: bool = False,
     engine: str | None = None,
-    done: Callable[[int, RunOutcome], None] | None = None,
+    done: Callable[[int, RunOutcome], object] | None = None,
 ) -> list[RunOutcome]:
     """Run every item; the outcomes in the items' order.
 
@@ -170,9 +170,9 @@ def run_batch(
     size = min(threads or cores(), cores(), max(1, len(items)))
     if size == 1:  # in the calling thread: no pool to start
         for i, item in enumerate(items):
-            outcomes[i] = one(item)
+            outcome = outcomes[i] = one(item)
             if done is not None:
-                done(i, outcomes[i])
+                done(i, outcome)
     else:
         with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
             futures: dict[Future, int] = {pool.submit(one, item): i for i, item in enumerate(items)}
@@ -182,9 +182,9 @@ def run_batch(
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for future in sorted(finished, key=futures.__getitem__):
                         i = futures[future]
-                        outcomes[i] = future.result()
+                        outcome = outcomes[i] = future.result()
                         if done is not None:
-                            done(i, outcomes[i])
+                            done(i, outcome)
             except BaseException:
                 for future in pending:
                     future.cancel()
