@@ -391,3 +391,26 @@ def test_an_interrupted_sweep_resumes(tmp_path):
     # the points done before the interrupt were not run again: their stored rows are unchanged
     rows = PointStore(out).done()
     assert all(rows[h] == row for h, row in before.items())
+
+
+def test_an_interrupted_in_process_sweep_keeps_its_finished_points(tmp_path):
+    file = write(tmp_path, '[random]\ndraws = 20\nseed = 2\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "nsmc.cli", "sweep", str(file), "--out", str(out), "--in-process", "--no-plots"]
+    proc = subprocess.Popen(
+        command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    deadline = time.monotonic() + 90
+    while len(list((out / "points").glob("*.json"))) < 4 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "in this process: " in stdout
+    stored = len(list((out / "points").glob("*.json")))
+    assert 4 <= stored < 40 and f"interrupted: {stored} of 40 points stored" in stdout
+    assert len(pd.read_parquet(out / "sweep.parquet")) == stored
+    rerun = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"40 points: {stored} already done (skipped), {40 - stored} run now, 0 failed" in rerun.stdout
+    assert set(check_table(out, load_sweep(file)).status) == {"ok"}
