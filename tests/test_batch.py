@@ -220,3 +220,26 @@ def test_experiment_specs_run_as_run_experiment_does(tmp_path):
         for key in ("label", "experiment", "nominal", "gains_from_model"):
             assert outcome.result.meta.get(key) == run.result.meta.get(key)
     assert outcomes[2].result.meta["gains_from_model"]  # Slotine-Li gave no gain: from the model
+
+
+def test_a_threaded_batch_frees_what_its_runs_leave_in_cycles(planar2, reference):
+    import gc
+
+    from nsmc.sim.plant import Plant
+    from nsmc.sim.scenario import Friction
+
+    spec = specs(planar2, reference)[1]
+    short = quintic(planar2, [-0.5, 1.5], [0.0, 1.0], 0.05, 0.05, 1e-3)
+    lossy = dataclasses.replace(spec, reference=short, q0=short.q[0], scenario=Scenario(friction=Friction(viscous=0.5)))
+    alive: list[int] = []
+    runs = 6 * batch.COLLECT_EVERY
+    outcomes = run_batch(
+        [lossy] * runs, threads=2, done=lambda i, o: alive.append(sum(isinstance(x, Plant) for x in gc.get_objects()))
+    )
+    assert all(o.status != "error" for o in outcomes)
+    # a Plant with joint losses is a cycle that outlives its run while the batch pauses the
+    # collector (at least one per run, else this test proves nothing) ...
+    assert alive[batch.COLLECT_EVERY - 2] >= batch.COLLECT_EVERY - 1
+    # ... and the batch collects them as it goes: never as many alive as runs done
+    assert max(alive) < runs, alive  # without the collections: at least one per run done
+    assert any(b < a for a, b in zip(alive, alive[1:])), alive

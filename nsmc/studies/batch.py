@@ -43,6 +43,8 @@ from nsmc.studies.experiment import Experiment, law_setup
 
 #: The status of a run refused before it started (a bad gain, an unknown law, a bad file).
 REFUSED = "error"
+#: Runs between two full collections while a threaded batch holds the cyclic collector paused.
+COLLECT_EVERY = 16
 #: Metrics that measure the machine, not the run: they differ between two runs of the same spec.
 TIMING_METRICS = ("controller_us_per_step", "real_time_factor")
 
@@ -127,7 +129,10 @@ _CORE_SLOTS = threading.BoundedSemaphore(cores())
 @contextlib.contextmanager
 def _cyclic_gc_paused() -> Iterator[None]:
     """``simulate`` pauses the cyclic collector per run and restores it after; runs that overlap
-    in threads would restore it under each other, so the batch pauses it once around them all."""
+    in threads would restore it under each other, so the batch pauses it once around them all
+    and collects every ``COLLECT_EVERY`` runs (a run may leave a cycle: a Plant with joint
+    losses binds its own method; one full collection costs milliseconds, a run a tenth of a
+    second or more)."""
     enabled = gc.isenabled()
     gc.disable()
     try:
@@ -176,13 +181,16 @@ def run_batch(
     else:
         with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
             futures: dict[Future, int] = {pool.submit(one, item): i for i, item in enumerate(items)}
-            pending = set(futures)
+            pending, finished_runs = set(futures), 0
             try:
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for future in sorted(finished, key=futures.__getitem__):
                         i = futures[future]
                         outcome = outcomes[i] = future.result()
+                        finished_runs += 1
+                        if finished_runs % COLLECT_EVERY == 0:
+                            gc.collect()  # what the runs left in cycles (a lossy Plant's bound forward)
                         if done is not None:
                             done(i, outcome)
             except BaseException:
