@@ -50,13 +50,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--engine", default="auto", help="the engine measured (default auto)")
     parser.add_argument("--baseline", default="python", help="the engine it is compared with (default python)")
-    parser.add_argument("--reps", type=int, default=5, help="runs of each robot per engine (default 5)")
+    parser.add_argument("--reps", type=int, default=5, help="runs of each robot per engine (default 5; 0: none)")
     parser.add_argument("--sweep", default=str(REPO / "experiments" / "sweep_uncertainty.toml"))
     parser.add_argument("--draws", type=int, help="cut the sweep's [random] draws to this many")
     parser.add_argument("--sweep-reps", type=int, default=1, help="rounds of the whole sweep (default 1)")
     parser.add_argument("--no-sweep", action="store_true", help="only the runs per CPU second")
     parser.add_argument("--before", type=Path, help="a checkout of the code before the batch path: its sweep and start-up too")
-    parser.add_argument("--startup-reps", type=int, default=5)
+    parser.add_argument("--startup-reps", type=int, default=5, help="start-up alternations (default 5; 0: none)")
     parser.add_argument("--out", type=Path, default=Path("results/batch_speed"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -64,12 +64,12 @@ def main() -> None:
     print(f"native plant step: {'built' if native else 'not available'}; load average {os.getloadavg()[0]:.1f}")
     report: dict = {"engine": args.engine, "baseline": args.baseline, "load_average_start": os.getloadavg()[0]}
     engines = list(dict.fromkeys([args.engine, args.baseline]))
-    report["runs"] = runs_per_cpu_second(engines, args.reps)
+    report["runs"] = runs_per_cpu_second(engines, args.reps) if args.reps > 0 else []
     if not args.no_sweep:
         with tempfile.TemporaryDirectory(prefix="nsmc-batch-speed-") as tmp:
             sweep = cut_sweep(Path(args.sweep), args.draws, Path(tmp))
             report["sweep"] = whole_sweep(sweep, engines, args.sweep_reps, args.before, Path(tmp))
-            if args.before is not None:
+            if args.before is not None and args.startup_reps > 0:
                 report["startup"] = startup(Path(args.sweep), args.before, args.startup_reps, Path(tmp))
     report["load_average_end"] = os.getloadavg()[0]
     (args.out / "batch_speed.json").write_text(json.dumps(report, indent=1))
