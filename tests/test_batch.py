@@ -224,22 +224,40 @@ def test_experiment_specs_run_as_run_experiment_does(tmp_path):
 
 def test_a_threaded_batch_frees_what_its_runs_leave_in_cycles(planar2, reference):
     import gc
+    import weakref
 
-    from nsmc.sim.plant import Plant
+    from nsmc.sim.plant import make_plant
     from nsmc.sim.scenario import Friction
+
+    lossy_scenario = Scenario(friction=Friction(viscous=0.5))
+    plant = make_plant(lossy_scenario.friction.add_to(planar2), Scenario(), SimOptions())
+    alive = weakref.ref(plant)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        del plant
+        assert alive() is not None  # a Plant with joint losses binds its own method: a cycle
+        gc.collect()
+        assert alive() is None
+    finally:
+        if enabled:
+            gc.enable()
 
     spec = specs(planar2, reference)[1]
     short = quintic(planar2, [-0.5, 1.5], [0.0, 1.0], 0.05, 0.05, 1e-3)
-    lossy = dataclasses.replace(spec, reference=short, q0=short.q[0], scenario=Scenario(friction=Friction(viscous=0.5)))
-    alive: list[int] = []
+    lossy = dataclasses.replace(spec, reference=short, q0=short.q[0], scenario=lossy_scenario)
+    found: list[int] = []
+
+    def record(phase: str, info: dict) -> None:
+        if phase == "stop" and info["generation"] == 2:
+            found.append(info["collected"])
+
     runs = 6 * batch.COLLECT_EVERY
-    outcomes = run_batch(
-        [lossy] * runs, threads=2, done=lambda i, o: alive.append(sum(isinstance(x, Plant) for x in gc.get_objects()))
-    )
+    gc.callbacks.append(record)
+    try:
+        outcomes = run_batch([lossy] * runs, threads=2)
+    finally:
+        gc.callbacks.remove(record)
     assert all(o.status != "error" for o in outcomes)
-    # a Plant with joint losses is a cycle that outlives its run while the batch pauses the
-    # collector (at least one per run, else this test proves nothing) ...
-    assert alive[batch.COLLECT_EVERY - 2] >= batch.COLLECT_EVERY - 1
-    # ... and the batch collects them as it goes: never as many alive as runs done
-    assert max(alive) < runs, alive  # without the collections: at least one per run done
-    assert any(b < a for a, b in zip(alive, alive[1:])), alive
+    # the cyclic collector is paused during the batch, and the batch collects as it goes
+    assert len(found) >= runs // batch.COLLECT_EVERY - 1 and sum(found) > 0, found

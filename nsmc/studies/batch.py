@@ -179,18 +179,26 @@ def run_batch(
             if done is not None:
                 done(i, outcome)
     else:
+        ended, lock = [0], threading.Lock()
+
+        def one_then_collect(item: Item) -> RunOutcome:
+            outcome = one(item)
+            with lock:
+                ended[0] += 1
+                collect = ended[0] % COLLECT_EVERY == 0
+            if collect:  # in the runs' own threads: the caller's thread may wait long for the GIL
+                gc.collect()  # what the runs left in cycles (a Plant with joint losses binds its own method)
+            return outcome
+
         with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
-            futures: dict[Future, int] = {pool.submit(one, item): i for i, item in enumerate(items)}
-            pending, finished_runs = set(futures), 0
+            futures: dict[Future, int] = {pool.submit(one_then_collect, item): i for i, item in enumerate(items)}
+            pending = set(futures)
             try:
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for future in sorted(finished, key=futures.__getitem__):
                         i = futures[future]
                         outcome = outcomes[i] = future.result()
-                        finished_runs += 1
-                        if finished_runs % COLLECT_EVERY == 0:
-                            gc.collect()  # what the runs left in cycles (a lossy Plant's bound forward)
                         if done is not None:
                             done(i, outcome)
             except BaseException:
