@@ -156,7 +156,7 @@ def test_engine_option(planar2, reference):
     options = SimOptions()
     assert with_engine(options, None) is options
     if "engine" in {f.name for f in dataclasses.fields(SimOptions)}:  # the compiled loop is there
-        assert with_engine(options, "python").engine == "python"  # type: ignore[attr-defined]
+        assert dataclasses.asdict(with_engine(options, "python"))["engine"] == "python"
     else:
         assert with_engine(options, "python") is options and with_engine(options, "auto") is options
         with pytest.raises(BadParameter, match="only the Python closed loop"):
