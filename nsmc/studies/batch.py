@@ -276,7 +276,8 @@ def with_engine(options: SimOptions, engine: str | None) -> SimOptions:
         if engine in ("auto", "python"):  # the only loop this build has
             return options
         raise BadParameter(f"engine '{engine}': this nsmc has only the Python closed loop (engine 'python')")
-    return dataclasses.replace(options, **{"engine": engine})  # a field only the compiled loop's build has
+    changes: dict[str, Any] = {"engine": engine}  # a field only the compiled loop's build has
+    return dataclasses.replace(options, **changes)
 
 
 # --- from experiment files -----------------------------------------------------------------------
