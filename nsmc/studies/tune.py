@@ -49,7 +49,6 @@ from typing import Any
 
 from nsmc.control.auto_gains import resolve
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
-from nsmc.results.status import run_status
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.reference import Reference
 from nsmc.studies.experiment import (
@@ -58,7 +57,6 @@ from nsmc.studies.experiment import (
     find_experiment,
     parse_experiment,
     read_toml,
-    run_experiment,
 )
 from nsmc.studies.schema import TuneTable, check_experiment_table, default
 
@@ -305,19 +303,18 @@ class RunCase:
 def _evaluate(cases: Sequence[RunCase], reference: Reference) -> list[tuple[str, dict | None, str | None]]:
     """(status, metrics, error text) of every case, in order: the one place the tune runs anything.
 
-    Today each case runs as ``nsmc run`` runs an experiment (run_experiment, one controller);
-    a batch engine replaces this loop. A run that refuses its parameters is ``diverged`` with
-    the refusal as its error; Ctrl-C propagates.
+    The cases run as one batch (``nsmc.studies.batch``: on every core, the compiled loop where
+    it knows the law), each exactly as ``nsmc run`` would run its experiment with that one
+    controller. A run that refuses its parameters is ``diverged`` with the refusal as its
+    error; Ctrl-C propagates.
     """
-    out: list[tuple[str, dict | None, str | None]] = []
-    for case in cases:
-        try:
-            (run,) = run_experiment(dataclasses.replace(case.experiment, controllers=[case.controller]), reference=reference)
-        except NsmcError as exc:
-            out.append(("diverged", None, str(exc)))
-            continue
-        out.append((run_status(run.metrics, run.error), run.metrics, run.error))
-    return out
+    from nsmc.studies.batch import REFUSED, experiment_specs, run_batch
+
+    def spec_of(case: RunCase):
+        return lambda: experiment_specs(dataclasses.replace(case.experiment, controllers=[case.controller]), reference)[0]
+
+    outcomes = run_batch([spec_of(case) for case in cases])
+    return [("diverged" if o.status == REFUSED else o.status, o.metrics, o.error or None) for o in outcomes]
 
 
 def objective_value(metrics: Mapping | None, objective: str) -> float:
