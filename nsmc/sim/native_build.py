@@ -1,4 +1,5 @@
-"""Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) once per machine, and load it.
+"""Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) and closed loop
+(``closed_loop.hpp``, which it includes) once per machine, and load them.
 
 The extension is compiled against the Pinocchio that nsmc runs with (the pin wheel's headers
 and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and kept in a cache
@@ -37,6 +38,8 @@ import numpy as np
 from nsmc.results import cache
 
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
+#: Every file the build compiles: the module's source and what it includes (the closed loop)
+SOURCES = (SOURCE, SOURCE.parent / "closed_loop.hpp")
 MODULE = "_nsmc_plant"
 # What pinocchio's CMake target asks of its users, plus the explicit-instantiation switch so
 # aba and integrate are the wheel's own compiled code (extern templates), not a re-compile.
@@ -162,7 +165,7 @@ def _key() -> str:
     """Everything the binary depends on: a change to any gives a new build."""
     import pinocchio as pin
 
-    parts = [SOURCE.read_bytes(), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
+    parts = [*(path.read_bytes() for path in SOURCES), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
     return cache.key(parts, 16)
 
 

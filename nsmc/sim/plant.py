@@ -54,6 +54,8 @@ RK4_AUTO_MAX_SUBSTEPS = 4
 ROSENBROCK_SUBSTEPS = 1
 #: γ = 1 + 1/√2 of ROS2 (the L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: What ``SimOptions.engine`` accepts: the compiled closed loop where it can ("auto"), or one of the two.
+ENGINES = ("auto", "python", "compiled")
 #: More plant substeps per period than this and simulate says so before the run starts.
 MANY_SUBSTEPS = 1000
 
@@ -73,6 +75,9 @@ class SimOptions:
         friction_smoothing: velocity scale of the tanh that smooths dry friction [rad/s].
         divergence_factor: a speed above this many times the velocity limit is divergence
             (1000 rad/s where the URDF gives no limit).
+        engine: 'auto' (default: the compiled closed loop where it knows the law and the
+            native build exists, else the Python loop), 'python' or 'compiled'
+            (``nsmc.sim.compiled_loop``; the same numbers to about 1e-15 rad).
     """
 
     integrator: str = "auto"
@@ -80,8 +85,11 @@ class SimOptions:
     saturate: bool = True
     friction_smoothing: float = FRICTION_SMOOTHING
     divergence_factor: float = 10.0
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise BadParameter(f"unknown engine '{self.engine}'; choose from {', '.join(ENGINES)}")
         if self.integrator not in CHOICES:
             raise BadParameter(f"unknown integrator '{self.integrator}'; choose from {', '.join(CHOICES)}")
         if not (isinstance(self.substeps, int) and 0 <= self.substeps <= 10_000):

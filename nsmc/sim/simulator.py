@@ -29,6 +29,7 @@ from nsmc.errors import BadParameter, SimulationDiverged
 from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
+from nsmc.sim import compiled_loop
 from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario, Sensor
@@ -141,7 +142,9 @@ def simulate(
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
         robot = scenario.friction.add_to(robot)
-    plant = plant if plant is not None else make_plant(robot, scenario, options)
+    compiled = compiled_loop.choose(options, controller, plant, observer)
+    given_plant = plant
+    plant = plant if plant is not None else (None if compiled else make_plant(robot, scenario, options))
     sensor = Sensor(robot, scenario.sensing, dt)
     ideal = scenario.sensing.ideal
     disturbance = scenario.disturbance_torque(reference.t, n) if scenario.disturbances else None
@@ -150,7 +153,7 @@ def simulate(
     actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
     integrator, substeps = choose_integration(robot, q, dt, options)
-    if options.integrator == "auto" and integrator not in getattr(plant, "integrators", INTEGRATORS):
+    if options.integrator == "auto" and integrator not in getattr(given_plant, "integrators", INTEGRATORS):
         integrator, substeps = choose_integration(robot, q, dt, dataclasses.replace(options, integrator="rk4"))  # a peer
     if substeps > MAX_SUBSTEPS:
         raise BadParameter(
@@ -164,21 +167,32 @@ def simulate(
         )
     h = dt / substeps
     # for meta["simulation"]: what "auto" chose, the substeps, and the plant that stepped
-    integration = {"integrator_used": integrator, "substeps_used": substeps, "plant": type(plant).__name__}
+    integration = {
+        "integrator_used": integrator,
+        "substeps_used": substeps,
+        "plant": "NativePlant" if compiled else type(plant).__name__,  # the compiled loop steps the native plant's C++
+        "engine": "compiled" if compiled else "python",
+    }
 
     # The loop logs what changes each step; e_q, e_v, p and the saturated τ are computed
     # from the logs after it (same formulas, one pass), and the reference samples are cut
     # into RefSamples once per reference: a 12 s run is 12 000 steps of a few µs each.
     log = Log(steps + 1, robot.nq, n)
-    times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     samples = _samples(reference)
+    q_meas, v_meas = sensor.measure(q, v)
+    controller.reset(controller_robot, 0.0, q_meas, v_meas, samples[0])
+    if compiled:
+        return _compiled(
+            robot, controller, reference, q, v, q_meas, v_meas, scenario, options, controller_robot, sensor, limit, actuator,
+            disturbance, v_max, integrator, substeps, log, integration, progress,
+        )  # fmt: skip
+    times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     clip_low, clip_high = -limit, limit
+    assert plant is not None
     step = plant.step
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
     payload = scenario.payload is not None
 
-    q_meas, v_meas = sensor.measure(q, v)
-    controller.reset(controller_robot, 0.0, q_meas, v_meas, samples[0])
     clock = time.perf_counter
     wall_start = clock()
     plant_time = 0.0
@@ -233,6 +247,35 @@ def simulate(
     return result
 
 
+def _compiled(
+    robot, controller, reference, q, v, q_meas, v_meas, scenario, options, controller_robot, sensor, limit, actuator,
+    disturbance, v_max, integrator, substeps, log, integration, progress,
+) -> Result:  # fmt: skip
+    """The run in the compiled loop (nsmc.sim.compiled_loop), after the same preparation as the
+    Python loop's; the same Result, the same divergence error."""
+    steps = reference.t.size - 1
+    if progress is not None:
+        progress(0, steps)
+    wall_start = time.perf_counter()
+    out = compiled_loop.run(
+        robot, controller, reference, q, v, q_meas, v_meas, scenario=scenario, options=options,
+        controller_robot=controller_robot, sensor=sensor, limit=limit, actuator=actuator, disturbance=disturbance,
+        v_max=v_max, integrator=integrator, substeps=substeps, log=log,
+    )  # fmt: skip
+    args = (robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, out.plant_time)
+    result = _result(*args, out.rows, p=out.p, e_q=out.e_q)
+    if out.diverged:
+        bad = ~np.isfinite(out.v) | (np.abs(out.v) > v_max) | ~np.all(np.isfinite(out.q))
+        joint = int(np.argmax(bad))
+        message = (
+            f"simulation diverged at t = {reference.t[out.rows]:.4f} s: joint '{robot.dof_names[joint]}' speed {out.v[joint]:.3g} rad/s"
+        )
+        raise SimulationDiverged(message, result)
+    if progress is not None:
+        progress(steps, steps)
+    return result
+
+
 class Log:
     """Preallocated per-step arrays of one run (rows = control instants)."""
 
@@ -244,16 +287,20 @@ class Log:
 
 
 def _result(
-    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows, p=None, e_q=None
 ) -> Result:
+    """The Result of the logs' first ``rows`` rows; ``p`` and ``e_q`` where the compiled loop computed them."""
     q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]
     q_d, v_d = reference.q[:rows], reference.v[:rows]
     model = robot.model
-    if _vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
+    if e_q is not None:
+        pass
+    elif _vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
         e_q = q - q_d
     else:
         e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
-    p = np.array([_ee_position(robot, q_k) for q_k in q]).reshape(rows, 3)
+    if p is None:
+        p = np.array([_ee_position(robot, q_k) for q_k in q]).reshape(rows, 3)
     tau = np.minimum(np.maximum(tau_cmd, -limit), limit)  # what the plant received
     if actuator is not None:
         tau = tau * actuator[:rows]

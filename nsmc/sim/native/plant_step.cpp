@@ -290,6 +290,17 @@ PyObject* stepper_aba_loop(StepperObject* self, PyObject* args) {
   return result;
 }
 
+}  // namespace
+
+#include "closed_loop.hpp"  // run_loop: the whole closed loop (same module, same build)
+
+namespace {
+
+PyMethodDef module_methods[] = {
+    {"run_loop", reinterpret_cast<PyCFunction>(run_loop), METH_O,
+     "run_loop(spec) -> (rows, diverged, controller s, plant s): a whole closed-loop run (nsmc/sim/compiled_loop.py)"},
+    {nullptr, nullptr, 0, nullptr}};
+
 PyMethodDef stepper_methods[] = {
     {"step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(stepper_step)), METH_FASTCALL,
      "step(q, v, tau, h, integrator[, substeps=1]) -> (q, v): plant steps of h [s] with tau held"},
@@ -299,7 +310,9 @@ PyMethodDef stepper_methods[] = {
 
 PyTypeObject StepperType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
-PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant", "nsmc's plant step in C++ (nsmc/sim/native/plant_step.cpp)", -1};
+PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant",
+                          "nsmc's plant step and closed loop in C++ (nsmc/sim/native/plant_step.cpp, closed_loop.hpp)", -1,
+                          module_methods};
 
 }  // namespace
 

@@ -1,0 +1,285 @@
+"""The compiled closed loop: a whole run of ``simulate`` in C++ (nsmc/sim/native/closed_loop.hpp).
+
+``simulate`` prepares a run the same way for both engines (the plant's robot, the sensor's
+first reading, the law's ``reset``, the torque limits, faults and disturbances, the integrator
+and its substeps) and then either steps the Python loop or hands everything to
+:func:`run`, which calls the C++ loop once. The C++ loop holds the law's arithmetic written
+out in numpy's order, every integrator of ``nsmc.sim.plant``, the sampled reference (the same
+arrays the Python loop reads), the scenario's effects and the logs, and computes the
+end-effector positions and the errors q ⊖ q_d the Result holds. It releases the GIL for the
+whole loop, so runs on threads run in parallel.
+
+What it knows (``LAWS``): the built-in laws as registered, every option of the NSMC. A law it
+does not know, a law whose ``compute`` was replaced on the instance, a plant given to
+``simulate`` or an observer (the live viewer) runs in the Python loop; ``SimOptions.engine``
+"auto" (default) picks the compiled loop whenever it can, "python" never, "compiled" refuses
+a run it cannot take. The sensing noise is drawn by numpy beforehand, in the order the Python
+sensor draws it, so both engines see the same draws. A library call never compiles: without
+a build (``nsmc build``) "auto" is the Python loop.
+
+The two engines agree to about 1e-15 rad (tests/test_compiled_loop.py): the last bits can
+differ where numpy's exp, tanh and dot are not the C library's and a plain sum.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from nsmc.control.controller import Controller
+from nsmc.control.registry import controller_class
+from nsmc.errors import BadParameter
+from nsmc.robots.robot import Robot
+from nsmc.sim import native_build
+from nsmc.sim.joint_losses import FRICTION_SMOOTHING
+from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
+from nsmc.sim.reference import Reference
+from nsmc.sim.scenario import Scenario, Sensor
+
+__all__ = ["ENGINES", "LAWS", "choose", "run", "why_not"]
+
+
+# --- the laws' parameters: the one place that reads gains and state from the controller objects ---
+def _nsmc(law: Any) -> dict[str, Any]:
+    """controllers/neuro_sliding_mode.py after reset: its resolved gains (inertia scaling and
+    the sign flips applied), S(t₀), the input set, and its own σ and Ŵ (advanced in place)."""
+    n = law.sigma.size
+    tbg = law.tbg
+    return {
+        "neg_k": law.neg_k,
+        "neg_kd": law.neg_kd,
+        "ki": law.ki,
+        "lam": law.lam,
+        "alpha": law.alpha,
+        "gamma": np.broadcast_to(law.adaline.gamma, (n,)).astype(float),
+        "S0": law.S0,
+        "origin": law.origin,
+        "blocks": list(law._block_index),
+        "bias": bool(law._bias),
+        "friction_velocity": law.friction_velocity,
+        "leakage": float(law.leakage),
+        "tau_max": law.tau_max,
+        "t0": float(law.t0),
+        "tbg": tbg is not None,
+        **(
+            {"tbg_time": tbg.t_g, "tbg_delta": tbg.delta, "tbg_t0": tbg.t0, "alpha0": tbg.alpha0, "alpha_c": tbg.alpha_c}
+            if tbg is not None
+            else {}
+        ),
+        "sigma": law.sigma,
+        "weights": law.adaline.weights,
+    }
+
+
+def _losses(law: Any) -> dict[str, Any]:
+    """The joint losses a computed-torque law compensates (its nominal model's)."""
+    return {"damping": law.damping, "friction": law.friction, "lossless": law.lossless, "smoothing": FRICTION_SMOOTHING}
+
+
+def _computed_torque(law: Any) -> dict[str, Any]:
+    return {"kp": law.gains["kp"], "kv": law.gains["kv"], **_losses(law)}
+
+
+def _computed_torque_integral(law: Any) -> dict[str, Any]:
+    return {**_computed_torque(law), "ki": law.gains["ki"], "tau_max": law.tau_max, "z": law.z}
+
+
+def _pd_gravity(law: Any) -> dict[str, Any]:
+    return {"kp": law.gains["kp"], "kv": law.gains["kv"]}
+
+
+def _sliding_mode(law: Any) -> dict[str, Any]:
+    g = law.gains
+    return {"lam": g["lam"], "kd": g["kd"], "k": g["k"], "phi": float(law.params.phi), "model_term": bool(law.params.model_term)}
+
+
+def _slotine_li(law: Any) -> dict[str, Any]:
+    g = law.gains
+    low, high = law.box if law.box is not None else (None, None)
+    return {"lam": g["lam"], "kd": g["kd"], "Gamma": law.Gamma, "pi_hat": law.pi_hat, "box_low": low, "box_high": high}
+
+
+#: The laws the compiled loop runs, by registry name: what it reads from a reset law.
+LAWS: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "neuro_sliding_mode": _nsmc,
+    "computed_torque": _computed_torque,
+    "computed_torque_integral": _computed_torque_integral,
+    "pd_gravity": _pd_gravity,
+    "sliding_mode": _sliding_mode,
+    "slotine_li": _slotine_li,
+}
+
+
+def why_not(controller: Controller, plant: object | None, observer: object | None) -> str | None:
+    """Why this run cannot take the compiled loop (None: it can)."""
+    name = getattr(controller, "name", type(controller).__name__)
+    if name not in LAWS:
+        return f"the compiled loop has no law '{name}'"
+    try:
+        registered = controller_class(name)
+    except BadParameter:
+        registered = None
+    if type(controller) is not registered:
+        return f"'{name}' is not the registered class {name} (a subclass or another law of that name)"
+    if "compute" in vars(controller):
+        return f"'{name}' has its compute replaced on the instance"
+    if plant is not None:
+        return "a plant was given to simulate"
+    if observer is not None:
+        return "an observer (the live viewer) needs the Python loop"
+    module = native_build.plant_module()
+    if module is None or not hasattr(module, "run_loop"):
+        return "the native build is not there (`nsmc build`)"
+    return None
+
+
+def choose(options: SimOptions, controller: Controller, plant: object | None, observer: object | None) -> bool:
+    """True when this run takes the compiled loop; BadParameter when "compiled" was asked and cannot be."""
+    if options.engine == "python":
+        return False
+    reason = why_not(controller, plant, observer)
+    if reason is not None and options.engine == "compiled":
+        raise BadParameter(f"engine 'compiled' cannot run this: {reason}; engine 'auto' falls back to Python")
+    return reason is None
+
+
+def _model_text(model: pin.Model) -> str:
+    return model.saveToString()
+
+
+def _noise(sensor: Sensor, steps: int, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The sensor's draws for the measurements at k = 1..steps (row k), in the order
+    ``Sensor.measure`` takes them (q's n, then q̇'s n, each step): Generator.normal(0, s) is
+    0 + s·z of the same standard normal z, so the values are those the Python loop would see."""
+    s = sensor.sensing
+    draw_v = bool(s.v_noise) and s.velocity != "finite_difference"
+    widths = [w for w, on in ((n, bool(s.q_noise)), (n, draw_v)) if on]
+    if not widths:
+        return None, None
+    z = sensor.rng.standard_normal((steps, sum(widths)))
+    q_noise = v_noise = None
+    at = 0
+    if s.q_noise:
+        q_noise = np.zeros((steps + 1, n))
+        q_noise[1:] = 0.0 + s.q_noise * z[:, :n]
+        at = n
+    if draw_v:
+        v_noise = np.zeros((steps + 1, n))
+        v_noise[1:] = 0.0 + s.v_noise * z[:, at : at + n]
+    return q_noise, v_noise
+
+
+@dataclasses.dataclass
+class Outcome:
+    """What the compiled loop returns besides the logs it filled."""
+
+    rows: int
+    diverged: bool
+    controller_time: float
+    plant_time: float
+    p: np.ndarray
+    e_q: np.ndarray
+    q: np.ndarray  # the state after the last step (the diverged one, if it diverged)
+    v: np.ndarray
+
+
+def run(
+    robot: Robot,
+    controller: Controller,
+    reference: Reference,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    q_meas: np.ndarray,
+    v_meas: np.ndarray,
+    *,
+    scenario: Scenario,
+    options: SimOptions,
+    controller_robot: Robot,
+    sensor: Sensor,
+    limit: np.ndarray,
+    actuator: np.ndarray | None,
+    disturbance: np.ndarray | None,
+    v_max: np.ndarray,
+    integrator: str,
+    substeps: int,
+    log: Any,
+    switches: np.ndarray | None = None,
+) -> Outcome:
+    """One whole run in C++, after ``simulate`` has reset ``controller`` on the first reading
+    (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time) and, when given,
+    ``switches`` (rows × n: each step's sign(·) or clamping decision of the law, for the tests)."""
+    steps, n, nq = reference.t.size - 1, robot.n, robot.nq
+    q_noise, v_noise = _noise(sensor, steps, n) if not scenario.sensing.ideal else (None, None)
+    rows = steps + 1
+    p, e_q = np.zeros((rows, 3)), np.zeros((rows, n))
+    final_q, final_v = np.zeros(nq), np.zeros(n)
+    friction = robot.friction if np.any(robot.friction) else None
+    payload = scenario.payload
+    c = np.ascontiguousarray
+    spec = {
+        "model": _model_text(robot.model),
+        "payload_model": _model_text(payload.add_to(robot, robot.model)) if payload is not None else None,
+        "payload_on": float(payload.t_on) if payload is not None else float("inf"),
+        "damping": c(robot.damping, dtype=float),
+        "friction": None if friction is None else c(friction, dtype=float),
+        "v_smooth": float(options.friction_smoothing),
+        "gamma": ROS2_GAMMA,
+        "integrator": integrator,
+        "substeps": int(substeps),
+        "h": reference.dt / substeps,
+        "t": c(reference.t, dtype=float),
+        "ref_q": c(reference.q, dtype=float),
+        "ref_v": c(reference.v, dtype=float),
+        "ref_a": c(reference.a, dtype=float),
+        "q0": c(q0, dtype=float),
+        "v0": c(v0, dtype=float),
+        "q_meas0": c(q_meas, dtype=float),
+        "v_meas0": c(v_meas, dtype=float),
+        "limit": c(limit, dtype=float),
+        "v_max": c(v_max, dtype=float),
+        "disturbance": None if disturbance is None else c(disturbance, dtype=float),
+        "actuator": None if actuator is None else c(actuator, dtype=float),
+        "sensing_ideal": scenario.sensing.ideal,
+        "q_noise": q_noise,
+        "v_noise": v_noise,
+        "resolution": float(scenario.sensing.resolution),
+        "finite_difference": scenario.sensing.velocity == "finite_difference",
+        "dt": float(sensor.dt),
+        "origin": sensor.origin,
+        "previous_q": sensor.previous_q if sensor.previous_q is not None else c(q_meas, dtype=float),
+        "law": controller.name,
+        "law_model": _model_text(controller_robot.model) if controller.name != "neuro_sliding_mode" else None,
+        "law_params": _params(controller),
+        "log_q": log.q,
+        "log_v": log.v,
+        "log_tau_cmd": log.tau_cmd,
+        "ctrl_time": log.ctrl_time,
+        "p": p,
+        "e_q": e_q,
+        "switches": switches,
+        "final_q": final_q,
+        "final_v": final_v,
+        "ee_frame": int(robot.ee_frame_id),
+    }
+    module = native_build.plant_module()
+    assert module is not None  # choose() said so
+    done, diverged, controller_time, plant_time = module.run_loop(spec)
+    return Outcome(done, diverged, controller_time, plant_time, p[:done], e_q[:done], final_q, final_v)
+
+
+def _params(controller: Controller) -> dict[str, Any]:
+    """The law's parameters for the C++ loop, every array C-contiguous float64 (the law's own
+    state arrays are passed as they are: the loop advances them in place)."""
+    out = {}
+    for key, value in LAWS[controller.name](controller).items():
+        if isinstance(value, np.ndarray):
+            if not (value.dtype == np.float64 and value.flags.c_contiguous):
+                value = np.ascontiguousarray(value, dtype=float)
+        elif isinstance(value, (tuple, list)) and key != "blocks":
+            value = np.ascontiguousarray(value, dtype=float)
+        out[key] = value
+    return out
