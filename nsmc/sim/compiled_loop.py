@@ -23,8 +23,10 @@ differ where numpy's exp, tanh and dot are not the C library's and a plain sum.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -40,7 +42,24 @@ from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario, Sensor
 
-__all__ = ["ENGINES", "LAWS", "choose", "run", "why_not"]
+__all__ = ["ENGINES", "LAWS", "choose", "recording_switches", "run", "why_not"]
+
+#: Per thread: where the compiled runs put each step's switching decisions (recording_switches)
+_recorder = threading.local()
+
+
+@contextlib.contextmanager
+def recording_switches() -> Iterator[list[np.ndarray]]:
+    """Within the block, every compiled run of this thread appends to the list it yields an
+    array (rows × n) of its law's switching decision per step and DOF: the NSMC's sign(S_q)
+    (0 where anti-windup holds it), the sign law's sign(s), CT+I's clamping (1 held); 0 for
+    the continuous laws. The equivalence test compares them with the Python laws' own."""
+    previous = getattr(_recorder, "runs", None)
+    _recorder.runs = runs = []
+    try:
+        yield runs
+    finally:
+        _recorder.runs = previous
 
 
 # --- the laws' parameters: the one place that reads gains and state from the controller objects ---
@@ -207,12 +226,12 @@ def run(
     integrator: str,
     substeps: int,
     log: Any,
-    switches: np.ndarray | None = None,
 ) -> Outcome:
     """One whole run in C++, after ``simulate`` has reset ``controller`` on the first reading
-    (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time) and, when given,
-    ``switches`` (rows × n: each step's sign(·) or clamping decision of the law, for the tests)."""
+    (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time)."""
     steps, n, nq = reference.t.size - 1, robot.n, robot.nq
+    recorded = getattr(_recorder, "runs", None)
+    switches = np.zeros((steps + 1, n)) if recorded is not None else None
     q_noise, v_noise = _noise(sensor, steps, n) if not scenario.sensing.ideal else (None, None)
     rows = steps + 1
     p, e_q = np.zeros((rows, 3)), np.zeros((rows, n))
@@ -268,6 +287,8 @@ def run(
     module = native_build.plant_module()
     assert module is not None  # choose() said so
     done, diverged, controller_time, plant_time = module.run_loop(spec)
+    if recorded is not None and switches is not None:
+        recorded.append(switches[:done])
     return Outcome(done, diverged, controller_time, plant_time, p[:done], e_q[:done], final_q, final_v)
 
 
