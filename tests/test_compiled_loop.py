@@ -1,8 +1,10 @@
 """The compiled closed loop (nsmc/sim/native/closed_loop.hpp) against the Python loop it replaces.
 
 Equivalence: every law the compiled loop knows × planar2, UR5, Panda (their shipped circle
-experiments: reference, start, the NSMC's gains; the other laws at their matched-pole gains,
-``nsmc.control.auto_gains.resolve``) × nominal, a payload picked up mid-run, sensing noise,
+experiments: reference, start, the NSMC's gains; the other laws at their defaults on planar2,
+where they were tuned, and at their matched-pole gains, ``nsmc.control.auto_gains.resolve``, on
+UR5 and Panda; at planar2's matched poles Slotine–Li's loop is itself unstable, an ulp grows
+tenfold every 30 ms) × nominal, a payload picked up mid-run, sensing noise,
 12 s each, through both engines. Where every sign(·) and clamping decision of the law came
 out the same in both, max |Δq| ≤ 1e-12 rad and max |Δτ| ≤ 1e-9 N m; where one differed (a
 value at a zero crossing, an ulp either side), the runs must still agree to 1e-8 rad, and the
@@ -73,6 +75,8 @@ def _law(robot_name: str, name: str, extra: dict | None):
     if extra is None:
         spec = experiment.controllers[0]
         return controller_class(spec.name)(**spec.params)
+    if robot_name == "planar2":  # the laws' defaults were tuned there
+        return controller_class(name)(**extra)
     params = resolve(name, experiment.robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=extra)
     return controller_class(name)(**params)
 
