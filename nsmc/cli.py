@@ -375,6 +375,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         "robots": items(args.robots),
         "controllers": items(args.controllers),
         "integrators": items(args.integrators),
+        "engines": items(args.engines),
         "reps": args.reps,
         "duration": args.duration,
     }
@@ -493,15 +494,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", help="comma-separated controller names (default: every registered one)")
     p.set_defaults(func=cmd_gains)
 
-    p = sub.add_parser("bench", help="time the closed loop: robot x controller x integrator x plant, a table and a figure")
+    p = sub.add_parser("bench", help="time the closed loop: robot x controller x integrator x plant x engine, a table and a figure")
     p.add_argument("--quick", action="store_true", help="planar2 and two small chains, RK4, 0.5 s, 2 repetitions (seconds)")
     p.add_argument("--reps", type=int, help="repetitions per configuration (default 5; medians are reported)")
     p.add_argument(
         "--robots",
         help="comma-separated: planar2, ur5, panda, xarm7, z1, chain<n> (default: planar2, ur5, panda, chain2..chain32)",
     )
-    p.add_argument("--controllers", help="comma-separated: nsmc, ct (default: both)")
+    p.add_argument("--controllers", help="comma-separated: nsmc, ct, cti, pdg, smc, sl (default: nsmc, ct)")
     p.add_argument("--integrators", help="comma-separated: rk4, euler, rosenbrock (default: all three)")
+    p.add_argument("--engines", help="comma-separated: python, compiled (default: both; compiled needs the native build)")
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: each experiment's; chains 2 s)")
     p.add_argument(
         "--no-peers", action="store_true", help="skip the comparison plants: the Python step, MuJoCo and the Robotics Toolbox"

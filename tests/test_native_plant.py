@@ -11,6 +11,7 @@ the Python step with one line saying why.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -164,12 +165,14 @@ def test_payload_switch_reaches_a_step_bound_before_it(module, integrator):
 
 @pytest.mark.parametrize("experiment", ["paper_theorem1", "compare_planar2_payload_midrun", "compare_ur5_payload"])
 def test_whole_closed_loops_are_identical(module, experiment):
-    """The default plant of simulate (native) against the Python plant, every controller."""
+    """The default plant of simulate's Python loop (native) against the Python plant, every
+    controller (the compiled loop against the Python one: tests/test_compiled_loop.py)."""
     exp = load_experiment(ROOT / "experiments" / f"{experiment}.toml")
     exp.duration = 1.0
     ref = exp.reference()
     q0, v0 = exp.initial_state(ref)
     assert exp.scenario.friction is None  # simulate would add it to the robot before its own plant
+    options = dataclasses.replace(exp.sim, engine="python")
     for spec in exp.controllers:
         runs = []
         for plant in (None, Plant(exp.robot, exp.scenario, exp.sim)):
@@ -177,7 +180,7 @@ def test_whole_closed_loops_are_identical(module, experiment):
             known = nominal_robot(exp.robot, spec.nominal)
             runs.append(
                 simulate(
-                    exp.robot, law, ref, q0, v0=v0, scenario=exp.scenario, options=exp.sim, controller_robot=known, plant=plant
+                    exp.robot, law, ref, q0, v0=v0, scenario=exp.scenario, options=options, controller_robot=known, plant=plant
                 )
             )
         np.testing.assert_array_equal(runs[0].q, runs[1].q, err_msg=spec.label)

@@ -1,4 +1,8 @@
-"""``nsmc bench``: what a control step costs, robot by controller by integrator by plant.
+"""``nsmc bench``: what a control step costs, robot by controller by integrator by plant by engine.
+
+Engines: ``python`` is the Python closed loop (nsmc.sim.simulator) with the given plant;
+``compiled`` is the whole loop in C++ (nsmc.sim.compiled_loop) on nsmc's native plant, for the
+laws it knows. Both rows of a configuration have the same floor (the same ``aba`` calls).
 
 What is timed: ``simulate()`` alone — the closed loop (sensing, the law,
 saturation, the plant with all its substeps, logging, the divergence test) plus building
@@ -61,7 +65,18 @@ NAMED = {
 #: The robots whose NSMC RK4 row also runs on the comparison plants (the Python step, the peers)
 COMPARED = ("planar2", "ur5", "panda")
 DEFAULT_ROBOTS = ("planar2", "ur5", "panda", "chain2", "chain4", "chain8", "chain16", "chain32")
-CONTROLLERS = ("nsmc", "ct")
+#: The bench's short names of the laws; the default runs the first two.
+LAWS = {
+    "nsmc": "neuro_sliding_mode",
+    "ct": "computed_torque",
+    "cti": "computed_torque_integral",
+    "pdg": "pd_gravity",
+    "smc": "sliding_mode",
+    "sl": "slotine_li",
+}
+CONTROLLERS = tuple(LAWS)
+DEFAULT_CONTROLLERS = ("nsmc", "ct")
+ENGINES = ("python", "compiled")
 #: computed torque's gains everywhere (those of experiments/paper_computed_torque.toml)
 CT_GAINS = {"kp": 400.0, "kv": 40.0}
 #: NSMC gains for the generated chains: stable for n = 1..32 at T = 1 ms (the chain's light
@@ -83,7 +98,7 @@ class Setup:
     reference: Reference
     q0: np.ndarray
     v0: np.ndarray
-    laws: dict[str, tuple[str, dict]]  # "nsmc"/"ct" -> (registry name, parameters)
+    laws: dict[str, tuple[str, dict]]  # "nsmc", "ct", ... -> (registry name, parameters)
 
 
 @dataclasses.dataclass
@@ -108,6 +123,7 @@ class Row:
     rtf_wall: float
     peak_mib: float
     dq_vs_pinocchio: float | None = None
+    engine: str = "python"
 
     @property
     def overhead_ratio(self) -> float:
@@ -121,6 +137,7 @@ HEADER = (
     "controller",
     "integrator",
     "plant",
+    "engine",
     "substeps",
     "steps",
     "reps",
@@ -146,6 +163,7 @@ def _cells(row: Row) -> list[str]:
         row.controller,
         row.integrator,
         row.plant,
+        row.engine,
         str(row.substeps),
         str(row.steps),
         str(row.reps),
@@ -190,9 +208,8 @@ def make_setup(name: str, duration: float | None) -> Setup:
         duration = duration or 2.0
         ref = multisine(robot, robot.neutral() + 0.2, 0.2, [0.2, 0.5], duration, 1e-3)
         q0 = pin.integrate(robot.model, ref.q[0], np.full(n, 0.05))
-        return Setup(
-            name, robot, ref, q0, np.zeros(n), {"nsmc": ("neuro_sliding_mode", CHAIN_NSMC), "ct": ("computed_torque", CT_GAINS)}
-        )
+        laws = {"nsmc": ("neuro_sliding_mode", CHAIN_NSMC), "ct": ("computed_torque", CT_GAINS)}
+        return Setup(name, robot, ref, q0, np.zeros(n), {**_other_laws(robot, ref, q0, np.zeros(n), False), **laws})
     experiment = load_experiment(NAMED[name])  # a shipped experiment
     if duration is not None:
         experiment.duration = duration
@@ -200,7 +217,19 @@ def make_setup(name: str, duration: float | None) -> Setup:
     q0, v0 = experiment.initial_state(ref)
     spec = experiment.controllers[0]
     laws = {"nsmc": (spec.name, spec.params), "ct": ("computed_torque", CT_GAINS)}
-    return Setup(name, experiment.robot, ref, q0, v0, laws)
+    return Setup(name, experiment.robot, ref, q0, v0, {**_other_laws(experiment.robot, ref, q0, v0, name == "planar2"), **laws})
+
+
+def _other_laws(robot: Robot, ref: Reference, q0: np.ndarray, v0: np.ndarray, defaults: bool) -> dict[str, tuple[str, dict]]:
+    """The baselines beyond computed torque: their defaults where they were tuned (planar2), else
+    their matched-pole gains (nsmc.control.auto_gains)."""
+    from nsmc.control.auto_gains import resolve
+
+    out = {}
+    for short in ("cti", "pdg", "smc", "sl"):
+        name = LAWS[short]
+        out[short] = (name, {} if defaults else resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, ref.dt))
+    return out
 
 
 def _plant_factory(plant: str, robot: Robot, integrator: str) -> Callable[[], object]:
@@ -267,6 +296,7 @@ class Config:
     integrator: str
     plant: str
     reps: int
+    engine: str = "python"
     samples: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     q: np.ndarray | None = None  # the last run's joint trajectory
     substeps: int = 0  # plant steps per control period, as simulate chose them
@@ -277,11 +307,12 @@ class Config:
         return _head(self.setup.reference, RTB_STEPS) if self.plant == "rtb" else self.setup.reference
 
     def _run(self):
-        plant = _plant_factory(self.plant, self.setup.robot, self.integrator)()
+        plant = _plant_factory(self.plant, self.setup.robot, self.integrator)()  # the compiled loop's floor: its aba_loop
         law = _law(self.setup, self.controller)
-        options = SimOptions(integrator=self.integrator)
+        options = SimOptions(integrator=self.integrator, engine=self.engine)
+        given = plant if self.engine == "python" else None  # the compiled loop steps its own C++ plant
         tic, tic_cpu = time.perf_counter(), time.process_time()
-        result = simulate(self.setup.robot, law, self.reference, self.setup.q0, v0=self.setup.v0, options=options, plant=plant)
+        result = simulate(self.setup.robot, law, self.reference, self.setup.q0, v0=self.setup.v0, options=options, plant=given)
         return result, time.perf_counter() - tic, time.process_time() - tic_cpu, plant
 
     def run_once(self) -> None:
@@ -337,6 +368,7 @@ class Config:
             rtf_wall=med["rtf_wall"],
             peak_mib=self.peak_memory(),
             dq_vs_pinocchio=dq,
+            engine=self.engine,
         )
 
 
@@ -352,8 +384,9 @@ class BenchOptions:
     """What ``nsmc bench`` runs; ``duration`` None takes each experiment's (chains: 2 s)."""
 
     robots: tuple[str, ...] = DEFAULT_ROBOTS
-    controllers: tuple[str, ...] = CONTROLLERS
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     integrators: tuple[str, ...] = INTEGRATORS
+    engines: tuple[str, ...] = ENGINES
     reps: int = 5
     duration: float | None = None
     peers: bool = True
@@ -363,6 +396,7 @@ class BenchOptions:
         for value, allowed, what in (
             (self.controllers, CONTROLLERS, "controller"),
             (self.integrators, INTEGRATORS, "integrator"),
+            (self.engines, ENGINES, "engine"),
         ):
             for item in value:
                 if item not in allowed:
@@ -377,9 +411,10 @@ QUICK = BenchOptions(robots=("planar2", "chain2", "chain8"), integrators=("rk4",
 
 
 def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> list[Row]:
-    """Every configuration of ``options``; on planar2, ur5 and panda (NSMC, RK4) also the
-    comparison plants: the Python step ("pinocchio-py", when "pinocchio" is the native one)
-    and the peers that are installed.
+    """Every configuration of ``options``, in each engine (the compiled one where it runs: the
+    native build present, plant "pinocchio"); on planar2, ur5 and panda (NSMC, RK4) also the
+    comparison plants in the Python loop: the Python step ("pinocchio-py", when "pinocchio" is
+    the native one) and the peers that are installed.
 
     The repetitions go round robin over all configurations (one run of each, then the next
     round), so a burst of load from other work on the machine lands on many rows a little,
@@ -387,14 +422,18 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
     """
     native = native_build.plant_module() is not None
     report(f"plant 'pinocchio' is nsmc's {'native C++' if native else 'Python'} step")
+    engines = [e for e in options.engines if e == "python" or native]
+    if len(engines) < len(options.engines):
+        report("engine 'compiled' left out: no native build (`nsmc build`)")
     comparisons = [*(["pinocchio-py"] if native else []), *peers.available()] if options.peers else []
     configs: list[Config] = []
     for name in options.robots:
         setup = make_setup(name, options.duration)  # references (IK) built here, untimed
         for controller in options.controllers:
             for integrator in options.integrators:
-                configs.append(Config(setup, controller, integrator, "pinocchio", options.reps))
-                if controller != "nsmc" or integrator != "rk4" or name not in COMPARED:
+                for engine in engines:
+                    configs.append(Config(setup, controller, integrator, "pinocchio", options.reps, engine))
+                if controller != "nsmc" or integrator != "rk4" or name not in COMPARED or "python" not in engines:
                     continue
                 for peer in comparisons:
                     if peer == "rtb" and name != "planar2":
@@ -409,7 +448,7 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
                 config.run_once()
             except (NsmcError, ImportError) as exc:  # diverged, unsupported or a broken peer: reported, not timed
                 config.error = str(exc)
-                report(f"  {config.setup.name} {config.controller} {config.integrator} {config.plant}: left out ({exc})")
+                report(f"  {config.setup.name} {config.controller} {config.integrator} {config.plant} {config.engine}: left out ({exc})")
     rows = []
     for config in configs:
         if config.error is not None:
@@ -419,18 +458,20 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
                 c
                 for c in configs
                 if c.plant == "pinocchio"
+                and c.engine == "python"
                 and (c.setup, c.controller, c.integrator) == (config.setup, config.controller, config.integrator)
             ),
             None,
         )
-        rows.append(config.row(ours.q if config.plant != "pinocchio" and ours is not None else None))
+        versus = config.plant != "pinocchio" or config.engine != "python"  # the peers and the compiled loop against ours
+        rows.append(config.row(ours.q if versus and ours is not None else None))
         report(_line(rows[-1]))
     return rows
 
 
 def _line(row: Row) -> str:
     return (
-        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<10} x{row.substeps:<4} {row.plant:<12} {row.total:8.1f} µs/step "
+        f"  {row.robot:<8} {row.controller:<4} {row.integrator:<10} x{row.substeps:<4} {row.plant:<12} {row.engine:<8} {row.total:8.1f} µs/step "
         f"(ctrl {row.ctrl:.1f}, plant {row.plant_us:.1f}, floor {row.floor:.1f})  RTF {row.rtf:.1f} (wall {row.rtf_wall:.1f})"
     )
 
@@ -442,7 +483,7 @@ def write(rows: Sequence[Row], folder: Path, figure: bool = True) -> list[Path]:
     paths = [folder / "bench.csv", folder / "bench.md"]
     paths[0].write_text(render_csv(cells))
     paths[1].write_text(render_markdown(cells))
-    chains = [r for r in rows if chain_size(r.robot) is not None and r.plant == "pinocchio"]
+    chains = [r for r in rows if chain_size(r.robot) is not None and r.plant == "pinocchio" and r.engine == "python"]
     if figure and chains:
         paths.append(_figure(chains, folder / "bench_vs_n.png"))
     return paths
