@@ -494,7 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", help="comma-separated controller names (default: every registered one)")
     p.set_defaults(func=cmd_gains)
 
-    p = sub.add_parser("bench", help="time the closed loop: robot x controller x integrator x plant x engine, a table and a figure")
+    p = sub.add_parser(
+        "bench", help="time the closed loop: robot x controller x integrator x plant x engine, a table and a figure"
+    )
     p.add_argument("--quick", action="store_true", help="planar2 and two small chains, RK4, 0.5 s, 2 repetitions (seconds)")
     p.add_argument("--reps", type=int, help="repetitions per configuration (default 5; medians are reported)")
     p.add_argument(

@@ -32,8 +32,8 @@ from nsmc.control.auto_gains import resolve
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadParameter, SimulationDiverged
 from nsmc.sim import compiled_loop, native_build
-from nsmc.sim.plant import SimOptions
 from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.plant import SimOptions
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import simulate
 from nsmc.studies.experiment import load_experiment
@@ -165,7 +165,10 @@ def test_auto_takes_the_compiled_loop_for_a_built_in_law_and_python_otherwise():
     experiment, ref, q0, v0 = _short()
     law = controller_class("neuro_sliding_mode")(**experiment.controllers[0].params)
     assert simulate(experiment.robot, law, ref, q0, v0=v0).meta["simulation"]["engine"] == "compiled"
-    assert simulate(experiment.robot, law, ref, q0, v0=v0, options=SimOptions(engine="python")).meta["simulation"]["engine"] == "python"
+    assert (
+        simulate(experiment.robot, law, ref, q0, v0=v0, options=SimOptions(engine="python")).meta["simulation"]["engine"]
+        == "python"
+    )
     simplified = controller_class("slotine_li_simplified")()  # no compiled law: Python, as before
     assert simulate(experiment.robot, simplified, ref, q0, v0=v0).meta["simulation"]["engine"] == "python"
     seen = []
@@ -176,7 +179,9 @@ def test_auto_takes_the_compiled_loop_for_a_built_in_law_and_python_otherwise():
 def test_engine_compiled_refuses_what_it_cannot_run_with_the_reason():
     experiment, ref, q0, v0 = _short()
     with pytest.raises(BadParameter, match="no law 'slotine_li_simplified'"):
-        simulate(experiment.robot, controller_class("slotine_li_simplified")(), ref, q0, v0=v0, options=SimOptions(engine="compiled"))
+        simulate(
+            experiment.robot, controller_class("slotine_li_simplified")(), ref, q0, v0=v0, options=SimOptions(engine="compiled")
+        )
     law = controller_class("computed_torque")()
     law.compute = law.compute  # replaced on the instance (a test's probe): the compiled loop would not call it
     with pytest.raises(BadParameter, match="compute replaced"):
@@ -246,7 +251,15 @@ def test_every_integrator_and_effect(integrator, substeps, effects):
 def test_every_nsmc_option(params):
     experiment, ref, q0, v0 = _short("planar2", 3.0)
     base = experiment.controllers[0].params
-    a, b = _both(experiment.robot, lambda: controller_class("neuro_sliding_mode")(**{**base, **params}), ref, q0, v0, Scenario(), SimOptions())
+    a, b = _both(
+        experiment.robot,
+        lambda: controller_class("neuro_sliding_mode")(**{**base, **params}),
+        ref,
+        q0,
+        v0,
+        Scenario(),
+        SimOptions(),
+    )
 
 
 def test_model_based_laws_with_a_wrong_model_and_continuous_joints():

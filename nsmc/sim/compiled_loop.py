@@ -55,7 +55,8 @@ def recording_switches() -> Iterator[list[np.ndarray]]:
     (0 where anti-windup holds it), the sign law's sign(s), CT+I's clamping (1 held); 0 for
     the continuous laws. The equivalence test compares them with the Python laws' own."""
     previous = getattr(_recorder, "runs", None)
-    _recorder.runs = runs = []
+    runs: list[np.ndarray] = []
+    _recorder.runs = runs
     try:
         yield runs
     finally:

@@ -165,7 +165,14 @@ def _key() -> str:
     """Everything the binary depends on: a change to any gives a new build."""
     import pinocchio as pin
 
-    parts = [*(path.read_bytes() for path in SOURCES), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
+    parts = [
+        *(path.read_bytes() for path in SOURCES),
+        pin.__version__,
+        np.__version__,
+        sys.version,
+        str(_prefix()),
+        " ".join(FLAGS + DEFINES),
+    ]
     return cache.key(parts, 16)
 
 

@@ -267,9 +267,7 @@ def _compiled(
     if out.diverged:
         bad = ~np.isfinite(out.v) | (np.abs(out.v) > v_max) | ~np.all(np.isfinite(out.q))
         joint = int(np.argmax(bad))
-        message = (
-            f"simulation diverged at t = {reference.t[out.rows]:.4f} s: joint '{robot.dof_names[joint]}' speed {out.v[joint]:.3g} rad/s"
-        )
+        message = f"simulation diverged at t = {reference.t[out.rows]:.4f} s: joint '{robot.dof_names[joint]}' speed {out.v[joint]:.3g} rad/s"
         raise SimulationDiverged(message, result)
     if progress is not None:
         progress(steps, steps)
@@ -287,7 +285,20 @@ class Log:
 
 
 def _result(
-    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows, p=None, e_q=None
+    robot,
+    controller,
+    reference,
+    log,
+    limit,
+    actuator,
+    scenario,
+    options,
+    integration,
+    wall_start,
+    plant_time,
+    rows,
+    p=None,
+    e_q=None,
 ) -> Result:
     """The Result of the logs' first ``rows`` rows; ``p`` and ``e_q`` where the compiled loop computed them."""
     q, v, tau_cmd = log.q[:rows], log.v[:rows], log.tau_cmd[:rows]

@@ -448,7 +448,9 @@ def run_bench(options: BenchOptions, report: Callable[[str], None] = print) -> l
                 config.run_once()
             except (NsmcError, ImportError) as exc:  # diverged, unsupported or a broken peer: reported, not timed
                 config.error = str(exc)
-                report(f"  {config.setup.name} {config.controller} {config.integrator} {config.plant} {config.engine}: left out ({exc})")
+                report(
+                    f"  {config.setup.name} {config.controller} {config.integrator} {config.plant} {config.engine}: left out ({exc})"
+                )
     rows = []
     for config in configs:
         if config.error is not None:

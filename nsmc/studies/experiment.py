@@ -97,6 +97,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         "substeps": (int,),
         "saturate": (bool,),
         "friction_smoothing": NUMBER,
+        "engine": (str,),
     },
     "initial": {"offset": VECTOR, "q": (list,), "v": VECTOR},
     "scenario": {
