@@ -3,7 +3,7 @@
 
 The extension is compiled against the Pinocchio that nsmc runs with (the pin wheel's headers
 and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and kept in a cache
-folder, one build per source, Pinocchio, numpy and Python version. A build takes about 20 s,
+folder, one build per source, Pinocchio, numpy and Python version. A build takes about a minute,
 so it is explicit: ``nsmc build`` (or :func:`build`), which the ``nsmc`` command also runs on
 first use with a message. A library call never compiles: :func:`plant_module` loads a build
 that exists, and until one does the simulator uses the Python step (same results bit for bit,
@@ -77,7 +77,7 @@ def plant_module() -> ModuleType | None:
     if not path.exists():
         print(
             "nsmc: the native plant step is not built yet; using the Python step (same results, slower); "
-            "`nsmc build` compiles it (once, about 20 s)",
+            "`nsmc build` compiles it (once, about a minute)",
             file=sys.stderr,
         )
         return None
@@ -200,7 +200,7 @@ def build(force: bool = False) -> Path:
         with tempfile.TemporaryDirectory(dir=folder) as scratch:
             partial = Path(scratch) / target.name
             command = _command(partial)
-            print(f"nsmc: compiling the native plant step into {folder} (once, about 20 s)", file=sys.stderr)
+            print(f"nsmc: compiling the native plant step into {folder} (once, about a minute)", file=sys.stderr)
             tic = time.perf_counter()
             done = subprocess.run(command, capture_output=True, text=True)
             if done.returncode != 0:

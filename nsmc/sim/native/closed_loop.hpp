@@ -27,6 +27,10 @@
 
 namespace {
 
+// Every Pinocchio call below takes the argument types of the wheel's explicit instantiations
+// (VectorXd, or Ref<const VectorXd>), so it links to libpinocchio_default's compiled code rather
+// than instantiating the algorithm here (which also keeps the build's time and memory down).
+
 // One run's arguments: a dict of named values, its buffers held until the run ends.
 class Spec {
  public:
@@ -127,7 +131,7 @@ struct Losses {
 // (its _pending / _advance); `switches`, when logged, gets the step's discontinuous decision per DOF.
 struct Law {
   virtual ~Law() = default;
-  virtual void compute(double t, const Vector& q, const Vector& v, const double* qd, const double* vd, const double* ad,
+  virtual void compute(double t, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad,
                        Vector& tau, double* switches) = 0;
 };
 
@@ -217,12 +221,12 @@ struct NeuroSlidingMode : Law {
     pending = false;
   }
 
-  void compute(double t, const Vector& q, const Vector& v, const double* qd, const double* vd, const double* ad, Vector& tau,
+  void compute(double t, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
                double* switches) override {
     advance(t);
     if (tbg) tbg_alpha(t);
     const Vector& a = tbg ? alpha_t : alpha;
-    pinocchio::difference(model, RowMap(qd, model.nq), q, dq);
+    pinocchio::difference(model, qd, q, dq);
     const double elapsed = t - t0;
     for (Eigen::Index j = 0; j < n; ++j) {
       dv[j] = v[j] - vd[j];
@@ -302,13 +306,13 @@ struct ComputedTorque : Law {
     dq_pending.resize(n);
   }
 
-  void compute(double t, const Vector& q, const Vector& v, const double* qd, const double* vd, const double* ad, Vector& tau,
+  void compute(double t, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
                double* switches) override {
     if (integral && pending) {  // z += T Δq (held joints add 0)
       const double dt = t - t_prev;
       for (Eigen::Index j = 0; j < n; ++j) z[j] = z[j] + dt * dq_pending[j];
     }
-    pinocchio::difference(model, RowMap(qd, model.nq), q, dq);
+    pinocchio::difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < n; ++j) {
       a_cmd[j] = (ad[j] - kv[j] * (v[j] - vd[j])) - kp[j] * dq[j];
       if (integral) a_cmd[j] = a_cmd[j] - ki[j] * z[j];
@@ -340,9 +344,9 @@ struct PDGravity : Law {
     dq.resize(model.nv);
   }
 
-  void compute(double, const Vector& q, const Vector& v, const double* qd, const double* vd, const double*, Vector& tau,
+  void compute(double, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double*, Vector& tau,
                double*) override {
-    pinocchio::difference(model, RowMap(qd, model.nq), q, dq);
+    pinocchio::difference(model, qd, q, dq);
     const Vector& g = pinocchio::computeGeneralizedGravity(model, data, ConstRef(q));
     for (Eigen::Index j = 0; j < model.nv; ++j) tau[j] = ((-kp[j]) * dq[j] - kv[j] * (v[j] - vd[j])) + g[j];
   }
@@ -370,9 +374,9 @@ struct SlidingMode : Law {
     a_ref.resize(n);
   }
 
-  void compute(double, const Vector& q, const Vector& v, const double* qd, const double* vd, const double* ad, Vector& tau,
+  void compute(double, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
                double* switches) override {
-    pinocchio::difference(model, RowMap(qd, model.nq), q, dq);
+    pinocchio::difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < model.nv; ++j) {
       const double dv = v[j] - vd[j];
       s[j] = dv + lam[j] * dq[j];  // s = Δq̇ + ΛΔq
@@ -418,7 +422,7 @@ struct SlotineLi : Law {
     Y.resize(n, m);
   }
 
-  void compute(double t, const Vector& q, const Vector& v, const double* qd, const double* vd, const double* ad, Vector& tau,
+  void compute(double t, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
                double*) override {
     if (pending) {  // π̂ −= T Γ Y_rᵀ S_r, then the box
       const double dt = t - t_prev;
@@ -429,7 +433,7 @@ struct SlotineLi : Law {
         if (box) pi_hat[i] = std::min(std::max(pi_hat[i], box_low[i]), box_high[i]);
       }
     }
-    pinocchio::difference(model, RowMap(qd, model.nq), q, dq);
+    pinocchio::difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < n; ++j) {
       const double dv = v[j] - vd[j];
       S_r[j] = dv + lam[j] * dq[j];  // S_r = Δq̇ + ΛΔq
@@ -567,7 +571,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
 
     Vector q = vector_of(spec, "q0", nq), v = vector_of(spec, "v0", n);
     Vector q_meas = vector_of(spec, "q_meas0", nq), v_meas = vector_of(spec, "v_meas0", n);
-    Vector tau_cmd(n), tau(n);
+    Vector tau_cmd(n), tau(n), q_d(nq);
     const Py_ssize_t steps = rows - 1;
     Py_ssize_t done_rows = rows;
     bool diverged = false;
@@ -589,7 +593,8 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
           vm = &v_meas;
         }
         const auto tic = std::chrono::steady_clock::now();
-        law->compute(t, *qm, *vm, ref_q + k * nq, ref_v + k * n, ref_a + k * n, tau_cmd, switches ? switches + k * n : nullptr);
+        q_d = RowMap(ref_q + k * nq, nq);  // a VectorXd: the call is then the wheel's own compiled difference
+        law->compute(t, *qm, *vm, q_d, ref_v + k * n, ref_a + k * n, tau_cmd, switches ? switches + k * n : nullptr);
         const auto tic_plant = std::chrono::steady_clock::now();
         ctrl_time[k] = std::chrono::duration<double>(tic_plant - tic).count();
         ctrl_total += ctrl_time[k];
@@ -622,12 +627,13 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
         }
       }
       // what Result holds beside the logs: p (forward kinematics of the plant's own model) and Δq = q ⊖ q_d
-      Vector e(n);
+      Vector e(n), qk(nq);
       for (Py_ssize_t k = 0; k < done_rows; ++k) {
-        const RowMap qk(log_q + k * nq, nq);
+        qk = RowMap(log_q + k * nq, nq);
+        q_d = RowMap(ref_q + k * nq, nq);
         pinocchio::forwardKinematics(plant.model, plant.data, ConstRef(qk));
         Eigen::Map<Eigen::Vector3d>(log_p + 3 * k) = pinocchio::updateFramePlacement(plant.model, plant.data, ee_frame).translation();
-        pinocchio::difference(plant.model, RowMap(ref_q + k * nq, nq), qk, e);
+        pinocchio::difference(plant.model, q_d, qk, e);
         Eigen::Map<Vector>(log_e + k * n, n) = e;
       }
     } catch (...) {
