@@ -28,11 +28,11 @@ def rows():
 
 
 def test_bench_times_every_configuration(rows):
-    assert [(r.robot, r.controller, r.integrator, r.plant) for r in rows] == [
-        ("planar2", "nsmc", "rk4", "pinocchio"),
-        ("planar2", "ct", "rk4", "pinocchio"),
-        ("chain3", "nsmc", "rk4", "pinocchio"),
-        ("chain3", "ct", "rk4", "pinocchio"),
+    assert [(r.robot, r.controller, r.integrator, r.plant, r.engine) for r in rows] == [
+        (robot, law, "rk4", "pinocchio", engine)
+        for robot in ("planar2", "chain3")
+        for law in ("nsmc", "ct")
+        for engine in ("python", "compiled")
     ]
     for r in rows:
         assert r.steps == 50 and r.reps == 1
@@ -44,11 +44,29 @@ def test_bench_times_every_configuration(rows):
 
 def test_the_python_step_row_moves_the_robot_exactly_as_the_native_one():
     options = bench.BenchOptions(robots=("planar2",), controllers=("nsmc",), integrators=("rk4",), reps=1, duration=0.05)
-    rows = {r.plant: r for r in bench.run_bench(options, report=lambda line: None)}
+    rows = {r.plant: r for r in bench.run_bench(options, report=lambda line: None) if r.engine == "python"}
     assert {"pinocchio", "pinocchio-py", "mujoco"} <= set(rows)
     assert rows["pinocchio"].dq_vs_pinocchio is None
     assert rows["pinocchio-py"].dq_vs_pinocchio == 0.0  # bit for bit, over the whole closed loop
     assert rows["mujoco"].dq_vs_pinocchio < 1e-12
+
+
+def test_the_compiled_rows_move_the_robot_as_the_python_loop_and_share_its_floor(rows):
+    by_key = {(r.robot, r.controller, r.engine): r for r in rows}
+    for robot, law, _ in [k for k in by_key if k[2] == "compiled"]:
+        compiled, python = by_key[(robot, law, "compiled")], by_key[(robot, law, "python")]
+        assert compiled.dq_vs_pinocchio is not None and compiled.dq_vs_pinocchio < 1e-12
+        assert python.dq_vs_pinocchio is None and compiled.substeps == python.substeps
+        assert compiled.ctrl + compiled.plant_us < compiled.total
+
+
+def test_every_bench_law_runs_in_both_engines():
+    options = bench.BenchOptions(
+        robots=("planar2",), controllers=bench.CONTROLLERS, integrators=("rk4",), reps=1, duration=0.05, peers=False
+    )
+    rows = bench.run_bench(options, report=lambda line: None)
+    assert sorted((r.controller, r.engine) for r in rows) == sorted((c, e) for c in bench.CONTROLLERS for e in bench.ENGINES)
+    assert all(r.dq_vs_pinocchio < 1e-12 for r in rows if r.engine == "compiled")
 
 
 def test_bench_writes_csv_markdown_and_the_figure(rows, tmp_path):
@@ -88,6 +106,8 @@ def test_bad_chain_and_bench_options_are_errors():
         bench.BenchOptions(robots=("pandaa",))
     with pytest.raises(BadParameter, match="unknown integrator 'rk45'"):
         bench.BenchOptions(integrators=("rk45",))
+    with pytest.raises(BadParameter, match="unknown engine 'jit'"):
+        bench.BenchOptions(engines=("jit",))
 
 
 def test_growth_exponent_of_a_linear_cost_is_one():
@@ -121,7 +141,8 @@ def test_cli_bench_writes_the_folder_and_rejects_bad_input(tmp_path):
         str(out),
     )
     assert proc.returncode == 0, proc.stderr
-    assert "| chain2 | 2 | ct | euler | pinocchio | 1 | 20 | 1 |" in proc.stdout
+    assert "| chain2 | 2 | ct | euler | pinocchio | python | 1 | 20 | 1 |" in proc.stdout
+    assert "| chain2 | 2 | ct | euler | pinocchio | compiled | 1 | 20 | 1 |" in proc.stdout
     assert (out / "bench.csv").is_file() and (out / "bench_vs_n.png").is_file()
     proc = run("--robots", "ur6", "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -514,10 +514,6 @@ struct Sensing {
   }
 };
 
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
 // run_loop(spec) -> (rows, diverged, controller seconds, plant seconds); see nsmc/sim/compiled_loop.py
 PyObject* run_loop(PyObject*, PyObject* arg) {
   if (!PyDict_Check(arg)) {
@@ -577,6 +573,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     bool diverged = false;
     double ctrl_total = 0.0, plant_total = 0.0;
     Stepper* current = &plant;
+    auto tic_plant = std::chrono::steady_clock::now();
 
     Py_BEGIN_ALLOW_THREADS  // nothing below touches a Python object: runs on threads run in parallel
     try {
@@ -592,10 +589,13 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
           qm = &q_meas;
           vm = &v_meas;
         }
+        // two clock reads per step: this one also ends the previous step's plant time (which so
+        // includes the sensing, a few vector operations)
         const auto tic = std::chrono::steady_clock::now();
+        if (k > 0) plant_total += std::chrono::duration<double>(tic - tic_plant).count();
         q_d = RowMap(ref_q + k * nq, nq);  // a VectorXd: the call is then the wheel's own compiled difference
         law->compute(t, *qm, *vm, q_d, ref_v + k * n, ref_a + k * n, tau_cmd, switches ? switches + k * n : nullptr);
-        const auto tic_plant = std::chrono::steady_clock::now();
+        tic_plant = std::chrono::steady_clock::now();
         ctrl_time[k] = std::chrono::duration<double>(tic_plant - tic).count();
         ctrl_total += ctrl_time[k];
         Eigen::Map<Vector>(log_q + k * nq, nq) = q;
@@ -615,12 +615,12 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
         for (long i = 0; i < substeps; ++i) current->step(h, integrator);
         q = current->q;
         v = current->v;
-        plant_total += seconds_since(tic_plant);
         bool ok = true;
         for (Eigen::Index j = 0; j < n; ++j) ok = ok && std::abs(v[j]) <= v_max[j];
         double qq = 0.0;
         for (Eigen::Index i = 0; i < nq; ++i) qq += q[i] * q[i];
         if (!(ok && std::isfinite(qq))) {
+          plant_total += std::chrono::duration<double>(std::chrono::steady_clock::now() - tic_plant).count();
           done_rows = k + 1;
           diverged = true;
           break;
