@@ -230,6 +230,8 @@ def run(
 ) -> Outcome:
     """One whole run in C++, after ``simulate`` has reset ``controller`` on the first reading
     (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time)."""
+    from nsmc.sim.simulator import _vector_space  # the rule the Python loop's Δq follows (a lazy import: it imports this)
+
     steps, n, nq = reference.t.size - 1, robot.n, robot.nq
     recorded = getattr(_recorder, "runs", None)
     switches = np.zeros((steps + 1, n)) if recorded is not None else None
@@ -284,6 +286,7 @@ def run(
         "final_q": final_q,
         "final_v": final_v,
         "ee_frame": int(robot.ee_frame_id),
+        "vector_space": _vector_space(robot.model) and _vector_space(controller_robot.model),
     }
     module = native_build.plant_module()
     assert module is not None  # choose() said so

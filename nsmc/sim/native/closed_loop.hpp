@@ -103,6 +103,18 @@ using RowMap = Eigen::Map<const Vector>;
 // A per-DOF vector from a Spec key.
 Vector vector_of(Spec& spec, const char* key, Eigen::Index n) { return RowMap(spec.in(key, n), n); }
 
+// q1 ⊖ q0. On a model whose every joint is a vector space (revolute, prismatic: the Python
+// side's simulator._vector_space) Pinocchio's difference is q1 − q0 joint by joint, the same
+// bits; the subtraction spares its joint visitor (about 40 ns a call).
+thread_local bool vector_space = false;  // set per run (runs on threads may have different robots)
+void difference(const pinocchio::Model& model, const Vector& q0, const Vector& q1, Vector& out) {
+  if (vector_space) {
+    out = q1 - q0;
+  } else {
+    pinocchio::difference(model, q0, q1, out);
+  }
+}
+
 double sign_of(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x)); }  // np.sign (NaN stays)
 
 // D q̇ + F tanh(q̇/v_s), nsmc.sim.joint_losses (computed torque's compensation)
@@ -226,7 +238,7 @@ struct NeuroSlidingMode : Law {
     advance(t);
     if (tbg) tbg_alpha(t);
     const Vector& a = tbg ? alpha_t : alpha;
-    pinocchio::difference(model, qd, q, dq);
+    difference(model, qd, q, dq);
     const double elapsed = t - t0;
     for (Eigen::Index j = 0; j < n; ++j) {
       dv[j] = v[j] - vd[j];
@@ -247,7 +259,7 @@ struct NeuroSlidingMode : Law {
     for (int b : blocks) {
       const Vector* block = nullptr;
       if (b == 0) {
-        if (!have_q) pinocchio::difference(model, origin, q, q_t);
+        if (!have_q) difference(model, origin, q, q_t);
         have_q = true;
         block = &q_t;
       } else if (b == 1) {
@@ -312,7 +324,7 @@ struct ComputedTorque : Law {
       const double dt = t - t_prev;
       for (Eigen::Index j = 0; j < n; ++j) z[j] = z[j] + dt * dq_pending[j];
     }
-    pinocchio::difference(model, qd, q, dq);
+    difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < n; ++j) {
       a_cmd[j] = (ad[j] - kv[j] * (v[j] - vd[j])) - kp[j] * dq[j];
       if (integral) a_cmd[j] = a_cmd[j] - ki[j] * z[j];
@@ -346,7 +358,7 @@ struct PDGravity : Law {
 
   void compute(double, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double*, Vector& tau,
                double*) override {
-    pinocchio::difference(model, qd, q, dq);
+    difference(model, qd, q, dq);
     const Vector& g = pinocchio::computeGeneralizedGravity(model, data, ConstRef(q));
     for (Eigen::Index j = 0; j < model.nv; ++j) tau[j] = ((-kp[j]) * dq[j] - kv[j] * (v[j] - vd[j])) + g[j];
   }
@@ -376,7 +388,7 @@ struct SlidingMode : Law {
 
   void compute(double, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
                double* switches) override {
-    pinocchio::difference(model, qd, q, dq);
+    difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < model.nv; ++j) {
       const double dv = v[j] - vd[j];
       s[j] = dv + lam[j] * dq[j];  // s = Δq̇ + ΛΔq
@@ -433,7 +445,7 @@ struct SlotineLi : Law {
         if (box) pi_hat[i] = std::min(std::max(pi_hat[i], box_low[i]), box_high[i]);
       }
     }
-    pinocchio::difference(model, qd, q, dq);
+    difference(model, qd, q, dq);
     for (Eigen::Index j = 0; j < n; ++j) {
       const double dv = v[j] - vd[j];
       S_r[j] = dv + lam[j] * dq[j];  // S_r = Δq̇ + ΛΔq
@@ -496,14 +508,14 @@ struct Sensing {
 
   void measure(const pinocchio::Model& model, const Vector& q, const Vector& v, Py_ssize_t k) {
     const Eigen::Index n = model.nv;
-    pinocchio::difference(model, origin, q, u);
+    difference(model, origin, q, u);
     if (q_noise)
       for (Eigen::Index j = 0; j < n; ++j) u[j] = u[j] + q_noise[k * n + j];
     if (resolution != 0.0)
       for (Eigen::Index j = 0; j < n; ++j) u[j] = std::nearbyint(u[j] / resolution) * resolution;  // np.round: half to even
     pinocchio::integrate(model, origin, u, q_meas);
     if (finite_difference) {
-      pinocchio::difference(model, previous_q, q_meas, v_meas);
+      difference(model, previous_q, q_meas, v_meas);
       for (Eigen::Index j = 0; j < n; ++j) v_meas[j] = v_meas[j] / dt;
     } else if (v_noise) {
       for (Eigen::Index j = 0; j < n; ++j) v_meas[j] = v[j] + v_noise[k * n + j];
@@ -559,6 +571,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     double* final_q = spec.out("final_q", nq);
     double* final_v = spec.out("final_v", n);
     const auto ee_frame = static_cast<pinocchio::FrameIndex>(spec.integer("ee_frame"));
+    vector_space = spec.flag("vector_space");
     Sensing sensor;
     sensor.load(spec, plant.model, rows);
     std::unique_ptr<Law> law = make_law(spec.text("law"), plant.model, spec);
@@ -633,7 +646,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
         q_d = RowMap(ref_q + k * nq, nq);
         pinocchio::forwardKinematics(plant.model, plant.data, ConstRef(qk));
         Eigen::Map<Eigen::Vector3d>(log_p + 3 * k) = pinocchio::updateFramePlacement(plant.model, plant.data, ee_frame).translation();
-        pinocchio::difference(plant.model, q_d, qk, e);
+        difference(plant.model, q_d, qk, e);
         Eigen::Map<Vector>(log_e + k * n, n) = e;
       }
     } catch (...) {

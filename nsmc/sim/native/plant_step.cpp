@@ -3,7 +3,8 @@
 // nsmc.sim.plant.NativePlant.
 //
 // It is the same arithmetic, not an approximation of it: the same RK4 (and ROS2, Euler) stages
-// on the manifold (q ⊕ h·q̇ by pinocchio::integrate), the same pinocchio::aba (the instantiation
+// on the manifold (q ⊕ h·q̇ by pinocchio::integrate, or q + h·q̇ where every joint is a vector
+// space: the same bits), the same pinocchio::aba (the instantiation
 // compiled into the Pinocchio wheel's libpinocchio_default, LOCAL convention, which is what
 // pin.aba calls), and every vector operation in the order numpy does it, each rounded once
 // (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two steps
@@ -13,7 +14,9 @@
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
 #include <numpy/arrayobject.h>
 
+#include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <exception>
 #include <string>
 
@@ -36,12 +39,21 @@ struct Stepper {
   Vector damping, friction, friction_slope, armature;
   double v_smooth = 1.0, gamma = 1.0;
   bool lossless = true, has_friction = false;
+  // every joint a vector space (revolute, prismatic): q ⊕ dq is q + dq, the very bits of
+  // pinocchio::integrate there (nsmc.sim.simulator.EUCLIDEAN_JOINTS), without its joint visitor
+  bool vector_space = true;
   Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
 
   Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
       : v_smooth(v_smooth_), gamma(gamma_) {
     model.loadFromString(model_text);
     data = pinocchio::Data(model);
+    for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
+      const std::string kind = model.joints[j].shortname();
+      static const char* const euclidean[] = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+                                              "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"};
+      vector_space = vector_space && std::find(std::begin(euclidean), std::end(euclidean), kind) != std::end(euclidean);
+    }
     const int n = model.nv;
     armature = model.armature;  // ROS2 adds γhJ to it per step and puts it back after
     damping = Eigen::Map<const Vector>(damping_, n);
@@ -52,6 +64,15 @@ struct Stepper {
     lossless = !has_friction && (damping.array() == 0.0).all();
     for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac}) x->resize(n);
     for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
+  }
+
+  // out = q ⊕ dq
+  void integrate(const Vector& q_, const Vector& dq_, Vector& out) {
+    if (vector_space) {
+      out = q_ + dq_;
+    } else {
+      pinocchio::integrate(model, q_, dq_, out);
+    }
   }
 
   // D q̇ + F tanh(q̇/v_s) into `losses` (nsmc.sim.joint_losses)
@@ -82,7 +103,7 @@ struct Stepper {
     a3 = v + gh * a1;      // k1_q
     v2 = v + h * a1;
     dq = h * a3;
-    pinocchio::integrate(model, q, dq, q_stage);
+    integrate(q, dq, q_stage);
     joint_losses(v2);
     tau_net = tau - losses;
     tau_net = tau_net + (2.0 * gh) * jac.cwiseProduct(a1);
@@ -92,7 +113,7 @@ struct Stepper {
     a4 = a4 + gh * a2;
     model.armature = armature;
     dq = h * (1.5 * a3 + 0.5 * a4);
-    pinocchio::integrate(model, q, dq, q_next);
+    integrate(q, dq, q_next);
     v = v + h * (1.5 * a1 + 0.5 * a2);
     q = q_next;
   }
@@ -119,7 +140,7 @@ struct Stepper {
       accelerate(q, v, a1);
       v2 = v + h * a1;
       dq = v2 * h;
-      pinocchio::integrate(model, q, dq, q_next);
+      integrate(q, dq, q_next);
       v = v2;
       q = q_next;
       return;
@@ -128,18 +149,18 @@ struct Stepper {
     accelerate(q, v, a1);
     v2 = v + half * a1;
     dq = half * v;
-    pinocchio::integrate(model, q, dq, q_stage);
+    integrate(q, dq, q_stage);
     accelerate(q_stage, v2, a2);
     v3 = v + half * a2;
     dq = half * v2;
-    pinocchio::integrate(model, q, dq, q_stage);
+    integrate(q, dq, q_stage);
     accelerate(q_stage, v3, a3);
     v4 = v + h * a3;
     dq = h * v3;
-    pinocchio::integrate(model, q, dq, q_stage);
+    integrate(q, dq, q_stage);
     accelerate(q_stage, v4, a4);
     dq = sixth * (v + 2.0 * v2 + 2.0 * v3 + v4);
-    pinocchio::integrate(model, q, dq, q_next);
+    integrate(q, dq, q_next);
     v = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
     q = q_next;
   }
