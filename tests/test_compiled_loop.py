@@ -21,7 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import signal
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -335,3 +339,28 @@ def test_runs_on_threads_give_the_results_of_runs_one_by_one():
     for i in range(4):
         np.testing.assert_array_equal(together[i].q, alone[i].q)
         np.testing.assert_array_equal(together[i].tau, alone[i].tau)
+
+
+def test_ctrl_c_stops_a_long_compiled_run_within_milliseconds(tmp_path):
+    """The loop looks at Python's signals every 1000 steps, so Ctrl-C does not wait for the
+    run's end (here 1500 s with 4 RK4 substeps per period: 6e6 aba, more than 10 s of loop)."""
+    code = (
+        "import sys, time, numpy as np, nsmc\n"
+        "from nsmc.sim.plant import SimOptions\n"
+        "robot = nsmc.load_robot('planar2')\n"
+        "ref = nsmc.multisine(robot, np.array([-0.5, 1.5]), 0.1, [0.2], duration=1500.0, dt=1e-3)\n"
+        "law = nsmc.make_controller('computed_torque')\n"
+        "print('start', flush=True)\n"
+        "tic = time.perf_counter()\n"
+        "try:\n"
+        "    nsmc.simulate(robot, law, ref, ref.q[0], options=SimOptions(engine='compiled', substeps=4))\n"
+        "except KeyboardInterrupt:\n"
+        "    print(f'interrupted after {time.perf_counter() - tic:.2f} s', flush=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "start"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert "interrupted after" in out, err
+    assert float(out.split()[-2]) < 3.0  # signalled after 1 s

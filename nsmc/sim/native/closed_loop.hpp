@@ -115,6 +115,9 @@ void difference(const pinocchio::Model& model, const Vector& q0, const Vector& q
   }
 }
 
+// Steps between two looks at Python's signals (Ctrl-C) during a run: a few ms of loop.
+constexpr Py_ssize_t SIGNAL_EVERY = 1000;
+
 double sign_of(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x)); }  // np.sign (NaN stays)
 
 // D q̇ + F tanh(q̇/v_s), nsmc.sim.joint_losses (computed torque's compensation)
@@ -583,7 +586,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     Vector tau_cmd(n), tau(n), q_d(nq);
     const Py_ssize_t steps = rows - 1;
     Py_ssize_t done_rows = rows;
-    bool diverged = false;
+    bool diverged = false, interrupted = false;
     double ctrl_total = 0.0, plant_total = 0.0;
     Stepper* current = &plant;
     auto tic_plant = std::chrono::steady_clock::now();
@@ -591,6 +594,12 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     Py_BEGIN_ALLOW_THREADS  // nothing below touches a Python object: runs on threads run in parallel
     try {
       for (Py_ssize_t k = 0; k <= steps; ++k) {
+        if (k % SIGNAL_EVERY == 0 && k > 0) {  // Ctrl-C: take the GIL a moment to let Python see a signal
+          Py_BLOCK_THREADS
+          interrupted = PyErr_CheckSignals() != 0;
+          Py_UNBLOCK_THREADS
+          if (interrupted) break;
+        }
         const double t = times[k];
         const Vector* qm = &q;
         const Vector* vm = &v;
@@ -641,7 +650,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
       }
       // what Result holds beside the logs: p (forward kinematics of the plant's own model) and Δq = q ⊖ q_d
       Vector e(n), qk(nq);
-      for (Py_ssize_t k = 0; k < done_rows; ++k) {
+      for (Py_ssize_t k = 0; k < done_rows && !interrupted; ++k) {
         qk = RowMap(log_q + k * nq, nq);
         q_d = RowMap(ref_q + k * nq, nq);
         pinocchio::forwardKinematics(plant.model, plant.data, ConstRef(qk));
@@ -653,6 +662,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
       Py_BLOCK_THREADS throw;
     }
     Py_END_ALLOW_THREADS
+    if (interrupted) return nullptr;  // the signal's exception (KeyboardInterrupt) is set
     Eigen::Map<Vector>(final_q, nq) = q;
     Eigen::Map<Vector>(final_v, n) = v;
     return Py_BuildValue("(nNdd)", done_rows, PyBool_FromLong(diverged), ctrl_total, plant_total);
