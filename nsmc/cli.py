@@ -209,7 +209,7 @@ def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespac
 
 def _prepare_native() -> None:
     """Before simulating: compile the native plant step if this machine has none yet (said on
-    stderr: it takes about 20 s, once); the library itself never compiles."""
+    stderr: it takes about a minute, once); the library itself never compiles."""
     from nsmc.sim import native_build
 
     if native_build.enabled() and native_build.built() is None:

@@ -175,9 +175,40 @@ def test_auto_takes_the_compiled_loop_for_a_built_in_law_and_python_otherwise():
     )
     simplified = controller_class("slotine_li_simplified")()  # no compiled law: Python, as before
     assert simulate(experiment.robot, simplified, ref, q0, v0=v0).meta["simulation"]["engine"] == "python"
-    seen = []
-    observer = simulate(experiment.robot, law, ref, q0, v0=v0, observer=lambda k, t, q: seen.append(k))
-    assert observer.meta["simulation"]["engine"] == "python" and len(seen) == ref.t.size
+
+
+def test_the_observer_and_progress_are_called_as_the_python_loop_calls_them():
+    experiment, ref, q0, v0 = _short("planar2", 1.2)
+    spec = experiment.controllers[0]
+    calls: dict[str, tuple[list, list]] = {}
+    results = {}
+    for engine in ("python", "compiled"):
+        seen: list = []
+        ticks: list = []
+        law = controller_class(spec.name)(**spec.params)
+        results[engine] = simulate(
+            experiment.robot, law, ref, q0, v0=v0, options=SimOptions(engine=engine),
+            observer=lambda k, t, q, seen=seen: seen.append((k, t, q.copy())), progress=lambda k, n, ticks=ticks: ticks.append((k, n)),
+        )  # fmt: skip
+        calls[engine] = (seen, ticks)
+    assert results["compiled"].meta["simulation"]["engine"] == "compiled"
+    (seen_py, ticks_py), (seen_c, ticks_c) = calls["python"], calls["compiled"]
+    assert ticks_c == ticks_py == [(0, 1200), (500, 1200), (1000, 1200), (1200, 1200)]
+    assert [k for k, _, _ in seen_c] == [k for k, _, _ in seen_py] == list(range(ref.t.size))
+    for (_, t_py, q_py), (_, t_c, q_c) in zip(seen_py, seen_c):
+        assert t_c == t_py and np.max(np.abs(q_c - q_py)) <= Q_TOL
+
+
+def test_an_observer_s_exception_stops_the_compiled_run():
+    experiment, ref, q0, v0 = _short("planar2", 0.5)
+
+    def observer(k, t, q):
+        if k == 100:
+            raise KeyboardInterrupt
+
+    law = controller_class("computed_torque")()
+    with pytest.raises(KeyboardInterrupt):
+        simulate(experiment.robot, law, ref, q0, v0=v0, options=SimOptions(engine="compiled"), observer=observer)
 
 
 def test_engine_compiled_refuses_what_it_cannot_run_with_the_reason():

@@ -10,8 +10,8 @@ end-effector positions and the errors q ⊖ q_d the Result holds. It releases th
 whole loop, so runs on threads run in parallel.
 
 What it knows (``LAWS``): the built-in laws as registered, every option of the NSMC. A law it
-does not know, a law whose ``compute`` was replaced on the instance, a plant given to
-``simulate`` or an observer (the live viewer) runs in the Python loop; ``SimOptions.engine``
+does not know, a law whose ``compute`` was replaced on the instance or a plant given to
+``simulate`` runs in the Python loop; ``SimOptions.engine``
 "auto" (default) picks the compiled loop whenever it can, "python" never, "compiled" refuses
 a run it cannot take. The sensing noise is drawn by numpy beforehand, in the order the Python
 sensor draws it, so both engines see the same draws. A library call never compiles: without
@@ -134,7 +134,7 @@ LAWS: dict[str, Callable[[Any], dict[str, Any]]] = {
 }
 
 
-def why_not(controller: Controller, plant: object | None, observer: object | None) -> str | None:
+def why_not(controller: Controller, plant: object | None) -> str | None:
     """Why this run cannot take the compiled loop (None: it can)."""
     name = getattr(controller, "name", type(controller).__name__)
     if name not in LAWS:
@@ -149,19 +149,17 @@ def why_not(controller: Controller, plant: object | None, observer: object | Non
         return f"'{name}' has its compute replaced on the instance"
     if plant is not None:
         return "a plant was given to simulate"
-    if observer is not None:
-        return "an observer (the live viewer) needs the Python loop"
     module = native_build.plant_module()
     if module is None or not hasattr(module, "run_loop"):
         return "the native build is not there (`nsmc build`)"
     return None
 
 
-def choose(options: SimOptions, controller: Controller, plant: object | None, observer: object | None) -> bool:
+def choose(options: SimOptions, controller: Controller, plant: object | None) -> bool:
     """True when this run takes the compiled loop; BadParameter when "compiled" was asked and cannot be."""
     if options.engine == "python":
         return False
-    reason = why_not(controller, plant, observer)
+    reason = why_not(controller, plant)
     if reason is not None and options.engine == "compiled":
         raise BadParameter(f"engine 'compiled' cannot run this: {reason}; engine 'auto' falls back to Python")
     return reason is None
@@ -227,9 +225,13 @@ def run(
     integrator: str,
     substeps: int,
     log: Any,
+    observer: Callable[[int, float, np.ndarray], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Outcome:
     """One whole run in C++, after ``simulate`` has reset ``controller`` on the first reading
-    (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time)."""
+    (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time). ``observer`` and
+    ``progress`` are called as the Python loop calls them (every step; every 500 steps), from
+    the loop, which takes the GIL for them."""
     from nsmc.sim.simulator import _vector_space  # the rule the Python loop's Δq follows (a lazy import: it imports this)
 
     steps, n, nq = reference.t.size - 1, robot.n, robot.nq
@@ -288,6 +290,15 @@ def run(
         "ee_frame": int(robot.ee_frame_id),
         "vector_space": _vector_space(robot.model) and _vector_space(controller_robot.model),
     }
+    if observer is not None or progress is not None:
+
+        def tick(k: int, t: float) -> None:
+            if observer is not None:
+                observer(k, t, log.q[k])  # the row just logged: the state at t_k
+            if progress is not None and k % 500 == 0 and k < steps:
+                progress(k, steps)
+
+        spec["tick"], spec["tick_every"] = tick, 1 if observer is not None else 500
     module = native_build.plant_module()
     assert module is not None  # choose() said so
     done, diverged, controller_time, plant_time = module.run_loop(spec)

@@ -142,7 +142,7 @@ def simulate(
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
         robot = scenario.friction.add_to(robot)
-    compiled = compiled_loop.choose(options, controller, plant, observer)
+    compiled = compiled_loop.choose(options, controller, plant)
     given_plant = plant
     plant = plant if plant is not None else (None if compiled else make_plant(robot, scenario, options))
     sensor = Sensor(robot, scenario.sensing, dt)
@@ -184,7 +184,7 @@ def simulate(
     if compiled:
         return _compiled(
             robot, controller, reference, q, v, q_meas, v_meas, scenario, options, controller_robot, sensor, limit, actuator,
-            disturbance, v_max, integrator, substeps, log, integration, progress,
+            disturbance, v_max, integrator, substeps, log, integration, progress, observer,
         )  # fmt: skip
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     clip_low, clip_high = -limit, limit
@@ -249,18 +249,16 @@ def simulate(
 
 def _compiled(
     robot, controller, reference, q, v, q_meas, v_meas, scenario, options, controller_robot, sensor, limit, actuator,
-    disturbance, v_max, integrator, substeps, log, integration, progress,
+    disturbance, v_max, integrator, substeps, log, integration, progress, observer,
 ) -> Result:  # fmt: skip
     """The run in the compiled loop (nsmc.sim.compiled_loop), after the same preparation as the
     Python loop's; the same Result, the same divergence error."""
     steps = reference.t.size - 1
-    if progress is not None:
-        progress(0, steps)
     wall_start = time.perf_counter()
     out = compiled_loop.run(
         robot, controller, reference, q, v, q_meas, v_meas, scenario=scenario, options=options,
         controller_robot=controller_robot, sensor=sensor, limit=limit, actuator=actuator, disturbance=disturbance,
-        v_max=v_max, integrator=integrator, substeps=substeps, log=log,
+        v_max=v_max, integrator=integrator, substeps=substeps, log=log, observer=observer, progress=progress,
     )  # fmt: skip
     args = (robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, out.plant_time)
     result = _result(*args, out.rows, p=out.p, e_q=out.e_q)

@@ -587,6 +587,9 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     const Py_ssize_t steps = rows - 1;
     Py_ssize_t done_rows = rows;
     bool diverged = false, interrupted = false;
+    // tick(k, t), called every tick_every steps after step k is logged: simulate's observer and progress
+    PyObject* tick = spec.has("tick") ? spec.item("tick") : nullptr;
+    const Py_ssize_t tick_every = tick != nullptr ? spec.integer("tick_every") : 1;
     double ctrl_total = 0.0, plant_total = 0.0;
     Stepper* current = &plant;
     auto tic_plant = std::chrono::steady_clock::now();
@@ -623,6 +626,14 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
         Eigen::Map<Vector>(log_q + k * nq, nq) = q;
         Eigen::Map<Vector>(log_v + k * n, n) = v;
         Eigen::Map<Vector>(log_tau + k * n, n) = tau_cmd;
+        if (tick != nullptr && k % tick_every == 0) {  // the observer (live viewer) and progress, with the GIL
+          Py_BLOCK_THREADS
+          PyObject* done = PyObject_CallFunction(tick, "nd", k, t);
+          interrupted = done == nullptr;  // its exception stops the run and is raised
+          Py_XDECREF(done);
+          Py_UNBLOCK_THREADS
+          if (interrupted) break;
+        }
         if (k == steps) break;
         for (Eigen::Index j = 0; j < n; ++j) {
           double x = saturating ? std::min(std::max(tau_cmd[j], -limit[j]), limit[j]) : tau_cmd[j];
@@ -662,7 +673,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
       Py_BLOCK_THREADS throw;
     }
     Py_END_ALLOW_THREADS
-    if (interrupted) return nullptr;  // the signal's exception (KeyboardInterrupt) is set
+    if (interrupted) return nullptr;  // the signal's or the tick's exception is set
     Eigen::Map<Vector>(final_q, nq) = q;
     Eigen::Map<Vector>(final_v, n) = v;
     return Py_BuildValue("(nNdd)", done_rows, PyBool_FromLong(diverged), ctrl_total, plant_total);
