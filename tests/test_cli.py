@@ -327,6 +327,7 @@ goal = [0.5, 0.5]
 move_time = 2.0
 [simulation]
 duration = 30.0
+engine = "python"  # seconds per run; the compiled loop is over in 0.1 s, before a signal lands in it
 """
 LONG += "".join(f'[[controllers]]\nname = "computed_torque"\nlabel = "{label}"\n' for label in "abc")
 
