@@ -7,7 +7,9 @@ the configuration manifold (RK4, ROS2 implicit in the joint losses, or semi-impl
 with optional substeps). The plant adds what ``aba`` leaves out: the URDF's viscous damping
 and smoothed dry friction, the payload and the disturbances of the scenario. The step itself
 is ``nsmc.sim.plant``'s: in C++ when it can be built there, else in Python, with the same
-numbers either way.
+numbers either way. For the built-in laws the whole loop, law included, runs in C++ instead
+(``nsmc.sim.compiled_loop``, ``SimOptions.engine``): the same preparation, the same Result, the
+same numbers to about 1e-15 rad.
 """
 
 from __future__ import annotations
