@@ -26,6 +26,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -395,3 +396,21 @@ def test_ctrl_c_stops_a_long_compiled_run_within_milliseconds(tmp_path):
     out, err = proc.communicate(timeout=60)
     assert "interrupted after" in out, err
     assert float(out.split()[-2]) < 3.0  # signalled after 1 s
+
+
+def test_an_experiment_file_chooses_the_engine(tmp_path):
+    from nsmc.studies.experiment import run_experiment
+
+    text = (Path(__file__).resolve().parents[1] / "experiments" / "paper_theorem1.toml").read_text()
+    text = text.replace("duration = 12.0", "duration = 0.2")
+    engines = {}
+    for engine in ("python", "compiled", "auto"):
+        path = tmp_path / f"{engine}.toml"
+        path.write_text(text.replace("[simulation]\n", f'[simulation]\nengine = "{engine}"\n', 1))
+        (run,) = run_experiment(load_experiment(path))
+        engines[engine] = run.result.meta["simulation"]["engine"]
+    assert engines == {"python": "python", "compiled": "compiled", "auto": "compiled"}
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[simulation]\n", '[simulation]\nengine = "fast"\n', 1))
+    with pytest.raises(nsmc.NsmcError, match=r"\[simulation\] unknown engine 'fast'"):
+        load_experiment(bad)
