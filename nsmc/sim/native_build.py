@@ -1,8 +1,9 @@
-"""Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) once per machine, and load it.
+"""Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) and closed loop
+(``closed_loop.hpp``, which it includes) once per machine, and load them.
 
 The extension is compiled against the Pinocchio that nsmc runs with (the pin wheel's headers
 and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and kept in a cache
-folder, one build per source, Pinocchio, numpy and Python version. A build takes about 20 s,
+folder, one build per source, Pinocchio, numpy and Python version. A build takes about a minute,
 so it is explicit: ``nsmc build`` (or :func:`build`), which the ``nsmc`` command also runs on
 first use with a message. A library call never compiles: :func:`plant_module` loads a build
 that exists, and until one does the simulator uses the Python step (same results bit for bit,
@@ -37,6 +38,8 @@ import numpy as np
 from nsmc.results import cache
 
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
+#: Every file the build compiles: the module's source and what it includes (the closed loop)
+SOURCES = (SOURCE, SOURCE.parent / "closed_loop.hpp")
 MODULE = "_nsmc_plant"
 # What pinocchio's CMake target asks of its users, plus the explicit-instantiation switch so
 # aba and integrate are the wheel's own compiled code (extern templates), not a re-compile.
@@ -74,7 +77,7 @@ def plant_module() -> ModuleType | None:
     if not path.exists():
         print(
             "nsmc: the native plant step is not built yet; using the Python step (same results, slower); "
-            "`nsmc build` compiles it (once, about 20 s)",
+            "`nsmc build` compiles it (once, about a minute)",
             file=sys.stderr,
         )
         return None
@@ -162,7 +165,14 @@ def _key() -> str:
     """Everything the binary depends on: a change to any gives a new build."""
     import pinocchio as pin
 
-    parts = [SOURCE.read_bytes(), pin.__version__, np.__version__, sys.version, str(_prefix()), " ".join(FLAGS + DEFINES)]
+    parts = [
+        *(path.read_bytes() for path in SOURCES),
+        pin.__version__,
+        np.__version__,
+        sys.version,
+        str(_prefix()),
+        " ".join(FLAGS + DEFINES),
+    ]
     return cache.key(parts, 16)
 
 
@@ -190,7 +200,7 @@ def build(force: bool = False) -> Path:
         with tempfile.TemporaryDirectory(dir=folder) as scratch:
             partial = Path(scratch) / target.name
             command = _command(partial)
-            print(f"nsmc: compiling the native plant step into {folder} (once, about 20 s)", file=sys.stderr)
+            print(f"nsmc: compiling the native plant step into {folder} (once, about a minute)", file=sys.stderr)
             tic = time.perf_counter()
             done = subprocess.run(command, capture_output=True, text=True)
             if done.returncode != 0:
