@@ -222,7 +222,11 @@ def test_experiment_specs_run_as_run_experiment_does(tmp_path):
     assert outcomes[2].result.meta["gains_from_model"]  # Slotine-Li gave no gain: from the model
 
 
-def test_a_threaded_batch_frees_what_its_runs_leave_in_cycles(planar2, reference):
+def test_a_lossy_plant_is_freed_without_the_cyclic_collector_and_a_batch_collects_as_it_goes(planar2, reference):
+    """The batch pauses the cyclic collector around its runs (simulate toggles it per run, and
+    overlapping runs would restore it under each other); nothing nsmc makes per run may then
+    depend on it: a Plant with joint losses once bound its own method, a cycle that kept 35 of
+    40 xArm7 plants alive to the end of a batch. The batch still collects every COLLECT_EVERY runs."""
     import gc
     import weakref
 
@@ -230,15 +234,15 @@ def test_a_threaded_batch_frees_what_its_runs_leave_in_cycles(planar2, reference
     from nsmc.sim.scenario import Friction
 
     lossy_scenario = Scenario(friction=Friction(viscous=0.5))
-    plant = make_plant(lossy_scenario.friction.add_to(planar2), Scenario(), SimOptions())
-    alive = weakref.ref(plant)
     enabled = gc.isenabled()
     gc.disable()
     try:
-        del plant
-        assert alive() is not None  # a Plant with joint losses binds its own method: a cycle
-        gc.collect()
-        assert alive() is None
+        for options in (SimOptions(), SimOptions(integrator="rosenbrock")):
+            plant = make_plant(lossy_scenario.friction.add_to(planar2), Scenario(), options)
+            assert not plant.lossless
+            alive = weakref.ref(plant)
+            del plant
+            assert alive() is None  # freed by reference counting alone: no cycle
     finally:
         if enabled:
             gc.enable()
@@ -259,5 +263,4 @@ def test_a_threaded_batch_frees_what_its_runs_leave_in_cycles(planar2, reference
     finally:
         gc.callbacks.remove(record)
     assert all(o.status != "error" for o in outcomes)
-    # the cyclic collector is paused during the batch, and the batch collects as it goes
-    assert len(found) >= runs // batch.COLLECT_EVERY - 1 and sum(found) > 0, found
+    assert len(found) >= runs // batch.COLLECT_EVERY - 1, found

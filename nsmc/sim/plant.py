@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -130,7 +131,12 @@ class Plant:
         in the lossless case (a Python method call per RK4 stage is as dear as a small numpy
         operation, and a step is nothing but small operations). ROS2 changes the armature of
         a model, so it gets a copy of the current one (the robot's own stays as it is)."""
-        self.forward = functools.partial(pin.aba, self.model, self.data) if self.lossless else self.acceleration
+        self.forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+        if self.lossless:
+            self.forward = functools.partial(pin.aba, self.model, self.data)
+        else:  # acceleration's sum, over its values and not self (a bound method kept on self is a cycle)
+            model, data, damping, friction, v_s = self.model, self.data, self.damping, self.friction, self.v_smooth
+            self.forward = lambda q, v, tau: pin.aba(model, data, q, v, tau - joint_losses(damping, friction, v, v_s))
         self.implicit_model = pin.Model(self.model)
         self.armature = self.model.armature.copy()
 

@@ -130,9 +130,8 @@ _CORE_SLOTS = threading.BoundedSemaphore(cores())
 def _cyclic_gc_paused() -> Iterator[None]:
     """``simulate`` pauses the cyclic collector per run and restores it after; runs that overlap
     in threads would restore it under each other, so the batch pauses it once around them all
-    and collects every ``COLLECT_EVERY`` runs (a run may leave a cycle: a Plant with joint
-    losses binds its own method; one full collection costs milliseconds, a run a tenth of a
-    second or more)."""
+    and collects every ``COLLECT_EVERY`` runs (nsmc's own runs leave no cycle, a user's law
+    may; one full collection costs milliseconds, a run ten or more)."""
     enabled = gc.isenabled()
     gc.disable()
     try:
@@ -187,7 +186,7 @@ def run_batch(
                 ended[0] += 1
                 collect = ended[0] % COLLECT_EVERY == 0
             if collect:  # in the runs' own threads: the caller's thread may wait long for the GIL
-                gc.collect()  # what the runs left in cycles (a Plant with joint losses binds its own method)
+                gc.collect()  # what the runs left in cycles (a user law may make some)
             return outcome
 
         with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
