@@ -230,9 +230,15 @@ def test_without_a_build_the_python_step_is_used_and_the_reason_said_once(tmp_pa
     assert "Traceback" not in done.stderr
 
 
-def test_two_processes_building_at_once_share_one_build(tmp_path):
-    """A sweep's workers start together: one compiles, the other waits and loads its build."""
+def test_two_processes_at_once_on_a_damaged_build_rebuild_it_once_and_share_it(tmp_path):
+    """A sweep's workers start together, here on a cache whose build is damaged (a truncated
+    file): one compiles a sound build over it, the other waits and loads that build. One
+    compile covers both behaviours: each costs a minute of the suite's budget."""
     cache = tmp_path / "cache"
+    built = native_build.build()  # this process's build: the key does not depend on the folder
+    damaged = cache / built.parent.name / built.name
+    damaged.parent.mkdir(parents=True)
+    damaged.write_bytes(b"not a shared object")
     procs = [_start_probe(cache) for _ in range(2)]
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
@@ -240,20 +246,8 @@ def test_two_processes_building_at_once_share_one_build(tmp_path):
     compiled = sum("compiling the native plant step" in err for _, err in outputs)
     assert compiled == 1, outputs
     builds = list(cache.glob("native-*/_nsmc_plant*.so"))
-    assert len(builds) == 1
+    assert builds == [damaged] and damaged.read_bytes()[:4] == b"\x7fELF"
     assert not list(cache.glob("native-*/tmp*")), "the build's scratch folder was left behind"
-
-
-def test_a_damaged_build_in_the_cache_is_rebuilt(tmp_path):
-    cache = tmp_path / "cache"
-    built = native_build.build()  # this process's build: the key does not depend on the folder
-    damaged = cache / built.parent.name / built.name
-    damaged.parent.mkdir(parents=True)
-    damaged.write_bytes(b"not a shared object")
-    done = _probe(cache)
-    assert done.returncode == 0 and done.stdout.strip() == "True", done.stderr
-    assert "compiling the native plant step" in done.stderr
-    assert damaged.read_bytes()[:4] == b"\x7fELF"
 
 
 def test_a_library_call_never_compiles_it_uses_the_python_step_and_says_so_once(tmp_path):

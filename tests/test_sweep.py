@@ -369,7 +369,9 @@ def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
     assert outcome.ran == len(sweep.points) == 24 and outcome.failed == 0
     table = check_table(tmp_path / "out", sweep)
     assert set(table.status) == {"ok"}
-    assert table.worker.nunique() >= 2
+    # every point once: the killed worker's batch ran again elsewhere, nothing it finished twice
+    # (with batches the surviving worker may have run all 24, so which workers ran them is not asked)
+    assert len(table) == 24 and table.point.is_unique and sorted(table.point) == list(range(24))
 
 
 def test_an_interrupted_sweep_resumes(tmp_path):

@@ -98,7 +98,8 @@ def prepare() -> ModuleType | None:
         try:
             _load(path)
         except NativeUnavailable:  # a damaged file in the cache (disk error, a hand copy): build anew, once
-            build(force=True)
+            seen = path.stat()
+            build(replacing=(seen.st_ino, seen.st_mtime_ns))
     except NativeUnavailable as reason:
         _unavailable(reason)
         return None
@@ -181,21 +182,30 @@ def _target() -> Path:
     return cache.cache_dir() / f"native-{_key()}" / f"{MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
 
 
-def build(force: bool = False) -> Path:
+def build(force: bool = False, replacing: tuple[int, int] | None = None) -> Path:
     """The built extension's path: compiled now unless a build with the same key exists
-    (``force``: compiled again, replacing it). Raises NativeUnavailable with the reason."""
+    (``force``: compiled again, replacing it; ``replacing``: the (inode, mtime) of a damaged
+    file, compiled again unless another process has replaced that file meanwhile). Raises
+    NativeUnavailable with the reason."""
     from filelock import FileLock
 
     target = _target()
     folder = target.parent
-    if target.exists() and not force:
+
+    def usable() -> bool:
+        if force or not target.exists():
+            return False
+        seen = target.stat()
+        return replacing is None or (seen.st_ino, seen.st_mtime_ns) != replacing
+
+    if usable():
         return target
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise NativeUnavailable(f"cannot create the cache folder {folder}: {error.strerror}") from error
     with FileLock(folder / "build.lock"):
-        if target.exists() and not force:  # another process built it while this one waited
+        if usable():  # another process built it while this one waited
             return target
         with tempfile.TemporaryDirectory(dir=folder) as scratch:
             partial = Path(scratch) / target.name
