@@ -230,26 +230,6 @@ def test_without_a_build_the_python_step_is_used_and_the_reason_said_once(tmp_pa
     assert "Traceback" not in done.stderr
 
 
-def test_two_processes_at_once_on_a_damaged_build_rebuild_it_once_and_share_it(tmp_path):
-    """A sweep's workers start together, here on a cache whose build is damaged (a truncated
-    file): one compiles a sound build over it, the other waits and loads that build. One
-    compile covers both behaviours: each costs a minute of the suite's budget."""
-    cache = tmp_path / "cache"
-    built = native_build.build()  # this process's build: the key does not depend on the folder
-    damaged = cache / built.parent.name / built.name
-    damaged.parent.mkdir(parents=True)
-    damaged.write_bytes(b"not a shared object")
-    procs = [_start_probe(cache) for _ in range(2)]
-    outputs = [p.communicate(timeout=600) for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], outputs
-    assert [out.strip() for out, _ in outputs] == ["True", "True"]
-    compiled = sum("compiling the native plant step" in err for _, err in outputs)
-    assert compiled == 1, outputs
-    builds = list(cache.glob("native-*/_nsmc_plant*.so"))
-    assert builds == [damaged] and damaged.read_bytes()[:4] == b"\x7fELF"
-    assert not list(cache.glob("native-*/tmp*")), "the build's scratch folder was left behind"
-
-
 def test_a_library_call_never_compiles_it_uses_the_python_step_and_says_so_once(tmp_path):
     code = (
         "import nsmc\nfrom nsmc.sim import native_build\nfrom nsmc.sim.reference import PAPER_CIRCLE\n"
@@ -269,21 +249,49 @@ def test_a_library_call_never_compiles_it_uses_the_python_step_and_says_so_once(
 
 
 def test_nsmc_build_and_the_command_s_first_use(tmp_path):
-    """`nsmc run` builds on first use and says so; `nsmc build` then reports it, `--force` rebuilds."""
+    """`nsmc run` builds on first use and says so (checked where no compiler is found: it then
+    runs on the Python step); two runs at once on a cache whose build is damaged rebuild it
+    once and both use it; `nsmc build` then reports it, `--force` rebuilds. Two compiles in
+    all: each costs a minute of the suite's budget."""
     environment = {**os.environ, "NSMC_CACHE_DIR": str(tmp_path / "cache")}
 
-    def nsmc(*args: str) -> subprocess.CompletedProcess:
+    def nsmc(*args: str, **env: str) -> subprocess.CompletedProcess:
         command = [sys.executable, "-m", "nsmc", *args]
-        return subprocess.run(command, capture_output=True, text=True, env=environment, cwd=tmp_path, timeout=600)
+        return subprocess.run(command, capture_output=True, text=True, env={**environment, **env}, cwd=tmp_path, timeout=600)
 
     experiment = tmp_path / "short.toml"
     experiment.write_text((ROOT / "experiments" / "paper_theorem1.toml").read_text().replace("duration = 12.0", "duration = 0.1"))
-    run = nsmc("run", str(experiment), "--no-plots", "--no-html", "--quiet")
-    assert run.returncode == 0, run.stderr
-    assert "nsmc: first run here: building the native plant step" in run.stderr
-    assert json.loads((tmp_path / "results" / "short" / "NSMC__Theorem_1_" / "meta.json").read_text())["simulation"]["plant"] == (
-        "NativePlant"
-    )
+    run_args = [str(experiment), "--no-plots", "--no-html", "--quiet", "--overwrite"]
+    first = nsmc("run", *run_args, CXX="no-such-compiler-here")
+    assert first.returncode == 0, first.stderr
+    assert "nsmc: first run here: building the native plant step" in first.stderr
+    assert "no C++ compiler 'no-such-compiler-here' on PATH" in first.stderr
+    meta = tmp_path / "results" / "short" / "NSMC__Theorem_1_" / "meta.json"
+    assert json.loads(meta.read_text())["simulation"]["plant"] == "Plant"
+
+    built = native_build.build()  # this process's build: the key does not depend on the folder
+    damaged = tmp_path / "cache" / built.parent.name / built.name
+    damaged.parent.mkdir(parents=True, exist_ok=True)
+    damaged.write_bytes(b"not a shared object")
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "nsmc", "run", *run_args, "--out", f"out{i}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=environment,
+            cwd=tmp_path,
+        )
+        for i in range(2)
+    ]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    assert sum("compiling the native plant step" in err for _, err in outputs) == 1, outputs
+    assert damaged.read_bytes()[:4] == b"\x7fELF"
+    assert not list((tmp_path / "cache").glob("native-*/tmp*")), "the build's scratch folder was left behind"
+    for i in range(2):
+        meta = tmp_path / f"out{i}" / "NSMC__Theorem_1_" / "meta.json"
+        assert json.loads(meta.read_text())["simulation"]["plant"] == "NativePlant"
     again = nsmc("build")
     assert again.returncode == 0 and again.stdout.startswith("native plant step: already built, "), again
     assert "compiling" not in again.stderr
