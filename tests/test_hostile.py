@@ -737,6 +737,8 @@ def test_ctrl_c_mid_study_keeps_the_finished_run(tmp_path):
     quintic = '[reference]\nkind = "quintic"\ngoal = [0.3, 0.2]\nmove_time = 1.0\n'
     circle = '[reference]\nkind = "circle"\npreset = "paper"\nposture = [-0.5, 1.5]\n'
     text = experiment(duration=120.0, controllers=TWO_CONTROLLERS).replace(circle, quintic)
+    # the Python loop: a compiled 120 s run ends within the half second below, before the signal
+    text = text.replace("[simulation]\n", '[simulation]\nengine = "python"\n', 1)
     path = write(tmp_path, "two.toml", text)  # no IK: the runs themselves take the time
     proc = nsmc_process("run", path, "--out", "out", "--no-plots", "--no-html", cwd=tmp_path)
     seen = proc.stderr.readline()
