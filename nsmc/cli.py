@@ -410,8 +410,10 @@ def cmd_gains(args: argparse.Namespace) -> int:
         pole_pair = None if args.alpha is None else (alpha, omega)
         params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair)
         print(f'\n[[controllers]]\nname = "{name}"')
-        if pole_pair is None and controller_class(name).feeds_back_start_error:
-            scale = auto_gains.effort_scale(robot, ref.q, ref.v, ref.a, q0, v0, alpha, omega)
+        if pole_pair is None:
+            scale = auto_gains.law_effort_scale(
+                name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt)
+            )
             if scale < 1:
                 print(f"# poles x {scale:.3g}: its start torque within the effort limits")
         for key, value in params.items():

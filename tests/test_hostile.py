@@ -384,14 +384,20 @@ def test_a_results_folder_with_an_unreadable_experiment_toml_still_loads(tmp_pat
     assert label == "run"
 
 
+def declared_package(tmp_path: Path) -> Path:
+    """tmp/elsewhere, a folder to declare with --package-dir, holding mypkg/meshes/part.stl."""
+    pkg = tmp_path / "elsewhere" / "mypkg" / "meshes"
+    pkg.mkdir(parents=True)
+    write(pkg, "part.stl", STL)
+    return tmp_path / "elsewhere"
+
+
 def test_meshes_beside_the_urdf_and_in_package_dirs_are_read(tmp_path):
     """The rule lets the usual layouts through: meshes/ beside urdf/, and a declared package dir."""
     from nsmc.robots.robot import load_robot
 
     tree = secret_tree(tmp_path)
-    pkg = tmp_path / "elsewhere" / "mypkg" / "meshes"
-    pkg.mkdir(parents=True)
-    write(pkg, "part.stl", STL)
+    declared_package(tmp_path)
     urdf = robot_with_meshes(tree, {"pkg": "package://mypkg/meshes/part.stl"})
     code, out, err = cli("check", urdf, "--package-dir", tmp_path / "elsewhere", cwd=tmp_path)
     assert code == 0 and out.strip().endswith("ok"), err
@@ -410,9 +416,7 @@ def test_a_package_path_with_an_empty_name_stays_inside_the_package_dirs(tmp_pat
     from nsmc.robots.mesh_policy import check_mesh
 
     tree = secret_tree(tmp_path)
-    pkg = tmp_path / "elsewhere" / "mypkg" / "meshes"
-    pkg.mkdir(parents=True)
-    write(pkg, "part.stl", STL)
+    declared_package(tmp_path)
     urdf = robot_with_meshes(tree, {"empty_name": "package:///mypkg/meshes/part.stl"})
     code, out, err = cli("check", urdf, "--package-dir", tmp_path / "elsewhere", cwd=tmp_path)
     assert code == 0 and out.strip().endswith("ok"), err

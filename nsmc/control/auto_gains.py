@@ -83,6 +83,16 @@ def effort_scale(
     return scale
 
 
+def law_effort_scale(name: str, robot: Robot, q_d, v_d, a_d, q0, v0, alpha: float, omega: float) -> float:
+    """``effort_scale`` at the poles (α, ω) for the law ``name``; 1 for a law whose start
+    torque does not depend on the start error (``Controller.feeds_back_start_error``)."""
+    from nsmc.control.registry import controller_class
+
+    if not controller_class(name).feeds_back_start_error:
+        return 1.0
+    return effort_scale(robot, q_d, v_d, a_d, q0, v0, np.full(robot.n, alpha), np.full(robot.n, omega))
+
+
 def learning_rate(kd: np.ndarray, x2: float, dt: float, margin: float = GAMMA_MARGIN) -> np.ndarray:
     """Γ_j = c K_d,j / (T X²): the Adaline's rate per neuron, a share c of the bound Γ_j X² T < K_d,j."""
     return margin * kd / (dt * x2)
@@ -146,9 +156,8 @@ def resolve(
         alpha, omega = pole_pair
     else:
         alpha, omega = poles(robot, q_d[0], dt)
-        if law_class.feeds_back_start_error:
-            scale = effort_scale(robot, q_d, v_d, a_d, q0, v0, np.full(robot.n, alpha), np.full(robot.n, omega))
-            alpha, omega = scale * alpha, scale * omega
+        scale = law_effort_scale(name, robot, q_d, v_d, a_d, q0, v0, alpha, omega)
+        alpha, omega = scale * alpha, scale * omega
     rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
     gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:
