@@ -1,4 +1,4 @@
-"""Speed work must not change results: metrics and sampled trajectories match a baseline to 1e-9.
+"""Speed work must not change results: metrics and sampled trajectories match a baseline.
 
 The baseline (``tests/data/exactness_baseline.json``) was written by the loop as it was
 before the speed work (commit 004acb4); ``python tests/test_exactness.py --write`` rewrites
@@ -8,6 +8,16 @@ Cases: the paper's two NSMC runs, computed torque, UR5 and Panda circles, the pa
 comparison (three controllers), and one run through every other code path of the loop
 (continuous + prismatic joints, Euler, substeps, noise, quantisation, finite-difference
 velocity, a disturbance, the TBG).
+
+Tolerances, in two tiers. The same code gives slightly different last bits on another CPU
+(numpy's and libm's sin, cos, exp and tanh pick their code by the CPU's instruction set), and
+the loop's gains amplify them into the torques. Measured on clean main on an AMD EPYC (AVX2)
+against this baseline: q, p, Δq and the error metrics differ by at most 2e-14 (rad, m), the
+torques by 5e-10 of their scale (UR5: 1.6e-8 N·m of 34 N·m), the torque metrics by up to 2e-9
+of theirs (the sign law's total variation). States and errors are held to 1e-12 in their units
+(rad, m, rad/s, s), torques and torque metrics to 1e-7 of their scale (the largest magnitude in
+the baseline; for a share, 1): fifty times what another CPU gives, and far below any change of
+results made on purpose (those moved the metrics by 1e-4 or more).
 """
 
 from __future__ import annotations
@@ -78,15 +88,28 @@ def _cases() -> dict:
     return {**{name: _experiment(path) for name, path in EXPERIMENTS.items()}, "every_path": _every_path()}
 
 
+#: Torques and what is computed from them: amplified by the gains (see the docstring).
+TORQUE_KEYS = {"tau", "final", "rms_torque", "max_torque", "torque_energy", "torque_variation_per_s"}
+#: Shares in [0, 1]: their scale is 1 (a share near 0 is round-off, not a scale).
+SHARE_KEYS = {"torque_hf_fraction", "saturated_fraction"}
+STATE_TOLERANCE, TORQUE_TOLERANCE = 1e-12, 1e-7  # in the quantity's units; of its scale
+
+
 def _close(a, b, where: str) -> None:
     if isinstance(a, dict):
         assert set(a) == set(b), where
         for key in a:
             _close(a[key], b[key], f"{where}.{key}")
-    elif isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
-        np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=1e-9, atol=1e-12, err_msg=where)
-    elif isinstance(a, (int, float)):
-        np.testing.assert_allclose(float(a), float(b), rtol=1e-9, atol=1e-12, err_msg=where)
+    elif isinstance(a, (list, tuple, int, float)) and not isinstance(a, bool):
+        actual, desired = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        key = where.rsplit(".", 1)[-1]
+        if key in TORQUE_KEYS | SHARE_KEYS:
+            finite = desired[np.isfinite(desired)]
+            scale = 1.0 if key in SHARE_KEYS or not finite.size else max(float(np.abs(finite).max()), 1e-300)
+            atol = TORQUE_TOLERANCE * scale
+        else:
+            atol = STATE_TOLERANCE
+        np.testing.assert_allclose(actual, desired, rtol=0.0, atol=atol, err_msg=where)
     else:
         assert a == b, where
 
@@ -97,7 +120,7 @@ def baseline() -> dict:
 
 
 @pytest.mark.parametrize("case", [*EXPERIMENTS, "every_path"])
-def test_results_match_the_baseline_to_1e_9(case, baseline):
+def test_results_match_the_baseline(case, baseline):
     now = _experiment(EXPERIMENTS[case]) if case != "every_path" else _every_path()
     _close(now, baseline[case], case)
 

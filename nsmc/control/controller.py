@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import typing
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
@@ -34,6 +35,13 @@ def gain(default: float | list[float], *, minimum: str = "positive", doc: str = 
     """A per-DOF gain field: scalar or list; ``minimum`` is 'positive' or 'nonnegative'."""
     value = tuple(default) if isinstance(default, list) else default
     return dataclasses.field(default=value, metadata={"gain": minimum, "doc": doc})
+
+
+@functools.cache
+def _type_hints(params_class: type) -> dict[str, Any]:
+    """typing.get_type_hints of a law's Params, once per class (it evaluates every annotation:
+    about a millisecond, paid by every run of a batch otherwise)."""
+    return typing.get_type_hints(params_class)
 
 
 class Controller(abc.ABC):
@@ -80,7 +88,7 @@ class Controller(abc.ABC):
                     f"controller '{cls.name}' has no parameter '{key}'{close_matches(key, fields)}; "
                     f"parameters: {', '.join(fields)}"
                 )
-        hints = typing.get_type_hints(cls.Params)
+        hints = _type_hints(cls.Params)
         values = {}
         for key, value in params.items():
             values[key] = _check_type(cls.name, key, value, hints[key], fields[key])

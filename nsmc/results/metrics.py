@@ -10,6 +10,7 @@ into a run's status.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -38,16 +39,26 @@ def settling_time(t: np.ndarray, error: np.ndarray, tol: float) -> float:
 
 def high_frequency_fraction(signal: np.ndarray, dt: float, cutoff: float) -> np.ndarray:
     """Per column, the share of the (mean-removed, Hann-windowed) power above ``cutoff`` [Hz]."""
-    x = signal - signal.mean(axis=0)
-    x = x * np.hanning(x.shape[0])[:, None]
-    power = np.abs(np.fft.rfft(x, axis=0)) ** 2
-    freqs = np.fft.rfftfreq(x.shape[0], dt)
+    rows = signal.shape[0]
+    x = (signal - signal.mean(axis=0)) * _hann(rows)[:, None]
+    spectrum = np.fft.rfft(x, axis=0)
+    power = spectrum.real**2 + spectrum.imag**2  # |X|², without the square root abs() takes
+    # rfftfreq(rows, dt)[k] = k / (rows·dt) rises with k: the band above the cutoff is a tail
+    first_high = int(np.searchsorted(np.fft.rfftfreq(rows, dt), cutoff, side="right"))
     total = power[1:].sum(axis=0)
-    high = power[freqs > cutoff].sum(axis=0)
+    high = power[first_high:].sum(axis=0)
     return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
 
 
-def saturated_fraction(result: Result, window: np.ndarray) -> np.ndarray:
+@functools.lru_cache(maxsize=8)
+def _hann(rows: int) -> np.ndarray:
+    """np.hanning(rows), made once per length (every run of a batch has the same window)."""
+    window = np.hanning(rows)
+    window.flags.writeable = False
+    return window
+
+
+def saturated_fraction(result: Result, window: slice | np.ndarray) -> np.ndarray:
     """Per joint, the share of the window's steps whose command was at or beyond the torque
     limit in force (``meta["torque_limit"]``, None where a joint has none; zero for runs saved
     before the limit was recorded)."""
@@ -62,9 +73,9 @@ def compute_metrics(result: Result, options: MetricOptions | None = None) -> dic
     """All metrics as plain JSON values (lists are per DOF)."""
     options = options or MetricOptions()
     t, dt = result.t, result.dt
-    window = t >= options.t_start - 1e-12
-    if window.sum() < 2:
-        window = np.ones_like(t, dtype=bool)
+    # t rises: the samples at t ≥ t_a are a tail, taken as a view (no masked copies)
+    start = int(np.searchsorted(t, options.t_start - 1e-12, side="left"))
+    window = slice(start if t.size - start >= 2 else 0, None)
     e_q = np.abs(result.e_q[window])
     cart = result.cartesian_error
     tau = result.tau[window]
