@@ -12,12 +12,13 @@ C(q, v) w is a symmetric bilinear form in (v, w) and polarisation recovers it fr
 one-velocity regressor: with u = (v + w)/2, d = (v − w)/2,
 C(u) u − C(d) d = C(v) w. Hence
 
-    Y(q, v, w, a) = Y(q, u, a) − Y(q, d, 0) + Y(q, 0, 0)
+    Y(q, v, w, a) = Y(q, u, a) − Y₀(q, d, 0)
 
-(three regressor calls, the last one restoring g, which the difference cancels). Chosen over
-building C from ``computeCoriolisMatrix`` column by column because it stays in the
-regressor's own parameter space at the cost of three O(n) passes, with no 10-column
-derivative per body to write by hand. Neither Y knows the joints' armature, damping or
+where Y₀ is the regressor of the same model without gravity (Y₀(q, d, 0) π = C(d) d: the
+difference keeps g once). Two O(n) regressor passes; chosen over building C from
+``computeCoriolisMatrix`` column by column because it stays in the regressor's own parameter
+space, with no 10-column derivative per body to write by hand. (Before, the second pass was
+Y(q, d, 0) with gravity and a third, Y(q, 0, 0), put g back: the same Y, a third more work.) Neither Y knows the joints' armature, damping or
 friction: π is the bodies' inertia only.
 """
 
@@ -66,13 +67,14 @@ class ReferenceRegressor:
     def __init__(self, model: pin.Model) -> None:
         self.model = model
         self.data = model.createData()
+        self.weightless = pin.Model(model)  # the same bodies, gravity zero: Y₀
+        self.weightless.gravity = pin.Motion.Zero()
+        self.weightless_data = self.weightless.createData()
         self.zero = np.zeros(model.nv)
 
     def __call__(self, q: np.ndarray, v: np.ndarray, w: np.ndarray, a: np.ndarray) -> np.ndarray:
-        model, data, zero = self.model, self.data, self.zero
         u, d = 0.5 * (v + w), 0.5 * (v - w)
-        # computeJointTorqueRegressor returns data's own matrix: copy before the next call
-        Y = pin.computeJointTorqueRegressor(model, data, q, u, a).copy()  # H a + C(u) u + g
-        Y -= pin.computeJointTorqueRegressor(model, data, q, d, zero)  # − C(d) d − g
-        Y += pin.computeJointTorqueRegressor(model, data, q, zero, zero)  # + g
+        # computeJointTorqueRegressor returns data's own matrix: copy before it is written again
+        Y = pin.computeJointTorqueRegressor(self.model, self.data, q, u, a).copy()  # H a + C(u) u + g
+        Y -= pin.computeJointTorqueRegressor(self.weightless, self.weightless_data, q, d, self.zero)  # − C(d) d
         return Y

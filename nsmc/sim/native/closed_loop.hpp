@@ -409,8 +409,8 @@ struct SlidingMode : Law {
 
 // controllers/slotine_li.py with nsmc/control/regressor.py's polarised two-velocity regressor
 struct SlotineLi : Law {
-  pinocchio::Model model;
-  pinocchio::Data data;
+  pinocchio::Model model, weightless;  // weightless: the same bodies, gravity zero (Y₀)
+  pinocchio::Data data, weightless_data;
   Eigen::Index n, m;
   Vector lam, kd, Gamma, box_low, box_high, dq, S_r, v_r, a_r, u, d, zero, step_S_r;
   Eigen::MatrixXd Y, step_Y;
@@ -421,6 +421,9 @@ struct SlotineLi : Law {
   SlotineLi(const std::string& text, Spec& s) {
     model.loadFromString(text);
     data = pinocchio::Data(model);
+    weightless = model;
+    weightless.gravity.setZero();
+    weightless_data = pinocchio::Data(weightless);
     n = model.nv;
     m = 10 * (model.njoints - 1);
     lam = vector_of(s, "lam", n);
@@ -457,11 +460,10 @@ struct SlotineLi : Law {
       u[j] = 0.5 * (v[j] + v_r[j]);
       d[j] = 0.5 * (v[j] - v_r[j]);
     }
-    // Y(q, v, w, a) = Y(q, u, a) − Y(q, d, 0) + Y(q, 0, 0)
+    // Y(q, v, w, a) = Y(q, u, a) − Y₀(q, d, 0)
     const Vector qv = q;
     Y = pinocchio::computeJointTorqueRegressor(model, data, qv, u, a_r);
-    Y -= pinocchio::computeJointTorqueRegressor(model, data, qv, d, zero);
-    Y += pinocchio::computeJointTorqueRegressor(model, data, qv, zero, zero);
+    Y -= pinocchio::computeJointTorqueRegressor(weightless, weightless_data, qv, d, zero);
     for (Eigen::Index j = 0; j < n; ++j) {  // τ = Y_r π̂ − K_d S_r
       double out = 0.0;
       for (Eigen::Index i = 0; i < m; ++i) out += Y(j, i) * pi_hat[i];
