@@ -18,8 +18,8 @@ where Y₀ is the regressor of the same model without gravity (Y₀(q, d, 0) π 
 difference keeps g once). Two O(n) regressor passes; chosen over building C from
 ``computeCoriolisMatrix`` column by column because it stays in the regressor's own parameter
 space, with no 10-column derivative per body to write by hand. (Before, the second pass was
-Y(q, d, 0) with gravity and a third, Y(q, 0, 0), put g back: the same Y, a third more work.) Neither Y knows the joints' armature, damping or
-friction: π is the bodies' inertia only.
+Y(q, d, 0) with gravity and a third, Y(q, 0, 0), put g back: the same Y, a third more work.)
+Neither Y knows the joints' armature, damping or friction: π is the bodies' inertia only.
 """
 
 from __future__ import annotations
