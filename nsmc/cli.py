@@ -350,7 +350,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
     complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
 
     from nsmc.control import auto_gains
-    from nsmc.control.gain_rule import STABLE_RHO_T, matched_gains, velocity_loop_rate
+    from nsmc.control.gain_rule import STABLE_RHO_T, joint_inertia, matched_gains, velocity_loop_rate
     from nsmc.control.registry import controller_class
     from nsmc.sim.nominal import nominal_robot
     from nsmc.sim.scenario import per_dof
@@ -403,6 +403,21 @@ def cmd_gains(args: argparse.Namespace) -> int:
                 f"# warning: '{spec.label}': Gamma_j X^2 T > K_d,j on joint(s) {joints} at the run's largest |X| (its first"
                 " sample): the sampled loop is unstable while |X| stays that large (brief excursions survived in the runs"
                 " measured; Gamma sized on the reference alone diverged)"
+            )
+        gains = law.resolve_gains(law.params, robot.n)
+        kappa = auto_gains.coupling(joint_inertia(known, ref.q[0]))
+        loop = auto_gains.sign_loop_gain(gains["ki"], gains["lam"], experiment.dt, kappa)
+        print(
+            f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"
+            f" (kappa = {kappa:.3g}; the sign integral's tanh path is stable below {auto_gains.SIGN_LOOP_MAX})"
+        )
+        over = loop > auto_gains.SIGN_LOOP_MAX * (1 + 1e-5)  # not the rounding of a file written at the bound
+        if over.any():
+            joints = [int(j) + 1 for j in over.nonzero()[0]]
+            print(
+                f"# warning: '{spec.label}': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) {joints}: the"
+                " Adaline's tanh(lambda S_q) path closes a velocity loop too fast for the period (runs diverged or"
+                " saturated from 0.33); lower ki or lam"
             )
     for name in matched_gains(robot, ref.q[0], alpha, omega, names):
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)

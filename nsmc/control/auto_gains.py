@@ -28,6 +28,18 @@ stable (Jury) iff b < a and a < 2 + b/2: the learning rate must satisfy
 Γ_j |X|² T < K_d,j. The rule sets Γ_j = c K_d,j / (T X²) with the safety factor
 c = ``GAMMA_MARGIN`` and X² the largest |X|² the reference produces: along q_d, q̇_d, q̈_d
 and at the first sample, where Ṡ_d = −k S(t₀) is largest (the start offset).
+
+**The sign integral's gain K_i.** The sampled relay alone gives no bound: per joint, with
+s = S_q, z = K_i σ − z* (z* = the residual the sign integral carries) and a = K_d,j T / H_jj,
+s_{k+1} = (1 − a) s_k − a z_k, z_{k+1} = z_k + K_i T sign(s_k) (σ advances after τ_k, eq. 9);
+divided by K_i T it is the same map for every K_i, so its ripple grows as K_i T (the ripple
+rule, ``sign_gain``) and its stability does not depend on K_i. The bound comes from eq. 16's
+continuous stand-in of the relay, −K_i tanh(λ S_q) in q̈_cont: where the Adaline carries
+H q̈_cont (eq. 26) the torque holds −H K_i tanh(λ S_q), near S_q = 0 a second velocity-loop
+gain H_jj K_i,j λ_j beside K_d,j = ω H_jj, coupled through H⁻¹ like it; its sampled rate is
+T λ_max(H⁻¹ diag(K_i λ H_jj)) ≤ max_j K_i,j λ_j T κ, κ = λ_max(H⁻¹ diag H). The rule keeps
+K_i,j λ_j T κ ≤ ``SIGN_LOOP_MAX`` (``sign_gain_bound``), below the ρT headroom (0.9 − 0.5) because
+the Adaline's weights on q̈_cont drift above H_jj (docs/robots.md: measured limits).
 """
 
 from __future__ import annotations
@@ -107,20 +119,38 @@ def largest_input(
     return max(along, float(first @ first))
 
 
-#: K_i: the sign integral's gain trades accuracy against ripple: σ moves by ±T each period, so
-#: τ_j steps by K_d,j K_i,j T. The rule sizes that step to a share of the joint's own torque
-#: variation along the reference, K_d,j K_i,j T = RIPPLE_SHARE × std(τ_ref,j), so that the
-#: ripple's share of the torque's power stays alike on every joint of every arm (docs/robots.md:
-#: measured on planar2, the UR5 and the Panda), within [SIGN_GAIN_MIN, SIGN_GAIN_MAX] [1/s].
+#: K_i, the ripple side: σ moves by ±T each period, so τ_j steps by K_d,j K_i,j T. The rule
+#: sizes that step to a share of the joint's own torque variation along the reference,
+#: K_d,j K_i,j T = RIPPLE_SHARE × std(τ_ref,j), so that the ripple's share of the torque's power
+#: stays alike on every joint of every arm (docs/robots.md: measured on planar2, the UR5 and the
+#: Panda), at least SIGN_GAIN_MIN [1/s].
 RIPPLE_SHARE = 0.01
-SIGN_GAIN_MIN, SIGN_GAIN_MAX = 0.003, 0.1
+SIGN_GAIN_MIN = 0.003
+#: K_i, the stability side (module docstring, "The sign integral's gain"): the largest K_i,j λ_j T κ, the
+#: sampled loop gain of the relay's continuous stand-in K_i tanh(λ S_q) (eq. 16) through the
+#: Adaline; runs diverged or saturated from 0.33 (double pendulum) to 0.5 (planar2, UR5, Panda).
+SIGN_LOOP_MAX = 0.25
 
 
-def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float) -> np.ndarray:
-    """K_i per joint from the ripple rule above; τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model."""
+def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> np.ndarray:
+    """K_i,j λ_j T κ per joint: the sampled rate of the tanh path of q̈_cont (eq. 16), coupled
+    like the velocity loop (κ = λ_max(H⁻¹ diag H)); stable below SIGN_LOOP_MAX."""
+    return np.asarray(ki) * np.asarray(lam) * dt * kappa
+
+
+def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray = 50.0) -> np.ndarray:
+    """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
+    at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0))."""
     stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
     tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
-    return np.clip(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN, SIGN_GAIN_MAX)
+    ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
+    return np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt))
+
+
+def sign_gain_bound(robot: Robot, q: np.ndarray, lam: float | np.ndarray, dt: float) -> np.ndarray:
+    """The largest K_i,j [1/s] with K_i,j λ_j T κ ≤ SIGN_LOOP_MAX at configuration q."""
+    kappa = coupling(joint_inertia(robot, q))
+    return SIGN_LOOP_MAX / (np.broadcast_to(np.asarray(lam, dtype=float), (robot.n,)) * dt * kappa)
 
 
 def resolve(
@@ -137,7 +167,7 @@ def resolve(
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
     (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
-    joints, and for the NSMC K_i and Γ_j from the bound above.
+    joints, and for the NSMC K_i (ripple rule, at most its stability bound) and Γ_j (its bound).
 
     Args:
         q_d, v_d, a_d: the reference's samples (rows: time); q0, v0: the start state; dt: T [s].
@@ -168,7 +198,8 @@ def resolve(
         law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
         kd = law.resolve_gains(law.params, robot.n)["kd"]  # the K_d it runs with (given, scaled)
         if "ki" not in given:
-            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt)
+            lam = law.resolve_gains(law.params, robot.n)["lam"]
+            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam)
         if "gamma" not in given:
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
