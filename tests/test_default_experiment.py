@@ -85,10 +85,60 @@ def test_the_sign_gain_sizes_each_joints_ripple_to_a_share_of_its_reference_torq
         ki = auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3)
         tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(ref.q, ref.v, ref.a)])
         share = kd * ki * 1e-3 / tau.std(axis=0)
-        inside = (ki > auto_gains.SIGN_GAIN_MIN) & (ki < auto_gains.SIGN_GAIN_MAX)
+        bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
+        inside = (ki > auto_gains.SIGN_GAIN_MIN) & (ki < bound)
         assert share[inside] == pytest.approx(auto_gains.RIPPLE_SHARE, rel=0.02)  # τ_ref sampled sparsely by the rule
         assert {int(j) for j in np.flatnonzero(ki == auto_gains.SIGN_GAIN_MIN)} >= clipped_low
         assert inside.any() or clipped_low
+
+
+def _double_pendulum_nsmc(tmp_path, **params):
+    """The NSMC of the double pendulum's default experiment (12 s), with ``params`` changed."""
+    doc = dx.build_doc("double_pendulum")
+    doc["controllers"] = [{**doc["controllers"][0], **params}]
+    path = tmp_path / "dp.toml"
+    path.write_text(dx.to_toml(doc))
+    (run,) = run_experiment(load_experiment(path))
+    return run_status(run.metrics, run.error), doc["controllers"][0]
+
+
+def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_divergence(tmp_path):
+    """The revolute double pendulum (κ = 18.4): its ripple rule asks K_i = 0.56/0.85, which
+    diverged (K_i λ T κ = 0.52/0.78); the rule stops at the bound and tracks. The same K_i with
+    λ lowered to the bound's K_i λ runs ok: the bound is on the tanh path's K_i λ, not on the
+    relay's step K_i T (docs/robots.md, "K_i")."""
+    robot = nsmc.load_robot("double_pendulum")
+    experiment = parse_experiment(dx.build_doc("double_pendulum"), tmp_path / "x.toml")  # 12 s: the rule's std(τ_ref)
+    ref = experiment.reference()
+    kd = np.asarray(experiment.controllers[0].params["kd"])
+    bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
+    kappa = auto_gains.coupling(joint_inertia(robot, ref.q[0]))
+    np.testing.assert_allclose(auto_gains.sign_loop_gain(bound, 50.0, 1e-3, kappa), auto_gains.SIGN_LOOP_MAX)
+    np.testing.assert_allclose(auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3), bound)  # the bound binds
+    status, entry = _double_pendulum_nsmc(tmp_path)
+    assert status == "ok" and entry["ki"] == pytest.approx(bound[0], rel=1e-5)
+    ripple = [0.56, 0.85]
+    assert min(auto_gains.sign_loop_gain(np.array(ripple), 50.0, 1e-3, kappa)) > 2 * auto_gains.SIGN_LOOP_MAX
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple)[0] == "diverged"
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
+
+
+def test_nsmc_gains_warns_when_a_given_ki_is_over_its_bound(tmp_path):
+    doc = dx.build_doc("double_pendulum")  # 12 s: where the rule's K_i is the bound on both joints
+    doc["controllers"] = [{**doc["controllers"][0], "label": "over", "ki": 0.56}, {**doc["controllers"][0], "label": "rule"}]
+    path = tmp_path / "dp.toml"
+    path.write_text(dx.to_toml(doc))
+    done = subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", "gains", str(path), "--controllers", "neuro_sliding_mode"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "# 'over': K_i,j lambda_j T kappa = [0.516, 0.516]" in done.stdout
+    assert f"warning: 'over': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) [1, 2]" in done.stdout
+    assert "# 'rule': K_i,j lambda_j T kappa = [0.25, 0.25]" in done.stdout and "warning: 'rule'" not in done.stdout
+    block = tomllib.loads(done.stdout.split("[[controllers]]", 1)[1].join(["", ""]).replace("#", "# "))
+    assert block["ki"] == pytest.approx([float(f"{doc['controllers'][1]['ki']:.6g}")] * 2)  # what gains = "auto" runs
 
 
 def test_the_planar_arm_gets_a_circle_through_its_end_effector_and_the_file_runs_what_was_run(tmp_path):
