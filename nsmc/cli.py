@@ -409,7 +409,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
         loop = auto_gains.sign_loop_gain(gains["ki"], gains["lam"], experiment.dt, kappa)
         print(
             f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"
-            f" (kappa = {kappa:.3g}; the sign integral's tanh path is stable below {auto_gains.SIGN_LOOP_MAX})"
+            f" (kappa = {kappa:.3g}; the sign integral's tanh path: the rule keeps it <= {auto_gains.SIGN_LOOP_MAX})"
         )
         over = loop > auto_gains.SIGN_LOOP_MAX * (1 + 1e-5)  # not the rounding of a file written at the bound
         if over.any():
@@ -417,7 +417,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
             print(
                 f"# warning: '{spec.label}': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) {joints}: the"
                 " Adaline's tanh(lambda S_q) path closes a velocity loop too fast for the period (runs diverged or"
-                " saturated from 0.33); lower ki or lam"
+                " saturated from 0.30); lower ki or lam"
             )
     for name in matched_gains(robot, ref.q[0], alpha, omega, names):
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)

@@ -82,7 +82,7 @@ def test_the_sign_gain_sizes_each_joints_ripple_to_a_share_of_its_reference_torq
         experiment = parse_experiment(dx.build_doc(urdf, duration=1.0), tmp_path / "x.toml")
         robot, ref = experiment.robot, experiment.reference()
         kd = np.linspace(5.0, 50.0, robot.n)
-        ki = auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3)
+        ki = auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3, 50.0)
         tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(ref.q, ref.v, ref.a)])
         share = kd * ki * 1e-3 / tau.std(axis=0)
         bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
@@ -114,7 +114,7 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
     kappa = auto_gains.coupling(joint_inertia(robot, ref.q[0]))
     np.testing.assert_allclose(auto_gains.sign_loop_gain(bound, 50.0, 1e-3, kappa), auto_gains.SIGN_LOOP_MAX)
-    np.testing.assert_allclose(auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3), bound)  # the bound binds
+    np.testing.assert_allclose(auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3, 50.0), bound)  # the bound binds
     status, entry = _double_pendulum_nsmc(tmp_path)
     assert status == "ok" and entry["ki"] == pytest.approx(bound[0], rel=1e-5)
     ripple = [0.56, 0.85]

@@ -128,17 +128,17 @@ RIPPLE_SHARE = 0.01
 SIGN_GAIN_MIN = 0.003
 #: K_i, the stability side (module docstring, "The sign integral's gain"): the largest K_i,j λ_j T κ, the
 #: sampled loop gain of the relay's continuous stand-in K_i tanh(λ S_q) (eq. 16) through the
-#: Adaline; runs diverged or saturated from 0.33 (double pendulum) to 0.5 (planar2, UR5, Panda).
+#: Adaline; runs diverged or saturated from 0.30 (double pendulum, 120 s) to 0.5 (planar2, UR5, Panda).
 SIGN_LOOP_MAX = 0.25
 
 
 def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> np.ndarray:
     """K_i,j λ_j T κ per joint: the sampled rate of the tanh path of q̈_cont (eq. 16), coupled
-    like the velocity loop (κ = λ_max(H⁻¹ diag H)); stable below SIGN_LOOP_MAX."""
+    like the velocity loop (κ = λ_max(H⁻¹ diag H)); the rule keeps it ≤ SIGN_LOOP_MAX."""
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
-def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray = 50.0) -> np.ndarray:
+def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
     at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0))."""
     stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
