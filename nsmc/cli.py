@@ -297,6 +297,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(args)
 
 
+def _dask_options(args: argparse.Namespace) -> str | None:
+    """``nsmc tune``'s --workers, --scheduler, --dashboard and --engine checked before anything runs
+    (as ``nsmc sweep`` checks its own): the dashboard address, or None for none."""
+    from nsmc.studies.sweep.addresses import check_dashboard, check_scheduler
+
+    if args.workers is not None and args.workers < 1:
+        raise NsmcError(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler:
+        check_scheduler(args.scheduler)
+    if args.engine is not None:
+        from nsmc.sim.simulator import SimOptions
+        from nsmc.studies.batch import with_engine
+
+        with_engine(SimOptions(), args.engine)
+    return None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
+
+
 def cmd_tune(args: argparse.Namespace) -> int:
     """``nsmc tune FILE``: every law's gains searched with the same budget (nsmc.studies.tune)."""
     import importlib.util
@@ -309,6 +326,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
     folder = tune.output
+    dashboard = _dask_options(args)
     if not args.out:
         check_inside(folder, args.allow_outside, str(tune.path))
     with claim(folder):
@@ -332,7 +350,17 @@ def cmd_tune(args: argparse.Namespace) -> int:
                 print(f"  {label}: {total} trials ({time.perf_counter() - wall:.1f} s)", file=sys.stderr, flush=True)
 
         try:
-            results = tuning.run_tune(tune, folder, progress)
+            if args.scheduler or args.workers is not None:
+                from nsmc.studies.sweep.run import dask_client
+
+                with dask_client(args.scheduler, args.workers, dashboard) as client:
+                    workers = len(client.scheduler_info().get("workers", {}))
+                    print(f"dask: {args.scheduler or 'local cluster on 127.0.0.1'}, {workers} worker(s); the laws side by side")
+                    sys.stdout.flush()
+                    evaluate = tuning.dask_evaluator(client, tune, args.engine)
+                    results = tuning.run_tune(tune, folder, progress, evaluate, side_by_side=True)
+            else:
+                results = tuning.run_tune(tune, folder, progress, tuning.engine_evaluator(args.engine))
         except KeyboardInterrupt:
             print(
                 f"\nnsmc: interrupted; the finished trials are kept in {folder / tuning.STUDY_FILE}: the same command resumes",
@@ -579,6 +607,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--scheduler", help="run the trials' batches on an existing Dask scheduler, tcp://HOST:PORT (the laws side by side)"
+    )
+    p.add_argument("--workers", type=int, help="run them on a local Dask cluster of this many worker processes")
+    p.add_argument(
+        "--dashboard", default="127.0.0.1:8787", help="local cluster dashboard address (default 127.0.0.1:8787; 'none': off)"
+    )
+    p.add_argument(
+        "--dashboard-public",
+        action="store_true",
+        help="let --dashboard bind an address other than loopback (others can reach it)",
+    )
+    p.add_argument("--engine", help="the closed loop of every run: auto, python or compiled (default: the file's [simulation])")
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")

@@ -181,6 +181,21 @@ def test_an_interrupted_tune_resumes_to_the_budget_and_the_same_result(small_tun
     assert (out / "tuned.toml").read_text() == (uninterrupted / "tuned.toml").read_text()
 
 
+def test_a_tune_on_a_dask_cluster_gives_the_same_gains_and_tables(small_tune, tmp_path, capsys):
+    """--workers: each trial's batch is a task on a local cluster, the laws side by side; every
+    law's trials stay in order, so the study, the best gains and the tables are the ones of the
+    in-process tune."""
+    path, here = small_tune
+    out = tmp_path / "dask"
+    assert main(["tune", str(path), "--out", str(out), "--quiet", "--workers", "1", "--dashboard", "none"]) == 0
+    assert "dask: local cluster on 127.0.0.1, 1 worker(s)" in capsys.readouterr().out
+    assert (out / "tuned.toml").read_text() == (here / "tuned.toml").read_text()
+    timing = {"wall_s", "cpu_s"}
+    strip = [{k: v for k, v in row.items() if k not in timing} for row in _csv(here / "trials.csv")]
+    assert [{k: v for k, v in row.items() if k not in timing} for row in _csv(out / "trials.csv")] == strip
+    assert (out / "tune.md").read_text() == (here / "tune.md").read_text()
+
+
 def test_a_smaller_budget_on_a_stored_study_reports_its_first_trials(small_tune, tmp_path):
     path, out = small_tune
     copy = tmp_path / "copy"
@@ -336,7 +351,14 @@ def test_a_law_without_a_gain_rule_is_refused_naming_its_entry(tmp_path, monkeyp
 
 
 @pytest.mark.parametrize(
-    "argv, fragment", [(["--trials", "0"], "--trials must be between 1 and"), (["--seed", "-1"], "--seed must be between 0 and")]
+    "argv, fragment",
+    [
+        (["--trials", "0"], "--trials must be between 1 and"),
+        (["--seed", "-1"], "--seed must be between 0 and"),
+        (["--workers", "0"], "--workers must be at least 1"),
+        (["--engine", "fast"], "engine"),
+        (["--scheduler", "tcp://example.com:8786"], "example.com"),
+    ],
 )
 def test_bad_options_are_one_line_naming_the_option(tmp_path, capsys, argv, fragment):
     path = _write(tmp_path)

@@ -30,26 +30,31 @@ matched and tuned, on the tuning and the held-out draws, with statuses), ``runs.
 tuned gains on every draw, the metrics table's columns), ``trials.csv``, ``convergence.png``
 and ``meta.json`` (wall and CPU time, trial counts).
 
-Every run goes through :func:`_evaluate`, the one place a run is executed.
+Every run goes through an ``evaluate``: :func:`_evaluate` (a batch on this machine's cores) or,
+with ``--scheduler``/``--workers``, :func:`dask_evaluator` (each trial's batch a task on a Dask
+cluster, the laws' studies side by side).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import json
 import math
 import shutil
+import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from nsmc.control.auto_gains import resolve
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
-from nsmc.sim.nominal import nominal_robot
+from nsmc.sim.nominal import URDF, nominal_robot
 from nsmc.sim.reference import Reference
 from nsmc.studies.experiment import (
     ControllerSpec,
@@ -79,6 +84,8 @@ SETTINGS_FILE = "tune.json"
 TUNED_FILE = "tuned.toml"
 MAX_TRIALS = 100_000
 MAX_DRAWS = 100
+#: Per thread: the stop event of the side-by-side studies it runs in (``_side_by_side``)
+_STOP = threading.local()
 
 
 @dataclasses.dataclass
@@ -294,13 +301,22 @@ def _draws(entries: Any, key: str, base: Mapping[str, Any], path: Path, held_out
 
 @dataclasses.dataclass(frozen=True)
 class RunCase:
-    """One run: a draw's experiment with one controller entry (explicit gains)."""
+    """One run: a draw's experiment with one controller entry (explicit gains); ``scenario`` is
+    the draw's merged [scenario] document, from which a Dask worker parses the same experiment."""
 
     experiment: Experiment
     controller: ControllerSpec
+    scenario: Mapping[str, Any]
 
 
-def _evaluate(cases: Sequence[RunCase], reference: Reference) -> list[tuple[str, dict | None, str | None]]:
+def cases(draws: Sequence[Draw], controller: ControllerSpec) -> list[RunCase]:
+    """One RunCase per draw, all with ``controller``."""
+    return [RunCase(d.experiment, controller, d.scenario) for d in draws]
+
+
+def _evaluate(
+    cases: Sequence[RunCase], reference: Reference, engine: str | None = None
+) -> list[tuple[str, dict | None, str | None]]:
     """(status, metrics, error text) of every case, in order: the one place the tune runs anything.
 
     The cases run as one batch (``nsmc.studies.batch``: on every core, the compiled loop where
@@ -313,8 +329,58 @@ def _evaluate(cases: Sequence[RunCase], reference: Reference) -> list[tuple[str,
     def spec_of(case: RunCase):
         return lambda: experiment_specs(dataclasses.replace(case.experiment, controllers=[case.controller]), reference)[0]
 
-    outcomes = run_batch([spec_of(case) for case in cases])
+    outcomes = run_batch([spec_of(case) for case in cases], engine=engine)
     return [("diverged" if o.status == REFUSED else o.status, o.metrics, o.error or None) for o in outcomes]
+
+
+def engine_evaluator(engine: str | None) -> Callable:
+    """:func:`_evaluate` with every run on ``engine`` (None: the file's own [simulation])."""
+    if engine is None:
+        return lambda batch, reference: _evaluate(batch, reference)  # looked up at call time (tests replace it)
+    return lambda batch, reference: _evaluate(batch, reference, engine)
+
+
+def absolute_paths(doc: Mapping[str, Any], path: Path) -> dict[str, Any]:
+    """``doc`` with the [robot] paths the file gave relative to its folder made absolute (the
+    document is parsed elsewhere: tuned.toml in the results folder, a Dask worker)."""
+    robot = dict(doc.get("robot", {}))
+    name = robot.get("name", "")
+    if isinstance(name, str) and name.endswith(".urdf") and not Path(name).is_absolute():
+        robot["name"] = str((path.parent / name).resolve())
+    if isinstance(robot.get("package_dirs"), list):
+        robot["package_dirs"] = [str((path.parent / d).resolve()) for d in robot["package_dirs"]]
+    return {**doc, "robot": robot}
+
+
+def controller_entry(spec: ControllerSpec) -> dict[str, Any]:
+    """The [[controllers]] entry of a spec with explicit gains, as a TOML table."""
+    entry: dict[str, Any] = {"name": spec.name, "label": spec.label}
+    if spec.nominal != URDF:
+        entry["nominal"] = spec.nominal
+    return {**entry, **spec.params}
+
+
+def case_document(tune: Tune, case: RunCase) -> dict[str, Any]:
+    """One case as an experiment document: the file without its [tune], the case's scenario,
+    its one controller."""
+    doc = {k: v for k, v in tune.doc.items() if k not in ("tune", "scenario", "output", "controllers", "cases")}
+    return {**absolute_paths(doc, tune.path), "scenario": dict(case.scenario), "controllers": [controller_entry(case.controller)]}
+
+
+def dask_evaluator(client: Any, tune: Tune, engine: str | None = None) -> Callable:
+    """An ``evaluate`` that runs each call's cases as one batch on a Dask worker (``nsmc sweep``'s
+    ``run_points``: the worker parses the documents, loads the robot once per batch and keeps
+    the reference in its cache), giving what :func:`_evaluate` gives."""
+    from nsmc.studies.batch import REFUSED
+    from nsmc.studies.sweep.run import run_points
+
+    def evaluate(batch: Sequence[RunCase], reference: Reference) -> list[tuple[str, dict | None, str | None]]:
+        del reference  # the worker solves it from the document (once per process: the same samples)
+        tasks = [{"doc": case_document(tune, c), "path": str(tune.path), "hash": str(i)} for i, c in enumerate(batch)]
+        rows = client.submit(run_points, tasks, 1, None, engine, pure=False).result()
+        return [("diverged" if r["status"] == REFUSED else r["status"], r["metrics"], r["error"] or None) for r in rows]
+
+    return evaluate
 
 
 def objective_value(metrics: Mapping | None, objective: str) -> float:
@@ -389,12 +455,15 @@ def tune_law(
     if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
         study.enqueue_trial(dict.fromkeys(law.names, 1.0))  # trial 0: the matched gains
     while done < tune.trials:
+        stop = getattr(_STOP, "flag", None)
+        if stop is not None and stop.is_set():  # another law's study failed or was interrupted
+            raise KeyboardInterrupt
         study.sampler = _sampler(tune, done)
         trial = study.ask()
         multipliers = {name: trial.suggest_float(name, tune.low, tune.high, log=True) for name in law.names}
         wall, cpu = time.perf_counter(), time.process_time()
         try:
-            outcomes = evaluate([RunCase(d.experiment, law.at(multipliers)) for d in tune.draws], tune.reference)
+            outcomes = evaluate(cases(tune.draws, law.at(multipliers)), tune.reference)
         except BaseException:
             study.tell(trial, state=TrialState.FAIL)  # not counted: the next run does it again
             raise
@@ -409,6 +478,26 @@ def tune_law(
         done += 1
         if progress:
             progress(law.spec.label, done, tune.trials)
+
+
+def _side_by_side(jobs: Sequence[Callable[[], None]]) -> None:
+    """Run ``jobs`` in threads of their own; the first error (Ctrl-C included) is raised once
+    every job has stopped, each at the end of its current trial (a stopped study keeps its
+    finished trials: the same command resumes)."""
+    stop = threading.Event()
+
+    def until_stopped(job: Callable[[], None]) -> None:
+        _STOP.flag = stop  # tune_law reads it between trials
+        job()
+
+    with ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="nsmc-tune") as pool:
+        futures = [pool.submit(until_stopped, job) for job in jobs]
+        try:
+            for future in futures:
+                future.result()
+        except BaseException:
+            stop.set()
+            raise
 
 
 def trials_time(trials: Sequence, key: str = "wall_s") -> float:
@@ -433,43 +522,52 @@ def run_tune(
     folder: Path,
     progress: Callable[[str, int, int], None] | None = None,
     evaluate: Callable | None = None,
+    side_by_side: bool = False,
 ) -> dict[str, Any]:
     """Tune every law into ``folder`` (the study is created or resumed there), then evaluate the
     matched and the best gains on every draw. Returns what ``write_outputs`` writes.
 
-    ``evaluate`` (default :func:`_evaluate`, looked up at call time) runs a list of RunCase."""
+    ``evaluate`` (default :func:`_evaluate`, looked up at call time) runs a list of RunCase.
+    ``side_by_side``: the laws' studies run at once, one thread each (for an ``evaluate`` that
+    runs elsewhere, ``dask_evaluator``: a trial waits on its batch, the cluster runs every law's).
+    Each law's trials stay in order, so the result is the same either way."""
     evaluate = evaluate or _evaluate
     optuna = _optuna()
     storage = open_storage(folder)
     wall, cpu = time.perf_counter(), time.process_time()
-    studies = {}
-    for law in tune.laws:
-        study = optuna.create_study(storage=storage, study_name=law.spec.label, direction="minimize", load_if_exists=True)
-        tune_law(study, law, tune, progress, evaluate)
-        studies[law.spec.label] = study
+    studies = {
+        law.spec.label: optuna.create_study(storage=storage, study_name=law.spec.label, direction="minimize", load_if_exists=True)
+        for law in tune.laws
+    }
+    if side_by_side and len(tune.laws) > 1:
+        _side_by_side([functools.partial(tune_law, studies[law.spec.label], law, tune, progress, evaluate) for law in tune.laws])
+    else:
+        for law in tune.laws:
+            tune_law(studies[law.spec.label], law, tune, progress, evaluate)
     tuned_s = time.perf_counter() - wall
     every = tune.draws + tune.held_out
-    summary = []
-    for law in tune.laws:
-        study = studies[law.spec.label]
-        trials = _complete(study)[: tune.trials]  # a smaller --trials than a stored study has: its first ones
+
+    def judged(law: Law) -> dict[str, Any]:
+        """The law's matched and best gains on every draw."""
+        trials = _complete(studies[law.spec.label])[: tune.trials]  # a smaller --trials than a stored study has: its first ones
         best = best_trial(trials)
         matched = dict.fromkeys(law.names, 1.0)
         chosen = multipliers_of(best, law)
-        outcomes = evaluate(
-            [RunCase(d.experiment, law.at(matched)) for d in every] + [RunCase(d.experiment, law.at(chosen)) for d in every],
-            tune.reference,
-        )
-        summary.append(
-            {
-                "law": law,
-                "best": best,
-                "multipliers": chosen,
-                "matched_outcomes": outcomes[: len(every)],
-                "tuned_outcomes": outcomes[len(every) :],
-                "trials": trials,
-            }
-        )
+        outcomes = evaluate(cases(every, law.at(matched)) + cases(every, law.at(chosen)), tune.reference)
+        return {
+            "law": law,
+            "best": best,
+            "multipliers": chosen,
+            "matched_outcomes": outcomes[: len(every)],
+            "tuned_outcomes": outcomes[len(every) :],
+            "trials": trials,
+        }
+
+    if side_by_side and len(tune.laws) > 1:
+        with ThreadPoolExecutor(max_workers=len(tune.laws), thread_name_prefix="nsmc-tune") as pool:
+            summary = list(pool.map(judged, tune.laws))
+    else:
+        summary = [judged(law) for law in tune.laws]
     return {
         "summary": summary,
         "tuning_wall_s": tuned_s,

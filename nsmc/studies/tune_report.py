@@ -26,7 +26,9 @@ from nsmc.studies.tune import (
     TUNED_FILE,
     Draw,
     Tune,
+    absolute_paths,
     aggregate_value,
+    controller_entry,
     objective_value,
     trials_time,
 )
@@ -50,22 +52,9 @@ def _toml_key(key: str) -> str:
     return key if key.replace("_", "").replace("-", "").isalnum() and key.isascii() else json.dumps(key)
 
 
-def _absolute_paths(doc: dict[str, Any], path: Path) -> dict[str, Any]:
-    """The [robot] paths the file gave relative to its folder, made absolute (tuned.toml lives elsewhere)."""
-    robot = dict(doc.get("robot", {}))
-    name = robot.get("name", "")
-    if isinstance(name, str) and name.endswith(".urdf") and not Path(name).is_absolute():
-        robot["name"] = str((path.parent / name).resolve())
-    if isinstance(robot.get("package_dirs"), list):
-        robot["package_dirs"] = [str((path.parent / d).resolve()) for d in robot["package_dirs"]]
-    return {**doc, "robot": robot}
-
-
 def tuned_toml(tune: Tune, results: dict[str, Any]) -> str:
     """The best gains as a ready experiment file: one [[cases]] per draw, explicit gains."""
-    doc = _absolute_paths(
-        {k: v for k, v in tune.doc.items() if k not in ("tune", "scenario", "output", "controllers")}, tune.path
-    )
+    doc = absolute_paths({k: v for k, v in tune.doc.items() if k not in ("tune", "scenario", "output", "controllers")}, tune.path)
     name = f"{tune.base.name}_tuned"
     lines = [
         f"# Written by nsmc tune {tune.path.name}: the best gains of every law ({tune.trials} trials each, seed {tune.seed},",
@@ -89,11 +78,7 @@ def tuned_toml(tune: Tune, results: dict[str, Any]) -> str:
         law, chosen = item["law"], item["multipliers"]
         spec = law.at(chosen)
         lines += ["", "[[controllers]]", f"# x {', '.join(f'{k} {v:.4g}' for k, v in chosen.items())} of the matched gains"]
-        entry: dict[str, Any] = {"name": spec.name, "label": spec.label}
-        if spec.nominal != "exact":
-            entry["nominal"] = spec.nominal
-        entry.update(spec.params)
-        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in entry.items()]
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in controller_entry(spec).items()]
     return "\n".join(lines) + "\n"
 
 
