@@ -44,6 +44,11 @@ from nsmc.sim.joint_losses import FRICTION_SMOOTHING, joint_losses
 from nsmc.sim.scenario import Scenario
 
 INTEGRATORS = ("rk4", "euler", "rosenbrock")
+#: The ABA's frame convention, in this plant and the C++ one alike: WORLD (Pinocchio 2's
+#: algorithm) takes 7 % (planar2) to 17 % (UR5, Panda) fewer instructions per call than
+#: Pinocchio's default LOCAL in the wheel's build; the two agree to rounding (≤ 3e-13 of
+#: |q̈| on the dev arms and the Kinova). docs/speed.md, "The plant's ABA".
+ABA_CONVENTION = pin.Convention.WORLD
 #: What ``SimOptions.integrator`` accepts: an integrator, or "auto" (``choose_integration``).
 CHOICES = ("auto", *INTEGRATORS)
 #: RK4's stability limit on the negative real axis: |1 + z + z²/2 + z³/6 + z⁴/24| ≤ 1 for
@@ -133,10 +138,10 @@ class Plant:
         a model, so it gets a copy of the current one (the robot's own stays as it is)."""
         self.forward: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
         if self.lossless:
-            self.forward = functools.partial(pin.aba, self.model, self.data)
+            self.forward = functools.partial(pin.aba, self.model, self.data, convention=ABA_CONVENTION)
         else:  # acceleration's sum, over its values and not self (a bound method kept on self is a cycle)
             model, data, damping, friction, v_s = self.model, self.data, self.damping, self.friction, self.v_smooth
-            self.forward = lambda q, v, tau: pin.aba(model, data, q, v, tau - joint_losses(damping, friction, v, v_s))
+            self.forward = lambda q, v, tau: pin.aba(model, data, q, v, tau - joint_losses(damping, friction, v, v_s), ABA_CONVENTION)
         self.implicit_model = pin.Model(self.model)
         self.armature = self.model.armature.copy()
 
@@ -150,7 +155,7 @@ class Plant:
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g) (``forward`` skips the losses
         when the robot has none)."""
-        return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth))
+        return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth), ABA_CONVENTION)
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q, q̇) by h [s] with τ held (RK4 stages on the manifold: q ⊕ h·q̇)."""
@@ -198,12 +203,12 @@ class Plant:
             losses = damping * v + friction * t
             jac = damping + slope * (1.0 - t * t)
         model.armature = self.armature + gh * jac
-        k1_v = aba(model, data, q, v, tau - losses)
+        k1_v = aba(model, data, q, v, tau - losses, ABA_CONVENTION)
         k1_q = v + gh * k1_v
         v2 = v + h * k1_v
         q2 = integrate(model, q, h * k1_q)
         tau2 = tau - joint_losses(damping, friction, v2, self.v_smooth) + (2.0 * gh) * (jac * k1_v)
-        k2_v = aba(model, data, q2, v2, tau2) - 2.0 * k1_v
+        k2_v = aba(model, data, q2, v2, tau2, ABA_CONVENTION) - 2.0 * k1_v
         k2_q = v2 - 2.0 * k1_q + gh * k2_v
         q_next = integrate(model, q, h * (1.5 * k1_q + 0.5 * k2_q))
         return q_next, v + h * (1.5 * k1_v + 0.5 * k2_v)

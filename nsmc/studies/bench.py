@@ -48,7 +48,7 @@ from nsmc.results.table import render_csv, render_markdown
 from nsmc.robots.chain import chain_robot
 from nsmc.robots.robot import Robot
 from nsmc.sim import native_build, peers
-from nsmc.sim.plant import INTEGRATORS, NativePlant, Plant, make_plant
+from nsmc.sim.plant import ABA_CONVENTION, INTEGRATORS, NativePlant, Plant, make_plant
 from nsmc.sim.reference import Reference, multisine
 from nsmc.sim.scenario import Scenario
 from nsmc.sim.simulator import SimOptions, simulate
@@ -275,7 +275,7 @@ def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: Any) -
         tic = time.process_time()
         for k in range(steps):
             for _ in range(calls):
-                aba(model, data, q[k], v[k], tau[k])
+                aba(model, data, q[k], v[k], tau[k], ABA_CONVENTION)
         return (time.process_time() - tic) / steps * 1e6
     import mujoco  # the MuJoCo plant: mj_step alone, substeps times per control step
 

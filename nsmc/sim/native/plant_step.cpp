@@ -5,8 +5,8 @@
 // It is the same arithmetic, not an approximation of it: the same RK4 (and ROS2, Euler) stages
 // on the manifold (q ⊕ h·q̇ by pinocchio::integrate, or q + h·q̇ where every joint is a vector
 // space: the same bits), the same pinocchio::aba (the instantiation
-// compiled into the Pinocchio wheel's libpinocchio_default, LOCAL convention, which is what
-// pin.aba calls), and every vector operation in the order numpy does it, each rounded once
+// compiled into the Pinocchio wheel's libpinocchio_default, WORLD convention, as the Python
+// plant calls pin.aba: nsmc.sim.plant.ABA_CONVENTION), and every vector operation in the order numpy does it, each rounded once
 // (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two steps
 // bit for bit.
 #define PY_SSIZE_T_CLEAN
@@ -29,6 +29,9 @@ namespace {
 
 using Vector = Eigen::VectorXd;
 using ConstRef = Eigen::Ref<const Vector>;
+
+// nsmc.sim.plant.ABA_CONVENTION: the world-frame ABA, fewer instructions than LOCAL in this build
+constexpr pinocchio::Convention kAbaConvention = pinocchio::Convention::WORLD;
 
 enum class Integrator { rk4, euler, rosenbrock };
 
@@ -98,7 +101,7 @@ struct Stepper {
     }
     model.armature = armature + gh * jac;
     tau_net = tau - losses;
-    pinocchio::aba(model, data, ConstRef(q), ConstRef(v), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+    pinocchio::aba(model, data, ConstRef(q), ConstRef(v), ConstRef(tau_net), kAbaConvention);
     a1 = data.ddq;         // k1_v
     a3 = v + gh * a1;      // k1_q
     v2 = v + h * a1;
@@ -107,7 +110,7 @@ struct Stepper {
     joint_losses(v2);
     tau_net = tau - losses;
     tau_net = tau_net + (2.0 * gh) * jac.cwiseProduct(a1);
-    pinocchio::aba(model, data, ConstRef(q_stage), ConstRef(v2), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+    pinocchio::aba(model, data, ConstRef(q_stage), ConstRef(v2), ConstRef(tau_net), kAbaConvention);
     a2 = data.ddq - 2.0 * a1;  // k2_v
     a4 = v2 - 2.0 * a3;        // k2_q, in numpy's order: (v2 − 2 k1_q) + γh k2_v
     a4 = a4 + gh * a2;
@@ -121,11 +124,11 @@ struct Stepper {
   // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and nsmc.sim.joint_losses)
   void accelerate(const Vector& q_, const Vector& v_, Vector& a) {
     if (lossless) {
-      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau), pinocchio::Convention::LOCAL);
+      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau), kAbaConvention);
     } else {
       joint_losses(v_);
       tau_net = tau - losses;
-      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau_net), pinocchio::Convention::LOCAL);
+      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau_net), kAbaConvention);
     }
     a = data.ddq;
   }
@@ -301,7 +304,7 @@ PyObject* stepper_aba_loop(StepperObject* self, PyObject* args) {
         s.v = Eigen::Map<const Vector>(v + k * s.model.nv, s.model.nv);
         s.tau = Eigen::Map<const Vector>(tau + k * s.model.nv, s.model.nv);
         for (long i = 0; i < calls; ++i)
-          pinocchio::aba(s.model, s.data, ConstRef(s.q), ConstRef(s.v), ConstRef(s.tau), pinocchio::Convention::LOCAL);
+          pinocchio::aba(s.model, s.data, ConstRef(s.q), ConstRef(s.v), ConstRef(s.tau), kAbaConvention);
       }
       result = Py_None;
       Py_INCREF(result);
