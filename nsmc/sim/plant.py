@@ -141,7 +141,9 @@ class Plant:
             self.forward = functools.partial(pin.aba, self.model, self.data, convention=ABA_CONVENTION)
         else:  # acceleration's sum, over its values and not self (a bound method kept on self is a cycle)
             model, data, damping, friction, v_s = self.model, self.data, self.damping, self.friction, self.v_smooth
-            self.forward = lambda q, v, tau: pin.aba(model, data, q, v, tau - joint_losses(damping, friction, v, v_s), ABA_CONVENTION)
+            self.forward = lambda q, v, tau: pin.aba(
+                model, data, q, v, tau - joint_losses(damping, friction, v, v_s), ABA_CONVENTION
+            )
         self.implicit_model = pin.Model(self.model)
         self.armature = self.model.armature.copy()
 
@@ -155,7 +157,9 @@ class Plant:
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g) (``forward`` skips the losses
         when the robot has none)."""
-        return pin.aba(self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth), ABA_CONVENTION)
+        return pin.aba(
+            self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth), ABA_CONVENTION
+        )
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q, q̇) by h [s] with τ held (RK4 stages on the manifold: q ⊕ h·q̇)."""
