@@ -305,7 +305,7 @@ struct ComputedTorque : Law {
   double t_prev = 0.0;
 
   ComputedTorque(const std::string& text, Spec& s, bool integral_) : integral(integral_) {
-    model.loadFromString(text);
+    model = model_of(text);
     data = pinocchio::Data(model);
     n = model.nv;
     kp = vector_of(s, "kp", n);
@@ -352,7 +352,7 @@ struct PDGravity : Law {
   Vector kp, kv, dq;
 
   PDGravity(const std::string& text, Spec& s) {
-    model.loadFromString(text);
+    model = model_of(text);
     data = pinocchio::Data(model);
     kp = vector_of(s, "kp", model.nv);
     kv = vector_of(s, "kv", model.nv);
@@ -376,7 +376,7 @@ struct SlidingMode : Law {
   bool model_term;
 
   SlidingMode(const std::string& text, Spec& p) {
-    model.loadFromString(text);
+    model = model_of(text);
     data = pinocchio::Data(model);
     const Eigen::Index n = model.nv;
     lam = vector_of(p, "lam", n);
@@ -419,7 +419,7 @@ struct SlotineLi : Law {
   double t_prev = 0.0;
 
   SlotineLi(const std::string& text, Spec& s) {
-    model.loadFromString(text);
+    model = model_of(text);
     data = pinocchio::Data(model);
     weightless = model;
     weightless.gravity.setZero();
@@ -545,8 +545,7 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
                                                                     : Integrator::rk4;
     const double v_smooth = spec.number("v_smooth"), gamma = spec.number("gamma");
     const std::string model_text = spec.text("model");
-    pinocchio::Model probe;
-    probe.loadFromString(model_text);
+    const pinocchio::Model probe = model_of(model_text);
     const Eigen::Index nq = probe.nq, n = probe.nv;
     const double* damping = spec.in("damping", n);
     const double* friction = spec.in("friction", n, true);

@@ -18,7 +18,10 @@
 #include <cmath>
 #include <iterator>
 #include <exception>
+#include <list>
+#include <mutex>
 #include <string>
+#include <utility>
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -35,6 +38,31 @@ constexpr pinocchio::Convention kAbaConvention = pinocchio::Convention::WORLD;
 
 enum class Integrator { rk4, euler, rosenbrock };
 
+// The model a text (pinocchio's serialization) holds, parsed once per process: every run of a
+// batch sends the same robot's text, and parsing it costs more than copying the model
+// (planar2: about 2 million instructions per parse). The last MODELS_KEPT texts are kept.
+constexpr std::size_t MODELS_KEPT = 16;
+
+pinocchio::Model model_of(const std::string& text) {
+  static std::mutex lock;
+  static std::list<std::pair<std::string, pinocchio::Model>> kept;  // the most recently used first
+  {
+    std::lock_guard<std::mutex> guard(lock);
+    for (auto it = kept.begin(); it != kept.end(); ++it) {
+      if (it->first == text) {
+        kept.splice(kept.begin(), kept, it);
+        return kept.front().second;
+      }
+    }
+  }
+  pinocchio::Model model;
+  model.loadFromString(text);  // outside the lock: other threads' runs go on meanwhile
+  std::lock_guard<std::mutex> guard(lock);
+  kept.emplace_front(text, model);
+  if (kept.size() > MODELS_KEPT) kept.pop_back();
+  return model;
+}
+
 // The state of one plant: its model, Pinocchio's workspace and the stages of a step.
 struct Stepper {
   pinocchio::Model model;
@@ -48,8 +76,7 @@ struct Stepper {
   Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
 
   Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
-      : v_smooth(v_smooth_), gamma(gamma_) {
-    model.loadFromString(model_text);
+      : model(model_of(model_text)), v_smooth(v_smooth_), gamma(gamma_) {
     data = pinocchio::Data(model);
     for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
       const std::string kind = model.joints[j].shortname();
@@ -205,8 +232,7 @@ int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
   double v_smooth = 1.0, gamma = 1.0;
   if (!PyArg_ParseTuple(args, "s#OOdd", &text, &length, &damping_obj, &friction_obj, &v_smooth, &gamma)) return -1;
   try {
-    pinocchio::Model probe;
-    probe.loadFromString(std::string(text, length));
+    const pinocchio::Model probe = model_of(std::string(text, length));
     PyArrayObject* damping = vector_arg(damping_obj, probe.nv, "damping");
     if (damping == nullptr) return -1;
     PyArrayObject* friction = friction_obj == Py_None ? nullptr : vector_arg(friction_obj, probe.nv, "friction");
