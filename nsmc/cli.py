@@ -297,23 +297,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(args)
 
 
-def _dask_options(args: argparse.Namespace) -> str | None:
-    """``nsmc tune``'s --workers, --scheduler, --dashboard and --engine checked before anything runs
-    (as ``nsmc sweep`` checks its own): the dashboard address, or None for none."""
-    from nsmc.studies.sweep.addresses import check_dashboard, check_scheduler
-
-    if args.workers is not None and args.workers < 1:
-        raise NsmcError(f"--workers must be at least 1, got {args.workers}")
-    if args.scheduler:
-        check_scheduler(args.scheduler)
-    if args.engine is not None:
-        from nsmc.sim.simulator import SimOptions
-        from nsmc.studies.batch import with_engine
-
-        with_engine(SimOptions(), args.engine)
-    return None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
-
-
 def cmd_tune(args: argparse.Namespace) -> int:
     """``nsmc tune FILE``: every law's gains searched with the same budget (nsmc.studies.tune)."""
     import importlib.util
@@ -326,7 +309,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
     folder = tune.output
-    dashboard = _dask_options(args)
+    from nsmc.studies.sweep.run import check_dask_arguments
+
+    dashboard = check_dask_arguments(args)
     if not args.out:
         check_inside(folder, args.allow_outside, str(tune.path))
     with claim(folder):
@@ -371,6 +356,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     print((folder / "tune.md").read_text(encoding="utf-8"))
     print(f"wall time {time.perf_counter() - wall:.1f} s; results in {folder} (best gains: {folder / tuning.TUNED_FILE})")
     return 0
+
+
+def _joints_over(values, bound: float) -> list[int]:
+    """The joints (from 1) whose value exceeds ``bound``, not counting the 6-digit rounding of a
+    file written at the bound (auto gains write it so)."""
+    import numpy as np
+
+    return [int(j) + 1 for j in (np.asarray(values) > bound * (1 + 1e-5)).nonzero()[0]]
 
 
 def cmd_gains(args: argparse.Namespace) -> int:
@@ -424,9 +417,8 @@ def cmd_gains(args: argparse.Namespace) -> int:
         print(
             f"# '{spec.label}': Gamma_j X^2 T / K_d,j = {[float(f'{x:.3g}') for x in ratio]} (the sampled loop is stable below 1)"
         )
-        over = ratio > 1 + 1e-5  # not the rounding of a file written at the bound (auto gains' c = 1)
-        if over.any():
-            joints = [int(j) + 1 for j in over.nonzero()[0]]
+        joints = _joints_over(ratio, 1.0)
+        if joints:
             print(
                 f"# warning: '{spec.label}': Gamma_j X^2 T > K_d,j on joint(s) {joints} at the run's largest |X| (its first"
                 " sample): the sampled loop is unstable while |X| stays that large (brief excursions survived in the runs"
@@ -439,9 +431,8 @@ def cmd_gains(args: argparse.Namespace) -> int:
             f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"
             f" (kappa = {kappa:.3g}; the sign integral's tanh path: the rule keeps it <= {auto_gains.SIGN_LOOP_MAX})"
         )
-        over = loop > auto_gains.SIGN_LOOP_MAX * (1 + 1e-5)  # not the rounding of a file written at the bound
-        if over.any():
-            joints = [int(j) + 1 for j in over.nonzero()[0]]
+        joints = _joints_over(loop, auto_gains.SIGN_LOOP_MAX)
+        if joints:
             print(
                 f"# warning: '{spec.label}': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) {joints}: the"
                 " Adaline's tanh(lambda S_q) path closes a velocity loop too fast for the period (runs diverged or"
@@ -589,6 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_view)
 
     from nsmc.studies.sweep.run import add_arguments as sweep_arguments
+    from nsmc.studies.sweep.run import dask_arguments as sweep_dask_arguments
 
     p = sub.add_parser("sweep", help="many runs on Dask: grids and random draws over any experiment key, one table")
     sweep_arguments(p)
@@ -607,17 +599,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument(
-        "--scheduler", help="run the trials' batches on an existing Dask scheduler, tcp://HOST:PORT (the laws side by side)"
-    )
-    p.add_argument("--workers", type=int, help="run them on a local Dask cluster of this many worker processes")
-    p.add_argument(
-        "--dashboard", default="127.0.0.1:8787", help="local cluster dashboard address (default 127.0.0.1:8787; 'none': off)"
-    )
-    p.add_argument(
-        "--dashboard-public",
-        action="store_true",
-        help="let --dashboard bind an address other than loopback (others can reach it)",
+    sweep_dask_arguments(
+        p,
+        scheduler="run the trials' batches on an existing Dask scheduler, tcp://HOST:PORT (the laws side by side)",
+        workers="run them on a local Dask cluster of this many worker processes",
     )
     p.add_argument("--engine", help="the closed loop of every run: auto, python or compiled (default: the file's [simulation])")
     p.set_defaults(func=cmd_tune)

@@ -298,12 +298,11 @@ def _on_dask(client: Any, todo: list[Point], keep: Callable[[dict[str, Any]], No
         raise
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``nsmc sweep``."""
-    parser.add_argument("sweep", help="sweep TOML (a base experiment and the axes to vary)")
-    parser.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
-    parser.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT (default: a local cluster)")
-    parser.add_argument("--workers", type=int, help="local cluster worker processes (default: one per core)")
+def dask_arguments(parser: argparse.ArgumentParser, scheduler: str, workers: str) -> None:
+    """The Dask options of ``nsmc sweep`` and ``nsmc tune`` (--scheduler and --workers with the
+    command's own help), --dashboard and --dashboard-public."""
+    parser.add_argument("--scheduler", help=scheduler)
+    parser.add_argument("--workers", type=int, help=workers)
     parser.add_argument(
         "--dashboard", default="127.0.0.1:8787", help="local cluster dashboard address (default 127.0.0.1:8787; 'none': off)"
     )
@@ -311,6 +310,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--dashboard-public",
         action="store_true",
         help="let --dashboard bind an address other than loopback (others can reach it)",
+    )
+
+
+def check_dask_arguments(args: argparse.Namespace) -> str | None:
+    """--workers, --scheduler, --engine and --dashboard checked before anything runs (one line
+    each, not one per point): the dashboard address to bind, or None for none."""
+    from nsmc.studies.sweep.addresses import check_dashboard, check_scheduler
+
+    if args.workers is not None and args.workers < 1:
+        raise NsmcError(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler:
+        check_scheduler(args.scheduler)
+    if args.engine is not None:
+        from nsmc.sim.simulator import SimOptions
+        from nsmc.studies.batch import with_engine
+
+        with_engine(SimOptions(), args.engine)
+    return None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``nsmc sweep``."""
+    parser.add_argument("sweep", help="sweep TOML (a base experiment and the axes to vary)")
+    parser.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
+    dask_arguments(
+        parser,
+        scheduler="an existing Dask scheduler, tcp://HOST:PORT (default: a local cluster)",
+        workers="local cluster worker processes (default: one per core)",
     )
     parser.add_argument(
         "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
@@ -331,23 +358,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def sweep_command(args: argparse.Namespace) -> int:
     """``nsmc sweep``: expand, run on Dask, store, tabulate, plot; an interrupt keeps what is done."""
     from nsmc.results.claim import check_inside, check_output, claim
-    from nsmc.studies.sweep.addresses import check_dashboard, check_scheduler
     from nsmc.studies.sweep.spec import load_sweep
 
     sweep = load_sweep(args.sweep)
     folder = Path(args.out) if args.out else sweep.output
-    if args.workers is not None and args.workers < 1:
-        raise NsmcError(f"--workers must be at least 1, got {args.workers}")
-    if args.scheduler:
-        check_scheduler(args.scheduler)
-    if args.engine is not None:  # refused here, not in every point's row
-        from nsmc.sim.simulator import SimOptions
-        from nsmc.studies.batch import with_engine
-
-        with_engine(SimOptions(), args.engine)
+    dashboard = check_dask_arguments(args)
     if args.in_process and (args.scheduler or args.workers is not None):
         raise NsmcError("--in-process runs without Dask: it takes neither --scheduler nor --workers")
-    dashboard = None if args.dashboard.lower() == "none" else check_dashboard(args.dashboard, args.dashboard_public)
     if not args.out:
         check_inside(folder, args.allow_outside, str(args.sweep))
     if not folder.is_dir():
