@@ -1,4 +1,4 @@
-"""The compiled closed loop (nsmc/sim/native/closed_loop.hpp) against the Python loop it replaces.
+"""The compiled closed loop (nsmc/sim/native/closed_loop.cpp) against the Python loop it replaces.
 
 Equivalence: every law the compiled loop knows × planar2, UR5, Panda (their shipped circle
 experiments: reference, start, the NSMC's gains; the other laws at their defaults on planar2,

@@ -1,4 +1,4 @@
-"""The compiled closed loop: a whole run of ``simulate`` in C++ (nsmc/sim/native/closed_loop.hpp).
+"""The compiled closed loop: a whole run of ``simulate`` in C++ (nsmc/sim/native/closed_loop.cpp).
 
 ``simulate`` prepares a run the same way for both engines (the plant's robot, the sensor's
 first reading, the law's ``reset``, the torque limits, faults and disturbances, the integrator

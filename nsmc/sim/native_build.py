@@ -1,5 +1,6 @@
 """Build nsmc's C++ plant step (``nsmc/sim/native/plant_step.cpp``) and closed loop
-(``closed_loop.hpp``, which it includes) once per machine, and load them.
+(``closed_loop.cpp``; both use ``stepper.hpp``) once per machine, and load them: the two
+translation units compile side by side (a core each) and link into one extension module.
 
 The extension is compiled against the Pinocchio that nsmc runs with (the pin wheel's headers
 and its ``libpinocchio_default``, Eigen's headers from ``cmeel-eigen``) and kept in a cache
@@ -38,8 +39,10 @@ import numpy as np
 from nsmc.results import cache
 
 SOURCE = Path(__file__).resolve().parent / "native" / "plant_step.cpp"
-#: Every file the build compiles: the module's source and what it includes (the closed loop)
-SOURCES = (SOURCE, SOURCE.parent / "closed_loop.hpp")
+#: The translation units, compiled side by side, then linked into the module
+UNITS = (SOURCE, SOURCE.parent / "closed_loop.cpp")
+#: Every file the build reads: the units and the header they share
+SOURCES = (*UNITS, SOURCE.parent / "stepper.hpp")
 MODULE = "_nsmc_plant"
 # What pinocchio's CMake target asks of its users, plus the explicit-instantiation switch so
 # aba and integrate are the wheel's own compiled code (extern templates), not a re-compile.
@@ -53,7 +56,7 @@ DEFINES = (
 )
 # No -march: Eigen's objects must have the alignment the wheel was built with, and without
 # FMA instructions every product and sum is rounded once, as numpy does.
-FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-w")
+FLAGS = ("-O2", "-std=c++17", "-fPIC", "-w")
 
 
 class NativeUnavailable(Exception):
@@ -128,7 +131,9 @@ def _prefix() -> Path:
     return prefix
 
 
-def _command(output: Path) -> list[str]:
+def _commands(output: Path) -> tuple[list[list[str]], list[str]]:
+    """The compile command of each translation unit (an object file beside ``output``) and the
+    link command that makes ``output`` of them."""
     compiler = shutil.which(os.environ.get("CXX", "c++"))
     if compiler is None:
         raise NativeUnavailable(f"no C++ compiler '{os.environ.get('CXX', 'c++')}' on PATH")
@@ -144,15 +149,22 @@ def _command(output: Path) -> list[str]:
         if not path.exists():
             raise NativeUnavailable(f"{what} not found at {path}")
     lib = prefix / "lib"
-    return [
-        compiler,
-        *FLAGS,
-        *(f"-D{define}" for define in DEFINES),
+    include = [
         f"-I{python_include}",
         f"-I{np.get_include()}",
         f"-I{prefix / 'include'}",
         f"-I{prefix / 'include' / 'eigen3'}",
-        str(SOURCE),
+    ]
+    objects = [output.parent / f"{unit.stem}.o" for unit in UNITS]
+    compiles = [
+        [compiler, *FLAGS, *(f"-D{define}" for define in DEFINES), *include, "-c", str(unit), "-o", str(obj)]
+        for unit, obj in zip(UNITS, objects)
+    ]
+    link = [
+        compiler,
+        "-shared",
+        "-fPIC",
+        *map(str, objects),
         "-o",
         str(output),
         f"-L{lib}",
@@ -160,6 +172,26 @@ def _command(output: Path) -> list[str]:
         "-lpinocchio_default",
         "-lboost_serialization",
     ]
+    return compiles, link
+
+
+def _compile(compiles: list[list[str]], link: list[str]) -> None:
+    """Run the compiles at once (one process each), then the link; NativeUnavailable with the
+    compiler's first error line if one fails."""
+    running = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for command in compiles]
+    failures = []
+    for process in running:
+        _, err = process.communicate()
+        if process.returncode != 0:
+            failures.append((process.returncode, err))
+    if not failures:
+        done = subprocess.run(link, capture_output=True, text=True)
+        if done.returncode != 0:
+            failures.append((done.returncode, done.stderr))
+    if failures:
+        code, err = failures[0]
+        first = next((line for line in err.splitlines() if "error" in line), "no message")
+        raise NativeUnavailable(f"the compiler failed (exit {code}): {first.strip()[:300]}")
 
 
 def _key() -> str:
@@ -209,13 +241,10 @@ def build(force: bool = False, replacing: tuple[int, int] | None = None) -> Path
             return target
         with tempfile.TemporaryDirectory(dir=folder) as scratch:
             partial = Path(scratch) / target.name
-            command = _command(partial)
+            compiles, link = _commands(partial)
             print(f"nsmc: compiling the native plant step into {folder} (once, about a minute)", file=sys.stderr)
             tic = time.perf_counter()
-            done = subprocess.run(command, capture_output=True, text=True)
-            if done.returncode != 0:
-                first = next((line for line in done.stderr.splitlines() if "error" in line), "no message")
-                raise NativeUnavailable(f"the compiler failed (exit {done.returncode}): {first.strip()[:300]}")
+            _compile(compiles, link)
             os.replace(partial, target)  # atomic: a reader sees no file or the whole one
             print(f"nsmc: native plant step built in {time.perf_counter() - tic:.0f} s", file=sys.stderr)
     plant_module.cache_clear()  # a process that found no build before finds this one now

@@ -4,39 +4,27 @@
 //
 // It is the same arithmetic, not an approximation of it: the same RK4 (and ROS2, Euler) stages
 // on the manifold (q ⊕ h·q̇ by pinocchio::integrate, or q + h·q̇ where every joint is a vector
-// space: the same bits), the same pinocchio::aba (the instantiation
-// compiled into the Pinocchio wheel's libpinocchio_default, WORLD convention, as the Python
-// plant calls pin.aba: nsmc.sim.plant.ABA_CONVENTION), and every vector operation in the order numpy does it, each rounded once
-// (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two steps
-// bit for bit.
+// space: the same bits), the same pinocchio::aba (the instantiation compiled into the
+// Pinocchio wheel's libpinocchio_default, WORLD convention, as the Python plant calls pin.aba:
+// nsmc.sim.plant.ABA_CONVENTION), and every vector operation in the order numpy does it, each
+// rounded once (no -march, so no fused multiply-add). tests/test_native_plant.py checks the two
+// steps bit for bit. The step itself is in stepper.hpp (closed_loop.cpp uses it too).
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
 #include <numpy/arrayobject.h>
 
-#include <algorithm>
-#include <cmath>
-#include <iterator>
 #include <exception>
 #include <list>
 #include <mutex>
 #include <string>
 #include <utility>
 
-#include <pinocchio/algorithm/aba.hpp>
-#include <pinocchio/algorithm/joint-configuration.hpp>
-#include <pinocchio/multibody.hpp>
 #include <pinocchio/serialization.hpp>
 
-namespace {
+#include "stepper.hpp"
 
-using Vector = Eigen::VectorXd;
-using ConstRef = Eigen::Ref<const Vector>;
-
-// nsmc.sim.plant.ABA_CONVENTION: the world-frame ABA, fewer instructions than LOCAL in this build
-constexpr pinocchio::Convention kAbaConvention = pinocchio::Convention::WORLD;
-
-enum class Integrator { rk4, euler, rosenbrock };
+namespace nsmc_native {
 
 // The model a text (pinocchio's serialization) holds, parsed once per process: every run of a
 // batch sends the same robot's text, and parsing it costs more than copying the model
@@ -63,138 +51,14 @@ pinocchio::Model model_of(const std::string& text) {
   return model;
 }
 
-// The state of one plant: its model, Pinocchio's workspace and the stages of a step.
-struct Stepper {
-  pinocchio::Model model;
-  pinocchio::Data data;
-  Vector damping, friction, friction_slope, armature;
-  double v_smooth = 1.0, gamma = 1.0;
-  bool lossless = true, has_friction = false;
-  // every joint a vector space (revolute, prismatic): q ⊕ dq is q + dq, the very bits of
-  // pinocchio::integrate there (nsmc.sim.simulator.EUCLIDEAN_JOINTS), without its joint visitor
-  bool vector_space = true;
-  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
+// closed_loop.cpp: the whole closed loop, compiled beside this file
+PyObject* run_loop(PyObject*, PyObject* arg);
 
-  Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
-      : model(model_of(model_text)), v_smooth(v_smooth_), gamma(gamma_) {
-    data = pinocchio::Data(model);
-    for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
-      const std::string kind = model.joints[j].shortname();
-      static const char* const euclidean[] = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
-                                              "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"};
-      vector_space = vector_space && std::find(std::begin(euclidean), std::end(euclidean), kind) != std::end(euclidean);
-    }
-    const int n = model.nv;
-    armature = model.armature;  // ROS2 adds γhJ to it per step and puts it back after
-    damping = Eigen::Map<const Vector>(damping_, n);
-    has_friction = friction_ != nullptr;
-    friction = has_friction ? Vector(Eigen::Map<const Vector>(friction_, n)) : Vector::Zero(n);
-    friction_slope.resize(n);
-    for (Eigen::Index i = 0; i < n; ++i) friction_slope[i] = friction[i] / v_smooth;  // Plant.friction_slope
-    lossless = !has_friction && (damping.array() == 0.0).all();
-    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac}) x->resize(n);
-    for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
-  }
+}  // namespace nsmc_native
 
-  // out = q ⊕ dq
-  void integrate(const Vector& q_, const Vector& dq_, Vector& out) {
-    if (vector_space) {
-      out = q_ + dq_;
-    } else {
-      pinocchio::integrate(model, q_, dq_, out);
-    }
-  }
+namespace {
 
-  // D q̇ + F tanh(q̇/v_s) into `losses` (nsmc.sim.joint_losses)
-  void joint_losses(const Vector& v_) {
-    losses = damping.cwiseProduct(v_);
-    if (has_friction)
-      for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
-  }
-
-  // Plant.rosenbrock_step: ROS2, the joint losses' diagonal Jacobian J folded into the
-  // armature (H + γhJ), so that aba solves each stage; the q-rows take γh k_v (see there)
-  void rosenbrock(double h) {
-    const double gh = gamma * h;
-    if (has_friction) {
-      for (Eigen::Index i = 0; i < v.size(); ++i) {
-        const double t = std::tanh(v[i] / v_smooth);
-        losses[i] = damping[i] * v[i] + friction[i] * t;
-        jac[i] = damping[i] + friction_slope[i] * (1.0 - t * t);
-      }
-    } else {
-      losses = damping.cwiseProduct(v);
-      jac = damping;
-    }
-    model.armature = armature + gh * jac;
-    tau_net = tau - losses;
-    pinocchio::aba(model, data, ConstRef(q), ConstRef(v), ConstRef(tau_net), kAbaConvention);
-    a1 = data.ddq;         // k1_v
-    a3 = v + gh * a1;      // k1_q
-    v2 = v + h * a1;
-    dq = h * a3;
-    integrate(q, dq, q_stage);
-    joint_losses(v2);
-    tau_net = tau - losses;
-    tau_net = tau_net + (2.0 * gh) * jac.cwiseProduct(a1);
-    pinocchio::aba(model, data, ConstRef(q_stage), ConstRef(v2), ConstRef(tau_net), kAbaConvention);
-    a2 = data.ddq - 2.0 * a1;  // k2_v
-    a4 = v2 - 2.0 * a3;        // k2_q, in numpy's order: (v2 − 2 k1_q) + γh k2_v
-    a4 = a4 + gh * a2;
-    model.armature = armature;
-    dq = h * (1.5 * a3 + 0.5 * a4);
-    integrate(q, dq, q_next);
-    v = v + h * (1.5 * a1 + 0.5 * a2);
-    q = q_next;
-  }
-
-  // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and nsmc.sim.joint_losses)
-  void accelerate(const Vector& q_, const Vector& v_, Vector& a) {
-    if (lossless) {
-      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau), kAbaConvention);
-    } else {
-      joint_losses(v_);
-      tau_net = tau - losses;
-      pinocchio::aba(model, data, ConstRef(q_), ConstRef(v_), ConstRef(tau_net), kAbaConvention);
-    }
-    a = data.ddq;
-  }
-
-  // Plant.step: (q, v) ← one RK4, ROS2 or semi-implicit Euler step of h with τ held
-  void step(double h, Integrator integrator) {
-    if (integrator == Integrator::rosenbrock) {
-      rosenbrock(h);
-      return;
-    }
-    if (integrator == Integrator::euler) {
-      accelerate(q, v, a1);
-      v2 = v + h * a1;
-      dq = v2 * h;
-      integrate(q, dq, q_next);
-      v = v2;
-      q = q_next;
-      return;
-    }
-    const double half = 0.5 * h, sixth = h / 6.0;
-    accelerate(q, v, a1);
-    v2 = v + half * a1;
-    dq = half * v;
-    integrate(q, dq, q_stage);
-    accelerate(q_stage, v2, a2);
-    v3 = v + half * a2;
-    dq = half * v2;
-    integrate(q, dq, q_stage);
-    accelerate(q_stage, v3, a3);
-    v4 = v + h * a3;
-    dq = h * v3;
-    integrate(q, dq, q_stage);
-    accelerate(q_stage, v4, a4);
-    dq = sixth * (v + 2.0 * v2 + 2.0 * v3 + v4);
-    integrate(q, dq, q_next);
-    v = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-    q = q_next;
-  }
-};
+using namespace nsmc_native;
 
 struct StepperObject {
   PyObject_HEAD Stepper* stepper;
@@ -340,11 +204,6 @@ PyObject* stepper_aba_loop(StepperObject* self, PyObject* args) {
   return result;
 }
 
-}  // namespace
-
-#include "closed_loop.hpp"  // run_loop: the whole closed loop (same module, same build)
-
-namespace {
 
 PyMethodDef module_methods[] = {
     {"run_loop", reinterpret_cast<PyCFunction>(run_loop), METH_O,
@@ -361,7 +220,7 @@ PyMethodDef stepper_methods[] = {
 PyTypeObject StepperType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
 PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant",
-                          "nsmc's plant step and closed loop in C++ (nsmc/sim/native/plant_step.cpp, closed_loop.hpp)", -1,
+                          "nsmc's plant step and closed loop in C++ (nsmc/sim/native/plant_step.cpp, closed_loop.cpp)", -1,
                           module_methods};
 
 }  // namespace

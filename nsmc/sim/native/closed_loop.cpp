@@ -1,8 +1,8 @@
 // The whole closed loop of nsmc.sim.simulator.simulate in C++: sensing, the law, saturation,
 // actuator faults, disturbances, the payload switch, the plant (Stepper, every integrator and
 // its substeps), logging, the divergence test, and the end-effector positions and errors the
-// Result holds. Included by plant_step.cpp (one extension module, one build); driven by
-// nsmc/sim/compiled_loop.py, which resets the Python law first and hands its resolved gains
+// Result holds. Compiled beside plant_step.cpp and linked into the same extension module
+// (nsmc.sim.native_build); driven by nsmc/sim/compiled_loop.py, which resets the Python law first and hands its resolved gains
 // and state here, so both engines start from the same numbers.
 //
 // The laws are the Python ones (controllers/*.py) written out operation by operation in
@@ -13,11 +13,15 @@
 //
 // Arrays come in and go out through the buffer protocol (C-contiguous float64, allocated by
 // Python), so no numpy C-API call is made here; the loop itself runs without the GIL.
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <pinocchio/algorithm/frames.hpp>
@@ -25,7 +29,11 @@
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
+#include "stepper.hpp"
+
 namespace {
+
+using namespace nsmc_native;
 
 // Every Pinocchio call below takes the argument types of the wheel's explicit instantiations
 // (VectorXd, or Ref<const VectorXd>), so it links to libpinocchio_default's compiled code rather
@@ -531,7 +539,12 @@ struct Sensing {
   }
 };
 
+}  // namespace
+
+namespace nsmc_native {
+
 // run_loop(spec) -> (rows, diverged, controller seconds, plant seconds); see nsmc/sim/compiled_loop.py
+// (declared in plant_step.cpp, whose module table holds it)
 PyObject* run_loop(PyObject*, PyObject* arg) {
   if (!PyDict_Check(arg)) {
     PyErr_SetString(PyExc_TypeError, "run_loop(spec): spec must be a dict");
@@ -684,4 +697,4 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
   }
 }
 
-}  // namespace
+}  // namespace nsmc_native
