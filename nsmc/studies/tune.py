@@ -309,7 +309,7 @@ class RunCase:
     scenario: Mapping[str, Any]
 
 
-def cases(draws: Sequence[Draw], controller: ControllerSpec) -> list[RunCase]:
+def draw_cases(draws: Sequence[Draw], controller: ControllerSpec) -> list[RunCase]:
     """One RunCase per draw, all with ``controller``."""
     return [RunCase(d.experiment, controller, d.scenario) for d in draws]
 
@@ -463,7 +463,7 @@ def tune_law(
         multipliers = {name: trial.suggest_float(name, tune.low, tune.high, log=True) for name in law.names}
         wall, cpu = time.perf_counter(), time.process_time()
         try:
-            outcomes = evaluate(cases(tune.draws, law.at(multipliers)), tune.reference)
+            outcomes = evaluate(draw_cases(tune.draws, law.at(multipliers)), tune.reference)
         except BaseException:
             study.tell(trial, state=TrialState.FAIL)  # not counted: the next run does it again
             raise
@@ -553,7 +553,7 @@ def run_tune(
         best = best_trial(trials)
         matched = dict.fromkeys(law.names, 1.0)
         chosen = multipliers_of(best, law)
-        outcomes = evaluate(cases(every, law.at(matched)) + cases(every, law.at(chosen)), tune.reference)
+        outcomes = evaluate(draw_cases(every, law.at(matched)) + draw_cases(every, law.at(chosen)), tune.reference)
         return {
             "law": law,
             "best": best,
