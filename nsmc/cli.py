@@ -305,12 +305,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'")
     from nsmc.results.claim import check_inside, claim
     from nsmc.studies import tune as tuning
+    from nsmc.studies.sweep.run import check_dask_arguments
     from nsmc.studies.tune_report import write_outputs
 
     tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
     folder = tune.output
-    from nsmc.studies.sweep.run import check_dask_arguments
-
     dashboard = check_dask_arguments(args)
     if not args.out:
         check_inside(folder, args.allow_outside, str(tune.path))
