@@ -73,23 +73,103 @@ def test_auto_poles_keep_a_feedback_laws_start_torque_within_the_effort_limits(t
 
 
 def test_the_sign_gain_sizes_each_joints_ripple_to_a_share_of_its_reference_torque(tmp_path):
-    """K_d,j K_i,j T = RIPPLE_SHARE x std(τ_ref,j) where not clipped; a joint whose reference
-    torque does not vary (the prismatic file's last joint) gets the floor."""
+    """K_d,j K_i,j T = RIPPLE_SHARE x std(τ_ref,j) where neither clipped nor lowered by the
+    coupling limit; a joint whose reference torque does not vary (the prismatic file's last
+    joint) gets the floor. At K_d = linspace(5, 50) the UR5's light first joints' coupled
+    ripple binds: there K_i is only ever lowered."""
     import pinocchio as pin
 
     prismatic = str(Path(__file__).parent / "data" / "chain_continuous_prismatic.urdf")
-    for urdf, clipped_low in (("ur5", set()), (prismatic, {2})):
+    for urdf, clipped_low, spread in (("ur5", set(), False), ("ur5", set(), True), (prismatic, {2}, True)):
         experiment = parse_experiment(dx.build_doc(urdf, duration=1.0), tmp_path / "x.toml")
         robot, ref = experiment.robot, experiment.reference()
-        kd = np.linspace(5.0, 50.0, robot.n)
+        q0, v0 = experiment.initial_state(ref)
+        if spread:
+            kd = np.linspace(5.0, 50.0, robot.n)
+        else:
+            kd = np.array(auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)["kd"])
         ki = auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3, 50.0)
         tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(ref.q, ref.v, ref.a)])
         share = kd * ki * 1e-3 / tau.std(axis=0)
         bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
-        inside = (ki > auto_gains.SIGN_GAIN_MIN) & (ki < bound)
-        assert share[inside] == pytest.approx(auto_gains.RIPPLE_SHARE, rel=0.02)  # τ_ref sampled sparsely by the rule
-        assert {int(j) for j in np.flatnonzero(ki == auto_gains.SIGN_GAIN_MIN)} >= clipped_low
-        assert inside.any() or clipped_low
+        C = auto_gains.coupled_ripple(joint_inertia(robot, ref.q[0]), kd, 1e-3)
+        step = kd * ki * 1e-3
+        assert np.all(C @ step <= auto_gains.COUPLED_RIPPLE_MAX * step * (1 + 1e-6) + 1e-15) or clipped_low
+        assert np.all(share <= auto_gains.RIPPLE_SHARE * 1.02) or clipped_low
+        inside = (ki > auto_gains.SIGN_GAIN_MIN) & (ki < bound) & (share > auto_gains.RIPPLE_SHARE * 0.98)
+        if not spread:
+            assert inside.all()  # the rule's own K_d: no UR5 joint is over the coupling limit
+        if urdf == prismatic:
+            assert share[inside] == pytest.approx(auto_gains.RIPPLE_SHARE, rel=0.02)  # τ_ref sampled sparsely
+            assert {int(j) for j in np.flatnonzero(ki == auto_gains.SIGN_GAIN_MIN)} >= clipped_low
+            assert inside.any()
+        elif spread:
+            assert not inside.all()  # light K_d,1 beside K_d,6 = 50: coupled ripple binds
+
+
+def test_the_coupled_ripple_estimate_is_the_velocity_loops_answer_one_period_after_a_step():
+    """A 2-link H by hand: H⁻¹ = [[1, -1], [-1, 2]], so with K_d = (2, 1), T = 0.1 a unit step of τ_2
+    moves q̇_1 by T (H⁻¹)_12 = -0.1 and joint 1's loop answers with K_d,1 x 0.1 = 0.2; a step of τ_1
+    reaches joint 2 as K_d,2 T |(H⁻¹)_21| = 0.1. The simulated sampled loop agrees."""
+    H = np.array([[2.0, 1.0], [1.0, 1.0]])
+    kd, dt = np.array([2.0, 1.0]), 0.1
+    C = auto_gains.coupled_ripple(H, kd, dt)
+    np.testing.assert_allclose(C, [[0.0, 0.2], [0.1, 0.0]])
+    for k in range(2):  # one period of H ΔS' = step e_k, then the loop's torque -K_d ΔS
+        dv = dt * np.linalg.solve(H, np.eye(2)[k])
+        answer = np.abs(kd * dv)
+        answer[k] = 0.0
+        np.testing.assert_allclose(answer, C[:, k])
+
+
+def test_the_rule_lowers_the_steps_that_reach_a_light_joint_and_leaves_weak_coupling_alone():
+    """Joint 2 light beside a heavy joint 1: joint 1's step reaches joint 2 as 10 of joint 2's own
+    steps. The rule shrinks joint 1's step until joint 2's coupled ripple is COUPLED_RIPPLE_MAX of
+    its own step, and keeps joint 2's own step; a coupling under the limit changes nothing."""
+    most = auto_gains.COUPLED_RIPPLE_MAX
+    C = np.array([[0.0, 0.01], [0.1, 0.0]])
+    step = np.array([1e-2, 1e-4])  # (C δ)_2 = 1e-3 = 10 δ_2; (C δ)_1 = 1e-6, far under
+    lowered = auto_gains.limit_coupled_ripple(step, C)
+    assert lowered[1] == step[1] and lowered[0] < step[0]
+    assert (C @ lowered)[1] == pytest.approx(most * lowered[1])
+    assert np.all(C @ lowered <= most * lowered * (1 + 1e-9))
+    weak = np.array([[0.0, 0.01], [0.001, 0.0]])
+    np.testing.assert_array_equal(auto_gains.limit_coupled_ripple(step, weak), step)
+
+
+def test_the_coupling_limit_binds_on_the_bravo7s_wrist_and_not_on_the_dev_arms(tmp_path):
+    """On the 12 s default experiments, at the rule's K_d, the Bravo7's joint 6 would carry 9.6 of
+    its own steps from the other joints; planar2, the UR5 and the Panda stay under
+    COUPLED_RIPPLE_MAX, where the rule is the per-joint share alone."""
+    for arm, binds in (("planar2", False), ("ur5", False), ("panda", False), ("bravo7", True)):
+        experiment = parse_experiment(dx.build_doc(arm), tmp_path / "x.toml")  # 12 s: std(τ_ref) of the table's runs
+        robot, ref = experiment.robot, experiment.reference()
+        q0, v0 = experiment.initial_state(ref)
+        gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+        kd, ki = np.array(gains["kd"]), np.array(gains["ki"])
+        C = auto_gains.coupled_ripple(joint_inertia(robot, ref.q[0]), kd, 1e-3)
+        step = kd * ki * 1e-3
+        ratio = C @ step / step
+        assert np.all(ratio <= auto_gains.COUPLED_RIPPLE_MAX * (1 + 1e-6)), arm
+        own = np.minimum(
+            np.maximum(auto_gains.RIPPLE_SHARE * _reference_torque_std(robot, ref) / (kd * 1e-3), auto_gains.SIGN_GAIN_MIN),
+            auto_gains.sign_gain_bound(robot, ref.q[0], gains.get("lam", 50.0), 1e-3),  # λ: the law's default
+        )
+        unlimited = C @ (kd * own * 1e-3) / (kd * own * 1e-3)
+        assert (unlimited.max() > auto_gains.COUPLED_RIPPLE_MAX) == binds, (arm, unlimited)
+        if binds:
+            assert unlimited[5] > 5 and np.all(ki <= own * (1 + 1e-9)) and np.any(ki < 0.5 * own)
+        else:
+            np.testing.assert_allclose(ki, own, rtol=1e-9)
+
+
+def _reference_torque_std(robot, ref) -> np.ndarray:
+    """std(τ_ref) as the rule samples it (every len // 2000-th sample)."""
+    import pinocchio as pin
+
+    stride = max(1, len(ref.q) // 2000)
+    rows = zip(ref.q[::stride], ref.v[::stride], ref.a[::stride])
+    return np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in rows]).std(axis=0)
 
 
 def _double_pendulum_nsmc(tmp_path, **params):

@@ -40,6 +40,18 @@ gain H_jj K_i,j λ_j beside K_d,j = ω H_jj, coupled through H⁻¹ like it; its
 T λ_max(H⁻¹ diag(K_i λ H_jj)) ≤ max_j K_i,j λ_j T κ, κ = λ_max(H⁻¹ diag H). The rule keeps
 K_i,j λ_j T κ ≤ ``SIGN_LOOP_MAX`` (``sign_gain_bound``), below the ρT headroom (0.9 − 0.5) because
 the Adaline's weights on q̈_cont drift above H_jj (docs/robots.md: measured limits).
+
+**The ripple through the coupling.** A joint's torque also ripples with the other joints' steps:
+a step δ_k = K_d,k K_i,k T of τ_k held for one period moves every velocity by T H⁻¹ e_k δ_k,
+which joint j's velocity loop answers, the next period, with a torque step
+K_d,j T (H⁻¹)_jk δ_k. The one-period estimate of joint j's coupled ripple is therefore
+c_j = Σ_{k≠j} C_jk δ_k with C_jk = K_d,j T |(H⁻¹)_jk| (``coupled_ripple``, nominal H at q_d(0)).
+On the dev arms c_j/δ_j is at most 1.41 (the Panda's wrist); on a light wrist beside heavy
+joints it is larger (the Bravo7's joint 6: 9.6), and there the coupled steps, not its own, make
+it chatter. The rule keeps each joint's total ripple δ_j + c_j ≤ (1 + ``COUPLED_RIPPLE_MAX``) δ_j
+by lowering, by one factor per joint over the limit, the steps of the joints that reach it
+(``limit_coupled_ripple``); with the dev arms' largest ratio under the limit it changes no K_i
+there.
 """
 
 from __future__ import annotations
@@ -124,8 +136,11 @@ def largest_input(
 #: K_d,j K_i,j T = RIPPLE_SHARE × std(τ_ref,j), so that the ripple's share of the torque's power
 #: stays alike on every joint of every arm (docs/robots.md: measured on planar2, the UR5 and the
 #: Panda), at least SIGN_GAIN_MIN [1/s].
-RIPPLE_SHARE = 0.01
+RIPPLE_SHARE = 0.0175
 SIGN_GAIN_MIN = 0.003
+#: the coupled ripple a joint may carry, in its own steps (module docstring, "The ripple through
+#: the coupling"): the dev arms' largest c_j/δ_j, 1.41, rounded up
+COUPLED_RIPPLE_MAX = 1.5
 #: K_i, the stability side (module docstring, "The sign integral's gain"): the largest K_i,j λ_j T κ, the
 #: sampled loop gain of the relay's continuous stand-in K_i tanh(λ S_q) (eq. 16) through the
 #: Adaline; runs diverged or saturated from 0.30 (double pendulum, 120 s) to 0.5 (planar2, UR5, Panda).
@@ -144,7 +159,33 @@ def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float
     stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
     tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
     ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
-    return np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt))
+    ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt))
+    step = limit_coupled_ripple(kd * ki * dt, coupled_ripple(joint_inertia(robot, q_d[0]), kd, dt))
+    return np.minimum(np.maximum(step / (kd * dt), np.minimum(SIGN_GAIN_MIN, ki)), ki)
+
+
+def coupled_ripple(H: np.ndarray, kd: np.ndarray, dt: float) -> np.ndarray:
+    """C with C_jk = K_d,j T |(H⁻¹)_jk| (zero diagonal): the torque step joint j's velocity loop
+    makes one period after a unit step of τ_k (module docstring, "The ripple through the coupling")."""
+    C = np.asarray(kd, dtype=float)[:, None] * dt * np.abs(np.linalg.inv(H))
+    np.fill_diagonal(C, 0.0)
+    return C
+
+
+def limit_coupled_ripple(step: np.ndarray, C: np.ndarray, most: float = COUPLED_RIPPLE_MAX) -> np.ndarray:
+    """The steps δ lowered until every joint's coupled ripple (C δ)_j ≤ ``most`` × δ_j: on a joint
+    over the limit, the steps of the joints that reach it shrink by one common factor; a joint's
+    own step is lowered only as a contributor to another's. Each pass only lowers steps, so the
+    passes settle; a few suffice (the heaviest row binds first)."""
+    step = np.array(step, dtype=float)
+    for _ in range(100):
+        coupled = C @ step
+        over = coupled > most * step * (1 + 1e-9)
+        if not over.any():
+            break
+        j = int(np.argmax(np.where(over, coupled / np.maximum(most * step, 1e-300), 0.0)))
+        step[C[j] > 0] *= most * step[j] / coupled[j]
+    return step
 
 
 def sign_gain_bound(robot: Robot, q: np.ndarray, lam: float | np.ndarray, dt: float) -> np.ndarray:
