@@ -135,7 +135,8 @@ def largest_input(
 #: sizes that step to a share of the joint's own torque variation along the reference,
 #: K_d,j K_i,j T = RIPPLE_SHARE × std(τ_ref,j), so that the ripple's share of the torque's power
 #: stays alike on every joint of every arm (docs/robots.md: measured on planar2, the UR5 and the
-#: Panda), at least SIGN_GAIN_MIN [1/s].
+#: Panda), at least SIGN_GAIN_MIN [1/s]. 0.0175: the 1 % floor over the dev arms' ripple (2.0–5.7
+#: steps above 25 Hz; (0.0175 × 5.7)² = 1 %), allowed by the coupling limit below (it was 0.01).
 RIPPLE_SHARE = 0.0175
 SIGN_GAIN_MIN = 0.003
 #: the coupled ripple a joint may carry, in its own steps (module docstring, "The ripple through
