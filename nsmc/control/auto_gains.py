@@ -156,12 +156,14 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
 
 def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
-    at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0))."""
+    at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
+    the other joints' steps reach a joint through the coupling (``limit_coupled_ripple``)."""
     stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
     tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
     ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
     ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt))
     step = limit_coupled_ripple(kd * ki * dt, coupled_ripple(joint_inertia(robot, q_d[0]), kd, dt))
+    # the coupling limit only lowers K_i, and not below the floor (or the bound, where that is lower)
     return np.minimum(np.maximum(step / (kd * dt), np.minimum(SIGN_GAIN_MIN, ki)), ki)
 
 
