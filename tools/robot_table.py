@@ -17,7 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-#: (robot argument, extra CLI arguments, developed on it (True) or held out)
+#: (robot argument, extra CLI arguments, developed on it (True) or held out). The two double
+#: pendulums and the Bravo7 count as developed on: the K_i bound was measured on the pendulums,
+#: the ripple share chosen on the continuous one, and the coupling limit written with the
+#: Bravo7's wrist in view (its constant comes from planar2, the UR5 and the Panda alone).
 ARMS = [
     ("planar2", [], True),
     ("ur5", [], True),
@@ -26,11 +29,11 @@ ARMS = [
     ("ur10", [], False),
     ("kinova", [], False),
     ("planar2_vertical", [], False),
-    ("double_pendulum", [], False),
-    ("double_pendulum_continuous", [], False),
+    ("double_pendulum", [], True),
+    ("double_pendulum_continuous", [], True),
     ("xarm7", [], False),
     ("z1", [], False),
-    ("bravo7", [], False),
+    ("bravo7", [], True),
     ("asr_twodof", [], False),
     ("tiago", ["--chain", "torso_lift_link..arm_7_link"], False),
     ("talos", ["--chain", "torso_2_link..arm_left_7_link"], False),
