@@ -557,15 +557,14 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
                                   : integrator_name == "rosenbrock" ? Integrator::rosenbrock
                                                                     : Integrator::rk4;
     const double v_smooth = spec.number("v_smooth"), gamma = spec.number("gamma");
-    const std::string model_text = spec.text("model");
-    const pinocchio::Model probe = model_of(model_text);
-    const Eigen::Index nq = probe.nq, n = probe.nv;
+    pinocchio::Model model = model_of(spec.text("model"));
+    const Eigen::Index nq = model.nq, n = model.nv;
     const double* damping = spec.in("damping", n);
     const double* friction = spec.in("friction", n, true);
-    Stepper plant(model_text, damping, friction, v_smooth, gamma);
+    Stepper plant(std::move(model), damping, friction, v_smooth, gamma);
     std::unique_ptr<Stepper> loaded;
     if (spec.has("payload_model"))
-      loaded = std::make_unique<Stepper>(spec.text("payload_model"), damping, friction, v_smooth, gamma);
+      loaded = std::make_unique<Stepper>(model_of(spec.text("payload_model")), damping, friction, v_smooth, gamma);
     const double payload_on = spec.number("payload_on");
     const Py_ssize_t rows = PyObject_Length(spec.item("t"));
     const long substeps = spec.integer("substeps");

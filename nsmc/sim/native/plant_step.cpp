@@ -96,16 +96,16 @@ int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
   double v_smooth = 1.0, gamma = 1.0;
   if (!PyArg_ParseTuple(args, "s#OOdd", &text, &length, &damping_obj, &friction_obj, &v_smooth, &gamma)) return -1;
   try {
-    const pinocchio::Model probe = model_of(std::string(text, length));
-    PyArrayObject* damping = vector_arg(damping_obj, probe.nv, "damping");
+    pinocchio::Model model = model_of(std::string(text, length));
+    PyArrayObject* damping = vector_arg(damping_obj, model.nv, "damping");
     if (damping == nullptr) return -1;
-    PyArrayObject* friction = friction_obj == Py_None ? nullptr : vector_arg(friction_obj, probe.nv, "friction");
+    PyArrayObject* friction = friction_obj == Py_None ? nullptr : vector_arg(friction_obj, model.nv, "friction");
     if (friction_obj != Py_None && friction == nullptr) {
       Py_DECREF(damping);
       return -1;
     }
     delete self->stepper;
-    self->stepper = new Stepper(std::string(text, length), static_cast<const double*>(PyArray_DATA(damping)),
+    self->stepper = new Stepper(std::move(model), static_cast<const double*>(PyArray_DATA(damping)),
                                 friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth, gamma);
     Py_DECREF(damping);
     Py_XDECREF(friction);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <iterator>
 #include <string>
+#include <utility>
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -37,8 +38,9 @@ struct Stepper {
   bool vector_space = true;
   Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
 
-  Stepper(const std::string& model_text, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
-      : model(model_of(model_text)), v_smooth(v_smooth_), gamma(gamma_) {
+  // model_: the plant's model (model_of: the caller reads its sizes first, to check its arrays)
+  Stepper(pinocchio::Model model_, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
+      : model(std::move(model_)), v_smooth(v_smooth_), gamma(gamma_) {
     data = pinocchio::Data(model);
     for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
       const std::string kind = model.joints[j].shortname();
