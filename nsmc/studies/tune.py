@@ -333,11 +333,10 @@ def _evaluate(
     return [("diverged" if o.status == REFUSED else o.status, o.metrics, o.error or None) for o in outcomes]
 
 
-def engine_evaluator(engine: str | None) -> Callable:
-    """:func:`_evaluate` with every run on ``engine`` (None: the file's own [simulation])."""
-    if engine is None:
-        return lambda batch, reference: _evaluate(batch, reference)  # looked up at call time (tests replace it)
-    return lambda batch, reference: _evaluate(batch, reference, engine)
+def engine_evaluator(engine: str | None) -> Callable | None:
+    """:func:`_evaluate` with every run on ``engine``; None (each file's own [simulation]) gives
+    None, which ``run_tune`` takes as :func:`_evaluate` itself."""
+    return None if engine is None else functools.partial(_evaluate, engine=engine)
 
 
 def absolute_paths(doc: Mapping[str, Any], path: Path) -> dict[str, Any]:
