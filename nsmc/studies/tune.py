@@ -84,8 +84,6 @@ SETTINGS_FILE = "tune.json"
 TUNED_FILE = "tuned.toml"
 MAX_TRIALS = 100_000
 MAX_DRAWS = 100
-#: Per thread: the stop event of the side-by-side studies it runs in (``_side_by_side``)
-_STOP = threading.local()
 
 
 @dataclasses.dataclass
@@ -441,9 +439,15 @@ def _complete(study) -> list:
 
 
 def tune_law(
-    study, law: Law, tune: Tune, progress: Callable[[str, int, int], None] | None = None, evaluate: Callable | None = None
+    study,
+    law: Law,
+    tune: Tune,
+    progress: Callable[[str, int, int], None] | None = None,
+    evaluate: Callable | None = None,
+    stop: threading.Event | None = None,
 ) -> None:
-    """Run ``law``'s trials until ``tune.trials`` are complete (resuming a stored study)."""
+    """Run ``law``'s trials until ``tune.trials`` are complete (resuming a stored study);
+    ``stop`` set (another law's study failed or was interrupted) ends it before its next trial."""
     evaluate = evaluate or _evaluate
     _optuna()
     from optuna.trial import TrialState
@@ -454,8 +458,7 @@ def tune_law(
     if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
         study.enqueue_trial(dict.fromkeys(law.names, 1.0))  # trial 0: the matched gains
     while done < tune.trials:
-        stop = getattr(_STOP, "flag", None)
-        if stop is not None and stop.is_set():  # another law's study failed or was interrupted
+        if stop is not None and stop.is_set():
             raise KeyboardInterrupt
         study.sampler = _sampler(tune, done)
         trial = study.ask()
@@ -479,18 +482,13 @@ def tune_law(
             progress(law.spec.label, done, tune.trials)
 
 
-def _side_by_side(jobs: Sequence[Callable[[], None]]) -> None:
-    """Run ``jobs`` in threads of their own; the first error (Ctrl-C included) is raised once
-    every job has stopped, each at the end of its current trial (a stopped study keeps its
-    finished trials: the same command resumes)."""
-    stop = threading.Event()
-
-    def until_stopped(job: Callable[[], None]) -> None:
-        _STOP.flag = stop  # tune_law reads it between trials
-        job()
-
+def _side_by_side(jobs: Sequence[Callable[[], None]], stop: threading.Event) -> None:
+    """Run ``jobs`` in threads of their own; on the first error (Ctrl-C included) set ``stop``,
+    which the jobs read between trials, and raise it once every job has stopped, each at the
+    end of its current trial (a stopped study keeps its finished trials: the same command
+    resumes)."""
     with ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="nsmc-tune") as pool:
-        futures = [pool.submit(until_stopped, job) for job in jobs]
+        futures = [pool.submit(job) for job in jobs]
         try:
             for future in futures:
                 future.result()
@@ -539,7 +537,9 @@ def run_tune(
         for law in tune.laws
     }
     if side_by_side and len(tune.laws) > 1:
-        _side_by_side([functools.partial(tune_law, studies[law.spec.label], law, tune, progress, evaluate) for law in tune.laws])
+        stop = threading.Event()
+        jobs = [functools.partial(tune_law, studies[law.spec.label], law, tune, progress, evaluate, stop) for law in tune.laws]
+        _side_by_side(jobs, stop)
     else:
         for law in tune.laws:
             tune_law(studies[law.spec.label], law, tune, progress, evaluate)
