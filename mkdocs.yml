@@ -31,3 +31,4 @@ nav:
   - Viewer: viewer.md
   - Hardening: hardening.md
   - Experiment files: experiment-files.md
+  - Developer: developer.md

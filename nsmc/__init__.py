@@ -20,7 +20,7 @@ _EXPORTS = {
     "ActuatorFault": "nsmc.sim.scenario",
     "Controller": "nsmc.control.controller",
     "Disturbance": "nsmc.sim.scenario",
-    "Experiment": "nsmc.studies.experiment",
+    "Experiment": "nsmc.experiment.experiment",
     "Friction": "nsmc.sim.scenario",
     "MetricOptions": "nsmc.results.metrics",
     "NsmcError": "nsmc.errors",
@@ -29,7 +29,7 @@ _EXPORTS = {
     "Reference": "nsmc.sim.reference",
     "Result": "nsmc.results.result",
     "Robot": "nsmc.robots.robot",
-    "Run": "nsmc.studies.experiment",
+    "Run": "nsmc.experiment.experiment",
     "Scenario": "nsmc.sim.scenario",
     "Sensing": "nsmc.sim.scenario",
     "SimOptions": "nsmc.sim.simulator",
@@ -38,15 +38,15 @@ _EXPORTS = {
     "compute_metrics": "nsmc.results.metrics",
     "controller_names": "nsmc.control.registry",
     "gain": "nsmc.control.controller",
-    "load_experiment": "nsmc.studies.experiment",
+    "load_experiment": "nsmc.experiment.experiment",
     "load_robot": "nsmc.robots.robot",
     "make_controller": "nsmc.control.registry",
     "multisine": "nsmc.sim.reference",
     "quintic": "nsmc.sim.reference",
     "register_controller": "nsmc.control.registry",
-    "run_experiment": "nsmc.studies.experiment",
+    "run_experiment": "nsmc.experiment.experiment",
     "simulate": "nsmc.sim.simulator",
-    "write_results": "nsmc.workflow",
+    "write_results": "nsmc.experiment.results_folder",
 }
 
 __all__ = [
@@ -101,11 +101,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.control.controller import Controller, RefSample, gain
     from nsmc.control.registry import controller_names, make_controller, register_controller
     from nsmc.errors import NsmcError
+    from nsmc.experiment.experiment import Experiment, Run, load_experiment, run_experiment
+    from nsmc.experiment.results_folder import write_results
     from nsmc.results.metrics import MetricOptions, compute_metrics
     from nsmc.results.result import Result
     from nsmc.robots.robot import Robot, available_robots, load_robot
     from nsmc.sim.reference import Reference, circle, multisine, quintic
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate
-    from nsmc.studies.experiment import Experiment, Run, load_experiment, run_experiment
-    from nsmc.workflow import write_results

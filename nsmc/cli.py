@@ -93,7 +93,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def _print_posture(robot) -> None:
     """The end-effector position at the default experiment's posture (where a circle is placed)."""
-    from nsmc.studies.default_experiment import posture
+    from nsmc.experiment.default_experiment import posture
 
     try:
         q = posture(robot)
@@ -106,10 +106,10 @@ def _print_posture(robot) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from nsmc.experiment.cases import parse_cases
+    from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
     from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
-    from nsmc.studies.cases import parse_cases
-    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml
 
     if getattr(args, "robot", None):
         if args.experiment:
@@ -136,9 +136,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> int:
+    from nsmc.experiment.cases import run_cases
+    from nsmc.experiment.experiment import run_experiment
     from nsmc.results import table
-    from nsmc.studies.cases import run_cases
-    from nsmc.studies.experiment import run_experiment
 
     print(
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}), "
@@ -152,7 +152,7 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
     progress = Progress(sys.stderr.isatty() and not args.quiet, lines=not args.quiet)
     try:
         if args.view:
-            from nsmc.viewer.live import run_with_view
+            from nsmc.experiment.live_view import run_with_view
 
             runs = run_with_view(experiment, progress, args.rate, out=lambda line: print(line, flush=True))
         else:
@@ -179,8 +179,8 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
 
 def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     """``--robot``: the default experiment's document (and ``--write-experiment`` its TOML)."""
+    from nsmc.experiment.default_experiment import build_doc, to_toml
     from nsmc.results.output import write_file
-    from nsmc.studies.default_experiment import build_doc, to_toml
 
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
     doc = build_doc(args.robot, lock=args.lock.split(",") if args.lock else None, ee_frame=args.ee_frame, chain=args.chain)
@@ -196,9 +196,9 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
 
 
 def _write_results(folder: Path, runs: list, experiment, args: argparse.Namespace, note: str | None = None) -> bool:
-    """The results folder (nsmc.workflow) with the command's options; whether a Ctrl-C came
+    """The results folder (nsmc.experiment.results_folder) with the command's options; whether a Ctrl-C came
     while it was written (the runs are kept, figures still to come are skipped)."""
-    from nsmc.workflow import write_results_folder
+    from nsmc.experiment.results_folder import write_results_folder
 
     overwrite = args.overwrite or note is not None
     _, interrupted = write_results_folder(
@@ -370,11 +370,11 @@ def cmd_gains(args: argparse.Namespace) -> int:
     complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
 
     from nsmc.control import auto_gains
-    from nsmc.control.gain_rule import STABLE_RHO_T, joint_inertia, matched_gains, velocity_loop_rate
+    from nsmc.control.gain_rule import STABLE_RHO_T, coupling, joint_inertia, matched_gains, velocity_loop_rate
     from nsmc.control.registry import controller_class
+    from nsmc.experiment.experiment import find_experiment, load_experiment
     from nsmc.sim.nominal import nominal_robot
     from nsmc.sim.scenario import per_dof
-    from nsmc.studies.experiment import find_experiment, load_experiment
 
     experiment = load_experiment(find_experiment(args.experiment))
     robot = experiment.robot
@@ -424,7 +424,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
                 " measured; Gamma sized on the reference alone diverged)"
             )
         gains = law.resolve_gains(law.params, robot.n)
-        kappa = auto_gains.coupling(joint_inertia(known, ref.q[0]))
+        kappa = coupling(joint_inertia(known, ref.q[0]))
         loop = auto_gains.sign_loop_gain(gains["ki"], gains["lam"], experiment.dt, kappa)
         print(
             f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"

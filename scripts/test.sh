@@ -99,7 +99,7 @@ tail -n 1 compare.txt
 [ "$(wc -l <results/compare_planar2_payload/metrics.csv)" -ge 3 ] || fail "the comparison table has fewer than two runs"
 
 step "nsmc run of a user's file, by path (a copy of a shipped one)"
-"$work/venv/bin/python" -c "import nsmc.studies.experiment as e, shutil; shutil.copy(e.EXPERIMENTS_DIR / 'paper_tbg.toml', 'mine.toml')"
+"$work/venv/bin/python" -c "import nsmc.experiment.experiment as e, shutil; shutil.copy(e.EXPERIMENTS_DIR / 'paper_tbg.toml', 'mine.toml')"
 nsmc run mine.toml --quiet --no-plots --no-html --out results/mine >mine.txt || { cat mine.txt; fail "nsmc run mine.toml"; }
 [ -s results/mine/metrics.csv ] || fail "nsmc run mine.toml wrote no table"
 

@@ -12,6 +12,7 @@ import pytest
 
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadParameter, SimulationDiverged
+from nsmc.experiment.experiment import parse_experiment, run_experiment
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.status import run_status
 from nsmc.robots.robot import load_robot
@@ -20,7 +21,6 @@ from nsmc.sim.scenario import Payload, Scenario, Sensing
 from nsmc.sim.simulator import SimOptions, simulate
 from nsmc.studies import batch
 from nsmc.studies.batch import RobotLoader, RunSpec, cores, experiment_specs, run_batch, with_engine
-from nsmc.studies.experiment import parse_experiment, run_experiment
 
 WINDOW = MetricOptions(t_start=0.2)
 NSMC = {"kd": [30.0, 1.8], "alpha": 5.0, "ki": 0.01, "gamma": 10.0, "inputs": "eq24", "bias": False}

@@ -9,8 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from nsmc.results.claim import MARKER, OutputRefused, check_output, claim, folder_mode, is_results_folder, mark
-from nsmc.results.output import OutputExists
+from nsmc.results.claim import MARKER, OutputExists, OutputRefused, check_output, claim, folder_mode, is_results_folder, mark
 
 
 def test_marker_and_older_results_folders(tmp_path):

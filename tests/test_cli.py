@@ -183,7 +183,7 @@ def test_wrong_type_message_names_the_type_once(tmp_path):
 @pytest.mark.parametrize("case", ["gains_length", "payload_frame", "unknown_controller"])
 def test_experiment_errors_name_the_file_and_come_before_the_run(case, tmp_path):
     from nsmc.errors import NsmcError
-    from nsmc.studies.experiment import load_experiment
+    from nsmc.experiment.experiment import load_experiment
 
     path = tmp_path / f"{case}.toml"
     path.write_text(BAD_EXPERIMENTS[case][0])
@@ -445,8 +445,8 @@ def test_check_prints_the_end_effector_at_the_default_posture():
         r"end effector 'tool' at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) m, at the posture nsmc run --robot uses", proc.stdout
     )
     assert found, proc.stdout
+    from nsmc.experiment.default_experiment import posture
     from nsmc.robots.robot import load_robot
-    from nsmc.studies.default_experiment import posture
 
     robot = load_robot("planar2")
     np.testing.assert_allclose([float(x) for x in found.groups()], robot.ee_position(posture(robot)), atol=1e-4)

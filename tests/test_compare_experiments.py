@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nsmc.studies.experiment import load_experiment, run_experiment
+from nsmc.experiment.experiment import load_experiment, run_experiment
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 

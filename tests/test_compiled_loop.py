@@ -36,12 +36,12 @@ import nsmc
 from nsmc.control.auto_gains import resolve
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadParameter, SimulationDiverged
+from nsmc.experiment.experiment import load_experiment
 from nsmc.sim import compiled_loop, native_build
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.plant import SimOptions
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import load_experiment
 
 ROBOTS = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
 SCENARIOS = {
@@ -399,7 +399,7 @@ def test_ctrl_c_stops_a_long_compiled_run_within_milliseconds(tmp_path):
 
 
 def test_an_experiment_file_chooses_the_engine(tmp_path):
-    from nsmc.studies.experiment import run_experiment
+    from nsmc.experiment.experiment import run_experiment
 
     text = (Path(__file__).resolve().parents[1] / "experiments" / "paper_theorem1.toml").read_text()
     text = text.replace("duration = 12.0", "duration = 0.2")

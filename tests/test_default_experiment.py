@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import nsmc
-from nsmc.control import auto_gains
+from nsmc.control import auto_gains, gain_rule
 from nsmc.control.gain_rule import joint_inertia
+from nsmc.experiment import default_experiment as dx
+from nsmc.experiment.experiment import load_experiment, parse_experiment, run_experiment
 from nsmc.results.status import run_status
-from nsmc.studies import default_experiment as dx
-from nsmc.studies.experiment import load_experiment, parse_experiment, run_experiment
 
 
 def _jury_growth(a: float, b: float, steps: int = 4000) -> float:
@@ -192,7 +192,7 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     ref = experiment.reference()
     kd = np.asarray(experiment.controllers[0].params["kd"])
     bound = auto_gains.sign_gain_bound(robot, ref.q[0], 50.0, 1e-3)
-    kappa = auto_gains.coupling(joint_inertia(robot, ref.q[0]))
+    kappa = gain_rule.coupling(joint_inertia(robot, ref.q[0]))
     np.testing.assert_allclose(auto_gains.sign_loop_gain(bound, 50.0, 1e-3, kappa), auto_gains.SIGN_LOOP_MAX)
     np.testing.assert_allclose(auto_gains.sign_gain(robot, kd, ref.q, ref.v, ref.a, 1e-3, 50.0), bound)  # the bound binds
     status, entry = _double_pendulum_nsmc(tmp_path)

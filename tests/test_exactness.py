@@ -30,10 +30,10 @@ import numpy as np
 import pytest
 
 import nsmc
+from nsmc.experiment.experiment import load_experiment, run_experiment
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim.scenario import Disturbance, Scenario, Sensing
 from nsmc.sim.simulator import SimOptions
-from nsmc.studies.experiment import load_experiment, run_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "tests" / "data" / "exactness_baseline.json"

@@ -6,7 +6,7 @@ import runpy
 from pathlib import Path
 
 from nsmc.control.registry import controller_class, controller_names
-from nsmc.studies.schema import TABLES, table_keys
+from nsmc.experiment.schema import TABLES, table_keys
 
 TOOL = Path(__file__).resolve().parent.parent / "tools" / "experiment_reference.py"
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nsmc.experiment.cases import parse_cases
+from nsmc.experiment.experiment import read_toml, run_experiment
 from nsmc.results.metrics import settling_time
-from nsmc.studies.cases import parse_cases
-from nsmc.studies.experiment import read_toml, run_experiment
 
 FAULTS = Path(__file__).resolve().parent.parent / "experiments" / "faults.toml"
 RECOVERED = 1e-5  # [m]

@@ -1055,7 +1055,7 @@ PROPERTY = settings(max_examples=40, deadline=None, suppress_health_check=[Healt
 @PROPERTY
 @given(st.binary(max_size=400))
 def test_random_bytes_are_an_experiment_or_one_nsmc_error(tmp_path_factory, data):
-    from nsmc.studies.experiment import load_experiment
+    from nsmc.experiment.experiment import load_experiment
 
     path = tmp_path_factory.mktemp("bytes") / "random.toml"
     path.write_bytes(data)
@@ -1099,7 +1099,7 @@ def toml_text(doc: dict, prefix: str = "") -> str:
 @PROPERTY
 @given(st.dictionaries(st.sampled_from(TOML_KEYS), toml_values, max_size=6))
 def test_random_toml_is_an_experiment_or_one_nsmc_error(tmp_path_factory, doc):
-    from nsmc.studies.experiment import load_experiment
+    from nsmc.experiment.experiment import load_experiment
 
     path = tmp_path_factory.mktemp("toml") / "random.toml"
     path.write_text(toml_text(doc))
@@ -1113,7 +1113,7 @@ def test_random_values_in_a_valid_file_are_an_experiment_or_one_nsmc_error(tmp_p
     """A valid file with one of its tables updated by random keys and values."""
     import tomllib
 
-    from nsmc.studies.experiment import load_experiment
+    from nsmc.experiment.experiment import load_experiment
 
     base = tomllib.loads(experiment(duration=0.05))
     if isinstance(base.get(table), dict):
@@ -1157,7 +1157,7 @@ def test_random_arrays_are_a_result_or_bad_results(tmp_path_factory, replaced):
 def test_experiment_loader_errors_are_bad_experiment_files(tmp_path):
     """The classes above reach the loader as BadExperimentFile (the CLI's exit 2), not bare errors."""
     path = write(tmp_path, "deep.toml", b"a = " + b"[" * 5000 + b"]" * 5000)
-    from nsmc.studies.experiment import load_experiment
+    from nsmc.experiment.experiment import load_experiment
 
     with pytest.raises(BadExperimentFile):
         load_experiment(path)

@@ -1,8 +1,9 @@
 """The wings of nsmc import one way only: each wing imports only the wings below it.
 
-The order follows the data flow of a run (robots -> control -> sim -> studies -> viewer ->
-workflow -> cli), with results below sim because the simulator fills a Result. Lazy imports
-inside functions count too.
+The order follows the data flow of a run (robots -> control -> sim -> viewer -> experiment ->
+studies -> cli), with results below sim because the simulator fills a Result, and the viewer
+below the experiment wing, whose results folder holds replay.html. Lazy imports inside
+functions count too, and no two modules may import each other, directly or through others.
 
 The laws (the repository's ``controllers/``, installed as ``nsmc.controllers``) are a wing of
 their own above sim: they may import errors, robots, control, results and sim, and nothing in
@@ -13,6 +14,8 @@ nsmc imports them by module name (the registry finds them through entry points).
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,7 +24,7 @@ NSMC = Path(__file__).resolve().parents[1] / "nsmc"
 LAWS = Path(__file__).resolve().parents[1] / "controllers"
 
 #: bottom to top; a module may import its own wing and any wing below it
-WINGS = ("errors", "robots", "control", "results", "sim", "studies", "viewer", "workflow", "cli")
+WINGS = ("errors", "robots", "control", "results", "sim", "viewer", "experiment", "studies", "cli")
 #: the highest wing a law may import
 LAWS_MAY_IMPORT = "sim"
 
@@ -84,6 +87,65 @@ def law_violations(path: Path) -> list[str]:
     return wrong
 
 
+def module_graph(root: Path = NSMC) -> dict[str, set[str]]:
+    """Each nsmc module -> the nsmc modules it imports (``from nsmc.sim import plant`` is the
+    module nsmc.sim.plant; a package's ``__init__`` counts as the package)."""
+    modules = {module_name(path, root): path for path in root.rglob("*.py")}
+
+    def resolve(name: str) -> str:
+        while name not in modules and "." in name:
+            name = name.rsplit(".", 1)[0]
+        return name
+
+    graph = {}
+    for module, path in modules.items():
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                found |= {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+                base = node.module or ""
+                if node.level:
+                    parent = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(parent + ([base] if base else []))
+                found |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names}
+        graph[module] = {resolve(name) for name in found if name.split(".")[0] == root.name} - {module, root.name}
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles: strongly connected groups of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
 MODULES = sorted(NSMC.rglob("*.py"))
 LAW_MODULES = sorted(LAWS.glob("*.py"))
 
@@ -126,3 +188,23 @@ def test_a_lazy_or_relative_import_upwards_is_caught(tmp_path):
         "nsmc imports the laws' package (controllers.pd_gravity)",
         "nsmc imports the laws' package (nsmc.controllers)",
     ]
+
+
+def test_no_two_modules_import_each_other():
+    assert circles(module_graph()) == []
+
+
+def test_an_import_circle_is_caught(tmp_path):
+    root = tmp_path / "nsmc"
+    (root / "sim").mkdir(parents=True)
+    (root / "sim" / "__init__.py").write_text("")
+    (root / "sim" / "a.py").write_text("def f():\n    from nsmc.sim import b\n")
+    (root / "sim" / "b.py").write_text("from nsmc.sim.c import x\n")
+    (root / "sim" / "c.py").write_text("from . import a\nx = 1\n")
+    assert circles(module_graph(root)) == [["nsmc.sim.a", "nsmc.sim.b", "nsmc.sim.c"]]
+
+
+def test_the_developer_page_lists_the_imports_the_code_has():
+    tool = Path(__file__).resolve().parents[1] / "tools" / "import_graph.py"
+    done = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -26,13 +26,13 @@ from random_chains import joints, load_chain, random_state
 
 import nsmc
 from nsmc.control.registry import controller_class
+from nsmc.experiment.experiment import load_experiment
 from nsmc.sim import native_build
 from nsmc.sim.joint_losses import FRICTION_SMOOTHING
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.plant import NativePlant, Plant, SimOptions, auto_substeps, make_plant
 from nsmc.sim.scenario import Payload, Scenario
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import load_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -28,7 +28,7 @@ from random_chains import joints, load_chain, random_state
 import nsmc
 from nsmc.control.registry import controller_class, controller_names
 from nsmc.errors import NsmcError
-from nsmc.studies.experiment import parse_experiment, run_experiment
+from nsmc.experiment.experiment import parse_experiment, run_experiment
 
 QUICK = settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 SLOW = settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])

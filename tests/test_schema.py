@@ -1,4 +1,4 @@
-"""The typed schema (nsmc.studies.schema): tables are dataclasses, validated with msgspec,
+"""The typed schema (nsmc.experiment.schema): tables are dataclasses, validated with msgspec,
 with the parser's one-line messages; keys the hand-kept dict had lost are settable."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from nsmc.errors import BadExperimentFile
+from nsmc.experiment.experiment import parse_experiment
+from nsmc.experiment.schema import TABLES, SimulationTable, check_table, required_keys, table_keys, toml_types
 from nsmc.sim.plant import SimOptions
-from nsmc.studies.experiment import parse_experiment
-from nsmc.studies.schema import TABLES, SimulationTable, check_table, required_keys, table_keys, toml_types
 
 PATH = Path("e.toml")
 DOC = {

@@ -17,8 +17,8 @@ from laws import NoParams, ZeroTorque
 import nsmc
 from nsmc.control.controller import Controller, gain
 from nsmc.errors import BadParameter, SimulationDiverged
+from nsmc.experiment.experiment import load_experiment, run_experiment
 from nsmc.sim.reference import PAPER_CIRCLE
-from nsmc.studies.experiment import load_experiment, run_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 CHAIN = REPO / "tests" / "data" / "chain_continuous_prismatic.urdf"

@@ -7,9 +7,9 @@ import io
 import math
 
 import nsmc
+from nsmc.experiment.experiment import Run
 from nsmc.results import table
 from nsmc.sim.reference import PAPER_CIRCLE
-from nsmc.studies.experiment import Run
 
 
 def _runs() -> list[Run]:

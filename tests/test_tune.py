@@ -20,8 +20,8 @@ pytest.importorskip("optuna")
 
 from nsmc.cli import main
 from nsmc.control.gain_rule import matched_gains
+from nsmc.experiment.experiment import EXPERIMENTS_DIR
 from nsmc.studies import tune as tuning
-from nsmc.studies.experiment import EXPERIMENTS_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from nsmc.experiment.experiment import load_experiment
 from nsmc.sim import native_build
 from nsmc.studies.batch import RunSpec, experiment_specs, run_batch
-from nsmc.studies.experiment import load_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 RUNS = {"paper run (planar2)": "paper_theorem1", "UR5 circle": "ur5_circle"}

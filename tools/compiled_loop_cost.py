@@ -18,10 +18,10 @@ import statistics
 import time
 
 from nsmc.control.registry import controller_class
+from nsmc.experiment.experiment import load_experiment
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim import native_build
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import load_experiment
 
 
 def main() -> None:

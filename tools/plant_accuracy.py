@@ -27,12 +27,12 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.registry import controller_class
+from nsmc.experiment.experiment import load_experiment
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim.joint_losses import joint_losses
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.plant import Plant, choose_integration, make_plant
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import load_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_FILES = [REPO / "experiments" / "xarm7_circle.toml", REPO / "experiments" / "z1_circle.toml"]

@@ -26,11 +26,11 @@ import numpy as np
 
 import nsmc
 from nsmc.control.registry import controller_class
+from nsmc.experiment.experiment import load_experiment
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.peers.mujoco_plant import MujocoPlant
 from nsmc.sim.plant import choose_integration
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import load_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 FILES = [REPO / "experiments" / "xarm7_circle.toml", REPO / "experiments" / "z1_circle.toml"]

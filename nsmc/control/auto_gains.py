@@ -63,7 +63,8 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.controller import RefSample
-from nsmc.control.gain_rule import coupled_rate, joint_inertia, matched_gains
+from nsmc.control.gain_rule import coupling, joint_inertia, matched_gains
+from nsmc.control.registry import controller_class
 from nsmc.robots.robot import Robot
 
 #: ρT the rule aims at (stable up to about 0.9 measured; margin for coupling away from q_d(0))
@@ -72,11 +73,6 @@ RHO_T = 0.5
 POLE_RATIO = 7.0
 #: c in Γ_j = c K_d,j / (T X²): the share of the discrete stability bound b < a used
 GAMMA_MARGIN = 1.0
-
-
-def coupling(H: np.ndarray) -> float:
-    """λ_max(H⁻¹ diag H) ≥ 1: how much faster than ω the coupled velocity loop runs."""
-    return coupled_rate(H, np.diag(H))
 
 
 def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple[float, float]:
@@ -110,8 +106,6 @@ def effort_scale(
 def law_effort_scale(name: str, robot: Robot, q_d, v_d, a_d, q0, v0, alpha: float, omega: float) -> float:
     """``effort_scale`` at the poles (α, ω) for the law ``name``; 1 for a law whose start
     torque does not depend on the start error (``Controller.feeds_back_start_error``)."""
-    from nsmc.control.registry import controller_class
-
     if not controller_class(name).feeds_back_start_error:
         return 1.0
     return effort_scale(robot, q_d, v_d, a_d, q0, v0, np.full(robot.n, alpha), np.full(robot.n, omega))
@@ -221,8 +215,6 @@ def resolve(
             used as given.
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
-    from nsmc.control.registry import controller_class
-
     law_class = controller_class(name)
     alpha: float | np.ndarray
     omega: float | np.ndarray

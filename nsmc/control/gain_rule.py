@@ -5,7 +5,9 @@ nominal, decoupled joint loop: each law's gains are chosen so that, with its mod
 Adaline, or its adapted parameters) exact, joint j's error has a pole at −α_j (the position
 error, the sliding surface's slope) and one at −ω_j (the faster velocity loop). The rule
 for each law is its ``Controller.matched_gains``; this module evaluates the joint inertias
-H_jj at a configuration (the reference's start) and asks every law for its gains.
+H_jj at a configuration (the reference's start) and asks every law for its gains. It holds the
+helpers of the gain rule (``nsmc.control.auto_gains``, which imports it; never the reverse):
+the matched gains at given poles and the coupling measures of H.
 
 At T = 1 ms the velocity loop of the model-free laws is stable for ω_j T up to about 0.7
 (K_d T / H_jj is the discrete loop gain), which bounds ω, but only where the joints are
@@ -64,6 +66,11 @@ def coupled_rate(H: np.ndarray, kd: np.ndarray) -> float:
     # H⁻¹ K_d is similar to the symmetric K_d^½ H⁻¹ K_d^½: real, positive eigenvalues
     root = np.sqrt(kd)
     return float(np.max(np.linalg.eigvalsh(root[:, None] * np.linalg.inv(H) * root[None, :])))
+
+
+def coupling(H: np.ndarray) -> float:
+    """λ_max(H⁻¹ diag H) ≥ 1: how much faster than ω the coupled velocity loop runs."""
+    return coupled_rate(H, np.diag(H))
 
 
 def velocity_loop_rate(robot: Robot, q: np.ndarray, omega: float | list[float] | np.ndarray) -> float:

@@ -30,6 +30,10 @@ class OutputRefused(NsmcError):
     """The output location cannot or may not be written."""
 
 
+class OutputExists(NsmcError):
+    """The results folder exists and overwriting was not asked for."""
+
+
 def mark(folder: Path) -> None:
     """Mark ``folder`` as a results folder nsmc wrote (``--overwrite`` may replace it)."""
     (Path(folder) / MARKER).write_text("a results folder written by nsmc; --overwrite may replace it\n")
@@ -43,8 +47,6 @@ def is_results_folder(folder: Path) -> bool:
 def check_output(folder: Path, overwrite: bool) -> None:
     """Refuse, before any run, a folder that may not be written: an existing one without
     ``overwrite``, one ``overwrite`` may not replace, or a location that is not writable."""
-    from nsmc.results.output import OutputExists  # the older name of this refusal, kept for callers
-
     folder = Path(folder)
     if folder.exists() or folder.is_symlink():
         if not overwrite:

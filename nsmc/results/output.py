@@ -19,10 +19,6 @@ from nsmc.results import table
 from nsmc.results.claim import MARKER, check_output, folder_mode, mark
 
 
-class OutputExists(NsmcError):
-    """The results folder exists and overwriting was not asked for."""
-
-
 def ensure_free(folder: Path, overwrite: bool) -> None:
     """Refuse, before a run, an existing folder unless overwriting was asked for and it is a
     results folder, and a location that cannot be written (:func:`nsmc.results.claim.check_output`)."""

@@ -38,6 +38,7 @@ from nsmc.errors import BadParameter
 from nsmc.robots.robot import Robot
 from nsmc.sim import native_build
 from nsmc.sim.joint_losses import FRICTION_SMOOTHING
+from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario, Sensor
@@ -239,7 +240,6 @@ def run(
     (q_meas, v_meas) of ``sensor``; fills ``log`` (q, v, tau_cmd, ctrl_time). ``observer`` and
     ``progress`` are called as the Python loop calls them (every step; every 500 steps), from
     the loop, which takes the GIL for them."""
-    from nsmc.sim.simulator import _vector_space  # the rule the Python loop's Δq follows (a lazy import: it imports this)
 
     steps, n, nq = reference.t.size - 1, robot.n, robot.nq
     recorded = getattr(_recorder, "runs", None)
@@ -295,7 +295,7 @@ def run(
         "final_q": final_q,
         "final_v": final_v,
         "ee_frame": int(robot.ee_frame_id),
-        "vector_space": _vector_space(robot.model) and _vector_space(controller_robot.model),
+        "vector_space": is_vector_space(robot.model) and is_vector_space(controller_robot.model),
     }
     if observer is not None or progress is not None:
 

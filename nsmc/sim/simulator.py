@@ -32,6 +32,8 @@ from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
 from nsmc.sim import compiled_loop
+from nsmc.sim.loop_plant import LoopPlant, SimulatedPlant
+from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario, Sensor
@@ -105,6 +107,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     plant: Plant | None = None,
     observer: Callable[[int, float, np.ndarray], None] | None = None,
+    loop_plant: LoopPlant | None = None,
 ) -> Result:
     """Run the closed loop over the reference's time grid.
 
@@ -122,6 +125,9 @@ def simulate(
             can be built); used to compare simulators.
         observer: called as observer(k, t_k, q_k) at every step (the live viewer's hook,
             ``nsmc run --view``); None, the default, costs one test per step.
+        loop_plant: what the loop drives in place of the simulated plant (``LoopPlant``: read
+            the state, write τ, the period, stop), e.g. a robot's driver; the run then takes the
+            Python loop, and ``plant``, the payload, disturbances and actuator faults are not used.
 
     Raises:
         SimulationDiverged: with the time and joint, carrying the partial Result.
@@ -144,9 +150,9 @@ def simulate(
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
         robot = scenario.friction.add_to(robot)
-    compiled = compiled_loop.choose(options, controller, plant)
+    compiled = loop_plant is None and compiled_loop.choose(options, controller, plant)
     given_plant = plant
-    plant = plant if plant is not None else (None if compiled else make_plant(robot, scenario, options))
+    plant = plant if plant is not None else (None if compiled or loop_plant is not None else make_plant(robot, scenario, options))
     sensor = Sensor(robot, scenario.sensing, dt)
     ideal = scenario.sensing.ideal
     disturbance = scenario.disturbance_torque(reference.t, n) if scenario.disturbances else None
@@ -167,12 +173,12 @@ def simulate(
             f"nsmc: {robot.name}: {substeps} {integrator} substeps per {dt * 1e3:g} ms period, a slow run ({why})",
             file=sys.stderr,
         )
-    h = dt / substeps
     # for meta["simulation"]: what "auto" chose, the substeps, and the plant that stepped
     integration = {
         "integrator_used": integrator,
         "substeps_used": substeps,
-        "plant": "NativePlant" if compiled else type(plant).__name__,  # the compiled loop steps the native plant's C++
+        # the compiled loop steps the native plant's C++; a LoopPlant given is named itself
+        "plant": "NativePlant" if compiled else type(plant if loop_plant is None else loop_plant).__name__,
         "engine": "compiled" if compiled else "python",
     }
 
@@ -189,18 +195,34 @@ def simulate(
             disturbance, v_max, integrator, substeps, log, integration, progress, observer,
         )  # fmt: skip
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
+    if loop_plant is None:
+        assert plant is not None
+        loop_plant = SimulatedPlant(
+            plant, times, dt, q, v, integrator, substeps, actuator, disturbance, payload=scenario.payload is not None
+        )
     clip_low, clip_high = -limit, limit
-    assert plant is not None
-    step = plant.step
+    read, write = loop_plant.read, loop_plant.write
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
-    payload = scenario.payload is not None
 
     clock = time.perf_counter
     wall_start = clock()
     plant_time = 0.0
     rows = steps + 1
     for k in range(steps + 1):
-        t = times[k]
+        t, q, v = read()
+        # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
+        # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
+        if k > 0 and not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
+            bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
+            joint = robot.dof_names[int(np.argmax(bad))]
+            rows = k
+            message = (
+                f"simulation diverged at t = {reference.t[k]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
+            )
+            result = _result(
+                robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+            )
+            raise SimulationDiverged(message, result)
         if k > 0 and not ideal:
             q_meas, v_meas = sensor.measure(q, v)
         elif k > 0:
@@ -219,28 +241,9 @@ def simulate(
         if k == steps:
             break
         # np.minimum/np.maximum give np.clip's values at a third of its call overhead
-        tau = np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd
-        if actuator is not None:
-            tau = tau * actuator[k]
-        if payload:
-            plant.switch_payload(t)
-        applied = tau if disturbance is None else tau + disturbance[k]
-        for _ in range(substeps):
-            q, v = step(q, v, applied, h, integrator)
+        write(np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd)
         plant_time += clock() - tic_plant
-        # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
-        # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
-        if not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
-            bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
-            joint = robot.dof_names[int(np.argmax(bad))]
-            rows = k + 1
-            message = (
-                f"simulation diverged at t = {reference.t[k + 1]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
-            )
-            result = _result(
-                robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
-            )
-            raise SimulationDiverged(message, result)
+    loop_plant.stop()
     result = _result(
         robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
     )
@@ -306,7 +309,7 @@ def _result(
     model = robot.model
     if e_q is not None:
         pass
-    elif _vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
+    elif is_vector_space(model):  # q ⊖ q_d is q − q_d there, and numpy does all rows at once
         e_q = q - q_d
     else:
         e_q = np.array([pin.difference(model, qd_k, q_k) for qd_k, q_k in zip(q_d, q)]).reshape(rows, robot.n)
@@ -362,15 +365,6 @@ def _result(
         meta=meta,
     )
     return result
-
-
-#: Joints whose configuration space is the real line: pin.difference is q1 − q0 and
-#: pin.integrate is q + v there, the same floating-point operations as numpy's.
-EUCLIDEAN_JOINTS = {f"JointModel{k}" for k in ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned")}
-
-
-def _vector_space(model: pin.Model) -> bool:
-    return all(model.joints[j].shortname() in EUCLIDEAN_JOINTS for j in range(1, model.njoints))
 
 
 def _ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.errors import BadExperimentFile, close_matches
+from nsmc.experiment.experiment import Run, load_experiment, run_experiment
 from nsmc.results.status import run_status
 from nsmc.results.table import render_csv, render_markdown
-from nsmc.studies.experiment import Run, load_experiment, run_experiment
 
 KEYS = ("experiments", "inputs", "bias", "controller")
 

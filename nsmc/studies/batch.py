@@ -32,6 +32,7 @@ import numpy as np
 
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadParameter, NsmcError, SimulationDiverged
+from nsmc.experiment.experiment import Experiment, law_setup
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.result import Result
 from nsmc.results.status import run_status
@@ -39,7 +40,6 @@ from nsmc.robots.robot import Robot, load_robot
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario
 from nsmc.sim.simulator import SimOptions, simulate
-from nsmc.studies.experiment import Experiment, law_setup
 
 #: The status of a run refused before it started (a bad gain, an unknown law, a bad file).
 REFUSED = "error"

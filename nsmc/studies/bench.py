@@ -44,6 +44,7 @@ import pinocchio as pin
 from nsmc.control.controller import Controller
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadParameter, NsmcError, close_matches
+from nsmc.experiment.experiment import load_experiment
 from nsmc.results.table import render_csv, render_markdown
 from nsmc.robots.chain import chain_robot
 from nsmc.robots.robot import Robot
@@ -52,7 +53,6 @@ from nsmc.sim.plant import ABA_CONVENTION, INTEGRATORS, NativePlant, Plant, make
 from nsmc.sim.reference import Reference, multisine
 from nsmc.sim.scenario import Scenario
 from nsmc.sim.simulator import SimOptions, simulate
-from nsmc.studies.experiment import load_experiment
 
 #: Named robots of the bench and the experiment file that gives their reference and NSMC gains.
 NAMED = {

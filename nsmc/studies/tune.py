@@ -54,16 +54,16 @@ from typing import Any
 
 from nsmc.control.auto_gains import resolve
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
-from nsmc.sim.nominal import URDF, nominal_robot
-from nsmc.sim.reference import Reference
-from nsmc.studies.experiment import (
+from nsmc.experiment.experiment import (
     ControllerSpec,
     Experiment,
     find_experiment,
     parse_experiment,
     read_toml,
 )
-from nsmc.studies.schema import TuneTable, check_experiment_table, default
+from nsmc.experiment.schema import TuneTable, check_experiment_table, default
+from nsmc.sim.nominal import URDF, nominal_robot
+from nsmc.sim.reference import Reference
 
 #: [tune] objective -> what it measures (a per-joint metric is reduced to its worst joint)
 OBJECTIVES = {

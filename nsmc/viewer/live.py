@@ -1,5 +1,6 @@
 """Live sessions of the browser viewer: ``nsmc view`` (replay a results folder, looping) and
-``nsmc run --view`` (show runs as they are simulated), each on its own meshcat server.
+the per-step observer of ``nsmc run --view`` (nsmc.experiment.live_view runs the experiment
+under it), each on its own meshcat server.
 
 The server is a child process bound to 127.0.0.1 (:mod:`nsmc.viewer.server`); it is stopped
 when the session ends, by Ctrl-C, SIGTERM or an exception too.
@@ -16,18 +17,18 @@ import pinocchio as pin
 
 from nsmc.errors import ViewerError
 from nsmc.results.folder import load_results_folder
-from nsmc.viewer.scene import GHOST_COLOURS, Scene, Track, robot_of, tracks_for
+from nsmc.viewer.scene import Scene, Track, robot_of, tracks_for
 from nsmc.viewer.server import MeshcatServer, sigterm_as_interrupt
 
 
-def _check_rate(rate: float) -> None:
+def check_rate(rate: float) -> None:
     if not 0 < rate < float("inf"):
         raise ViewerError(f"--rate must be positive, got {rate}")
 
 
 def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 7000, out=print) -> None:
     """``nsmc view``: replay a results folder in real time × rate, looping, until Ctrl-C."""
-    _check_rate(rate)
+    check_rate(rate)
     if not 1 <= port <= 65535:
         raise ViewerError(f"--port must be from 1 to 65535, got {port}")
     if loops < 0:
@@ -51,42 +52,12 @@ def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 700
     out("viewer stopped")
 
 
-def run_with_view(experiment, progress=None, rate: float = 1.0, out=print) -> list:
-    """``nsmc run --view``: run the experiment while the viewer shows each run as it is simulated.
-
-    The server starts first and the run waits for a browser to connect, so nothing is missed.
-    """
-    from nsmc.studies.experiment import run_experiment
-
-    _check_rate(rate)
-    ref = experiment.reference()
-    q0, _ = experiment.initial_state(ref)
-    labels = [c.label for c in experiment.controllers]
-    several = len(labels) > 1
-    tracks = {
-        label: Track(
-            label, experiment.robot, ref.t, ref.q, ref.p, ref.p, GHOST_COLOURS[i % len(GHOST_COLOURS)] if several else None
-        )
-        for i, label in enumerate(labels)
-    }
-    with sigterm_as_interrupt(), MeshcatServer() as server:
-        out(server.announce())
-        vis = server.visualizer()
-        scene = Scene(vis, list(tracks.values())).build()
-        server.show_legend(experiment.name, scene.legend())
-        for track in tracks.values():
-            scene.pose(track, 0, q0)
-        out("open it in a browser: the run starts when one connects (Ctrl-C to stop)")
-        server.wait_for_browser()
-        return run_experiment(experiment, progress, ref, observe=lambda label: LiveObserver(scene, tracks[label], rate))
-
-
 def replay_live(scene: Scene, rate: float = 1.0, loops: int = 0, clock: Callable[[], float] = time.monotonic) -> int:
     """Play the runs in real time (× ``rate``) at the scene's fps, looping; ``loops`` 0 = forever.
 
     Returns the number of loops played (Ctrl-C ends it by KeyboardInterrupt).
     """
-    _check_rate(rate)
+    check_rate(rate)
     end = max(float(t.t[-1]) for t in scene.tracks)
     played = 0
     while loops == 0 or played < loops:

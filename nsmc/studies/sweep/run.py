@@ -89,8 +89,8 @@ def run_points(
     cluster's share of the cores); ``done(row)`` is called as each row is ready; ``engine``:
     the closed loop of every point (None: each point's own ``[simulation]``).
     """
+    from nsmc.experiment.experiment import parse_experiment
     from nsmc.studies.batch import RobotLoader, RunOutcome, experiment_specs, run_batch
-    from nsmc.studies.experiment import parse_experiment
 
     loader = RobotLoader()  # each robot once per batch
     rows: list[dict[str, Any]] = []

@@ -35,10 +35,10 @@ import numpy as np
 
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches, deprecated
+from nsmc.experiment.experiment import current_spellings, parse_experiment, read_toml
+from nsmc.experiment.schema import CONTROLLER_KEYS, TABLES, OutputTable, SweepFile, check_table, table_keys, toml_types
 from nsmc.sim.nominal import KEYS as NOMINAL_KEYS
 from nsmc.sim.nominal import OLD_URDF, URDF
-from nsmc.studies.experiment import current_spellings, parse_experiment, read_toml
-from nsmc.studies.schema import CONTROLLER_KEYS, TABLES, OutputTable, SweepFile, check_table, table_keys, toml_types
 
 NUMBER = (int, float)
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "integers", "choice")

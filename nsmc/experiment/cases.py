@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.errors import BadExperimentFile, NsmcError, RunsInterrupted
+from nsmc.experiment.experiment import Experiment, Run, parse_experiment, run_experiment
+from nsmc.experiment.schema import check_experiment_table
 from nsmc.results.output import check_run_names
-from nsmc.studies.experiment import Experiment, Run, parse_experiment, run_experiment
-from nsmc.studies.schema import check_experiment_table
 
 
 @dataclasses.dataclass

@@ -2,7 +2,7 @@
 
 An experiment names one robot, one reference and one scenario, and lists one or more
 controllers (``[[controllers]]``), each run on the same plant and reference. Every table is
-checked against its dataclass in ``nsmc.studies.schema``: an unknown key (with the nearest
+checked against its dataclass in ``nsmc.experiment.schema``: an unknown key (with the nearest
 valid one) or a wrong type is an error naming the file and key. A relative URDF path is taken
 from the file's folder; the output folder (default ``results/<file stem>``) from the working
 directory.
@@ -32,6 +32,15 @@ from nsmc.errors import (
     close_matches,
     deprecated,
 )
+from nsmc.experiment.schema import (
+    CONTROLLER_KEYS,
+    ExperimentFile,
+    RobotTable,
+    SimulationTable,
+    check_experiment_table,
+    default,
+    required_keys,
+)
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
@@ -41,15 +50,6 @@ from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import MAX_LOG_BYTES, SimOptions, check_log_size, simulate
-from nsmc.studies.schema import (
-    CONTROLLER_KEYS,
-    ExperimentFile,
-    RobotTable,
-    SimulationTable,
-    check_experiment_table,
-    default,
-    required_keys,
-)
 
 MAX_TOML_BYTES = 16 * 2**20
 MAX_TOML_DEPTH = 32

@@ -79,8 +79,7 @@ def postures(robot: Robot) -> list[np.ndarray]:
     dexterity (the smallest singular value of the translational Jacobian for a spatial arm,
     of its x-y rows for a planar one); among them, least coupled first (the smallest
     λ_max(H⁻¹ diag H), which lets the gain rule's velocity loop run fastest); the rest after."""
-    from nsmc.control.auto_gains import coupling
-    from nsmc.control.gain_rule import joint_inertia
+    from nsmc.control.gain_rule import coupling, joint_inertia
 
     candidates = _candidates(robot)
     spatial = max(dexterity(robot, q) for q in candidates) > 1e-6
@@ -169,8 +168,8 @@ def build_doc(
     """The whole experiment document for ``robot_name`` (a name or a URDF path), gains resolved
     (to 6 significant digits, so that the written file runs exactly what was run)."""
     from nsmc.control.auto_gains import resolve
+    from nsmc.experiment.experiment import parse_experiment
     from nsmc.robots.robot import load_robot
-    from nsmc.studies.experiment import parse_experiment
 
     robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame, chain=chain)
     stem = robot_name.rsplit("/", 1)[-1].removesuffix(".urdf")

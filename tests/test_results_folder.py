@@ -12,8 +12,8 @@ import pytest
 
 import nsmc
 from nsmc.errors import BadExperimentFile
+from nsmc.experiment.experiment import EXPERIMENTS_DIR, find_experiment, shipped_experiments
 from nsmc.results.output import slug
-from nsmc.studies.experiment import EXPERIMENTS_DIR, find_experiment, shipped_experiments
 from nsmc.viewer.replay import write_replay
 from nsmc.viewer.scene import robot_of, tracks_for
 

@@ -1,6 +1,6 @@
 """An experiment from file to results folder, as ``nsmc run`` does it, for Python callers.
 
-``load_experiment`` and ``run_experiment`` (nsmc.studies.experiment) read and run a file;
+``load_experiment`` and ``run_experiment`` (nsmc.experiment.experiment) read and run a file;
 :func:`write_results` writes the results folder: the runs, the tables, the figures and
 replay.html. It sits above the viewer wing because replay.html needs the viewer, and below
 the command line, which calls it.
@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from nsmc.errors import NsmcError, interrupts_deferred
-from nsmc.studies.experiment import Experiment, Run
+from nsmc.experiment.experiment import Experiment, Run
 
 
 def write_results(
