@@ -69,7 +69,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     lock = args.lock.split(",") if args.lock else None
     bodies = MAX_BODIES if args.max_bodies is None else args.max_bodies
-    options = {"chain": args.chain, "package_dirs": args.package_dir, "max_bodies": bodies}
+    options = {"chain": args.chain, "package_dirs": args.package_dir, "max_bodies": bodies, **_file_options(args)}
     try:
         robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, balance_inertia=args.balance_inertia, **options)
         problems = refused_meshes(robot.urdf_path, robot.package_dirs) if robot.urdf_path else []
@@ -183,7 +183,15 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.results.output import write_file
 
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
-    doc = build_doc(args.robot, lock=args.lock.split(",") if args.lock else None, ee_frame=args.ee_frame, chain=args.chain)
+    from nsmc.robots.packages import relative_entry
+
+    keys = _file_keys(args)
+    if args.package_dir:
+        keys["package_dirs"] = [relative_entry(d, Path.cwd()) for d in args.package_dir]
+    if args.max_bodies is not None:
+        keys["max_bodies"] = args.max_bodies
+    lock = args.lock.split(",") if args.lock else None
+    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys)
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -497,6 +505,48 @@ def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
         "--package-dir", action="append", default=[], help="a folder package:// paths resolve against and meshes may be read from"
     )
     p.add_argument("--max-bodies", type=int, help=f"refuse URDFs with more links (default {MAX_BODIES}, or [robot] max_bodies)")
+    p.add_argument(
+        "--xacro-arg", action="append", default=[], metavar="NAME:=VALUE", help="a xacro file's argument ([robot] xacro_args)"
+    )
+    p.add_argument(
+        "--xacro-env",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="let a xacro file's $(env NAME) read it ([robot] xacro_env)",
+    )
+    p.add_argument(
+        "--inertia-from-geometry",
+        action="store_true",
+        help="give links without <inertial> the mass properties of their geometry ([robot] inertia_from_geometry)",
+    )
+    p.add_argument("--density", type=float, metavar="RHO", help="with --inertia-from-geometry: density [kg/m³] (default 1000)")
+    p.add_argument("--total-mass", type=float, metavar="M", help="with --inertia-from-geometry: M [kg] shared by volume")
+
+
+def _file_keys(args: argparse.Namespace) -> dict:
+    """The robot file's flags (--xacro-arg, --inertia-from-geometry, ...) as [robot] keys."""
+    from nsmc.robots.xacro_expand import parse_xacro_args
+
+    keys: dict = {}
+    if args.xacro_arg:
+        keys["xacro_args"] = parse_xacro_args(args.xacro_arg)
+    if args.xacro_env:
+        keys["xacro_env"] = list(args.xacro_env)
+    if args.inertia_from_geometry:
+        keys["inertia_from_geometry"] = True
+    if args.density is not None:
+        keys["density"] = args.density
+    if args.total_mass is not None:
+        keys["total_mass"] = args.total_mass
+    return keys
+
+
+def _file_options(args: argparse.Namespace) -> dict:
+    """The robot file's flags as load_robot's keywords."""
+    from nsmc.robots.formats import file_options
+
+    return file_options(_file_keys(args))
 
 
 def _robot_options(doc: dict, args: argparse.Namespace) -> None:
@@ -511,7 +561,11 @@ def _robot_options(doc: dict, args: argparse.Namespace) -> None:
         robot["chain"] = args.chain
     existing = robot.get("package_dirs", [])
     if args.package_dir and isinstance(existing, list):
-        robot["package_dirs"] = [*existing, *(str(Path(d).resolve()) for d in args.package_dir)]
+        from nsmc.robots.packages import relative_entry
+
+        given = [relative_entry(d, Path.cwd()) for d in args.package_dir]
+        robot["package_dirs"] = [*existing, *(d for d in given if d not in existing)]
+    robot.update(_file_keys(args))
 
 
 def build_parser() -> argparse.ArgumentParser:

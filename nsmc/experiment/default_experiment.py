@@ -17,7 +17,9 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -164,16 +166,23 @@ def build_doc(
     ee_frame: str | None = None,
     duration: float = DURATION,
     chain: str | None = None,
+    robot_keys: Mapping[str, Any] | None = None,
 ) -> dict:
-    """The whole experiment document for ``robot_name`` (a name or a URDF path), gains resolved
-    (to 6 significant digits, so that the written file runs exactly what was run)."""
+    """The whole experiment document for ``robot_name`` (a name or a robot file's path), gains
+    resolved (to 6 significant digits, so that the written file runs exactly what was run).
+    ``robot_keys``: more ``[robot]`` keys (package_dirs as absolute folders, xacro_args,
+    inertia_from_geometry, ...), used to load it and written into the document."""
     from nsmc.control.auto_gains import resolve
     from nsmc.experiment.experiment import parse_experiment
+    from nsmc.robots.formats import file_options, robot_file_stem
     from nsmc.robots.robot import load_robot
 
-    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame, chain=chain)
-    stem = robot_name.rsplit("/", 1)[-1].removesuffix(".urdf")
+    keys = dict(robot_keys or {})
+    loading = {k: keys[k] for k in ("package_dirs", "max_bodies") if k in keys}
+    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame, chain=chain, **loading, **file_options(keys))
+    stem = robot_file_stem(robot_name)
     robot_table = {"name": robot_name, **({"lock": list(lock)} if lock else {}), **({"ee_frame": ee_frame} if ee_frame else {})}
+    robot_table.update(keys)
     if chain:
         robot_table["chain"] = chain
         stem += "_" + chain.partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
@@ -213,6 +222,8 @@ def _value(x) -> str:
         return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(x, (list, tuple)):
         return "[" + ", ".join(_value(v) for v in x) + "]"
+    if isinstance(x, dict):  # an inline table ([robot] xacro_args)
+        return "{" + ", ".join(f"{_value(str(k))} = {_value(v)}" for k, v in x.items()) + "}"
     return repr(float(x)) if isinstance(x, float) else str(x)
 
 

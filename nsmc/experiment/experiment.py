@@ -44,6 +44,8 @@ from nsmc.experiment.schema import (
 from nsmc.results.metrics import MetricOptions, compute_metrics
 from nsmc.results.output import check_run_names
 from nsmc.results.result import Result
+from nsmc.robots.formats import file_options, looks_like_robot_file
+from nsmc.robots.packages import relative_entry
 from nsmc.robots.robot import Robot, load_robot, shipped_folder
 from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
@@ -214,7 +216,7 @@ def parse_experiment(
     if "name" not in robot_doc:  # the one required key of RobotTable
         raise BadExperimentFile(f"{path}: [robot] needs a name (a robot name or a URDF path)")
     spec = robot_doc["name"]
-    if spec.endswith(".urdf") and not Path(spec).is_absolute():
+    if looks_like_robot_file(spec) and not Path(spec).is_absolute():
         spec = str(path.parent / spec)
     dirs = robot_doc.get("package_dirs", [])
     if not all(isinstance(d, str) for d in dirs):
@@ -227,10 +229,11 @@ def parse_experiment(
             spec,
             lock=robot_doc.get("lock"),
             ee_frame=robot_doc.get("ee_frame"),
-            package_dirs=[path.parent / d for d in dirs],
+            package_dirs=[relative_entry(d, path.parent) for d in dirs],
             max_bodies=bodies,
             chain=robot_doc.get("chain"),
             balance_inertia=robot_doc.get("balance_inertia", default(RobotTable, "balance_inertia")),
+            **file_options(robot_doc),
         )
     except (BadRobotFile, FloatingBase) as exc:  # check is the report; a run stops at the first problem
         raise type(exc)(f"{path}: [robot] {exc} (nsmc check {spec} lists every problem)") from None

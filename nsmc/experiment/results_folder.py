@@ -72,6 +72,9 @@ def write_results_folder(
 
         def fill(tmp: Path) -> None:
             save_runs(tmp, runs, experiment.text)
+            robot = experiment.robot
+            if robot.file is not None and robot.urdf_path is not None:  # a xacro's expansion, inertias added: the model's URDF
+                (tmp / "robot.urdf").write_bytes(robot.urdf_path.read_bytes())
             if note:
                 (tmp / "INTERRUPTED.txt").write_text(note)
             if plots:

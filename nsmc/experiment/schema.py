@@ -47,6 +47,12 @@ class RobotTable:
     max_bodies: int = MAX_BODIES
     chain: str | None = None
     balance_inertia: bool = False
+    # the robot file's own needs (nsmc.robots.formats.FileOptions; load_robot's keywords)
+    xacro_args: dict[str, str | int | float | bool] = dataclasses.field(default_factory=dict)
+    xacro_env: tuple[str, ...] = ()
+    inertia_from_geometry: bool = False
+    density: float = 1000.0
+    total_mass: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ only from
   does not get to read everything below it,
 - the package folders the caller declares (``package_dirs``: the example-robot-data share,
   ``[robot] package_dirs`` / ``--package-dir``), against which alone ``package://NAME/...``
-  resolves.
+  resolves (by folder, or by a package's name: :mod:`nsmc.robots.packages`).
 
 Paths are resolved (symlinks and ``..`` included) before the check, and the same rule holds
 for the files a mesh names: a Collada file's images (``<init_from>``) and an OBJ file's
@@ -29,6 +29,8 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import unquote
+
+from nsmc.robots.packages import as_package_dirs
 
 #: Mesh formats nsmc draws; others (glTF with external buffers, ...) could name further files.
 MESH_FORMATS = (".stl", ".dae", ".obj")
@@ -80,7 +82,7 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
         # joined as text, the way Pinocchio opens it ("dir" + "/" + rest): package:///a/b is
         # dir/a/b, never the absolute /a/b that Path(dir) / "/a/b" would give
         rest = filename[len("package://") :].lstrip("/")
-        candidates = [Path(d) / rest for d in package_dirs]
+        candidates = as_package_dirs(package_dirs).candidates(rest)
         if not candidates:
             return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
     elif filename.startswith("file://"):

@@ -21,8 +21,17 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
+from nsmc.robots.formats import (
+    DEFAULT_DENSITY,
+    FileOptions,
+    PreparedFile,
+    looks_like_robot_file,
+    prepare_robot_file,
+    robot_file_stem,
+)
 from nsmc.robots.geometry import build_visual_geometry
 from nsmc.robots.mesh_policy import broad_folders
+from nsmc.robots.packages import parse_package_dirs
 from nsmc.robots.validate import (
     MAX_BODIES,
     TRIANGLE_RTOL,
@@ -130,6 +139,11 @@ class Robot:
     warnings: list[str] = dataclasses.field(default_factory=list)
     given_visual: pin.GeometryModel | None = None
     chain: str | None = None  #: ``from_link..to_link`` when the robot is a sub-chain of its file
+    #: the file the user named when the model comes from another (a xacro's expansion, a URDF
+    #: with inertias added, an MJCF file); None when it is ``urdf_path`` itself
+    file: Path | None = None
+    #: link -> mass [kg] computed from its geometry (``inertia_from_geometry``)
+    computed_masses: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -266,7 +280,9 @@ class Robot:
 
     @property
     def source(self) -> str:
-        """Where the model came from: the URDF's path, or ``"in-memory model"``."""
+        """Where the model came from: the file the user named, or ``"in-memory model"``."""
+        if self.file is not None:
+            return str(self.file)
         return str(self.urdf_path) if self.urdf_path is not None else self.IN_MEMORY
 
     @property
@@ -363,11 +379,11 @@ def _resolve(spec: str | Path) -> tuple[str, Path, tuple[Path, ...], CatalogueEn
     path = Path(spec).expanduser()
     share = example_robot_data_share()
     package_dirs = (share,) if share is not None else ()
-    if path.suffix.lower() == ".urdf" or path.exists():
+    if looks_like_robot_file(path) or path.exists():
         if not path.is_file():
             raise UnknownRobot(f"{spec}: no such file")
         own = path.resolve().parent  # package:// also resolves beside the file, unless that is ~ or /tmp
-        return path.stem, path.resolve(), (*([own] if own not in broad_folders() else []), *package_dirs), None
+        return robot_file_stem(path), path.resolve(), (*([own] if own not in broad_folders() else []), *package_dirs), None
     name = str(spec)
     shipped = shipped_robots()
     if name in shipped:
@@ -391,17 +407,23 @@ def load_robot(
     max_bodies: int = MAX_BODIES,
     balance_inertia: bool = False,
     chain: str | None = None,
+    xacro_args: Mapping[str, str] | None = None,
+    xacro_env: Sequence[str] = (),
+    inertia_from_geometry: bool = False,
+    density: float = DEFAULT_DENSITY,
+    total_mass: float | None = None,
 ) -> Robot:
     """Load a fixed-base robot for exact-dynamics simulation.
 
     Args:
-        spec: a URDF path, a name in ``urdf/`` (e.g. ``planar2``) or an example-robot-data
-            name (e.g. ``ur5``, ``panda``).
+        spec: a robot file (URDF, xacro or MJCF, told apart by content: nsmc.robots.formats),
+            a name in ``urdf/`` (e.g. ``planar2``) or an example-robot-data name (e.g. ``ur5``).
         lock: joints to lock (names, held at 0, or a mapping name -> value [rad or m]);
             None uses the catalogue's default (e.g. Panda's fingers), ``[]`` locks nothing.
         ee_frame: end-effector frame; default: the catalogue's, else the deepest frame.
-        package_dirs: more folders ``package://NAME/...`` resolves against and meshes may be
-            read from (the URDF's folder and the example-robot-data share always count).
+        package_dirs: more folders ``package://NAME/...`` and xacro's ``$(find NAME)`` resolve
+            against and meshes may be read from: roots holding packages, or ``"NAME=PATH"``
+            for one package (the URDF's folder and the example-robot-data share always count).
         max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
         balance_inertia: set the principal moments of every body that breaks the triangle
             inequality (by up to 5 %, the most the check accepts) to their mean, like MuJoCo's
@@ -410,11 +432,43 @@ def load_robot(
             (an arm of a humanoid or a mobile manipulator); every other joint is locked at
             neutral, or at its value in ``lock`` (a mapping), a floating base in place; the
             end-effector frame defaults to ``to_link``.
+        xacro_args: a xacro file's arguments (``NAME:=VALUE`` on xacro's command line).
+        xacro_env: environment variables a xacro file's ``$(env NAME)`` may read.
+        inertia_from_geometry: give each link without ``<inertial>`` the mass, centre of mass
+            and inertia of its collision geometry, else its visual geometry
+            (nsmc.robots.mass_properties); ``computed_masses`` says which and how much.
+        density: of that geometry [kg/m³].
+        total_mass: instead of a density: this mass [kg] shared among those links by volume.
 
     Raises:
         UnknownRobot, BadRobotFile, FloatingBase: with the file, joint or frame at fault.
     """
-    name, urdf, package_dirs, entry, locked, tip = _prepare(spec, lock, chain, package_dirs)
+    options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
+    name, urdf, package_dirs, entry, locked, tip, prepared = _prepare(spec, lock, chain, package_dirs, options)
+    try:
+        robot = _load(name, urdf, package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
+    except (BadRobotFile, FloatingBase) as exc:
+        raise type(exc)(prepared.shown(str(exc))) from None
+    robot.warnings[:0] = prepared.warnings
+    robot.warnings[:] = [prepared.shown(w) for w in robot.warnings]
+    if prepared.derived:
+        robot.file = prepared.source
+    robot.computed_masses = dict(prepared.computed_masses)
+    return robot
+
+
+def _load(
+    name: str,
+    urdf: Path,
+    package_dirs: tuple[Path, ...],
+    entry: CatalogueEntry | None,
+    locked: dict[str, float],
+    tip: str | None,
+    ee_frame: str | None,
+    max_bodies: int,
+    balance_inertia: bool,
+    chain: str | None,
+) -> Robot:
     ee_frame = ee_frame or tip
     warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
     locked.update({joint: 0.0 for joint in mimic_locks(urdf, locked)})  # check_urdf warned about each
@@ -438,20 +492,29 @@ def load_robot(
 
 
 def _prepare(
-    spec: str | Path, lock: Sequence[str] | Mapping[str, float] | None, chain: str | None, package_dirs: Sequence[Path | str]
-) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None]:
-    """(name, urdf, package dirs, catalogue entry, joints to lock -> value, the chain's tip link)."""
-    name, urdf, found_dirs, entry = _resolve(spec)
-    dirs = tuple(dict.fromkeys([*found_dirs, *(Path(d).expanduser().resolve() for d in package_dirs)]))
+    spec: str | Path,
+    lock: Sequence[str] | Mapping[str, float] | None,
+    chain: str | None,
+    package_dirs: Sequence[Path | str],
+    options: FileOptions | None = None,
+) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None, PreparedFile]:
+    """(name, urdf, package dirs, catalogue entry, joints to lock -> value, the chain's tip link,
+    the prepared file: nsmc.robots.formats)."""
+    name, path, found_dirs, entry = _resolve(spec)
+    prepared = prepare_robot_file(path, parse_package_dirs([*found_dirs, *package_dirs]), options)
+    urdf, dirs = prepared.urdf, prepared.package_dirs
     if lock is None:
         lock = entry.lock if entry else ()
     locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
     tip = None
     if chain:
-        part = sub_chain(urdf, chain)
+        try:
+            part = sub_chain(urdf, chain)
+        except BadRobotFile as exc:
+            raise BadRobotFile(prepared.shown(str(exc))) from None
         locked = {**{joint: 0.0 for joint in part.others}, **locked}
         tip = part.tip
-    return name, urdf, dirs, entry, locked, tip
+    return name, urdf, dirs, entry, locked, tip, prepared
 
 
 def robot_problems(
@@ -461,14 +524,20 @@ def robot_problems(
     chain: str | None = None,
     package_dirs: Sequence[Path | str] = (),
     max_bodies: int = MAX_BODIES,
+    xacro_args: Mapping[str, str] | None = None,
+    xacro_env: Sequence[str] = (),
+    inertia_from_geometry: bool = False,
+    density: float = DEFAULT_DENSITY,
+    total_mass: float | None = None,
 ) -> list[str]:
     """Every problem :func:`load_robot` would refuse the robot's URDF for, one line each (its
     first would be raised), and every mesh the mesh rule refuses; [] when the file is sound."""
-    _, urdf, dirs, _, locked, _ = _prepare(spec, lock, chain, package_dirs)
+    options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
+    _, urdf, dirs, _, locked, _, prepared = _prepare(spec, lock, chain, package_dirs, options)
     problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies)
     if not problems:
         problems = refused_meshes(urdf, dirs)
-    return problems
+    return [prepared.shown(p) for p in problems]
 
 
 def _balance_inertias(model: pin.Model, urdf: Path) -> list[str]:

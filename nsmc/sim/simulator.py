@@ -323,7 +323,10 @@ def _result(
     meta = {
         "robot": {
             "name": robot.name,
-            "urdf": robot.source,  # a path, or "in-memory model" (Robot.from_model)
+            # the URDF the model was built from (a xacro's expansion: what reloads it exactly),
+            # or "in-memory model" (Robot.from_model); "file": the file the user named
+            "urdf": str(robot.urdf_path) if robot.urdf_path is not None else robot.source,
+            **({"file": str(robot.file)} if robot.file is not None else {}),
             "n": robot.n,
             "nq": robot.nq,
             "ee_frame": robot.ee_frame,

@@ -1,0 +1,159 @@
+"""Package folders: where ``package://NAME/...`` and xacro's ``$(find NAME)`` point.
+
+A ROS install finds packages through its index; nsmc has none, so the user declares them:
+
+- ``--package-dir ROOT`` (``[robot] package_dirs = ["ROOT"]``): a folder holding packages. A
+  package below it (at most three levels down) is found by the ``<name>`` of its
+  ``package.xml``, else by its folder's name; ``ROOT/NAME/rest`` still resolves as before.
+- ``--package-dir NAME=PATH``: one package, for the many description packages on PyPI that
+  ship without a ``package.xml`` or under another folder name.
+- the package that holds a xacro file itself, found by walking up from the file to a
+  ``package.xml``.
+
+Every declared folder is also a folder a robot file may read from (``nsmc.robots.mesh_policy``).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+#: how far below a declared root a package is looked for (ROOT/a/b/pkg)
+SEARCH_DEPTH = 3
+#: ``NAME=PATH``: a package name is letters, digits, ``_``, ``-`` and ``.``
+_NAMED = re.compile(r"^([A-Za-z0-9_.-]+)=(.+)$")
+
+
+class PackageDirs(tuple):
+    """The declared package folders: a tuple of resolved folders (every root, every named
+    package's folder), which is what the mesh rule reads from, plus the named packages."""
+
+    named: Mapping[str, Path]
+
+    def __new__(cls, roots: Iterable[Path] = (), named: Mapping[str, Path] | None = None) -> PackageDirs:
+        named = dict(named or {})
+        roots = tuple(dict.fromkeys(Path(r) for r in roots))
+        self = super().__new__(cls, dict.fromkeys([*roots, *named.values()]))
+        self.named = named
+        self.roots = roots
+        return self
+
+    def find(self, name: str) -> Path | None:
+        """The folder of package ``name``: a named one, else the first root that holds it
+        (by package.xml name, then by folder name, nearest first), else None."""
+        if name in self.named:
+            return self.named[name]
+        for root in self.roots:
+            found = _index(root).get(name)
+            if found is not None:
+                return found
+        return None
+
+    def candidates(self, rest: str) -> list[Path]:
+        """The files ``package://rest`` may mean, in order: ``ROOT/rest`` for each root (the
+        plain join Pinocchio makes), then the found package's folder joined with the rest."""
+        name, _, tail = rest.partition("/")
+        out = [root / rest for root in self.roots]
+        found = self.find(name)
+        if found is not None:
+            out.append(found / tail)
+        return list(dict.fromkeys(out))
+
+
+def as_package_dirs(package_dirs: Iterable[Path | str]) -> PackageDirs:
+    """``package_dirs`` as PackageDirs (a plain sequence of folders: roots, no names)."""
+    if isinstance(package_dirs, PackageDirs):
+        return package_dirs
+    return PackageDirs(Path(d) for d in package_dirs)
+
+
+def parse_package_dirs(entries: Iterable[Path | str], base: Path | None = None) -> PackageDirs:
+    """``ROOT`` and ``NAME=PATH`` entries (relative paths against ``base``, else the working
+    directory), resolved, as PackageDirs. A PackageDirs among the entries keeps its names."""
+    if isinstance(entries, PackageDirs):
+        return entries
+    roots: list[Path] = []
+    named: dict[str, Path] = {}
+    for entry in entries:
+        if isinstance(entry, PackageDirs):
+            roots += entry.roots
+            named.update(entry.named)
+            continue
+        text = str(entry)
+        match = _NAMED.match(text) if isinstance(entry, str) else None
+        if match and "/" not in match.group(1):
+            named[match.group(1)] = _absolute(match.group(2), base)
+        else:
+            roots.append(_absolute(text, base))
+    return PackageDirs(dict.fromkeys(roots), named)
+
+
+def relative_entry(entry: str, base: Path) -> str:
+    """A ``package_dirs`` entry of a file in ``base`` as an absolute one (``NAME=`` kept)."""
+    match = _NAMED.match(entry)
+    if match and "/" not in match.group(1):
+        return f"{match.group(1)}={_absolute(match.group(2), base)}"
+    return str(_absolute(entry, base))
+
+
+def own_package(path: Path) -> tuple[str, Path] | None:
+    """(name, folder) of the package holding ``path``: the nearest folder above it with a
+    package.xml (its ``<name>``, else the folder's name), or None."""
+    for folder in Path(path).resolve().parents:
+        manifest = folder / "package.xml"
+        if manifest.is_file():
+            return (_manifest_name(manifest) or folder.name), folder
+        if folder == folder.parent:
+            break
+    return None
+
+
+def _absolute(text: str, base: Path | None) -> Path:
+    path = Path(text).expanduser()
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    return path.resolve()
+
+
+def _manifest_name(manifest: Path) -> str | None:
+    try:
+        if manifest.stat().st_size > 1 << 20:
+            return None
+        name = ET.fromstring(manifest.read_bytes()).findtext("name")
+    except (OSError, ET.ParseError):
+        return None
+    return name.strip() if name and name.strip() else None
+
+
+@functools.lru_cache(maxsize=64)
+def _index(root: Path) -> dict[str, Path]:
+    """Package name -> folder for the packages at most SEARCH_DEPTH levels below ``root`` (and
+    ``root`` itself): package.xml names first, then folder names; nearer ones win."""
+    by_manifest: dict[str, Path] = {}
+    by_folder: dict[str, Path] = {}
+    level = [root]
+    for depth in range(SEARCH_DEPTH + 1):
+        following: list[Path] = []
+        for folder in level:
+            if depth > 0:
+                by_folder.setdefault(folder.name, folder)
+            manifest = folder / "package.xml"
+            if manifest.is_file():
+                name = _manifest_name(manifest)
+                if name:
+                    by_manifest.setdefault(name, folder)
+            if depth == SEARCH_DEPTH:
+                continue
+            try:
+                with os.scandir(folder) as entries:
+                    following += sorted(
+                        Path(e.path) for e in entries if e.is_dir() and not e.name.startswith(".") and e.name != "__pycache__"
+                    )
+            except OSError:
+                continue
+        level = following
+    return {**by_folder, **by_manifest}

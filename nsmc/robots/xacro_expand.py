@@ -1,0 +1,186 @@
+"""xacro files expanded in process, with the PyPI ``xacro`` and no ROS install.
+
+xacro resolves ``$(find PKG)`` through ``ament_index_python`` (not on PyPI), reads the
+environment for ``$(env)``/``$(optenv)``, and opens every include and ``load_yaml`` file it is
+told to. Expansion here replaces those hooks while it runs:
+
+- ``$(find PKG)`` is the package's folder among the declared package folders
+  (:mod:`nsmc.robots.packages`), or a refusal that says how to declare it;
+- ``$(optenv NAME default)`` is its default, ``$(env NAME)`` a refusal unless the user allows
+  that variable (``--xacro-env NAME``): a robot file does not get to read the environment;
+- every file xacro opens (includes, ``load_yaml``) is checked against the rule of which files a
+  robot file may read (resolved, symlinks included, before the check).
+
+xacro keeps its state in module globals (file stack, substitution context, root folder), so
+expansions are serialised by one lock. What xacro refuses is a BadRobotFile naming the file.
+"""
+
+from __future__ import annotations
+
+import builtins
+import contextlib
+import io
+import os
+import threading
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from nsmc.errors import BadRobotFile
+from nsmc.robots.mesh_policy import inside, shown
+from nsmc.robots.packages import PackageDirs
+
+_LOCK = threading.Lock()  # xacro's module-global state: one expansion at a time
+
+
+@dataclass(frozen=True)
+class Expansion:
+    """A xacro file's URDF text, what xacro printed as warnings, and the files it read."""
+
+    text: str
+    warnings: tuple[str, ...]
+    read: tuple[Path, ...]
+
+
+class _Refused(Exception):
+    """A hook's refusal, carried out of xacro unchanged (its own exceptions get rewrapped)."""
+
+
+def parse_xacro_args(items: Iterable[str] | Mapping[str, str], where: str = "--xacro-arg") -> dict[str, str]:
+    """``NAME:=VALUE`` strings (or a mapping) as xacro's mappings; refuse any other spelling."""
+    if isinstance(items, Mapping):
+        return {str(k): str(v) for k, v in items.items()}
+    out = {}
+    for item in items:
+        name, sep, value = str(item).partition(":=")
+        if not sep or not name.strip():
+            raise BadRobotFile(f"{where} {item!r}: expected NAME:=VALUE")
+        out[name.strip()] = value
+    return out
+
+
+def expand_xacro(
+    path: Path,
+    *,
+    args: Mapping[str, str] | None = None,
+    env: Iterable[str] = (),
+    packages: PackageDirs,
+    read_roots: Sequence[Path],
+) -> Expansion:
+    """Expand the xacro file ``path`` to URDF text.
+
+    Args:
+        args: xacro arguments (``NAME:=VALUE`` on xacro's command line).
+        env: environment variables ``$(env NAME)`` may read.
+        packages: what ``$(find PKG)`` resolves against.
+        read_roots: resolved folders whose trees xacro may open files in.
+
+    Raises:
+        BadRobotFile: what xacro refuses, an unknown package, a file outside the folders a robot
+            file may read, an environment variable not allowed; one line naming ``path``.
+    """
+    import xacro  # imported here: only xacro files pay for it
+    import xacro.substitution_args as substitution
+
+    path = Path(path).resolve()
+    allowed_env = frozenset(env)
+    read: list[Path] = []
+
+    def find(package: str) -> str:
+        folder = packages.find(package)
+        if folder is None:
+            raise _Refused(
+                f"$(find {package}): no package {package!r} among the declared package folders"
+                f" (--package-dir ROOT or --package-dir {package}=PATH)"
+            )
+        return str(folder)
+
+    def env_value(name: str) -> str:
+        if name not in allowed_env:
+            raise _Refused(f"$(env {name}): a robot file does not read the environment unless allowed (--xacro-env {name})")
+        if name not in os.environ:
+            raise _Refused(f"$(env {name}): the variable is not set")
+        return os.environ[name]
+
+    def optenv_value(name: str, default: str = "") -> str:
+        return os.environ[name] if name in allowed_env and name in os.environ else default
+
+    def guarded_open(file, *rest, **kwargs):
+        target = Path(os.fspath(file)).resolve()
+        if not inside(target, read_roots):
+            raise _Refused(f"reads {shown(str(target))}, outside the folders a robot file may read (--package-dir)")
+        read.append(target)
+        return builtins.open(target, *rest, **kwargs)
+
+    replaced = [
+        (substitution, "_eval_find", find),
+        (substitution, "_eval_env", env_value),
+        (substitution, "_eval_optenv", optenv_value),
+        (xacro, "root_dir", os.curdir),
+        (xacro, "open", guarded_open),  # parse() and load_yaml() look ``open`` up in the module first
+    ]
+    evaluated = substitution._eval_dict  # $(eval ...)'s namespace holds the functions themselves
+    printed = io.StringIO()
+    with _LOCK, _patched(replaced), _patched_items(evaluated, {"find": find, "env": env_value, "optenv": optenv_value}):
+        try:
+            with contextlib.redirect_stderr(printed), contextlib.redirect_stdout(printed):
+                doc = xacro.process_file(str(path), mappings=dict(args or {}), verbosity=1)
+            text = doc.toprettyxml(indent="  ")
+        except _Refused as exc:
+            raise BadRobotFile(f"{path}: xacro: {exc}") from None
+        except RecursionError:
+            raise BadRobotFile(f"{path}: xacro: macros or includes nest too deep") from None
+        except Exception as exc:  # noqa: BLE001 - xacro raises many kinds (XacroException, ExpatError, NameError, ...)
+            refused = _refusal_in(exc)
+            if refused is not None:
+                raise BadRobotFile(f"{path}: xacro: {refused}") from None
+            message = " ".join(str(exc).split()) or type(exc).__name__
+            raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
+    warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
+    return Expansion(text, warnings, tuple(dict.fromkeys(read)))
+
+
+def _refusal_in(exc: BaseException) -> _Refused | None:
+    """A hook's refusal inside the exceptions xacro wrapped it in (``.exc``, causes, contexts)."""
+    seen: set[int] = set()
+    stack = [exc]
+    while stack:
+        current = stack.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        if isinstance(current, _Refused):
+            return current
+        stack += [
+            e for e in (getattr(current, "exc", None), current.__cause__, current.__context__) if isinstance(e, BaseException)
+        ]
+    return None
+
+
+@contextlib.contextmanager
+def _patched(replaced: Sequence[tuple[object, str, object]]) -> Iterator[None]:
+    """Set module attributes for the duration, then restore (or remove) them."""
+    missing = object()
+    saved = [(module, name, getattr(module, name, missing)) for module, name, _ in replaced]
+    for module, name, value in replaced:
+        setattr(module, name, value)
+    try:
+        yield
+    finally:
+        for module, name, value in saved:
+            if value is missing:
+                delattr(module, name)
+            else:
+                setattr(module, name, value)
+
+
+@contextlib.contextmanager
+def _patched_items(table: dict, values: Mapping[str, object]) -> Iterator[None]:
+    saved = {key: table[key] for key in values if key in table}
+    table.update(values)
+    try:
+        yield
+    finally:
+        for key in values:
+            table.pop(key, None)
+        table.update(saved)

@@ -1,0 +1,285 @@
+"""Robot file formats told apart by content, and xacro expanded in process (nsmc.robots.formats,
+nsmc.robots.xacro_expand, nsmc.robots.packages): files the tests write, loaded as a user would."""
+
+from __future__ import annotations
+
+import csv
+import os
+import struct
+import subprocess
+import sys
+import textwrap
+import threading
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from nsmc.errors import BadRobotFile
+from nsmc.robots.formats import detect_format
+from nsmc.robots.robot import load_robot
+
+REPO = Path(__file__).resolve().parents[1]
+PLANAR2 = REPO / "urdf" / "planar2.urdf"
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    """Derived URDFs go to a cache folder of the test's own."""
+    monkeypatch.setenv("NSMC_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def nsmc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """The command as a process, with the user's cache folder (the native build is there)."""
+    environment = {k: v for k, v in os.environ.items() if k != "NSMC_CACHE_DIR"}
+    return subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300, env=environment
+    )
+
+
+def one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+    assert proc.returncode == 2, f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("nsmc: error: "), proc.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    return lines[0]
+
+
+def cube_stl(path: Path, size: float) -> None:
+    """A binary STL of a closed cube of edge ``size`` [m], corner at the origin."""
+    v = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+    faces = [(0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4)]
+    faces += [(1, 2, 6), (1, 6, 5), (2, 3, 7), (2, 7, 6), (3, 0, 4), (3, 4, 7)]
+    out = b"\0" * 80 + struct.pack("<I", len(faces))
+    for face in faces:
+        out += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *(c * size for c in v[i])) for i in face) + b"\0\0"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(out)
+
+
+LINK_MACRO = """\
+<robot xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:macro name="arm_link" params="name length">
+    <link name="${name}">
+      <inertial><mass value="${length * 2}"/><origin xyz="0 0 ${length / 2}"/>
+        <inertia ixx="0.01" iyy="0.01" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial>
+      <visual><geometry><mesh filename="package://my_robot_description/meshes/cube.stl"/></geometry></visual>
+    </link>
+  </xacro:macro>
+</robot>
+"""
+
+ARM = """\
+<?xml version="1.0"?>
+<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:arg name="length" default="0.5"/>
+  <xacro:property name="L" value="$(arg length)"/>
+  <xacro:include filename="$(find parts)/link.xacro"/>
+  <link name="base"/>
+  <xacro:arm_link name="l1" length="${L}"/>
+  <xacro:arm_link name="l2" length="${L}"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="50" velocity="${pi}"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 ${L}"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="50" velocity="${pi}"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture
+def arm(tmp_path) -> Path:
+    """A description package (package.xml names it my_robot_description, its folder is
+    my_robot) holding a xacro that includes a macro file from a package without package.xml."""
+    package = tmp_path / "ws" / "src" / "my_robot"
+    (package / "urdf").mkdir(parents=True)
+    (package / "package.xml").write_text("<package format='2'><name>my_robot_description</name></package>")
+    cube_stl(package / "meshes" / "cube.stl", 0.1)
+    parts = tmp_path / "vendor" / "parts"
+    parts.mkdir(parents=True)
+    (parts / "link.xacro").write_text(LINK_MACRO)
+    xacro = package / "urdf" / "arm.urdf.xacro"
+    xacro.write_text(ARM)
+    return xacro
+
+
+def test_formats_are_told_apart_by_content_not_by_suffix(tmp_path, arm):
+    cases = {
+        "plain.xml": "<?xml version='1.0'?>\n<!-- a comment -->\n<robot name='r'><link name='a'/></robot>",
+        "macro.urdf": "<robot xmlns:xacro='http://www.ros.org/wiki/xacro'><xacro:property name='a' value='1'/></robot>",
+        "expanded.urdf": "<robot name='r' xmlns:xacro='http://www.ros.org/wiki/xacro'><!-- ${old} --><link name='a'/></robot>",
+        "scene.urdf": "<mujoco model='m'><worldbody/></mujoco>",
+        "world.xml": "<?xml version='1.0'?><sdf version='1.6'><model name='m'/></sdf>",
+    }
+    kinds = {}
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text)
+        kinds[name] = detect_format(tmp_path / name)
+    assert kinds == {
+        "plain.xml": "urdf",
+        "macro.urdf": "xacro",
+        "expanded.urdf": "urdf",
+        "scene.urdf": "mjcf",
+        "world.xml": "sdf",
+    }
+    assert detect_format(arm) == "xacro"
+
+
+def test_a_xacro_expands_in_process_with_find_args_and_package_uris(arm, tmp_path):
+    parts = tmp_path / "vendor" / "parts"
+    robot = load_robot(arm, package_dirs=[f"parts={parts}"], xacro_args={"length": "0.3"})
+    assert robot.name == "arm" and robot.file == arm.resolve() and robot.source == str(arm.resolve())
+    assert robot.urdf_path != arm.resolve() and robot.urdf_path.is_relative_to(tmp_path / "cache")
+    assert robot.masses == pytest.approx({"j1": 0.6, "j2": 0.6})  # mass = 2 L with length:=0.3
+    assert robot.velocity_limit == pytest.approx([np.pi, np.pi])  # ${pi}
+    # package://my_robot_description: the package holding the xacro, found by its package.xml
+    assert robot.geometry_warnings == []
+    assert [Path(g.meshPath) for g in robot.visual_model.geometryObjects] == [arm.parents[1] / "meshes" / "cube.stl"] * 2
+    q = np.array([0.3, -0.7])
+    H = pin.crba(robot.model, robot.data, q)
+    assert np.all(np.linalg.eigvalsh(0.5 * (H + H.T)) > 0)
+
+
+def test_find_resolves_through_a_root_by_package_xml_name_or_folder_name(arm, tmp_path):
+    by_folder = load_robot(arm, package_dirs=[tmp_path / "vendor"])  # parts/ has no package.xml
+    assert by_folder.masses == pytest.approx({"j1": 1.0, "j2": 1.0})  # length's default 0.5
+    (tmp_path / "vendor" / "parts" / "package.xml").write_text("<package><name>the_parts</name></package>")
+    text = ARM.replace("$(find parts)", "$(find the_parts)")
+    arm.write_text(text)
+    by_name = load_robot(arm, package_dirs=[tmp_path])  # three levels down: vendor/parts
+    assert by_name.masses == pytest.approx({"j1": 1.0, "j2": 1.0})
+
+
+def test_what_xacro_cannot_resolve_is_one_line_naming_the_file(arm, tmp_path):
+    with pytest.raises(BadRobotFile, match=r"arm\.urdf\.xacro: xacro: \$\(find parts\): no package 'parts'.*--package-dir"):
+        load_robot(arm)
+    arm.write_text(ARM.replace("${L}", "${undefined_name}", 1))
+    with pytest.raises(BadRobotFile, match=r"arm\.urdf\.xacro: xacro cannot expand it: .*undefined_name"):
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+
+
+def test_env_is_refused_unless_allowed_and_optenv_takes_its_default(arm, tmp_path, monkeypatch):
+    monkeypatch.setenv("ARM_LENGTH", "0.2")
+    dirs = [tmp_path / "vendor"]
+    arm.write_text(ARM.replace('default="0.5"', 'default="$(env ARM_LENGTH)"'))
+    with pytest.raises(BadRobotFile, match=r"\$\(env ARM_LENGTH\): .*--xacro-env ARM_LENGTH"):
+        load_robot(arm, package_dirs=dirs)
+    assert load_robot(arm, package_dirs=dirs, xacro_env=["ARM_LENGTH"]).masses["j1"] == pytest.approx(0.4)
+    arm.write_text(ARM.replace('default="0.5"', 'default="$(optenv ARM_LENGTH 0.25)"'))
+    assert load_robot(arm, package_dirs=dirs).masses["j1"] == pytest.approx(0.5)  # the default, not the environment
+
+
+def test_includes_and_find_targets_outside_the_allowed_folders_are_refused_symlinks_too(arm, tmp_path):
+    secret = tmp_path / "elsewhere" / "secret.xacro"
+    secret.parent.mkdir()
+    secret.write_text(LINK_MACRO)
+    arm.write_text(ARM.replace("$(find parts)/link.xacro", str(secret)))
+    with pytest.raises(BadRobotFile, match=r"arm\.urdf\.xacro: xacro: reads .*secret\.xacro, outside the folders"):
+        load_robot(arm)
+    link = tmp_path / "vendor" / "parts" / "link.xacro"
+    link.unlink()
+    link.symlink_to(secret)  # inside a declared package, pointing out of it
+    arm.write_text(ARM)
+    with pytest.raises(BadRobotFile, match=r"reads .*elsewhere/secret\.xacro, outside the folders"):
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    arm.write_text(ARM.replace('<link name="base"/>', "<link name=\"${xacro.load_yaml('/etc/hostname')}\"/>"))
+    link.unlink()
+    link.write_text(LINK_MACRO)
+    with pytest.raises(BadRobotFile, match=r"reads /etc/hostname, outside the folders"):
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+
+
+def test_expansions_are_serialised_and_leave_xacro_as_they_found_it(arm, tmp_path):
+    import xacro
+    import xacro.substitution_args as substitution
+
+    before = (substitution._eval_find, substitution._eval_dict["find"], getattr(xacro, "open", None))
+    results, errors = [], []
+
+    def load(length: str) -> None:
+        try:
+            robot = load_robot(arm, package_dirs=[tmp_path / "vendor"], xacro_args={"length": length})
+            results.append((length, robot.masses["j1"]))
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    lengths = ["0.1", "0.2", "0.3", "0.4"]
+    threads = [threading.Thread(target=load, args=(length,)) for length in lengths]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    masses = dict(results)  # each thread's own arguments, none another's: mass = 2 length
+    assert sorted(masses) == lengths and [masses[x] for x in lengths] == pytest.approx([2 * float(x) for x in lengths])
+    assert (substitution._eval_find, substitution._eval_dict["find"], getattr(xacro, "open", None)) == before
+
+
+def test_an_sdf_file_is_refused_with_the_command_that_converts_it(tmp_path):
+    (tmp_path / "robot.sdf").write_text("<?xml version='1.0'?><sdf version='1.7'><model name='m'/></sdf>")
+    proc = nsmc("check", tmp_path / "robot.sdf", cwd=tmp_path)
+    one_line_error(proc, "robot.sdf: an SDF file", "gz sdf -p robot.sdf > robot.urdf")
+
+
+def test_check_and_run_take_the_xacro_flags_and_save_the_expanded_urdf(arm, tmp_path):
+    flags = ["--package-dir", f"parts={tmp_path / 'vendor' / 'parts'}", "--xacro-arg", "length:=0.3"]
+    one_line_error(nsmc("check", arm, cwd=tmp_path), "arm.urdf.xacro: xacro: $(find parts)", "--package-dir")
+    one_line_error(
+        nsmc("check", arm, "--xacro-arg", "length=0.3", cwd=tmp_path), "--xacro-arg 'length=0.3': expected NAME:=VALUE"
+    )
+    checked = nsmc("check", arm, *flags, cwd=tmp_path)
+    assert checked.returncode == 0, checked.stderr
+    assert f"robot arm  ({arm.resolve()})" in checked.stdout and "total moving mass 1.200 kg" in checked.stdout
+    written = tmp_path / "arm.toml"
+    run = nsmc(
+        "run", "--robot", arm, *flags, "--out", tmp_path / "out", "--no-plots", "--no-html", "--quiet",
+        "--write-experiment", written, cwd=tmp_path,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    expanded = (tmp_path / "out" / "robot.urdf").read_text()
+    assert "xacro:" not in expanded.replace("xmlns:xacro", "") and 'value="0.6"' in expanded
+    text = written.read_text()
+    assert 'xacro_args = {"length" = "0.3"}' in text and "parts=" in text
+    again = nsmc("run", written, "--out", tmp_path / "again", "--no-plots", "--no-html", "--quiet", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert errors_of(tmp_path / "again") == errors_of(tmp_path / "out")  # the written file runs what was run
+
+
+def errors_of(folder: Path) -> list[dict[str, str]]:
+    """metrics.csv's tracking columns (not the timings)."""
+    with open(folder / "metrics.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    return [{k: v for k, v in row.items() if "error" in k or k in ("run", "status")} for row in rows]
+
+
+def test_an_experiment_file_names_a_xacro_relative_to_itself(arm, tmp_path):
+    from nsmc.experiment.experiment import load_experiment
+
+    folder = tmp_path / "ws"
+    experiment = folder / "arm.toml"
+    experiment.write_text(
+        textwrap.dedent(
+            """\
+            name = "arm"
+            [robot]
+            name = "src/my_robot/urdf/arm.urdf.xacro"
+            package_dirs = ["parts=../vendor/parts"]
+            xacro_args = { length = 0.3 }
+            [reference]
+            kind = "multisine"
+            [[controllers]]
+            name = "computed_torque"
+            kp = 100.0
+            kv = 20.0
+            """
+        )
+    )
+    loaded = load_experiment(experiment)
+    assert loaded.robot.file == arm.resolve() and loaded.robot.masses["j1"] == pytest.approx(0.6)
+
+
+def test_a_plain_urdf_is_loaded_as_it_is(tmp_path):
+    robot = load_robot(PLANAR2)
+    assert robot.urdf_path == PLANAR2.resolve() and robot.file is None
