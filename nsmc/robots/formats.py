@@ -112,6 +112,7 @@ class PreparedFile:
     package_dirs: PackageDirs
     warnings: list[str] = field(default_factory=list)
     computed_masses: dict[str, float] = field(default_factory=dict)
+    computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
 
     @property
     def derived(self) -> bool:
@@ -193,7 +194,8 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     if options.inertia_from_geometry:
         from nsmc.robots.mass_properties import add_inertia_from_geometry
 
-        prepared.computed_masses, more = add_inertia_from_geometry(root, source, dirs, options.density, options.total_mass)
+        masses, sources, more = add_inertia_from_geometry(root, source, dirs, options.density, options.total_mass)
+        prepared.computed_masses, prepared.computed_from = masses, sources
         prepared.warnings += more
     prepared.urdf = write_derived(source, ET.tostring(root, encoding="unicode"))
     return prepared

@@ -144,6 +144,8 @@ class Robot:
     file: Path | None = None
     #: link -> mass [kg] computed from its geometry (``inertia_from_geometry``)
     computed_masses: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    #: link -> the geometry its computed mass came from ("collision: box + mesh", "visual: mesh hull")
+    computed_from: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -335,6 +337,12 @@ class Robot:
                 f"  {self.model.names[j]:<28} {kind:<12} {self.model.inertias[j].mass:>9.3f} {lo:>9.3g} {hi:>9.3g}"
                 f" {self.effort_limit[iv]:>8.3g} {self.velocity_limit[iv]:>7.3g} {self.damping[iv]:>6.3g} {self.friction[iv]:>6.3g}"
             )
+        if self.computed_masses:
+            lines.append(f"  mass from geometry (inertia_from_geometry), {len(self.computed_masses)} links:")
+            lines += [
+                f"    {link:<28} {mass:>9.4g} kg  ({self.computed_from.get(link, '')})"
+                for link, mass in self.computed_masses.items()
+            ]
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -454,6 +462,7 @@ def load_robot(
     if prepared.derived:
         robot.file = prepared.source
     robot.computed_masses = dict(prepared.computed_masses)
+    robot.computed_from = dict(prepared.computed_from)
     return robot
 
 

@@ -666,7 +666,8 @@ def _check_motion(
         heavy[into[link].parent] = heavy[into[link].parent] or heavy[link]
     if not any(moves[link] and link in massive for link in order):
         raise BadRobotFile(
-            f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links)"
+            f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links,"
+            " or load it with --inertia-from-geometry: mass properties from the links' geometry)"
         )
     for joint in movable:
         if not heavy[joint.child]:
