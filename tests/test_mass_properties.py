@@ -233,7 +233,7 @@ def test_check_prints_each_computed_mass_and_run_tracks_the_arm(kinematic, tmp_p
     assert refused.returncode == 2 and "--inertia-from-geometry" in refused.stderr and "Traceback" not in refused.stderr
     checked = nsmc("check", kinematic, "--inertia-from-geometry")
     assert checked.returncode == 0, checked.stderr
-    assert "mass from geometry (inertia_from_geometry), 3 links:" in checked.stdout
+    assert "mass computed from geometry, 3 links or bodies:" in checked.stdout
     assert "l1" in checked.stdout and "2.011 kg  (collision: cylinder)" in checked.stdout
     run = nsmc("run", "--robot", kinematic, "--inertia-from-geometry", "--out", "out", "--no-plots", "--no-html", "--quiet")
     assert run.returncode == 0, run.stderr

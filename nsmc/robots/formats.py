@@ -113,18 +113,20 @@ class PreparedFile:
     warnings: list[str] = field(default_factory=list)
     computed_masses: dict[str, float] = field(default_factory=dict)
     computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
+    mjcf: Path | None = None  #: MJCF: the inlined file Pinocchio's parser reads
+    joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
 
     @property
     def derived(self) -> bool:
-        """Whether ``urdf`` is a file nsmc wrote (expanded or with inertias added)."""
-        return self.urdf is not None and self.urdf != self.source
+        """Whether the model is built from a file nsmc wrote (expanded, inertias added, inlined)."""
+        return self.mjcf is not None or (self.urdf is not None and self.urdf != self.source)
 
     def shown(self, message: str) -> str:
         """A message about the derived URDF as one about the user's file."""
         if not self.derived:
             return message
         label = f"{self.source} (as {'expanded by xacro' if self.kind == 'xacro' else 'nsmc derived it'})"
-        return message.replace(str(self.urdf), label)
+        return message.replace(str(self.urdf or self.mjcf), label)
 
 
 def detect_format(path: Path) -> str:
@@ -166,7 +168,7 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     if kind == "mjcf":
         if options.xacro_args or options.xacro_env:
             raise BadRobotFile(f"{source}: --xacro-arg/--xacro-env given, but the file is MJCF, not xacro")
-        return PreparedFile(kind, source, None, declared)
+        return _prepare_mjcf(source, declared)
     if kind == "urdf" and (options.xacro_args or options.xacro_env):
         raise BadRobotFile(f"{source}: --xacro-arg/--xacro-env given, but the file has no xacro markup")
     if kind == "urdf" and not options.inertia_from_geometry:
@@ -201,6 +203,21 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     return prepared
 
 
+def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
+    """An MJCF file inlined into one (nsmc.robots.mjcf), mesh-geom inertias added."""
+    from nsmc.robots import mjcf
+
+    dirs = source_package_dirs(source, declared, with_own_package=False)
+    inlined = mjcf.inline(source, allowed_roots(source, dirs))
+    warnings = mjcf.unrepresented(inlined.root, source)
+    masses = mjcf.add_mesh_inertias(inlined, source, dirs)
+    prepared = PreparedFile("mjcf", source, None, dirs, [*warnings, *inlined.warnings], masses)
+    prepared.computed_from = {body: "geoms, meshes included" for body in masses}
+    prepared.joint_losses = mjcf.joint_losses(inlined.root)
+    prepared.mjcf = write_derived(source, ET.tostring(inlined.root, encoding="unicode"), suffix=".xml")
+    return prepared
+
+
 def source_package_dirs(source: Path, declared: PackageDirs, *, with_own_package: bool) -> PackageDirs:
     """The declared package folders plus the source's own folder and its parent (unless too
     broad), where a derived URDF's meshes may be read, and (for xacro) the package holding it."""
@@ -225,11 +242,11 @@ def derived_folder() -> Path:
     return base / "robot-files"
 
 
-def write_derived(source: Path, text: str) -> Path:
+def write_derived(source: Path, text: str, suffix: str = ".urdf") -> Path:
     """Write a derived URDF once per content (its own folder, named by a hash of the source's
     path and the text), atomically; its path."""
     digest = hashlib.sha256(f"{source}\0{text}".encode()).hexdigest()[:16]
-    target = derived_folder() / digest / f"{robot_file_stem(source)}.urdf"
+    target = derived_folder() / digest / f"{robot_file_stem(source)}{suffix}"
     if target.is_file() and target.read_text(errors="replace") == text:
         return target
     try:

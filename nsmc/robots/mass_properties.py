@@ -75,8 +75,10 @@ def capsule(radius: float, length: float) -> Solid:
     return Solid(vc + vs, np.zeros(3), np.diag([side, side, axial]), "capsule")
 
 
-def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> Solid:
-    """A mesh file's body: by its volume integrals when it is watertight, else its convex hull.
+def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0), mode: str = "auto") -> Solid:
+    """A mesh file's body: by its volume integrals when it is watertight, else its convex hull
+    (``mode`` "auto"); "exact": the volume integrals whatever the surface (MJCF's
+    ``inertia="exact"``), "convex": the hull (``inertia="convex"``, MuJoCo's choice for meshes).
 
     Raises:
         ValueError: the mesh cannot be read or has no volume.
@@ -88,13 +90,15 @@ def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> Solid:
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"cannot be read ({' '.join(str(exc).split())[:120]})") from None
     triangles = np.array([[t[0], t[1], t[2]] for t in (model.tri_indices(i) for i in range(model.num_tris))], dtype=np.int64)
-    if watertight(triangles):
+    if mode == "exact" or (mode == "auto" and watertight(triangles)):
         volume = float(model.computeVolume())
         sign = 1.0 if volume > 0 else -1.0  # triangles wound inward: the integrals change sign
         if abs(volume) > 0:
             centre = np.asarray(model.computeCOM(), dtype=float)
             inertia = sign * np.asarray(model.computeMomentofInertiaRelatedToCOM(), dtype=float)
             return Solid(abs(volume), centre, inertia, "mesh")
+        if mode == "exact":
+            raise ValueError("has no volume")
     if model.num_vertices < 4 or not model.buildConvexHull(True, "Qt") or model.convex is None:
         raise ValueError("has no volume (fewer than four points off one plane)")
     hull = model.convex

@@ -338,7 +338,7 @@ class Robot:
                 f" {self.effort_limit[iv]:>8.3g} {self.velocity_limit[iv]:>7.3g} {self.damping[iv]:>6.3g} {self.friction[iv]:>6.3g}"
             )
         if self.computed_masses:
-            lines.append(f"  mass from geometry (inertia_from_geometry), {len(self.computed_masses)} links:")
+            lines.append(f"  mass computed from geometry, {len(self.computed_masses)} links or bodies:")
             lines += [
                 f"    {link:<28} {mass:>9.4g} kg  ({self.computed_from.get(link, '')})"
                 for link, mass in self.computed_masses.items()
@@ -453,6 +453,8 @@ def load_robot(
     """
     options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
     name, urdf, package_dirs, entry, locked, tip, prepared = _prepare(spec, lock, chain, package_dirs, options)
+    if prepared.kind == "mjcf":
+        return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia)
     try:
         robot = _load(name, urdf, package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
     except (BadRobotFile, FloatingBase) as exc:
@@ -463,6 +465,44 @@ def load_robot(
         robot.file = prepared.source
     robot.computed_masses = dict(prepared.computed_masses)
     robot.computed_from = dict(prepared.computed_from)
+    return robot
+
+
+def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_frame: str | None, balance_inertia: bool) -> Robot:
+    """A robot from an MJCF file (nsmc.robots.mjcf prepared it): Pinocchio's parser on the
+    inlined file, then the losses of multi-DOF joints, locks, and the checks of any model."""
+    source = prepared.source
+    try:
+        model = pin.buildModelFromMJCF(str(prepared.mjcf))
+    except (ValueError, RuntimeError) as exc:  # Pinocchio's message names its own source file first
+        detail = [line for line in str(exc).splitlines() if line.strip()][-1:] or [type(exc).__name__]
+        raise BadRobotFile(f"{source}: Pinocchio cannot build a model from the MJCF file: {detail[0][:200]}") from None
+    damping, upper, lower = np.array(model.damping), np.array(model.upperDryFrictionLimit), np.array(model.lowerDryFrictionLimit)
+    for j in range(1, model.njoints):  # pin carries damping and frictionloss on one-DOF joints only
+        joint, losses = model.joints[j], prepared.joint_losses.get(model.names[j])
+        if losses is not None and joint.nv > 1:
+            rows = slice(joint.idx_v, joint.idx_v + joint.nv)
+            damping[rows], upper[rows], lower[rows] = losses[0], losses[1], -losses[1]
+    model.damping, model.upperDryFrictionLimit, model.lowerDryFrictionLimit = damping, upper, lower
+    if locked:
+        model = _lock_joints(model, locked, source)
+    _refuse_floating_base(model, source)
+    if model.nv == 0:
+        raise BadRobotFile(f"{source}: no movable joint (locked: {', '.join(locked) or 'none'})")
+    masses = np.array([model.inertias[j].mass for j in range(1, model.njoints)])
+    if not np.all(np.isfinite(masses)) or np.any(masses < 0):
+        bad = model.names[1 + int(np.argmax(~np.isfinite(masses) | (masses < 0)))]
+        raise BadRobotFile(f"{source}: the body of joint '{bad}' has mass {masses.min():g}; it must be finite and >= 0")
+    if not masses.sum() > 0:
+        raise BadRobotFile(f"{source}: no body moved by a joint has mass (give the bodies <inertial> or geoms with a density)")
+    warnings = list(prepared.warnings)
+    if balance_inertia:
+        warnings += _balance_inertias(model, source)
+    frame = ee_frame or _deepest_frame(model)
+    if not model.existFrame(frame):
+        raise BadRobotFile(f"{source}: no frame '{frame}'{close_matches(frame, [f.name for f in model.frames])}")
+    robot = Robot(name, None, model, frame, prepared.package_dirs, locked, warnings, file=source)
+    robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
 
 
@@ -516,6 +556,10 @@ def _prepare(
         lock = entry.lock if entry else ()
     locked = dict(lock) if isinstance(lock, Mapping) else {j: 0.0 for j in lock}
     tip = None
+    if chain and urdf is None:
+        raise BadRobotFile(
+            f"{prepared.source}: chain {chain!r} needs a URDF tree; for an MJCF file lock the other joints (--lock)"
+        )
     if chain:
         try:
             part = sub_chain(urdf, chain)
@@ -543,6 +587,8 @@ def robot_problems(
     first would be raised), and every mesh the mesh rule refuses; [] when the file is sound."""
     options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
     _, urdf, dirs, _, locked, _, prepared = _prepare(spec, lock, chain, package_dirs, options)
+    if urdf is None:  # MJCF: Pinocchio's parser says what is wrong, load_robot's first problem stands
+        return []
     problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies)
     if not problems:
         problems = refused_meshes(urdf, dirs)

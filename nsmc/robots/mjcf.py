@@ -1,0 +1,393 @@
+"""MJCF (MuJoCo's format) through Pinocchio's parser, with what that parser lacks done here.
+
+``pin.buildModelFromMJCF`` (pin 4.1) reads bodies, joints, primitive geoms' inertias, joint
+defaults and armature. Measured here, it also
+
+- ignores ``<include>``: a scene that pulls its robot in by include fails ("no body found"), so
+  includes are inlined into one file first (read under the file rule, paths rewritten: asset
+  files made absolute against ``meshdir``/``texturedir``/``assetdir`` of the main file);
+- gives a mesh geom 1 kg and an identity inertia: a body without ``<inertial>`` that has a mesh
+  geom gets an explicit ``<inertial>`` computed from all its geoms here
+  (:mod:`nsmc.robots.mass_properties`; mesh ``inertia="exact"`` by the volume integrals,
+  ``"convex"`` by the hull, unset: exact when watertight, else the hull);
+- carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
+  build (:func:`joint_losses`);
+- loads tendons, equality constraints and other features it cannot represent without a word:
+  they are named in one warning.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nsmc.errors import BadRobotFile
+from nsmc.robots.limits import MAX_BYTES
+from nsmc.robots.mass_properties import Solid, box, capsule, combined, cylinder, mesh_solid, sphere
+from nsmc.robots.mesh_policy import check_mesh, inside, shown
+
+#: nested includes deeper than this are refused (a cycle, or a file that is not a model)
+MAX_INCLUDE_DEPTH = 16
+#: MJCF elements whose meaning Pinocchio's model does not hold (named in a warning)
+UNREPRESENTED = ("tendon", "equality", "flex", "composite", "replicate", "attach", "frame", "skin")
+#: attributes naming files, per asset element, and the compiler folder each is relative to
+_ASSET_FILES = {
+    "mesh": ("meshdir", ("file",)),
+    "hfield": ("meshdir", ("file",)),
+    "skin": ("meshdir", ("file",)),
+    "texture": ("texturedir", ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")),
+}
+
+
+@dataclass
+class InlinedMjcf:
+    """One MJCF tree with every include inlined and every asset path absolute."""
+
+    root: ET.Element
+    warnings: list[str] = field(default_factory=list)
+
+
+def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
+    """Read ``source`` with its includes inlined (MuJoCo resolves an include against the main
+    file's folder), every asset file made absolute, ``meshdir``/``texturedir``/``assetdir``
+    removed. Every file read must lie in ``read_roots``' trees (resolved, symlinks included).
+
+    Raises:
+        BadRobotFile: a file outside the allowed folders, missing, unparsable, or includes nested
+            deeper than MAX_INCLUDE_DEPTH.
+    """
+    root = _parse(source, source)
+    _inline_into(root, source, source.parent, read_roots, depth=0, chain=(source.resolve(),))
+    _merge_sections(root)
+    compiler = {}
+    for element in root.iter("compiler"):
+        compiler.update(element.attrib)
+        for key in ("meshdir", "texturedir", "assetdir"):
+            element.attrib.pop(key, None)
+    base = source.parent
+    for tag, (folder_key, keys) in _ASSET_FILES.items():
+        folder = compiler.get(folder_key) or compiler.get("assetdir") or ""
+        for element in root.iter(tag):
+            for key in keys:
+                value = element.get(key)
+                if value and not os.path.isabs(value):
+                    element.set(key, str(base / folder / value))
+    return InlinedMjcf(root)
+
+
+def _merge_sections(root: ET.Element) -> None:
+    """One ``<worldbody>``, ``<asset>``, ... each: MuJoCo merges repeated top-level sections (an
+    included robot brings its own worldbody); Pinocchio reads only the first."""
+    first: dict[str, ET.Element] = {}
+    for child in list(root):
+        if child.tag in ("compiler", "option", "default", "include"):
+            continue
+        if child.tag in first:
+            first[child.tag].extend(list(child))
+            root.remove(child)
+        else:
+            first[child.tag] = child
+
+
+def _parse(path: Path, source: Path) -> ET.Element:
+    try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise BadRobotFile(f"{source}: {shown(str(path))} is {size / 2**20:.0f} MB, over the {MAX_BYTES // 2**20} MB limit")
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise BadRobotFile(f"{source}: cannot read {shown(str(path))} ({exc.strerror})") from None
+    head = raw.upper()
+    if b"<!DOCTYPE" in head or b"<!ENTITY" in head:
+        raise BadRobotFile(f"{source}: {shown(str(path))} has a DOCTYPE or ENTITY declaration; refusing to parse it")
+    try:
+        root = ET.fromstring(raw.rstrip(b"\x00 \t\r\n"))
+    except ET.ParseError as exc:
+        raise BadRobotFile(f"{source}: {shown(str(path))} is not valid XML ({exc})") from None
+    if root.tag != "mujoco":
+        raise BadRobotFile(f"{source}: {shown(str(path))} has root <{root.tag}>, not <mujoco>")
+    return root
+
+
+def _inline_into(
+    element: ET.Element, source: Path, base: Path, read_roots: Sequence[Path], depth: int, chain: tuple[Path, ...]
+) -> None:
+    for index, child in reversed(list(enumerate(element))):
+        if child.tag != "include":
+            _inline_into(child, source, base, read_roots, depth, chain)
+            continue
+        name = child.get("file", "")
+        target = (base / name).resolve()
+        if not name:
+            raise BadRobotFile(f"{source}: an <include> without a file")
+        if not inside(target, read_roots):
+            raise BadRobotFile(
+                f"{source}: <include file={shown(name)!r}> resolves to {shown(str(target))}, outside the folders a robot"
+                " file may read (--package-dir)"
+            )
+        if target in chain or depth >= MAX_INCLUDE_DEPTH:
+            raise BadRobotFile(f"{source}: <include file={shown(name)!r}> includes itself or nests too deep")
+        included = _parse(target, source)
+        _inline_into(included, source, base, read_roots, depth + 1, (*chain, target))
+        element.remove(child)
+        for offset, grandchild in enumerate(list(included)):
+            element.insert(index + offset, grandchild)
+
+
+# --- defaults ------------------------------------------------------------------------------
+
+
+class Defaults:
+    """MJCF ``<default>`` classes: per class, per element tag, the attributes it sets (a class
+    inherits its parent's); the top-level class is "main"."""
+
+    def __init__(self, root: ET.Element) -> None:
+        self.classes: dict[str, dict[str, dict[str, str]]] = {"main": {}}
+        for top in root.findall("default"):
+            self._read(top, "main", {})
+
+    def _read(self, element: ET.Element, name: str, inherited: dict[str, dict[str, str]]) -> None:
+        own = {tag: dict(attrs) for tag, attrs in inherited.items()}
+        for child in element:
+            if child.tag != "default":
+                own[child.tag] = {**own.get(child.tag, {}), **child.attrib}
+        self.classes[name] = own
+        for child in element.findall("default"):
+            self._read(child, child.get("class", name), own)
+
+    def attributes(self, element: ET.Element, class_name: str) -> dict[str, str]:
+        """The element's attributes over its class's defaults."""
+        name = element.get("class", class_name)
+        return {**self.classes.get(name, self.classes["main"]).get(element.tag, {}), **element.attrib}
+
+
+def bodies_with_class(worldbody: ET.Element) -> list[tuple[ET.Element, str]]:
+    """Every ``<body>`` below ``worldbody`` with the class its children default to."""
+    out: list[tuple[ET.Element, str]] = []
+
+    def walk(element: ET.Element, class_name: str) -> None:
+        for child in element.findall("body"):
+            inner = child.get("childclass", class_name)
+            out.append((child, inner))
+            walk(child, inner)
+
+    walk(worldbody, "main")
+    return out
+
+
+# --- mass properties of bodies with mesh geoms -------------------------------------------------
+
+
+def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Path]) -> dict[str, float]:
+    """Give every body that has no ``<inertial>`` and has a mesh geom an explicit ``<inertial>``
+    from all its geoms (in place); body -> mass [kg]."""
+    root = mjcf.root
+    defaults = Defaults(root)
+    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    if compiler.get("inertiafromgeom", "auto") == "false":
+        return {}
+    meshes = {}
+    for asset in root.iter("asset"):
+        for mesh in asset.findall("mesh"):
+            attrs = defaults.attributes(mesh, "main")
+            name = attrs.get("name") or Path(attrs.get("file", "")).stem
+            meshes[name] = attrs
+    masses = {}
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            if body.find("inertial") is not None and compiler.get("inertiafromgeom") != "true":
+                continue
+            geoms = [defaults.attributes(g, class_name) for g in body.findall("geom")]
+            if not any(g.get("type") == "mesh" or ("mesh" in g and "type" not in g) for g in geoms):
+                continue
+            parts = []
+            for geom in geoms:
+                solid = _geom_solid(geom, meshes, compiler, source, package_dirs, body.get("name", "?"), mjcf.warnings)
+                if solid is not None:
+                    parts.append(solid)
+            for old in body.findall("inertial"):
+                body.remove(old)
+            if not parts:
+                continue
+            mass = sum(density * s.volume for density, s in parts)
+            scaled = [Solid(d * s.volume, s.centre, d * s.inertia, s.how) for d, s in parts]
+            whole = combined(scaled)  # "volume" now holds the mass
+            inertia = whole.inertia
+            element = ET.Element(
+                "inertial",
+                pos=" ".join(repr(float(c)) for c in whole.centre),
+                mass=repr(float(mass)),
+                fullinertia=" ".join(repr(float(inertia[i, j])) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))),
+            )
+            body.insert(0, element)
+            masses[body.get("name", "?")] = mass
+    return masses
+
+
+def _geom_solid(
+    geom: dict[str, str], meshes: dict, compiler: dict, source: Path, package_dirs: Sequence[Path], body: str, warnings: list[str]
+) -> tuple[float, Solid] | None:
+    """(density [kg/m³], the geom's solid in the body frame), or None for a massless geom."""
+    kind = geom.get("type", "mesh" if "mesh" in geom else "sphere")
+    size = _numbers(geom.get("size", "0 0 0"))
+    fromto = _numbers(geom["fromto"]) if "fromto" in geom else None
+    half = None
+    if fromto is not None and len(fromto) == 6:
+        start, end = fromto[:3], fromto[3:]
+        half = float(np.linalg.norm(end - start)) / 2
+    try:
+        if kind == "sphere":
+            solid = sphere(size[0])
+        elif kind in ("capsule", "cylinder"):
+            length = 2 * (half if half is not None else size[1])
+            solid = capsule(size[0], length) if kind == "capsule" else cylinder(size[0], length)
+        elif kind == "box":
+            solid = box(2 * size[:3])
+        elif kind == "ellipsoid":
+            a, b, c = size[:3]
+            v = 4 / 3 * math.pi * a * b * c
+            solid = Solid(v, np.zeros(3), v / 5 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b]), "ellipsoid")
+        elif kind == "mesh":
+            attrs = meshes.get(geom.get("mesh", ""))
+            if attrs is None:
+                warnings.append(f"{source}: body '{body}': geom names mesh {geom.get('mesh')!r}, which no <asset> declares")
+                return None
+            checked = check_mesh(attrs.get("file", ""), source, package_dirs)
+            if checked.path is None:
+                warnings.append(
+                    f"{source}: body '{body}': mesh {shown(attrs.get('file', ''))} {checked.problem}: no mass from it"
+                )
+                return None
+            mode = attrs.get("inertia", "auto")
+            if mode == "shell":
+                warnings.append(f"{source}: body '{body}': mesh inertia 'shell' is not computed by nsmc; its volume is used")
+            solid = mesh_solid(
+                checked.path,
+                _numbers(attrs.get("scale", "1 1 1")),
+                mode="convex" if mode == "convex" else "exact" if mode in ("exact", "legacy") else "auto",
+            )
+        else:  # plane, hfield, sdf: no volume
+            return None
+    except (ValueError, IndexError) as exc:
+        warnings.append(f"{source}: body '{body}': {kind} geom {exc}: no mass from it")
+        return None
+    if "mass" in geom:
+        density = float(geom["mass"]) / solid.volume if solid.volume > 0 else 0.0
+    else:
+        density = float(geom.get("density", "1000"))
+    if density == 0:
+        return None
+    if fromto is not None and half is not None and kind != "mesh":
+        rotation, position = _from_to(fromto)
+    else:
+        rotation, position = _orientation(geom, compiler), _numbers(geom.get("pos", "0 0 0"))
+    return density, solid.moved(rotation, position)
+
+
+def _numbers(text: str) -> np.ndarray:
+    values = np.array([float(v) for v in text.split()], dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"has {text!r}, not finite numbers")
+    return values
+
+
+def _from_to(fromto: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The frame of a geom given by ``fromto``: z along the segment, at its middle."""
+    start, end = fromto[:3], fromto[3:]
+    axis = (end - start) / np.linalg.norm(end - start)
+    return _z_onto(axis), (start + end) / 2
+
+
+def _z_onto(axis: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking z onto ``axis`` (unit)."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ axis)
+    if c < -1 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(z, axis)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k / (1 + c)
+
+
+def _quaternion(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
+    """The geom's rotation from quat, axisangle, euler, xyaxes or zaxis (MJCF's angle units)."""
+    degrees = compiler.get("angle", "degree") == "degree"
+    unit = math.pi / 180 if degrees else 1.0
+    if "quat" in geom:
+        return _quaternion(_numbers(geom["quat"]))
+    if "axisangle" in geom:
+        a = _numbers(geom["axisangle"])
+        axis, angle = a[:3] / np.linalg.norm(a[:3]), a[3] * unit
+        return _quaternion(np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis])
+    if "zaxis" in geom:
+        z = _numbers(geom["zaxis"])
+        return _z_onto(z / np.linalg.norm(z))
+    if "xyaxes" in geom:
+        a = _numbers(geom["xyaxes"])
+        x = a[:3] / np.linalg.norm(a[:3])
+        y = a[3:] - (a[3:] @ x) * x
+        y /= np.linalg.norm(y)
+        return np.c_[x, y, np.cross(x, y)]
+    if "euler" in geom:
+        angles = _numbers(geom["euler"]) * unit
+        sequence = compiler.get("eulerseq", "xyz")
+        rotation = np.eye(3)
+        for axis_name, angle in zip(sequence, angles, strict=True):
+            axis = np.eye(3)["xyz".index(axis_name.lower())]
+            turn = _quaternion(np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis])
+            # lower case: about the rotating axes (post-multiply); upper case: fixed axes
+            rotation = rotation @ turn if axis_name.islower() else turn @ rotation
+        return rotation
+    return np.eye(3)
+
+
+# --- what the model does not hold -----------------------------------------------------------
+
+
+def unrepresented(root: ET.Element, source: Path) -> list[str]:
+    """One warning naming the MJCF features Pinocchio's model does not represent, if any."""
+    found = []
+    for tag in UNREPRESENTED:
+        count = sum(1 for _ in root.iter(tag))
+        if count:
+            found.append(f"{count} <{tag}>")
+    springs = [
+        j.get("name", "?")
+        for j in root.iter("joint")
+        if float(j.get("stiffness", "0") or 0) != 0  # a passive spring: not in Pinocchio's model
+    ]
+    if springs:
+        found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
+    if not found:
+        return []
+    return [f"{source}: MJCF features Pinocchio's model does not represent are left out: {'; '.join(found)}"]
+
+
+def joint_losses(root: ET.Element) -> dict[str, tuple[float, float]]:
+    """Joint name -> (damping, frictionloss) for every named joint, defaults applied."""
+    defaults = Defaults(root)
+    out = {}
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            for joint in body.findall("joint"):
+                attrs = defaults.attributes(joint, class_name)
+                if "name" in attrs:
+                    out[attrs["name"]] = (float(attrs.get("damping", "0")), float(attrs.get("frictionloss", "0")))
+    return out

@@ -1,0 +1,208 @@
+"""MJCF files through Pinocchio's parser with what it lacks done by nsmc (nsmc.robots.mjcf),
+checked against MuJoCo compiling the same files: mass matrix and bias forces at 20 random
+configurations, mesh inertias in the same inertia mode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from nsmc.errors import BadRobotFile, FloatingBase
+from nsmc.robots.robot import load_robot
+from test_mass_properties import box_mesh, cylinder_mesh, write_stl
+
+mujoco = pytest.importorskip("mujoco")
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("NSMC_CACHE_DIR", str(tmp_path / "cache"))
+
+
+#: explicit inertials, primitive geoms, joint defaults, a ball joint, a slide joint
+ARM = """\
+<mujoco model="arm">
+  <compiler angle="radian"/>
+  <default>
+    <joint damping="0.3" frictionloss="0.1" armature="0.01"/>
+    <default class="heavy"><geom density="2700"/></default>
+  </default>
+  <worldbody>
+    <body name="b1" pos="0 0 0.1">
+      <joint name="j1" type="hinge" axis="0 0 1" range="-2 2"/>
+      <inertial pos="0.01 0.02 0.2" quat="0.9 0.1 0.3 0.2" mass="4" diaginertia="0.05 0.06 0.02"/>
+      <geom type="box" size="0.05 0.05 0.2" pos="0 0 0.2"/>
+      <body name="b2" pos="0 0 0.4" childclass="heavy">
+        <joint name="j2" type="hinge" axis="0 1 0" damping="0.7"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>
+        <geom type="box" size="0.02 0.03 0.04" pos="0.1 0.02 0" euler="0.3 0.2 0.1"/>
+        <body name="b3" pos="0.3 0 0">
+          <joint name="j3" type="ball" damping="0.2" frictionloss="0.05"/>
+          <inertial pos="0.05 0 0.01" mass="0.5" fullinertia="0.002 0.003 0.004 0.0001 0 0.0002"/>
+          <geom type="sphere" size="0.04"/>
+          <body name="b4" pos="0.1 0 0">
+            <joint name="j4" type="slide" axis="1 0 0" range="-0.1 0.1"/>
+            <geom type="cylinder" size="0.02 0.05" quat="0.7071068 0 0.7071068 0"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><fixed name="t"><joint joint="j1" coef="1"/><joint joint="j2" coef="-1"/></fixed></tendon>
+  <equality><joint joint1="j1" joint2="j2"/></equality>
+</mujoco>
+"""
+
+#: a scene that pulls its robot in by include; mesh geoms, meshdir, inertia modes
+ROBOT = """\
+<mujoco>
+  <worldbody>
+    <body name="m1" pos="0 0 0.1">
+      <joint name="k1" type="hinge" axis="0 0 1"/>
+      <geom type="mesh" mesh="closed" pos="0.1 0 0" quat="0.8 0.2 0.4 0.4"/>
+      <geom type="sphere" size="0.03" pos="0 0 -0.05"/>
+      <body name="m2" pos="0 0 0.3">
+        <joint name="k2" type="hinge" axis="0 1 0"/>
+        <geom type="mesh" mesh="open" pos="0.05 0.02 0" density="500"/>
+        <body name="m3" pos="0.2 0 0">
+          <joint name="k3" type="hinge" axis="1 0 0"/>
+          <geom type="mesh" mesh="rod" euler="0 90 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+SCENE = """\
+<mujoco model="scene">
+  <compiler meshdir="assets"/>
+  <asset>
+    <mesh name="closed" file="box.stl" inertia="exact"/>
+    <mesh name="open" file="open.stl" inertia="convex" scale="1 2 1"/>
+    <mesh name="rod" file="rod.stl" inertia="exact"/>
+  </asset>
+  <worldbody><geom type="plane" size="1 1 0.1"/><light pos="0 0 2"/></worldbody>
+  <include file="robot/robot.xml"/>
+</mujoco>
+"""
+
+
+@pytest.fixture
+def scene(tmp_path) -> Path:
+    write_stl(tmp_path / "assets" / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    write_stl(tmp_path / "assets" / "open.stl", *box_mesh((0.2, 0.05, 0.05), open_top=True))
+    write_stl(tmp_path / "assets" / "rod.stl", *cylinder_mesh(0.02, 0.2, 64))
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "robot.xml").write_text(ROBOT)
+    (tmp_path / "scene.xml").write_text(SCENE)
+    return tmp_path / "scene.xml"
+
+
+def mujoco_configuration(model, q_pin: np.ndarray) -> np.ndarray:
+    """Pinocchio's q in MuJoCo's order: a ball joint's quaternion (x, y, z, w) -> (w, x, y, z)."""
+    q = q_pin.copy()
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.shortname() == "JointModelSpherical":
+            x, y, z, w = q_pin[joint.idx_q : joint.idx_q + 4]
+            q[joint.idx_q : joint.idx_q + 4] = [w, x, y, z]
+    return q
+
+
+def dynamics_gap(robot, path: Path, seed: int = 0) -> tuple[float, float]:
+    """Worst relative difference of M(q) and of the bias forces C(q, v) v + g(q) between
+    Pinocchio (the robot nsmc loaded) and MuJoCo (compiling the file), over 20 random states."""
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(mj)
+    model, pdata = robot.model, robot.model.createData()
+    assert (mj.nq, mj.nv) == (model.nq, model.nv)
+    rng = np.random.default_rng(seed)
+    worst_m = worst_b = 0.0
+    for _ in range(20):
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        v = rng.uniform(-2, 2, model.nv)
+        data.qpos[:], data.qvel[:] = mujoco_configuration(model, q), v
+        mujoco.mj_forward(mj, data)
+        M_mj = np.zeros((mj.nv, mj.nv))
+        mujoco.mj_fullM(mj, data, M_mj)
+        M = pin.crba(model, pdata, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        bias = pin.rnea(model, pdata, q, v, np.zeros(model.nv))
+        worst_m = max(worst_m, np.abs(M - M_mj).max() / np.abs(M_mj).max())
+        worst_b = max(worst_b, np.abs(bias - data.qfrc_bias).max() / np.abs(data.qfrc_bias).max())
+    return worst_m, worst_b
+
+
+def test_a_file_with_its_inertias_agrees_with_mujoco_to_1e9(tmp_path):
+    path = tmp_path / "arm.xml"
+    path.write_text(ARM)
+    robot = load_robot(path)
+    assert robot.file == path.resolve() and robot.urdf_path is None and robot.n == 6
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_losses_are_carried_on_every_joint_type_and_what_pin_drops_is_named(tmp_path):
+    path = tmp_path / "arm.xml"
+    path.write_text(ARM)
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert robot.damping == pytest.approx(mj.dof_damping) and robot.friction == pytest.approx(mj.dof_frictionloss)
+    assert robot.damping[2:5] == pytest.approx([0.2] * 3)  # the ball joint: pin alone gives 0
+    (line,) = [w for w in robot.warnings if "does not represent" in w]
+    assert str(path.resolve()) in line and "1 <tendon>" in line and "1 <equality>" in line
+
+
+def test_a_scene_including_its_robot_loads_with_mesh_inertias_as_mujoco_computes_them(scene):
+    robot = load_robot(scene)
+    assert robot.n == 3 and sorted(robot.computed_masses) == ["m1", "m2", "m3"]
+    mj = mujoco.MjModel.from_xml_path(str(scene))
+    body = {mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_BODY, b): b for b in range(mj.nbody)}
+    for j, name in ((1, "m1"), (2, "m2"), (3, "m3")):
+        b = body[name]
+        inertia = robot.model.inertias[j]
+        assert inertia.mass == pytest.approx(mj.body_mass[b], rel=1e-6)
+        assert inertia.lever == pytest.approx(mj.body_ipos[b], abs=1e-7)
+        turn = np.zeros(9)
+        mujoco.mju_quat2Mat(turn, mj.body_iquat[b])
+        turn = turn.reshape(3, 3)
+        expected = turn @ np.diag(mj.body_inertia[b]) @ turn.T
+        assert np.abs(inertia.inertia - expected).max() <= 1e-9 * np.abs(expected).max()  # the goal was 1 %
+    worst_m, worst_b = dynamics_gap(robot, scene)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)  # the same float32 vertices, the same integrals
+
+
+def test_pinocchio_alone_drops_an_included_robot(scene):
+    with pytest.raises((ValueError, RuntimeError), match="No such node|no body"):
+        pin.buildModelFromMJCF(str(scene))  # why nsmc inlines includes itself
+
+
+def test_an_include_outside_the_allowed_folders_is_refused(tmp_path):
+    """The scene's folder and its parent's trees may be read (project/), not a sibling of those."""
+    outside = tmp_path / "elsewhere" / "robot.xml"
+    outside.parent.mkdir()
+    outside.write_text(ROBOT)
+    scene = tmp_path / "project" / "model" / "scene.xml"
+    scene.parent.mkdir(parents=True)
+    scene.write_text(SCENE.replace("robot/robot.xml", "../../elsewhere/robot.xml"))
+    with pytest.raises(
+        BadRobotFile, match=r"scene\.xml: <include file=.*elsewhere/robot\.xml, outside the folders a robot file may"
+    ):
+        load_robot(scene)
+
+
+def test_a_free_joint_is_refused_as_a_floating_base_and_chain_names_lock(tmp_path):
+    path = tmp_path / "free.xml"
+    path.write_text(
+        "<mujoco><worldbody><body name='b'><freejoint name='f'/><geom type='sphere' size='0.1'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(FloatingBase, match=r"free\.xml: joint 'f'.*floating base"):
+        load_robot(path)
+    (tmp_path / "arm.xml").write_text(ARM)
+    with pytest.raises(BadRobotFile, match=r"arm\.xml: chain 'b1\.\.b3' needs a URDF tree.*--lock"):
+        load_robot(tmp_path / "arm.xml", chain="b1..b3")
+    assert load_robot(tmp_path / "arm.xml", lock=["j3", "j4"]).n == 2
