@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_mass_properties import box_mesh, cylinder_mesh, write_stl
 
 from nsmc.errors import BadRobotFile, FloatingBase
 from nsmc.robots.robot import load_robot
-from test_mass_properties import box_mesh, cylinder_mesh, write_stl
 
 mujoco = pytest.importorskip("mujoco")
 
