@@ -206,3 +206,42 @@ def test_a_free_joint_is_refused_as_a_floating_base_and_chain_names_lock(tmp_pat
     with pytest.raises(BadRobotFile, match=r"arm\.xml: chain 'b1\.\.b3' needs a URDF tree.*--lock"):
         load_robot(tmp_path / "arm.xml", chain="b1..b3")
     assert load_robot(tmp_path / "arm.xml", lock=["j3", "j4"]).n == 2
+
+
+#: a fixed base turned on its side, a second body tree beside the first, two slides in one body,
+#: a default class's geom mass, settotalmass and gravity set by <option>
+TREES = """\
+<mujoco model="trees">
+  <compiler angle="radian" settotalmass="7"/>
+  <option gravity="0.5 0 -9"/>
+  <default><geom type="capsule" mass="1"/></default>
+  <worldbody>
+    <body name="base" pos="0.1 0.2 0.3" quat="0.7071068 0.7071068 0 0">
+      <geom size="0.05 0.05"/>
+      <body name="upper" pos="0 0 0.1" quat="0 0 0 -1">
+        <joint name="shoulder" axis="0 1 0"/>
+        <geom fromto="0 0 0 0 0.1 0.4" size="0.04"/>
+      </body>
+    </body>
+    <body name="cart" pos="1 0 0">
+      <joint name="cart_x" type="slide" axis="1 0 0"/>
+      <joint name="cart_z" type="slide" axis="0 0 1"/>
+      <geom type="box" size="0.1 0.1 0.05" mass="3"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_every_body_tree_and_the_root_placement_gravity_and_total_mass_are_kept(tmp_path):
+    """Pinocchio alone reads the first tree only and drops the fixed base's turn."""
+    path = tmp_path / "trees.xml"
+    path.write_text(TREES)
+    alone = pin.buildModelFromMJCF(str(path))
+    assert alone.nv == 1  # the cart's joints dropped
+    robot = load_robot(path)
+    assert robot.n == 3 and not [w for w in robot.warnings if "left out" in w]
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert sum(robot.model.inertias[j].mass for j in range(robot.model.njoints)) == pytest.approx(mj.body_mass.sum())
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

@@ -115,6 +115,8 @@ class PreparedFile:
     computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
     mjcf: Path | None = None  #: MJCF: the inlined file Pinocchio's parser reads
     joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
+    mjcf_options: object = None  #: MJCF: nsmc.robots.mjcf.ModelOptions (gravity, settotalmass)
+    mjcf_root: ET.Element | None = None  #: MJCF: the inlined tree
 
     @property
     def derived(self) -> bool:
@@ -209,11 +211,16 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
 
     dirs = source_package_dirs(source, declared, with_own_package=False)
     inlined = mjcf.inline(source, allowed_roots(source, dirs))
-    warnings = mjcf.unrepresented(inlined.root, source)
-    masses = mjcf.add_mesh_inertias(inlined, source, dirs)
+    try:
+        warnings = mjcf.unrepresented(inlined.root, source)
+        masses = mjcf.add_mesh_inertias(inlined, source, dirs)
+        losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)
+    except ValueError as exc:  # a number that is not one (float("abc")), in a joint, option or compiler
+        raise BadRobotFile(f"{source}: {' '.join(str(exc).split())[:200]}") from None
     prepared = PreparedFile("mjcf", source, None, dirs, [*warnings, *inlined.warnings], masses)
     prepared.computed_from = {body: "geoms, meshes included" for body in masses}
-    prepared.joint_losses = mjcf.joint_losses(inlined.root)
+    prepared.joint_losses, prepared.mjcf_options = losses, options
+    prepared.mjcf_root = inlined.root
     prepared.mjcf = write_derived(source, ET.tostring(inlined.root, encoding="unicode"), suffix=".xml")
     return prepared
 

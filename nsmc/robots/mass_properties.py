@@ -99,8 +99,11 @@ def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0), mode: str =
             return Solid(abs(volume), centre, inertia, "mesh")
         if mode == "exact":
             raise ValueError("has no volume")
-    if model.num_vertices < 4 or not model.buildConvexHull(True, "Qt") or model.convex is None:
-        raise ValueError("has no volume (fewer than four points off one plane)")
+    if model.num_vertices < 4:
+        raise ValueError("has no volume (fewer than four points)")
+    model.buildConvexHull(True, "Qt")  # its return value is False for hulls that are fine (coal 3.0): look at the hull
+    if model.convex is None:
+        raise ValueError("has no convex hull (its points lie in a plane)")
     hull = model.convex
     volume = float(hull.computeVolume())
     if not volume > 0:

@@ -6,10 +6,16 @@ defaults and armature. Measured here, it also
 - ignores ``<include>``: a scene that pulls its robot in by include fails ("no body found"), so
   includes are inlined into one file first (read under the file rule, paths rewritten: asset
   files made absolute against ``meshdir``/``texturedir``/``assetdir`` of the main file);
-- gives a mesh geom 1 kg and an identity inertia: a body without ``<inertial>`` that has a mesh
-  geom gets an explicit ``<inertial>`` computed from all its geoms here
-  (:mod:`nsmc.robots.mass_properties`; mesh ``inertia="exact"`` by the volume integrals,
-  ``"convex"`` by the hull, unset: exact when watertight, else the hull);
+- gives a mesh geom 1 kg and an identity inertia, and misses a default class's geom ``mass``:
+  every body without ``<inertial>`` gets an explicit one computed from its geoms here, as
+  MuJoCo's ``inertiafromgeom`` does (:mod:`nsmc.robots.mass_properties`; mesh
+  ``inertia="exact"`` by the volume integrals, ``"convex"`` by the hull, unset: exact when
+  watertight, else the hull);
+- ignores ``<option gravity>``, ``<flag gravity="disable">`` and ``<compiler settotalmass>``:
+  applied to the model after the build (:func:`model_options`);
+- reads only the first body tree of ``<worldbody>`` and ignores the placement of a root body
+  without a joint (a robot base turned on its side falls the wrong way): every body of
+  ``<worldbody>`` is put under one added fixed body at the origin (:data:`ROOT_BODY`);
 - carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
   build (:func:`joint_losses`);
 - loads tendons, equality constraints and other features it cannot represent without a word:
@@ -32,6 +38,8 @@ from nsmc.robots.limits import MAX_BYTES
 from nsmc.robots.mass_properties import Solid, box, capsule, combined, cylinder, mesh_solid, sphere
 from nsmc.robots.mesh_policy import check_mesh, inside, shown
 
+#: the fixed body at the origin that every body of ``<worldbody>`` is put under
+ROOT_BODY = "nsmc_world_root"
 #: nested includes deeper than this are refused (a cycle, or a file that is not a model)
 MAX_INCLUDE_DEPTH = 16
 #: MJCF elements whose meaning Pinocchio's model does not hold (named in a warning)
@@ -65,6 +73,14 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
     root = _parse(source, source)
     _inline_into(root, source, source.parent, read_roots, depth=0, chain=(source.resolve(),))
     _merge_sections(root)
+    for worldbody in root.findall("worldbody")[:1]:
+        bodies = worldbody.findall("body")
+        if bodies:
+            holder = ET.Element("body", name=ROOT_BODY)
+            worldbody.insert(list(worldbody).index(bodies[0]), holder)
+            for body in bodies:
+                worldbody.remove(body)
+                holder.append(body)
     compiler = {}
     for element in root.iter("compiler"):
         compiler.update(element.attrib)
@@ -86,7 +102,7 @@ def _merge_sections(root: ET.Element) -> None:
     included robot brings its own worldbody); Pinocchio reads only the first."""
     first: dict[str, ET.Element] = {}
     for child in list(root):
-        if child.tag in ("compiler", "option", "default", "include"):
+        if child.tag in ("compiler", "option", "include"):
             continue
         if child.tag in first:
             first[child.tag].extend(list(child))
@@ -185,8 +201,8 @@ def bodies_with_class(worldbody: ET.Element) -> list[tuple[ET.Element, str]]:
 
 
 def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Path]) -> dict[str, float]:
-    """Give every body that has no ``<inertial>`` and has a mesh geom an explicit ``<inertial>``
-    from all its geoms (in place); body -> mass [kg]."""
+    """Give every body that has no ``<inertial>`` (every body, with ``inertiafromgeom="true"``)
+    an explicit ``<inertial>`` from its geoms (in place); body -> mass [kg] of those with a mesh."""
     root = mjcf.root
     defaults = Defaults(root)
     compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
@@ -204,8 +220,7 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
             if body.find("inertial") is not None and compiler.get("inertiafromgeom") != "true":
                 continue
             geoms = [defaults.attributes(g, class_name) for g in body.findall("geom")]
-            if not any(g.get("type") == "mesh" or ("mesh" in g and "type" not in g) for g in geoms):
-                continue
+            has_mesh = any(g.get("type") == "mesh" or ("mesh" in g and "type" not in g) for g in geoms)
             parts = []
             for geom in geoms:
                 solid = _geom_solid(geom, meshes, compiler, source, package_dirs, body.get("name", "?"), mjcf.warnings)
@@ -226,7 +241,8 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
                 fullinertia=" ".join(repr(float(inertia[i, j])) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))),
             )
             body.insert(0, element)
-            masses[body.get("name", "?")] = mass
+            if has_mesh:
+                masses[body.get("name", "?")] = mass
     return masses
 
 
@@ -235,13 +251,12 @@ def _geom_solid(
 ) -> tuple[float, Solid] | None:
     """(density [kg/m³], the geom's solid in the body frame), or None for a massless geom."""
     kind = geom.get("type", "mesh" if "mesh" in geom else "sphere")
-    size = _numbers(geom.get("size", "0 0 0"))
-    fromto = _numbers(geom["fromto"]) if "fromto" in geom else None
-    half = None
-    if fromto is not None and len(fromto) == 6:
-        start, end = fromto[:3], fromto[3:]
-        half = float(np.linalg.norm(end - start)) / 2
+    half = fromto = None
     try:
+        size = _numbers(geom.get("size", "0 0 0"))
+        fromto = _numbers(geom["fromto"]) if "fromto" in geom else None
+        if fromto is not None and len(fromto) == 6:
+            half = float(np.linalg.norm(fromto[3:] - fromto[:3])) / 2
         if kind == "sphere":
             solid = sphere(size[0])
         elif kind in ("capsule", "cylinder"):
@@ -368,16 +383,66 @@ def unrepresented(root: ET.Element, source: Path) -> list[str]:
         count = sum(1 for _ in root.iter(tag))
         if count:
             found.append(f"{count} <{tag}>")
+    defaults = Defaults(root)
     springs = [
-        j.get("name", "?")
-        for j in root.iter("joint")
-        if float(j.get("stiffness", "0") or 0) != 0  # a passive spring: not in Pinocchio's model
+        attrs.get("name", "?")
+        for worldbody in root.findall("worldbody")
+        for body, class_name in bodies_with_class(worldbody)
+        for attrs in (defaults.attributes(j, class_name) for j in body.findall("joint"))
+        if float(attrs.get("stiffness", "0") or 0) != 0  # a passive spring: not in Pinocchio's model
     ]
     if springs:
         found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
     if not found:
         return []
     return [f"{source}: MJCF features Pinocchio's model does not represent are left out: {'; '.join(found)}"]
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """What ``<option>`` and ``<compiler>`` set that Pinocchio's parser does not read."""
+
+    gravity: np.ndarray  #: [m/s²]
+    total_mass: float | None  #: ``settotalmass`` [kg], None when unset
+
+
+def model_options(root: ET.Element) -> ModelOptions:
+    gravity = np.array([0.0, 0.0, -9.81])
+    total = None
+    for option in root.iter("option"):
+        if "gravity" in option.attrib:
+            gravity = _numbers(option.get("gravity", ""))
+        for flag in option.findall("flag"):
+            if flag.get("gravity") == "disable":
+                gravity = np.zeros(3)
+    for compiler in root.iter("compiler"):
+        if float(compiler.get("settotalmass", "-1")) > 0:
+            total = float(compiler.get("settotalmass", "-1"))
+    return ModelOptions(gravity, total)
+
+
+def file_joints(root: ET.Element) -> list[list[str]]:
+    """The joints of the file, body by body (names; unnamed ones as "?")."""
+    out = []
+    for worldbody in root.findall("worldbody"):
+        for body, _ in bodies_with_class(worldbody):
+            names = [j.get("name", "?") for j in body if j.tag in ("joint", "freejoint")]
+            if names:
+                out.append(names)
+    return out
+
+
+def left_out(root: ET.Element, model_joints: Sequence[str], source: Path) -> list[str]:
+    """One warning naming the file's joints the model lacks (a body's joints become one
+    ``Composite_<first>`` joint in Pinocchio when it has several)."""
+    names = set(model_joints)
+    missing = [j for group in file_joints(root) if group[0] not in names and f"Composite_{group[0]}" not in names for j in group]
+    if not missing:
+        return []
+    return [
+        f"{source}: joints of the file Pinocchio's parser left out of the model: {', '.join(missing[:10])}"
+        + (" ..." if len(missing) > 10 else "")
+    ]
 
 
 def joint_losses(root: ET.Element) -> dict[str, tuple[float, float]]:
@@ -389,5 +454,8 @@ def joint_losses(root: ET.Element) -> dict[str, tuple[float, float]]:
             for joint in body.findall("joint"):
                 attrs = defaults.attributes(joint, class_name)
                 if "name" in attrs:
-                    out[attrs["name"]] = (float(attrs.get("damping", "0")), float(attrs.get("frictionloss", "0")))
+                    try:
+                        out[attrs["name"]] = (float(attrs.get("damping", "0")), float(attrs.get("frictionloss", "0")))
+                    except ValueError:
+                        raise ValueError(f"joint {attrs['name']!r}: damping and frictionloss must be numbers") from None
     return out

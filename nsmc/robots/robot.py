@@ -474,9 +474,12 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     source = prepared.source
     try:
         model = pin.buildModelFromMJCF(str(prepared.mjcf))
-    except (ValueError, RuntimeError) as exc:  # Pinocchio's message names its own source file first
+    except Exception as exc:  # noqa: BLE001 - ValueError, RuntimeError, IndexError (a map lookup): its message names its own source first
         detail = [line for line in str(exc).splitlines() if line.strip()][-1:] or [type(exc).__name__]
         raise BadRobotFile(f"{source}: Pinocchio cannot build a model from the MJCF file: {detail[0][:200]}") from None
+    from nsmc.robots.mjcf import left_out
+
+    left = left_out(prepared.mjcf_root, [model.names[j] for j in range(1, model.njoints)], source)
     damping, upper, lower = np.array(model.damping), np.array(model.upperDryFrictionLimit), np.array(model.lowerDryFrictionLimit)
     for j in range(1, model.njoints):  # pin carries damping and frictionloss on one-DOF joints only
         joint, losses = model.joints[j], prepared.joint_losses.get(model.names[j])
@@ -484,6 +487,15 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
             rows = slice(joint.idx_v, joint.idx_v + joint.nv)
             damping[rows], upper[rows], lower[rows] = losses[0], losses[1], -losses[1]
     model.damping, model.upperDryFrictionLimit, model.lowerDryFrictionLimit = damping, upper, lower
+    options = prepared.mjcf_options
+    model.gravity = pin.Motion(np.asarray(options.gravity, dtype=float), np.zeros(3))
+    if options.total_mass is not None:  # MuJoCo scales every body's mass and inertia by one factor
+        total = sum(model.inertias[j].mass for j in range(model.njoints))
+        if total > 0:
+            factor = options.total_mass / total
+            for j in range(model.njoints):
+                inertia = model.inertias[j]
+                model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever, factor * inertia.inertia)
     if locked:
         model = _lock_joints(model, locked, source)
     _refuse_floating_base(model, source)
@@ -495,7 +507,7 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
         raise BadRobotFile(f"{source}: the body of joint '{bad}' has mass {masses.min():g}; it must be finite and >= 0")
     if not masses.sum() > 0:
         raise BadRobotFile(f"{source}: no body moved by a joint has mass (give the bodies <inertial> or geoms with a density)")
-    warnings = list(prepared.warnings)
+    warnings = [*prepared.warnings, *left]
     if balance_inertia:
         warnings += _balance_inertias(model, source)
     frame = ee_frame or _deepest_frame(model)
