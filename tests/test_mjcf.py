@@ -4,6 +4,7 @@ configurations, mesh inertias in the same inertia mode."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from nsmc.errors import BadRobotFile, FloatingBase
 from nsmc.robots.robot import load_robot
 
 mujoco = pytest.importorskip("mujoco")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from mjcf_crosscheck import dynamics_gap  # noqa: E402 - the tool docs/robots.md's table was made with
 
 
 @pytest.fixture(autouse=True)
@@ -100,41 +103,6 @@ def scene(tmp_path) -> Path:
     (tmp_path / "robot" / "robot.xml").write_text(ROBOT)
     (tmp_path / "scene.xml").write_text(SCENE)
     return tmp_path / "scene.xml"
-
-
-def mujoco_configuration(model, q_pin: np.ndarray) -> np.ndarray:
-    """Pinocchio's q in MuJoCo's order: a ball joint's quaternion (x, y, z, w) -> (w, x, y, z)."""
-    q = q_pin.copy()
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        if joint.shortname() == "JointModelSpherical":
-            x, y, z, w = q_pin[joint.idx_q : joint.idx_q + 4]
-            q[joint.idx_q : joint.idx_q + 4] = [w, x, y, z]
-    return q
-
-
-def dynamics_gap(robot, path: Path, seed: int = 0) -> tuple[float, float]:
-    """Worst relative difference of M(q) and of the bias forces C(q, v) v + g(q) between
-    Pinocchio (the robot nsmc loaded) and MuJoCo (compiling the file), over 20 random states."""
-    mj = mujoco.MjModel.from_xml_path(str(path))
-    data = mujoco.MjData(mj)
-    model, pdata = robot.model, robot.model.createData()
-    assert (mj.nq, mj.nv) == (model.nq, model.nv)
-    rng = np.random.default_rng(seed)
-    worst_m = worst_b = 0.0
-    for _ in range(20):
-        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
-        v = rng.uniform(-2, 2, model.nv)
-        data.qpos[:], data.qvel[:] = mujoco_configuration(model, q), v
-        mujoco.mj_forward(mj, data)
-        M_mj = np.zeros((mj.nv, mj.nv))
-        mujoco.mj_fullM(mj, data, M_mj)
-        M = pin.crba(model, pdata, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        bias = pin.rnea(model, pdata, q, v, np.zeros(model.nv))
-        worst_m = max(worst_m, np.abs(M - M_mj).max() / np.abs(M_mj).max())
-        worst_b = max(worst_b, np.abs(bias - data.qfrc_bias).max() / np.abs(data.qfrc_bias).max())
-    return worst_m, worst_b
 
 
 def test_a_file_with_its_inertias_agrees_with_mujoco_to_1e9(tmp_path):

@@ -37,8 +37,12 @@ Vector = float | tuple[float, ...]
 
 @dataclasses.dataclass(frozen=True)
 class RobotTable:
-    """``[robot]``: what ``nsmc.load_robot`` takes. name: a robot name or a URDF path (relative
-    to the experiment file); package_dirs: folders relative to the file."""
+    """``[robot]``: what ``nsmc.load_robot`` takes. name: a robot name or a robot file's path
+    (URDF, xacro or MJCF, told apart by content; relative to the experiment file);
+    package_dirs: folders relative to the file, each a root of packages or ``NAME=PATH`` for one
+    package; xacro_args: a xacro file's arguments; xacro_env: the variables its ``$(env)`` may
+    read; inertia_from_geometry: mass properties of links without ``<inertial>`` from their
+    geometry, at density [kg/m³], or total_mass [kg] shared by volume."""
 
     name: str
     lock: tuple[str, ...] | dict[str, float] | None = None
