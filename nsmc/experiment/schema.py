@@ -37,8 +37,12 @@ Vector = float | tuple[float, ...]
 
 @dataclasses.dataclass(frozen=True)
 class RobotTable:
-    """``[robot]``: what ``nsmc.load_robot`` takes. name: a robot name or a URDF path (relative
-    to the experiment file); package_dirs: folders relative to the file."""
+    """``[robot]``: what ``nsmc.load_robot`` takes. name: a robot name or a robot file's path
+    (URDF, xacro or MJCF, told apart by content; relative to the experiment file);
+    package_dirs: folders relative to the file, each a root of packages or ``NAME=PATH`` for one
+    package; xacro_args: a xacro file's arguments; xacro_env: the variables its ``$(env)`` may
+    read; inertia_from_geometry: mass properties of links without ``<inertial>`` from their
+    geometry, at density [kg/m³], or total_mass [kg] shared by volume."""
 
     name: str
     lock: tuple[str, ...] | dict[str, float] | None = None
@@ -47,6 +51,12 @@ class RobotTable:
     max_bodies: int = MAX_BODIES
     chain: str | None = None
     balance_inertia: bool = False
+    # the robot file's own needs (nsmc.robots.formats.FileOptions; load_robot's keywords)
+    xacro_args: dict[str, str | int | float | bool] = dataclasses.field(default_factory=dict)
+    xacro_env: tuple[str, ...] = ()
+    inertia_from_geometry: bool = False
+    density: float = 1000.0
+    total_mass: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
