@@ -60,6 +60,10 @@ class NeuroSlidingModeParams:
         inputs represents); off by default, as in the paper;
     friction_velocity: the speed scale of those inputs [rad/s]; wider than the plant's own
         smoothing, which made light wrists chatter (docs/robots.md);
+    friction_gamma: per neuron j, the learning rate Γ_f,j of its weights on the friction inputs,
+        in place of Γ_j: dry friction is a load that the velocity loop must carry on its own time
+        scale, not the whole Adaline's (the gain rule sets Γ_f,j = K_d,j / t_L where the URDF
+        declares friction, docs/method.md); 0 (the default) keeps Γ_j;
     tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
     anti_windup: while joint j's command is at or beyond its torque limit, hold σ_j and
         neuron j's weights (the saturated plant does not respond to τ_j, so learning from
@@ -85,6 +89,7 @@ class NeuroSlidingModeParams:
     bias: bool = True
     friction_inputs: bool = False
     friction_velocity: float = 0.1
+    friction_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
     inertia_scaling: bool = False
@@ -136,6 +141,14 @@ class NeuroSlidingMode(Controller):
         extra = int(p.bias) + (n if p.friction_inputs else 0)
         self._eq24_only = self._block_index == (0, 1, 2, 3) and not extra
         self.adaline = Adaline(len(self.blocks) * n + extra, n, gamma)
+        friction_gamma = g["friction_gamma"]
+        if p.friction_inputs and np.any(friction_gamma > 0):
+            # neuron j's weights on the n friction inputs learn at Γ_f,j (all of them: a joint's
+            # velocity loop also feels the others' friction through H⁻¹); every other weight at Γ_j
+            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
+            rows = slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)
+            rates[rows] = np.where(friction_gamma > 0, friction_gamma, rates[rows])
+            self.adaline.gamma = rates
         self.sigma = np.zeros(n)
         self.leakage = p.leakage
         self.tau_max = np.where(g["tau_max"] > 0, g["tau_max"], robot.effort_limit) if p.anti_windup else None

@@ -278,11 +278,12 @@ def test_every_integrator_and_effect(integrator, substeps, effects):
     [
         {"inputs": "eq24", "bias": False},
         {"inputs": "state", "friction_inputs": True, "friction_velocity": 0.1},
+        {"friction_inputs": True, "friction_gamma": [40.0, 0.0]},  # own rate on neuron 1, Γ_2 on neuron 2
         {"tbg_time": 1.5, "tbg_delta": 1e-3, "alpha_floor": 2.0, "kd": [15.0, 1.5], "alpha": 3.0},
         {"inertia_scaling": True, "kd": 30.0, "gamma": 10.0, "leakage": 0.5},
         {"anti_windup": True, "tau_max": [5.0, 1.0], "inputs": "reference"},
     ],
-    ids=["eq24", "friction_inputs", "tbg", "inertia_scaling_leakage", "anti_windup"],
+    ids=["eq24", "friction_inputs", "friction_gamma", "tbg", "inertia_scaling_leakage", "anti_windup"],
 )
 def test_every_nsmc_option(params):
     experiment, ref, q0, v0 = _short("planar2", 3.0)

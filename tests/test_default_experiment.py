@@ -303,6 +303,54 @@ def test_every_catalogue_arm_runs_with_gains_from_the_model(arm, tmp_path):
     assert [(r.label, run_status(r.metrics, r.error)) for r in runs] == [("NSMC", "ok"), ("CT", "ok")]
 
 
+def test_the_friction_loop_is_the_sampled_pi_loop_the_rule_derives():
+    """Per mode μ of H⁻¹K_d, the friction weights close λ² − (2 − a)λ + 1 − a + aβ (a = μT,
+    β = T|φ|²/t_L): the Γ test's map with b = aβ, stable iff β < 1; the rule's t_L = 2n/ρ puts
+    β = ρT/2 at |φ|² = n and the fastest mode's damping ratio at 1/√2."""
+    for a in (0.1, 0.5):
+        assert _jury_growth(a, 0.95 * a) < 1e-3  # β = 0.95
+        assert _jury_growth(a, 1.05 * a) > 1e3  # β = 1.05
+    n, dt = 7, 1e-3
+    t_l = auto_gains.friction_time(n, dt)
+    assert t_l == pytest.approx(2 * n * dt / auto_gains.RHO_T) and t_l == pytest.approx(0.028)
+    rho = auto_gains.RHO_T / dt
+    assert 0.5 * np.sqrt(rho * t_l / n) == pytest.approx(1 / np.sqrt(2))  # ζ of s² + ρs + ρn/t_L
+    kd = np.array([40.0, 2.0, 1.0, 5.0, 6.0, 7.0, 8.0])
+    gamma_f = auto_gains.friction_learning_rate(kd, np.array([1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0]), dt)
+    np.testing.assert_allclose(gamma_f, np.where(np.arange(n) == 2, 0.0, kd / t_l))
+    beta = auto_gains.friction_loop_gain(gamma_f, kd, dt)
+    np.testing.assert_allclose(beta[gamma_f > 0], auto_gains.RHO_T / 2)
+
+
+def test_the_rule_gives_friction_weights_only_where_the_urdf_declares_friction():
+    for name, frictional in (("xarm7", True), ("ur5", False)):
+        robot = nsmc.load_robot(name)
+        ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+        gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3)
+        assert gains.get("friction_inputs", False) is frictional, name
+        if frictional:
+            t_l = auto_gains.friction_time(robot.n, 1e-3)
+            np.testing.assert_allclose(gains["friction_gamma"], np.asarray(gains["kd"]) / t_l)
+        given = auto_gains.resolve(
+            "neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3,
+            given={"friction_inputs": False},
+        )  # fmt: skip
+        assert "friction_gamma" not in given and given["friction_inputs"] is False  # a file's own choice is kept
+
+
+@pytest.mark.parametrize("arm", ["xarm7", "z1"])
+def test_frictional_arms_meet_the_floors_with_gains_from_the_model(arm, tmp_path):
+    """The whole default run (12 s, metrics over the last 70 %): worst-joint RMS ≤ 1.5e-3 rad,
+    max Cartesian error ≤ 2 mm, status ok, with the URDF's dry friction and damping in the plant."""
+    doc = dx.build_doc(arm)
+    doc["controllers"] = [c for c in doc["controllers"] if c["label"] == "NSMC"]
+    assert doc["controllers"][0]["friction_inputs"] is True
+    (run,) = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    assert run_status(run.metrics, run.error) == "ok"
+    assert max(run.metrics["rms_joint_error"]) <= 1.5e-3
+    assert run.metrics["max_cartesian_error"] <= 2e-3
+
+
 def test_load_experiment_reads_a_written_default(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text(dx.to_toml(dx.build_doc("planar2", duration=0.5)))

@@ -154,6 +154,29 @@ def test_friction_inputs_add_n_inputs_tanh_of_the_reference_velocity(planar2):
         nsmc.make_controller("neuro_sliding_mode", friction_inputs=True, friction_velocity=0.0).reset(planar2, 0.0, q, v, ref)
 
 
+def test_friction_weights_learn_at_their_own_rate(planar2):
+    """friction_gamma Γ_f,j replaces Γ_j on neuron j's weights on the friction inputs (all n of
+    them), and only there; a 0 keeps Γ_j."""
+    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
+    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.0, 0.0])
+    params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "friction_inputs": True}
+    plain = nsmc.make_controller("neuro_sliding_mode", **params)
+    fast = nsmc.make_controller("neuro_sliding_mode", friction_gamma=[300.0, 0.0], **params)
+    for c in (plain, fast):
+        c.reset(planar2, 0.0, q, v, ref)
+        c.compute(0.0, q, v, ref)
+        c.compute(1e-3, q, v, ref)  # advances Ŵ over the first period
+    rows = slice(2 * 2, 3 * 2)  # q+a_cont (2n), then the n friction inputs, then the bias
+    _, _, x, S_r = plain._pending
+    w_plain, w_fast = plain.adaline.weights, fast.adaline.weights
+    assert np.all(w_plain[rows] != 0)
+    np.testing.assert_allclose(w_fast[rows, 0], w_plain[rows, 0] * 300.0 / 2.0, rtol=1e-12)
+    np.testing.assert_array_equal(w_fast[rows, 1], w_plain[rows, 1])  # 0: neuron 2 keeps Γ_2
+    others = np.ones(w_plain.shape[0], dtype=bool)
+    others[rows] = False
+    np.testing.assert_array_equal(w_fast[others], w_plain[others])
+
+
 def test_law_does_not_read_the_model_dynamics(planar2):
     """Scrambling every inertial parameter of the model given to reset changes nothing."""
     ref = circle(planar2, duration=0.3, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)

@@ -21,7 +21,9 @@ class Adaline:
     Args:
         inputs: p, the length of the input vector X.
         outputs: n, one neuron per joint.
-        gamma: learning rate: a positive scalar (Γ = γ I_p) or one per neuron (n values).
+        gamma: learning rate: a positive scalar (Γ = γ I_p) or one per neuron (n values); a
+            (p, n) array, one rate per weight, is set on ``gamma`` after construction (the
+            NSMC's friction weights: controllers/neuro_sliding_mode.py).
     """
 
     def __init__(self, inputs: int, outputs: int, gamma: float | np.ndarray) -> None:
@@ -49,5 +51,6 @@ class Adaline:
         [1/s] is the σ-modification (0, the paper's law, skips it)."""
         if leakage:
             self.weights *= 1.0 - dt * leakage
-        # x[:, None] * (...) is np.outer's own product without its Python-level wrapper
+        # x[:, None] * (...) is np.outer's own product without its Python-level wrapper; a (p, n)
+        # gamma multiplies error row by row, the same product per weight
         self.weights -= dt * (x[:, None] * (self.gamma * error))

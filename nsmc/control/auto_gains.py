@@ -52,6 +52,26 @@ it chatter. The rule keeps each joint's total ripple δ_j + c_j ≤ (1 + ``COUPL
 by lowering, by one factor per joint over the limit, the steps of the joints that reach it
 (``limit_coupled_ripple``); with the dev arms' largest ratio under the limit it changes no K_i
 there.
+
+**Dry friction: the friction weights' learning rate.** A joint whose URDF declares dry friction
+F_j carries a load F_j sign(q̇_j) that no linear function of the Adaline's other inputs
+represents; the NSMC then gets n inputs φ_k = tanh(q̇_r,k / v_f), and neuron j's weights on them
+learn at a rate of their own, Γ_f,j = K_d,j / t_L (``friction_learning_rate``). Why K_d,j / t_L:
+with the velocity loop H Ṡ_r = −K_d S_r + u_f − d (d the friction) and the weights' law
+(28) on φ, the friction torque u_f = Ŵ_fᵀ φ moves as u̇_f = −|φ|² diag(Γ_f) S_r
+= −(|φ|²/t_L) K_d S_r: an integral action proportional to K_d, so the coupled loop splits into
+the same modes as the velocity loop, one per eigenvalue μ of H⁻¹ K_d:
+s² + μ s + μ |φ|²/t_L = 0. Where μ ≫ |φ|²/t_L the friction torque follows the load with the
+time constant t_L/|φ|² (|φ|² ≤ n, n when every joint moves). Sampled at T (forward Euler, the
+Γ derivation above with a = μT, b = μT·β, β = T|φ|²/t_L): λ² − (2 − a)λ + 1 − a + aβ is Schur
+stable iff β < 1 and a(1 − β/2) < 2, so **sampling bounds t_L > nT**. The **velocity-loop rate
+bounds it too**: the fastest mode, μ = ρ = ``RHO_T``/T, has the damping ratio
+ζ = ½ √(ρ t_L / n); the rule takes ζ = 1/√2 there (``FRICTION_RATE_SHARE`` = ½: the friction
+loop's fastest rate n/t_L is half the velocity loop's), t_L = 2n/ρ = 2nT/``RHO_T`` (4nT: 28 ms
+for a 7-joint arm at T = 1 ms), β ≤ ``RHO_T``/2 = 0.25, well inside the sampling bound. Slower
+modes are less damped (ζ ∝ √μ), which the joints' own damping helps. The rule reads the URDF's
+friction only to choose the joints (F_j > 0, a bound: no magnitude enters Γ_f); docs/robots.md
+has the measured plateau (t_L 10–100 ms) and the runs with 1.5× the declared losses.
 """
 
 from __future__ import annotations
@@ -140,6 +160,30 @@ COUPLED_RIPPLE_MAX = 1.5
 #: sampled loop gain of the relay's continuous stand-in K_i tanh(λ S_q) (eq. 16) through the
 #: Adaline; runs diverged or saturated from 0.30 (double pendulum, 120 s) to 0.5 (planar2, UR5, Panda).
 SIGN_LOOP_MAX = 0.25
+
+
+#: n/t_L over ρ = RHO_T/T: the friction loop's fastest rate as a share of the velocity loop's
+#: (module docstring, "Dry friction"): ½ gives the fastest mode the damping ratio 1/√2
+FRICTION_RATE_SHARE = 0.5
+
+
+def friction_time(n: int, dt: float, rho_t: float = RHO_T) -> float:
+    """t_L [s] = n / (FRICTION_RATE_SHARE ρ), ρ = ρT / T: the friction weights' time constant per
+    unit |φ|² (module docstring, "Dry friction")."""
+    return n * dt / (FRICTION_RATE_SHARE * rho_t)
+
+
+def friction_learning_rate(kd: np.ndarray, friction: np.ndarray, dt: float) -> np.ndarray:
+    """Γ_f,j = K_d,j / t_L on the joints whose URDF declares dry friction (F_j > 0), 0 elsewhere
+    (those neurons keep Γ_j)."""
+    kd = np.asarray(kd, dtype=float)
+    return np.where(np.asarray(friction) > 0, kd / friction_time(kd.size, dt), 0.0)
+
+
+def friction_loop_gain(friction_gamma: np.ndarray, kd: np.ndarray, dt: float) -> np.ndarray:
+    """β_j = n T Γ_f,j / K_d,j: the friction loop's sampled gain at |φ|² = n (stable below 1)."""
+    kd = np.asarray(kd, dtype=float)
+    return kd.size * dt * np.asarray(friction_gamma, dtype=float) / kd
 
 
 def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> np.ndarray:
@@ -236,10 +280,15 @@ def resolve(
         if "ki" not in given:
             lam = law.resolve_gains(law.params, robot.n)["lam"]
             gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam)
+        if np.any(robot.friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
+            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt)
+        flags = {"friction_inputs": True} if "friction_gamma" in gains else {}
         if "gamma" not in given:
-            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
+            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
+    if "friction_gamma" in gains:
+        out["friction_inputs"] = True
     return {**out, **given}
 
 

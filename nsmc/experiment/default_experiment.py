@@ -207,9 +207,12 @@ def build_doc(
 
 
 def _rounded(gains: dict) -> dict:
-    """6 significant digits; a list of equal values becomes one number."""
+    """6 significant digits; a list of equal values becomes one number; switches as they are."""
     out = {}
     for key, value in gains.items():
+        if isinstance(value, bool):  # a switch the rule turned on (the NSMC's friction_inputs)
+            out[key] = value
+            continue
         values = [float(f"{x:.6g}") for x in np.atleast_1d(value)]
         out[key] = values[0] if len(set(values)) == 1 else values
     return out

@@ -76,7 +76,9 @@ def _nsmc(law: Any) -> dict[str, Any]:
         "ki": law.ki,
         "lam": law.lam,
         "alpha": law.alpha,
-        "gamma": np.broadcast_to(law.adaline.gamma, (n,)).astype(float),
+        "gamma": np.broadcast_to(law.adaline.gamma, (n,)).astype(float) if np.ndim(law.adaline.gamma) < 2 else np.zeros(n),
+        # one rate per weight (the friction weights' own Γ_f): row-major p × n
+        **({"rates": np.ascontiguousarray(law.adaline.gamma, dtype=float).ravel()} if np.ndim(law.adaline.gamma) == 2 else {}),
         "S0": law.S0,
         "origin": law.origin,
         "blocks": list(law._block_index),

@@ -163,6 +163,8 @@ struct NeuroSlidingMode : Law {
   const pinocchio::Model& model;
   Eigen::Index n, p;
   Vector neg_k, neg_kd, ki, lam, alpha, gamma, S0, origin, tau_max, alpha0, alpha_c;
+  Vector rates;  // one rate per weight (p × n, row-major) when the friction weights have their own
+  bool per_weight = false;
   double* sigma;  // the Python law's own σ and Ŵ (p × n, row-major), advanced in place
   double* weights;
   std::vector<int> blocks;
@@ -204,6 +206,8 @@ struct NeuroSlidingMode : Law {
       alpha_c = vector_of(s, "alpha_c", n);
     }
     p = static_cast<Eigen::Index>(blocks.size()) * n + (friction_inputs ? n : 0) + (bias ? 1 : 0);
+    per_weight = s.has("rates");
+    if (per_weight) rates = vector_of(s, "rates", p * n);
     sigma = s.out("sigma", n);
     weights = s.out("weights", p * n);
     for (Vector* y : {&sign_pending, &S_r_pending, &dq, &dv, &alpha_dq, &S_d, &dS_d, &S_q, &v_r, &S_r, &a_cont, &alpha_t,
@@ -239,8 +243,13 @@ struct NeuroSlidingMode : Law {
       const double keep = 1.0 - dt * leakage;
       for (Eigen::Index i = 0; i < p * n; ++i) weights[i] = weights[i] * keep;
     }
-    for (Eigen::Index i = 0; i < p; ++i)
-      for (Eigen::Index j = 0; j < n; ++j) weights[i * n + j] = weights[i * n + j] - dt * (x[i] * (gamma[j] * S_r_pending[j]));
+    if (per_weight)
+      for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = 0; j < n; ++j)
+          weights[i * n + j] = weights[i * n + j] - dt * (x[i] * (rates[i * n + j] * S_r_pending[j]));
+    else
+      for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = 0; j < n; ++j) weights[i * n + j] = weights[i * n + j] - dt * (x[i] * (gamma[j] * S_r_pending[j]));
     pending = false;
   }
 
