@@ -457,8 +457,18 @@ def cmd_gains(args: argparse.Namespace) -> int:
             )
             if scale < 1:
                 print(f"# poles x {scale:.3g}: its start torque within the effort limits")
+        if "friction_gamma" in params:
+            t_l = auto_gains.friction_time(robot.n, experiment.dt)
+            beta = auto_gains.friction_loop_gain(params["friction_gamma"], params["kd"], experiment.dt)
+            print(
+                f"# friction weights on the joints whose URDF declares friction: Gamma_f = K_d / t_L, t_L = 2nT/(rho T)"
+                f" = {t_l:.3g} s; n T Gamma_f / K_d = {float(beta.max()):.3g} (sampled: stable below 1)"
+            )
         for key, value in params.items():
-            print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
+            if isinstance(value, bool):
+                print(f"{key} = {str(value).lower()}")
+            else:
+                print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
     return 0
 
 
