@@ -419,7 +419,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
         if spec.name != "neuro_sliding_mode" or spec.auto:
             continue
         law = controller_class(spec.name)(**spec.params)
-        known = nominal_robot(robot, spec.nominal)
+        known = nominal_robot(robot, spec.nominal, experiment.scenario.friction)
         ratio = auto_gains.learning_rate_ratio(law, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
         print(
             f"# '{spec.label}': Gamma_j X^2 T / K_d,j = {[float(f'{x:.3g}') for x in ratio]} (the sampled loop is stable below 1)"

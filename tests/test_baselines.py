@@ -338,3 +338,30 @@ def test_slotine_li_bound_projects_onto_the_box(robots):
     assert np.any(np.isclose(moved, 0.5 * scales))  # some parameters sit on the box
     with pytest.raises(BadParameter, match="bound"):
         SlotineLi(bound=-1.0).reset(robot, 0.0, q, v, REF)
+
+
+def test_a_law_handed_the_plants_own_losses_is_labelled_oracle(tmp_path):
+    """nominal = "plant": computed torque gets the URDF's losses plus the scenario's extra friction
+    (what the plant runs), and its label says oracle; nominal = "urdf" keeps the URDF's alone."""
+    from nsmc.experiment.experiment import law_setup, parse_experiment
+
+    doc = {
+        "name": "oracle",
+        "robot": {"name": "planar2"},
+        "reference": {"kind": "circle", "preset": "paper", "posture": [-0.5, 1.5]},
+        "simulation": {"duration": 0.2, "dt": 1e-3},
+        "scenario": {"friction": {"viscous": 0.4, "coulomb": 0.2}},
+        "controllers": [
+            {"name": "computed_torque", "label": "CT", "kp": 400.0, "kv": 40.0},
+            {"name": "computed_torque", "label": "CT", "kp": 400.0, "kv": 40.0, "nominal": "plant"},
+        ],
+    }
+    experiment = parse_experiment(doc, tmp_path / "oracle.toml")
+    assert [spec.label for spec in experiment.controllers] == ["CT", "CT oracle"]
+    ref = experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    urdf, plant = (law_setup(experiment, spec, ref, q0, v0)[0] for spec in experiment.controllers)
+    robot = experiment.robot
+    np.testing.assert_allclose(urdf.damping, robot.damping)
+    np.testing.assert_allclose(plant.damping, robot.damping + 0.4)
+    np.testing.assert_allclose(plant.friction, robot.friction + 0.2)

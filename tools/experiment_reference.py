@@ -103,7 +103,8 @@ def page() -> str:
         "## `[[controllers]]`",
         "",
         f"Keys besides the law's own parameters: {', '.join(f'`{k}`' for k in CONTROLLER_KEYS)}. "
-        '`nominal` is `"urdf"` (the URDF\'s own model, the default) or a table of `mass_scale`, '
+        '`nominal` is `"urdf"` (the URDF\'s own model, the default), `"plant"` (the plant\'s own: the URDF\'s '
+        'plus the scenario\'s extra friction, knowledge a user would not have; the label gets " oracle") or a table of `mass_scale`, '
         "`inertia_scale`, `random_error`, `seed`, `payload`. The law's parameters are the fields of its "
         "`Params` dataclass (the keyword arguments of `nsmc.make_controller`); a *gain* takes one value "
         "for every joint or one per joint.",

@@ -47,7 +47,7 @@ from nsmc.results.result import Result
 from nsmc.robots.formats import file_options, looks_like_robot_file
 from nsmc.robots.packages import relative_entry
 from nsmc.robots.robot import Robot, load_robot, shipped_folder
-from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot
+from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot, oracle_label
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
 from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
@@ -353,6 +353,8 @@ def _controllers(entries: list, robot: Robot, path: Path) -> list[ControllerSpec
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1}: {exc}") from None
         auto = "gains" in entry or not set(given) & set(params)
         label: str = entry["label"] if "label" in entry else entry["name"]  # text: checked with the table
+        if isinstance(label, str):  # a law handed the plant's own model says so in every table
+            label = oracle_label(label, entry.get("nominal", URDF))
         if label in labels:
             raise BadExperimentFile(f"{path}: two [[controllers]] share the label '{label}'; give each a distinct label")
         labels.add(label)
@@ -449,7 +451,7 @@ def law_setup(
     Gains from the model (``spec.auto``) are read once, from the nominal model at q_d(0): the
     loop stays as model-free as the law.
     """
-    known = nominal_robot(experiment.robot, spec.nominal)
+    known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
     params, from_model = spec.params, {}
     if spec.auto:
         resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params)

@@ -21,14 +21,23 @@ KEYS = ("mass_scale", "inertia_scale", "random_error", "seed", "payload")
 URDF = "urdf"
 #: URDF's old spelling, still accepted with a deprecation notice
 OLD_URDF = "exact"
+#: the plant's own model: the URDF's plus the scenario's extra joint friction, i.e. knowledge a
+#: user would not have; a law handed it is an oracle and its label says so (``oracle_label``)
+PLANT = "plant"
 
 
-def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = URDF) -> Robot:
+def oracle_label(label: str, spec: str | Mapping[str, Any]) -> str:
+    """``label`` with " oracle" appended when ``spec`` hands the law the plant's own model."""
+    return f"{label} oracle" if spec == PLANT and "oracle" not in label else label
+
+
+def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = URDF, plant_friction: Any = None) -> Robot:
     """The robot as a model-based controller knows it.
 
     Args:
         spec: "urdf" (a copy of the URDF's parameters; "exact", its old name, still works),
-            or a table with any of
+            "plant" (the plant's own: the URDF's plus ``plant_friction``, the scenario's
+            ``Friction`` or None; an oracle), or a table with any of
             mass_scale / inertia_scale (scalar or one per moving body: link masses and
             rotational inertias scaled), random_error (each body's mass and inertia scaled
             by an independent factor uniform in [1 − e, 1 + e], drawn with ``seed``), and
@@ -40,8 +49,12 @@ def nominal_robot(robot: Robot, spec: str | Mapping[str, Any] = URDF) -> Robot:
         spec = URDF
     if spec == URDF:
         return robot.copy_with_model(model)
+    if spec == PLANT:
+        return plant_friction.add_to(robot) if plant_friction is not None else robot.copy_with_model(model)
     if not isinstance(spec, Mapping):
-        raise BadParameter(f'nominal model must be "{URDF}" (the URDF\'s own) or a table of {", ".join(KEYS)}, got {spec!r}')
+        raise BadParameter(
+            f'nominal model must be "{URDF}" (the URDF\'s own), "{PLANT}" (the plant\'s own: an oracle) or a table of {", ".join(KEYS)}, got {spec!r}'
+        )
     for key in spec:
         if key not in KEYS:
             raise BadParameter(f"nominal model has no key '{key}'{close_matches(key, KEYS)}; keys: {', '.join(KEYS)}")

@@ -219,7 +219,7 @@ def parse_tune(
                 f"{path}: [[controllers]] entry {i + 1} ('{spec.label}') gives its gains; nsmc tune multiplies the matched"
                 ' gains: give no gain (or gains = "auto")'
             )
-        known = nominal_robot(experiment.robot, spec.nominal)
+        known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
         try:  # a law without a gain rule cannot be tuned by multipliers on it
             resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
         except NsmcError as exc:
