@@ -26,9 +26,9 @@ def main() -> int:
     parser.add_argument("robots", nargs="*", help="default: the four frictional arms")
     args = parser.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from nsmc.results.status import run_status
     from nsmc.experiment.default_experiment import build_doc
     from nsmc.experiment.experiment import parse_experiment, run_experiment
+    from nsmc.results.status import run_status
 
     print("| robot | variant | t_L [ms] | status | RMS Δq [rad] | max cart [mm] | worst HF [%] |")
     print("|---|---|---|---|---|---|---|")
