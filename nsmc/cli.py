@@ -110,6 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
     from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
+    from nsmc.sim.scenario import with_scenario_preset
 
     if getattr(args, "robot", None):
         if args.experiment:
@@ -118,6 +119,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
         doc, text = read_toml(path)
+        if args.scenario:  # a preset under the file's own [scenario] keys
+            doc = with_scenario_preset(doc, args.scenario)
     _robot_options(doc, args)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
@@ -191,7 +194,7 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     if args.max_bodies is not None:
         keys["max_bodies"] = args.max_bodies
     lock = args.lock.split(",") if args.lock else None
-    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys)
+    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys, scenario=args.scenario)
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -316,7 +319,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from nsmc.studies.sweep.run import check_dask_arguments
     from nsmc.studies.tune_report import write_outputs
 
-    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
+    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None, args.scenario)
     folder = tune.output
     dashboard = check_dask_arguments(args)
     if not args.out:
@@ -629,6 +632,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--ee-frame", help="with --robot: end-effector frame")
         p.add_argument("--chain", metavar="FROM..TO", help="keep the joints between two links, lock the rest ([robot] chain)")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
+        p.add_argument(
+            "--scenario",
+            metavar="PRESET",
+            help="a named scenario (realistic: encoders, filtered velocity, delay, torque noise, current loop, 1.3x friction);"
+            " the file's own [scenario] keys win; with --robot the gains from the model are told its lag",
+        )
         p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("build", help="compile the native C++ plant step now (run and compare do it on first use)")
@@ -668,6 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
         workers="run them on a local Dask cluster of this many worker processes",
     )
     p.add_argument("--engine", help="the closed loop of every run: auto, python or compiled (default: the file's [simulation])")
+    p.add_argument("--scenario", metavar="PRESET", help="a named scenario under the file's own [scenario] keys (realistic)")
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")

@@ -89,6 +89,17 @@ from nsmc.robots.robot import Robot
 
 #: ρT the rule aims at (stable up to about 0.9 measured; margin for coupling away from q_d(0))
 RHO_T = 0.5
+#: the phase the loop's lags may take at the velocity loop's rate ρ [rad] (module docstring,
+#: "The sensing chain's lag"): π/4 keeps 45° of the integrator's 90° phase margin
+LAG_PHASE_MAX = np.pi / 4
+
+
+def loop_rate(dt: float, lag: float = 0.0) -> float:
+    """ρT the rule aims at for a loop sampled at ``dt`` whose sensing and actuation add ``lag``
+    [s]: RHO_T, or less where ρ (T/2 + lag) would exceed LAG_PHASE_MAX."""
+    return min(RHO_T, LAG_PHASE_MAX * dt / (dt / 2 + lag))
+
+
 #: ω / α: the velocity loop's pole this many times faster than the position error's
 POLE_RATIO = 7.0
 #: c in Γ_j = c K_d,j / (T X²): the share of the discrete stability bound b < a used
@@ -96,7 +107,8 @@ GAMMA_MARGIN = 1.0
 
 
 def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple[float, float]:
-    """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q."""
+    """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q, the coupled velocity
+    loop at ``rho_t`` (``loop_rate``)."""
     omega = rho_t / (dt * coupling(joint_inertia(robot, q)))
     return omega / POLE_RATIO, omega
 
@@ -173,11 +185,11 @@ def friction_time(n: int, dt: float, rho_t: float = RHO_T) -> float:
     return n * dt / (FRICTION_RATE_SHARE * rho_t)
 
 
-def friction_learning_rate(kd: np.ndarray, friction: np.ndarray, dt: float) -> np.ndarray:
+def friction_learning_rate(kd: np.ndarray, friction: np.ndarray, dt: float, rho_t: float = RHO_T) -> np.ndarray:
     """Γ_f,j = K_d,j / t_L on the joints whose URDF declares dry friction (F_j > 0), 0 elsewhere
     (those neurons keep Γ_j)."""
     kd = np.asarray(kd, dtype=float)
-    return np.where(np.asarray(friction) > 0, kd / friction_time(kd.size, dt), 0.0)
+    return np.where(np.asarray(friction) > 0, kd / friction_time(kd.size, dt, rho_t), 0.0)
 
 
 def friction_loop_gain(friction_gamma: np.ndarray, kd: np.ndarray, dt: float) -> np.ndarray:
@@ -192,14 +204,16 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
-def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray) -> np.ndarray:
+def sign_gain(
+    robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: float = RHO_T
+) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
     at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
     the other joints' steps reach a joint through the coupling (``limit_coupled_ripple``)."""
     stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
     tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
     ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
-    ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt))
+    ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt) * (rho_t / RHO_T))
     step = limit_coupled_ripple(kd * ki * dt, coupled_ripple(joint_inertia(robot, q_d[0]), kd, dt))
     # the coupling limit only lowers K_i, and not below the floor (or the bound, where that is lower)
     return np.minimum(np.maximum(step / (kd * dt), np.minimum(SIGN_GAIN_MIN, ki)), ki)
@@ -246,6 +260,7 @@ def resolve(
     dt: float,
     given: dict | None = None,
     pole_pair: tuple[np.ndarray, np.ndarray] | None = None,
+    lag: float = 0.0,
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
     (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
@@ -257,6 +272,9 @@ def resolve(
             for them (its bound depends on K_d, α and the input set).
         pole_pair: (α, ω) per joint [1/s] instead of ``poles`` (``nsmc gains --alpha --omega``),
             used as given.
+        lag: what the scenario's sensing and actuation add to the loop [s] (``Scenario.loop_lag``):
+            the velocity loop's rate, the sign loop's bound, the learning rates and the friction
+            time constant shrink with ``loop_rate`` (module docstring, "The sensing chain's lag").
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     law_class = controller_class(name)
@@ -265,7 +283,7 @@ def resolve(
     if pole_pair is not None:
         alpha, omega = pole_pair
     else:
-        alpha, omega = poles(robot, q_d[0], dt)
+        alpha, omega = poles(robot, q_d[0], dt, loop_rate(dt, lag))
         scale = law_effort_scale(name, robot, q_d, v_d, a_d, q0, v0, alpha, omega)
         alpha, omega = scale * alpha, scale * omega
     rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
@@ -279,13 +297,14 @@ def resolve(
         kd = law.resolve_gains(law.params, robot.n)["kd"]  # the K_d it runs with (given, scaled)
         if "ki" not in given:
             lam = law.resolve_gains(law.params, robot.n)["lam"]
-            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam)
+            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, lag))
         if np.any(robot.friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
-            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt)
+            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt, loop_rate(dt, lag))
         flags = {"friction_inputs": True} if "friction_gamma" in gains else {}
         if "gamma" not in given:
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
-            gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt)
+            share = GAMMA_MARGIN * loop_rate(dt, lag) / RHO_T  # the Adaline's loop slows with the velocity loop
+            gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True

@@ -167,6 +167,7 @@ def build_doc(
     duration: float = DURATION,
     chain: str | None = None,
     robot_keys: Mapping[str, Any] | None = None,
+    scenario: str | None = None,
 ) -> dict:
     """The whole experiment document for ``robot_name`` (a name or a robot file's path), gains
     resolved (to 6 significant digits, so that the written file runs exactly what was run).
@@ -195,12 +196,18 @@ def build_doc(
         "initial": {"offset": OFFSET},
         "metrics": {"t_start": round(0.3 * duration, 6)},
         "controllers": [{"name": "computed_torque", "label": "probe"}],
+        **({"scenario": {"preset": scenario}} if scenario else {}),
     }
     probe = parse_experiment(doc, Path(f"{doc['name']}.toml"))
     ref = probe.reference()
     q0, v0 = probe.initial_state(ref)
+    lag = probe.scenario.loop_lag(DT)  # the preset's sensing and actuation, told to the rule
     doc["controllers"] = [
-        {"name": name, "label": label, **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT))}
+        {
+            "name": name,
+            "label": label,
+            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag)),
+        }
         for name, label in LAWS
     ]
     return doc

@@ -50,7 +50,7 @@ from nsmc.robots.robot import Robot, load_robot, shipped_folder
 from nsmc.sim.nominal import OLD_URDF, URDF, nominal_robot, oracle_label
 from nsmc.sim.reference import PAPER_CIRCLE, Reference, multisine, quintic
 from nsmc.sim.reference_cache import cached_circle
-from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.sim.scenario import Actuation, ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing, with_preset
 from nsmc.sim.simulator import MAX_LOG_BYTES, SimOptions, check_log_size, simulate
 
 MAX_TOML_BYTES = 16 * 2**20
@@ -291,6 +291,10 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
         check_experiment_table(table, schema_key, path)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
+    try:
+        doc = with_preset(dict(doc))  # a preset's tables under the file's own keys
+    except NsmcError as exc:
+        raise BadExperimentFile(f"{path}: [scenario] preset: {exc}") from None
     for key in ("actuator_faults", "disturbances"):
         if isinstance(doc.get(key), list) and len(doc[key]) > MAX_EFFECTS:
             raise BadExperimentFile(f"{path}: [[scenario.{key}]] lists {len(doc[key])} entries, over the limit of {MAX_EFFECTS}")
@@ -303,6 +307,7 @@ def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:
             actuator_faults=tuple(effect(ActuatorFault, e, "scenario.actuator_faults") for e in doc.get("actuator_faults", [])),
             disturbances=tuple(effect(Disturbance, e, "scenario.disturbances") for e in doc.get("disturbances", [])),
             sensing=effect(Sensing, doc["sensing"], "scenario.sensing") if "sensing" in doc else Sensing(),
+            actuation=effect(Actuation, doc["actuation"], "scenario.actuation") if "actuation" in doc else Actuation(),
         )
         scenario.check(robot)  # before any run
     except BadExperimentFile:
@@ -454,7 +459,8 @@ def law_setup(
     known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
     params, from_model = spec.params, {}
     if spec.auto:
-        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params)
+        lag = experiment.scenario.loop_lag(experiment.dt)  # the chain's lag the rule is told about
+        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params, lag=lag)
         from_model = {k: v for k, v in resolved.items() if k not in params}
         params = {**from_model, **params}
     return known, params, from_model

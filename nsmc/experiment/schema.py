@@ -29,7 +29,7 @@ from nsmc.errors import BadExperimentFile, close_matches
 from nsmc.results.metrics import MetricOptions
 from nsmc.robots.limits import MAX_BODIES
 from nsmc.sim.plant import SimOptions
-from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.sim.scenario import Actuation, ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 
 #: a number or one per joint (the dataclasses' own spelling)
 Vector = float | tuple[float, ...]
@@ -190,6 +190,7 @@ TABLES: dict[str, type] = {
     "scenario.payload": Payload,
     "scenario.disturbances": Disturbance,
     "scenario.sensing": Sensing,
+    "scenario.actuation": Actuation,
     "metrics": MetricOptions,
     "output": OutputTable,
     "tune": TuneTable,

@@ -165,11 +165,13 @@ def why_not(controller: Controller, plant: object | None) -> str | None:
     return None
 
 
-def choose(options: SimOptions, controller: Controller, plant: object | None) -> bool:
+def choose(options: SimOptions, controller: Controller, plant: object | None, scenario: Scenario | None = None) -> bool:
     """True when this run takes the compiled loop; BadParameter when "compiled" was asked and cannot be."""
     if options.engine == "python":
         return False
     reason = why_not(controller, plant)
+    if reason is None and scenario is not None and scenario.chain:
+        reason = "the realistic sensing and actuation chain (encoders per joint type, filtered velocity, delay, torque noise, current loop) runs in the Python loop only so far"
     if reason is not None and options.engine == "compiled":
         raise BadParameter(f"engine 'compiled' cannot run this: {reason}; engine 'auto' falls back to Python")
     return reason is None

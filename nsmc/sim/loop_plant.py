@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from nsmc.sim.plant import Plant
+from nsmc.sim.scenario import CurrentLoop, TorqueNoise
 
 
 class LoopPlant(Protocol):
@@ -48,6 +49,9 @@ class SimulatedPlant:
         actuator: per-step gains of a failing actuator (rows: k), or None.
         disturbance: per-step torques added to τ (rows: k), or None.
         payload: whether the plant switches a payload on or off during the run.
+        current_loop: the actuators' first-order current loop (``CurrentLoop``), or None: the
+            torque of each substep is its mean over the substep, the command held.
+        torque_noise: the actuators' torque noise (``TorqueNoise``), one draw per period, or None.
     """
 
     def __init__(
@@ -62,6 +66,8 @@ class SimulatedPlant:
         actuator: np.ndarray | None = None,
         disturbance: np.ndarray | None = None,
         payload: bool = False,
+        current_loop: CurrentLoop | None = None,
+        torque_noise: TorqueNoise | None = None,
     ) -> None:
         self.plant, self.times = plant, times
         self.period = period
@@ -69,6 +75,7 @@ class SimulatedPlant:
         self.integrator, self.substeps = integrator, substeps
         self.h = period / substeps  # the substep, as the simulator has always computed it
         self.actuator, self.disturbance, self.payload = actuator, disturbance, payload
+        self.current_loop, self.torque_noise = current_loop, torque_noise
         self.k = 0
 
     def read(self) -> tuple[float, np.ndarray, np.ndarray]:
@@ -82,6 +89,17 @@ class SimulatedPlant:
             self.plant.switch_payload(self.times[k])
         applied = tau if self.disturbance is None else tau + self.disturbance[k]
         q, v, step, h, integrator = self.q, self.v, self.plant.step, self.h, self.integrator
+        if self.current_loop is not None or self.torque_noise is not None:
+            noise = self.torque_noise.draw() if self.torque_noise is not None else 0.0
+            lag = self.current_loop
+            for _ in range(self.substeps):
+                # the disturbance is external: only the actuators' own torque passes the current loop
+                motor = lag.advance(tau) if lag is not None else tau
+                external = 0.0 if self.disturbance is None else self.disturbance[k]
+                q, v = step(q, v, motor + noise + external, h, integrator)
+            self.q, self.v = q, v
+            self.k = k + 1
+            return
         for _ in range(self.substeps):
             q, v = step(q, v, applied, h, integrator)
         self.q, self.v = q, v

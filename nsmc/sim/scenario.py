@@ -75,12 +75,22 @@ class Friction:
 
     viscous: float | tuple[float, ...] = 0.0
     coulomb: float | tuple[float, ...] = 0.0
+    #: the plant's damping and dry friction are ``scale`` × the URDF's (then the extras above)
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.scale) and self.scale >= 0):
+            raise BadParameter(f"friction scale must be >= 0 (1: the URDF's losses), got {self.scale}")
 
     def add_to(self, robot: Robot) -> Robot:
-        """The robot with this friction added to its model's damping and dry friction."""
+        """The robot with its damping and dry friction scaled by ``scale`` and this friction added."""
         viscous = per_dof(self.viscous, robot.n, "friction viscous", minimum=0.0)
         coulomb = per_dof(self.coulomb, robot.n, "friction coulomb", minimum=0.0)
         model = robot.model.copy()
+        if self.scale != 1.0:
+            model.damping = self.scale * model.damping
+            model.upperDryFrictionLimit = self.scale * model.upperDryFrictionLimit
+            model.lowerDryFrictionLimit = self.scale * model.lowerDryFrictionLimit
         model.damping = model.damping + viscous
         model.upperDryFrictionLimit = model.upperDryFrictionLimit + coulomb
         model.lowerDryFrictionLimit = model.lowerDryFrictionLimit - coulomb
@@ -140,33 +150,184 @@ class Disturbance:
         return shape[:, None] * mag[None, :]
 
 
+VELOCITY_SENSING = ("measured", "finite_difference", "filtered")
+
+
 @dataclasses.dataclass(frozen=True)
 class Sensing:
     """How the controller measures the state.
 
     Attributes:
         q_noise, v_noise: standard deviation of white noise on q [rad] and q̇ [rad/s].
-        resolution: encoder quantisation step [rad] (0: none).
-        velocity: 'measured' (true q̇ plus noise) or 'finite_difference' (backward difference
-            of the measured q, as on an arm with encoders only).
+        resolution: encoder quantisation step [rad or m] on every joint (0: none, or the
+            two keys below).
+        counts_per_revolution: an encoder of this many counts per revolution on every revolute
+            joint (step 2π/counts rad), where ``resolution`` is 0; linear_resolution: the step
+            of a prismatic joint's encoder [m] there.
+        velocity: 'measured' (true q̇ plus noise), 'finite_difference' (backward difference
+            of the measured q, as on an arm with encoders only) or 'filtered' (that difference
+            through a first-order low-pass of cutoff ``velocity_cutoff`` [Hz]).
+        delay: the measurement reaches the law this many control periods late (0: at once).
         seed: of the noise generator.
     """
 
     q_noise: float = 0.0
     v_noise: float = 0.0
     resolution: float = 0.0
+    counts_per_revolution: int = 0
+    linear_resolution: float = 0.0
     velocity: str = "measured"
+    velocity_cutoff: float = 200.0
+    delay: int = 0
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if min(self.q_noise, self.v_noise, self.resolution) < 0:
-            raise BadParameter("sensing q_noise, v_noise and resolution must be non-negative")
-        if self.velocity not in ("measured", "finite_difference"):
-            raise BadParameter(f"unknown velocity sensing '{self.velocity}'; choose from measured, finite_difference")
+        if min(self.q_noise, self.v_noise, self.resolution, self.linear_resolution, self.counts_per_revolution) < 0:
+            raise BadParameter(
+                "sensing q_noise, v_noise, resolution, counts_per_revolution and linear_resolution must be non-negative"
+            )
+        if self.velocity not in VELOCITY_SENSING:
+            raise BadParameter(f"unknown velocity sensing '{self.velocity}'; choose from {', '.join(VELOCITY_SENSING)}")
+        if not (np.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):
+            raise BadParameter(f"sensing velocity_cutoff must be > 0 [Hz], got {self.velocity_cutoff}")
+        if not (isinstance(self.delay, int) and 0 <= self.delay <= 100):
+            raise BadParameter(f"sensing delay must be a whole number of control periods in 0..100, got {self.delay!r}")
+
+    @property
+    def quantised(self) -> bool:
+        return bool(self.resolution or self.counts_per_revolution or self.linear_resolution)
 
     @property
     def ideal(self) -> bool:
-        return self.q_noise == 0 and self.v_noise == 0 and self.resolution == 0 and self.velocity == "measured"
+        return self.q_noise == 0 and self.v_noise == 0 and not self.quantised and self.velocity == "measured" and not self.delay
+
+    @property
+    def chain(self) -> bool:
+        """Whether it uses an effect of the realistic chain (per-joint encoders, the filtered
+        velocity, the delay), which only the Python loop runs so far."""
+        return bool(self.counts_per_revolution or self.linear_resolution or self.velocity == "filtered" or self.delay)
+
+    def steps(self, robot: Robot) -> np.ndarray:
+        """The quantisation step per DOF [rad or m] (0: not quantised)."""
+        if self.resolution:
+            return np.full(robot.n, float(self.resolution))
+        step = np.zeros(robot.n)
+        for joint in robot.model.joints[1:]:
+            prismatic = "P" in joint.shortname().removeprefix("JointModel")
+            value = (
+                self.linear_resolution
+                if prismatic
+                else (2 * np.pi / self.counts_per_revolution if self.counts_per_revolution else 0.0)
+            )
+            step[joint.idx_v : joint.idx_v + joint.nv] = value
+        return step
+
+    def lag(self, dt: float) -> float:
+        """The lag [s] this sensing adds to the velocity loop beyond sampling: the delay's
+        d·T and the velocity filter's time constant 1/(2π f_c)."""
+        filtered = 1.0 / (2 * np.pi * self.velocity_cutoff) if self.velocity == "filtered" else 0.0
+        return self.delay * dt + filtered
+
+
+@dataclasses.dataclass(frozen=True)
+class Actuation:
+    """What the actuators do to the torque the law commands (the simulated plant's write).
+
+    Attributes:
+        torque_noise: white noise added to the applied torque, its standard deviation a share
+            of each joint's effort limit (joints without a finite limit get none), one draw per
+            control period; current_lag: the time constant [s] of a first-order current loop
+            between the command and the torque (0: at once); seed: of the noise generator.
+    """
+
+    torque_noise: float = 0.0
+    current_lag: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.torque_noise) and self.torque_noise >= 0):
+            raise BadParameter(f"actuation torque_noise must be >= 0 (a share of the effort limit), got {self.torque_noise}")
+        if not (np.isfinite(self.current_lag) and self.current_lag >= 0):
+            raise BadParameter(f"actuation current_lag must be >= 0 [s], got {self.current_lag}")
+
+    @property
+    def ideal(self) -> bool:
+        return self.torque_noise == 0 and self.current_lag == 0
+
+
+class CurrentLoop:
+    """τ_a' = (τ − τ_a)/τ_c over each substep h, τ held: the exact solution, τ_a ← τ + (τ_a − τ) e^{−h/τ_c},
+    and the torque the substep applies, its mean over the substep."""
+
+    def __init__(self, time_constant: float, h: float, n: int) -> None:
+        self.decay = float(np.exp(-h / time_constant))
+        self.mean = time_constant / h * (1.0 - self.decay)  # (1/h) ∫₀ʰ e^{−s/τ_c} ds
+        self.state = np.zeros(n)
+
+    def advance(self, tau: np.ndarray) -> np.ndarray:
+        """The mean torque of the next substep with the command ``tau``; the state moves to its end."""
+        gap = self.state - tau
+        applied = tau + self.mean * gap
+        self.state = tau + self.decay * gap
+        return applied
+
+
+class TorqueNoise:
+    """One draw per control period: N(0, (share × effort limit)²) per joint with a finite limit."""
+
+    def __init__(self, robot: Robot, share: float, seed: int) -> None:
+        limit = robot.effort_limit
+        self.scale = np.where(np.isfinite(limit), share * np.where(np.isfinite(limit), limit, 0.0), 0.0)
+        self.rng = np.random.default_rng(seed)
+
+    def draw(self) -> np.ndarray:
+        return self.scale * self.rng.standard_normal(self.scale.size)
+
+
+#: Named scenarios: a file's [scenario] preset = "NAME" starts from these tables, its own keys on top.
+PRESETS: dict[str, dict[str, dict]] = {
+    "realistic": {
+        # 17-bit encoders (2^17 counts per revolution), 1 µm on prismatic joints; the velocity a
+        # backward difference filtered at 200 Hz; the measurement one period late
+        "sensing": {
+            "counts_per_revolution": 2**17,
+            "linear_resolution": 1e-6,
+            "velocity": "filtered",
+            "velocity_cutoff": 200.0,
+            "delay": 1,
+        },
+        # torque noise 0.5 % of the effort limit, a 1 ms current loop
+        "actuation": {"torque_noise": 0.005, "current_lag": 1e-3},
+        # the plant's Coulomb and viscous friction 1.3× the URDF's
+        "friction": {"scale": 1.3},
+    }
+}
+
+
+def with_scenario_preset(doc: dict, name: str) -> dict:
+    """An experiment document whose [scenario] starts from the preset ``name`` (``--scenario``):
+    the file's own [scenario] keys still win; a preset the file names itself is replaced."""
+    out = dict(doc)
+    own = out.get("scenario", {})
+    out["scenario"] = {**own, "preset": name} if isinstance(own, dict) else own
+    return out
+
+
+def with_preset(doc: dict) -> dict:
+    """A [scenario] table with its ``preset``'s tables under its own keys (a file's keys win,
+    key by key within a table); unknown presets are a BadParameter naming the choices."""
+    name = doc.get("preset")
+    if name is None:
+        return dict(doc)
+    if name not in PRESETS:
+        raise BadParameter(
+            f"unknown scenario preset '{name}'{close_matches(str(name), list(PRESETS))}; presets: {', '.join(PRESETS)}"
+        )
+    out = {k: v for k, v in doc.items() if k != "preset"}
+    for table, keys in PRESETS[name].items():
+        own = out.get(table, {})
+        out[table] = {**keys, **own} if isinstance(own, dict) else own
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,6 +340,19 @@ class Scenario:
     actuator_faults: tuple[ActuatorFault, ...] = ()
     disturbances: tuple[Disturbance, ...] = ()
     sensing: Sensing = Sensing()
+    actuation: Actuation = Actuation()
+    #: a named preset (``PRESETS``) the file's tables start from; resolved when the file is read
+    preset: str | None = None
+
+    def loop_lag(self, dt: float) -> float:
+        """The lag [s] the sensing and actuation chain adds to a velocity loop sampled at ``dt``:
+        the measurement delay, the velocity filter's and the current loop's time constants."""
+        return self.sensing.lag(dt) + self.actuation.current_lag
+
+    @property
+    def chain(self) -> bool:
+        """Whether an effect only the Python loop runs so far is on (sensing chain, actuation)."""
+        return self.sensing.chain or not self.actuation.ideal
 
     def check(self, robot: Robot) -> None:
         """BadParameter unless every effect fits ``robot``: the payload's frame, the faulty
@@ -222,7 +396,9 @@ class Scenario:
 
 
 class Sensor:
-    """Turns the true state into what the controller reads (noise, quantisation, FD velocity)."""
+    """Turns the true state into what the controller reads: noise, quantisation, the velocity
+    (measured, differenced or differenced and filtered), then the delay. One sensor per run:
+    every law of an experiment gets its own, built the same way, so all read the same values."""
 
     def __init__(self, robot: Robot, sensing: Sensing, dt: float) -> None:
         self.model = robot.model
@@ -231,6 +407,12 @@ class Sensor:
         self.rng = np.random.default_rng(sensing.seed)
         self.origin = pin.neutral(robot.model)
         self.previous_q: np.ndarray | None = None
+        self.step = sensing.steps(robot) if sensing.quantised else None
+        self._scalar_step = bool(sensing.resolution)  # the compiled loop's one step for every joint
+        # first-order low-pass of the differenced velocity, discretised exactly at T
+        self.blend = 1.0 - float(np.exp(-2 * np.pi * sensing.velocity_cutoff * dt))
+        self.v_filtered: np.ndarray | None = None
+        self.queue: list[tuple[np.ndarray, np.ndarray]] = []
 
     def measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = self.sensing
@@ -240,13 +422,26 @@ class Sensor:
         u = pin.difference(self.model, self.origin, q)
         if s.q_noise:
             u = u + self.rng.normal(0.0, s.q_noise, n)
-        if s.resolution:
-            u = np.round(u / s.resolution) * s.resolution
+        if self.step is not None:
+            if self._scalar_step:
+                u = np.round(u / s.resolution) * s.resolution
+            else:
+                step = self.step
+                u = np.where(step > 0, np.round(u / np.where(step > 0, step, 1.0)) * step, u)
         q_meas = pin.integrate(self.model, self.origin, u)
-        if s.velocity == "finite_difference":
+        if s.velocity in ("finite_difference", "filtered"):
             prev = q_meas if self.previous_q is None else self.previous_q
             v_meas = pin.difference(self.model, prev, q_meas) / self.dt
+            if s.velocity == "filtered":
+                # v_f ← v_f + (1 − e^{−2π f_c T})(v_fd − v_f), starting from the first difference (0)
+                self.v_filtered = v_meas if self.v_filtered is None else self.v_filtered + self.blend * (v_meas - self.v_filtered)
+                v_meas = self.v_filtered
         else:
             v_meas = v + self.rng.normal(0.0, s.v_noise, n) if s.v_noise else v
         self.previous_q = q_meas
+        if s.delay:  # the law reads the measurement of d periods ago (the first one until then)
+            self.queue.append((q_meas, v_meas))
+            if len(self.queue) > s.delay + 1:
+                self.queue.pop(0)
+            return self.queue[0]
         return q_meas, v_meas

@@ -36,7 +36,7 @@ from nsmc.sim.loop_plant import LoopPlant, SimulatedPlant
 from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
 from nsmc.sim.reference import Reference
-from nsmc.sim.scenario import Scenario, Sensor
+from nsmc.sim.scenario import CurrentLoop, Scenario, Sensor, TorqueNoise
 
 #: The RefSamples of each reference, cut once (views into its arrays): a study runs the
 #: same reference hundreds of times, and cutting 12 000 samples costs 0.7 µs per step.
@@ -150,7 +150,7 @@ def simulate(
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
         robot = scenario.friction.add_to(robot)
-    compiled = loop_plant is None and compiled_loop.choose(options, controller, plant)
+    compiled = loop_plant is None and compiled_loop.choose(options, controller, plant, scenario)
     given_plant = plant
     plant = plant if plant is not None else (None if compiled or loop_plant is not None else make_plant(robot, scenario, options))
     sensor = Sensor(robot, scenario.sensing, dt)
@@ -197,9 +197,12 @@ def simulate(
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
     if loop_plant is None:
         assert plant is not None
+        act = scenario.actuation
         loop_plant = SimulatedPlant(
-            plant, times, dt, q, v, integrator, substeps, actuator, disturbance, payload=scenario.payload is not None
-        )
+            plant, times, dt, q, v, integrator, substeps, actuator, disturbance, payload=scenario.payload is not None,
+            current_loop=CurrentLoop(act.current_lag, dt / substeps, n) if act.current_lag else None,
+            torque_noise=TorqueNoise(robot, act.torque_noise, act.seed) if act.torque_noise else None,
+        )  # fmt: skip
     clip_low, clip_high = -limit, limit
     read, write = loop_plant.read, loop_plant.write
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups

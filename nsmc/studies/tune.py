@@ -64,6 +64,7 @@ from nsmc.experiment.experiment import (
 from nsmc.experiment.schema import TuneTable, check_experiment_table, default
 from nsmc.sim.nominal import URDF, nominal_robot
 from nsmc.sim.reference import Reference
+from nsmc.sim.scenario import with_scenario_preset
 
 #: [tune] objective -> what it measures (a per-joint metric is reduced to its worst joint)
 OBJECTIVES = {
@@ -163,11 +164,16 @@ def _merge(base: Mapping[str, Any], change: Mapping[str, Any]) -> dict[str, Any]
     return out
 
 
-def load_tune(path: Path | str, trials: int | None = None, seed: int | None = None, out: Path | None = None) -> Tune:
-    """Read and check a tune (a file with ``[tune]``); ``trials``/``seed`` override the table's.
+def load_tune(
+    path: Path | str, trials: int | None = None, seed: int | None = None, out: Path | None = None, scenario: str | None = None
+) -> Tune:
+    """Read and check a tune (a file with ``[tune]``); ``trials``/``seed`` override the table's;
+    ``scenario`` names a preset under the file's [scenario] (``nsmc tune --scenario``).
     BadExperimentFile names the file and the key at fault."""
     path = find_experiment(path)
     doc, _ = read_toml(path)
+    if scenario:
+        doc = with_scenario_preset(doc, scenario)
     return parse_tune(doc, path, trials, seed, out)
 
 
@@ -221,7 +227,10 @@ def parse_tune(
             )
         known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
         try:  # a law without a gain rule cannot be tuned by multipliers on it
-            resolved = resolve(spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params)
+            lag = experiment.scenario.loop_lag(experiment.dt)
+            resolved = resolve(
+                spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params, lag=lag
+            )
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
         matched = {k: v for k, v in resolved.items() if k not in spec.params}

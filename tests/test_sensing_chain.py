@@ -1,0 +1,179 @@
+"""The sensing and actuation chain of a real arm (scenario keys and the `realistic` preset):
+each effect acts as stated, and every law reads the same function of the true state."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import nsmc
+from nsmc.control import auto_gains
+from nsmc.control.registry import controller_class
+from nsmc.errors import BadParameter
+from nsmc.experiment.experiment import parse_experiment
+from nsmc.sim.plant import SimOptions
+from nsmc.sim.scenario import PRESETS, Actuation, CurrentLoop, Scenario, Sensing, Sensor, with_preset
+from nsmc.sim.simulator import simulate
+
+PRISMATIC = Path(__file__).parent / "data" / "chain_continuous_prismatic.urdf"
+
+
+def _states(robot, count: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = pin.integrate(robot.model, robot.neutral(), rng.uniform(-1.0, 1.0, robot.n))
+        yield q, rng.uniform(-1.0, 1.0, robot.n)
+
+
+def test_the_quantised_position_is_within_half_a_count_of_the_true_one():
+    """17-bit encoders on revolute (and continuous) joints, 1 µm on the prismatic one."""
+    robot = nsmc.load_robot(str(PRISMATIC))
+    sensing = Sensing(counts_per_revolution=2**17, linear_resolution=1e-6)
+    step = sensing.steps(robot)
+    kinds = [j.shortname() for j in robot.model.joints[1:]]
+    assert any("P" in k.removeprefix("JointModel") for k in kinds)  # the file has a prismatic joint
+    for joint, kind in zip(robot.model.joints[1:], kinds):
+        expected = 1e-6 if "P" in kind.removeprefix("JointModel") else 2 * np.pi / 2**17
+        assert step[joint.idx_v] == pytest.approx(expected)
+    sensor = Sensor(robot, sensing, 1e-3)
+    origin = robot.neutral()
+    worst = 0.0
+    for q, v in _states(robot, 200):
+        q_meas, _ = sensor.measure(q, v)
+        error = pin.difference(robot.model, origin, q_meas) - pin.difference(robot.model, origin, q)
+        assert np.all(np.abs(error) <= step / 2 * (1 + 1e-9))
+        worst = max(worst, float(np.max(np.abs(error) / step)))
+    assert worst > 0.4  # the quantisation acted (a uniform error reaches near half a count)
+
+
+def test_the_delay_shifts_the_measured_signal_by_one_sample():
+    robot = nsmc.load_robot("ur5")
+    states = list(_states(robot, 20))
+    at_once = Sensor(robot, Sensing(velocity="filtered"), 1e-3)
+    late = Sensor(robot, Sensing(velocity="filtered", delay=1), 1e-3)
+    now = [at_once.measure(q, v) for q, v in states]
+    delayed = [late.measure(q, v) for q, v in states]
+    np.testing.assert_array_equal(delayed[0][0], now[0][0])  # nothing older to read at the first sample
+    for k in range(1, len(states)):
+        np.testing.assert_array_equal(delayed[k][0], now[k - 1][0])
+        np.testing.assert_array_equal(delayed[k][1], now[k - 1][1])
+    assert not np.array_equal(now[1][0], now[0][0])
+
+
+def test_the_filtered_velocity_is_the_backward_difference_through_a_first_order_low_pass():
+    """A ramp q = c t: the difference is c from the second sample on; the filter reaches it
+    with the time constant 1/(2π f_c)."""
+    robot = nsmc.load_robot("planar2")
+    dt, cutoff, c = 1e-4, 200.0, np.array([0.3, -0.2])
+    sensor = Sensor(robot, Sensing(velocity="filtered", velocity_cutoff=cutoff), dt)
+    tau_f = 1 / (2 * np.pi * cutoff)
+    k_tau = int(round(tau_f / dt))
+    out = [sensor.measure(c * k * dt, np.zeros(2))[1] for k in range(k_tau + 2)]
+    np.testing.assert_allclose(out[0], 0.0)
+    # the difference steps from 0 to c at k = 1; k_tau updates later (t ≈ τ_f) the filter holds
+    # 1 − e^{−k_tau dt / τ_f} of it, and c exactly in the limit
+    share = 1 - np.exp(-2 * np.pi * cutoff * dt * k_tau)
+    np.testing.assert_allclose(out[k_tau], c * share, rtol=1e-9)
+    assert share == pytest.approx(1 - np.exp(-1), abs=0.02)
+
+
+def test_the_current_loops_step_response_has_its_time_constant():
+    tau_c, h = 1e-3, 1e-5
+    loop = CurrentLoop(tau_c, h, 1)
+    command = np.array([2.0])
+    mean = [float(loop.advance(command)[0]) for _ in range(int(round(tau_c / h)))]
+    assert loop.state[0] == pytest.approx(2.0 * (1 - np.exp(-1)), rel=1e-9)  # 63.2 % at t = τ_c
+    # each substep applies the exact mean of the exponential over it
+    t0 = np.arange(len(mean)) * h
+    exact = 2.0 * (1 - tau_c / h * (np.exp(-t0 / tau_c) - np.exp(-(t0 + h) / tau_c)))
+    np.testing.assert_allclose(mean, exact, rtol=1e-9)
+
+
+def test_the_current_loop_and_the_torque_noise_act_on_the_plant():
+    experiment = nsmc.load_experiment("paper_theorem1")
+    ref = experiment.reference()
+    k = 301
+    short = nsmc.Reference(ref.t[:k], ref.q[:k], ref.v[:k], ref.a[:k], ref.p[:k], ref.kind)
+    q0, v0 = experiment.initial_state(short)
+    spec = experiment.controllers[0]
+    runs = {}
+    for name, actuation in {
+        "ideal": Actuation(),
+        "lag": Actuation(current_lag=1e-3),
+        "noise": Actuation(torque_noise=0.005),
+    }.items():
+        law = controller_class(spec.name)(**spec.params)
+        runs[name] = simulate(experiment.robot, law, short, q0, v0=v0, scenario=Scenario(actuation=actuation))
+    for name in ("lag", "noise"):
+        assert runs[name].meta["simulation"]["engine"] == "python"
+        assert np.abs(runs[name].q - runs["ideal"].q).max() > 1e-6, name
+
+
+def test_every_law_reads_the_same_function_of_the_true_state_and_metrics_use_the_true_state():
+    """Under the realistic preset each law's measurements are what a fresh sensor makes of the
+    run's logged true states, whatever the law; the logged errors are the true state's."""
+    experiment = nsmc.load_experiment("paper_theorem1")
+    ref = experiment.reference()
+    k = 201
+    short = nsmc.Reference(ref.t[:k], ref.q[:k], ref.v[:k], ref.a[:k], ref.p[:k], ref.kind)
+    q0, v0 = experiment.initial_state(short)
+    scenario = parse_experiment({**_doc(experiment), "scenario": {"preset": "realistic"}}, Path("x.toml")).scenario
+    for name in ("neuro_sliding_mode", "computed_torque"):
+        seen = []
+        law = controller_class(name)()
+        compute = law.compute
+
+        def recording(t, q, v, ref_k, compute=compute, seen=seen):
+            seen.append((q.copy(), v.copy()))
+            return compute(t, q, v, ref_k)
+
+        law.compute = recording  # the Python loop (the chain runs there anyway)
+        result = simulate(experiment.robot, law, short, q0, v0=v0, scenario=scenario, options=SimOptions(engine="python"))
+        robot = scenario.friction.add_to(experiment.robot)
+        sensor = Sensor(robot, scenario.sensing, short.dt)
+        for k, (q_seen, v_seen) in enumerate(seen):
+            q_meas, v_meas = sensor.measure(result.q[k], result.v[k])
+            np.testing.assert_array_equal(q_seen, q_meas)
+            np.testing.assert_array_equal(v_seen, v_meas)
+        assert not np.array_equal(seen[5][0], result.q[5])  # the law did not read the true state
+        np.testing.assert_allclose(result.e_q, np.array([pin.difference(robot.model, a, b) for a, b in zip(short.q, result.q)]))
+
+
+def _doc(experiment) -> dict:
+    return {
+        "name": "chain",
+        "robot": {"name": "planar2"},
+        "reference": {"kind": "circle", "preset": "paper", "posture": [-0.5, 1.5]},
+        "simulation": {"duration": 0.2, "dt": 1e-3},
+        "controllers": [{"name": "computed_torque", "kp": 400.0, "kv": 40.0}],
+    }
+
+
+def test_a_files_keys_override_the_presets_and_an_unknown_preset_is_refused():
+    merged = with_preset({"preset": "realistic", "sensing": {"delay": 2}, "actuation": {"current_lag": 0.0}})
+    assert merged["sensing"]["delay"] == 2 and merged["sensing"]["velocity"] == "filtered"
+    assert merged["actuation"] == {**PRESETS["realistic"]["actuation"], "current_lag": 0.0}
+    assert merged["friction"] == {"scale": 1.3}
+    with pytest.raises(BadParameter, match="unknown scenario preset 'realistc'.*realistic"):
+        with_preset({"preset": "realistc"})
+
+
+def test_the_gain_rule_is_told_the_chains_lag():
+    """The preset's lag (1 ms delay, 200 Hz filter, 1 ms current loop) lowers the velocity loop's
+    rate so that ρ (T/2 + lag) ≤ π/4; without a lag the rule is unchanged."""
+    dt = 1e-3
+    lag = Scenario(
+        sensing=Sensing(velocity="filtered", velocity_cutoff=200.0, delay=1), actuation=Actuation(current_lag=1e-3)
+    ).loop_lag(dt)
+    assert lag == pytest.approx(1e-3 + 1 / (2 * np.pi * 200) + 1e-3)
+    assert auto_gains.loop_rate(dt, 0.0) == auto_gains.RHO_T
+    rho_t = auto_gains.loop_rate(dt, lag)
+    assert rho_t / dt * (dt / 2 + lag) == pytest.approx(auto_gains.LAG_PHASE_MAX)
+    robot = nsmc.load_robot("ur5")
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=dt)
+    args = ("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0], np.zeros(robot.n), dt)
+    plain, told = auto_gains.resolve(*args), auto_gains.resolve(*args, lag=lag)
+    np.testing.assert_allclose(np.asarray(told["kd"]) / np.asarray(plain["kd"]), rho_t / auto_gains.RHO_T)
