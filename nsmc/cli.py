@@ -398,9 +398,16 @@ def cmd_gains(args: argparse.Namespace) -> int:
 
     if (args.alpha is None) != (args.omega is None):
         raise NsmcError("give both --alpha and --omega, or neither (the poles from the model)")
+    lag = experiment.scenario.loop_lag(experiment.dt)  # the sensing and actuation chain's, told to the rule
+    rule_rho_t = auto_gains.loop_rate(experiment.dt, lag)
+    if lag:
+        print(
+            f"# the scenario's sensing and actuation add {lag * 1e3:.3g} ms of lag: the rule aims at rho T = {rule_rho_t:.3g}"
+            f" (rho (T/2 + lag) <= pi/4; {auto_gains.RHO_T} without lag)"
+        )
     if args.alpha is None:
-        alpha, omega = (per_dof(x, robot.n, "pole", 0.0) for x in auto_gains.poles(robot, ref.q[0], experiment.dt))
-        where = f"from the model (rho T = {auto_gains.RHO_T}, omega / alpha = {auto_gains.POLE_RATIO:g})"
+        alpha, omega = (per_dof(x, robot.n, "pole", 0.0) for x in auto_gains.poles(robot, ref.q[0], experiment.dt, rule_rho_t))
+        where = f"from the model (rho T = {rule_rho_t:.3g}, omega / alpha = {auto_gains.POLE_RATIO:g})"
     else:
         try:
             alpha, omega = poles("--alpha", args.alpha), poles("--omega", args.omega)
@@ -452,16 +459,16 @@ def cmd_gains(args: argparse.Namespace) -> int:
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)
         # the effort-limit scale of a law that feeds back the start error
         pole_pair = None if args.alpha is None else (alpha, omega)
-        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair)
+        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair, lag=lag)
         print(f'\n[[controllers]]\nname = "{name}"')
         if pole_pair is None:
             scale = auto_gains.law_effort_scale(
-                name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt)
+                name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt, rule_rho_t)
             )
             if scale < 1:
                 print(f"# poles x {scale:.3g}: its start torque within the effort limits")
         if "friction_gamma" in params:
-            t_l = auto_gains.friction_time(robot.n, experiment.dt)
+            t_l = auto_gains.friction_time(robot.n, experiment.dt, rule_rho_t)
             beta = auto_gains.friction_loop_gain(params["friction_gamma"], params["kd"], experiment.dt)
             print(
                 f"# friction weights on the joints whose URDF declares friction: Gamma_f = K_d / t_L, t_L = 2nT/(rho T)"

@@ -177,3 +177,27 @@ def test_the_gain_rule_is_told_the_chains_lag():
     args = ("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0], np.zeros(robot.n), dt)
     plain, told = auto_gains.resolve(*args), auto_gains.resolve(*args, lag=lag)
     np.testing.assert_allclose(np.asarray(told["kd"]) / np.asarray(plain["kd"]), rho_t / auto_gains.RHO_T)
+
+
+def test_nsmc_gains_prints_the_lag_it_was_told_and_sizes_the_blocks_for_it(tmp_path):
+    import subprocess
+    import sys
+
+    text = (Path(nsmc.__file__).parents[1] / "experiments" / "paper_theorem1.toml").read_text()
+    plain = tmp_path / "plain.toml"
+    plain.write_text(text)
+    real = tmp_path / "real.toml"
+    assert "[scenario" not in text
+    real.write_text(text + '\n[scenario]\npreset = "realistic"\n')
+    out = {}
+    for name, path in (("plain", plain), ("real", real)):
+        done = subprocess.run(
+            [sys.executable, "-m", "nsmc.cli", "gains", str(path), "--controllers", "neuro_sliding_mode"],
+            capture_output=True,
+            text=True,
+        )
+        assert done.returncode == 0, done.stderr
+        out[name] = done.stdout
+    assert "add 2.8 ms of lag: the rule aims at rho T = 0.238" in out["real"] and "of lag" not in out["plain"]
+    kd = {name: [float(x) for x in text.split("\nkd = [")[1].split("]")[0].split(",")] for name, text in out.items()}
+    np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), 0.238 / 0.5, rtol=2e-3)
