@@ -40,7 +40,7 @@ from nsmc.experiment.experiment import load_experiment
 from nsmc.sim import compiled_loop, native_build
 from nsmc.sim.nominal import nominal_robot
 from nsmc.sim.plant import SimOptions
-from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
+from nsmc.sim.scenario import PRESETS, Actuation, ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
 from nsmc.sim.simulator import simulate
 
 ROBOTS = {"planar2": "paper_theorem1", "ur5": "ur5_circle", "panda": "panda_circle"}
@@ -258,6 +258,44 @@ EFFECTS = {
         payload=Payload(2.0, t_on=0.3), friction=Friction(viscous=0.5, coulomb=0.2), sensing=Sensing(v_noise=1e-3, seed=5)
     ),
 }
+
+
+#: (q, τ) tolerances where the law reads a differenced velocity: the engines' last-bit differences
+#: (the NSMC's Xᵀ Ŵ sums in another order) reach the velocity × 1/T = 1000 and the loop carries
+#: them (measured: 2e-11 rad on the UR5 over 3 s); an encoder count is 4.8e-5 rad
+CHAIN_TOL = (1e-9, 1e-6)
+REALISTIC = Scenario(
+    sensing=Sensing(**PRESETS["realistic"]["sensing"]),
+    actuation=Actuation(**PRESETS["realistic"]["actuation"]),
+    friction=Friction(**PRESETS["realistic"]["friction"]),
+)
+
+
+@pytest.mark.parametrize("robot_name", ["planar2", "ur5"])
+@pytest.mark.parametrize("label, name, extra", LAWS, ids=[law[0] for law in LAWS])
+def test_both_engines_agree_under_the_realistic_chain(label, name, extra, robot_name):
+    """The realistic preset (per-joint encoders, filtered velocity, one-period delay, torque noise,
+    current loop, 1.3× friction) in both loops, every built-in law: the same run."""
+    experiment, ref, q0, v0 = _short(robot_name, 3.0)
+    options = SimOptions(integrator="rk4")
+    a, b = _both(experiment.robot, lambda: _law(robot_name, name, extra), ref, q0, v0, REALISTIC, options, *CHAIN_TOL)
+    assert a.meta["simulation"]["engine"] == "python" and b.meta["simulation"]["engine"] == "compiled"
+    ideal = simulate(experiment.robot, _law(robot_name, name, extra), ref, q0, v0=v0, options=SimOptions(integrator="rk4"))
+    assert np.abs(ideal.q - a.q).max() > 1e-6  # the chain acted
+
+
+@pytest.mark.parametrize("sensing, actuation", [
+    (Sensing(counts_per_revolution=2**17, linear_resolution=1e-6), Actuation()),
+    (Sensing(velocity="filtered", velocity_cutoff=300.0, delay=1, seed=3, q_noise=1e-6), Actuation()),
+    (Sensing(), Actuation(torque_noise=0.01, seed=2)),
+    (Sensing(), Actuation(current_lag=2e-3)),
+], ids=["encoders", "filter_delay_noise", "torque_noise", "current_loop"])  # fmt: skip
+def test_both_engines_agree_on_each_effect_of_the_chain(sensing, actuation):
+    experiment, ref, q0, v0 = _short("ur5", 1.5)
+    spec = experiment.controllers[0]
+    scenario = Scenario(sensing=sensing, actuation=actuation, disturbances=(Disturbance(0.5, "sine", frequency=2.0),))
+    options = SimOptions(integrator="rk4", substeps=3)
+    _both(experiment.robot, lambda: controller_class(spec.name)(**spec.params), ref, q0, v0, scenario, options, *CHAIN_TOL)
 
 
 @pytest.mark.parametrize("effects", list(EFFECTS))

@@ -34,9 +34,10 @@ def test_the_quantised_position_is_within_half_a_count_of_the_true_one():
     sensing = Sensing(counts_per_revolution=2**17, linear_resolution=1e-6)
     step = sensing.steps(robot)
     kinds = [j.shortname() for j in robot.model.joints[1:]]
-    assert any("P" in k.removeprefix("JointModel") for k in kinds)  # the file has a prismatic joint
-    for joint, kind in zip(robot.model.joints[1:], kinds):
-        expected = 1e-6 if "P" in kind.removeprefix("JointModel") else 2 * np.pi / 2**17
+    linear = [k.removeprefix("JointModel").startswith("P") for k in kinds]
+    assert any(linear) and not all(linear)  # the file has a prismatic joint and revolute ones
+    for joint, is_linear in zip(robot.model.joints[1:], linear):
+        expected = 1e-6 if is_linear else 2 * np.pi / 2**17
         assert step[joint.idx_v] == pytest.approx(expected)
     sensor = Sensor(robot, sensing, 1e-3)
     origin = robot.neutral()
@@ -99,17 +100,16 @@ def test_the_current_loop_and_the_torque_noise_act_on_the_plant():
     short = nsmc.Reference(ref.t[:k], ref.q[:k], ref.v[:k], ref.a[:k], ref.p[:k], ref.kind)
     q0, v0 = experiment.initial_state(short)
     spec = experiment.controllers[0]
-    runs = {}
-    for name, actuation in {
-        "ideal": Actuation(),
-        "lag": Actuation(current_lag=1e-3),
-        "noise": Actuation(torque_noise=0.005),
-    }.items():
-        law = controller_class(spec.name)(**spec.params)
-        runs[name] = simulate(experiment.robot, law, short, q0, v0=v0, scenario=Scenario(actuation=actuation))
-    for name in ("lag", "noise"):
-        assert runs[name].meta["simulation"]["engine"] == "python"
-        assert np.abs(runs[name].q - runs["ideal"].q).max() > 1e-6, name
+    actuations = {"ideal": Actuation(), "lag": Actuation(current_lag=1e-3), "noise": Actuation(torque_noise=0.005)}
+    for engine in ("python", "compiled"):
+        runs = {}
+        for name, actuation in actuations.items():
+            law = controller_class(spec.name)(**spec.params)
+            scenario, options = Scenario(actuation=actuation), SimOptions(engine=engine)
+            runs[name] = simulate(experiment.robot, law, short, q0, v0=v0, scenario=scenario, options=options)
+        for name in ("lag", "noise"):
+            assert runs[name].meta["simulation"]["engine"] == engine
+            assert np.abs(runs[name].q - runs["ideal"].q).max() > 1e-6, (engine, name)
 
 
 def test_every_law_reads_the_same_function_of_the_true_state_and_metrics_use_the_true_state():
@@ -130,7 +130,7 @@ def test_every_law_reads_the_same_function_of_the_true_state_and_metrics_use_the
             seen.append((q.copy(), v.copy()))
             return compute(t, q, v, ref_k)
 
-        law.compute = recording  # the Python loop (the chain runs there anyway)
+        law.compute = recording  # a compute on the instance: the Python loop, whose calls are seen
         result = simulate(experiment.robot, law, short, q0, v0=v0, scenario=scenario, options=SimOptions(engine="python"))
         robot = scenario.friction.add_to(experiment.robot)
         sensor = Sensor(robot, scenario.sensing, short.dt)

@@ -41,7 +41,7 @@ from nsmc.sim.joint_losses import FRICTION_SMOOTHING
 from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
 from nsmc.sim.reference import Reference
-from nsmc.sim.scenario import Scenario, Sensor
+from nsmc.sim.scenario import CurrentLoop, Scenario, Sensor, TorqueNoise
 
 __all__ = ["ENGINES", "LAWS", "choose", "recording_switches", "run", "why_not"]
 
@@ -165,13 +165,11 @@ def why_not(controller: Controller, plant: object | None) -> str | None:
     return None
 
 
-def choose(options: SimOptions, controller: Controller, plant: object | None, scenario: Scenario | None = None) -> bool:
+def choose(options: SimOptions, controller: Controller, plant: object | None) -> bool:
     """True when this run takes the compiled loop; BadParameter when "compiled" was asked and cannot be."""
     if options.engine == "python":
         return False
     reason = why_not(controller, plant)
-    if reason is None and scenario is not None and scenario.chain:
-        reason = "the realistic sensing and actuation chain (encoders per joint type, filtered velocity, delay, torque noise, current loop) runs in the Python loop only so far"
     if reason is not None and options.engine == "compiled":
         raise BadParameter(f"engine 'compiled' cannot run this: {reason}; engine 'auto' falls back to Python")
     return reason is None
@@ -283,6 +281,7 @@ def run(
         "v_noise": v_noise,
         "resolution": float(scenario.sensing.resolution),
         "finite_difference": scenario.sensing.velocity == "finite_difference",
+        **_chain(sensor, scenario, robot, reference.dt, substeps, steps),
         "dt": float(sensor.dt),
         "origin": sensor.origin,
         "previous_q": sensor.previous_q if sensor.previous_q is not None else c(q_meas, dtype=float),
@@ -316,6 +315,36 @@ def run(
     if recorded is not None and switches is not None:
         recorded.append(switches[:done])
     return Outcome(done, diverged, controller_time, plant_time, p[:done], e_q[:done], final_q, final_v)
+
+
+def _chain(sensor: Sensor, scenario: Scenario, robot: Robot, dt: float, substeps: int, steps: int) -> dict[str, Any]:
+    """The realistic chain's part of the spec: the sensor's per-joint steps, filter and delay
+    with the state the Python sensor left after the first measurement, and the actuators' noise
+    (drawn by numpy as ``TorqueNoise`` draws it, one row per write) and current loop."""
+    s, act, c = scenario.sensing, scenario.actuation, np.ascontiguousarray
+    out: dict[str, Any] = {
+        "filtered": s.velocity == "filtered",
+        "blend": float(sensor.blend),
+        "delay": int(s.delay),
+        "torque_noise": None,
+    }
+    if sensor.step is not None and not s.resolution:
+        out["steps"] = c(sensor.step, dtype=float)
+    if sensor.v_filtered is not None:
+        out["v_filtered"] = c(sensor.v_filtered, dtype=float)
+    if s.delay:
+        out["queue_size"] = len(sensor.queue)
+        out["queue_q"] = c(np.array([m[0] for m in sensor.queue]), dtype=float)
+        out["queue_v"] = c(np.array([m[1] for m in sensor.queue]), dtype=float)
+    if act.torque_noise:
+        noise = TorqueNoise(robot, act.torque_noise, act.seed)
+        rows = np.zeros((steps + 1, robot.n))
+        rows[:steps] = noise.scale * noise.rng.standard_normal((steps, robot.n))
+        out["torque_noise"] = rows
+    if act.current_lag:
+        loop = CurrentLoop(act.current_lag, dt / substeps, robot.n)
+        out["lag_decay"], out["lag_mean"] = loop.decay, loop.mean
+    return out
 
 
 def _params(controller: Controller) -> dict[str, Any]:

@@ -201,19 +201,14 @@ class Sensing:
     def ideal(self) -> bool:
         return self.q_noise == 0 and self.v_noise == 0 and not self.quantised and self.velocity == "measured" and not self.delay
 
-    @property
-    def chain(self) -> bool:
-        """Whether it uses an effect of the realistic chain (per-joint encoders, the filtered
-        velocity, the delay), which only the Python loop runs so far."""
-        return bool(self.counts_per_revolution or self.linear_resolution or self.velocity == "filtered" or self.delay)
-
     def steps(self, robot: Robot) -> np.ndarray:
         """The quantisation step per DOF [rad or m] (0: not quantised)."""
         if self.resolution:
             return np.full(robot.n, float(self.resolution))
         step = np.zeros(robot.n)
         for joint in robot.model.joints[1:]:
-            prismatic = "P" in joint.shortname().removeprefix("JointModel")
+            kind = joint.shortname().removeprefix("JointModel")  # PX, PY, PZ, PrismaticUnaligned: linear
+            prismatic = kind.startswith("P") and not kind.startswith("Planar")
             value = (
                 self.linear_resolution
                 if prismatic
@@ -348,11 +343,6 @@ class Scenario:
         """The lag [s] the sensing and actuation chain adds to a velocity loop sampled at ``dt``:
         the measurement delay, the velocity filter's and the current loop's time constants."""
         return self.sensing.lag(dt) + self.actuation.current_lag
-
-    @property
-    def chain(self) -> bool:
-        """Whether an effect only the Python loop runs so far is on (sensing chain, actuation)."""
-        return self.sensing.chain or not self.actuation.ideal
 
     def check(self, robot: Robot) -> None:
         """BadParameter unless every effect fits ``robot``: the payload's frame, the faulty

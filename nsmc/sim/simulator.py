@@ -150,7 +150,7 @@ def simulate(
     controller_robot = controller_robot or robot
     if scenario.friction is not None:  # the plant's own extra friction, unknown to the controller
         robot = scenario.friction.add_to(robot)
-    compiled = loop_plant is None and compiled_loop.choose(options, controller, plant, scenario)
+    compiled = loop_plant is None and compiled_loop.choose(options, controller, plant)
     given_plant = plant
     plant = plant if plant is not None else (None if compiled or loop_plant is not None else make_plant(robot, scenario, options))
     sensor = Sensor(robot, scenario.sensing, dt)

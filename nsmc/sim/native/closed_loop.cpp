@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <deque>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -507,10 +508,14 @@ std::unique_ptr<Law> make_law(const std::string& name, const pinocchio::Model& p
 
 // Sensor.measure of nsmc.sim.scenario, with the noise drawn by numpy beforehand (one row per step)
 struct Sensing {
-  bool ideal = true, finite_difference = false;
+  bool ideal = true, finite_difference = false, filtered = false, per_joint = false, have_filtered = false;
   const double *q_noise = nullptr, *v_noise = nullptr;
-  double resolution = 0.0, dt = 1e-3;
-  Vector origin, u, previous_q, q_meas, v_meas;
+  double resolution = 0.0, dt = 1e-3, blend = 1.0;
+  long delay = 0;
+  Vector origin, u, previous_q, q_meas, v_meas, step, v_filtered;
+  std::deque<std::pair<Vector, Vector>> queue;  // the delay's last d + 1 measurements, oldest first
+  const Vector* out_q = nullptr;  // what the law reads: the newest or the delayed measurement
+  const Vector* out_v = nullptr;
 
   void load(Spec& s, const pinocchio::Model& model, Py_ssize_t rows) {
     ideal = s.flag("sensing_ideal");
@@ -526,6 +531,21 @@ struct Sensing {
     u.resize(n);
     q_meas.resize(model.nq);
     v_meas.resize(n);
+    per_joint = s.has("steps");  // encoders per joint type (Sensing.steps), else the one resolution
+    if (per_joint) step = vector_of(s, "steps", n);
+    filtered = s.flag("filtered");
+    if (filtered) {
+      blend = s.number("blend");
+      have_filtered = s.has("v_filtered");
+      v_filtered = have_filtered ? vector_of(s, "v_filtered", n) : Vector::Zero(n);
+    }
+    delay = s.integer("delay");
+    if (delay > 0) {  // the queue as the Python sensor left it after the first measurement
+      const double* qq = s.in("queue_q", s.integer("queue_size") * model.nq);
+      const double* qv = s.in("queue_v", s.integer("queue_size") * n);
+      for (long i = 0; i < s.integer("queue_size"); ++i)
+        queue.emplace_back(RowMap(qq + i * model.nq, model.nq), RowMap(qv + i * n, n));
+    }
   }
 
   void measure(const pinocchio::Model& model, const Vector& q, const Vector& v, Py_ssize_t k) {
@@ -533,18 +553,38 @@ struct Sensing {
     difference(model, origin, q, u);
     if (q_noise)
       for (Eigen::Index j = 0; j < n; ++j) u[j] = u[j] + q_noise[k * n + j];
-    if (resolution != 0.0)
+    if (per_joint) {
+      for (Eigen::Index j = 0; j < n; ++j)
+        if (step[j] > 0) u[j] = std::nearbyint(u[j] / step[j]) * step[j];
+    } else if (resolution != 0.0) {
       for (Eigen::Index j = 0; j < n; ++j) u[j] = std::nearbyint(u[j] / resolution) * resolution;  // np.round: half to even
+    }
     pinocchio::integrate(model, origin, u, q_meas);
-    if (finite_difference) {
+    if (finite_difference || filtered) {
       difference(model, previous_q, q_meas, v_meas);
       for (Eigen::Index j = 0; j < n; ++j) v_meas[j] = v_meas[j] / dt;
+      if (filtered) {  // v_f ← v_f + b (v_fd − v_f), from the first difference on
+        if (have_filtered)
+          for (Eigen::Index j = 0; j < n; ++j) v_filtered[j] = v_filtered[j] + blend * (v_meas[j] - v_filtered[j]);
+        else
+          v_filtered = v_meas;
+        have_filtered = true;
+        v_meas = v_filtered;
+      }
     } else if (v_noise) {
       for (Eigen::Index j = 0; j < n; ++j) v_meas[j] = v[j] + v_noise[k * n + j];
     } else {
       v_meas = v;
     }
     previous_q = q_meas;
+    out_q = &q_meas;
+    out_v = &v_meas;
+    if (delay > 0) {  // the law reads the measurement of d periods ago
+      queue.emplace_back(q_meas, v_meas);
+      if (static_cast<long>(queue.size()) > delay + 1) queue.pop_front();
+      out_q = &queue.front().first;
+      out_v = &queue.front().second;
+    }
   }
 };
 
@@ -586,6 +626,12 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     const Vector v_max = vector_of(spec, "v_max", n);
     const double* disturbance = spec.in("disturbance", rows * n, true);
     const double* actuator = spec.in("actuator", rows * n, true);
+    // the actuators (SimulatedPlant.write): torque noise drawn by numpy (row k: write k), and a
+    // first-order current loop solved exactly per substep (CurrentLoop)
+    const double* torque_noise = spec.in("torque_noise", rows * n, true);
+    const bool lagged = spec.has("lag_decay");
+    const double lag_decay = lagged ? spec.number("lag_decay") : 0.0, lag_mean = lagged ? spec.number("lag_mean") : 0.0;
+    Vector lag_state = Vector::Zero(n), motor(n);
     double* log_q = spec.out("log_q", rows * nq);
     double* log_v = spec.out("log_v", rows * n);
     double* log_tau = spec.out("log_tau_cmd", rows * n);
@@ -630,8 +676,8 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
         const Vector* vm = &v;
         if (k > 0 && !sensor.ideal) {
           sensor.measure(plant.model, q, v, k);
-          qm = &sensor.q_meas;
-          vm = &sensor.v_meas;
+          qm = sensor.out_q;
+          vm = sensor.out_v;
         } else if (k == 0) {
           qm = &q_meas;
           vm = &v_meas;
@@ -657,17 +703,36 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
           if (interrupted) break;
         }
         if (k == steps) break;
+        const bool chain = lagged || torque_noise;
         for (Eigen::Index j = 0; j < n; ++j) {
           double x = saturating ? std::min(std::max(tau_cmd[j], -limit[j]), limit[j]) : tau_cmd[j];
           if (actuator) x = x * actuator[k * n + j];
-          if (disturbance) x = x + disturbance[k * n + j];
+          motor[j] = x;
+          if (disturbance && !chain) x = x + disturbance[k * n + j];
           tau[j] = x;
         }
         if (loaded && t >= payload_on && current != loaded.get()) current = loaded.get();
         current->q = q;
         current->v = v;
-        current->tau = tau;
-        for (long i = 0; i < substeps; ++i) current->step(h, integrator);
+        if (!chain) {
+          current->tau = tau;
+          for (long i = 0; i < substeps; ++i) current->step(h, integrator);
+        } else {
+          for (long i = 0; i < substeps; ++i) {
+            for (Eigen::Index j = 0; j < n; ++j) {
+              double applied = motor[j];
+              if (lagged) {  // CurrentLoop.advance: the substep's mean torque, the state to its end
+                const double gap = lag_state[j] - motor[j];
+                applied = motor[j] + lag_mean * gap;
+                lag_state[j] = motor[j] + lag_decay * gap;
+              }
+              if (torque_noise) applied = applied + torque_noise[k * n + j];
+              if (disturbance) applied = applied + disturbance[k * n + j];
+              current->tau[j] = applied;
+            }
+            current->step(h, integrator);
+          }
+        }
         q = current->q;
         v = current->v;
         bool ok = true;
