@@ -201,3 +201,15 @@ def test_nsmc_gains_prints_the_lag_it_was_told_and_sizes_the_blocks_for_it(tmp_p
     assert "add 2.8 ms of lag: the rule aims at rho T = 0.238" in out["real"] and "of lag" not in out["plain"]
     kd = {name: [float(x) for x in text.split("\nkd = [")[1].split("]")[0].split(",")] for name, text in out.items()}
     np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), 0.238 / 0.5, rtol=2e-3)
+
+
+def test_a_default_experiment_under_a_preset_adds_the_oracle_and_tells_the_rule_its_lag():
+    from nsmc.experiment.default_experiment import build_doc
+
+    plain, real = build_doc("planar2"), build_doc("planar2", scenario="realistic")
+    assert [c["label"] for c in plain["controllers"]] == ["NSMC", "CT"] and "scenario" not in plain
+    assert [c["label"] for c in real["controllers"]] == ["NSMC", "CT", "CT oracle"]
+    assert real["scenario"] == {"preset": "realistic"} and real["controllers"][2]["nominal"] == "plant"
+    rho_t = auto_gains.loop_rate(1e-3, parse_experiment(real, Path("x.toml")).scenario.loop_lag(1e-3))
+    ratio = np.divide(real["controllers"][0]["kd"], plain["controllers"][0]["kd"])
+    np.testing.assert_allclose(ratio, rho_t / auto_gains.RHO_T, rtol=1e-5)

@@ -12,7 +12,9 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
   arm cannot move horizontally;
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
-- the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``).
+- the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
+  under a named scenario (``--scenario``, its lag told to the rule) also computed torque handed
+  the plant's own losses, labelled ``CT oracle`` (``nominal = "plant"``).
 """
 
 from __future__ import annotations
@@ -210,6 +212,9 @@ def build_doc(
         }
         for name, label in LAWS
     ]
+    if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
+        ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
+        doc["controllers"].append({**ct, "label": "CT oracle", "nominal": "plant"})
     return doc
 
 
