@@ -72,6 +72,15 @@ for a 7-joint arm at T = 1 ms), β ≤ ``RHO_T``/2 = 0.25, well inside the sampl
 modes are less damped (ζ ∝ √μ), which the joints' own damping helps. The rule reads the URDF's
 friction only to choose the joints (F_j > 0, a bound: no magnitude enters Γ_f); docs/robots.md
 has the measured plateau (t_L 10–100 ms) and the runs with 1.5× the declared losses.
+
+**The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
+1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
+The velocity loop is an integrator closed at its rate ρ: its phase margin is 90° less
+ρ(T/2 + lag), T/2 the zero-order hold's. The rule keeps that phase at most ``LAG_PHASE_MAX``
+(π/4: 45° of margin left) by aiming at ρT = min(``RHO_T``, (π/4) T / (T/2 + lag))
+(``loop_rate``; without lag the hold alone would allow 1.57, so ``RHO_T`` binds and nothing
+changes), and scales by the same ratio what is sized on the velocity loop: the poles, K_i's
+stability bound, the Adaline's share of its Γ bound and the friction time constant.
 """
 
 from __future__ import annotations
