@@ -3,8 +3,8 @@
 Per arm (``nsmc run --robot``'s experiment, NSMC only, 12 s, metrics over the last 70 %): the
 gains from the model as they are; without the friction weights (the law before them); the
 friction time constant t_L halved and doubled (the rule's t_L = 2nT/ρT); and the plant's dry
-friction and damping raised to 1.5× what the URDF declares (the scenario's friction, unknown
-to the law). Prints a Markdown table: status, worst-joint RMS Δq, max Cartesian error, worst HF.
+friction and damping at 1.5× and 0.5× what the URDF declares (the scenario's friction
+``scale``, unknown to the law). Prints a Markdown table: status, worst-joint RMS Δq, max Cartesian error, worst HF.
 
     python tools/friction_robustness.py [ROBOT ...]
 """
@@ -43,8 +43,8 @@ def main() -> int:
         variants = [("gains from the model", {}, None, t_l), ("no friction weights", {"friction_inputs": False}, None, None)]
         for scale in (0.5, 2.0):
             variants.append((f"t_L × {scale:g}", {"friction_gamma": (gamma_f / scale).tolist()}, None, scale * t_l))
-        losses = {"coulomb": (0.5 * robot.friction).tolist(), "viscous": (0.5 * robot.damping).tolist()}
-        variants.append(("plant friction and damping × 1.5", {}, {"friction": losses}, t_l))
+        for scale in (1.5, 0.5):  # the declared losses as bounds: the plant's may be more or less
+            variants.append((f"plant friction and damping × {scale:g}", {}, {"friction": {"scale": scale}}, t_l))
         for label, change, scenario, shown in variants:
             run_doc = copy.deepcopy(doc)
             run_doc["controllers"][0].update(change)
