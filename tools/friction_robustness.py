@@ -38,8 +38,6 @@ def main() -> int:
         entry = doc["controllers"][0]
         kd, gamma_f = np.asarray(entry["kd"], dtype=float), np.asarray(entry["friction_gamma"], dtype=float)
         t_l = float(np.median(kd[gamma_f > 0] / gamma_f[gamma_f > 0]))
-        experiment = parse_experiment(doc, Path(f"{doc['name']}.toml"))
-        robot = experiment.robot
         variants = [("gains from the model", {}, None, t_l), ("no friction weights", {"friction_inputs": False}, None, None)]
         for scale in (0.5, 2.0):
             variants.append((f"t_L × {scale:g}", {"friction_gamma": (gamma_f / scale).tolist()}, None, scale * t_l))
