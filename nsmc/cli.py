@@ -110,6 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
     from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
+    from nsmc.sim.scenario import with_scenario_preset
 
     if getattr(args, "robot", None):
         if args.experiment:
@@ -118,6 +119,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
         doc, text = read_toml(path)
+        if args.scenario:  # a preset under the file's own [scenario] keys
+            doc = with_scenario_preset(doc, args.scenario)
     _robot_options(doc, args)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
@@ -191,7 +194,7 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     if args.max_bodies is not None:
         keys["max_bodies"] = args.max_bodies
     lock = args.lock.split(",") if args.lock else None
-    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys)
+    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys, scenario=args.scenario)
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -316,7 +319,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from nsmc.studies.sweep.run import check_dask_arguments
     from nsmc.studies.tune_report import write_outputs
 
-    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None)
+    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None, args.scenario)
     folder = tune.output
     dashboard = check_dask_arguments(args)
     if not args.out:
@@ -395,9 +398,16 @@ def cmd_gains(args: argparse.Namespace) -> int:
 
     if (args.alpha is None) != (args.omega is None):
         raise NsmcError("give both --alpha and --omega, or neither (the poles from the model)")
+    lag = experiment.scenario.loop_lag(experiment.dt)  # the sensing and actuation chain's, told to the rule
+    rule_rho_t = auto_gains.loop_rate(experiment.dt, lag)
+    if lag:
+        print(
+            f"# the scenario's sensing and actuation add {lag * 1e3:.3g} ms of lag: the rule aims at rho T = {rule_rho_t:.3g}"
+            f" (rho (T/2 + lag) <= pi/4; {auto_gains.RHO_T} without lag)"
+        )
     if args.alpha is None:
-        alpha, omega = (per_dof(x, robot.n, "pole", 0.0) for x in auto_gains.poles(robot, ref.q[0], experiment.dt))
-        where = f"from the model (rho T = {auto_gains.RHO_T}, omega / alpha = {auto_gains.POLE_RATIO:g})"
+        alpha, omega = (per_dof(x, robot.n, "pole", 0.0) for x in auto_gains.poles(robot, ref.q[0], experiment.dt, rule_rho_t))
+        where = f"from the model (rho T = {rule_rho_t:.3g}, omega / alpha = {auto_gains.POLE_RATIO:g})"
     else:
         try:
             alpha, omega = poles("--alpha", args.alpha), poles("--omega", args.omega)
@@ -419,7 +429,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
         if spec.name != "neuro_sliding_mode" or spec.auto:
             continue
         law = controller_class(spec.name)(**spec.params)
-        known = nominal_robot(robot, spec.nominal)
+        known = nominal_robot(robot, spec.nominal, experiment.scenario.friction)
         ratio = auto_gains.learning_rate_ratio(law, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
         print(
             f"# '{spec.label}': Gamma_j X^2 T / K_d,j = {[float(f'{x:.3g}') for x in ratio]} (the sampled loop is stable below 1)"
@@ -449,16 +459,26 @@ def cmd_gains(args: argparse.Namespace) -> int:
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)
         # the effort-limit scale of a law that feeds back the start error
         pole_pair = None if args.alpha is None else (alpha, omega)
-        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair)
+        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair, lag=lag)
         print(f'\n[[controllers]]\nname = "{name}"')
         if pole_pair is None:
             scale = auto_gains.law_effort_scale(
-                name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt)
+                name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt, rule_rho_t)
             )
             if scale < 1:
                 print(f"# poles x {scale:.3g}: its start torque within the effort limits")
+        if "friction_gamma" in params:
+            t_l = auto_gains.friction_time(robot.n, experiment.dt, rule_rho_t)
+            beta = auto_gains.friction_loop_gain(params["friction_gamma"], params["kd"], experiment.dt)
+            print(
+                f"# friction weights on the joints whose URDF declares friction: Gamma_f = K_d / t_L, t_L = 2nT/(rho T)"
+                f" = {t_l:.3g} s; n T Gamma_f / K_d = {float(beta.max()):.3g} (sampled: stable below 1)"
+            )
         for key, value in params.items():
-            print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
+            if isinstance(value, bool):
+                print(f"{key} = {str(value).lower()}")
+            else:
+                print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
     return 0
 
 
@@ -619,6 +639,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--ee-frame", help="with --robot: end-effector frame")
         p.add_argument("--chain", metavar="FROM..TO", help="keep the joints between two links, lock the rest ([robot] chain)")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
+        p.add_argument(
+            "--scenario",
+            metavar="PRESET",
+            help="a named scenario (realistic: encoders, filtered velocity, delay, torque noise, current loop, 1.3x friction);"
+            " the file's own [scenario] keys win; with --robot the gains from the model are told its lag",
+        )
         p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("build", help="compile the native C++ plant step now (run and compare do it on first use)")
@@ -658,6 +684,7 @@ def build_parser() -> argparse.ArgumentParser:
         workers="run them on a local Dask cluster of this many worker processes",
     )
     p.add_argument("--engine", help="the closed loop of every run: auto, python or compiled (default: the file's [simulation])")
+    p.add_argument("--scenario", metavar="PRESET", help="a named scenario under the file's own [scenario] keys (realistic)")
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")

@@ -12,7 +12,9 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
   arm cannot move horizontally;
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
-- the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``).
+- the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
+  under a named scenario (``--scenario``, its lag told to the rule) also computed torque handed
+  the plant's own losses, labelled ``CT oracle`` (``nominal = "plant"``).
 """
 
 from __future__ import annotations
@@ -167,6 +169,7 @@ def build_doc(
     duration: float = DURATION,
     chain: str | None = None,
     robot_keys: Mapping[str, Any] | None = None,
+    scenario: str | None = None,
 ) -> dict:
     """The whole experiment document for ``robot_name`` (a name or a robot file's path), gains
     resolved (to 6 significant digits, so that the written file runs exactly what was run).
@@ -195,21 +198,33 @@ def build_doc(
         "initial": {"offset": OFFSET},
         "metrics": {"t_start": round(0.3 * duration, 6)},
         "controllers": [{"name": "computed_torque", "label": "probe"}],
+        **({"scenario": {"preset": scenario}} if scenario else {}),
     }
     probe = parse_experiment(doc, Path(f"{doc['name']}.toml"))
     ref = probe.reference()
     q0, v0 = probe.initial_state(ref)
+    lag = probe.scenario.loop_lag(DT)  # the preset's sensing and actuation, told to the rule
     doc["controllers"] = [
-        {"name": name, "label": label, **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT))}
+        {
+            "name": name,
+            "label": label,
+            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag)),
+        }
         for name, label in LAWS
     ]
+    if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
+        ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
+        doc["controllers"].append({**ct, "label": "CT oracle", "nominal": "plant"})
     return doc
 
 
 def _rounded(gains: dict) -> dict:
-    """6 significant digits; a list of equal values becomes one number."""
+    """6 significant digits; a list of equal values becomes one number; switches as they are."""
     out = {}
     for key, value in gains.items():
+        if isinstance(value, bool):  # a switch the rule turned on (the NSMC's friction_inputs)
+            out[key] = value
+            continue
         values = [float(f"{x:.6g}") for x in np.atleast_1d(value)]
         out[key] = values[0] if len(set(values)) == 1 else values
     return out

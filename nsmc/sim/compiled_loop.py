@@ -41,7 +41,7 @@ from nsmc.sim.joint_losses import FRICTION_SMOOTHING
 from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
 from nsmc.sim.reference import Reference
-from nsmc.sim.scenario import Scenario, Sensor
+from nsmc.sim.scenario import CurrentLoop, Scenario, Sensor, TorqueNoise
 
 __all__ = ["ENGINES", "LAWS", "choose", "recording_switches", "run", "why_not"]
 
@@ -76,7 +76,9 @@ def _nsmc(law: Any) -> dict[str, Any]:
         "ki": law.ki,
         "lam": law.lam,
         "alpha": law.alpha,
-        "gamma": np.broadcast_to(law.adaline.gamma, (n,)).astype(float),
+        "gamma": np.broadcast_to(law.adaline.gamma, (n,)).astype(float) if np.ndim(law.adaline.gamma) < 2 else np.zeros(n),
+        # one rate per weight (the friction weights' own Γ_f): row-major p × n
+        **({"rates": np.ascontiguousarray(law.adaline.gamma, dtype=float).ravel()} if np.ndim(law.adaline.gamma) == 2 else {}),
         "S0": law.S0,
         "origin": law.origin,
         "blocks": list(law._block_index),
@@ -279,6 +281,7 @@ def run(
         "v_noise": v_noise,
         "resolution": float(scenario.sensing.resolution),
         "finite_difference": scenario.sensing.velocity == "finite_difference",
+        **_chain(sensor, scenario, robot, reference.dt, substeps, steps),
         "dt": float(sensor.dt),
         "origin": sensor.origin,
         "previous_q": sensor.previous_q if sensor.previous_q is not None else c(q_meas, dtype=float),
@@ -312,6 +315,36 @@ def run(
     if recorded is not None and switches is not None:
         recorded.append(switches[:done])
     return Outcome(done, diverged, controller_time, plant_time, p[:done], e_q[:done], final_q, final_v)
+
+
+def _chain(sensor: Sensor, scenario: Scenario, robot: Robot, dt: float, substeps: int, steps: int) -> dict[str, Any]:
+    """The realistic chain's part of the spec: the sensor's per-joint steps, filter and delay
+    with the state the Python sensor left after the first measurement, and the actuators' noise
+    (drawn by numpy as ``TorqueNoise`` draws it, one row per write) and current loop."""
+    s, act, c = scenario.sensing, scenario.actuation, np.ascontiguousarray
+    out: dict[str, Any] = {
+        "filtered": s.velocity == "filtered",
+        "blend": float(sensor.blend),
+        "delay": int(s.delay),
+        "torque_noise": None,
+    }
+    if sensor.step is not None and not s.resolution:
+        out["steps"] = c(sensor.step, dtype=float)
+    if sensor.v_filtered is not None:
+        out["v_filtered"] = c(sensor.v_filtered, dtype=float)
+    if s.delay:
+        out["queue_size"] = len(sensor.queue)
+        out["queue_q"] = c(np.array([m[0] for m in sensor.queue]), dtype=float)
+        out["queue_v"] = c(np.array([m[1] for m in sensor.queue]), dtype=float)
+    if act.torque_noise:
+        noise = TorqueNoise(robot, act.torque_noise, act.seed)
+        rows = np.zeros((steps + 1, robot.n))
+        rows[:steps] = noise.scale * noise.rng.standard_normal((steps, robot.n))
+        out["torque_noise"] = rows
+    if act.current_lag:
+        loop = CurrentLoop(act.current_lag, dt / substeps, robot.n)
+        out["lag_decay"], out["lag_mean"] = loop.decay, loop.mean
+    return out
 
 
 def _params(controller: Controller) -> dict[str, Any]:
