@@ -262,6 +262,131 @@ def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: arg
     return 130
 
 
+#: the laws ``nsmc drive`` runs when neither --controller nor a file says: (name, label)
+DRIVE_LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
+#: exit status of a run the safety layer stopped (or whose robot went away)
+EXIT_STOPPED = 3
+
+
+def cmd_drive(args: argparse.Namespace) -> int:
+    """``nsmc drive``: the experiment's laws on a robot through a driver, behind the safety layer."""
+    from nsmc.drivers.safety import SafetySettings
+    from nsmc.results.claim import check_inside, claim
+    from nsmc.results.output import ensure_free
+    from nsmc.studies.drive_experiment import connect, plan, prepare_model
+    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml
+
+    if args.experiment:
+        path = find_experiment(args.experiment)
+        doc, text = read_toml(path)
+        if args.urdf:  # the laws' model is the URDF the user names
+            doc = {**doc, "robot": {**doc.get("robot", {}), "name": str(Path(args.urdf).resolve())}}
+    elif args.urdf:
+        path, doc, text = _default_drive_experiment(args.urdf)
+    else:
+        raise NsmcError("nsmc drive: give --urdf FILE (the robot's URDF: the model the laws use) or an experiment file")
+    if args.controller:
+        by_label = {entry.get("label", entry.get("name")): entry for entry in doc.get("controllers", [])}
+        doc = {
+            **doc,
+            "controllers": [by_label.get(name, {"name": name, "label": name, "gains": "auto"}) for name in args.controller],
+        }
+    experiment = parse_experiment(doc, path, text)
+    hardware = dict(doc.get("hardware", {}))
+    where = f"{path}: [hardware]"
+    settings = SafetySettings.from_table(hardware, where)
+    host = args.host or hardware.get("host")
+    if not host:
+        raise NsmcError(f"{path}: nsmc drive needs the robot's address: --host HOST (or host in [hardware])")
+    driver_name = args.driver or hardware.get("driver", "franka")
+    realtime = args.realtime or hardware.get("realtime", "enforce")
+    mass = float(hardware.get("load_mass", 0.0))
+    load = (mass, hardware.get("load_centre", [0.0] * 3), hardware.get("load_inertia", [0.0] * 9)) if mass > 0 else None
+    folder = Path(args.out) if args.out else experiment.output
+    if not args.out:
+        check_inside(folder, args.allow_outside, str(path))
+    if not args.dry_run:
+        ensure_free(folder, args.overwrite)
+    print(
+        f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}) on driver {driver_name} at {host},"
+        f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
+    )
+    driver = connect(driver_name, host, realtime, load)
+    prepare_model(experiment, driver)
+    reference, summary = plan(experiment, driver, settings)
+    for key, value in summary.items():
+        print(f"  {key}: {value}")
+    if args.dry_run:
+        print("dry run: connected and read the state; nothing moved")
+        return 0
+    if not _loopback(host) and not args.yes:
+        answer = (
+            input(f"move the robot at {host} (it will move to the start above, then run)? [y/N] ") if sys.stdin.isatty() else ""
+        )
+        if answer.strip().lower() not in ("y", "yes"):
+            raise NsmcError(f"{host} is not a loopback address: nothing moved (answer y, or pass --yes)")
+    with claim(folder):
+        return _drive_claimed(experiment, driver, settings, reference, folder, args)
+
+
+def _default_drive_experiment(urdf: str) -> tuple[Path, dict, str]:
+    """The default experiment of ``nsmc run --robot URDF``, its laws' gains left to the model
+    (resolved at the start the arm is moved to, on the model the driver's robot needs)."""
+    from nsmc.studies.default_experiment import build_doc, to_toml
+
+    print(f"building the default experiment for {urdf} (posture, circle)", flush=True)
+    doc = build_doc(urdf)
+    doc["controllers"] = [{"name": name, "label": label, "gains": "auto"} for name, label in DRIVE_LAWS]
+    doc["description"] = f"{doc['name']}: the default experiment driven (nsmc drive), gains from the model"
+    return Path(f"{doc['name']}.toml"), doc, to_toml(doc)
+
+
+def _loopback(host: str) -> bool:
+    import ipaddress
+    import socket
+
+    try:
+        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+    except (OSError, ValueError):
+        return False
+
+
+def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: argparse.Namespace) -> int:
+    from nsmc.results import table
+    from nsmc.studies.drive_experiment import drive_experiment
+
+    def started(label: str, phase: str) -> None:
+        print(f"  {label}: {phase}", flush=True)
+
+    try:
+        runs = drive_experiment(
+            experiment, driver, settings=settings, compare_sim=args.compare_sim, reference=reference, started=started
+        )
+    except RunsInterrupted as stop:
+        return _save_interrupted(stop, folder, experiment, args)
+    interrupted = _write_results(folder, runs, experiment, args)
+    print(table.plain(runs))
+    for run in runs:
+        facts = run.result.meta.get("driver")
+        if facts:
+            compute = facts["tick_compute_us"]
+            print(
+                f"  {run.label}: {facts['late_ticks']} late ticks; per-tick compute (law + safety) p50 {compute['p50']:.1f},"
+                f" p99 {compute['p99']:.1f}, max {compute['max']:.1f} µs; clipped {sum(facts['clipped_ticks'])},"
+                f" rate-limited {sum(facts['rate_limited_ticks'])} joint-ticks"
+            )
+        if run.error:
+            print(f"  {run.label}: {run.error}")
+    if interrupted:
+        return 130
+    stopped = [run for run in runs if run.metrics.get("stopped")]
+    print(f"results in {folder}")
+    if stopped:
+        print(f"nsmc: {stopped[0].label} stopped: {stopped[0].metrics['stopped']}; every sample is in {folder}", file=sys.stderr)
+        return EXIT_STOPPED
+    return 0
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     from nsmc.viewer.live import view_folder
 
@@ -620,6 +745,32 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--chain", metavar="FROM..TO", help="keep the joints between two links, lock the rest ([robot] chain)")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "drive", help="run an experiment's laws on a real robot through a driver (Franka), behind the safety layer"
+    )
+    p.add_argument("experiment", nargs="?", help="experiment TOML (default: the default experiment of --urdf's robot)")
+    p.add_argument("--driver", choices=("franka",), help="robot family (default: [hardware] driver, else franka)")
+    p.add_argument("--host", help="the robot's address (default: [hardware] host)")
+    p.add_argument("--urdf", help="the robot's URDF: the model the laws and the gain rule use (replaces [robot] name)")
+    p.add_argument(
+        "--controller", action="append", help="a law (registry name or the file's label), repeatable, each from the same start"
+        " (default: the file's, else NSMC then computed torque)",
+    )  # fmt: skip
+    p.add_argument(
+        "--realtime", choices=("enforce", "ignore"), help="real-time scheduling: enforce (default) or ignore (a simulated robot)"
+    )
+    p.add_argument("--dry-run", action="store_true", help="connect, read the state, print the plan; nothing moves")
+    p.add_argument("--yes", action="store_true", help="move a robot that is not on a loopback address without asking")
+    p.add_argument("--compare-sim", action="store_true", help="beside each driven run, a simulated run from the same start")
+    p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
+    p.add_argument(
+        "--allow-outside", action="store_true", help="let the file's [output] folder lie outside the working directory"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-html", action="store_true", help="skip replay.html")
+    p.set_defaults(func=cmd_drive)
 
     p = sub.add_parser("build", help="compile the native C++ plant step now (run and compare do it on first use)")
     p.add_argument("--force", action="store_true", help="compile again even if a build exists")

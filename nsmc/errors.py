@@ -68,6 +68,25 @@ class RunsInterrupted(KeyboardInterrupt):
         self.runs, self.pending = runs, pending
 
 
+class RobotUnavailable(NsmcError):
+    """A robot that cannot be driven: no answer at the address, refused real-time settings,
+    a driver's package not installed. A refused start (exit 2)."""
+
+
+class RobotLost(NsmcError):
+    """The robot went away or refused a command mid-run (network gone, a reflex)."""
+
+
+class DriveStopped(NsmcError):
+    """A driven run stopped before its end: a safety trip, the robot lost, or Ctrl-C
+    (``interrupted``). ``reason`` is what the run's status says after ``stopped: ``;
+    ``result`` holds every sample up to the stop."""
+
+    def __init__(self, reason: str, result=None, interrupted: bool = False):
+        super().__init__(f"stopped: {reason}")
+        self.reason, self.result, self.interrupted = reason, result, interrupted
+
+
 class BadResults(NsmcError):
     """A results folder that is missing files, corrupted or from an incompatible version."""
 

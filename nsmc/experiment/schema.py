@@ -25,6 +25,7 @@ from typing import Any
 
 import msgspec
 
+from nsmc.drivers.safety import SafetySettings
 from nsmc.errors import BadExperimentFile, close_matches
 from nsmc.results.metrics import MetricOptions
 from nsmc.robots.limits import MAX_BODIES
@@ -107,6 +108,21 @@ class OutputTable:
 
 
 @dataclasses.dataclass(frozen=True)
+class HardwareTable(SafetySettings):
+    """``[hardware]``: how ``nsmc drive`` reaches the robot (driver, host, realtime: the
+    command line's flags win) and what it carries (load: mass [kg], centre of mass [m] in the
+    flange frame, inertia [kg m²], 9 values row-major), beside the safety layer's keys
+    (``nsmc.drivers.safety.SafetySettings``)."""
+
+    driver: str = "franka"
+    host: str | None = None
+    realtime: str = "enforce"
+    load_mass: float = 0.0
+    load_centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    load_inertia: tuple[float, float, float, float, float, float, float, float, float] = (0.0,) * 9
+
+
+@dataclasses.dataclass(frozen=True)
 class CaseTable:
     """``[[cases]]``: one case of a case study, the base experiment under another scenario."""
 
@@ -158,6 +174,7 @@ class ExperimentFile:
     output: OutputTable = OutputTable()
     cases: tuple[CaseTable, ...] = ()
     tune: TuneTable | None = None
+    hardware: HardwareTable | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +209,7 @@ TABLES: dict[str, type] = {
     "scenario.sensing": Sensing,
     "metrics": MetricOptions,
     "output": OutputTable,
+    "hardware": HardwareTable,
     "tune": TuneTable,
     "tune.draws": TuneDraw,
     "tune.held_out": TuneDraw,

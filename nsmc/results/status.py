@@ -1,7 +1,9 @@
 """The status of a run, the same in every table, sweep row and tuning constraint.
 
-Precedence: ``diverged`` > ``saturated`` > ``chattering`` > ``ok``.
+Precedence: ``stopped: <reason>`` > ``diverged`` > ``saturated`` > ``chattering`` > ``ok``.
 
+- ``stopped: <reason>``: a driven run the safety layer stopped (or whose robot went away, or
+  Ctrl-C): ``metrics["stopped"]`` holds the reason (``nsmc.drivers.safety``).
 - ``diverged``: the simulation stopped early (the state left its bounds or went non-finite).
 - ``saturated``: on some joint the commanded torque was at or beyond the effort limit in
   force (the URDF's, or the scenario's ``torque_limit``) for more than 5 % of the window's
@@ -25,6 +27,8 @@ CHATTERING_SHARE = 0.10
 
 def run_status(metrics: Mapping | None, error: str | None = None) -> str:
     """One of STATUSES for a run's metrics (``compute_metrics``) and its error text, if any."""
+    if metrics is not None and metrics.get("stopped"):
+        return f"stopped: {metrics['stopped']}"
     if error or metrics is None or metrics.get("partial"):
         return "diverged"
     if max(metrics.get("saturated_fraction") or [0.0]) > SATURATED_SHARE:
