@@ -2,7 +2,8 @@
 
 The core a user needs, re-exported: load a robot (from a name, a URDF, or a Pinocchio model),
 build a reference, simulate a controller, measure the Result; run an experiment file and write
-its results folder as ``nsmc run`` does.
+its results folder as ``nsmc run`` does; drive a real robot with the same laws (``connect_driver``,
+``drive_experiment``: ``nsmc drive``).
 
 The names are imported on first use (PEP 562), so that ``import nsmc`` and ``nsmc --help``
 load neither numpy nor Pinocchio.
@@ -36,7 +37,9 @@ _EXPORTS = {
     "available_robots": "nsmc.robots.robot",
     "circle": "nsmc.sim.reference",
     "compute_metrics": "nsmc.results.metrics",
+    "connect_driver": "nsmc.experiment.drive_experiment",
     "controller_names": "nsmc.control.registry",
+    "drive_experiment": "nsmc.experiment.drive_experiment",
     "gain": "nsmc.control.controller",
     "load_experiment": "nsmc.experiment.experiment",
     "load_robot": "nsmc.robots.robot",
@@ -70,7 +73,9 @@ __all__ = [
     "available_robots",
     "circle",
     "compute_metrics",
+    "connect_driver",
     "controller_names",
+    "drive_experiment",
     "gain",
     "load_experiment",
     "load_robot",
@@ -109,3 +114,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.sim.reference import Reference, circle, multisine, quintic
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate
+    from nsmc.experiment.drive_experiment import connect_driver, drive_experiment

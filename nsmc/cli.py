@@ -273,8 +273,8 @@ def cmd_drive(args: argparse.Namespace) -> int:
     from nsmc.drivers.safety import SafetySettings
     from nsmc.results.claim import check_inside, claim
     from nsmc.results.output import ensure_free
-    from nsmc.studies.drive_experiment import connect, plan, prepare_model
-    from nsmc.studies.experiment import find_experiment, parse_experiment, read_toml
+    from nsmc.experiment.drive_experiment import connect_driver, plan, prepare_model
+    from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
 
     if args.experiment:
         path = find_experiment(args.experiment)
@@ -311,7 +311,7 @@ def cmd_drive(args: argparse.Namespace) -> int:
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}) on driver {driver_name} at {host},"
         f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
     )
-    driver = connect(driver_name, host, realtime, load)
+    driver = connect_driver(driver_name, host, realtime, load)
     prepare_model(experiment, driver)
     reference, summary = plan(experiment, driver, settings)
     for key, value in summary.items():
@@ -332,7 +332,7 @@ def cmd_drive(args: argparse.Namespace) -> int:
 def _default_drive_experiment(urdf: str) -> tuple[Path, dict, str]:
     """The default experiment of ``nsmc run --robot URDF``, its laws' gains left to the model
     (resolved at the start the arm is moved to, on the model the driver's robot needs)."""
-    from nsmc.studies.default_experiment import build_doc, to_toml
+    from nsmc.experiment.default_experiment import build_doc, to_toml
 
     print(f"building the default experiment for {urdf} (posture, circle)", flush=True)
     doc = build_doc(urdf)
@@ -353,7 +353,7 @@ def _loopback(host: str) -> bool:
 
 def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: argparse.Namespace) -> int:
     from nsmc.results import table
-    from nsmc.studies.drive_experiment import drive_experiment
+    from nsmc.experiment.drive_experiment import drive_experiment
 
     def started(label: str, phase: str) -> None:
         print(f"  {label}: {phase}", flush=True)

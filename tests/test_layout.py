@@ -24,7 +24,7 @@ NSMC = Path(__file__).resolve().parents[1] / "nsmc"
 LAWS = Path(__file__).resolve().parents[1] / "controllers"
 
 #: bottom to top; a module may import its own wing and any wing below it
-WINGS = ("errors", "robots", "control", "results", "sim", "viewer", "experiment", "studies", "cli")
+WINGS = ("errors", "robots", "control", "results", "sim", "drivers", "viewer", "experiment", "studies", "cli")
 #: the highest wing a law may import
 LAWS_MAY_IMPORT = "sim"
 

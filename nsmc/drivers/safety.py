@@ -104,6 +104,11 @@ class SafetyLayer:
         self.v_max = settings.velocity_share * robot.velocity_limit
         self.box_low, self.box_high = np.array(settings.workspace[0]), np.array(settings.workspace[1])
         self.data = model.createData()
+        # the bounds of check_state's stacked vector (q, q̇, end effector, tracking error)
+        self.low_state = np.concatenate((self.q_low, -self.v_max, self.box_low))
+        self.high_state = np.concatenate((self.q_high, self.v_max, self.box_high))
+        self.low_all = np.concatenate((self.low_state, np.full(robot.n, -settings.max_tracking_error)))
+        self.high_all = np.concatenate((self.high_state, np.full(robot.n, settings.max_tracking_error)))
         self.last_tau = np.zeros(robot.n)  # what the robot holds: zero when torque control starts
         self.clipped = np.zeros(robot.n, dtype=int)  # ticks at the effort limit, per joint
         self.rate_limited = np.zeros(robot.n, dtype=int)  # ticks at the rate limit, per joint
@@ -115,7 +120,20 @@ class SafetyLayer:
         return pin.updateFramePlacement(self.robot.model, self.data, self.robot.ee_frame_id).translation
 
     def check_state(self, q: np.ndarray, v: np.ndarray, q_ref: np.ndarray | None) -> str | None:
-        """The reason a state trips the layer, or None."""
+        """The reason a state trips the layer, or None. Every guard in one vector test on the
+        way through (state, end effector and error stacked against their bounds; a NaN fails
+        it); the reason is worked out only on a trip."""
+        p = self.position(q)
+        if q_ref is None:
+            x, low, high = np.concatenate((q, v, p)), self.low_state, self.high_state
+        else:
+            error = pin.difference(self.robot.model, q_ref, q)
+            x, low, high = np.concatenate((q, v, p, error)), self.low_all, self.high_all
+        if np.maximum(x - high, low - x).max() <= 0.0:
+            return None
+        return self._reason(q, v, q_ref)
+
+    def _reason(self, q: np.ndarray, v: np.ndarray, q_ref: np.ndarray | None) -> str:
         names = self.robot.dof_names
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             return "non-finite state (NaN)"
@@ -127,19 +145,20 @@ class SafetyLayer:
         fast = np.abs(v) > self.v_max
         if fast.any():
             j = int(np.argmax(fast))
-            return f"joint velocity guard: '{names[j]}' at {v[j]:.3f} rad/s, over {self.v_max[j]:.3f} rad/s"
+            return f"joint velocity guard: '{names[j]}' at {v[j]:.4f} rad/s, over {self.v_max[j]:.4f} rad/s"
         p = self.position(q)
         if np.any(p < self.box_low) or np.any(p > self.box_high):
             return f"workspace box: end effector at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
-        if q_ref is not None:
-            error = np.abs(pin.difference(self.robot.model, q_ref, q))
-            j = int(np.argmax(error))
-            if error[j] > self.settings.max_tracking_error:
-                return f"divergence: '{names[j]}' {error[j]:.4f} rad from the reference"
-        return None
+        assert q_ref is not None
+        error = np.abs(pin.difference(self.robot.model, q_ref, q))
+        j = int(np.argmax(error))
+        return f"divergence: '{names[j]}' {error[j]:.4f} rad from the reference (limit {self.settings.max_tracking_error:g} rad)"
 
     def filter(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped to the effort limits, then to one tick's rate from the last τ sent; counted."""
+        if np.maximum(np.abs(tau) - self.effort, np.abs(tau - self.last_tau) - self.step).max() <= 0.0:
+            self.last_tau = tau  # the usual tick: nothing to clip (a NaN fails the test)
+            return tau
         if not np.all(np.isfinite(tau)):
             raise DriveStopped("non-finite torque (NaN) from the law")
         clipped = np.minimum(np.maximum(tau, -self.effort), self.effort)

@@ -25,13 +25,13 @@ from nsmc.errors import DriveStopped, RobotUnavailable, RunsInterrupted, Simulat
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim.reference import Reference
 from nsmc.sim.simulator import simulate
-from nsmc.studies.experiment import Experiment, Run, law_setup
+from nsmc.experiment.experiment import Experiment, Run, law_setup
 
 #: the label suffix of a simulated run beside a driven one
 SIMULATED = " (sim)"
 
 
-def connect(name: str, host: str, realtime: str = "enforce", load: tuple | None = None) -> Driver:
+def connect_driver(name: str, host: str, realtime: str = "enforce", load: tuple | None = None) -> Driver:
     """The driver ``name`` (``nsmc.drivers.DRIVERS``) connected to ``host``; RobotUnavailable if not."""
     if name not in DRIVERS:
         raise RobotUnavailable(f"unknown driver '{name}'; drivers: {', '.join(DRIVERS)}")
@@ -135,4 +135,4 @@ def _simulated(experiment: Experiment, spec, known, params, from_model, ref: Ref
     return Run(label, result, metrics, error)
 
 
-__all__ = ["SIMULATED", "connect", "drive_experiment", "plan", "prepare_model"]
+__all__ = ["SIMULATED", "connect_driver", "drive_experiment", "plan", "prepare_model"]
