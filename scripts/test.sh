@@ -6,7 +6,11 @@
 # nsmc.controllers, the native build from the shipped source, the README's Python snippet), and
 # last the type check (mypy). Run from anywhere, with the venv that has nsmc[test] active.
 #
-#   scripts/test.sh                  every stage: pytest docs examples wheel types
+# After pytest, the slow stage: the driver's tests against a simulated Franka (franka-sim in a
+# venv of its own under ~/.cache/nsmc, on 127.0.0.1:1337), one test at a time, since the port
+# is fixed.
+#
+#   scripts/test.sh                  every stage: pytest slow docs examples wheel types
 #   scripts/test.sh STAGE...         those stages only, e.g. `scripts/test.sh docs types`
 #   scripts/test.sh --wheel          the wheel smoke test only (same as `scripts/test.sh wheel`)
 set -euo pipefail
@@ -14,10 +18,10 @@ repo="$(cd "$(dirname "$0")/.." && pwd)"
 python="${PYTHON:-python}"
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(pytest docs examples wheel types)
+[ ${#stages[@]} -eq 0 ] && stages=(pytest slow docs examples wheel types)
 [ "${stages[0]}" = "--wheel" ] && stages=(wheel)
 for s in "${stages[@]}"; do
-    case "$s" in pytest | docs | examples | types | wheel) ;; *) echo "scripts/test.sh: unknown stage '$s' (pytest, docs, examples, types, wheel)" >&2; exit 2 ;; esac
+    case "$s" in pytest | slow | docs | examples | types | wheel) ;; *) echo "scripts/test.sh: unknown stage '$s' (pytest, slow, docs, examples, types, wheel)" >&2; exit 2 ;; esac
 done
 wants() { [[ " ${stages[*]} " == *" $1 "* ]]; }
 
@@ -27,6 +31,20 @@ trap 'rm -rf "$work"' EXIT
 if wants pytest; then
     echo "== pytest"
     (cd "$repo" && "$python" -m pytest -q)
+fi
+
+if wants slow; then
+    # one pytest process per test: each starts its own server on the fixed port, and a server
+    # left by a failed test cannot hold the port for the next
+    echo "== slow: the driver against franka-sim, one test at a time"
+    (
+        cd "$repo"
+        mapfile -t slow_tests < <("$python" -m pytest -m slow --collect-only -q | grep "::")
+        [ ${#slow_tests[@]} -gt 0 ] || { echo "scripts/test.sh: no slow tests collected" >&2; exit 1; }
+        for t in "${slow_tests[@]}"; do
+            "$python" -m pytest -q -m slow -p no:cacheprovider "$t"
+        done
+    )
 fi
 
 if wants docs; then
