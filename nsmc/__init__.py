@@ -106,6 +106,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.control.controller import Controller, RefSample, gain
     from nsmc.control.registry import controller_names, make_controller, register_controller
     from nsmc.errors import NsmcError
+    from nsmc.experiment.drive_experiment import connect_driver, drive_experiment
     from nsmc.experiment.experiment import Experiment, Run, load_experiment, run_experiment
     from nsmc.experiment.results_folder import write_results
     from nsmc.results.metrics import MetricOptions, compute_metrics
@@ -114,4 +115,3 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.sim.reference import Reference, circle, multisine, quintic
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate
-    from nsmc.experiment.drive_experiment import connect_driver, drive_experiment

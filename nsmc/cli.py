@@ -271,10 +271,10 @@ EXIT_STOPPED = 3
 def cmd_drive(args: argparse.Namespace) -> int:
     """``nsmc drive``: the experiment's laws on a robot through a driver, behind the safety layer."""
     from nsmc.drivers.safety import SafetySettings
-    from nsmc.results.claim import check_inside, claim
-    from nsmc.results.output import ensure_free
     from nsmc.experiment.drive_experiment import connect_driver, plan, prepare_model
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
+    from nsmc.results.claim import check_inside, claim
+    from nsmc.results.output import ensure_free
 
     if args.experiment:
         path = find_experiment(args.experiment)
@@ -352,8 +352,8 @@ def _loopback(host: str) -> bool:
 
 
 def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: argparse.Namespace) -> int:
-    from nsmc.results import table
     from nsmc.experiment.drive_experiment import drive_experiment
+    from nsmc.results import table
 
     def started(label: str, phase: str) -> None:
         print(f"  {label}: {phase}", flush=True)

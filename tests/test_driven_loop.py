@@ -61,7 +61,7 @@ def test_the_driven_loop_is_the_simulators_loop(setup):
     np.testing.assert_allclose(driven.t, simulated.t, atol=1e-12)
     np.testing.assert_allclose(driven.q, simulated.q, atol=1e-9)
     np.testing.assert_allclose(driven.tau_cmd, simulated.tau_cmd, atol=1e-7)
-    assert driven.meta["simulation"]["engine"] == "driven" and not driven.partial
+    assert driven.meta["simulation"]["plant"] == "IntegratingPlant" and not driven.partial
 
 
 def test_a_late_tick_advances_the_integrators_by_the_time_that_passed(setup):

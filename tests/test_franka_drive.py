@@ -26,10 +26,10 @@ from nsmc.drivers.drive import drive, ramped
 from nsmc.drivers.franka import FrankaDriver
 from nsmc.drivers.safety import SafetyLayer, SafetySettings
 from nsmc.errors import DriveStopped
-from nsmc.results.output import slug
-from nsmc.robots.robot import Robot
 from nsmc.experiment.default_experiment import build_doc
 from nsmc.experiment.experiment import parse_experiment
+from nsmc.results.output import slug
+from nsmc.robots.robot import Robot
 
 pytestmark = pytest.mark.slow
 

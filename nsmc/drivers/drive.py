@@ -79,7 +79,9 @@ def move_time(q_from: np.ndarray, q_to: np.ndarray, robot: Robot) -> float:
     return max(MOVE_MIN_TIME, 15 / 8 * distance / MOVE_SPEED)
 
 
-def _phase(layer: SafetyLayer, robot: Robot, controller: Controller, reference: Reference, tracked: bool, done=None):
+def _phase(
+    layer: SafetyLayer, robot: Robot, controller: Controller, reference: Reference, tracked: bool, done=None, hand_over=True
+):
     """One phase through the simulator's loop on the guarded driver; ``done(result, guarded)``
     runs on its Result, also when the phase stops (before DriveStopped goes on)."""
     ref_q, dt = reference.q, reference.dt
@@ -88,7 +90,7 @@ def _phase(layer: SafetyLayer, robot: Robot, controller: Controller, reference: 
     def q_ref(t: float) -> np.ndarray:
         return ref_q[min(int(round(t / dt)), last)]
 
-    guarded = layer.guard(q_ref if tracked else None)
+    guarded = layer.guard(q_ref if tracked else None, end=float(reference.t[-1]), hand_over=hand_over)
     try:
         result = simulate(robot, controller, reference, reference.q[0], controller_robot=robot, loop_plant=guarded)
     except DriveStopped as stop:
@@ -156,13 +158,12 @@ def drive(
         result = _phase(layer, robot, controller, reference, tracked=True, done=ran)
         say("hold")
         hold = quintic(robot, result.q[-1], result.q[-1], HOLD_TIME / 2, HOLD_TIME, reference.dt)
-        _phase(layer, robot, _holder(driver), hold, tracked=False)
-        driver.stop()
+        _phase(layer, robot, _holder(driver), hold, tracked=False, hand_over=False)  # its end stops the robot
         result.meta["driver"].update(layer.report())  # counts of every phase, the hold's included
         result.meta["driver"]["wall_time"] = time.perf_counter() - wall
         return result
     except DriveStopped:
-        raise  # the loop has stopped the robot
+        raise  # the loop has stopped the robot (through the driver's stop)
     except BaseException as exc:  # Ctrl-C between ticks, or anything unforeseen: stop the arm first
         try:
             driver.stop()

@@ -95,6 +95,7 @@ class SafetyLayer:
         self.settings = settings = settings or SafetySettings()
         model = robot.model
         self.effort = robot.effort_limit
+        self.inside = np.nextafter(self.effort, 0.0)  # the largest |τ| strictly below the limit
         rate = driver.torque_rate_limit if settings.torque_rate == 0 else np.full(robot.n, settings.torque_rate)
         self.step = rate * driver.period  # the most τ may change in one tick [N m]
         margin = settings.position_margin
@@ -155,24 +156,29 @@ class SafetyLayer:
         return f"divergence: '{names[j]}' {error[j]:.4f} rad from the reference (limit {self.settings.max_tracking_error:g} rad)"
 
     def filter(self, tau: np.ndarray) -> np.ndarray:
-        """τ clipped to the effort limits, then to one tick's rate from the last τ sent; counted."""
-        if np.maximum(np.abs(tau) - self.effort, np.abs(tau - self.last_tau) - self.step).max() <= 0.0:
+        """τ clipped to the effort limits, then to one tick's rate from the last τ sent; each
+        joint-tick at the limit and each one rate-limited counted."""
+        if np.maximum(np.abs(tau) - self.inside, np.abs(tau - self.last_tau) - self.step).max() <= 0.0:
             self.last_tau = tau  # the usual tick: nothing to clip (a NaN fails the test)
             return tau
         if not np.all(np.isfinite(tau)):
             raise DriveStopped("non-finite torque (NaN) from the law")
         clipped = np.minimum(np.maximum(tau, -self.effort), self.effort)
-        self.clipped += clipped != tau
+        self.clipped += np.abs(clipped) >= self.effort  # at the limit (the loop may have clipped it already)
         low, high = self.last_tau - self.step, self.last_tau + self.step
         limited = np.minimum(np.maximum(clipped, low), high)
         self.rate_limited += limited != clipped
         self.last_tau = limited
         return limited
 
-    def guard(self, reference: Callable[[float], np.ndarray] | None = None) -> Guarded:
+    def guard(
+        self, reference: Callable[[float], np.ndarray] | None = None, end: float = np.inf, hand_over: bool = False
+    ) -> Guarded:
         """The driver behind this layer for one phase; ``reference(t)`` gives the q_d the
-        divergence trip compares with (None: no divergence trip in this phase)."""
-        return Guarded(self, reference)
+        divergence trip compares with (None: no divergence trip in this phase). With
+        ``hand_over``, the loop's stop after a tick at or past ``end`` [s] leaves the robot in
+        torque control for the next phase; any other stop stops it."""
+        return Guarded(self, reference, end, hand_over)
 
     def report(self) -> dict[str, Any]:
         """Counts and per-tick compute, for meta.json."""
@@ -198,8 +204,9 @@ class Guarded:
     """The driver behind the safety layer (a ``LoopPlant``): every read checked, every torque
     filtered; the clock starts at 0 at the phase's first read."""
 
-    def __init__(self, layer: SafetyLayer, reference: Callable[[float], np.ndarray] | None) -> None:
+    def __init__(self, layer: SafetyLayer, reference, end: float = np.inf, hand_over: bool = False) -> None:
         self.layer, self.reference = layer, reference
+        self.end, self.hand_over = end - 0.5 * layer.driver.period, hand_over
         self.driver = layer.driver
         self.period = self.driver.period
         self.origin: float | None = None
@@ -240,4 +247,6 @@ class Guarded:
         self.sent.append(applied)
 
     def stop(self) -> None:
+        if self.hand_over and self.last_t >= self.end:
+            return  # the phase ended on its last tick: the next one drives on
         self.driver.stop()

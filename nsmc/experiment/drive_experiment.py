@@ -22,10 +22,10 @@ from nsmc.drivers.drive import drive, move_time, ramped
 from nsmc.drivers.driver import Driver
 from nsmc.drivers.safety import SafetyLayer, SafetySettings
 from nsmc.errors import DriveStopped, RobotUnavailable, RunsInterrupted, SimulationDiverged
+from nsmc.experiment.experiment import Experiment, Run, law_setup
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim.reference import Reference
 from nsmc.sim.simulator import simulate
-from nsmc.experiment.experiment import Experiment, Run, law_setup
 
 #: the label suffix of a simulated run beside a driven one
 SIMULATED = " (sim)"

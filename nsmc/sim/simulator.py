@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.controller import Controller, RefSample
-from nsmc.errors import BadParameter, SimulationDiverged
+from nsmc.errors import BadParameter, DriveStopped, RobotLost, SimulationDiverged
 from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
@@ -195,6 +195,12 @@ def simulate(
             disturbance, v_max, integrator, substeps, log, integration, progress, observer,
         )  # fmt: skip
     times = reference.t.tolist()  # Python floats: cheaper scalar arithmetic in the laws
+    # A plant with a clock of its own (a robot behind a driver): each tick's time is the
+    # plant's, the law starts at its first state and is handed every tick's own time (its
+    # integrators then use the period the robot reports), the reference is sampled at the
+    # grid point of that time (a late tick skips samples), and a stop keeps every sample.
+    own_clock = loop_plant is not None
+    ticks, used = (np.zeros(steps + 1), np.zeros(steps + 1, dtype=int)) if own_clock else (None, None)
     if loop_plant is None:
         assert plant is not None
         loop_plant = SimulatedPlant(
@@ -208,48 +214,112 @@ def simulate(
     wall_start = clock()
     plant_time = 0.0
     rows = steps + 1
-    for k in range(steps + 1):
-        t, q, v = read()
-        # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
-        # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
-        if k > 0 and not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
-            bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
-            joint = robot.dof_names[int(np.argmax(bad))]
-            rows = k
-            message = (
-                f"simulation diverged at t = {reference.t[k]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
-            )
-            result = _result(
-                robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
-            )
-            raise SimulationDiverged(message, result)
-        if k > 0 and not ideal:
-            q_meas, v_meas = sensor.measure(q, v)
-        elif k > 0:
-            q_meas, v_meas = q, v
-        tic = clock()
-        tau_cmd = controller.compute(t, q_meas, v_meas, samples[k])
-        tic_plant = clock()
-        ctrl_time[k] = tic_plant - tic
-        log_q[k] = q
-        log_v[k] = v
-        log_tau_cmd[k] = tau_cmd
-        if observer is not None:  # nsmc run --view
-            observer(k, t, q)
-        if progress is not None and k % 500 == 0 and k < steps:
-            progress(k, steps)
-        if k == steps:
-            break
-        # np.minimum/np.maximum give np.clip's values at a third of its call overhead
-        write(np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd)
-        plant_time += clock() - tic_plant
+    k = logged = 0
+    try:
+        for k in range(steps + 1):
+            t, q, v = read()
+            j = k if ticks is None else min(int(round(t / dt)), steps)  # the reference sample of this tick
+            # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
+            # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).
+            if k > 0 and not ((np.abs(v) <= v_max).all() and math.isfinite(np.dot(q, q))):
+                bad = ~np.isfinite(v) | (np.abs(v) > v_max) | ~np.all(np.isfinite(q))
+                joint = robot.dof_names[int(np.argmax(bad))]
+                rows = k
+                message = (
+                    f"simulation diverged at t = {reference.t[k]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
+                )
+                result = _result(
+                    robot,
+                    controller,
+                    reference,
+                    log,
+                    limit,
+                    actuator,
+                    scenario,
+                    options,
+                    integration,
+                    wall_start,
+                    plant_time,
+                    rows,
+                )
+                raise SimulationDiverged(message, result)
+            if ticks is not None:
+                ticks[k], used[k] = t, j
+                if k == 0:  # the robot's own first state, not the q0 given
+                    q_meas, v_meas = q, v
+                    controller.reset(controller_robot, t, q, v, samples[0])
+            if k > 0 and not ideal:
+                q_meas, v_meas = sensor.measure(q, v)
+            elif k > 0:
+                q_meas, v_meas = q, v
+            tic = clock()
+            tau_cmd = controller.compute(t, q_meas, v_meas, samples[j])
+            tic_plant = clock()
+            ctrl_time[k] = tic_plant - tic
+            log_q[k] = q
+            log_v[k] = v
+            log_tau_cmd[k] = tau_cmd
+            logged = k + 1
+            if observer is not None:  # nsmc run --view
+                observer(k, t, q)
+            if progress is not None and k % 500 == 0 and k < steps:
+                progress(k, steps)
+            if j == steps:
+                break
+            # np.minimum/np.maximum give np.clip's values at a third of its call overhead
+            write(np.minimum(np.maximum(tau_cmd, clip_low), clip_high) if saturating else tau_cmd)
+            plant_time += clock() - tic_plant
+    except (DriveStopped, RobotLost, KeyboardInterrupt) as stop:
+        if ticks is None:
+            raise  # the simulated plant: the caller's business
+        _stop_quietly(loop_plant)
+        reason, interrupted = _stop_reason(stop)
+        result = _result(robot, controller, _sampled(reference, ticks, used, logged), log, limit, actuator, scenario, options,
+                         integration, wall_start, plant_time, max(logged, 1))  # fmt: skip
+        result.meta.update(stopped=reason, partial=True)
+        raise DriveStopped(reason, result, interrupted) from None
     loop_plant.stop()
+    if ticks is not None:
+        rows = k + 1
+        reference = _sampled(reference, ticks, used, rows)
     result = _result(
         robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
     )
+    if ticks is not None:
+        result.meta["partial"] = False
     if progress is not None:  # after the Result is built: "simulated" means the run is complete
         progress(steps, steps)
     return result
+
+
+def _sampled(reference: Reference, ticks: np.ndarray, used: np.ndarray, rows: int) -> Reference:
+    """The reference at the first ``rows`` ticks of a plant with its own clock (times and
+    samples as the ticks had them), and one grid step past the last, so that even a run
+    stopped on its first tick has a period."""
+    rows = max(rows, 1)
+    last = reference.t.size - 1
+    index = np.append(used[:rows], min(int(used[rows - 1]) + 1, last))
+    t = np.append(ticks[:rows], ticks[rows - 1] + reference.dt)
+    return dataclasses.replace(
+        reference, t=t, q=reference.q[index], v=reference.v[index], a=reference.a[index], p=reference.p[index]
+    )
+
+
+def _stop_quietly(loop_plant: LoopPlant) -> None:
+    """Stop the plant after a stop of the run; a robot already gone has nothing left to stop."""
+    try:
+        loop_plant.stop()
+    except RobotLost:
+        pass
+
+
+def _stop_reason(stop: BaseException) -> tuple[str, bool]:
+    """(the run's ``stopped: <reason>``, whether it was Ctrl-C)."""
+    if isinstance(stop, DriveStopped):
+        return stop.reason, stop.interrupted
+    if isinstance(stop, RobotLost):
+        return f"robot lost ({stop})", False
+    return "interrupted (Ctrl-C)", True
 
 
 def _compiled(
