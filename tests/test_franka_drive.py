@@ -158,7 +158,7 @@ def test_computed_torque_beside_its_simulated_run(server, urdf, tmp_path):
     driver = meta(folder, "CT")["driver"]
     assert driver["name"] == "franka" and driver["host"] == "127.0.0.1" and driver["realtime"] == "ignore"
     compute = driver["tick_compute_us"]
-    assert compute["ticks"] > 12_000 and 0 < compute["p50"] <= compute["p99"] <= compute["max"]
+    assert compute["ticks"] >= 11_000 and 0 < compute["p50"] <= compute["p99"] <= compute["max"]
     assert isinstance(driver["late_ticks"], int)
     driven_run, simulated = metrics(folder, "CT"), metrics(folder, "CT (sim)")
     assert "stopped" not in driven_run and not driven_run["partial"]

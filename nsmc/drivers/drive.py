@@ -159,7 +159,8 @@ def drive(
         say("hold")
         hold = quintic(robot, result.q[-1], result.q[-1], HOLD_TIME / 2, HOLD_TIME, reference.dt)
         _phase(layer, robot, _holder(driver), hold, tracked=False, hand_over=False)  # its end stops the robot
-        result.meta["driver"].update(layer.report())  # counts of every phase, the hold's included
+        counts = layer.report()  # the counts of every phase, the hold's included; the compute stays the run's
+        result.meta["driver"].update({k: v for k, v in counts.items() if k != "tick_compute_us"})
         result.meta["driver"]["wall_time"] = time.perf_counter() - wall
         return result
     except DriveStopped:
@@ -180,7 +181,7 @@ def _describe(result: Result, driver: Driver, layer: SafetyLayer, guarded, move:
     sent = np.array(guarded.sent).reshape(-1, result.tau.shape[1])
     rows = min(len(sent), result.tau.shape[0])
     result.tau[:rows] = sent[:rows]
-    result.meta["driver"] = {**driver.describe(), "move_time": move, "wall_time": wall, **layer.report()}
+    result.meta["driver"] = {**driver.describe(), "move_time": move, "wall_time": wall, **layer.report(guarded.first_tick)}
     result.meta["simulation"]["dt"] = driver.period
 
 

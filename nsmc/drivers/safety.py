@@ -180,9 +180,10 @@ class SafetyLayer:
         torque control for the next phase; any other stop stops it."""
         return Guarded(self, reference, end, hand_over)
 
-    def report(self) -> dict[str, Any]:
-        """Counts and per-tick compute, for meta.json."""
-        compute = np.array(self.compute) * 1e6
+    def report(self, first_tick: int = 0) -> dict[str, Any]:
+        """Counts (every phase so far) and per-tick compute (from tick ``first_tick`` of the
+        layer's life: a phase's own), for meta.json."""
+        compute = np.array(self.compute[first_tick:]) * 1e6
         quantiles = np.percentile(compute, [50, 99]) if compute.size else [float("nan")] * 2
         return {
             "settings": {
@@ -213,6 +214,7 @@ class Guarded:
         self.last_t = 0.0
         self.late_in_a_row = 0
         self.sent: list[np.ndarray] = []  # the torques the robot received, one per tick
+        self.first_tick = len(layer.compute)  # this phase's ticks in the layer's compute log
         self.read_at = 0.0
 
     def read(self) -> tuple[float, np.ndarray, np.ndarray]:

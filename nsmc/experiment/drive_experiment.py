@@ -96,7 +96,7 @@ def drive_experiment(
             if stop.result is None:
                 raise
             result, error = stop.result, f"stopped: {stop.reason}"
-            result.meta.setdefault("driver", {**driver.describe(), **layer.report()})
+            result.meta.setdefault("driver", {**driver.describe(), **layer.report()})  # stopped before any phase's Result
             result.meta["stopped"] = stop.reason
             if stop.interrupted:
                 runs.append(_run(experiment, spec, result, error, from_model))
