@@ -29,6 +29,7 @@ nav:
   - Speed: speed.md
   - Bench table: bench.md
   - Viewer: viewer.md
+  - Driving a robot: hardware.md
   - Hardening: hardening.md
   - Experiment files: experiment-files.md
   - Developer: developer.md
