@@ -125,6 +125,18 @@ def test_no_server_is_one_line_and_exit_2(urdf, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_dry_run_reads_and_plans_without_moving(server, urdf, tmp_path):
+    before, _ = FrankaDriver("127.0.0.1", realtime="ignore").state()
+    done = nsmc("drive", "--urdf", urdf, "--host", "127.0.0.1", "--realtime", "ignore", "--dry-run", "--out", "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "dry run: connected and read the state; nothing moved" in done.stdout
+    for line in ("robot state q [rad]", "start q_d(0) [rad]", "move to the start [s]", "end-effector box [m]"):
+        assert f"  {line}: " in done.stdout
+    after, _ = FrankaDriver("127.0.0.1", realtime="ignore").state()
+    np.testing.assert_allclose(after, before, atol=1e-3)  # the server's idle hold: nothing commanded
+    assert not (tmp_path / "out").exists()
+
+
 # --- the laws on the simulated FR3 ----------------------------------------------------------
 
 

@@ -61,7 +61,7 @@ class FrankaDriver(Driver):
             ) from None
         except self._errors as exc:
             raise RobotUnavailable(f"{host}: no Franka answers ({_text(exc)})") from None
-        self.control = None
+        self.control: Any = None  # pylibfranka's ActiveControlBase while torque control runs
 
     def prepare(self) -> None:
         try:

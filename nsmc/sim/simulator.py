@@ -200,7 +200,8 @@ def simulate(
     # integrators then use the period the robot reports), the reference is sampled at the
     # grid point of that time (a late tick skips samples), and a stop keeps every sample.
     own_clock = loop_plant is not None
-    ticks, used = (np.zeros(steps + 1), np.zeros(steps + 1, dtype=int)) if own_clock else (None, None)
+    ticks = np.zeros(steps + 1) if own_clock else None
+    used = np.zeros(steps + 1, dtype=int)  # the reference sample of each tick (a plant with its own clock)
     if loop_plant is None:
         assert plant is not None
         loop_plant = SimulatedPlant(
