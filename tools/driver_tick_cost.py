@@ -11,6 +11,7 @@ whole run. Usage: python tools/driver_tick_cost.py URDF [LAW] [DURATION] [TORQUE
 from __future__ import annotations
 
 import sys
+import time
 from typing import ClassVar
 
 import numpy as np
@@ -29,7 +30,8 @@ ARMATURE = 0.1
 
 
 class IntegratingDriver(Driver):
-    """A 'robot' that integrates the plant one period per tick (RK4, 4 substeps), on its own clock."""
+    """A 'robot' that integrates the plant one period per tick (RK4, 4 substeps), on its own clock,
+    its ticks paced at 1 ms of wall time."""
 
     name = "integrating"
     gravity_compensated: ClassVar[bool] = True
@@ -42,6 +44,7 @@ class IntegratingDriver(Driver):
         self.hold_stiffness = np.array([150.0] * 4 + [60.0, 40.0, 15.0])[: robot.n]
         self.hold_damping = np.array([15.0] * 4 + [6.0, 4.0, 2.0])[: robot.n]
         self.tau = np.zeros(robot.n)
+        self.deadline = time.perf_counter()
 
     def prepare(self) -> None:
         pass
@@ -53,6 +56,10 @@ class IntegratingDriver(Driver):
         pass
 
     def read(self):
+        # like a robot's 1 kHz tick: wait for the next millisecond of wall time (a loop that never
+        # waits is preempted mid-tick on a loaded machine, which no robot loop is)
+        self.deadline = max(self.deadline + self.period, time.perf_counter())
+        time.sleep(max(0.0, self.deadline - time.perf_counter()))
         for _ in range(4):
             self.q, self.v = self.plant.step(self.q, self.v, self.tau, self.period / 4, "rk4")
         self.t += self.period
