@@ -352,6 +352,7 @@ def _loopback(host: str) -> bool:
 
 
 def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: argparse.Namespace) -> int:
+    from nsmc.errors import DriveStopped
     from nsmc.experiment.drive_experiment import drive_experiment
     from nsmc.results import table
 
@@ -364,6 +365,9 @@ def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: 
         )
     except RunsInterrupted as stop:
         return _save_interrupted(stop, folder, experiment, args)
+    except DriveStopped as stop:  # at the robot's first state: nothing to keep
+        print(f"nsmc: stopped before the first sample: {stop.reason}; nothing was written", file=sys.stderr)
+        return EXIT_STOPPED
     interrupted = _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
     for run in runs:

@@ -86,3 +86,11 @@ def test_a_stop_keeps_every_sample_and_stops_the_plant(setup):
     result = stop.value.result
     assert plant.stopped and stop.value.reason == "test trip"
     assert result.t.size == 300 and result.partial and result.meta["stopped"] == "test trip"
+
+
+def test_a_stop_at_the_first_state_has_no_sample_to_keep(setup):
+    robot, ref, q0 = setup
+    plant = IntegratingPlant(robot, q0, ref.dt, stop_at=0)
+    with pytest.raises(DriveStopped) as stop:
+        simulate(robot, make_controller("computed_torque"), ref, q0, loop_plant=plant)
+    assert plant.stopped and stop.value.result is None

@@ -93,7 +93,9 @@ def drive_experiment(
         try:
             result, error = drive(driver, layer, known, controller_class(spec.name)(**params), ref, started=say), None
         except DriveStopped as stop:
-            if stop.result is None:
+            if stop.result is None:  # before the first sample (Ctrl-C in the setup, a trip at the first state)
+                if stop.interrupted:
+                    raise RunsInterrupted(runs, [s.label for s in specs[i:]]) from None
                 raise
             result, error = stop.result, f"stopped: {stop.reason}"
             result.meta.setdefault("driver", {**driver.describe(), **layer.report()})  # stopped before any phase's Result

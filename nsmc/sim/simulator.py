@@ -230,19 +230,8 @@ def simulate(
                     f"simulation diverged at t = {reference.t[k]:.4f} s: joint '{joint}' speed {v[int(np.argmax(bad))]:.3g} rad/s"
                 )
                 result = _result(
-                    robot,
-                    controller,
-                    reference,
-                    log,
-                    limit,
-                    actuator,
-                    scenario,
-                    options,
-                    integration,
-                    wall_start,
-                    plant_time,
-                    rows,
-                )
+                    robot, controller, reference, log, limit, actuator, scenario, options, integration, wall_start, plant_time, rows
+                )  # fmt: skip
                 raise SimulationDiverged(message, result)
             if ticks is not None:
                 ticks[k], used[k] = t, j
@@ -275,8 +264,10 @@ def simulate(
             raise  # the simulated plant: the caller's business
         _stop_quietly(loop_plant)
         reason, interrupted = _stop_reason(stop)
+        if logged == 0:  # stopped at its first state: no sample to keep
+            raise DriveStopped(reason, None, interrupted) from None
         result = _result(robot, controller, _sampled(reference, ticks, used, logged), log, limit, actuator, scenario, options,
-                         integration, wall_start, plant_time, max(logged, 1))  # fmt: skip
+                         integration, wall_start, plant_time, logged)  # fmt: skip
         result.meta.update(stopped=reason, partial=True)
         raise DriveStopped(reason, result, interrupted) from None
     loop_plant.stop()
