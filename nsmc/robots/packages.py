@@ -54,13 +54,17 @@ class PackageDirs(tuple):
         return None
 
     def candidates(self, rest: str) -> list[Path]:
-        """The files ``package://rest`` may mean, in order: ``ROOT/rest`` for each root (the
-        plain join Pinocchio makes), then the found package's folder joined with the rest."""
+        """The files ``package://rest`` may mean, in order: a package declared by name, joined
+        with the rest; ``ROOT/rest`` for each root (the plain join Pinocchio makes); when none of
+        those is a file, the package found below the roots, joined with the rest."""
         name, _, tail = rest.partition("/")
+        if name in self.named:  # declared by name: that folder first
+            return list(dict.fromkeys([self.named[name] / tail, *(root / rest for root in self.roots)]))
         out = [root / rest for root in self.roots]
-        found = self.find(name)
-        if found is not None:
-            out.append(found / tail)
+        if not any(p.is_file() for p in out):  # a root's plain join wins: no search below the roots
+            found = self.find(name)
+            if found is not None:
+                out.append(found / tail)
         return list(dict.fromkeys(out))
 
 
