@@ -283,3 +283,20 @@ def test_an_experiment_file_names_a_xacro_relative_to_itself(arm, tmp_path):
 def test_a_plain_urdf_is_loaded_as_it_is(tmp_path):
     robot = load_robot(PLANAR2)
     assert robot.urdf_path == PLANAR2.resolve() and robot.file is None
+
+
+def test_a_plain_urdf_finds_package_uris_through_a_named_package(tmp_path):
+    """``--package-dir NAME=PATH`` for a package whose folder has another name and no package.xml."""
+    cube_stl(tmp_path / "vendor" / "arm_files" / "meshes" / "cube.stl", 0.1)
+    urdf = tmp_path / "robot" / "arm.urdf"
+    urdf.parent.mkdir()
+    text = PLANAR2.read_text()
+    visual = '<visual><geometry><mesh filename="package://arm_description/meshes/cube.stl"/></geometry></visual>'
+    urdf.write_text(text.replace('<link name="link1">', f'<link name="link1">{visual}', 1))
+    assert "package://arm_description" in urdf.read_text()
+    unnamed = load_robot(urdf)
+    assert any("package://arm_description/meshes/cube.stl" in w for w in unnamed.geometry_warnings)
+    named = load_robot(urdf, package_dirs=[f"arm_description={tmp_path / 'vendor' / 'arm_files'}"])
+    assert named.urdf_path == urdf.resolve() and named.geometry_warnings == []
+    meshes = [Path(g.meshPath) for g in named.visual_model.geometryObjects if g.meshPath.endswith(".stl")]
+    assert meshes == [tmp_path / "vendor" / "arm_files" / "meshes" / "cube.stl"]
