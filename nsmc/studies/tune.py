@@ -62,6 +62,8 @@ from nsmc.experiment.experiment import (
     read_toml,
 )
 from nsmc.experiment.schema import TuneTable, check_experiment_table, default
+from nsmc.robots.formats import looks_like_robot_file
+from nsmc.robots.packages import relative_entry
 from nsmc.sim.nominal import URDF, nominal_robot
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import with_scenario_preset
@@ -351,10 +353,10 @@ def absolute_paths(doc: Mapping[str, Any], path: Path) -> dict[str, Any]:
     document is parsed elsewhere: tuned.toml in the results folder, a Dask worker)."""
     robot = dict(doc.get("robot", {}))
     name = robot.get("name", "")
-    if isinstance(name, str) and name.endswith(".urdf") and not Path(name).is_absolute():
+    if isinstance(name, str) and looks_like_robot_file(name) and not Path(name).is_absolute():
         robot["name"] = str((path.parent / name).resolve())
     if isinstance(robot.get("package_dirs"), list):
-        robot["package_dirs"] = [str((path.parent / d).resolve()) for d in robot["package_dirs"]]
+        robot["package_dirs"] = [relative_entry(str(d), path.parent) for d in robot["package_dirs"]]
     return {**doc, "robot": robot}
 
 

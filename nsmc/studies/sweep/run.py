@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from nsmc.errors import NsmcError
+from nsmc.robots.formats import looks_like_robot_file, robot_file_stem
 
 if TYPE_CHECKING:  # this module is imported to build the CLI parser: keep that light
     from nsmc.studies.sweep.spec import Point, Sweep
@@ -96,7 +97,7 @@ def run_points(
     rows: list[dict[str, Any]] = []
     for task in tasks:
         robot = str(task["doc"].get("robot", {}).get("name", ""))  # the loaded robot's name replaces it
-        rows.append({"hash": task["hash"], "robot": Path(robot).stem if robot.endswith(".urdf") else robot})
+        rows.append({"hash": task["hash"], "robot": robot_file_stem(robot) if looks_like_robot_file(robot) else robot})
 
     def maker(i: int) -> Callable:
         def make():

@@ -37,6 +37,7 @@ from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches, deprecated
 from nsmc.experiment.experiment import current_spellings, parse_experiment, read_toml
 from nsmc.experiment.schema import CONTROLLER_KEYS, TABLES, OutputTable, SweepFile, check_table, table_keys, toml_types
+from nsmc.robots.formats import looks_like_robot_file
 from nsmc.sim.nominal import KEYS as NOMINAL_KEYS
 from nsmc.sim.nominal import OLD_URDF, URDF
 
@@ -206,7 +207,7 @@ def _base_doc(base: Path, path: Path) -> dict[str, Any]:
         raise BadExperimentFile(f"{path}: base {base} needs [[controllers]] entries with a name")
     robot = doc.get("robot", {})
     name = robot.get("name") if isinstance(robot, dict) else None
-    if isinstance(name, str) and name.endswith(".urdf") and not Path(name).is_absolute():
+    if isinstance(name, str) and looks_like_robot_file(name) and not Path(name).is_absolute():
         robot["name"] = str((base.parent / name).resolve())  # the point no longer depends on the file's folder
     for key in ("name", "description", "output"):  # not part of a run: points of two sweeps may coincide
         doc.pop(key, None)
