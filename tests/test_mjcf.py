@@ -213,3 +213,18 @@ def test_every_body_tree_and_the_root_placement_gravity_and_total_mass_are_kept(
     assert sum(robot.model.inertias[j].mass for j in range(robot.model.njoints)) == pytest.approx(mj.body_mass.sum())
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_motor_actuators_bound_their_joints_torque(tmp_path):
+    """A motor's torque is gear x its force, the force its control within ctrlrange, clipped to
+    forcerange: gear 10, ctrlrange ±1 and forcerange ±2 bound the joint at 10 N m."""
+    path = tmp_path / "limits.xml"
+    path.write_text(
+        "<mujoco><default><motor ctrlrange='-1 1'/></default><worldbody>"
+        "<body name='a'><joint name='j' axis='0 1 0' actuatorfrcrange='-5 5'/><geom size='0.1' pos='0.2 0 0'/>"
+        "<body name='b' pos='0.3 0 0'><joint name='k' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/>"
+        "<body name='c' pos='0.3 0 0'><joint name='m' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/></body></body></body>"
+        "</worldbody><actuator><motor joint='k' gear='10' forcerange='-2 2'/><motor joint='j' gear='3'/></actuator></mujoco>"
+    )
+    robot = load_robot(path)
+    assert list(robot.effort_limit) == [3.0, 10.0, np.inf]  # j: min(actuatorfrcrange 5, 3 x 1); m: no motor

@@ -117,6 +117,7 @@ class PreparedFile:
     joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
     mjcf_options: object = None  #: MJCF: nsmc.robots.mjcf.ModelOptions (gravity, settotalmass)
     mjcf_root: ET.Element | None = None  #: MJCF: the inlined tree
+    actuator_limits: dict[str, float] = field(default_factory=dict)  #: MJCF: joint -> its motors' torque bound
 
     @property
     def derived(self) -> bool:
@@ -215,11 +216,12 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
         warnings = mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)
         losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)
+        limits = mjcf.actuator_limits(inlined.root)
     except ValueError as exc:  # a number that is not one (float("abc")), in a joint, option or compiler
         raise BadRobotFile(f"{source}: {' '.join(str(exc).split())[:200]}") from None
     prepared = PreparedFile("mjcf", source, None, dirs, [*warnings, *inlined.warnings], masses)
     prepared.computed_from = {body: "geoms, meshes included" for body in masses}
-    prepared.joint_losses, prepared.mjcf_options = losses, options
+    prepared.joint_losses, prepared.mjcf_options, prepared.actuator_limits = losses, options, limits
     prepared.mjcf_root = inlined.root
     prepared.mjcf = write_derived(source, ET.tostring(inlined.root, encoding="unicode"), suffix=".xml")
     return prepared

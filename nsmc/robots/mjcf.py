@@ -445,6 +445,31 @@ def left_out(root: ET.Element, model_joints: Sequence[str], source: Path) -> lis
     ]
 
 
+def actuator_limits(root: ET.Element) -> dict[str, float]:
+    """Joint name -> the torque [N m] (or force [N]) its ``<motor>`` actuators can give at most:
+    |gear| times the force range, or, a motor's force being its control, the control range
+    (each where it is given and not turned off by ``forcelimited``/``ctrllimited="false"``).
+    Pinocchio reads a joint's own ``actuatorfrcrange`` and no actuator."""
+    defaults = Defaults(root)
+    out: dict[str, float] = {}
+    for section in root.iter("actuator"):
+        for motor in section.findall("motor"):
+            attrs = defaults.attributes(motor, "main")
+            joint = attrs.get("joint")
+            if not joint:
+                continue
+            gear = abs(_numbers(attrs.get("gear", "1"))[0])
+            bounds = []
+            for key, flag in (("forcerange", "forcelimited"), ("ctrlrange", "ctrllimited")):
+                if key in attrs and attrs.get(flag, "auto") != "false":
+                    low, high = _numbers(attrs[key])[:2]
+                    if high > low:
+                        bounds.append(max(abs(low), abs(high)))
+            if bounds:
+                out[joint] = min(out.get(joint, math.inf), gear * min(bounds))
+    return out
+
+
 def joint_losses(root: ET.Element) -> dict[str, tuple[float, float]]:
     """Joint name -> (damping, frictionloss) for every named joint, defaults applied."""
     defaults = Defaults(root)

@@ -487,6 +487,12 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
             rows = slice(joint.idx_v, joint.idx_v + joint.nv)
             damping[rows], upper[rows], lower[rows] = losses[0], losses[1], -losses[1]
     model.damping, model.upperDryFrictionLimit, model.lowerDryFrictionLimit = damping, upper, lower
+    effort = np.array(model.upperEffortLimit)
+    for joint_name, bound in prepared.actuator_limits.items():  # a motor's gear x range bounds its joint
+        if model.existJointName(joint_name) and model.joints[model.getJointId(joint_name)].nv == 1:
+            iv = model.joints[model.getJointId(joint_name)].idx_v
+            effort[iv] = min(effort[iv], bound) if np.isfinite(effort[iv]) and effort[iv] > 0 else bound
+    model.upperEffortLimit, model.lowerEffortLimit = effort, -effort
     options = prepared.mjcf_options
     model.gravity = pin.Motion(np.asarray(options.gravity, dtype=float), np.zeros(3))
     if options.total_mass is not None:  # MuJoCo scales every body's mass and inertia by one factor
