@@ -228,3 +228,30 @@ def test_motor_actuators_bound_their_joints_torque(tmp_path):
     )
     robot = load_robot(path)
     assert list(robot.effort_limit) == [3.0, 10.0, np.inf]  # j: min(actuatorfrcrange 5, 3 x 1); m: no motor
+
+
+def test_the_viewer_draws_an_mjcf_robots_meshes_not_the_floor(scene, tmp_path):
+    robot = load_robot(scene)
+    objects = robot.visual_model.geometryObjects
+    assert robot.geometry_warnings == []
+    assert sorted(Path(o.meshPath).name for o in objects if o.meshPath.endswith(".stl")) == ["box.stl", "open.stl", "rod.stl"]
+    assert all(o.parentJoint > 0 for o in objects)  # the scene's plane is left out
+    locked = load_robot(scene, lock=["k3"])
+    assert locked.n == 2 and len(locked.visual_model.geometryObjects) == len(objects)
+
+
+def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path):
+    write_stl(tmp_path / "shared" / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    scene = tmp_path / "project" / "model" / "arm.xml"
+    scene.parent.mkdir(parents=True)
+    scene.write_text(
+        "<mujoco><asset><mesh name='m' file='../../shared/box.stl'/></asset><worldbody><body name='b'>"
+        "<joint name='j' axis='0 1 0'/><geom type='box' size='0.1 0.1 0.1' pos='0.2 0 0'/></body>"
+        "<body name='c'><joint name='k' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/></body></worldbody></mujoco>"
+    )
+    robot = load_robot(scene)
+    robot.visual_model  # noqa: B018 - builds it
+    (line,) = robot.geometry_warnings
+    assert "box.stl" in line and "outside the folders" in line and "simple geometry" in line
+    with_dir = load_robot(scene, package_dirs=[tmp_path / "shared"])
+    assert with_dir.geometry_warnings == []

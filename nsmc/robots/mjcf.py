@@ -421,6 +421,12 @@ def model_options(root: ET.Element) -> ModelOptions:
     return ModelOptions(gravity, total)
 
 
+def mesh_files(path: Path) -> list[str]:
+    """The mesh files an inlined MJCF file (:func:`inline`'s, paths absolute) names."""
+    root = ET.parse(path).getroot()
+    return [m.get("file", "") for asset in root.iter("asset") for m in asset.findall("mesh") if m.get("file")]
+
+
 def file_joints(root: ET.Element) -> list[list[str]]:
     """The joints of the file, body by body (names; unnamed ones as "?")."""
     out = []

@@ -146,6 +146,8 @@ class Robot:
     computed_masses: Mapping[str, float] = dataclasses.field(default_factory=dict)
     #: link -> the geometry its computed mass came from ("collision: box + mesh", "visual: mesh hull")
     computed_from: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    #: MJCF: the file Pinocchio's parser read (includes inlined); the visual geometry comes from it
+    mjcf_path: Path | None = None
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -276,6 +278,8 @@ class Robot:
         For a model in memory: the geometry it was given, or simple geometry."""
         if self.given_visual is not None:
             return self.given_visual
+        if self.mjcf_path is not None:
+            return self._mjcf_geometry()
         if self.urdf_path is None:
             return simple_geometry(self.model)
         return self._geometry(pin.GeometryType.VISUAL)
@@ -305,6 +309,40 @@ class Robot:
         ids = [full.getJointId(name) for name in self.locked]
         q_lock = _lock_configuration(full, self.locked)
         _, (reduced,) = pin.buildReducedModel(full, [geom], ids, q_lock)
+        return reduced
+
+    def _mjcf_geometry(self) -> pin.GeometryModel:
+        """An MJCF robot's visual geometry from Pinocchio's MJCF reader, when every mesh the file
+        names passes the mesh rule (for the user's file); else simple geometry, with a warning."""
+        from nsmc.robots.mesh_policy import check_mesh, shown
+        from nsmc.robots.mjcf import mesh_files
+
+        source = self.file or self.mjcf_path
+        for filename in mesh_files(self.mjcf_path):
+            problem = check_mesh(filename, source, self.package_dirs).problem
+            if problem is not None:
+                self._geometry_warnings = [f"mesh {shown(filename)} of {source} {problem}: the robot is drawn as simple geometry"]
+                return simple_geometry(self.model)
+        try:
+            full = pin.buildModelFromMJCF(str(self.mjcf_path))
+            geom = pin.buildGeomFromMJCF(full, str(self.mjcf_path), pin.GeometryType.VISUAL)
+        except Exception as exc:  # noqa: BLE001 - a mesh Pinocchio cannot read: keep the robot, draw it simply
+            self._geometry_warnings = [
+                f"the visual geometry of {source} cannot be built ({' '.join(str(exc).split())[:150]}): simple geometry"
+            ]
+            return simple_geometry(self.model)
+        self._geometry_warnings = []
+        import coal
+
+        drawn = pin.GeometryModel()  # a scene's floor (a plane, an infinite half-space) is not the robot
+        for obj in geom.geometryObjects:
+            if not isinstance(obj.geometry, coal.Plane | coal.Halfspace):
+                drawn.addGeometryObject(obj)
+        geom = drawn
+        if not self.locked:
+            return geom
+        ids = [full.getJointId(name) for name in self.locked]
+        _, (reduced,) = pin.buildReducedModel(full, [geom], ids, _lock_configuration(full, self.locked))
         return reduced
 
     def copy_with_model(self, model: pin.Model) -> Robot:
@@ -519,7 +557,7 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     frame = ee_frame or _deepest_frame(model)
     if not model.existFrame(frame):
         raise BadRobotFile(f"{source}: no frame '{frame}'{close_matches(frame, [f.name for f in model.frames])}")
-    robot = Robot(name, None, model, frame, prepared.package_dirs, locked, warnings, file=source)
+    robot = Robot(name, None, model, frame, prepared.package_dirs, locked, warnings, file=source, mjcf_path=prepared.mjcf)
     robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
 

@@ -187,9 +187,10 @@ def _meshcat_object(obj: pin.GeometryObject, colour: str | None, robot: Robot, w
 
 
 def _checked(path: Path, robot: Robot) -> MeshCheck:
-    if robot.urdf_path is None:  # a model handed over in memory: the mesh rule has no folder to check against
-        raise NsmcError(f"{robot.name} has no URDF file to check the mesh against")
-    checked = check_mesh(str(path), robot.urdf_path, robot.package_dirs)
+    source = robot.urdf_path or robot.file  # an MJCF robot: its meshes are judged by the user's file
+    if source is None:  # a model handed over in memory: the mesh rule has no folder to check against
+        raise NsmcError(f"{robot.name} has no robot file to check the mesh against")
+    checked = check_mesh(str(path), source, robot.package_dirs)
     if checked.path is None:
         raise NsmcError(checked.problem)
     return checked
