@@ -300,3 +300,11 @@ def test_a_plain_urdf_finds_package_uris_through_a_named_package(tmp_path):
     assert named.urdf_path == urdf.resolve() and named.geometry_warnings == []
     meshes = [Path(g.meshPath) for g in named.visual_model.geometryObjects if g.meshPath.endswith(".stl")]
     assert meshes == [tmp_path / "vendor" / "arm_files" / "meshes" / "cube.stl"]
+
+
+def test_what_xacro_warns_about_is_a_warning_naming_the_file(arm, tmp_path, capfd):
+    arm.write_text(ARM.replace('<link name="base"/>', '<link name="base"/><xacro:include filename="nomatch_*.xacro"/>'))
+    robot = load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    (line,) = [w for w in robot.warnings if "xacro:" in w]
+    assert line.startswith(f"{arm.resolve()}: xacro: ") and "matched no files" in line
+    assert "matched no files" not in capfd.readouterr().err  # told once, as nsmc's warning

@@ -21,6 +21,7 @@ import builtins
 import contextlib
 import io
 import os
+import sys
 import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -80,6 +81,7 @@ def expand_xacro(
             file may read, an environment variable not allowed; one line naming ``path``.
     """
     import xacro  # imported here: only xacro files pay for it
+    import xacro.color
     import xacro.substitution_args as substitution
 
     path = Path(path).resolve()
@@ -121,10 +123,13 @@ def expand_xacro(
     ]
     evaluated = substitution._eval_dict  # $(eval ...)'s namespace holds the functions themselves
     printed = io.StringIO()
+    # xacro prints its warnings to sys.stderr: give its modules a sys of their own whose stderr
+    # is a buffer (the process's stderr stays the process's: another thread's output is not caught)
+    quiet = _SysWithStderr(printed)
+    replaced += [(xacro, "sys", quiet), (xacro.color, "sys", quiet)]
     with _LOCK, _patched(replaced), _patched_items(evaluated, {"find": find, "env": env_value, "optenv": optenv_value}):
         try:
-            with contextlib.redirect_stderr(printed), contextlib.redirect_stdout(printed):
-                doc = xacro.process_file(str(path), mappings=dict(args or {}), verbosity=1)
+            doc = xacro.process_file(str(path), mappings=dict(args or {}), verbosity=1)
             text = doc.toprettyxml(indent="  ")
         except _Refused as exc:
             raise BadRobotFile(f"{path}: xacro: {exc}") from None
@@ -138,6 +143,16 @@ def expand_xacro(
             raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
     return Expansion(text, warnings, tuple(dict.fromkeys(read)))
+
+
+class _SysWithStderr:
+    """The sys module, but with its own ``stderr``."""
+
+    def __init__(self, stderr: io.StringIO) -> None:
+        self.stderr = stderr
+
+    def __getattr__(self, name: str):
+        return getattr(sys, name)
 
 
 def _refusal_in(exc: BaseException) -> _Refused | None:
