@@ -186,14 +186,8 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.results.output import write_file
 
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
-    from nsmc.robots.packages import relative_entry
-
-    keys = _file_keys(args)
-    if args.package_dir:
-        keys["package_dirs"] = [relative_entry(d, Path.cwd()) for d in args.package_dir]
-    if args.max_bodies is not None:
-        keys["max_bodies"] = args.max_bodies
     lock = args.lock.split(",") if args.lock else None
+    keys = _robot_keys(args)
     doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys, scenario=args.scenario)
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
@@ -285,9 +279,10 @@ def cmd_drive(args: argparse.Namespace) -> int:
         if args.urdf:  # the laws' model is the URDF the user names
             doc = {**doc, "robot": {**doc.get("robot", {}), "name": str(Path(args.urdf).resolve())}}
     elif args.urdf:
-        path, doc, text = _default_drive_experiment(args.urdf)
+        path, doc, text = _default_drive_experiment(args.urdf, _robot_keys(args))
     else:
         raise NsmcError("nsmc drive: give --urdf FILE (the robot's URDF: the model the laws use) or an experiment file")
+    _robot_options(doc, args)  # --package-dir, --xacro-arg, ... as [robot] keys
     if args.controller:
         by_label = {entry.get("label", entry.get("name")): entry for entry in doc.get("controllers", [])}
         doc = {
@@ -332,13 +327,13 @@ def cmd_drive(args: argparse.Namespace) -> int:
         return _drive_claimed(experiment, driver, settings, reference, folder, args)
 
 
-def _default_drive_experiment(urdf: str) -> tuple[Path, dict, str]:
+def _default_drive_experiment(urdf: str, robot_keys: dict) -> tuple[Path, dict, str]:
     """The default experiment of ``nsmc run --robot URDF``, its laws' gains left to the model
     (resolved at the start the arm is moved to, on the model the driver's robot needs)."""
     from nsmc.experiment.default_experiment import build_doc, to_toml
 
     print(f"building the default experiment for {urdf} (posture, circle)", flush=True)
-    doc = build_doc(urdf)
+    doc = build_doc(urdf, robot_keys=robot_keys)
     doc["controllers"] = [{"name": name, "label": label, "gains": "auto"} for name, label in DRIVE_LAWS]
     doc["description"] = f"{doc['name']}: the default experiment driven (nsmc drive), gains from the model"
     return Path(f"{doc['name']}.toml"), doc, to_toml(doc)
@@ -698,6 +693,19 @@ def _file_options(args: argparse.Namespace) -> dict:
     return file_options(_file_keys(args))
 
 
+def _robot_keys(args: argparse.Namespace) -> dict:
+    """The robot-file flags (_robot_file_arguments) as the [robot] keys build_doc loads with
+    (package folders absolute, against the working directory)."""
+    from nsmc.robots.packages import relative_entry
+
+    keys = _file_keys(args)
+    if args.package_dir:
+        keys["package_dirs"] = [relative_entry(d, Path.cwd()) for d in args.package_dir]
+    if args.max_bodies is not None:
+        keys["max_bodies"] = args.max_bodies
+    return keys
+
+
 def _robot_options(doc: dict, args: argparse.Namespace) -> None:
     """--max-bodies and --package-dir of run/compare, as the file's [robot] keys (folders absolute:
     the file's own are taken from its folder, these from the working directory)."""
@@ -706,7 +714,7 @@ def _robot_options(doc: dict, args: argparse.Namespace) -> None:
         return  # the file's checks say what is wrong
     if args.max_bodies is not None:
         robot["max_bodies"] = args.max_bodies
-    if args.chain and not args.robot:  # with --robot, build_doc has put it there
+    if getattr(args, "chain", None) and not getattr(args, "robot", None):  # with --robot, build_doc has put it there
         robot["chain"] = args.chain
     existing = robot.get("package_dirs", [])
     if args.package_dir and isinstance(existing, list):
@@ -782,7 +790,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("experiment", nargs="?", help="experiment TOML (default: the default experiment of --urdf's robot)")
     p.add_argument("--driver", choices=("franka",), help="robot family (default: [hardware] driver, else franka)")
     p.add_argument("--host", help="the robot's address (default: [hardware] host)")
-    p.add_argument("--urdf", help="the robot's URDF: the model the laws and the gain rule use (replaces [robot] name)")
+    p.add_argument(
+        "--urdf", help="the robot's file (URDF, xacro or MJCF): the model the laws and the gain rule use (replaces [robot] name)"
+    )
+    _robot_file_arguments(p)
     p.add_argument(
         "--controller", action="append", help="a law (registry name or the file's label), repeatable, each from the same start"
         " (default: the file's, else NSMC then computed torque)",

@@ -254,6 +254,14 @@ def errors_of(folder: Path) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if "error" in k or k in ("run", "status")} for row in rows]
 
 
+def test_drive_takes_a_xacro_with_the_same_flags(arm, tmp_path):
+    """nsmc drive --urdf loads the robot before it looks for the robot's address: the file's
+    flags are those of run and check."""
+    one_line_error(nsmc("drive", "--urdf", arm, cwd=tmp_path), "arm.urdf.xacro: xacro: $(find parts)")
+    flags = ["--package-dir", f"parts={tmp_path / 'vendor' / 'parts'}", "--xacro-arg", "length:=0.3"]
+    one_line_error(nsmc("drive", "--urdf", arm, *flags, cwd=tmp_path), "nsmc drive needs the robot's address")
+
+
 def test_an_experiment_file_names_a_xacro_relative_to_itself(arm, tmp_path):
     from nsmc.experiment.experiment import load_experiment
 
