@@ -254,6 +254,14 @@ def errors_of(folder: Path) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if "error" in k or k in ("run", "status")} for row in rows]
 
 
+def test_drive_takes_a_xacro_with_the_same_flags(arm, tmp_path):
+    """nsmc drive --urdf loads the robot before it looks for the robot's address: the file's
+    flags are those of run and check."""
+    one_line_error(nsmc("drive", "--urdf", arm, cwd=tmp_path), "arm.urdf.xacro: xacro: $(find parts)")
+    flags = ["--package-dir", f"parts={tmp_path / 'vendor' / 'parts'}", "--xacro-arg", "length:=0.3"]
+    one_line_error(nsmc("drive", "--urdf", arm, *flags, cwd=tmp_path), "nsmc drive needs the robot's address")
+
+
 def test_an_experiment_file_names_a_xacro_relative_to_itself(arm, tmp_path):
     from nsmc.experiment.experiment import load_experiment
 
@@ -283,3 +291,28 @@ def test_an_experiment_file_names_a_xacro_relative_to_itself(arm, tmp_path):
 def test_a_plain_urdf_is_loaded_as_it_is(tmp_path):
     robot = load_robot(PLANAR2)
     assert robot.urdf_path == PLANAR2.resolve() and robot.file is None
+
+
+def test_a_plain_urdf_finds_package_uris_through_a_named_package(tmp_path):
+    """``--package-dir NAME=PATH`` for a package whose folder has another name and no package.xml."""
+    cube_stl(tmp_path / "vendor" / "arm_files" / "meshes" / "cube.stl", 0.1)
+    urdf = tmp_path / "robot" / "arm.urdf"
+    urdf.parent.mkdir()
+    text = PLANAR2.read_text()
+    visual = '<visual><geometry><mesh filename="package://arm_description/meshes/cube.stl"/></geometry></visual>'
+    urdf.write_text(text.replace('<link name="link1">', f'<link name="link1">{visual}', 1))
+    assert "package://arm_description" in urdf.read_text()
+    unnamed = load_robot(urdf)
+    assert any("package://arm_description/meshes/cube.stl" in w for w in unnamed.geometry_warnings)
+    named = load_robot(urdf, package_dirs=[f"arm_description={tmp_path / 'vendor' / 'arm_files'}"])
+    assert named.urdf_path == urdf.resolve() and named.geometry_warnings == []
+    meshes = [Path(g.meshPath) for g in named.visual_model.geometryObjects if g.meshPath.endswith(".stl")]
+    assert meshes == [tmp_path / "vendor" / "arm_files" / "meshes" / "cube.stl"]
+
+
+def test_what_xacro_warns_about_is_a_warning_naming_the_file(arm, tmp_path, capfd):
+    arm.write_text(ARM.replace('<link name="base"/>', '<link name="base"/><xacro:include filename="nomatch_*.xacro"/>'))
+    robot = load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    (line,) = [w for w in robot.warnings if "xacro:" in w]
+    assert line.startswith(f"{arm.resolve()}: xacro: ") and "matched no files" in line
+    assert "matched no files" not in capfd.readouterr().err  # told once, as nsmc's warning

@@ -213,3 +213,45 @@ def test_every_body_tree_and_the_root_placement_gravity_and_total_mass_are_kept(
     assert sum(robot.model.inertias[j].mass for j in range(robot.model.njoints)) == pytest.approx(mj.body_mass.sum())
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_motor_actuators_bound_their_joints_torque(tmp_path):
+    """A motor's torque is gear x its force, the force its control within ctrlrange, clipped to
+    forcerange: gear 10, ctrlrange ±1 and forcerange ±2 bound the joint at 10 N m."""
+    path = tmp_path / "limits.xml"
+    path.write_text(
+        "<mujoco><default><motor ctrlrange='-1 1'/></default><worldbody>"
+        "<body name='a'><joint name='j' axis='0 1 0' actuatorfrcrange='-5 5'/><geom size='0.1' pos='0.2 0 0'/>"
+        "<body name='b' pos='0.3 0 0'><joint name='k' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/>"
+        "<body name='c' pos='0.3 0 0'><joint name='m' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/></body></body></body>"
+        "</worldbody><actuator><motor joint='k' gear='10' forcerange='-2 2'/><motor joint='j' gear='3'/></actuator></mujoco>"
+    )
+    robot = load_robot(path)
+    assert list(robot.effort_limit) == [3.0, 10.0, np.inf]  # j: min(actuatorfrcrange 5, 3 x 1); m: no motor
+
+
+def test_the_viewer_draws_an_mjcf_robots_meshes_not_the_floor(scene, tmp_path):
+    robot = load_robot(scene)
+    objects = robot.visual_model.geometryObjects
+    assert robot.geometry_warnings == []
+    assert sorted(Path(o.meshPath).name for o in objects if o.meshPath.endswith(".stl")) == ["box.stl", "open.stl", "rod.stl"]
+    assert all(o.parentJoint > 0 for o in objects)  # the scene's plane is left out
+    locked = load_robot(scene, lock=["k3"])
+    assert locked.n == 2 and len(locked.visual_model.geometryObjects) == len(objects)
+
+
+def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path):
+    write_stl(tmp_path / "shared" / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    scene = tmp_path / "project" / "model" / "arm.xml"
+    scene.parent.mkdir(parents=True)
+    scene.write_text(
+        "<mujoco><asset><mesh name='m' file='../../shared/box.stl'/></asset><worldbody><body name='b'>"
+        "<joint name='j' axis='0 1 0'/><geom type='box' size='0.1 0.1 0.1' pos='0.2 0 0'/></body>"
+        "<body name='c'><joint name='k' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/></body></worldbody></mujoco>"
+    )
+    robot = load_robot(scene)
+    robot.visual_model  # noqa: B018 - builds it
+    (line,) = robot.geometry_warnings
+    assert "box.stl" in line and "outside the folders" in line and "simple geometry" in line
+    with_dir = load_robot(scene, package_dirs=[tmp_path / "shared"])
+    assert with_dir.geometry_warnings == []
