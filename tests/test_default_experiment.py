@@ -441,3 +441,23 @@ def test_a_sub_chain_default_experiment_keeps_its_chain(tmp_path):
     path.write_text(dx.to_toml(doc))
     experiment = load_experiment(path)
     assert experiment.robot.n == 7 and experiment.robot.ee_frame == "left_wrist" and experiment.robot.chain == chain
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+@pytest.mark.parametrize("a", [0.05, 0.3])
+def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unstable(a, delay):
+    """The scalar loop S_{k+1} = S_k - a S_{k-d} + u_{k-d}, u_{k+1} = u_k - b S_k (units where
+    T/H = 1), iterated: it decays just below b = bound * a and grows just above it."""
+    bound = auto_gains.delayed_learning_bound(a, delay)
+    assert bound == 1.0 if delay == 0 else 0 < bound < 1.0 / (delay + 1) + 1e-9
+
+    def final_size(ratio: float) -> float:
+        b = ratio * a
+        S, u = [1.0] * (delay + 1), [0.0] * (delay + 1)
+        for _ in range(40_000):
+            S.append(S[-1] - a * S[-1 - delay] + u[-1 - delay])
+            u.append(u[-1] - b * S[-2])
+        return max(abs(x) for x in S[-200:])
+
+    assert final_size(0.95 * bound) < 1e-3
+    assert final_size(1.05 * bound) > 1e3

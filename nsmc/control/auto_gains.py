@@ -81,6 +81,17 @@ The velocity loop is an integrator closed at its rate ρ: its phase margin is 90
 (``loop_rate``; without lag the hold alone would allow 1.57, so ``RHO_T`` binds and nothing
 changes), and scales by the same ratio what is sized on the velocity loop: the poles, K_i's
 stability bound, the Adaline's share of its Γ bound and the friction time constant.
+
+**The learning rate under a delay.** A torque applied d periods after the state it answers
+(a measurement delay, or a robot that applies each command at its next tick) changes the
+sampled Adaline loop above to S_{k+1} = S_k − a S_{k−d} + (T/H_jj) u_{k−d}, u_{k+1} = u_k −
+TΓ_j|X|² S_k, whose characteristic polynomial is (z − 1)² z^d + a(z − 1) + b. Its Schur bound
+on b/a = Γ_j|X|²T/K_d,j is 1 without delay (the Jury result above) and shrinks with d: 0.49 at
+d = 1, 0.31 at d = 2 for a = 0.1, about 1/(d + 1) as a → 0 (``delayed_learning_bound``, found
+by bisection on the roots). The rule takes d = ⌈lag/T⌉ (a filter's or current loop's time
+constant counted as delay: conservative) and uses the smaller of that bound and the ratio above
+as the Adaline's share. Measured in nsmc's simulator on the FR3 model with a one-period delay:
+the rule's Γ without it diverged in 23 ms (joint 7), Γ × 0.1 did not.
 """
 
 from __future__ import annotations
@@ -101,6 +112,33 @@ RHO_T = 0.5
 #: the phase the loop's lags may take at the velocity loop's rate ρ [rad] (module docstring,
 #: "The sensing chain's lag"): π/4 keeps 45° of the integrator's 90° phase margin
 LAG_PHASE_MAX = np.pi / 4
+
+
+def delayed_learning_bound(a: float, delay: int) -> float:
+    """The largest Γ|X|²T/K_d for which (z − 1)² z^d + a(z − 1) + b, b = Γ|X|²T²/H, keeps every
+    root inside the unit circle (module docstring, "The learning rate under a delay"); 1 for d = 0."""
+    if delay <= 0:
+        return 1.0
+    loop = np.polymul([1.0, -2.0, 1.0], [1.0] + [0.0] * delay)
+
+    def stable(ratio: float) -> bool:
+        poly = loop.copy()
+        poly[-2] += a
+        poly[-1] += -a + ratio * a
+        return bool(np.max(np.abs(np.roots(poly))) < 1.0)
+
+    if not stable(1e-9):
+        return 0.0
+    low, high = 0.0, 1.0
+    for _ in range(40):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if stable(middle) else (low, middle)
+    return low
+
+
+def delay_periods(dt: float, lag: float) -> int:
+    """The lag counted in whole control periods (rounded up): what ``delayed_learning_bound`` takes."""
+    return int(np.ceil(lag / dt - 1e-9)) if lag > 0 else 0
 
 
 def loop_rate(dt: float, lag: float = 0.0) -> float:
@@ -312,7 +350,10 @@ def resolve(
         flags = {"friction_inputs": True} if "friction_gamma" in gains else {}
         if "gamma" not in given:
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
-            share = GAMMA_MARGIN * loop_rate(dt, lag) / RHO_T  # the Adaline's loop slows with the velocity loop
+            # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
+            a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
+            bound = delayed_learning_bound(a, delay_periods(dt, lag))
+            share = GAMMA_MARGIN * min(loop_rate(dt, lag) / RHO_T, bound)
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:

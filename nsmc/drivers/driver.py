@@ -26,6 +26,9 @@ class Driver(abc.ABC):
             arm is moved to the start and held (the robot family's own safe values).
         gravity_compensated: the robot adds g(q) to every command itself; the laws' model
             must then hold no gravity.
+        command_delay: the ticks between the state a command answers and the tick the robot
+            applies it from (the gain rule is told: nsmc.control.auto_gains, "The learning rate
+            under a delay").
     """
 
     name: ClassVar[str]
@@ -34,6 +37,7 @@ class Driver(abc.ABC):
     hold_stiffness: np.ndarray
     hold_damping: np.ndarray
     gravity_compensated: ClassVar[bool] = False
+    command_delay: ClassVar[int] = 0
 
     @abc.abstractmethod
     def prepare(self) -> None:

@@ -37,6 +37,8 @@ class FrankaDriver(Driver):
 
     name = "franka"
     gravity_compensated = True
+    #: measured on franka-sim: a torque sent after state k moves the arm from state k + 2 on
+    command_delay = 1
 
     def __init__(self, host: str, realtime: str = "enforce", load: tuple | None = None) -> None:
         if importlib.util.find_spec("pylibfranka") is None:
