@@ -142,9 +142,9 @@ def test_dry_run_reads_and_plans_without_moving(server, urdf, tmp_path):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: the NSMC with auto gains (omega = 138 1/s for T = 1 ms) is stopped by the speed guard within"
-    " about 1 s on franka-sim, whose torque reaches the arm one tick late; nsmc's own simulator with one tick of delay"
-    " diverges the same way in 64 ms (docs/hardware.md)",
+    reason="measured: the NSMC with auto gains is stopped by the speed guard on franka-sim (joint 4, 0.2 s in), its"
+    " torque at the limit and the 1000 N m/s rate limit most of the time; the gain rule is told the server's one-tick"
+    " delay (in nsmc's own simulator that delay no longer makes it diverge) but not the rate limit (docs/hardware.md)",
 )
 def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     done = nsmc(
