@@ -588,7 +588,10 @@ def cmd_gains(args: argparse.Namespace) -> int:
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)
         # the effort-limit scale of a law that feeds back the start error
         pole_pair = None if args.alpha is None else (alpha, omega)
-        params = auto_gains.resolve(name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair, lag=lag)
+        params = auto_gains.resolve(
+            name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair, lag=lag,
+            delay=experiment.scenario.sensing.delay,
+        )  # fmt: skip
         print(f'\n[[controllers]]\nname = "{name}"')
         if pole_pair is None:
             scale = auto_gains.law_effort_scale(

@@ -88,9 +88,9 @@ sampled Adaline loop above to S_{k+1} = S_k − a S_{k−d} + (T/H_jj) u_{k−d}
 TΓ_j|X|² S_k, whose characteristic polynomial is (z − 1)² z^d + a(z − 1) + b. Its Schur bound
 on b/a = Γ_j|X|²T/K_d,j is 1 without delay (the Jury result above) and shrinks with d: 0.49 at
 d = 1, 0.31 at d = 2 for a = 0.1, about 1/(d + 1) as a → 0 (``delayed_learning_bound``, found
-by bisection on the roots). The rule takes d = ⌈lag/T⌉ (a filter's or current loop's time
-constant counted as delay: conservative) and uses the smaller of that bound and the ratio above
-as the Adaline's share. Measured in nsmc's simulator on the FR3 model with a one-period delay:
+by bisection on the roots). The rule takes d from the pure delays it is told (the scenario's
+measurement delay, a driver's command delay: ``delay``), the filter's and current loop's lags
+being in the ratio above, and uses the smaller of that bound and the ratio as the Adaline's share. Measured in nsmc's simulator on the FR3 model with a one-period delay:
 the rule's Γ without it diverged in 23 ms (joint 7), Γ × 0.1 did not.
 """
 
@@ -134,11 +134,6 @@ def delayed_learning_bound(a: float, delay: int) -> float:
         middle = 0.5 * (low + high)
         low, high = (middle, high) if stable(middle) else (low, middle)
     return low
-
-
-def delay_periods(dt: float, lag: float) -> int:
-    """The lag counted in whole control periods (rounded up): what ``delayed_learning_bound`` takes."""
-    return int(np.ceil(lag / dt - 1e-9)) if lag > 0 else 0
 
 
 def loop_rate(dt: float, lag: float = 0.0) -> float:
@@ -308,6 +303,7 @@ def resolve(
     given: dict | None = None,
     pole_pair: tuple[np.ndarray, np.ndarray] | None = None,
     lag: float = 0.0,
+    delay: int = 0,
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
     (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
@@ -322,6 +318,8 @@ def resolve(
         lag: what the scenario's sensing and actuation add to the loop [s] (``Scenario.loop_lag``):
             the velocity loop's rate, the sign loop's bound, the learning rates and the friction
             time constant shrink with ``loop_rate`` (module docstring, "The sensing chain's lag").
+        delay: the pure delay in it, in whole periods (a measurement or command delay): the
+            Adaline's learning rate keeps to ``delayed_learning_bound`` ("The learning rate under a delay").
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     law_class = controller_class(name)
@@ -352,7 +350,7 @@ def resolve(
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
             # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
             a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
-            bound = delayed_learning_bound(a, delay_periods(dt, lag))
+            bound = delayed_learning_bound(a, delay)
             share = GAMMA_MARGIN * min(loop_rate(dt, lag) / RHO_T, bound)
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}

@@ -208,7 +208,7 @@ def build_doc(
         {
             "name": name,
             "label": label,
-            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag)),
+            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay)),
         }
         for name, label in LAWS
     ]

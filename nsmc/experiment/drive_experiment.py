@@ -87,7 +87,7 @@ def drive_experiment(
     q0, v0 = ref.q[0], np.zeros(experiment.robot.n)
     runs: list[Run] = []
     for i, spec in enumerate(specs):
-        known, params, from_model = law_setup(experiment, spec, ref, q0, v0, driver.command_delay * experiment.dt)
+        known, params, from_model = law_setup(experiment, spec, ref, q0, v0, driver.command_delay)
         layer = SafetyLayer(experiment.robot, driver, settings)
         say = (lambda phase, label=spec.label: started(label, phase)) if started else None
         try:

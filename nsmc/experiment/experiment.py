@@ -454,19 +454,21 @@ def law_setup(
     ref: Reference,
     q0: np.ndarray,
     v0: np.ndarray,
-    extra_lag: float = 0.0,
+    extra_delay: int = 0,
 ) -> tuple[Robot, dict[str, Any], dict[str, Any]]:
     """(the model the law knows, its parameters, the gains taken from that model) of one entry.
 
     Gains from the model (``spec.auto``) are read once, from the nominal model at q_d(0): the
-    loop stays as model-free as the law. ``extra_lag`` [s]: what the plant adds to the
+    loop stays as model-free as the law. ``extra_delay``: periods the plant adds to the
     scenario's chain (a robot that applies each command a tick late), told to the rule.
     """
     known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
     params, from_model = spec.params, {}
     if spec.auto:
-        lag = experiment.scenario.loop_lag(experiment.dt) + extra_lag  # the chain's lag the rule is told about
-        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params, lag=lag)
+        # the chain's lag and pure delay, told to the rule
+        lag = experiment.scenario.loop_lag(experiment.dt) + extra_delay * experiment.dt
+        delay = experiment.scenario.sensing.delay + extra_delay
+        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params, lag=lag, delay=delay)
         from_model = {k: v for k, v in resolved.items() if k not in params}
         params = {**from_model, **params}
     return known, params, from_model
