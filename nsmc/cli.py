@@ -63,18 +63,18 @@ def cmd_robots(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     """A report: every problem of the file, one per line (exit 2), else the summary, the visuals
     and the end-effector position at the posture ``nsmc run --robot`` would use."""
+    from nsmc.robots.formats import load_keywords
     from nsmc.robots.robot import load_robot, robot_problems
     from nsmc.robots.urdf_report import urdf_report
-    from nsmc.robots.validate import MAX_BODIES, refused_meshes
+    from nsmc.robots.validate import refused_meshes
 
-    lock = args.lock.split(",") if args.lock else None
-    bodies = MAX_BODIES if args.max_bodies is None else args.max_bodies
-    options = {"chain": args.chain, "package_dirs": args.package_dir, "max_bodies": bodies, **_file_options(args)}
+    options = load_keywords(_loading_options(args))
     try:
-        robot = load_robot(args.robot, lock=lock, ee_frame=args.ee_frame, balance_inertia=args.balance_inertia, **options)
+        robot = load_robot(args.robot, **options)
         problems = refused_meshes(robot.urdf_path, robot.package_dirs) if robot.urdf_path else []
     except (BadRobotFile, FloatingBase) as first:
-        problems = robot_problems(args.robot, lock, **options) or [str(first)]
+        options.pop("ee_frame", None)  # the file's problems do not depend on it
+        problems = robot_problems(args.robot, **options) or [str(first)]
     if problems:  # run/view draw refused meshes as simple geometry; check fails on them
         for line in problems:
             print(f"nsmc: error: {line}", file=sys.stderr)
@@ -115,13 +115,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if getattr(args, "robot", None):
         if args.experiment:
             raise NsmcError(f"{args.experiment}: give an experiment file or --robot, not both")
-        path, doc, text = _default_experiment(args)
+        path, doc, text = _default_experiment(args)  # the loading flags are in its [robot]
     else:
         path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
         doc, text = read_toml(path)
         if args.scenario:  # a preset under the file's own [scenario] keys
             doc = with_scenario_preset(doc, args.scenario)
-    _robot_options(doc, args)
+        _robot_options(doc, args)
     if "ablation" in doc:
         return _run_ablation(path, doc, text, args)
     cases = parse_cases(doc, path, text) if "cases" in doc else None
@@ -186,9 +186,8 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.results.output import write_file
 
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
-    lock = args.lock.split(",") if args.lock else None
-    keys = _robot_keys(args)
-    doc = build_doc(args.robot, lock=lock, ee_frame=args.ee_frame, chain=args.chain, robot_keys=keys, scenario=args.scenario)
+    notes: list[str] = []
+    doc = build_doc(args.robot, notes=notes, scenario=args.scenario, **_loading_options(args))
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -197,6 +196,8 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     for entry in doc["controllers"]:
         gains = ", ".join(f"{k} = {v}" for k, v in entry.items() if k not in ("name", "label"))
         print(f"  {entry['label']} gains: {gains}")
+    for note in notes:
+        print(f"  warning: {note}")
     return path, doc, text
 
 
@@ -279,7 +280,7 @@ def cmd_drive(args: argparse.Namespace) -> int:
         if args.urdf:  # the laws' model is the URDF the user names
             doc = {**doc, "robot": {**doc.get("robot", {}), "name": str(Path(args.urdf).resolve())}}
     elif args.urdf:
-        path, doc, text = _default_drive_experiment(args.urdf, _robot_keys(args))
+        path, doc, text = _default_drive_experiment(args.urdf, _loading_options(args))
     else:
         raise NsmcError("nsmc drive: give --urdf FILE (the robot's URDF: the model the laws use) or an experiment file")
     _robot_options(doc, args)  # --package-dir, --xacro-arg, ... as [robot] keys
@@ -333,7 +334,7 @@ def _default_drive_experiment(urdf: str, robot_keys: dict) -> tuple[Path, dict, 
     from nsmc.experiment.default_experiment import build_doc, to_toml
 
     print(f"building the default experiment for {urdf} (posture, circle)", flush=True)
-    doc = build_doc(urdf, robot_keys=robot_keys)
+    doc = build_doc(urdf, **robot_keys)
     doc["controllers"] = [{"name": name, "label": label, "gains": "auto"} for name, label in DRIVE_LAWS]
     doc["description"] = f"{doc['name']}: the default experiment driven (nsmc drive), gains from the model"
     return Path(f"{doc['name']}.toml"), doc, to_toml(doc)
@@ -438,12 +439,19 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     if importlib.util.find_spec("optuna") is None:
         raise NsmcError("nsmc tune needs the tune extra (optuna is not installed): pip install 'nsmc[tune]'")
+    from nsmc.experiment.experiment import find_experiment, read_toml
     from nsmc.results.claim import check_inside, claim
+    from nsmc.sim.scenario import with_scenario_preset
     from nsmc.studies import tune as tuning
     from nsmc.studies.sweep.run import check_dask_arguments
     from nsmc.studies.tune_report import write_outputs
 
-    tune = tuning.load_tune(args.experiment, args.trials, args.seed, Path(args.out) if args.out else None, args.scenario)
+    path = find_experiment(args.experiment)
+    doc, _ = read_toml(path)
+    if args.scenario:
+        doc = with_scenario_preset(doc, args.scenario)
+    _robot_options(doc, args)
+    tune = tuning.parse_tune(doc, path, args.trials, args.seed, Path(args.out) if args.out else None)
     folder = tune.output
     dashboard = check_dask_arguments(args)
     if not args.out:
@@ -507,11 +515,14 @@ def cmd_gains(args: argparse.Namespace) -> int:
     from nsmc.control import auto_gains
     from nsmc.control.gain_rule import STABLE_RHO_T, coupling, joint_inertia, matched_gains, velocity_loop_rate
     from nsmc.control.registry import controller_class
-    from nsmc.experiment.experiment import find_experiment, load_experiment
+    from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
     from nsmc.sim.nominal import nominal_robot
     from nsmc.sim.scenario import per_dof
 
-    experiment = load_experiment(find_experiment(args.experiment))
+    path = find_experiment(args.experiment)
+    doc, text = read_toml(path)
+    _robot_options(doc, args)
+    experiment = parse_experiment(doc, path, text)
     robot = experiment.robot
     ref = experiment.reference()
     q0, v0 = experiment.initial_state(ref)
@@ -644,8 +655,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
-    """What a URDF may read and how big it may be (nsmc.robots.mesh_policy, limits.MAX_BODIES)."""
+def _robot_file_arguments(p: argparse.ArgumentParser, *, chosen_robot: bool = True) -> None:
+    """How a robot file is loaded, the same flags on every command that loads one: what a URDF may
+    read and how big it may be (nsmc.robots.mesh_policy, limits.MAX_BODIES), the inertia repair,
+    and (``chosen_robot``: where the command names its robot) the joints, chain and end effector.
+    Each flag is the ``[robot]`` key of the same name (``_loading_options``)."""
     from nsmc.robots.limits import MAX_BODIES
 
     p.add_argument(
@@ -670,62 +684,63 @@ def _robot_file_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--density", type=float, metavar="RHO", help="with --inertia-from-geometry: density [kg/m³] (default 1000)")
     p.add_argument("--total-mass", type=float, metavar="M", help="with --inertia-from-geometry: M [kg] shared by volume")
 
+    p.add_argument(
+        "--balance-inertia",
+        action="store_true",
+        help="repair inertias: negative principal moments raised to a floor, moments that break the triangle inequality"
+        " set to their mean ([robot] balance_inertia)",
+    )
+    if not chosen_robot:
+        return
+    p.add_argument("--lock", help="comma-separated joints to lock at neutral (default: the catalogue's; [robot] lock)")
+    p.add_argument(
+        "--ee-frame",
+        help="end-effector frame (default: the catalogue's, to_link of --chain, or chosen by name; [robot] ee_frame)",
+    )
+    p.add_argument(
+        "--chain",
+        metavar="FROM..TO",
+        help="keep the joints between two links (an arm of a humanoid), lock the rest ([robot] chain)",
+    )
 
-def _file_keys(args: argparse.Namespace) -> dict:
-    """The robot file's flags (--xacro-arg, --inertia-from-geometry, ...) as [robot] keys."""
+
+def _loading_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The one place the command line's loading flags become ``[robot]`` keys (the keys of an
+    experiment file; ``nsmc.robots.formats.load_keywords`` makes them ``load_robot``'s arguments).
+    Package folders absolute, ``NAME=`` kept (a file's own are taken from its folder, these from the
+    working directory). Only the flags given."""
+    from nsmc.robots.packages import relative_entry
     from nsmc.robots.xacro_expand import parse_xacro_args
 
-    keys: dict = {}
-    if args.xacro_arg:
-        keys["xacro_args"] = parse_xacro_args(args.xacro_arg)
-    if args.xacro_env:
-        keys["xacro_env"] = list(args.xacro_env)
-    if args.inertia_from_geometry:
-        keys["inertia_from_geometry"] = True
-    if args.density is not None:
-        keys["density"] = args.density
-    if args.total_mass is not None:
-        keys["total_mass"] = args.total_mass
-    return keys
-
-
-def _file_options(args: argparse.Namespace) -> dict:
-    """The robot file's flags as load_robot's keywords."""
-    from nsmc.robots.formats import file_options
-
-    return file_options(_file_keys(args))
-
-
-def _robot_keys(args: argparse.Namespace) -> dict:
-    """The robot-file flags (_robot_file_arguments) as the [robot] keys build_doc loads with
-    (package folders absolute, against the working directory)."""
-    from nsmc.robots.packages import relative_entry
-
-    keys = _file_keys(args)
-    if args.package_dir:
+    keys: dict[str, Any] = {}
+    if getattr(args, "lock", None):
+        keys["lock"] = [j.strip() for j in args.lock.split(",") if j.strip()]
+    for key in ("ee_frame", "chain", "max_bodies", "density", "total_mass"):
+        if getattr(args, key, None) is not None:
+            keys[key] = getattr(args, key)
+    for key in ("balance_inertia", "inertia_from_geometry"):
+        if getattr(args, key, False):
+            keys[key] = True
+    if getattr(args, "package_dir", None):
         keys["package_dirs"] = [relative_entry(d, Path.cwd()) for d in args.package_dir]
-    if args.max_bodies is not None:
-        keys["max_bodies"] = args.max_bodies
+    if getattr(args, "xacro_arg", None):
+        keys["xacro_args"] = parse_xacro_args(args.xacro_arg)
+    if getattr(args, "xacro_env", None):
+        keys["xacro_env"] = list(args.xacro_env)
     return keys
 
 
 def _robot_options(doc: dict, args: argparse.Namespace) -> None:
-    """--max-bodies and --package-dir of run/compare, as the file's [robot] keys (folders absolute:
-    the file's own are taken from its folder, these from the working directory)."""
+    """The command line's loading flags over an experiment file's ``[robot]`` (package folders added
+    to the file's own)."""
     robot = doc.get("robot")
     if not isinstance(robot, dict):
         return  # the file's checks say what is wrong
-    if args.max_bodies is not None:
-        robot["max_bodies"] = args.max_bodies
-    if getattr(args, "chain", None) and not getattr(args, "robot", None):  # with --robot, build_doc has put it there
-        robot["chain"] = args.chain
+    options = _loading_options(args)
     existing = robot.get("package_dirs", [])
-    if args.package_dir and isinstance(existing, list):
-        from nsmc.robots.packages import relative_entry
-
-        given = [relative_entry(d, Path.cwd()) for d in args.package_dir]
-        robot["package_dirs"] = [*existing, *(d for d in given if d not in existing)]
-    robot.update(_file_keys(args))
+    if "package_dirs" in options and isinstance(existing, list):
+        options["package_dirs"] = [*existing, *(d for d in options["package_dirs"] if d not in existing)]
+    robot.update(options)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -740,14 +755,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="validate a robot file or name and print its summary")
     p.add_argument("robot", help="URDF path, a name in urdf/ or an example-robot-data name")
-    p.add_argument("--lock", help="comma-separated joints to lock (default: the catalogue's)")
-    p.add_argument("--ee-frame", help="end-effector frame (default: the catalogue's, to_link of --chain, or the deepest)")
-    p.add_argument(
-        "--chain", metavar="FROM..TO", help="keep the joints between two links (an arm of a humanoid), lock the rest at neutral"
-    )
-    p.add_argument(
-        "--balance-inertia", action="store_true", help="repair small triangle-inequality excesses (moments to their mean)"
-    )
     _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
@@ -775,9 +782,6 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--robot", help="no file: the default experiment for this robot (a name or a URDF path), gains from the model"
         )
-        p.add_argument("--lock", help="with --robot: comma-separated joints to lock")
-        p.add_argument("--ee-frame", help="with --robot: end-effector frame")
-        p.add_argument("--chain", metavar="FROM..TO", help="keep the joints between two links, lock the rest ([robot] chain)")
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.add_argument(
             "--scenario",
@@ -854,6 +858,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--engine", help="the closed loop of every run: auto, python or compiled (default: the file's [simulation])")
     p.add_argument("--scenario", metavar="PRESET", help="a named scenario under the file's own [scenario] keys (realistic)")
+    _robot_file_arguments(p, chosen_robot=False)
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("gains", help="matched gains of every controller for an experiment's robot (same nominal poles), as TOML")
@@ -861,6 +866,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", help="position-error pole alpha [1/s]: one number or one per joint (default: from the model)")
     p.add_argument("--omega", help="velocity-loop pole omega [1/s]: one number or one per joint (default: from the model)")
     p.add_argument("--controllers", help="comma-separated controller names (default: every registered one)")
+    _robot_file_arguments(p, chosen_robot=False)
     p.set_defaults(func=cmd_gains)
 
     p = sub.add_parser(

@@ -77,7 +77,7 @@ def test_check_a_urdf_path_with_continuous_and_prismatic_joints():
     [
         ("bad_negative_mass", "link 'link1' has mass -7.19"),
         ("bad_not_xml", "not valid XML"),
-        ("bad_inertia_triangle", "triangle inequality"),
+        ("bad_inertia_not_pd", "not positive definite"),
         ("floating_base", "floating"),
     ],
 )

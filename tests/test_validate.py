@@ -38,7 +38,6 @@ HOSTILE = {
     "bad_inf_inertia": "link 'link1' <inertia>: izz=inf is not finite",
     "bad_missing_mass_tag": "link 'link1': <inertial> has no <mass>",
     "bad_inertia_not_pd": "link 'link1': inertia is not positive definite (eigenvalues -0.03",
-    "bad_inertia_triangle": "link 'link1': inertia violates the triangle inequality",
     "bad_massless": "no link carries mass",
     "bad_limits": "joint 'joint1' <limit>: lower=1 is greater than upper=-1",
     "bad_no_limit": "joint 'joint1' is revolute but has no <limit>",
@@ -51,7 +50,6 @@ HOSTILE = {
 
 FLOATING = {
     "floating_base": "joint 'base_mount' is floating",
-    "planar_base": "joint 'base_mount' is planar",
 }
 
 
@@ -82,7 +80,7 @@ def test_hostile_file_is_refused(name: str, fragment: str) -> None:
 
 
 #: fixtures that were refused once and now load with a warning (DECISIONS.md "Mimic joints")
-LOADED_WITH_WARNING = {"bad_mimic"}
+LOADED_WITH_WARNING = {"bad_mimic", "bad_inertia_triangle"}
 
 
 def test_each_hostile_file_has_its_own_message() -> None:
@@ -141,14 +139,16 @@ def test_locking_every_joint_leaves_nothing_movable() -> None:
         check_urdf(CHAIN, lock=["joint1", "joint2", "joint3"])
 
 
-def test_joint_moving_no_mass_is_refused(tmp_path: Path) -> None:
+def test_joint_moving_no_mass_is_locked_with_a_warning(tmp_path: Path) -> None:
     text = (REPO / "urdf" / "planar2.urdf").read_text()
     start = text.index("<inertial>", text.index('<link name="link2">'))
     end = text.index("</inertial>", start) + len("</inertial>")
     path = tmp_path / "massless_tip.urdf"
     path.write_text(text[:start] + text[end:])
-    with pytest.raises(BadRobotFile, match="joint 'joint2' moves no mass"):
-        check_urdf(path)
+    (warning,) = check_urdf(path)
+    assert warning.startswith(f"{path}: joint 'joint2' moves only massless links: it is locked at neutral")
+    robot = load_robot(path)
+    assert robot.n == 1 and robot.locked == {"joint2": 0.0} and robot.warnings == [warning]
     assert check_urdf(path, lock=["joint2"]) == []  # locked, the massless link is a leaf of link1's body
 
 
@@ -237,28 +237,47 @@ def _planar2_with(tmp_path: Path, name: str, link1_inertia: str, tool_inertial: 
     return path
 
 
-def test_numerically_zero_negative_eigenvalue_is_zero(tmp_path: Path) -> None:
+def test_negative_eigenvalue_warns_to_1e_6_of_the_largest_and_is_refused_beyond(tmp_path: Path) -> None:
     # a rod: ixx = 0 written as -2e-12 beside 0.02 (−1e-10 of the largest: rounding, not physics)
     path = _planar2_with(tmp_path, "rod", '<inertia ixx="-2e-12" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>')
     assert check_urdf(path) == []
+    small = _planar2_with(tmp_path, "small", '<inertia ixx="-1e-8" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>')
+    (warning,) = check_urdf(small)  # −5e-7 of the largest: loaded, said
+    assert "link 'link1': inertia is not positive definite" in warning and "-5e-07 of the largest" in warning
+    assert warning.endswith("loaded as it is, --balance-inertia repairs it")
     worse = _planar2_with(tmp_path, "neg", '<inertia ixx="-2e-6" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>')
-    with pytest.raises(BadRobotFile, match="link 'link1': inertia is not positive definite"):
+    with pytest.raises(BadRobotFile, match=r"link 'link1': inertia is not positive definite .*-0.0001 of the largest, beyond"):
         check_urdf(worse)
+    with pytest.raises(BadRobotFile, match=r"; --balance-inertia repairs it$"):
+        load_robot(worse)
+    robot = load_robot(worse, balance_inertia=True)  # raised to the floor 1e-6 x 0.02: a rod, the triangle holds
+    assert np.linalg.eigvalsh(robot.model.inertias[1].inertia) == pytest.approx([2e-8, 0.02, 0.02], rel=1e-9, abs=1e-15)
+    (repair,) = robot.warnings
+    assert "body of joint 'joint1': principal moments -2e-06, 0.02, 0.02 -> 2e-08, 0.02, 0.02 (balance_inertia)" in repair
+    # a negative moment beside two unequal ones: raised, then the triangle breaks, so the mean
+    flat = _planar2_with(tmp_path, "flat", '<inertia ixx="-2e-4" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.02"/>')
+    moments = np.linalg.eigvalsh(load_robot(flat, balance_inertia=True).model.inertias[1].inertia)
+    assert moments == pytest.approx(np.full(3, (0.03 + 2e-8) / 3), rel=1e-12)
 
 
-def test_small_triangle_excess_warns_and_balance_inertia_repairs_it(tmp_path: Path) -> None:
+def test_triangle_excess_of_any_size_warns_and_balance_inertia_repairs_it(tmp_path: Path) -> None:
     # 0.0103 > 0.005 + 0.005 by 2.9 % of 0.0103: accepted with one line
     path = _planar2_with(tmp_path, "tri3", '<inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.0103"/>')
     (warning,) = check_urdf(path)
     assert "link 'link1': inertia violates the triangle inequality" in warning and "by 2.9 % of it" in warning
-    assert "accepted, balance_inertia repairs it" in warning
+    assert warning.endswith("loaded as it is, --balance-inertia repairs it")
     assert load_robot(path).model.inertias[1].inertia[2, 2] == pytest.approx(0.0103)
     robot = load_robot(path, balance_inertia=True)
     assert robot.model.inertias[1].inertia == pytest.approx(0.0203 / 3 * np.eye(3))
-    assert robot.warnings[-1].endswith("set to their mean 0.00676667 (balance_inertia)")
-    over = _planar2_with(tmp_path, "tri10", '<inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.0112"/>')
-    with pytest.raises(BadRobotFile, match=r"by 11 % of it; up to 5 % is accepted"):
-        check_urdf(over)
+    assert robot.warnings[-1].endswith(
+        "principal moments 0.005, 0.005, 0.0103 -> 0.00676667, 0.00676667, 0.00676667 (balance_inertia)"
+    )
+    assert robot.balance_inertia and robot.model.inertias[1].mass == pytest.approx(7.19)
+    # 60 % (the fixture): loaded with its warning, repaired on request
+    (warning,) = check_urdf(DATA / "bad_inertia_triangle.urdf")
+    assert "by 60 % of it" in warning
+    assert load_robot(DATA / "bad_inertia_triangle.urdf", balance_inertia=True).warnings[-1].endswith("(balance_inertia)")
+    assert check_urdf(DATA / "bad_inertia_triangle.urdf", balance_inertia=True) == []  # the repair says it, once
 
 
 def test_welded_links_bad_inertia_is_a_warning_and_the_merged_body_is_checked(tmp_path: Path) -> None:

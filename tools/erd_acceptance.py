@@ -1,9 +1,12 @@
-"""How many of example-robot-data's URDFs `nsmc check` accepts (issue 13's loader goal: ≥ 95 %).
+"""How many of example-robot-data's URDFs load (issue 25's goal: ≥ 95 % with defaults, warnings
+allowed, and every other one with the one flag its refusal names).
 
 Counts every URDF the installed example-robot-data ships whose Pinocchio model builds
 (fixed base, as `nsmc check` reads it) with at least one movable joint, runs `nsmc check`
-on each (in this process: the same code path as the command, about a minute in all) and
-lists every refusal with its reason. A script, not a suite test: it reads ~100 files.
+on each (in this process: the same code path as the command, about a minute in all); a file
+refused with a line that names a flag (`--balance-inertia`, `--inertia-from-geometry`) is
+checked again with that flag. Lists every warning count, retry and refusal. A script, not a
+suite test: it reads ~100 files.
 
     python tools/erd_acceptance.py
 """
@@ -18,7 +21,8 @@ from pathlib import Path
 import pinocchio as pin
 
 from nsmc.cli import main
-from nsmc.robots.robot import example_robot_data_share
+from nsmc.errors import NsmcError
+from nsmc.robots.robot import example_robot_data_share, load_robot
 
 
 def candidates(robots: Path) -> tuple[list[Path], dict[str, str]]:
@@ -37,17 +41,30 @@ def candidates(robots: Path) -> tuple[list[Path], dict[str, str]]:
     return kept, skipped
 
 
-def check(path: Path) -> tuple[int, str]:
-    """`nsmc check PATH`: (exit status, first error line or warning count)."""
+#: flags a refusal may name as its repair
+FLAGS = ("--balance-inertia", "--inertia-from-geometry")
+
+
+def check(path: Path, *flags: str) -> tuple[int, str]:
+    """`nsmc check PATH [FLAGS]`: (exit status, first error line or warning count)."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = main(["check", str(path)])
+        status = main(["check", str(path), *flags])
     if status:
         lines = [line for line in err.getvalue().splitlines() if line.startswith("nsmc: error:")]
         first = lines[0].removeprefix("nsmc: error: ").removeprefix(f"{path}: ") if lines else err.getvalue().strip()
         return status, first + (f" (and {len(lines) - 1} more problems)" if len(lines) > 1 else "")
     warnings = sum(1 for line in out.getvalue().splitlines() if line.strip().startswith("warning:"))
     return status, f"{warnings} warning(s)"
+
+
+def loads(path: Path, flag: str) -> bool:
+    """Whether `load_robot` (what `nsmc run` calls) accepts the file with the flag."""
+    try:
+        load_robot(path, **{flag.removeprefix("--").replace("-", "_"): True})
+    except NsmcError:
+        return False
+    return True
 
 
 def main_script() -> int:
@@ -57,17 +74,42 @@ def main_script() -> int:
         return 2
     robots = share / "example-robot-data" / "robots"
     kept, skipped = candidates(robots)
-    refused = {}
+    refused, retried, loaded = {}, {}, {}
     for path in kept:
+        name = str(path.relative_to(robots))
         status, detail = check(path)
-        if status:
-            refused[str(path.relative_to(robots))] = detail
-    accepted = len(kept) - len(refused)
+        if not status:
+            loaded[name] = detail
+            continue
+        named = [
+            flag
+            for flag in FLAGS
+            if detail.split(" (and ")[0].rstrip(")").endswith(f"{flag} repairs it")
+            or f"name {flag}" in detail
+            or detail.endswith(flag)
+        ]
+        if len(named) == 1:
+            again, again_detail = check(path, named[0])
+            if not again:
+                retried[name] = f"{named[0]}: {again_detail} (refused first: {detail})"
+                continue
+            if loads(path, named[0]):  # what nsmc run needs; check also fails on meshes it may not read
+                retried[name] = f"{named[0]}: loads as nsmc run loads it; nsmc check still refuses: {again_detail}"
+                continue
+            detail = f"{detail}; with {named[0]}: {again_detail}"
+        refused[name] = detail
+    accepted = len(loaded)
     print(f"example-robot-data at {robots}")
     print(f"{len(kept) + len(skipped)} URDFs; {len(kept)} build in Pinocchio with a movable joint ({len(skipped)} skipped)")
-    print(f"nsmc check accepts {accepted} of {len(kept)} ({100 * accepted / max(len(kept), 1):.1f} %)")
+    total = max(len(kept), 1)
+    print(f"nsmc check accepts {accepted} of {len(kept)} with defaults ({100 * accepted / total:.1f} %)")
+    print(f"with the one flag the refusal names: {len(retried)} more ({100 * (accepted + len(retried)) / total:.1f} % in all)")
     for name, why in skipped.items():
         print(f"  skipped {name}: {why}")
+    for name, why in loaded.items():
+        print(f"  loaded {name}: {why}")
+    for name, why in retried.items():
+        print(f"  loaded {name} with {why}")
     for name, why in refused.items():
         print(f"  refused {name}: {why}")
     return 0

@@ -359,6 +359,24 @@ def resolve(
     return {**out, **given}
 
 
+def rule_warnings(robot: Robot, gains: dict, q: np.ndarray, dt: float) -> list[str]:
+    """What to set where the rule's NSMC gains sit at a measured edge: joints whose K_i is at the
+    stability bound K_i λ T κ = SIGN_LOOP_MAX (at κ of q, the reference's start). Runs there diverged
+    from 0.30 (the double pendulum) and chattered at 0.25 (the Panda, 54 % above 25 Hz; the Romeo
+    arm of example-robot-data, 18-48 % on three joints, where half the rule's K_i ran ok)."""
+    if "ki" not in gains or "lam" not in gains:
+        return []
+    kappa = coupling(joint_inertia(robot, q))
+    loop = sign_loop_gain(np.broadcast_to(gains["ki"], (robot.n,)), np.broadcast_to(gains["lam"], (robot.n,)), dt, kappa)
+    joints = [robot.dof_names[j] for j in np.flatnonzero(loop >= SIGN_LOOP_MAX * (1 - 1e-6))]
+    if not joints:
+        return []
+    return [
+        f"NSMC: K_i is at its stability bound (K_i lambda T kappa = {SIGN_LOOP_MAX}) on {', '.join(joints)}; if the run's"
+        " status is chattering, set ki lower there (half the rule's value held the runs measured)"
+    ]
+
+
 def run_input_size(law, robot: Robot, q_d, v_d, a_d, q0, v0) -> float:
     """X² of ``learning_rate``: the largest |X|² an NSMC ``law`` (its input set, α, k, ...) sees
     on this reference from (q0, v0): along the reference and at its first sample."""

@@ -8,8 +8,9 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
 - a horizontal Cartesian circle through the end effector at that posture, of radius 10 % of
   the arm's reach there (the distance from the first moving joint to the end effector), at
   least 0.05 m, one revolution per 2.5 s; the next posture where the inverse kinematics
-  fails (``TRIES`` of them), and a joint multisine of the same period where none works or the
-  arm cannot move horizontally;
+  fails (``TRIES`` of them), then those postures with a circle of 10 % of the reach below 5 cm
+  (a small arm), and a joint multisine of the same period where none works or the arm cannot
+  move horizontally;
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
 - the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
@@ -19,14 +20,13 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from nsmc.errors import BadReference
+from nsmc.errors import BadReference, BadRobotFile
 from nsmc.robots.robot import Robot
 
 DURATION = 12.0
@@ -45,7 +45,8 @@ def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     model = robot.model
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     neutral = pin.neutral(model)
-    unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
+    with np.errstate(over="ignore"):  # ±the largest float: a model built in memory without limits
+        unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
     lower[unbounded], upper[unbounded] = neutral[unbounded] - np.pi / 2, neutral[unbounded] + np.pi / 2
     return lower, upper
 
@@ -78,21 +79,50 @@ def dexterity(robot: Robot, q: np.ndarray, rows: slice = slice(0, 3)) -> float:
     return float(np.linalg.svd(J, compute_uv=False).min()) if robot.n >= J.shape[0] else 0.0
 
 
+#: H(q) counts as singular where its smallest eigenvalue is below this share of its largest
+SINGULAR_RTOL = 1e-10
+
+
 def postures(robot: Robot) -> list[np.ndarray]:
     """Candidates best first. Away from singularities: those within half of the best
     dexterity (the smallest singular value of the translational Jacobian for a spatial arm,
     of its x-y rows for a planar one); among them, least coupled first (the smallest
-    λ_max(H⁻¹ diag H), which lets the gain rule's velocity loop run fastest); the rest after."""
+    λ_max(H⁻¹ diag H), which lets the gain rule's velocity loop run fastest); the rest after.
+    Candidates where the joint-space inertia H is singular (a point mass on a joint's axis) are
+    left out: no gain rule or forward dynamics can start there. Raises BadRobotFile, naming the
+    joint, when H is singular at every candidate."""
     from nsmc.control.gain_rule import coupling, joint_inertia
 
     candidates = _candidates(robot)
+    inertias = [joint_inertia(robot, q) for q in candidates]
+    regular = [i for i, H in enumerate(inertias) if _regular(H)]
+    if not regular:
+        raise BadRobotFile(f"{robot.source}: {_singular_joint(robot, inertias[0])}")
+    candidates, inertias = [candidates[i] for i in regular], [inertias[i] for i in regular]
     spatial = max(dexterity(robot, q) for q in candidates) > 1e-6
     rows = slice(0, 3) if spatial else slice(0, 2)
     scores = np.array([dexterity(robot, q, rows) for q in candidates])
     dexterous = scores >= 0.5 * scores.max()
-    cost = np.array([coupling(joint_inertia(robot, q)) for q in candidates])
+    cost = np.array([coupling(H) for H in inertias])
     order = sorted(range(len(candidates)), key=lambda i: (not dexterous[i], cost[i] if dexterous[i] else -scores[i]))
     return [candidates[i] for i in order]
+
+
+def _regular(H: np.ndarray) -> bool:
+    """Whether H is positive definite to working precision."""
+    moments = np.linalg.eigvalsh(H)
+    return bool(np.all(np.isfinite(moments)) and moments[0] > SINGULAR_RTOL * max(moments[-1], 0.0))
+
+
+def _singular_joint(robot: Robot, H: np.ndarray) -> str:
+    """Why H is singular at every posture tried, naming the joint that carries the least of it."""
+    moments, vectors = np.linalg.eigh(H)
+    dof = int(np.argmax(np.abs(vectors[:, 0])))
+    name = robot.dof_names[dof].split("[")[0]  # the joint, not its coordinate (a planar joint has three)
+    return (
+        f"the joint-space inertia is singular at every posture tried (smallest eigenvalue {moments[0]:.3g}, mostly"
+        f" joint {name!r}): the links it moves have no inertia about its axis; lock {name!r} or give those links an inertia"
+    )
 
 
 def posture(robot: Robot) -> np.ndarray:
@@ -117,9 +147,9 @@ def ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
 TRIES = 5
 
 
-def circle_spec(robot: Robot, q: np.ndarray) -> dict:
-    """The circle through the end effector at q: radius 10 % of the reach (at least 5 cm)."""
-    radius = max(RADIUS_SHARE * reach(robot, q), RADIUS_MIN)
+def circle_spec(robot: Robot, q: np.ndarray, floor: float = RADIUS_MIN) -> dict:
+    """The circle through the end effector at q: radius 10 % of the reach (at least ``floor`` [m])."""
+    radius = max(RADIUS_SHARE * reach(robot, q), floor)
     centre = ee_position(robot, q) - np.array([radius, 0.0, 0.0])  # the circle starts at the end effector
     return {
         "kind": "circle",
@@ -137,16 +167,19 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
     from nsmc.sim.reference_cache import cached_circle
 
     ranked = postures(robot)
-    for q in ranked[:TRIES]:
-        if dexterity(robot, q, slice(0, 2)) <= 1e-6:
-            continue  # the end effector cannot move horizontally here
-        spec = circle_spec(robot, q)
-        try:
-            args = {k: v for k, v in spec.items() if k != "kind"}
-            cached_circle(robot, duration, DT, **args)
-            return spec
-        except BadReference:
-            continue
+    for floor in (RADIUS_MIN, 0.0):  # a small arm (a child humanoid's) may not fit the 5 cm circle: then 10 % of its reach
+        for q in ranked[:TRIES]:
+            if dexterity(robot, q, slice(0, 2)) <= 1e-6:
+                continue  # the end effector cannot move horizontally here
+            spec = circle_spec(robot, q, floor)
+            if floor == 0.0 and spec["radius"] >= RADIUS_MIN:
+                continue  # the same circle as the first pass
+            try:
+                args = {k: v for k, v in spec.items() if k != "kind"}
+                cached_circle(robot, duration, DT, **args)
+                return spec
+            except BadReference:
+                continue
     lower, upper = _ranges(robot)
     amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
     return {
@@ -163,32 +196,27 @@ LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 
 
 def build_doc(
-    robot_name: str,
-    lock: list[str] | None = None,
-    ee_frame: str | None = None,
-    duration: float = DURATION,
-    chain: str | None = None,
-    robot_keys: Mapping[str, Any] | None = None,
-    scenario: str | None = None,
+    robot_name: str, duration: float = DURATION, notes: list[str] | None = None, scenario: str | None = None, **keys: Any
 ) -> dict:
     """The whole experiment document for ``robot_name`` (a name or a robot file's path), gains
     resolved (to 6 significant digits, so that the written file runs exactly what was run).
-    ``robot_keys``: more ``[robot]`` keys (package_dirs as absolute folders, xacro_args,
-    inertia_from_geometry, ...), used to load it and written into the document."""
-    from nsmc.control.auto_gains import resolve
+
+    ``keys``: ``[robot]`` keys (lock, ee_frame, chain, balance_inertia, package_dirs as absolute
+    entries, max_bodies, xacro_args, inertia_from_geometry, ...), used to load it and written into
+    the document. ``notes``, when given, receives the gain rule's warnings (``auto_gains.rule_warnings``)."""
+    from nsmc.control.auto_gains import resolve, rule_warnings
     from nsmc.experiment.experiment import parse_experiment
-    from nsmc.robots.formats import file_options, robot_file_stem
+    from nsmc.robots.formats import load_keywords, robot_file_stem
     from nsmc.robots.robot import load_robot
 
-    keys = dict(robot_keys or {})
-    loading = {k: keys[k] for k in ("package_dirs", "max_bodies") if k in keys}
-    robot = load_robot(robot_name, lock=lock, ee_frame=ee_frame, chain=chain, **loading, **file_options(keys))
+    keys = {key: value for key, value in keys.items() if value is not None and value not in ([], {}, (), False)}
+    if "lock" in keys and not isinstance(keys["lock"], dict):
+        keys["lock"] = list(keys["lock"])
+    robot = load_robot(robot_name, **load_keywords(keys))
     stem = robot_file_stem(robot_name)
-    robot_table = {"name": robot_name, **({"lock": list(lock)} if lock else {}), **({"ee_frame": ee_frame} if ee_frame else {})}
-    robot_table.update(keys)
-    if chain:
-        robot_table["chain"] = chain
-        stem += "_" + chain.partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
+    robot_table = {"name": robot_name, **keys}
+    if "chain" in keys:
+        stem += "_" + keys["chain"].partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
     doc = {
         "name": f"{stem}_default",
         "description": f"{robot.name}: the default experiment (nsmc run --robot), gains from the model",
@@ -215,7 +243,21 @@ def build_doc(
     if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
         ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
         doc["controllers"].append({**ct, "label": "CT oracle", "nominal": "plant"})
+    if notes is not None:
+        nsmc = probe_law_gains(doc, "neuro_sliding_mode", probe.robot.n)
+        notes += rule_warnings(probe.robot, nsmc, ref.q[0], DT) if nsmc else []
     return doc
+
+
+def probe_law_gains(doc: dict, name: str, n: int) -> dict | None:
+    """The resolved gains of the law ``name`` in ``doc``, every one as n values (a law's default λ included)."""
+    from nsmc.control.registry import controller_class
+
+    entry = next((c for c in doc["controllers"] if c["name"] == name), None)
+    if entry is None:
+        return None
+    law = controller_class(name)(**{k: v for k, v in entry.items() if k not in ("name", "label")})
+    return law.resolve_gains(law.params, n)
 
 
 def _rounded(gains: dict) -> dict:
@@ -237,7 +279,7 @@ def _value(x) -> str:
         return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(x, (list, tuple)):
         return "[" + ", ".join(_value(v) for v in x) + "]"
-    if isinstance(x, dict):  # an inline table ([robot] xacro_args)
+    if isinstance(x, dict):  # an inline table ([robot] xacro_args, lock = {joint = value})
         return "{" + ", ".join(f"{_value(str(k))} = {_value(v)}" for k, v in x.items()) + "}"
     return repr(float(x)) if isinstance(x, float) else str(x)
 

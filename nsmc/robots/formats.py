@@ -89,6 +89,15 @@ def file_options(table: Mapping[str, object]) -> dict[str, object]:
     return out
 
 
+#: the ``[robot]`` keys that are load_robot's keywords as they are (the file's keys go through file_options)
+LOAD_KEYS = ("lock", "ee_frame", "chain", "balance_inertia", "package_dirs", "max_bodies")
+
+
+def load_keywords(table: Mapping[str, object]) -> dict[str, object]:
+    """A ``[robot]`` table's loading keys (package_dirs already absolute) as load_robot's keywords."""
+    return {**{key: table[key] for key in LOAD_KEYS if key in table}, **file_options(table)}
+
+
 def _xacro_text(value: object) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else str(value)
 

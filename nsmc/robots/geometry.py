@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.robots.mesh_policy import check_mesh, shown
+from nsmc.robots.validate import urdf_text
 
 
 def geometry_urdf(urdf: Path, package_dirs: Sequence[Path], broken: frozenset[str] = frozenset()) -> tuple[str, list[str]]:
@@ -27,7 +28,7 @@ def geometry_urdf(urdf: Path, package_dirs: Sequence[Path], broken: frozenset[st
 
     ``broken`` lists resolved mesh paths already known not to load (they become simple geometry).
     """
-    root = ET.parse(urdf).getroot()
+    root = ET.fromstring(urdf_text(urdf))  # as the model was built: trailing NULs dropped, a `world` declared
     children: dict[str, list[np.ndarray]] = {}
     for joint in root.findall("joint"):
         parent, origin = joint.find("parent"), joint.find("origin")

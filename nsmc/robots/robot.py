@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadRobotFile, FloatingBase, UnknownRobot, close_matches
+from nsmc.robots.end_effector import choose_end_effector
 from nsmc.robots.formats import (
     DEFAULT_DENSITY,
     FileOptions,
@@ -29,18 +30,20 @@ from nsmc.robots.formats import (
     prepare_robot_file,
     robot_file_stem,
 )
+from nsmc.robots.frames import frame_id, reduced_model
 from nsmc.robots.geometry import build_visual_geometry
 from nsmc.robots.mesh_policy import broad_folders
 from nsmc.robots.packages import parse_package_dirs
 from nsmc.robots.validate import (
     MAX_BODIES,
-    TRIANGLE_RTOL,
+    NEGATIVE_ACCEPT,
+    automatic_locks,
     check_urdf,
     inertia_problem,
-    mimic_locks,
     refused_meshes,
     sub_chain,
     urdf_problems,
+    urdf_text,
 )
 
 
@@ -148,6 +151,10 @@ class Robot:
     computed_from: Mapping[str, str] = dataclasses.field(default_factory=dict)
     #: MJCF: the file Pinocchio's parser read (includes inlined); the visual geometry comes from it
     mjcf_path: Path | None = None
+    balance_inertia: bool = False  #: the file's inertias were repaired (``load_robot(balance_inertia=True)``)
+    ee_reason: str = (
+        ""  #: why ``ee_frame`` is the end effector (given, the catalogue's, or by the rule of nsmc.robots.end_effector)
+    )
 
     #: what meta.json says in place of a URDF path for a robot built from a model in memory
     IN_MEMORY: ClassVar[str] = "in-memory model"
@@ -173,7 +180,7 @@ class Robot:
 
         Args:
             model: the model, or a RobotWrapper (whose ``visual_model`` is used unless one is given).
-            ee_frame: end-effector frame; default: the deepest frame of the chain.
+            ee_frame: end-effector frame; default: chosen by name (nsmc.robots.end_effector).
             visual_model: geometry for the viewer and replay.html.
             name: a short name for tables and meta.json (default: the model's own name, else "model").
 
@@ -193,18 +200,15 @@ class Robot:
         _refuse_floating_base(model, where)
         if model.nv == 0:
             raise BadRobotFile(f"{where}: no movable joint")
-        frame = ee_frame or _deepest_frame(model)
+        frame, reason = (ee_frame, "given") if ee_frame else choose_end_effector(model)
         if not model.existFrame(frame):
             frames = [f.name for f in model.frames]
             raise BadRobotFile(f"{where}: no frame '{frame}'{close_matches(frame, frames)}")
-        return cls(name, None, model, frame, given_visual=visual_model)
+        return cls(name, None, model, frame, given_visual=visual_model, ee_reason=reason)
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
-        # A link and the fixed joint to it may share a name: prefer the body frame.
-        same = [i for i, f in enumerate(self.model.frames) if f.name == self.ee_frame]
-        bodies = [i for i in same if self.model.frames[i].type == pin.FrameType.BODY]
-        self.ee_frame_id = (bodies or same)[0]
+        self.ee_frame_id = frame_id(self.model, self.ee_frame)  # a link and a joint may share a name: the link
 
     # --- sizes and names -------------------------------------------------------------
     @property
@@ -237,13 +241,13 @@ class Robot:
     def effort_limit(self) -> np.ndarray:
         """Torque bound per DOF [N m or N]; inf where the URDF gives none (0 means none)."""
         lim = np.array(self.model.upperEffortLimit, dtype=float)
-        return np.where(lim > 0, lim, np.inf)
+        return np.where((lim > 0) & (lim < 1e300), lim, np.inf)  # a model built in memory says "none" with the largest float
 
     @property
     def velocity_limit(self) -> np.ndarray:
         """Speed bound per DOF [rad/s or m/s]; inf where the URDF gives none."""
         lim = np.array(self.model.upperVelocityLimit, dtype=float)
-        return np.where(lim > 0, lim, np.inf)
+        return np.where((lim > 0) & (lim < 1e300), lim, np.inf)
 
     @property
     def damping(self) -> np.ndarray:
@@ -302,13 +306,13 @@ class Robot:
             raise ValueError("only the visual geometry is built (collision geometry is not used)")
         if self.urdf_path is None:  # a model in memory: nothing to build from (visual_model says what it draws)
             return simple_geometry(self.model)
-        full = pin.buildModelFromUrdf(str(self.urdf_path))
+        full = pin.buildModelFromXML(urdf_text(self.urdf_path))
         geom, self._geometry_warnings = build_visual_geometry(full, self.urdf_path, self.package_dirs)
         if not self.locked:
             return geom
         ids = [full.getJointId(name) for name in self.locked]
         q_lock = _lock_configuration(full, self.locked)
-        _, (reduced,) = pin.buildReducedModel(full, [geom], ids, q_lock)
+        _, (reduced,) = reduced_model(full, ids, q_lock, [geom])
         return reduced
 
     def _mjcf_geometry(self) -> pin.GeometryModel:
@@ -353,7 +357,12 @@ class Robot:
         """A human-readable description: joints, sizes, masses, limits, end effector, warnings."""
         lines = [
             f"robot {self.name}  ({self.source})",
-            f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'",
+            f"  n = nv = {self.n}, nq = {self.nq}, end-effector frame '{self.ee_frame}'"
+            + (
+                f" ({self.ee_reason}{'' if self.ee_reason == 'given' else '; --ee-frame chooses another'})"
+                if self.ee_reason
+                else ""
+            ),
             f"  total moving mass {sum(self.masses.values()):.3f} kg",
         ]
         if self.chain:
@@ -466,14 +475,17 @@ def load_robot(
             a name in ``urdf/`` (e.g. ``planar2``) or an example-robot-data name (e.g. ``ur5``).
         lock: joints to lock (names, held at 0, or a mapping name -> value [rad or m]);
             None uses the catalogue's default (e.g. Panda's fingers), ``[]`` locks nothing.
-        ee_frame: end-effector frame; default: the catalogue's, else the deepest frame.
+        ee_frame: end-effector frame; default: the catalogue's, the chain's tip, else chosen by name,
+            never a finger (nsmc.robots.end_effector); ``Robot.ee_reason`` says which.
         package_dirs: more folders ``package://NAME/...`` and xacro's ``$(find NAME)`` resolve
             against and meshes may be read from: roots holding packages, or ``"NAME=PATH"``
             for one package (the URDF's folder and the example-robot-data share always count).
         max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
-        balance_inertia: set the principal moments of every body that breaks the triangle
-            inequality (by up to 5 %, the most the check accepts) to their mean, like MuJoCo's
-            ``balanceinertia``; a warning says which bodies changed and how.
+        balance_inertia: repair the moving bodies' inertias (``repair_inertia``): negative
+            principal moments raised to a floor, then the moments of a body that breaks the
+            triangle inequality set to their mean, like MuJoCo's ``balanceinertia``; a warning
+            per body gives its moments before and after. Without it such bodies load with a
+            warning, except a negative moment beyond -1e-6 of the largest, which is refused.
         chain: ``"from_link..to_link"``: keep only the movable joints between the two links
             (an arm of a humanoid or a mobile manipulator); every other joint is locked at
             neutral, or at its value in ``lock`` (a mapping), a floating base in place; the
@@ -554,10 +566,22 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     warnings = [*prepared.warnings, *left]
     if balance_inertia:
         warnings += _balance_inertias(model, source)
-    frame = ee_frame or _deepest_frame(model)
+    frame, reason = (ee_frame, "given") if ee_frame else choose_end_effector(model)
     if not model.existFrame(frame):
         raise BadRobotFile(f"{source}: no frame '{frame}'{close_matches(frame, [f.name for f in model.frames])}")
-    robot = Robot(name, None, model, frame, prepared.package_dirs, locked, warnings, file=source, mjcf_path=prepared.mjcf)
+    robot = Robot(
+        name,
+        None,
+        model,
+        frame,
+        prepared.package_dirs,
+        locked,
+        warnings,
+        file=source,
+        balance_inertia=balance_inertia,
+        ee_reason=reason,
+        mjcf_path=prepared.mjcf,
+    )
     robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
 
@@ -574,11 +598,12 @@ def _load(
     balance_inertia: bool,
     chain: str | None,
 ) -> Robot:
+    reason = "given" if ee_frame else "the tip of the chain"
     ee_frame = ee_frame or tip
-    warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies)
-    locked.update({joint: 0.0 for joint in mimic_locks(urdf, locked)})  # check_urdf warned about each
+    warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies, balance_inertia=balance_inertia)
+    locked.update({joint: 0.0 for joint in automatic_locks(urdf, locked)})  # check_urdf warned about each
     try:
-        model = pin.buildModelFromUrdf(str(urdf))
+        model = pin.buildModelFromXML(urdf_text(urdf))
     except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail
         raise BadRobotFile(f"{urdf}: Pinocchio cannot build a model: {exc}") from None
     if locked:
@@ -589,11 +614,18 @@ def _load(
     if balance_inertia:
         warnings += _balance_inertias(model, urdf)
 
-    frame = ee_frame or (entry.ee_frame if entry else _deepest_frame(model))
+    if ee_frame:
+        frame = ee_frame
+    elif entry:
+        frame, reason = entry.ee_frame, "the catalogue's"
+    else:
+        frame, reason = choose_end_effector(model)
     if not model.existFrame(frame):
         frames = [f.name for f in model.frames]
         raise BadRobotFile(f"{urdf}: no frame '{frame}'{close_matches(frame, frames)}")
-    return Robot(name, urdf, model, frame, package_dirs, locked, warnings, chain=chain or None)
+    robot = Robot(name, urdf, model, frame, package_dirs, locked, warnings, chain=chain or None, balance_inertia=balance_inertia)
+    robot.ee_reason = reason
+    return robot
 
 
 def _prepare(
@@ -638,6 +670,7 @@ def robot_problems(
     inertia_from_geometry: bool = False,
     density: float = DEFAULT_DENSITY,
     total_mass: float | None = None,
+    balance_inertia: bool = False,
 ) -> list[str]:
     """Every problem :func:`load_robot` would refuse the robot's URDF for, one line each (its
     first would be raised), and every mesh the mesh rule refuses; [] when the file is sound."""
@@ -645,35 +678,49 @@ def robot_problems(
     _, urdf, dirs, _, locked, _, prepared = _prepare(spec, lock, chain, package_dirs, options)
     if urdf is None:  # MJCF: Pinocchio's parser says what is wrong, load_robot's first problem stands
         return []
-    problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies)
+    problems, _ = urdf_problems(urdf, dirs, lock=tuple(locked), max_bodies=max_bodies, balance_inertia=balance_inertia)
     if not problems:
         problems = refused_meshes(urdf, dirs)
     return [prepared.shown(p) for p in problems]
 
 
 def _balance_inertias(model: pin.Model, urdf: Path) -> list[str]:
-    """Set the principal moments of each body breaking the triangle inequality to their mean
-    (mass, centre of mass and trace kept: the body becomes isotropic about its centre of mass); one line each."""
+    """``repair_inertia`` on every moving body that needs it; one line each, moments before and after."""
     changed = []
     for j in range(1, model.njoints):
         inertia = model.inertias[j]
-        problem = inertia_problem(inertia.inertia)
-        if problem is None or problem[0] != "triangle" or problem[1] <= TRIANGLE_RTOL:
+        repaired = repair_inertia(inertia.inertia)
+        if repaired is None:
             continue
-        moments = np.linalg.eigvalsh(inertia.inertia)
-        mean = float(np.mean(moments))
-        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, mean * np.eye(3))
-        changed.append(
-            f"{urdf}: body of joint '{model.names[j]}': principal moments {', '.join(f'{m:.6g}' for m in moments)}"
-            f" set to their mean {mean:.6g} (balance_inertia)"
-        )
+        before, after = (", ".join(f"{m:.6g}" for m in np.linalg.eigvalsh(matrix)) for matrix in (inertia.inertia, repaired))
+        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, repaired)
+        changed.append(f"{urdf}: body of joint '{model.names[j]}': principal moments {before} -> {after} (balance_inertia)")
     return changed
 
 
+def repair_inertia(matrix: np.ndarray) -> np.ndarray | None:
+    """The inertia about the centre of mass made physical, or None when it already is (up to
+    rounding). Beyond MuJoCo, a negative principal moment is first raised to NEGATIVE_ACCEPT x the
+    largest (the principal axes kept); then, as MuJoCo's ``balanceinertia`` does, moments breaking
+    the triangle inequality are all set to their mean (trace kept: the body becomes isotropic
+    about its centre of mass; mass and centre of mass are not touched)."""
+    if inertia_problem(matrix) is None:
+        return None
+    moments, axes = np.linalg.eigh(matrix)
+    moments = np.maximum(moments, NEGATIVE_ACCEPT * moments[-1])
+    fixed = (axes * moments) @ axes.T
+    if inertia_problem(fixed) is not None:  # the triangle inequality (a raised moment is tiny: it usually breaks it)
+        fixed = float(np.mean(moments)) * np.eye(3)
+    return (fixed + fixed.T) / 2
+
+
 def _refuse_floating_base(model: pin.Model, urdf: Path | str) -> None:
+    """A free-flyer joint is a floating base (nsmc simulates no contacts). Planar and spherical
+    joints, at the root too (a base moving in a plane, a ball joint fixed in the world), are joints
+    Pinocchio models exactly: they are simulated and tracked in the tangent space."""
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
-        if kind in ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical") and model.parents[j] == 0:
+        if kind == "JointModelFreeFlyer":
             raise FloatingBase(
                 f"{urdf}: joint '{model.names[j]}' ({kind}) is a floating base; nsmc simulates fixed-base arms: "
                 "fix the root link to the world in the URDF, or load a sub-chain with lock=[...]"
@@ -686,14 +733,4 @@ def _lock_joints(model: pin.Model, locked: Mapping[str, float], urdf: Path) -> p
         if not model.existJointName(joint):
             raise BadRobotFile(f"{urdf}: cannot lock unknown joint '{joint}'{close_matches(joint, names)}")
     ids = [model.getJointId(j) for j in locked]
-    return pin.buildReducedModel(model, ids, _lock_configuration(model, locked))
-
-
-def _deepest_frame(model: pin.Model) -> str:
-    """Last-declared frame on the deepest moving joint: the tip of a serial chain."""
-    depth = np.zeros(model.njoints, dtype=int)
-    for j in range(1, model.njoints):
-        depth[j] = depth[model.parents[j]] + 1
-    tip = int(np.argmax(depth))
-    candidates = [f for f in model.frames if f.parentJoint == tip and f.type in (pin.FrameType.BODY, pin.FrameType.FIXED_JOINT)]
-    return candidates[-1].name if candidates else model.frames[-1].name
+    return reduced_model(model, ids, _lock_configuration(model, locked))[0]

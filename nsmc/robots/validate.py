@@ -22,21 +22,26 @@ from nsmc.errors import BadRobotFile, FloatingBase, close_matches
 from nsmc.robots.limits import MAX_BODIES, MAX_BYTES
 from nsmc.robots.mesh_policy import MeshCheck, check_mesh, shown
 
-MOVABLE_TYPES = frozenset({"revolute", "continuous", "prismatic"})
-FREE_TYPES = frozenset({"floating", "planar"})
+#: joints nsmc simulates and tracks: planar ones (3 DOF, in the tangent space like continuous ones) too
+MOVABLE_TYPES = frozenset({"revolute", "continuous", "prismatic", "planar"})
+FREE_TYPES = frozenset({"floating"})
 JOINT_TYPES = MOVABLE_TYPES | FREE_TYPES | {"fixed"}
 LIMITED_TYPES = frozenset({"revolute", "prismatic"})
 INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 #: eigenvalues of an inertia at or above -ZERO_RTOL x the largest count as zero (rounding in the file)
 ZERO_RTOL = 1e-9
+#: a negative eigenvalue down to -NEGATIVE_ACCEPT x the largest is a warning; beyond it the body
+#: cannot be simulated honestly and is refused unless balance_inertia repairs it
+NEGATIVE_ACCEPT = 1e-6
 #: an inertia whose moments are all within this of 0 [kg m²] is zero (a point mass); 1e-12 is a
 #: gram at 30 µm, far below any real link, far above rounding
 ZERO_ATOL = 1e-12
-#: a triangle-inequality excess below this fraction of the largest moment is rounding
+#: a triangle-inequality excess below this fraction of the largest moment is rounding; any larger
+#: one loads with a warning (camera and finger links of real files exceed by a few per cent, the
+#: Allegro hand's by 28 %, Romeo's shoulder by 80 %) and balance_inertia repairs it
 TRIANGLE_RTOL = 1e-9
-#: excesses up to this fraction of the largest moment are accepted with a warning (camera and finger
-#: links of real files exceed by a few per cent); larger ones are refused
-TRIANGLE_ACCEPT = 0.05
+#: the flag that repairs inertias, named by every warning and refusal about them
+BALANCE_FLAG = "--balance-inertia"
 XACRO_NS = "{http://www.ros.org/wiki/xacro}"
 
 
@@ -52,32 +57,44 @@ class Joint:
 
 
 def check_urdf(
-    path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[str] = (), max_bodies: int = MAX_BODIES
+    path: Path,
+    package_dirs: Sequence[Path] = (),
+    *,
+    lock: Iterable[str] = (),
+    max_bodies: int = MAX_BODIES,
+    balance_inertia: bool = False,
 ) -> list[str]:
     """Check a URDF file; return warnings (strings), raise BadRobotFile on a fatal fault.
 
     ``package_dirs`` resolve ``package://NAME/rest`` mesh paths as ``<dir>/NAME/rest``.
     ``lock`` names joints the caller will hold fixed (e.g. ``lock=[...]`` of a reduced
     model): they count as fixed, so a locked floating joint is accepted. A ``<mimic>`` joint
-    of which neither side is locked is locked at neutral, with a warning. Raises FloatingBase
+    of which neither side is locked is locked at neutral, with a warning, and so is a joint that
+    moves only massless links (:func:`automatic_locks` lists both). With ``balance_inertia`` the
+    inertias the loader repairs are not refused (the repair reports them). Raises FloatingBase
     (a different subclass of NsmcError) for a floating or planar joint that is not locked,
     BadRobotFile for a lock name not in the file or more than ``max_bodies`` links. Every
     check is a bounded number of passes over the tree. A mesh the mesh rule refuses is a
     warning here (it is drawn as simple geometry); :func:`refused_meshes` lists them for
     ``nsmc check``.
     """
-    return _check(Path(path), package_dirs, lock, max_bodies, None)
+    return _check(Path(path), package_dirs, lock, max_bodies, None, balance_inertia)
 
 
 def urdf_problems(
-    path: Path, package_dirs: Sequence[Path] = (), *, lock: Iterable[str] = (), max_bodies: int = MAX_BODIES
+    path: Path,
+    package_dirs: Sequence[Path] = (),
+    *,
+    lock: Iterable[str] = (),
+    max_bodies: int = MAX_BODIES,
+    balance_inertia: bool = False,
 ) -> tuple[list[str], list[str]]:
     """(problems, warnings) of a URDF for ``nsmc check``: every refusal :func:`check_urdf` would
     raise, one line each, instead of the first. A file that cannot be read as one tree (XML,
     duplicate or dangling links, cycles) stops at that problem: nothing after it can be checked."""
     problems: list[str] = []
     try:
-        warnings = _check(Path(path), package_dirs, lock, max_bodies, problems)
+        warnings = _check(Path(path), package_dirs, lock, max_bodies, problems, balance_inertia)
     except (BadRobotFile, FloatingBase) as exc:
         return [*problems, str(exc)], []
     return problems, warnings
@@ -91,7 +108,12 @@ def _fail(problems: list[str] | None, exc: BadRobotFile | FloatingBase) -> None:
 
 
 def _check(
-    path: Path, package_dirs: Sequence[Path], lock: Iterable[str], max_bodies: int, problems: list[str] | None
+    path: Path,
+    package_dirs: Sequence[Path],
+    lock: Iterable[str],
+    max_bodies: int,
+    problems: list[str] | None,
+    balance_inertia: bool = False,
 ) -> list[str]:
     root = _parse(path)
     _check_size(path, root, max_bodies)
@@ -105,7 +127,7 @@ def _check(
         except FloatingBase as exc:
             _fail(problems, exc)
     known = len(problems or ())  # a free base does not stop the body checks below
-    warnings = _lock_mimics(path, joints, locked)
+    warnings = _world_warnings(path, root, joints) + _transmission_warnings(path, root) + _lock_mimics(path, joints, locked)
     inertials: dict[str, Inertial | None] = {}
     for joint in joints.values():
         try:
@@ -120,22 +142,39 @@ def _check(
             inertials[name] = None
     if problems and len(problems) > known:  # bodies and motion need sound joints and links
         return warnings
-    warnings += check_bodies(path, root_link, joints, locked, inertials, problems)
     massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
-    _check_motion(path, root_link, joints, locked, massive, problems)
+    # locked before the bodies are checked: their links are welded into the parent's body, as Pinocchio builds it
+    warnings += _lock_massless(path, joints, locked, _check_motion(path, root_link, joints, locked, massive))
+    warnings += check_bodies(path, root_link, joints, locked, inertials, problems, balance_inertia)
     warnings += _check_meshes(path, links, package_dirs)
     return warnings
 
 
-def mimic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
-    """The ``<mimic>`` joints :func:`check_urdf` locks at neutral by default: every mimic joint
-    of which neither side is in ``lock`` (pin's aba/Minv/regressor reject mimic joints)."""
+def automatic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
+    """The joints :func:`check_urdf` locks at neutral by default, with a warning each: every
+    ``<mimic>`` joint of which neither side is in ``lock`` (pin's aba/Minv/regressor reject mimic
+    joints), then every joint that moves only massless links (its mass-matrix row is zero: forward
+    dynamics divides by it). Call it after :func:`check_urdf` has accepted the file."""
     path = Path(path)
     root = _parse(path)
-    joints = _joints(path, root, _links(path, root))
+    links = _links(path, root)
+    joints = _joints(path, root, links)
     locked = set(lock)
     _lock_mimics(path, joints, locked)
+    massive = {name for name, link in links.items() if (inertial := _check_inertial(path, name, link)) and inertial.mass > 0}
+    locked |= set(_check_motion(path, _check_tree(path, links, joints), joints, locked, massive))
     return sorted(locked - set(lock))
+
+
+def _lock_massless(path: Path, joints: dict[str, Joint], locked: set[str], massless: Sequence[str]) -> list[str]:
+    """Lock (add to ``locked``) the joints that move only massless links; one warning each."""
+    locked.update(massless)
+    return [
+        f"{path}: joint {name!r} moves only massless links: it is locked at neutral (its mass-matrix row would be zero;"
+        " give a link below it an <inertial> to simulate it, or lock it at a value to choose)"
+        for name in massless
+        if name in joints
+    ]
 
 
 @dataclass(frozen=True)
@@ -193,7 +232,7 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(
             f"{path}: file is {size / 2**20:.0f} MB, over the {MAX_BYTES // 2**20} MB limit for a URDF; refusing to parse it"
         )
-    raw = path.read_bytes()
+    raw = path.read_bytes().rstrip(b"\x00 \t\r\n")  # a file that ends in NUL bytes (one on PyPI does) is text
     if b"\x00" in raw:
         raise BadRobotFile(f"{path}: not a text file (NUL bytes; UTF-16/32 is not supported)")
     text = raw.decode("utf-8", errors="replace").upper()
@@ -217,7 +256,65 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(f"{path}: contains xacro macros; run xacro to expand it first")
     if not root.get("name"):
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
+    _declare_world(root)
     return root
+
+
+#: the attribute that marks the ``<link name="world"/>`` nsmc declares for a file that only names it
+_DECLARED = "nsmc-declared"
+
+
+def _declare_world(root: ET.Element) -> None:
+    """Drake's URDFs attach the root link to a ``world`` link they never declare; urdfdom refuses
+    that. Declare it (marked, so that :func:`_check` can say so): the fixed world frame."""
+    named = {ref.get("link") for ref in root.findall("joint/parent")}
+    if "world" in named and not any(link.get("name") == "world" for link in root.findall("link")):
+        ET.SubElement(root, "link", {"name": "world", _DECLARED: "world"})
+
+
+def _world_warnings(path: Path, root: ET.Element, joints: dict[str, Joint]) -> list[str]:
+    if root.find(f"link[@{_DECLARED}]") is None:
+        return []
+    children = [joint.name for joint in joints.values() if joint.parent == "world"]
+    return [
+        f"{path}: joint {', '.join(repr(j) for j in children)} names parent link 'world', which the file does not declare:"
+        " it is taken as the fixed world frame"
+    ]
+
+
+def _transmission_warnings(path: Path, root: ET.Element) -> list[str]:
+    """One line per ``<transmission>`` whose mechanical reduction is not 1: nsmc's torques, effort
+    limits and inertias are the joint's, so the gear ratio (and the motor inertia it would reflect)
+    is not applied. Both spellings: ``<actuator><mechanicalReduction>`` and the older direct child."""
+    warnings = []
+    for index, transmission in enumerate(root.findall("transmission"), start=1):
+        name = transmission.get("name") or f"number {index}"
+        joints = [j.get("name", "?") for j in transmission.findall("joint")]
+        for element in transmission.findall("mechanicalReduction") + transmission.findall("actuator/mechanicalReduction"):
+            try:
+                reduction = float((element.text or "1").strip())
+            except ValueError:
+                reduction = math.nan
+            if reduction != 1:
+                warnings.append(
+                    f"{path}: transmission {name!r} (joint {', '.join(repr(j) for j in joints) or 'none named'}) has"
+                    f" mechanicalReduction {(element.text or '').strip()}: ignored; torques, effort limits and inertias"
+                    " are the joint's (the motor's inertia through the gear is not in the file's model)"
+                )
+                break
+    return warnings
+
+
+def urdf_text(path: Path) -> str:
+    """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
+    trailing NUL bytes and whitespace, with an undeclared ``world`` parent link declared."""
+    path = Path(path)
+    root = _parse(path)
+    added = root.find(f"link[@{_DECLARED}]")
+    if added is None:
+        return path.read_bytes().rstrip(b"\x00 \t\r\n").decode("utf-8", errors="replace")
+    del added.attrib[_DECLARED]
+    return ET.tostring(root, encoding="unicode")
 
 
 def _check_size(path: Path, root: ET.Element, max_bodies: int) -> None:
@@ -405,7 +502,22 @@ def _check_joint(path: Path, joint: Joint) -> list[str]:
         axis = _vector(path, where + " <axis>", joint.element.find("axis"), "xyz")
         if axis is not None and np.linalg.norm(axis) < 1e-12:
             raise BadRobotFile(f"{path}: {where} has a zero <axis xyz>")
+        if (
+            joint.type == "planar"
+            and axis is not None
+            and np.linalg.norm(np.cross(axis, [0.0, 0.0, 1.0])) > 1e-9 * np.linalg.norm(axis)
+        ):
+            # Pinocchio's planar joint moves in its frame's x-y plane whatever the axis says: it would model another plane
+            raise BadRobotFile(
+                f'{path}: {where} is planar with <axis xyz="{joint.element.find("axis").get("xyz")}">, but Pinocchio\'s planar'
+                " joint always moves in the x-y plane of its frame (axis 0 0 1): turn the joint's <origin rpy> so that its axis is z"
+            )
     warnings = _check_limit(path, joint)
+    if joint.type == "planar" and joint.element.find("axis") is None:
+        warnings.append(
+            f"{path}: {where} is planar without an <axis>: URDF's default normal is x, Pinocchio's planar joint moves in"
+            ' the x-y plane of its frame (normal z); simulated in the x-y plane (give <axis xyz="0 0 1"/> to say so)'
+        )
     _check_dynamics(path, joint)
     return warnings
 
@@ -541,15 +653,15 @@ def merged_inertia(parts: Sequence[tuple[np.ndarray, np.ndarray, Inertial]]) -> 
 
 
 def inertia_problem(matrix: np.ndarray) -> tuple[str, float] | None:
-    """What is wrong with an inertia matrix about the centre of mass: ("negative", 0) for an
-    eigenvalue below -ZERO_RTOL x the largest (smaller ones count as zero), ("triangle", excess)
-    when the largest principal moment exceeds the sum of the other two by more than rounding
-    (excess as a fraction of the largest), else None."""
+    """What is wrong with an inertia matrix about the centre of mass: ("negative", share) for an
+    eigenvalue below -ZERO_RTOL x the largest (smaller ones count as zero; share = -smallest /
+    largest), ("triangle", excess) when the largest principal moment exceeds the sum of the other
+    two by more than rounding (excess as a fraction of the largest), else None."""
     moments = np.sort(np.linalg.eigvalsh(matrix))
     if max(abs(moments[2]), abs(moments[0])) <= ZERO_ATOL:
         return None  # a point mass, up to rounding (iCub's frames: moments of 1e-35 and -5e-20)
     if moments[0] < -ZERO_RTOL * moments[2]:
-        return "negative", 0.0
+        return "negative", float(-moments[0] / moments[2]) if moments[2] > 0 else math.inf
     excess = (moments[2] - moments[0] - moments[1]) / moments[2]
     return ("triangle", float(excess)) if excess > TRIANGLE_RTOL else None
 
@@ -565,15 +677,18 @@ def check_bodies(
     locked: set[str],
     inertials: dict[str, Inertial | None],
     problems: list[str] | None = None,
+    balance_inertia: bool = False,
 ) -> list[str]:
     """Check each body as Pinocchio builds it; return warnings, refuse what cannot be simulated.
 
     A body is a link moved by a joint (not locked) together with every link welded below it by
-    fixed or locked joints, merged into one inertia. A moving body must be physical: mass 0 with
-    a non-zero inertia, a negative eigenvalue, or a triangle-inequality excess over
-    TRIANGLE_ACCEPT of its largest moment is refused; a smaller excess is one warning
-    (``balance_inertia`` repairs it). A welded link's own inertia, or a body that does not move,
-    only gets warnings: Pinocchio merges the first, and the second never enters the dynamics.
+    fixed or locked joints, merged into one inertia. A moving body with mass 0 and a non-zero
+    inertia is refused; a triangle-inequality excess of any size, and a negative eigenvalue down to
+    NEGATIVE_ACCEPT of the largest moment, are one warning each naming ``--balance-inertia``; a
+    larger negative eigenvalue is refused naming it. With ``balance_inertia`` the moving bodies'
+    inertias are repaired by the loader, which says so itself: nothing is refused or warned here
+    for them. A welded link's own inertia, or a body that does not move, only gets warnings:
+    Pinocchio merges the first, and the second never enters the dynamics.
     """
     order = _descendants(root, joints)  # parents before children
     into = {joint.child: joint for joint in joints.values()}
@@ -618,20 +733,21 @@ def check_bodies(
                 _fail(problems, BadRobotFile(f"{path}: {where} {message}"))
             continue
         found = inertia_problem(matrix)  # another name than the str ``problem`` above: mypy types both
-        if found is None:
+        if found is None or balance_inertia:
             continue
-        kind, excess = found
+        kind, size = found
         if kind == "negative":
-            _fail(problems, BadRobotFile(f"{path}: {where}: inertia is not positive definite (eigenvalues {_moments(matrix)})"))
+            message = f"{where}: inertia is not positive definite (eigenvalues {_moments(matrix)}: the smallest is -{size:.2g} of the largest"
+            if size > NEGATIVE_ACCEPT:
+                refusal = f"{path}: {message}, beyond -{NEGATIVE_ACCEPT:g}); {BALANCE_FLAG} repairs it"
+                _fail(problems, BadRobotFile(refusal))
+            else:
+                warnings.append(f"{path}: {message}); loaded as it is, {BALANCE_FLAG} repairs it")
             continue
-        message = (
-            f"{where}: inertia violates the triangle inequality (principal moments {_moments(matrix)}: the largest"
-            f" exceeds the sum of the other two by {100 * excess:.2g} % of it"
+        warnings.append(
+            f"{path}: {where}: inertia violates the triangle inequality (principal moments {_moments(matrix)}: the largest"
+            f" exceeds the sum of the other two by {100 * size:.2g} % of it); loaded as it is, {BALANCE_FLAG} repairs it"
         )
-        if excess > TRIANGLE_ACCEPT:
-            _fail(problems, BadRobotFile(f"{path}: {message}; up to {100 * TRIANGLE_ACCEPT:g} % is accepted)"))
-            continue
-        warnings.append(f"{path}: {message}); accepted, balance_inertia repairs it")
     return warnings
 
 
@@ -642,12 +758,11 @@ def _describe(problem: tuple[str, float] | None) -> str:
     return "a negative eigenvalue" if kind == "negative" else f"a triangle-inequality excess of {100 * excess:.2g} %"
 
 
-def _check_motion(
-    path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str], problems: list[str] | None = None
-) -> None:
-    """Refuse a model with no movable joint, no moving mass, or a moving joint that moves no
-    mass (its mass-matrix row is zero: forward dynamics divides by it). Massless leaf links
-    under a joint that also moves mass are fine.
+def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> list[str]:
+    """Refuse a model with no movable joint or no moving mass; return the movable joints that
+    move no mass (every link below them is massless: their mass-matrix row is zero, so forward
+    dynamics fails), which the loader locks. Massless leaf links under a joint that also moves
+    mass are fine.
 
     Two passes over the tree (no walk per joint): top-down for which links move, bottom-up
     for which subtrees carry mass.
@@ -669,13 +784,7 @@ def _check_motion(
             f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links,"
             " or load it with --inertia-from-geometry: mass properties from the links' geometry)"
         )
-    for joint in movable:
-        if not heavy[joint.child]:
-            message = (
-                f"{path}: joint {joint.name!r} moves no mass (every link below it is massless): its mass-matrix row is"
-                " zero, so forward dynamics fails; lock it or give a link below it an <inertial>"
-            )
-            _fail(problems, BadRobotFile(message))
+    return [joint.name for joint in movable if not heavy[joint.child]]
 
 
 # --- meshes ------------------------------------------------------------------------

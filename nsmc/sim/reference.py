@@ -76,6 +76,28 @@ def _on_manifold(robot: Robot, q0: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.array([pin.integrate(robot.model, q0, uk) for uk in u])
 
 
+def _rates(robot: Robot, q0: np.ndarray, u: np.ndarray, du: np.ndarray, ddu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q̇_d, q̈_d) of q_d = q0 ⊕ u(t) from u's rates. For revolute, prismatic and continuous joints
+    they are u̇ and ü. A planar or spherical joint's group does not commute, so its velocity is
+    J(u) u̇ with J = ∂(q0 ⊕ u)/∂u (``pin.dIntegrate``, in the tangent space at q_d) and its
+    acceleration J ü + J̇ u̇, J̇ = ∂J/∂u · u̇ by a central difference along u̇ (step 1e-4 [s]: error
+    ~1e-8 of it)."""
+    model = robot.model
+    if all(j.nq == j.nv or (j.nq == 2 and j.nv == 1) for j in model.joints[1:]):
+        return du, ddu
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        return pin.dIntegrate(model, q0, x, pin.ArgumentPosition.ARG1)
+
+    h = 1e-4
+    v, a = np.empty_like(du), np.empty_like(ddu)
+    for k, (uk, duk, dduk) in enumerate(zip(u, du, ddu, strict=True)):
+        J = jacobian(uk)
+        J_dot = (jacobian(uk + h * duk) - jacobian(uk - h * duk)) / (2 * h)
+        v[k], a[k] = J @ duk, J @ dduk + J_dot @ duk
+    return v, a
+
+
 def _vector(value, n: int, what: str) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
     if arr.shape != (n,):
@@ -107,7 +129,8 @@ def quintic(robot: Robot, q_start, q_goal, move_time: float, duration: float, dt
     dds = np.where(inside, (60 * r - 180 * r**2 + 120 * r**3) / move_time**2, 0.0)
     delta = pin.difference(robot.model, q0, q1)
     q = _on_manifold(robot, q0, s * delta)
-    return Reference(t, q, ds * delta, dds * delta, _ee_path(robot, q), "quintic")
+    v, a = _rates(robot, q0, s * delta, ds * delta, dds * delta)
+    return Reference(t, q, v, a, _ee_path(robot, q), "quintic")
 
 
 def multisine(
@@ -134,7 +157,8 @@ def multisine(
     du = scale * (w * np.cos(arg)).sum(axis=2)
     ddu = -scale * (w**2 * np.sin(arg)).sum(axis=2)
     q = _on_manifold(robot, qc, u)
-    return Reference(t, q, du, ddu, _ee_path(robot, q), "multisine")
+    v, a = _rates(robot, qc, u, du, ddu)
+    return Reference(t, q, v, a, _ee_path(robot, q), "multisine")
 
 
 def circle_points(centre, radius: float, period: float, plane, t: np.ndarray) -> np.ndarray:

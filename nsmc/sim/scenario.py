@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadParameter, close_matches
+from nsmc.robots.frames import frame_id
 from nsmc.robots.robot import Robot
 
 
@@ -56,7 +57,7 @@ class Payload:
         if not model.existFrame(name):
             frames = [f.name for f in model.frames]
             raise BadParameter(f"payload frame '{name}' does not exist in {robot.name}{close_matches(name, frames)}")
-        frame = model.frames[model.getFrameId(name)]
+        frame = model.frames[frame_id(model, name)]  # the link, where a joint shares its name
         loaded = model.copy()
         body = pin.Inertia(self.mass, np.asarray(self.com, dtype=float), np.diag(self.inertia))
         loaded.inertias[frame.parentJoint] = loaded.inertias[frame.parentJoint] + frame.placement.act(body)

@@ -396,6 +396,7 @@ def _result(
             "nq": robot.nq,
             "ee_frame": robot.ee_frame,
             "locked": dict(robot.locked),
+            "balance_inertia": robot.balance_inertia,
         },
         "dof_names": robot.dof_names,
         "torque_limit": [float(x) if np.isfinite(x) else None for x in limit],  # in force; None: none

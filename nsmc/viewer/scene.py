@@ -111,12 +111,13 @@ def robot_of(result: Result, cache: dict | None = None) -> Robot:
         lock = {str(k): float(v) for k, v in locked.items()}
     except (TypeError, ValueError):
         raise BadResults(f"meta.json: robot.locked must map joint names to numbers, got {locked!r}"[:300]) from None
-    key = (str(source), json.dumps(lock, sort_keys=True), ee_frame)
+    balance = spec.get("balance_inertia") is True  # the run's inertias were repaired: reload them so
+    key = (str(source), json.dumps(lock, sort_keys=True), ee_frame, balance)
     if cache is not None and key in cache:
         robot = cache[key]
     else:
         try:
-            robot = load_robot(source, lock=lock, ee_frame=ee_frame)
+            robot = load_robot(source, lock=lock, ee_frame=ee_frame, balance_inertia=balance)
         except NsmcError as exc:
             raise BadResults(f"cannot reload the run's robot: {exc}") from None
         if cache is not None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from nsmc.errors import BadParameter
 from nsmc.robots.robot import Robot
+from nsmc.robots.validate import urdf_text
 from nsmc.sim.scenario import Scenario
 
 try:
@@ -29,7 +30,7 @@ def mujoco_model(robot: Robot) -> mujoco.MjModel:
     """MuJoCo's model of the robot's URDF, without geometry, locked joints fixed, no constraints."""
     if robot.urdf_path is None:
         raise BadParameter(f"MuJoCo plant: {robot.name} is a model in memory; MuJoCo reads a URDF file")
-    root = ET.parse(robot.urdf_path).getroot()
+    root = ET.fromstring(urdf_text(robot.urdf_path))
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
