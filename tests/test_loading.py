@@ -198,6 +198,17 @@ def test_trailing_nul_and_whitespace_and_an_undeclared_world_parent_load(tmp_pat
     assert checked.returncode == 0, checked.stderr
 
 
+def test_an_undeclared_namespace_prefix_of_drake_is_read(tmp_path: Path) -> None:
+    from nsmc.robots.robot import load_robot
+
+    # airo-models' UR files: <limit drake:acceleration="2.5" ...> without xmlns:drake ("unbound prefix" to expat)
+    path = planar2_variant(tmp_path, "drake_attr", '<limit lower="-6.2832"', '<limit drake:acceleration="2.5" lower="-6.2832"')
+    robot = load_robot(path)
+    assert robot.n == 2 and robot.effort_limit[0] == 200
+    broken = planar2_variant(tmp_path, "broken", "</robot>", "<link></robot>")
+    assert nsmc("check", broken).stderr.startswith(f"nsmc: error: {broken}: not valid XML: mismatched tag")
+
+
 def test_a_transmission_reduction_other_than_one_is_a_warning(tmp_path: Path) -> None:
     from nsmc.robots.robot import load_robot
 

@@ -11,6 +11,7 @@ nsmc.robots.urdf_report: loading a robot does not pay for its import.)
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -243,13 +244,17 @@ def _parse(path: Path) -> ET.Element:
                 f"{path}: line {line}: {marker} declaration refused (entity expansion is unsafe and URDF does not need it)"
             )
     try:
-        parser = ET.XMLParser()
-        parser.feed(raw)
-        root = parser.close()
+        root = _xml(raw)
     except ET.ParseError as exc:
-        line, column = exc.position
-        reason = str(exc).split(":")[0]
-        raise BadRobotFile(f"{path}: not valid XML: {reason} at line {line}, column {column + 1}") from None
+        declared = _declare_prefixes(raw) if "unbound prefix" in str(exc) else None
+        try:
+            if declared is None:
+                raise
+            root = _xml(declared)  # Drake's `drake:` attributes without xmlns:drake (urdfdom ignores them too)
+        except ET.ParseError:
+            line, column = exc.position
+            reason = str(exc).split(":")[0]
+            raise BadRobotFile(f"{path}: not valid XML: {reason} at line {line}, column {column + 1}") from None
     if root.tag != "robot":
         raise BadRobotFile(f"{path}: root element is <{root.tag}>, not <robot>; not a URDF")
     if any(el.tag.startswith(XACRO_NS) for el in root.iter() if isinstance(el.tag, str)):
@@ -258,6 +263,33 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
     _declare_world(root)
     return root
+
+
+def _xml(raw: bytes) -> ET.Element:
+    parser = ET.XMLParser()
+    parser.feed(raw)
+    return parser.close()
+
+
+def _declare_prefixes(raw: bytes) -> bytes | None:
+    """The text with every namespace prefix it uses but never declares (``drake:acceleration`` in
+    Drake's URDFs) declared on the root element, or None when there is none to declare. Such
+    attributes and elements are extensions URDF readers ignore; declaring them changes nothing else."""
+    used = set(re.findall(rb"[\s<]([A-Za-z_][\w.-]*):[A-Za-z_][\w.-]*", raw)) - {
+        b"xmlns",
+        b"xml",
+        b"http",
+        b"https",
+        b"package",
+        b"file",
+    }
+    declared = set(re.findall(rb"xmlns:([A-Za-z_][\w.-]*)\s*=", raw))
+    missing = sorted(used - declared)
+    start = re.search(rb"<robot\b", raw)
+    if not missing or start is None:
+        return None
+    names = b"".join(b" xmlns:" + p + b'="urn:nsmc:undeclared:' + p + b'"' for p in missing)
+    return raw[: start.end()] + names + raw[start.end() :]
 
 
 #: the attribute that marks the ``<link name="world"/>`` nsmc declares for a file that only names it
