@@ -339,3 +339,25 @@ def test_the_rule_says_where_k_i_sits_at_its_stability_bound() -> None:
     quiet: list[str] = []
     dx.build_doc("planar2", duration=2.0, notes=quiet)  # the ripple rule binds far below the bound
     assert quiet == []
+
+
+def test_an_mjcf_joint_moving_only_massless_bodies_is_locked(tmp_path: Path) -> None:
+    from nsmc.robots.robot import load_robot
+
+    # gymnasium's reacher: a target marker on two slide joints, its geom of zero mass (contype 0, density 0)
+    path = tmp_path / "reacher_like.xml"
+    path.write_text(
+        """<mujoco model="reacher_like"><compiler angle="radian"/><worldbody>
+  <body name="arm" pos="0 0 0"><joint name="j0" type="hinge" axis="0 0 1"/>
+    <geom type="capsule" fromto="0 0 0 0.1 0 0" size="0.01" mass="0.04"/>
+    <body name="fore" pos="0.1 0 0"><joint name="j1" type="hinge" axis="0 0 1" range="-3 3" limited="true"/>
+      <geom type="capsule" fromto="0 0 0 0.1 0 0" size="0.01" mass="0.03"/>
+      <body name="fingertip" pos="0.11 0 0"><geom type="sphere" size="0.01" mass="0.004"/></body></body></body>
+  <body name="target" pos="0.1 -0.1 0"><joint name="target_x" type="slide" axis="1 0 0"/>
+    <geom type="sphere" size="0.01" mass="0"/></body>
+</worldbody></mujoco>
+"""
+    )
+    robot = load_robot(path)
+    assert robot.n == 2 and "target_x" in robot.locked
+    assert any("joint 'target_x' moves only massless bodies: it is locked at neutral" in w for w in robot.warnings)

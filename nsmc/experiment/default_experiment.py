@@ -172,8 +172,8 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
             if dexterity(robot, q, slice(0, 2)) <= 1e-6:
                 continue  # the end effector cannot move horizontally here
             spec = circle_spec(robot, q, floor)
-            if floor == 0.0 and spec["radius"] >= RADIUS_MIN:
-                continue  # the same circle as the first pass
+            if floor == 0.0 and not 1e-3 <= spec["radius"] < RADIUS_MIN:
+                continue  # the same circle as the first pass, or none (the end effector on the first joint)
             try:
                 args = {k: v for k, v in spec.items() if k != "kind"}
                 cached_circle(robot, duration, DT, **args)

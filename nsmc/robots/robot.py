@@ -552,6 +552,8 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
             for j in range(model.njoints):
                 inertia = model.inertias[j]
                 model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever, factor * inertia.inertia)
+    massless = _massless_joints(model, locked)
+    locked = {**locked, **{joint: 0.0 for joint in massless}}
     if locked:
         model = _lock_joints(model, locked, source)
     _refuse_floating_base(model, source)
@@ -564,6 +566,11 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     if not masses.sum() > 0:
         raise BadRobotFile(f"{source}: no body moved by a joint has mass (give the bodies <inertial> or geoms with a density)")
     warnings = [*prepared.warnings, *left]
+    warnings += [
+        f"{source}: joint '{joint}' moves only massless bodies: it is locked at neutral (its mass-matrix row would be"
+        " zero; give a body below it mass to simulate it, or lock it at a value to choose)"
+        for joint in massless
+    ]
     if balance_inertia:
         warnings += _balance_inertias(model, source)
     frame, reason = (ee_frame, "given") if ee_frame else choose_end_effector(model)
@@ -584,6 +591,18 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     )
     robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
+
+
+def _massless_joints(model: pin.Model, locked: Mapping[str, float]) -> list[str]:
+    """The joints not in ``locked`` whose whole subtree has no mass, in a model that has mass
+    somewhere (an MJCF target marker on slide joints): locked like the URDF check's
+    (nsmc.robots.validate.automatic_locks), since their mass-matrix rows are zero."""
+    subtree = np.array([model.inertias[j].mass for j in range(model.njoints)], dtype=float)
+    for j in range(model.njoints - 1, 0, -1):  # children come after their parents
+        subtree[model.parents[j]] += subtree[j]
+    if not subtree[0] > 0:
+        return []  # no mass at all: the caller refuses the file
+    return [model.names[j] for j in range(1, model.njoints) if subtree[j] <= 0 and model.names[j] not in locked]
 
 
 def _load(
