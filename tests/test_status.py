@@ -7,7 +7,7 @@ import pytest
 
 import nsmc
 from nsmc.results.metrics import compute_metrics
-from nsmc.results.status import CHATTERING_SHARE, SATURATED_SHARE, run_status
+from nsmc.results.status import CHATTERING_SHARE, DECIDING_TORQUE_SHARE, SATURATED_SHARE, deciding_hf_fractions, run_status
 from nsmc.sim.reference import PAPER_CIRCLE, circle
 from nsmc.sim.scenario import Scenario
 
@@ -61,3 +61,31 @@ def test_precedence_and_divergence():
     assert run_status(None, "no result") == "diverged"
     # the thresholds are strict: exactly 5 % at the limit, exactly 10 % above 25 Hz is still ok
     assert run_status({**ok, "saturated_fraction": [SATURATED_SHARE], "torque_hf_fraction": [CHATTERING_SHARE]}) == "ok"
+
+
+def test_a_light_joints_chattering_does_not_decide_the_status():
+    ok = {"partial": False, "saturated_fraction": [0.0, 0.0], "torque_hf_fraction": [0.001, 0.5]}
+    # joint 2's torque is 1 % of joint 1's: its 50 % HF share stays in the table, the run is ok
+    assert run_status({**ok, "rms_torque": [10.0, 0.1]}) == "ok"
+    assert deciding_hf_fractions({**ok, "rms_torque": [10.0, 0.1]}) == [0.001]
+    # at 2 % of the largest it decides again
+    assert run_status({**ok, "rms_torque": [10.0, DECIDING_TORQUE_SHARE * 10.0]}) == "chattering"
+    # metrics without RMS torques: every joint decides
+    assert run_status(ok) == "chattering"
+
+
+def test_metrics_csv_says_the_status_the_screen_says(paper, tmp_path):
+    from nsmc.experiment.experiment import Run
+    from nsmc.results import table
+
+    robot, ref = paper
+    runs = []
+    for label, law, scenario in (
+        ("sign", nsmc.make_controller("sliding_mode", kd=5.0, k=20.0, phi=0.0), None),
+        ("weak", nsmc.make_controller("computed_torque", kp=400.0, kv=40.0), Scenario(torque_limit=(0.5, 50.0))),
+    ):
+        result, m = _run(paper, law, scenario)
+        runs.append(Run(label, result, m))
+    shown = {row[0]: row[1] for row in table.rows(runs)[1:]}
+    written = {row[0]: row[1] for row in table.numeric_rows(runs)[1:]}
+    assert shown == written == {"sign": "chattering", "weak": "saturated"}

@@ -72,11 +72,7 @@ def numeric_rows(runs: Sequence) -> list[list]:
     header: dict[str, None] = {"run": None, "status": None}
     records = []
     for run in runs:
-        stopped = run.metrics.get("stopped")
-        status = (
-            f"stopped: {stopped}" if stopped else "diverged" if run.error else ("partial" if run.metrics["partial"] else "ok")
-        )
-        record = {"run": run.label, "status": status, **_numeric_columns(run)}
+        record = {"run": run.label, "status": run_status(run.metrics, run.error), **_numeric_columns(run)}
         header.update(dict.fromkeys(record))
         records.append(record)
     return [list(header), *([record.get(column, "") for column in header] for record in records)]
