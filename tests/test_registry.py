@@ -98,3 +98,9 @@ def test_an_unregistered_name_lists_the_known_ones():
 def test_the_shipped_laws_are_installed_inside_nsmc():
     cls = registry.controller_class("neuro_sliding_mode")
     assert cls.__module__ == "nsmc.controllers.neuro_sliding_mode"
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+def test_a_law_parameter_that_is_not_finite_is_refused_naming_it(value):
+    with pytest.raises(BadParameter, match=r"controller 'neuro_sliding_mode': parameter 'leakage' must be finite"):
+        nsmc.make_controller("neuro_sliding_mode", leakage=value)

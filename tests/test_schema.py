@@ -4,13 +4,24 @@ with the parser's one-line messages; keys the hand-kept dict had lost are settab
 from __future__ import annotations
 
 import dataclasses
+import re
+import types
+import typing
 from pathlib import Path
 
 import pytest
 
 from nsmc.errors import BadExperimentFile
 from nsmc.experiment.experiment import parse_experiment
-from nsmc.experiment.schema import TABLES, SimulationTable, check_table, required_keys, table_keys, toml_types
+from nsmc.experiment.schema import (
+    TABLES,
+    SimulationTable,
+    check_table,
+    may_be_infinite,
+    required_keys,
+    table_keys,
+    toml_types,
+)
 from nsmc.sim.plant import SimOptions
 
 PATH = Path("e.toml")
@@ -93,3 +104,45 @@ def test_the_required_keys_are_the_fields_without_default():
     assert required_keys(TABLES[""]) == ["robot", "reference", "controllers"]
     with pytest.raises(BadExperimentFile, match=r"e.toml: missing \[reference\]"):
         parse_experiment({k: v for k, v in DOC.items() if k != "reference"}, PATH)
+
+
+def _numbers(hint) -> bool:
+    """A number, or an array of numbers (a tuple[float, ...] field, alone or in a union)."""
+    args = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    return any(arg is float or (typing.get_origin(arg) in (tuple, list) and float in typing.get_args(arg)) for arg in args)
+
+
+NUMERIC_KEYS = [(table, key) for table, cls in TABLES.items() for key, hint in table_keys(cls).items() if _numbers(hint)]
+
+
+@pytest.mark.parametrize(("table", "key"), NUMERIC_KEYS, ids=[f"{t or 'top'}.{k}" for t, k in NUMERIC_KEYS])
+def test_nan_is_refused_in_every_numeric_key_naming_it(table, key):
+    where = f"[{table}]" if table else "top level"
+    accepted = toml_types(table_keys(TABLES[table])[key])
+    for value in (float("nan"), [0.0, float("nan")]):
+        if (list if isinstance(value, list) else float) not in accepted:
+            continue  # a scalar where only an array goes is a type error, also naming the key
+        with pytest.raises(BadExperimentFile, match=rf"e.toml: key '{key}' in {re.escape(where)} is NaN"):
+            check_table({key: value}, TABLES[table], where, PATH)
+
+
+@pytest.mark.parametrize(("table", "key"), NUMERIC_KEYS, ids=[f"{t or 'top'}.{k}" for t, k in NUMERIC_KEYS])
+def test_infinity_is_refused_unless_the_key_means_no_limit_by_it(table, key):
+    where = f"[{table}]" if table else "top level"
+    cls = TABLES[table]
+    scalar = float in toml_types(table_keys(cls)[key])
+    check = lambda value: check_table({key: value if scalar else [value]}, cls, where, PATH)  # noqa: E731
+    with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} is -inf; give a finite number"):
+        check(float("-inf"))
+    if may_be_infinite(cls, key):
+        check(float("inf"))  # "no limit" / "never": accepted
+    else:
+        with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} is inf; give a finite number"):
+            check(float("inf"))
+
+
+def test_a_nan_metrics_window_is_refused_end_to_end():
+    with pytest.raises(BadExperimentFile, match=r"e.toml: key 't_start' in \[metrics\] is NaN"):
+        parse_experiment({**DOC, "metrics": {"t_start": float("nan")}}, PATH)
+    assert may_be_infinite(TABLES["scenario.disturbances"], "t_off") and may_be_infinite(TABLES["scenario"], "torque_limit")
+    assert not may_be_infinite(TABLES["simulation"], "duration")

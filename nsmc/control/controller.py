@@ -13,6 +13,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import functools
+import math
 import typing
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
@@ -174,6 +175,9 @@ def _check_type(controller: str, key: str, value, hint, field) -> Any:
     if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
         names = " or ".join(getattr(a, "__name__", str(a)) for a in allowed)
         raise BadParameter(f"controller '{controller}': parameter '{key}' must be {names}, got {value!r}")
+    numbers = value if isinstance(value, tuple) else (value,)
+    if any(isinstance(x, float) and not math.isfinite(x) for x in numbers):
+        raise BadParameter(f"controller '{controller}': parameter '{key}' must be finite, got {value!r}")
     return value
 
 

@@ -278,6 +278,29 @@ def check_table(
             msgspec.convert(value, _validator(accepted))
         except msgspec.ValidationError:
             raise BadExperimentFile(f"{path}: key '{key}' in {where} must be {name_types(accepted)}, got {value!r}") from None
+        check_finite(value, key, where, path, may_be_infinite(cls, key))
+
+
+#: keys where ``inf`` means "no limit" (besides those whose default is inf): a joint of
+#: ``torque_limit`` that is not weaker than its URDF's limit
+NO_LIMIT_KEYS = frozenset({"torque_limit"})
+
+
+def may_be_infinite(cls: type, key: str) -> bool:
+    """Whether ``inf`` is a documented value of the key: "no limit" (NO_LIMIT_KEYS) or "never"
+    (a field whose default is inf, e.g. a disturbance's ``t_off``)."""
+    field = next(f for f in dataclasses.fields(cls) if f.name == key)
+    return key in NO_LIMIT_KEYS or (isinstance(field.default, float) and field.default == float("inf"))
+
+
+def check_finite(value: Any, key: str, where: str, path: Path, infinite_ok: bool) -> None:
+    """Refuse NaN in any number of a key, and ±inf unless the key documents it (``may_be_infinite``)."""
+    numbers = value if isinstance(value, list) else [value]
+    for x in numbers:
+        if isinstance(x, float) and x != x:
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} is NaN; give a number")
+        if isinstance(x, float) and x in (float("inf"), float("-inf")) and not (infinite_ok and x > 0):
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} is {x}; give a finite number")
 
 
 def check_experiment_table(table: Mapping, name: str, path: Path) -> None:
