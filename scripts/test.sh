@@ -28,35 +28,60 @@ wants() { [[ " ${stages[*]} " == *" $1 "* ]]; }
 work="$(mktemp -d "${TMPDIR:-/tmp}/nsmc-test.XXXXXX")"
 trap 'rm -rf "$work"' EXIT
 
+# every stage runs, whatever the ones before it gave; the failures are listed at the end
+# (each in a subshell with errexit on: not in an `if`, where bash would ignore errexit inside)
+failed=()
+run_stage() {
+    local name="$1" rc
+    shift
+    set +e
+    (
+        set -e
+        "$@"
+    )
+    rc=$?
+    set -e
+    if [ "$rc" -ne 0 ]; then
+        failed+=("$name")
+        echo "scripts/test.sh: stage '$name' FAILED (exit $rc)" >&2
+    fi
+}
+
+pytest_stage() { (cd "$repo" && "$python" -m pytest -q); }
 if wants pytest; then
     echo "== pytest"
-    (cd "$repo" && "$python" -m pytest -q)
+    run_stage pytest pytest_stage
 fi
 
-if wants slow; then
+slow_stage() {
     # one pytest process per test: each starts its own server on the fixed port, and a server
     # left by a failed test cannot hold the port for the next
+    cd "$repo"
+    mapfile -t slow_tests < <("$python" -m pytest -m slow --collect-only -q | grep "::")
+    [ ${#slow_tests[@]} -gt 0 ] || { echo "scripts/test.sh: no slow tests collected" >&2; return 1; }
+    local t bad=0
+    for t in "${slow_tests[@]}"; do
+        "$python" -m pytest -q -m slow -p no:cacheprovider "$t" || bad=1
+    done
+    return "$bad"
+}
+if wants slow; then
     echo "== slow: the driver against franka-sim, one test at a time"
-    (
-        cd "$repo"
-        mapfile -t slow_tests < <("$python" -m pytest -m slow --collect-only -q | grep "::")
-        [ ${#slow_tests[@]} -gt 0 ] || { echo "scripts/test.sh: no slow tests collected" >&2; exit 1; }
-        for t in "${slow_tests[@]}"; do
-            "$python" -m pytest -q -m slow -p no:cacheprovider "$t"
-        done
-    )
+    run_stage slow slow_stage
 fi
 
-if wants docs; then
+docs_stage() {
     # warnings are errors: a broken link, a missing anchor, a page left out of the nav
-    echo "== docs: mkdocs build --strict"
     (cd "$repo" && "$python" -m mkdocs build --strict --quiet --site-dir "$work/site")
-    [ -s "$work/site/index.html" ] || { echo "scripts/test.sh: mkdocs wrote no index.html" >&2; exit 1; }
+    [ -s "$work/site/index.html" ] || { echo "scripts/test.sh: mkdocs wrote no index.html" >&2; return 1; }
+}
+if wants docs; then
+    echo "== docs: mkdocs build --strict"
+    run_stage docs docs_stage
 fi
 
-if wants examples; then
+examples_stage() {
     # from a scratch folder, with a scratch cache: the examples write nothing into the checkout or ~/.cache
-    echo "== examples"
     mkdir -p "$work/examples"
     (
         cd "$work/examples"
@@ -70,6 +95,10 @@ if wants examples; then
             [ -s "results/quickstart/$f" ] || { echo "scripts/test.sh: examples/quickstart.ipynb wrote no $f" >&2; exit 1; }
         done
     )
+}
+if wants examples; then
+    echo "== examples"
+    run_stage examples examples_stage
 fi
 
 # the wheel smoke test: a function run in a subshell, since it changes directory and PATH
@@ -136,10 +165,16 @@ step "installed size"
 du -sh "$work/venv" | sed 's/^/  venv with the core install: /'
 echo "== wheel smoke test passed"
 }
-if wants wheel; then (wheel_smoke_test); fi
+if wants wheel; then run_stage wheel wheel_smoke_test; fi
 
-# last: its findings do not hide the other stages' results
+types_stage() { (cd "$repo" && "$python" -m mypy); }
 if wants types; then
     echo "== types: mypy (configuration in pyproject.toml)"
-    (cd "$repo" && "$python" -m mypy)
+    run_stage types types_stage
 fi
+
+if [ ${#failed[@]} -gt 0 ]; then
+    echo "scripts/test.sh: FAILED stages: ${failed[*]}" >&2
+    exit 1
+fi
+echo "scripts/test.sh: every stage passed (${stages[*]})"

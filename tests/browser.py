@@ -37,6 +37,8 @@ def screenshot(
     virtual time stands still while a fetch is pending, so the page is shown in a frame
     next to an image that a local server answers only after ``real_wait`` seconds.
     """
+    if not os.access(CHROMIUM, os.X_OK):  # one clear line, not a bare FileNotFoundError
+        raise AssertionError(f"{CHROMIUM} not found: install Debian's Chromium (apt-get update && apt-get install -y chromium)")
     if real_wait > 0:
         with _slow_frame(url, real_wait) as framed:
             return screenshot(framed, out, budget_ms, size, timeout)
