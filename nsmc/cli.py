@@ -193,6 +193,8 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     if args.write_experiment:
         write_file(path, lambda tmp: tmp.write_text(text))
         print(f"experiment written to {path}")
+    # the run's folder is the robot's experiment's, whatever the written file is called
+    doc = {**doc, "output": {**doc.get("output", {}), "folder": str(Path("results") / doc["name"])}}
     for entry in doc["controllers"]:
         gains = ", ".join(f"{k} = {v}" for k, v in entry.items() if k not in ("name", "label"))
         print(f"  {entry['label']} gains: {gains}")

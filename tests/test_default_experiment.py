@@ -461,3 +461,11 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
 
     assert final_size(0.95 * bound) < 1e-3
     assert final_size(1.05 * bound) > 1e3
+
+
+def test_the_results_folder_is_named_after_the_robot_whatever_the_written_file_is_called(tmp_path):
+    cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "planar2", "--no-plots", "--no-html", "--quiet"]
+    done = subprocess.run([*cmd, "--write-experiment", "mine.toml"], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    name = tomllib.loads((tmp_path / "mine.toml").read_text())["name"]
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == [name]

@@ -45,7 +45,8 @@ def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 700
                 out(f"warning: {warning}")
             for label, colour, trail in scene.legend():
                 out(f"  {label}: {'ghost ' + colour if colour else 'robot in its own colours'}, trail {trail}")
-            out(f"replaying {len(tracks)} run(s) at {rate:g}x real time, looping; Ctrl-C to stop")
+            how = "looping; Ctrl-C to stop" if loops == 0 else f"{loops} time{'s' if loops > 1 else ''}; Ctrl-C stops it sooner"
+            out(f"replaying {len(tracks)} run(s) at {rate:g}x real time, {how}")
             replay_live(scene, rate, loops)
     except KeyboardInterrupt:
         pass
