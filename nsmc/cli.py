@@ -17,6 +17,8 @@ from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
+#: what `nsmc compare` runs with no file: the paper's run beside computed torque
+DEFAULT_COMPARISON = "paper_vs_computed_torque"
 
 
 class Progress:
@@ -117,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise NsmcError(f"{args.experiment}: give an experiment file or --robot, not both")
         path, doc, text = _default_experiment(args)  # the loading flags are in its [robot]
     else:
-        path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
+        path = find_experiment(args.experiment or (DEFAULT_COMPARISON if args.command == "compare" else DEFAULT_EXPERIMENT))
         doc, text = read_toml(path)
         if args.scenario:  # a preset under the file's own [scenario] keys
             doc = with_scenario_preset(doc, args.scenario)
@@ -185,9 +187,10 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.experiment.default_experiment import build_doc, to_toml
     from nsmc.results.output import write_file
 
+    every = args.command == "compare"  # compare: every built-in law, gains from the model
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
     notes: list[str] = []
-    doc = build_doc(args.robot, notes=notes, scenario=args.scenario, **_loading_options(args))
+    doc = build_doc(args.robot, notes=notes, scenario=args.scenario, every_law=every, **_loading_options(args))
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
@@ -760,15 +763,24 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
-    for name, text in (
-        ("run", "run an experiment file (default: the paper's Theorem 1 run)"),
-        ("compare", "run every controller of an experiment on the same plant: one table, overlay figures"),
+    for name, text, default_file, robot_help in (
+        (
+            "run",
+            "run an experiment file (default: the paper's Theorem 1 run)",
+            DEFAULT_EXPERIMENT,
+            "no file: the default experiment for this robot (a name or a URDF path), the NSMC and CT, gains from the model",
+        ),
+        (
+            "compare",
+            "run every controller of an experiment on the same plant: one table, overlay figures"
+            " (default: the paper's run against computed torque)",
+            DEFAULT_COMPARISON,
+            "no file: every built-in law on this robot's default experiment (a name or a URDF path), gains from the model",
+        ),
     ):
         p = sub.add_parser(name, help=text)
         p.add_argument(
-            "experiment",
-            nargs="?" if name == "run" else None,
-            help="experiment TOML path, or a shipped experiment's name (run's default: paper_theorem1)",
+            "experiment", nargs="?", help=f"experiment TOML path, or a shipped experiment's name (default: {default_file})"
         )
         p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
@@ -781,9 +793,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")
         p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
         p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
-        p.add_argument(
-            "--robot", help="no file: the default experiment for this robot (a name or a URDF path), gains from the model"
-        )
+        p.add_argument("--robot", help=robot_help)
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.add_argument(
             "--scenario",

@@ -3,6 +3,7 @@ stderr, exit 2, no traceback)."""
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import re
@@ -464,3 +465,32 @@ def test_run_refuses_with_the_first_problem_and_points_at_check(tmp_path):
     experiment.write_text(EXPERIMENT.read_text().replace('name = "planar2"', f'name = "{DATA / "bad_negative_mass.urdf"}"', 1))
     line = assert_one_line_error(nsmc("run", experiment, cwd=tmp_path), "link 'link1' has mass -7.19")
     assert line.endswith(f"(nsmc check {DATA / 'bad_negative_mass.urdf'} lists every problem)")
+
+
+def test_compare_robot_runs_every_built_in_law_on_its_default_experiment(tmp_path):
+    from nsmc.control.registry import controller_names
+
+    done = subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", "compare", "--robot", "ur5", "--no-plots", "--no-html", "--quiet", "--out", "out"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "out" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(controller_names()) >= 7
+    assert {r["run"] for r in rows} >= {"NSMC", "CT", "slotine_li", "pd_gravity", "sliding_mode"}
+    assert all(r["status"] in ("ok", "saturated", "chattering") for r in rows), [(r["run"], r["status"]) for r in rows]
+
+
+def test_compare_without_a_file_is_the_papers_run_against_computed_torque(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", "compare", "--no-plots", "--no-html", "--quiet", "--out", "out"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "out" / "metrics.csv") as f:
+        assert [r["run"] for r in csv.DictReader(f)] == ["NSMC (Theorem 1)", "computed torque (exact)"]

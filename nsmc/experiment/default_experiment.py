@@ -196,15 +196,22 @@ LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 
 
 def build_doc(
-    robot_name: str, duration: float = DURATION, notes: list[str] | None = None, scenario: str | None = None, **keys: Any
+    robot_name: str,
+    duration: float = DURATION,
+    notes: list[str] | None = None,
+    scenario: str | None = None,
+    every_law: bool = False,
+    **keys: Any,
 ) -> dict:
     """The whole experiment document for ``robot_name`` (a name or a robot file's path), gains
-    resolved (to 6 significant digits, so that the written file runs exactly what was run).
+    resolved (to 6 significant digits, so that the written file runs exactly what was run): the
+    NSMC and computed torque, or with ``every_law`` every registered law (``nsmc compare --robot``).
 
     ``keys``: ``[robot]`` keys (lock, ee_frame, chain, balance_inertia, package_dirs as absolute
     entries, max_bodies, xacro_args, inertia_from_geometry, ...), used to load it and written into
     the document. ``notes``, when given, receives the gain rule's warnings (``auto_gains.rule_warnings``)."""
     from nsmc.control.auto_gains import resolve, rule_warnings
+    from nsmc.control.registry import controller_names
     from nsmc.experiment.experiment import parse_experiment
     from nsmc.robots.formats import load_keywords, robot_file_stem
     from nsmc.robots.robot import load_robot
@@ -218,7 +225,7 @@ def build_doc(
     if "chain" in keys:
         stem += "_" + keys["chain"].partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
     doc = {
-        "name": f"{stem}_default",
+        "name": f"{stem}_{'compare' if every_law else 'default'}",
         "description": f"{robot.name}: the default experiment (nsmc run --robot), gains from the model",
         "robot": robot_table,
         "reference": reference_spec(robot, duration),
@@ -238,7 +245,7 @@ def build_doc(
             "label": label,
             **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay)),
         }
-        for name, label in LAWS
+        for name, label in (every_laws(controller_names()) if every_law else LAWS)
     ]
     if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
         ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
@@ -258,6 +265,12 @@ def probe_law_gains(doc: dict, name: str, n: int) -> dict | None:
         return None
     law = controller_class(name)(**{k: v for k, v in entry.items() if k not in ("name", "label")})
     return law.resolve_gains(law.params, n)
+
+
+def every_laws(names: list[str]) -> list[tuple[str, str]]:
+    """(name, label) of every law: LAWS' labels first, the rest by their registered names."""
+    labels = dict(LAWS)
+    return [(name, labels[name]) for name in labels if name in names] + [(n, n) for n in names if n not in labels]
 
 
 def _rounded(gains: dict) -> dict:
