@@ -35,7 +35,7 @@ _EXPORTS = {
     "Sensing": "nsmc.sim.scenario",
     "SimOptions": "nsmc.sim.simulator",
     "available_robots": "nsmc.robots.robot",
-    "circle": "nsmc.sim.reference",
+    "circle": "nsmc.sim.reference_cache",
     "compute_metrics": "nsmc.results.metrics",
     "connect_driver": "nsmc.experiment.drive_experiment",
     "controller_names": "nsmc.control.registry",
@@ -51,6 +51,9 @@ _EXPORTS = {
     "simulate": "nsmc.sim.simulator",
     "write_results": "nsmc.experiment.results_folder",
 }
+
+#: public name -> the defining module's name for it (nsmc.circle is the cached circle)
+_RENAMED = {"circle": "cached_circle"}
 
 __all__ = [
     "__version__",
@@ -93,7 +96,7 @@ def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'nsmc' has no attribute '{name}'")
-    value = getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
     globals()[name] = value  # the next look-up is a plain attribute
     return value
 
@@ -112,6 +115,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.results.metrics import MetricOptions, compute_metrics
     from nsmc.results.result import Result
     from nsmc.robots.robot import Robot, available_robots, load_robot
-    from nsmc.sim.reference import Reference, circle, multisine, quintic
+    from nsmc.sim.reference import Reference, multisine, quintic
+    from nsmc.sim.reference_cache import cached_circle as circle
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate

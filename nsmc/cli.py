@@ -114,6 +114,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.results.output import ensure_free
     from nsmc.sim.scenario import with_scenario_preset
 
+    args.started = time.perf_counter()  # the wall time printed at the end is what the user waited for
     if getattr(args, "robot", None):
         if args.experiment:
             raise NsmcError(f"{args.experiment}: give an experiment file or --robot, not both")
@@ -167,6 +168,12 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
     wall = time.perf_counter() - wall
     interrupted = _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
+    t_start = experiment.metric_options.t_start
+    if any(run.metrics and run.metrics["window"][0] < t_start - 1e-9 for run in runs):
+        print(
+            f"  note: the metrics are over the whole run: it ends before the window's start, [metrics] t_start ="
+            f" {t_start:g} s (set t_start below the run's length to measure the end of the run only)"
+        )
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
@@ -178,7 +185,11 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
             f"nsmc: interrupted while writing; every finished run is saved in {folder} (figures may be missing)", file=sys.stderr
         )
         return 130
-    print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
+    total = time.perf_counter() - getattr(args, "started", time.perf_counter() - wall)
+    print(
+        f"\nwall time {total:.2f} s ({wall:.2f} s for the reference, simulation and metrics; the rest building the"
+        f" experiment and writing the folder, figures and replay.html); results in {folder}"
+    )
     return 0
 
 

@@ -494,3 +494,21 @@ def test_compare_without_a_file_is_the_papers_run_against_computed_torque(tmp_pa
     assert done.returncode == 0, done.stderr
     with open(tmp_path / "out" / "metrics.csv") as f:
         assert [r["run"] for r in csv.DictReader(f)] == ["NSMC (Theorem 1)", "computed torque (exact)"]
+
+
+def test_a_run_shorter_than_the_metrics_window_says_its_metrics_cover_the_whole_run(tmp_path):
+    text = (
+        (Path(__file__).resolve().parents[1] / "experiments" / "paper_computed_torque.toml")
+        .read_text()
+        .replace("duration = 12.0", "duration = 2.0")
+    )
+    (tmp_path / "short.toml").write_text(text)
+    done = subprocess.run(
+        [sys.executable, "-m", "nsmc.cli", "run", "short.toml", "--no-plots", "--no-html", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "the metrics are over the whole run" in done.stdout and "t_start = 3 s" in done.stdout
+    assert re.search(r"wall time \d+\.\d+ s \(\d+\.\d+ s for the reference, simulation and metrics", done.stdout)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -44,7 +45,8 @@ def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
 
 
 def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference:
-    """``reference.circle``, from the cache when this very circle was solved before."""
+    """``reference.circle``, from the cache when this very circle was solved before (``nsmc.circle``
+    is this function: the library and the command line share one cache)."""
     folder = cache_dir() / "references"
     path = folder / f"{circle_key(robot, duration, dt, args)}.npz"
     try:
@@ -54,6 +56,13 @@ def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference
         return ref
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         pass  # not there yet, or unreadable: solve it again and rewrite it
+    # the only long silent wait of a first run (seconds to a minute on a 7-joint arm): say it
+    print(
+        f"nsmc: solving the circle's inverse kinematics for {robot.name} ({round(duration / dt) + 1} samples;"
+        " cached for later runs)",
+        file=sys.stderr,
+        flush=True,
+    )
     ref = circle(robot, duration=duration, dt=dt, **args)
     _store(folder, path, ref)
     return ref
