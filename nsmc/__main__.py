@@ -2,6 +2,6 @@
 
 import sys
 
-from nsmc.cli import main
+from nsmc.command import run
 
-sys.exit(main())
+sys.exit(run())

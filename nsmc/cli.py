@@ -919,8 +919,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        # inside the try: building the parser imports modules, and a Ctrl-C may land there
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except NsmcError as exc:
         print(f"nsmc: error: {exc}", file=sys.stderr)

@@ -726,8 +726,22 @@ def test_ctrl_c_in_the_first_second_of_run_exits_130_and_writes_nothing(delay, t
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
 
 
+#: what the ``nsmc`` console script does, announcing "ready" once its entry point is imported
+#: and before the command line is: a Ctrl-C sent on "ready" lands in the import of nsmc's
+#: modules or in the command's first steps
+BEFORE_IMPORT = "import sys\nfrom nsmc.command import run\nprint('ready', file=sys.stderr, flush=True)\nsys.exit(run())\n"
+
+
 def test_ctrl_c_while_the_package_is_imported_exits_130(tmp_path):
-    code, out, err = sigint_after(nsmc_process("check", PLANAR2, cwd=tmp_path), 0.15)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", BEFORE_IMPORT, "check", str(PLANAR2)],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr.readline().strip() == "ready"  # not before: Python's own start-up cannot be interrupted cleanly
+    code, out, err = sigint_after(proc, 0.0)
     assert code == 130 and "Traceback" not in err, (code, err)
 
 

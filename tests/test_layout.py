@@ -35,10 +35,11 @@ def module_name(path: Path, root: Path) -> str:
 
 
 def rank(module: str) -> int:
-    """``nsmc.sim.plant`` -> the rank of ``sim``; the package root re-exports and ``python -m
-    nsmc`` runs the command line, so both sit on top."""
+    """``nsmc.sim.plant`` -> the rank of ``sim``; the package root re-exports, and ``python -m
+    nsmc`` and the console script's entry point (``nsmc.command``) run the command line, so they
+    sit on top."""
     parts = module.split(".")
-    return WINGS.index(parts[1]) if len(parts) > 1 and parts[1] != "__main__" else len(WINGS)
+    return WINGS.index(parts[1]) if len(parts) > 1 and parts[1] not in ("__main__", "command") else len(WINGS)
 
 
 def is_law(module: str) -> bool:
