@@ -209,6 +209,10 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
         from nsmc.robots.mass_properties import add_inertia_from_geometry
 
         masses, sources, more = add_inertia_from_geometry(root, source, dirs, options.density, options.total_mass)
+        if not masses and not any(_has_mass(link) for link in root.findall("link")):
+            why = f": {more[0].removeprefix(f'{source}: ')}" if more else " (no link has geometry)"
+            extra = f" (and {len(more) - 1} more)" if len(more) > 1 else ""
+            raise BadRobotFile(f"{source}: --inertia-from-geometry: no link's geometry gives it a mass{why}{extra}")
         prepared.computed_masses, prepared.computed_from = masses, sources
         prepared.warnings += more
     prepared.urdf = write_derived(source, ET.tostring(root, encoding="unicode"))
@@ -319,3 +323,12 @@ def _has_xacro_markup(head: bytes, path: Path) -> bool:
         return True
     text = _COMMENT.sub(b"", head)  # expanded files keep the macros they came from in comments
     return b"<xacro:" in text or b"${" in text or b"$(" in text
+
+
+def _has_mass(link: ET.Element) -> bool:
+    """Whether a URDF link declares a positive mass of its own."""
+    mass = link.find("inertial/mass")
+    try:
+        return mass is not None and float(mass.get("value", "0")) > 0
+    except ValueError:
+        return False

@@ -20,6 +20,7 @@ in proportion to their volumes. Meshes are read only where the mesh rule allows
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -85,10 +86,13 @@ def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0), mode: str =
     """
     import coal  # Pinocchio's collision library, installed with the pin wheel
 
+    _check_stl(Path(path))
     try:
         model = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"cannot be read ({' '.join(str(exc).split())[:120]})") from None
+    if model.num_vertices and not np.all(np.isfinite(np.asarray(model.vertices()))):
+        raise ValueError("has a vertex that is not a finite number")  # before coal's hull and integrals crash on it
     triangles = np.array([[t[0], t[1], t[2]] for t in (model.tri_indices(i) for i in range(model.num_tris))], dtype=np.int64)
     if mode == "exact" or (mode == "auto" and watertight(triangles)):
         volume = float(model.computeVolume())
@@ -110,6 +114,28 @@ def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0), mode: str =
         raise ValueError("has no volume (its points lie in a plane)")
     centre = np.asarray(hull.computeCOM(), dtype=float)
     return Solid(volume, centre, np.asarray(hull.computeMomentofInertiaRelatedToCOM(), dtype=float), "mesh hull")
+
+
+def _check_stl(path: Path) -> None:
+    """An STL file's own consistency, before coal reads it: a binary one holds the faces its
+    header claims, and every coordinate is a finite number (coal's hull and its eigen solver
+    are not made for NaN: they crashed on it, after printing to the process's stderr)."""
+    if path.suffix.lower() != ".stl":
+        return
+    data = path.read_bytes()
+    if len(data) >= 84 and not data[:5].lower() == b"solid":
+        faces = int.from_bytes(data[80:84], "little")
+        if len(data) < 84 + 50 * faces:  # longer is tolerated: some exporters pad
+            raise ValueError(f"is a binary STL whose header claims {faces} faces, but the file holds {(len(data) - 84) // 50}")
+        rows = np.frombuffer(data, dtype=np.dtype([("f", "<f4", 12), ("a", "<u2")]), count=faces, offset=84)["f"]
+    else:
+        numbers = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data)
+        try:
+            rows = np.array(numbers, dtype=float)
+        except ValueError:
+            raise ValueError("is an ASCII STL with a vertex that is not three numbers") from None
+    if not np.all(np.isfinite(rows)):
+        raise ValueError("has a vertex that is not a finite number")
 
 
 def watertight(triangles: np.ndarray) -> bool:

@@ -71,7 +71,10 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
             deeper than MAX_INCLUDE_DEPTH.
     """
     root = _parse(source, source)
-    _inline_into(root, source, source.parent, read_roots, depth=0, chain=(source.resolve(),))
+    try:
+        _inline_into(root, source, source.parent, read_roots, depth=0, chain=(source.resolve(),))
+    except RecursionError:  # elements nested thousands deep (a body chain no arm has)
+        raise BadRobotFile(f"{source}: elements nest too deep to read (bodies inside bodies thousands of levels down)") from None
     _merge_sections(root)
     for worldbody in root.findall("worldbody")[:1]:
         bodies = worldbody.findall("body")
@@ -228,7 +231,8 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
                     parts.append(solid)
             for old in body.findall("inertial"):
                 body.remove(old)
-            if not parts:
+            if not parts:  # massless as MuJoCo computes it: said so, not Pinocchio's 1 kg per mesh geom
+                body.insert(0, ET.Element("inertial", pos="0 0 0", mass="0", diaginertia="0 0 0"))
                 continue
             mass = sum(density * s.volume for density, s in parts)
             scaled = [Solid(d * s.volume, s.centre, d * s.inertia, s.how) for d, s in parts]

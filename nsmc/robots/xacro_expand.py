@@ -1,4 +1,7 @@
-"""xacro files expanded in process, with the PyPI ``xacro`` and no ROS install.
+"""xacro files expanded with the PyPI ``xacro`` and no ROS install, in a Python process of
+nsmc's own held to a CPU-time and a memory limit (xacro evaluates the file's ``${...}``
+expressions, which may loop or allocate without end: ``expand_xacro``; the work itself is
+``expand_here``).
 
 xacro resolves ``$(find PKG)`` through ``ament_index_python`` (not on PyPI), reads the
 environment for ``$(env)``/``$(optenv)``, and opens every include and ``load_yaml`` file it is
@@ -20,7 +23,10 @@ from __future__ import annotations
 import builtins
 import contextlib
 import io
+import json
 import os
+import signal
+import subprocess
 import sys
 import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -60,6 +66,12 @@ def parse_xacro_args(items: Iterable[str] | Mapping[str, str], where: str = "--x
     return out
 
 
+#: what one expansion may take, in a process of its own: xacro evaluates the file's Python
+#: expressions (``${...}``), which may loop or allocate without end
+XACRO_CPU_SECONDS = 10  # a large robot expands in a second or two
+XACRO_MEMORY_BYTES = 2 * 2**30
+
+
 def expand_xacro(
     path: Path,
     *,
@@ -68,7 +80,79 @@ def expand_xacro(
     packages: PackageDirs,
     read_roots: Sequence[Path],
 ) -> Expansion:
-    """Expand the xacro file ``path`` to URDF text.
+    """Expand the xacro file ``path`` to URDF text, in a child process held to XACRO_CPU_SECONDS
+    of CPU and XACRO_MEMORY_BYTES of memory (``expand_here`` does the work there).
+
+    Raises:
+        BadRobotFile: as ``expand_here``; or the expansion ran out of its time or memory.
+    """
+    path = Path(path).resolve()
+    request = {
+        "path": str(path),
+        "args": dict(args or {}),
+        "env": list(env),
+        "roots": [str(r) for r in packages if r not in packages.named.values()],
+        "named": {name: str(folder) for name, folder in packages.named.items()},
+        "read_roots": [str(r) for r in read_roots],
+    }
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "nsmc.robots.xacro_expand"],
+            input=json.dumps(request),
+            capture_output=True,
+            text=True,
+            timeout=4 * XACRO_CPU_SECONDS,  # wall time: a loaded machine gives the child less than a core
+        )
+    except subprocess.TimeoutExpired:
+        raise BadRobotFile(f"{path}: xacro: the expansion did not end in {4 * XACRO_CPU_SECONDS} s; refused") from None
+    try:
+        reply = json.loads(done.stdout.splitlines()[-1])
+    except (IndexError, ValueError):
+        if done.returncode in (-signal.SIGXCPU, -signal.SIGKILL):
+            raise BadRobotFile(
+                f"{path}: xacro: the expansion took more than {XACRO_CPU_SECONDS} s of CPU (an expression that does not end?)"
+            ) from None
+        said = " ".join(done.stderr.split())[-300:] or f"exit status {done.returncode}"
+        raise BadRobotFile(f"{path}: xacro: the expansion failed ({said})") from None
+    if "refused" in reply:
+        raise BadRobotFile(reply["refused"])
+    return Expansion(reply["text"], tuple(reply["warnings"]), tuple(Path(p) for p in reply["read"]))
+
+
+def _child() -> None:
+    """``python -m nsmc.robots.xacro_expand``: one expansion, the request on stdin (JSON), the
+    reply as the last line of stdout, under the limits set here first."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_CPU, (XACRO_CPU_SECONDS, XACRO_CPU_SECONDS + 5))
+    resource.setrlimit(resource.RLIMIT_AS, (XACRO_MEMORY_BYTES, XACRO_MEMORY_BYTES))
+    request = json.loads(sys.stdin.read())
+    path = Path(request["path"])
+    try:
+        expansion = expand_here(
+            path,
+            args=request["args"],
+            env=request["env"],
+            packages=PackageDirs([Path(r) for r in request["roots"]], {k: Path(v) for k, v in request["named"].items()}),
+            read_roots=[Path(r) for r in request["read_roots"]],
+        )
+        reply = {"text": expansion.text, "warnings": list(expansion.warnings), "read": [str(p) for p in expansion.read]}
+    except BadRobotFile as exc:
+        reply = {"refused": str(exc)}
+    except MemoryError:
+        reply = {"refused": f"{path}: xacro: the expansion needs more than {XACRO_MEMORY_BYTES / 2**30:g} GiB of memory; refused"}
+    print(json.dumps(reply))
+
+
+def expand_here(
+    path: Path,
+    *,
+    args: Mapping[str, str] | None = None,
+    env: Iterable[str] = (),
+    packages: PackageDirs,
+    read_roots: Sequence[Path],
+) -> Expansion:
+    """Expand the xacro file ``path`` to URDF text in this process.
 
     Args:
         args: xacro arguments (``NAME:=VALUE`` on xacro's command line).
@@ -199,3 +283,7 @@ def _patched_items(table: dict, values: Mapping[str, object]) -> Iterator[None]:
         for key in values:
             table.pop(key, None)
         table.update(saved)
+
+
+if __name__ == "__main__":
+    _child()
