@@ -616,7 +616,7 @@ def test_view_refuses_a_broken_meta_json(content, fragment, tmp_path):
     ("edit", "fragment"),
     [
         ("offset = 0.1", ("q = [nan, 0.0]", "key 'q' in [initial] is NaN")),
-        ("offset = 0.1", ("offset = 0.1\nv = [inf, 0.0]", "key 'v' in [initial] is inf; give a finite number")),
+        ("offset = 0.1", ("offset = 0.1\nv = [inf, 0.0]", "key 'v' in [initial] must be finite, got inf")),
         ("offset = 0.1", ("offset = nan", "key 'offset' in [initial] is NaN")),
         ("offset = 0.1", ('q = ["a", 0.0]', "[initial] q must be a number or a list of 2 numbers")),
         ("offset = 0.1", ("offset = [[0.1], [0.2]]", "[initial] offset needs 1 or 2 values")),

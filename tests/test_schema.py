@@ -132,12 +132,12 @@ def test_infinity_is_refused_unless_the_key_means_no_limit_by_it(table, key):
     cls = TABLES[table]
     scalar = float in toml_types(table_keys(cls)[key])
     check = lambda value: check_table({key: value if scalar else [value]}, cls, where, PATH)  # noqa: E731
-    with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} is -inf; give a finite number"):
+    with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} must be finite, got -inf"):
         check(float("-inf"))
     if may_be_infinite(cls, key):
         check(float("inf"))  # "no limit" / "never": accepted
     else:
-        with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} is inf; give a finite number"):
+        with pytest.raises(BadExperimentFile, match=rf"key '{key}' in {re.escape(where)} must be finite, got inf"):
             check(float("inf"))
 
 

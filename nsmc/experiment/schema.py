@@ -300,7 +300,7 @@ def check_finite(value: Any, key: str, where: str, path: Path, infinite_ok: bool
         if isinstance(x, float) and x != x:
             raise BadExperimentFile(f"{path}: key '{key}' in {where} is NaN; give a number")
         if isinstance(x, float) and x in (float("inf"), float("-inf")) and not (infinite_ok and x > 0):
-            raise BadExperimentFile(f"{path}: key '{key}' in {where} is {x}; give a finite number")
+            raise BadExperimentFile(f"{path}: key '{key}' in {where} must be finite, got {x}")
 
 
 def check_experiment_table(table: Mapping, name: str, path: Path) -> None:

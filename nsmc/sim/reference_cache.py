@@ -57,12 +57,14 @@ def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         pass  # not there yet, or unreadable: solve it again and rewrite it
     # the only long silent wait of a first run (seconds to a minute on a 7-joint arm): say it
-    print(
-        f"nsmc: solving the circle's inverse kinematics for {robot.name} ({round(duration / dt) + 1} samples;"
-        " cached for later runs)",
-        file=sys.stderr,
-        flush=True,
-    )
+    # to a person at a terminal (a script's stderr keeps its one-line errors)
+    if sys.stderr.isatty():
+        print(
+            f"nsmc: solving the circle's inverse kinematics for {robot.name} ({round(duration / dt) + 1} samples;"
+            " cached for later runs)",
+            file=sys.stderr,
+            flush=True,
+        )
     ref = circle(robot, duration=duration, dt=dt, **args)
     _store(folder, path, ref)
     return ref
