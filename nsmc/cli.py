@@ -17,6 +17,8 @@ from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
+#: what `nsmc compare` runs with no file: the paper's run beside computed torque
+DEFAULT_COMPARISON = "paper_vs_computed_torque"
 
 
 class Progress:
@@ -112,12 +114,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from nsmc.results.output import ensure_free
     from nsmc.sim.scenario import with_scenario_preset
 
+    args.started = time.perf_counter()  # the wall time printed at the end is what the user waited for
     if getattr(args, "robot", None):
         if args.experiment:
             raise NsmcError(f"{args.experiment}: give an experiment file or --robot, not both")
         path, doc, text = _default_experiment(args)  # the loading flags are in its [robot]
     else:
-        path = find_experiment(args.experiment or DEFAULT_EXPERIMENT)
+        path = find_experiment(args.experiment or (DEFAULT_COMPARISON if args.command == "compare" else DEFAULT_EXPERIMENT))
         doc, text = read_toml(path)
         if args.scenario:  # a preset under the file's own [scenario] keys
             doc = with_scenario_preset(doc, args.scenario)
@@ -165,6 +168,12 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
     wall = time.perf_counter() - wall
     interrupted = _write_results(folder, runs, experiment, args)
     print(table.plain(runs))
+    t_start = experiment.metric_options.t_start
+    if any(run.metrics and run.metrics["window"][0] < t_start - 1e-9 for run in runs):
+        print(
+            f"  note: the metrics are over the whole run: it ends before the window's start, [metrics] t_start ="
+            f" {t_start:g} s (set t_start below the run's length to measure the end of the run only)"
+        )
     for run in runs:
         if run.error:
             print(f"  {run.label}: {run.error}")
@@ -176,7 +185,11 @@ def _run_claimed(experiment, cases, folder: Path, args: argparse.Namespace) -> i
             f"nsmc: interrupted while writing; every finished run is saved in {folder} (figures may be missing)", file=sys.stderr
         )
         return 130
-    print(f"\nwall time {wall:.2f} s (reference, simulation and metrics); results in {folder}")
+    total = time.perf_counter() - getattr(args, "started", time.perf_counter() - wall)
+    print(
+        f"\nwall time {total:.2f} s ({wall:.2f} s for the reference, simulation and metrics; the rest building the"
+        f" experiment and writing the folder, figures and replay.html); results in {folder}"
+    )
     return 0
 
 
@@ -185,14 +198,17 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     from nsmc.experiment.default_experiment import build_doc, to_toml
     from nsmc.results.output import write_file
 
+    every = args.command == "compare"  # compare: every built-in law, gains from the model
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
     notes: list[str] = []
-    doc = build_doc(args.robot, notes=notes, scenario=args.scenario, **_loading_options(args))
+    doc = build_doc(args.robot, notes=notes, scenario=args.scenario, every_law=every, **_loading_options(args))
     text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
     if args.write_experiment:
         write_file(path, lambda tmp: tmp.write_text(text))
         print(f"experiment written to {path}")
+    # the run's folder is the robot's experiment's, whatever the written file is called
+    doc = {**doc, "output": {**doc.get("output", {}), "folder": str(Path("results") / doc["name"])}}
     for entry in doc["controllers"]:
         gains = ", ".join(f"{k} = {v}" for k, v in entry.items() if k not in ("name", "label"))
         print(f"  {entry['label']} gains: {gains}")
@@ -758,15 +774,24 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_file_arguments(p)
     p.set_defaults(func=cmd_check)
 
-    for name, text in (
-        ("run", "run an experiment file (default: the paper's Theorem 1 run)"),
-        ("compare", "run every controller of an experiment on the same plant: one table, overlay figures"),
+    for name, text, default_file, robot_help in (
+        (
+            "run",
+            "run an experiment file (default: the paper's Theorem 1 run)",
+            DEFAULT_EXPERIMENT,
+            "no file: the default experiment for this robot (a name or a URDF path), the NSMC and CT, gains from the model",
+        ),
+        (
+            "compare",
+            "run every controller of an experiment on the same plant: one table, overlay figures"
+            " (default: the paper's run against computed torque)",
+            DEFAULT_COMPARISON,
+            "no file: every built-in law on this robot's default experiment (a name or a URDF path), gains from the model",
+        ),
     ):
         p = sub.add_parser(name, help=text)
         p.add_argument(
-            "experiment",
-            nargs="?" if name == "run" else None,
-            help="experiment TOML path, or a shipped experiment's name (run's default: paper_theorem1)",
+            "experiment", nargs="?", help=f"experiment TOML path, or a shipped experiment's name (default: {default_file})"
         )
         p.add_argument("--out", help="results folder (default: the file's [output] folder or results/<name>)")
         p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
@@ -779,9 +804,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-html", action="store_true", help="skip replay.html (the run as a self-contained 3D animation)")
         p.add_argument("--view", action="store_true", help="show the run in a live browser viewer as it is simulated")
         p.add_argument("--rate", type=float, default=1.0, help="with --view: at most this many times real time (default 1)")
-        p.add_argument(
-            "--robot", help="no file: the default experiment for this robot (a name or a URDF path), gains from the model"
-        )
+        p.add_argument("--robot", help=robot_help)
         p.add_argument("--write-experiment", metavar="FILE", help="with --robot: save the experiment it builds (TOML)")
         p.add_argument(
             "--scenario",
@@ -896,8 +919,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        # inside the try: building the parser imports modules, and a Ctrl-C may land there
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except NsmcError as exc:
         print(f"nsmc: error: {exc}", file=sys.stderr)

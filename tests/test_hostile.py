@@ -615,9 +615,9 @@ def test_view_refuses_a_broken_meta_json(content, fragment, tmp_path):
 @pytest.mark.parametrize(
     ("edit", "fragment"),
     [
-        ("offset = 0.1", ("q = [nan, 0.0]", "[initial] q", "not finite")),
-        ("offset = 0.1", ("offset = 0.1\nv = [inf, 0.0]", "[initial] v", "not finite")),
-        ("offset = 0.1", ("offset = nan", "[initial] q", "not finite")),
+        ("offset = 0.1", ("q = [nan, 0.0]", "key 'q' in [initial] is NaN")),
+        ("offset = 0.1", ("offset = 0.1\nv = [inf, 0.0]", "key 'v' in [initial] must be finite, got inf")),
+        ("offset = 0.1", ("offset = nan", "key 'offset' in [initial] is NaN")),
         ("offset = 0.1", ('q = ["a", 0.0]', "[initial] q must be a number or a list of 2 numbers")),
         ("offset = 0.1", ("offset = [[0.1], [0.2]]", "[initial] offset needs 1 or 2 values")),
     ],
@@ -726,8 +726,22 @@ def test_ctrl_c_in_the_first_second_of_run_exits_130_and_writes_nothing(delay, t
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
 
 
+#: what the ``nsmc`` console script does, announcing "ready" once its entry point is imported
+#: and before the command line is: a Ctrl-C sent on "ready" lands in the import of nsmc's
+#: modules or in the command's first steps
+BEFORE_IMPORT = "import sys\nfrom nsmc.command import run\nprint('ready', file=sys.stderr, flush=True)\nsys.exit(run())\n"
+
+
 def test_ctrl_c_while_the_package_is_imported_exits_130(tmp_path):
-    code, out, err = sigint_after(nsmc_process("check", PLANAR2, cwd=tmp_path), 0.15)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", BEFORE_IMPORT, "check", str(PLANAR2)],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr.readline().strip() == "ready"  # not before: Python's own start-up cannot be interrupted cleanly
+    code, out, err = sigint_after(proc, 0.0)
     assert code == 130 and "Traceback" not in err, (code, err)
 
 
