@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import gc
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -189,22 +190,50 @@ def run_batch(
                 gc.collect()  # what the runs left in cycles (a user law may make some)
             return outcome
 
-        with _cyclic_gc_paused(), ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool:
+        interrupted = threading.Event()
+        with (
+            _cyclic_gc_paused(),
+            ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool,
+            _ctrl_c_sets(interrupted),
+        ):
             futures: dict[Future, int] = {pool.submit(one_then_collect, item): i for i, item in enumerate(items)}
             pending = set(futures)
             try:
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                while pending and not interrupted.is_set():
+                    finished, pending = wait(pending, timeout=WAIT_SLICE, return_when=FIRST_COMPLETED)
                     for future in sorted(finished, key=futures.__getitem__):
                         i = futures[future]
                         outcome = outcomes[i] = future.result()
                         if done is not None:
                             done(i, outcome)
+                if interrupted.is_set():
+                    raise KeyboardInterrupt
             except BaseException:
                 for future in pending:
                     future.cancel()
                 raise
     return [o for o in outcomes if o is not None]
+
+
+#: how long the batch's thread waits for a run before it looks at Ctrl-C again [s]
+WAIT_SLICE = 0.1
+
+
+@contextlib.contextmanager
+def _ctrl_c_sets(flag: threading.Event) -> Iterator[None]:
+    """Ctrl-C sets ``flag`` instead of raising while the block waits on the pool's futures: a
+    KeyboardInterrupt raised inside ``concurrent.futures.wait`` while it holds some futures'
+    locks left them held, and every worker then blocked in ``set_result`` (a sweep hung on
+    Ctrl-C, found under load). The loop raises KeyboardInterrupt itself, at a safe point.
+    Off the main thread (where no signal arrives) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: flag.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _run_one(item: Item, *, keep_arrays: bool, engine: str | None) -> RunOutcome:
