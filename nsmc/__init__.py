@@ -53,7 +53,7 @@ _EXPORTS = {
 }
 
 #: public name -> the defining module's name for it (nsmc.circle is the cached circle)
-_RENAMED = {"circle": "cached_circle"}
+_RENAMED = {"circle": "cached"}
 
 __all__ = [
     "__version__",
@@ -116,6 +116,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.results.result import Result
     from nsmc.robots.robot import Robot, available_robots, load_robot
     from nsmc.sim.reference import Reference, multisine, quintic
-    from nsmc.sim.reference_cache import cached_circle as circle
+    from nsmc.sim.reference_cache import cached as circle
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate

@@ -44,9 +44,21 @@ def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
     return key(parts, 32)
 
 
+def cached(
+    robot: Robot, centre, radius: float, period: float, duration: float, dt: float, plane="xy", posture=None
+) -> Reference:
+    """``nsmc.circle``: ``reference.circle`` with its very arguments, through the cache the
+    command line uses (a circle solved once is read back, not solved again)."""
+    given = {"centre": centre, "radius": radius, "period": period}
+    if not (isinstance(plane, str) and plane == "xy"):
+        given["plane"] = plane
+    if posture is not None:
+        given["posture"] = posture
+    return cached_circle(robot, duration, dt, **given)
+
+
 def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference:
-    """``reference.circle``, from the cache when this very circle was solved before (``nsmc.circle``
-    is this function: the library and the command line share one cache)."""
+    """``reference.circle``, from the cache when this very circle was solved before."""
     folder = cache_dir() / "references"
     path = folder / f"{circle_key(robot, duration, dt, args)}.npz"
     try:
