@@ -152,7 +152,7 @@ nsmc run mine.toml --quiet --no-plots --no-html --out results/mine >mine.txt || 
 
 step "nsmc run --robot ur5: a robot without a file, gains from the model"
 nsmc run --robot ur5 --quiet --no-plots --no-html --write-experiment ur5.toml >robot.txt || { cat robot.txt; fail "nsmc run --robot ur5"; }
-[ -s results/ur5/metrics.csv ] && [ -s ur5.toml ] || fail "nsmc run --robot ur5 wrote no table or no experiment file"
+[ -s results/ur5_default/metrics.csv ] && [ -s ur5.toml ] || fail "nsmc run --robot ur5 wrote no table or no experiment file"
 grep -q "^  status *ok" robot.txt || { cat robot.txt; fail "nsmc run --robot ur5: a run was not ok"; }
 
 step "the README's Python snippet"

@@ -224,7 +224,7 @@ def build_doc(
     robot_table = {"name": robot_name, **keys}
     if "chain" in keys:
         stem += "_" + keys["chain"].partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
-    doc = {
+    doc: dict[str, Any] = {
         "name": f"{stem}_{'compare' if every_law else 'default'}",
         "description": f"{robot.name}: the default experiment (nsmc run --robot), gains from the model",
         "robot": robot_table,
@@ -275,7 +275,7 @@ def every_laws(names: list[str]) -> list[tuple[str, str]]:
 
 def _rounded(gains: dict) -> dict:
     """6 significant digits; a list of equal values becomes one number; switches as they are."""
-    out = {}
+    out: dict[str, Any] = {}
     for key, value in gains.items():
         if isinstance(value, bool):  # a switch the rule turned on (the NSMC's friction_inputs)
             out[key] = value

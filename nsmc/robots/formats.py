@@ -27,6 +27,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
@@ -93,7 +94,7 @@ def file_options(table: Mapping[str, object]) -> dict[str, object]:
 LOAD_KEYS = ("lock", "ee_frame", "chain", "balance_inertia", "package_dirs", "max_bodies")
 
 
-def load_keywords(table: Mapping[str, object]) -> dict[str, object]:
+def load_keywords(table: Mapping[str, Any]) -> dict[str, Any]:
     """A ``[robot]`` table's loading keys (package_dirs already absolute) as load_robot's keywords."""
     return {**{key: table[key] for key in LOAD_KEYS if key in table}, **file_options(table)}
 
@@ -124,7 +125,7 @@ class PreparedFile:
     computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
     mjcf: Path | None = None  #: MJCF: the inlined file Pinocchio's parser reads
     joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
-    mjcf_options: object = None  #: MJCF: nsmc.robots.mjcf.ModelOptions (gravity, settotalmass)
+    mjcf_options: Any = None  #: MJCF: nsmc.robots.mjcf.ModelOptions (gravity, settotalmass)
     mjcf_root: ET.Element | None = None  #: MJCF: the inlined tree
     actuator_limits: dict[str, float] = field(default_factory=dict)  #: MJCF: joint -> its motors' torque bound
 

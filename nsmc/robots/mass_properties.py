@@ -46,7 +46,7 @@ class Solid:
         return Solid(self.volume, rotation @ self.centre + offset, rotation @ self.inertia @ rotation.T, self.how)
 
 
-def box(size: Sequence[float]) -> Solid:
+def box(size: Sequence[float] | np.ndarray) -> Solid:
     x, y, z = (float(s) for s in size)
     v = x * y * z
     return Solid(v, np.zeros(3), v / 12 * np.diag([y * y + z * z, x * x + z * z, x * x + y * y]), "box")
@@ -76,7 +76,7 @@ def capsule(radius: float, length: float) -> Solid:
     return Solid(vc + vs, np.zeros(3), np.diag([side, side, axial]), "capsule")
 
 
-def mesh_solid(path: Path, scale: Sequence[float] = (1.0, 1.0, 1.0), mode: str = "auto") -> Solid:
+def mesh_solid(path: Path, scale: Sequence[float] | np.ndarray = (1.0, 1.0, 1.0), mode: str = "auto") -> Solid:
     """A mesh file's body: by its volume integrals when it is watertight, else its convex hull
     (``mode`` "auto"); "exact": the volume integrals whatever the surface (MJCF's
     ``inertia="exact"``), "convex": the hull (``inertia="convex"``, MuJoCo's choice for meshes).
@@ -155,7 +155,7 @@ def watertight(triangles: np.ndarray) -> bool:
 def combined(parts: Sequence[Solid]) -> Solid:
     """Several bodies of one density as one: total volume, common centre, inertia about it."""
     volume = sum(p.volume for p in parts)
-    centre = sum(p.volume * p.centre for p in parts) / volume
+    centre = np.sum([p.volume * p.centre for p in parts], axis=0) / volume
     inertia = np.zeros((3, 3))
     for p in parts:
         d = p.centre - centre

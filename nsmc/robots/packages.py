@@ -33,6 +33,7 @@ class PackageDirs(tuple):
     package's folder), which is what the mesh rule reads from, plus the named packages."""
 
     named: Mapping[str, Path]
+    roots: tuple[Path, ...]
 
     def __new__(cls, roots: Iterable[Path] = (), named: Mapping[str, Path] | None = None) -> PackageDirs:
         named = dict(named or {})

@@ -12,10 +12,11 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import importlib.util
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 import pinocchio as pin
@@ -321,6 +322,8 @@ class Robot:
         from nsmc.robots.mesh_policy import check_mesh, shown
         from nsmc.robots.mjcf import mesh_files
 
+        if self.mjcf_path is None:
+            return
         source = self.file or self.mjcf_path
         for filename in mesh_files(self.mjcf_path):
             problem = check_mesh(filename, source, self.package_dirs).problem
@@ -506,7 +509,8 @@ def load_robot(
     if prepared.kind == "mjcf":
         return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia)
     try:
-        robot = _load(name, urdf, package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
+        # not MJCF: prepare gave a URDF to build from
+        robot = _load(name, cast(Path, urdf), package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
     except (BadRobotFile, FloatingBase) as exc:
         raise type(exc)(prepared.shown(str(exc))) from None
     robot.warnings[:0] = prepared.warnings
@@ -529,7 +533,7 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
         raise BadRobotFile(f"{source}: Pinocchio cannot build a model from the MJCF file: {detail[0][:200]}") from None
     from nsmc.robots.mjcf import left_out
 
-    left = left_out(prepared.mjcf_root, [model.names[j] for j in range(1, model.njoints)], source)
+    left = left_out(cast(ET.Element, prepared.mjcf_root), [model.names[j] for j in range(1, model.njoints)], source)
     damping, upper, lower = np.array(model.damping), np.array(model.upperDryFrictionLimit), np.array(model.lowerDryFrictionLimit)
     for j in range(1, model.njoints):  # pin carries damping and frictionloss on one-DOF joints only
         joint, losses = model.joints[j], prepared.joint_losses.get(model.names[j])
@@ -653,7 +657,7 @@ def _prepare(
     chain: str | None,
     package_dirs: Sequence[Path | str],
     options: FileOptions | None = None,
-) -> tuple[str, Path, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None, PreparedFile]:
+) -> tuple[str, Path | None, tuple[Path, ...], CatalogueEntry | None, dict[str, float], str | None, PreparedFile]:
     """(name, urdf, package dirs, catalogue entry, joints to lock -> value, the chain's tip link,
     the prepared file: nsmc.robots.formats)."""
     name, path, found_dirs, entry = _resolve(spec)
@@ -669,7 +673,7 @@ def _prepare(
         )
     if chain:
         try:
-            part = sub_chain(urdf, chain)
+            part = sub_chain(cast(Path, urdf), chain)  # a URDF tree: checked above
         except BadRobotFile as exc:
             raise BadRobotFile(prepared.shown(str(exc))) from None
         locked = {**{joint: 0.0 for joint in part.others}, **locked}

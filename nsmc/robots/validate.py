@@ -541,7 +541,7 @@ def _check_joint(path: Path, joint: Joint) -> list[str]:
         ):
             # Pinocchio's planar joint moves in its frame's x-y plane whatever the axis says: it would model another plane
             raise BadRobotFile(
-                f'{path}: {where} is planar with <axis xyz="{joint.element.find("axis").get("xyz")}">, but Pinocchio\'s planar'
+                f'{path}: {where} is planar with <axis xyz="{_axis_text(joint)}">, but Pinocchio\'s planar'
                 " joint always moves in the x-y plane of its frame (axis 0 0 1): turn the joint's <origin rpy> so that its axis is z"
             )
     warnings = _check_limit(path, joint)
@@ -859,3 +859,9 @@ def refused_meshes(path: Path, package_dirs: Sequence[Path] = ()) -> list[str]:
         for name, check in _mesh_checks(path, links, package_dirs)
         if check.refused
     ]
+
+
+def _axis_text(joint) -> str:
+    """A joint's ``<axis xyz>`` as written (empty when it has none)."""
+    axis = joint.element.find("axis")
+    return "" if axis is None else axis.get("xyz", "")

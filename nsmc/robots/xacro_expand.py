@@ -91,7 +91,7 @@ def expand_xacro(
         "path": str(path),
         "args": dict(args or {}),
         "env": list(env),
-        "roots": [str(r) for r in packages if r not in packages.named.values()],
+        "roots": [str(r) for r in packages.roots],
         "named": {name: str(folder) for name, folder in packages.named.items()},
         "read_roots": [str(r) for r in read_roots],
     }

@@ -44,9 +44,7 @@ def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
     return key(parts, 32)
 
 
-def cached(
-    robot: Robot, centre, radius: float, period: float, duration: float, dt: float, plane="xy", posture=None
-) -> Reference:
+def cached(robot: Robot, centre, radius: float, period: float, duration: float, dt: float, plane="xy", posture=None) -> Reference:
     """``nsmc.circle``: ``reference.circle`` with its very arguments, through the cache the
     command line uses (a circle solved once is read back, not solved again)."""
     given = {"centre": centre, "radius": radius, "period": period}
