@@ -241,11 +241,11 @@ def test_the_viewer_draws_an_mjcf_robots_meshes_not_the_floor(scene, tmp_path):
 
 
 def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path):
-    write_stl(tmp_path / "shared" / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    write_stl(tmp_path / "elsewhere" / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
     scene = tmp_path / "project" / "model" / "arm.xml"
     scene.parent.mkdir(parents=True)
     scene.write_text(
-        "<mujoco><asset><mesh name='m' file='../../shared/box.stl'/></asset><worldbody><body name='b'>"
+        "<mujoco><asset><mesh name='m' file='../../elsewhere/box.stl'/></asset><worldbody><body name='b'>"
         "<joint name='j' axis='0 1 0'/><geom type='box' size='0.1 0.1 0.1' pos='0.2 0 0'/></body>"
         "<body name='c'><joint name='k' axis='0 1 0'/><geom size='0.1' pos='0.2 0 0'/></body></worldbody></mujoco>"
     )
@@ -253,5 +253,5 @@ def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path
     robot.visual_model  # noqa: B018 - builds it
     (line,) = robot.geometry_warnings
     assert "box.stl" in line and "outside the folders" in line and "simple geometry" in line
-    with_dir = load_robot(scene, package_dirs=[tmp_path / "shared"])
+    with_dir = load_robot(scene, package_dirs=[tmp_path / "elsewhere"])
     assert with_dir.geometry_warnings == []
