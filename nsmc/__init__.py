@@ -52,9 +52,6 @@ _EXPORTS = {
     "write_results": "nsmc.experiment.results_folder",
 }
 
-#: public name -> the defining module's name for it (nsmc.circle is the cached circle)
-_RENAMED = {"circle": "cached"}
-
 __all__ = [
     "__version__",
     "ActuatorFault",
@@ -96,7 +93,7 @@ def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'nsmc' has no attribute '{name}'")
-    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
+    value = getattr(importlib.import_module(module), name)
     globals()[name] = value  # the next look-up is a plain attribute
     return value
 
@@ -116,6 +113,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from nsmc.results.result import Result
     from nsmc.robots.robot import Robot, available_robots, load_robot
     from nsmc.sim.reference import Reference, multisine, quintic
-    from nsmc.sim.reference_cache import cached as circle
+    from nsmc.sim.reference_cache import circle
     from nsmc.sim.scenario import ActuatorFault, Disturbance, Friction, Payload, Scenario, Sensing
     from nsmc.sim.simulator import SimOptions, simulate

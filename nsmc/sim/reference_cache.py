@@ -24,7 +24,7 @@ from nsmc.results.cache import cache_dir, key
 from nsmc.results.output import write_file
 from nsmc.robots.robot import Robot
 from nsmc.sim import reference as reference_module
-from nsmc.sim.reference import Reference, circle
+from nsmc.sim.reference import Reference
 
 #: circle references kept (about 1 MB each for 12 s of a 2-joint arm, 2.5 MB for 7 joints)
 KEEP = 64
@@ -44,7 +44,7 @@ def circle_key(robot: Robot, duration: float, dt: float, args: dict) -> str:
     return key(parts, 32)
 
 
-def cached(robot: Robot, centre, radius: float, period: float, duration: float, dt: float, plane="xy", posture=None) -> Reference:
+def circle(robot: Robot, centre, radius: float, period: float, duration: float, dt: float, plane="xy", posture=None) -> Reference:
     """``nsmc.circle``: ``reference.circle`` with its very arguments, through the cache the
     command line uses (a circle solved once is read back, not solved again)."""
     given = {"centre": centre, "radius": radius, "period": period}
@@ -75,7 +75,7 @@ def cached_circle(robot: Robot, duration: float, dt: float, **args) -> Reference
             file=sys.stderr,
             flush=True,
         )
-    ref = circle(robot, duration=duration, dt=dt, **args)
+    ref = reference_module.circle(robot, duration=duration, dt=dt, **args)
     _store(folder, path, ref)
     return ref
 
