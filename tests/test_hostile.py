@@ -41,6 +41,9 @@ from hypothesis import strategies as st
 from nsmc.cli import main
 from nsmc.errors import BadExperimentFile, BadResults, NsmcError
 
+#: No raw numpy warning reaches the user: in this process and in the commands it starts.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 REPO = Path(__file__).resolve().parents[1]
 PLANAR2 = REPO / "urdf" / "planar2.urdf"
 SECRET = b"NSMC-PLANTED-SECRET-6f1c0e9a"
@@ -67,7 +70,7 @@ def cli(*argv, cwd: Path) -> tuple[int, str, str]:
 
 def nsmc_process(*argv, cwd: Path, **kwargs) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "nsmc.cli", *map(str, argv)],
+        [sys.executable, "-W", "error::RuntimeWarning", "-m", "nsmc.cli", *map(str, argv)],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -632,22 +635,13 @@ def test_initial_state_must_be_finite_numbers(edit, fragment, tmp_path):
 @pytest.mark.parametrize(
     ("edit", "appended"),
     [
-        (("offset = 0.1", "offset = 0.1\nv = [1e200, 0.0]"), ""),
         (("kp = 400.0", "kp = 1e300"), "SATURATE_OFF"),
-        (
-            (
-                '[reference]\nkind = "circle"\npreset = "paper"\nposture = [-0.5, 1.5]',
-                '[reference]\nkind = "multisine"\nfrequencies = [1e300]',
-            ),
-            "",
-        ),
-        (("kp = 400.0", "kp = 1.0"), "[scenario.sensing]\nresolution = 2.2e-313\n"),
     ],
-    ids=["v_1e200", "kp_1e300", "multisine_1e300", "resolution_subnormal"],
+    ids=["kp_1e300"],
 )
 def test_a_run_that_diverges_on_its_first_step_is_a_diverged_row(edit, appended, tmp_path):
-    """The hypothesis find of the suite (kp = 1, resolution 2.2e-313) and its siblings: one
-    sample, a 'diverged' row, the folder written, exit 0."""
+    """A sibling of the hypothesis find of the suite (kp = 1 with a subnormal resolution, now
+    refused as no encoder): one sample, a 'diverged' row, the folder written, exit 0."""
     text = experiment().replace(*edit, 1)
     if appended == "SATURATE_OFF":  # the effort limits would tame kp = 1e300
         text, appended = text.replace("dt = 0.001", "dt = 0.001\nsaturate = false"), ""
@@ -661,6 +655,56 @@ def test_a_run_that_diverges_on_its_first_step_is_a_diverged_row(edit, appended,
 
     ((label, result),) = load_results_folder(tmp_path / "out")  # nsmc view can read it back
     assert label == "CT" and result.partial and result.t.shape[0] >= 1
+
+
+PAPER_CIRCLE_TABLE = '[reference]\nkind = "circle"\npreset = "paper"\nposture = [-0.5, 1.5]'
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragments"),
+    [
+        (("offset = 0.1", "offset = 0.1\nv = [1e200, 0.0]"), ("[initial] v: 1e+200 on joint joint1", "above its velocity limit")),
+        (("offset = 0.1", "offset = 0.1\nv = [0.0, 101.0]"), ("[initial] v: 101 on joint joint2", "no declared limit, 100")),
+        (
+            (PAPER_CIRCLE_TABLE, '[reference]\nkind = "multisine"\nfrequencies = [0.2, 1e300]'),
+            ("[reference] frequencies: 1e+300 Hz is above the Nyquist frequency 500 Hz", "dt = 0.001 s"),
+        ),
+        (
+            (PAPER_CIRCLE_TABLE, '[reference]\nkind = "multisine"\nfrequencies = [501.0]'),
+            ("[reference] frequencies: 501 Hz is above the Nyquist frequency 500 Hz",),
+        ),
+        (
+            (PAPER_CIRCLE_TABLE, '[reference]\nkind = "circle"\ncentre = [1.0, 0.5]\nradius = 0.1\nperiod = 0.0015'),
+            ("[reference] period = 0.0015 s: 666.667 Hz is above the Nyquist frequency 500 Hz",),
+        ),
+        (
+            ("[metrics]", '[[scenario.disturbances]]\nkind = "sine"\nmagnitude = 1.0\nfrequency = 600.0\n[metrics]'),
+            ("[[scenario.disturbances]] entry 1 frequency: 600 Hz is above the Nyquist frequency 500 Hz",),
+        ),
+        (
+            ("[metrics]", "[scenario.sensing]\nresolution = 2.2e-313\n[metrics]"),
+            ("resolution = 2.2e-313 is finer than any encoder",),
+        ),
+    ],
+    ids=[
+        "v_1e200",
+        "v_undeclared_101",
+        "multisine_1e300",
+        "multisine_501",
+        "circle_period",
+        "sine_disturbance",
+        "resolution_subnormal",
+    ],
+)
+def test_a_value_that_makes_the_run_meaningless_is_refused(edit, fragments, tmp_path):
+    """A start faster than the joint may move, or a signal above the loop's Nyquist frequency."""
+    text = experiment().replace(*edit, 1)
+    if "101.0" in edit[1]:  # the paper's arm with joint2's velocity limit left out (velocity = 0: none)
+        urdf = PLANAR2.read_text().replace('effort="100" velocity="10"', 'effort="100" velocity="0"')
+        write(tmp_path, "arm.urdf", urdf)
+        text = text.replace('name = "planar2"', 'name = "arm.urdf"')
+    path = write(tmp_path, "meaningless.toml", text)
+    refused_without_writing(("run", path, "--out", "out"), tmp_path, "meaningless.toml", *fragments)
 
 
 def test_an_unwritable_output_is_refused_before_the_simulation(tmp_path):

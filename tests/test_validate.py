@@ -13,6 +13,9 @@ from nsmc.errors import BadRobotFile, FloatingBase, NsmcError
 from nsmc.robots.robot import load_robot
 from nsmc.robots.validate import MAX_BYTES, check_urdf, resolve_mesh
 
+#: No raw numpy warning reaches the user (the hostile URDF corpus).
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data"
 CHAIN = DATA / "chain_continuous_prismatic.urdf"

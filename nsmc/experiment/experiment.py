@@ -32,6 +32,7 @@ from nsmc.errors import (
     close_matches,
     deprecated,
 )
+from nsmc.experiment.meaningful import check_frequencies, check_initial_speed
 from nsmc.experiment.schema import (
     CONTROLLER_KEYS,
     ExperimentFile,
@@ -110,6 +111,7 @@ class Experiment:
         for key, value in (("q", q0), ("v", v0)):
             if not np.all(np.isfinite(value)):
                 raise BadExperimentFile(f"{where} {key}: the initial {key} = {value.tolist()} is not finite")
+        check_initial_speed(robot, v0, where)
         return q0, v0
 
 
@@ -265,7 +267,8 @@ def parse_experiment(
             f"{path}: [metrics] t_start = {window_start:g} s leaves no window in a {duration:g} s run: metrics are over the whole run"
         )
 
-    return Experiment(
+    check_frequencies(doc["reference"], doc.get("scenario", {}), dt, path)
+    experiment = Experiment(
         path=path,
         text=text,
         name=doc.get("name", path.stem),
@@ -281,6 +284,9 @@ def parse_experiment(
         output=Path(doc.get("output", {}).get("folder", Path("results") / path.stem)),
         warnings=warnings,
     )
+    if "v" in experiment.initial:  # refused now, before any folder is claimed
+        check_initial_speed(robot, _floats(experiment.initial["v"], robot.n, f"{path}: [initial] v"), f"{path}: [initial]")
+    return experiment
 
 
 def _scenario(doc: Mapping[str, Any], robot: Robot, path: Path) -> Scenario:

@@ -81,22 +81,23 @@ def compute_metrics(result: Result, options: MetricOptions | None = None) -> dic
     tau = result.tau[window]
     span = float(t[window][-1] - t[window][0]) or dt
     joint_err = np.abs(result.e_q).max(axis=1)
-    return {
-        "window": [float(t[window][0]), float(t[window][-1])],
-        "rms_joint_error": np.sqrt(np.mean(e_q**2, axis=0)).tolist(),
-        "max_joint_error": e_q.max(axis=0).tolist(),
-        "rms_joint_velocity_error": np.sqrt(np.mean(result.e_v[window] ** 2, axis=0)).tolist(),
-        "rms_cartesian_error": float(np.sqrt(np.mean(cart[window] ** 2))),
-        "max_cartesian_error": float(cart[window].max()),
-        "settling_time_cartesian": settling_time(t, cart, options.cartesian_tol),
-        "settling_time_joint": settling_time(t, joint_err, options.joint_tol),
-        "rms_torque": np.sqrt(np.mean(tau**2, axis=0)).tolist(),
-        "max_torque": np.abs(tau).max(axis=0).tolist(),
-        "torque_energy": float(np.sum(tau**2) * dt),
-        "torque_variation_per_s": (np.abs(np.diff(tau, axis=0)).sum(axis=0) / span).tolist(),
-        "torque_hf_fraction": high_frequency_fraction(tau, dt, options.hf_cutoff).tolist(),
-        "saturated_fraction": saturated_fraction(result, window).tolist(),
-        "controller_us_per_step": float(np.mean(result.ctrl_time) * 1e6),
-        "real_time_factor": float(result.meta.get("real_time_factor", float("nan"))),
-        "partial": result.partial,
-    }
+    with np.errstate(over="ignore"):  # a diverged run's torques square to inf: its metrics say so
+        return {
+            "window": [float(t[window][0]), float(t[window][-1])],
+            "rms_joint_error": np.sqrt(np.mean(e_q**2, axis=0)).tolist(),
+            "max_joint_error": e_q.max(axis=0).tolist(),
+            "rms_joint_velocity_error": np.sqrt(np.mean(result.e_v[window] ** 2, axis=0)).tolist(),
+            "rms_cartesian_error": float(np.sqrt(np.mean(cart[window] ** 2))),
+            "max_cartesian_error": float(cart[window].max()),
+            "settling_time_cartesian": settling_time(t, cart, options.cartesian_tol),
+            "settling_time_joint": settling_time(t, joint_err, options.joint_tol),
+            "rms_torque": np.sqrt(np.mean(tau**2, axis=0)).tolist(),
+            "max_torque": np.abs(tau).max(axis=0).tolist(),
+            "torque_energy": float(np.sum(tau**2) * dt),
+            "torque_variation_per_s": (np.abs(np.diff(tau, axis=0)).sum(axis=0) / span).tolist(),
+            "torque_hf_fraction": high_frequency_fraction(tau, dt, options.hf_cutoff).tolist(),
+            "saturated_fraction": saturated_fraction(result, window).tolist(),
+            "controller_us_per_step": float(np.mean(result.ctrl_time) * 1e6),
+            "real_time_factor": float(result.meta.get("real_time_factor", float("nan"))),
+            "partial": result.partial,
+        }

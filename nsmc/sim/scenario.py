@@ -151,6 +151,10 @@ class Disturbance:
         return shape[:, None] * mag[None, :]
 
 
+#: The finest encoder step taken [rad or m]: 2^42 counts per revolution. Below it a step is
+#: no sensor, and the quantiser's u/step overflows.
+FINEST_QUANTUM = 1e-12
+
 VELOCITY_SENSING = ("measured", "finite_difference", "filtered")
 
 
@@ -187,6 +191,12 @@ class Sensing:
             raise BadParameter(
                 "sensing q_noise, v_noise, resolution, counts_per_revolution and linear_resolution must be non-negative"
             )
+        for key in ("resolution", "linear_resolution"):
+            step = getattr(self, key)
+            if 0 < step < FINEST_QUANTUM:
+                raise BadParameter(f"sensing {key} = {step:g} is finer than any encoder (at least {FINEST_QUANTUM:g} rad or m, or 0 for none)")
+        if self.counts_per_revolution > 2 * np.pi / FINEST_QUANTUM:
+            raise BadParameter(f"sensing counts_per_revolution = {self.counts_per_revolution} is finer than any encoder (step below {FINEST_QUANTUM:g} rad)")
         if self.velocity not in VELOCITY_SENSING:
             raise BadParameter(f"unknown velocity sensing '{self.velocity}'; choose from {', '.join(VELOCITY_SENSING)}")
         if not (np.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):
