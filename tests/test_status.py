@@ -7,7 +7,15 @@ import pytest
 
 import nsmc
 from nsmc.results.metrics import compute_metrics
-from nsmc.results.status import CHATTERING_SHARE, DECIDING_TORQUE_SHARE, SATURATED_SHARE, deciding_hf_fractions, run_status
+from nsmc.results.status import (
+    CHATTERING_SHARE,
+    DECIDING_TORQUE_SHARE,
+    SATURATED_SHARE,
+    STATUSES,
+    deciding_hf_fractions,
+    run_status,
+    status_kind,
+)
 from nsmc.sim.reference import PAPER_CIRCLE, circle
 from nsmc.sim.scenario import Scenario
 
@@ -61,6 +69,11 @@ def test_precedence_and_divergence():
     assert run_status(None, "no result") == "diverged"
     # the thresholds are strict: exactly 5 % at the limit, exactly 10 % above 25 Hz is still ok
     assert run_status({**ok, "saturated_fraction": [SATURATED_SHARE], "torque_hf_fraction": [CHATTERING_SHARE]}) == "ok"
+    stopped = run_status({**both, "partial": True, "stopped": "joint velocity guard"})
+    assert stopped == "stopped: joint velocity guard"  # above diverged and saturated
+    # every status a run can get is one of STATUSES, in precedence order
+    said = [stopped, run_status(both, "x"), run_status(both), run_status({**ok, "torque_hf_fraction": [0.5]}), run_status(ok)]
+    assert [status_kind(s) for s in said] == list(STATUSES)
 
 
 def test_a_light_joints_chattering_does_not_decide_the_status():

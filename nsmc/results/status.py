@@ -20,7 +20,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-STATUSES = ("diverged", "saturated", "chattering", "ok")
+#: The statuses in precedence order; ``stopped`` is written ``stopped: <reason>`` (``STOPPED_PREFIX``).
+STATUSES = ("stopped", "diverged", "saturated", "chattering", "ok")
+STOPPED_PREFIX = "stopped: "
 
 #: share of the window's steps at the torque limit above which a run is ``saturated``
 SATURATED_SHARE = 0.05
@@ -31,9 +33,10 @@ DECIDING_TORQUE_SHARE = 0.02
 
 
 def run_status(metrics: Mapping | None, error: str | None = None) -> str:
-    """One of STATUSES for a run's metrics (``compute_metrics``) and its error text, if any."""
+    """One of STATUSES for a run's metrics (``compute_metrics``) and its error text, if any
+    (``stopped`` with its reason after ``STOPPED_PREFIX``)."""
     if metrics is not None and metrics.get("stopped"):
-        return f"stopped: {metrics['stopped']}"
+        return f"{STOPPED_PREFIX}{metrics['stopped']}"
     if error or metrics is None or metrics.get("partial"):
         return "diverged"
     if max(metrics.get("saturated_fraction") or [0.0]) > SATURATED_SHARE:
@@ -41,6 +44,11 @@ def run_status(metrics: Mapping | None, error: str | None = None) -> str:
     if max(deciding_hf_fractions(metrics) or [0.0]) > CHATTERING_SHARE:
         return "chattering"
     return "ok"
+
+
+def status_kind(status: str) -> str:
+    """The STATUSES entry of a printed status (``stopped: joint velocity guard`` is ``stopped``)."""
+    return "stopped" if status.startswith(STOPPED_PREFIX) else status
 
 
 def deciding_hf_fractions(metrics: Mapping) -> list[float]:
