@@ -6,9 +6,9 @@
 # nsmc.controllers, the native build from the shipped source, the README's Python snippet), and
 # last the type check (mypy). Run from anywhere, with the venv that has nsmc[test] active.
 #
-# After pytest, the slow stage: the driver's tests against a simulated Franka (franka-sim in a
-# venv of its own under ~/.cache/nsmc, on 127.0.0.1:1337), one test at a time, since the port
-# is fixed.
+# After pytest, the slow stage: the tests marked slow, one at a time: the driver's tests against
+# a simulated Franka (franka-sim in a venv of its own under ~/.cache/nsmc, on 127.0.0.1:1337,
+# a fixed port) and the native build from an empty cache (two compiles).
 #
 #   scripts/test.sh                  every stage: pytest slow docs examples wheel types
 #   scripts/test.sh STAGE...         those stages only, e.g. `scripts/test.sh docs types`
@@ -47,7 +47,9 @@ run_stage() {
     fi
 }
 
-pytest_stage() { (cd "$repo" && "$python" -m pytest -q); }
+# two workers (pytest-xdist), a test module to each: the suite is mostly one process waiting
+# on another (a command, a browser, a build), so two keep both cores busy
+pytest_stage() { (cd "$repo" && "$python" -m pytest -q -n 2 --dist loadscope); }
 if wants pytest; then
     echo "== pytest"
     run_stage pytest pytest_stage
@@ -66,7 +68,7 @@ slow_stage() {
     return "$bad"
 }
 if wants slow; then
-    echo "== slow: the driver against franka-sim, one test at a time"
+    echo "== slow: the driver against franka-sim and the native build from nothing, one test at a time"
     run_stage slow slow_stage
 fi
 

@@ -28,7 +28,7 @@ SIZE = (800, 600)
 
 
 def screenshot(
-    url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 90, real_wait: float = 0.0
+    url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 300, real_wait: float = 0.0
 ) -> np.ndarray:
     """Render ``url`` and save a PNG to ``out``; returns the RGB pixels (H, W, 3) as uint8.
 

@@ -248,6 +248,7 @@ def test_a_library_call_never_compiles_it_uses_the_python_step_and_says_so_once(
     assert not list((tmp_path / "cache").glob("native-*/*.so"))
 
 
+@pytest.mark.slow  # two compiles: scripts/test.sh runs it in its slow stage, outside pytest's budget
 def test_nsmc_build_and_the_command_s_first_use(tmp_path):
     """`nsmc run` builds on first use and says so (checked where no compiler is found: it then
     runs on the Python step); two runs at once on a cache whose build is damaged rebuild it

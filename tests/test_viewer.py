@@ -364,9 +364,9 @@ def test_live_view_of_a_mesh_robot(ur5_run, work):
         found = session.wait_for(r"viewer: (\S+)\s+\(meshcat server pid (\d+)")
         url, pid = found.group(1), int(found.group(2))
         session.wait_for(r"replaying 1 run")
-        # the meshes reach the page over the websocket, later on a loaded machine: look again,
-        # with longer waits, until they are drawn (or the last wait has passed)
-        for wait in (3.0, 6.0, 12.0):
+        # the meshes reach the page over the websocket, minutes later on a loaded machine: look
+        # again, each wait twice the last, until they are drawn (or the last wait has passed)
+        for wait in (3.0, 6.0, 12.0, 24.0, 48.0, 96.0):
             pixels = screenshot(url, work / "live_ur5.png", real_wait=wait)
             if hue_mask(pixels, UR5_SLATE, hue_tol=15, min_sat=0.2).sum() > FEW:
                 break

@@ -65,7 +65,8 @@ class ReferenceTable:
     """``[reference]``: the desired motion. A circle takes preset (``"paper"``) or centre,
     radius, period, with plane and posture; a quintic start, goal, move_time; a multisine
     posture, amplitude, frequencies, seed. Unset: start and posture are the robot's neutral
-    configuration, move_time half the run."""
+    configuration, move_time half the run. A multisine frequency or a circle's 1/period above the
+    Nyquist frequency 1/(2 dt) of the control period is refused (the loop would see an alias)."""
 
     kind: str = "circle"
     preset: str | None = None
@@ -93,7 +94,8 @@ class SimulationTable(SimOptions):
 
 @dataclasses.dataclass(frozen=True)
 class InitialTable:
-    """``[initial]``: the start state. q (nq values) or q_d(0) ⊕ offset; v defaults to rest."""
+    """``[initial]``: the start state. q (nq values) or q_d(0) ⊕ offset; v defaults to rest.
+    A v above a joint's velocity limit (100 rad/s or m/s where the file declares none) is refused."""
 
     offset: Vector = 0.0
     q: tuple[float, ...] | None = None

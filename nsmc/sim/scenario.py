@@ -130,7 +130,8 @@ class ActuatorFault:
 class Disturbance:
     """External joint torque: ``magnitude`` [N m] per DOF (scalar broadcasts).
 
-    kind 'step' is on for t_on <= t < t_off; 'sine' is magnitude·sin(2π f (t − t_on)) there.
+    kind 'step' is on for t_on <= t < t_off; 'sine' is magnitude·sin(2π f (t − t_on)) there
+    (an experiment file's f above the Nyquist frequency 1/(2 dt) of its control period is refused).
     """
 
     magnitude: float | tuple[float, ...]
@@ -165,7 +166,7 @@ class Sensing:
     Attributes:
         q_noise, v_noise: standard deviation of white noise on q [rad] and q̇ [rad/s].
         resolution: encoder quantisation step [rad or m] on every joint (0: none, or the
-            two keys below).
+            two keys below); a step finer than ``FINEST_QUANTUM`` (1e-12) is refused.
         counts_per_revolution: an encoder of this many counts per revolution on every revolute
             joint (step 2π/counts rad), where ``resolution`` is 0; linear_resolution: the step
             of a prismatic joint's encoder [m] there.
