@@ -73,6 +73,11 @@ class NeuroSlidingModeParams:
     leakage: σ-modification σ [1/s] of the Adaline's law, dŴ/dt = −Γ X S_rᵀ − σ Ŵ: bounds the
         weights' drift when noise in X and S_r correlates (finite-difference velocities);
         0, the paper's law, by default;
+    velocity_filter: per DOF, the cutoff f_v [Hz] of a first-order low-pass the law puts on the
+        measured velocity before it uses it, v_f ← v_f + (1 − e^{−2π f_v T})(q̇ − v_f) from the
+        first reading on; 0 (the default) uses q̇ as measured. The gain rule sets it where the
+        measurement chain it is told about (encoder quantum, velocity filter, delay) would make
+        K_d's answer to the quantisation noise chatter, and counts its lag (docs/method.md);
     inertia_scaling: multiply kd and gamma per DOF by H_jj(q0) of the model given to reset
         (a gain rule for robots other than the paper's: reads the diagonal of a nominal H
         once, at the start; off by default, which keeps the law wholly model-free).
@@ -96,6 +101,7 @@ class NeuroSlidingModeParams:
     anti_windup: bool = False
     leakage: float = 0.0
     tau_max: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
+    velocity_filter: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
 
 
 class NeuroSlidingMode(Controller):
@@ -153,6 +159,9 @@ class NeuroSlidingMode(Controller):
         self.leakage = p.leakage
         self.tau_max = np.where(g["tau_max"] > 0, g["tau_max"], robot.effort_limit) if p.anti_windup else None
         self.t0 = t0
+        # the law's own velocity filter: its cutoff per DOF (0: off) and its state, set at the first reading
+        self.velocity_cutoff = g["velocity_filter"] if np.any(g["velocity_filter"] > 0) else None
+        self.v_filtered: np.ndarray | None = None
         alpha, _ = self._alpha(t0)
         self.S0 = (v0 - ref0.v) + alpha * pin.difference(self.model, ref0.q, q0)  # S(t0), eq. (12)
         self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -190,6 +199,8 @@ class NeuroSlidingMode(Controller):
         return x
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, ref: RefSample) -> np.ndarray:
+        if self.velocity_cutoff is not None:
+            v = self._filtered(t, v)
         self._advance(t)
         alpha, dalpha = self._alpha(t)
         dq = pin.difference(self.model, ref.q, q)
@@ -213,6 +224,16 @@ class NeuroSlidingMode(Controller):
             sign_Sq, S_r = np.where(saturated, 0.0, sign_Sq), np.where(saturated, 0.0, S_r)
         self._pending = (t, sign_Sq, x, S_r)
         return tau
+
+    def _filtered(self, t: float, v: np.ndarray) -> np.ndarray:
+        """The measured velocity through the law's first-order low-pass (exact at the period that
+        just ended; a DOF with cutoff 0 passes as measured)."""
+        if self.v_filtered is None or self._pending is None:
+            self.v_filtered = np.array(v, dtype=float)
+        else:
+            blend = np.where(self.velocity_cutoff > 0, 1.0 - np.exp(-2 * np.pi * self.velocity_cutoff * (t - self._pending[0])), 1.0)
+            self.v_filtered = self.v_filtered + blend * (v - self.v_filtered)
+        return self.v_filtered
 
     def _advance(self, t: float) -> None:
         """Forward Euler over the period that just ended: σ += T sign(S_q), Ŵ −= T Γ X S_rᵀ (28)

@@ -320,8 +320,9 @@ def test_every_integrator_and_effect(integrator, substeps, effects):
         {"tbg_time": 1.5, "tbg_delta": 1e-3, "alpha_floor": 2.0, "kd": [15.0, 1.5], "alpha": 3.0},
         {"inertia_scaling": True, "kd": 30.0, "gamma": 10.0, "leakage": 0.5},
         {"anti_windup": True, "tau_max": [5.0, 1.0], "inputs": "reference"},
+        {"velocity_filter": [30.0, 0.0]},  # the law's own low-pass on joint 1, joint 2 as measured
     ],
-    ids=["eq24", "friction_inputs", "friction_gamma", "tbg", "inertia_scaling_leakage", "anti_windup"],
+    ids=["eq24", "friction_inputs", "friction_gamma", "tbg", "inertia_scaling_leakage", "anti_windup", "velocity_filter"],
 )
 def test_every_nsmc_option(params):
     experiment, ref, q0, v0 = _short("planar2", 3.0)

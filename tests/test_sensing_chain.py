@@ -210,6 +210,64 @@ def test_a_default_experiment_under_a_preset_adds_the_oracle_and_tells_the_rule_
     assert [c["label"] for c in plain["controllers"]] == ["NSMC", "CT"] and "scenario" not in plain
     assert [c["label"] for c in real["controllers"]] == ["NSMC", "CT", "CT oracle"]
     assert real["scenario"] == {"preset": "realistic"} and real["controllers"][2]["nominal"] == "plant"
-    rho_t = auto_gains.loop_rate(1e-3, parse_experiment(real, Path("x.toml")).scenario.loop_lag(1e-3))
+    lag = parse_experiment(real, Path("x.toml")).scenario.loop_lag(1e-3)
+    # the NSMC's loop also counts its own velocity filter's lag, where the rule gave it one
+    cutoff = np.atleast_1d(real["controllers"][0].get("velocity_filter", 0.0))
+    rho_t = auto_gains.loop_rate(1e-3, auto_gains.joint_lag(lag, cutoff))
     ratio = np.divide(real["controllers"][0]["kd"], plain["controllers"][0]["kd"])
-    np.testing.assert_allclose(ratio, rho_t / auto_gains.RHO_T, rtol=1e-5)
+    np.testing.assert_allclose(ratio, np.broadcast_to(rho_t / auto_gains.RHO_T, ratio.shape), rtol=1e-5)
+
+
+def test_the_nsmcs_own_velocity_filter_is_a_first_order_low_pass():
+    """velocity_filter f_v: after a step of the measured velocity, the law's velocity is
+    1 − e^{−2π f_v k T} of it k periods on; a DOF with f_v = 0 reads the velocity as measured."""
+    robot = nsmc.load_robot("planar2")
+    law = controller_class("neuro_sliding_mode")(velocity_filter=[20.0, 0.0])
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral(), 1.0, duration=0.1, dt=1e-3)
+    from nsmc.control.controller import RefSample
+
+    sample = RefSample(ref.q[0], ref.v[0], ref.a[0])
+    law.reset(robot, 0.0, ref.q[0], np.zeros(2), sample)
+    law.compute(0.0, ref.q[0], np.zeros(2), sample)
+    step = np.array([1.0, 1.0])
+    for k in range(1, 11):
+        law.compute(k * 1e-3, ref.q[0], step, sample)
+    assert law.v_filtered[0] == pytest.approx(1 - np.exp(-2 * np.pi * 20.0 * 10e-3), rel=1e-12)
+    assert law.v_filtered[1] == 1.0
+
+
+def test_the_rule_filters_the_nsmcs_velocity_where_the_encoders_noise_would_chatter():
+    """Told the realistic chain (17-bit encoders differenced at 1 kHz, 200 Hz filter), the rule gives
+    the UR5's NSMC one velocity filter, at the highest cutoff whose predicted noise share on the
+    joints that decide the status is NOISE_SHARE_MAX; without a chain it gives none, and the other
+    laws' gains do not see the chain."""
+    from nsmc.control import measurement_noise
+    from nsmc.experiment.default_experiment import build_doc
+
+    real, plain = build_doc("ur5", scenario="realistic"), build_doc("ur5")
+    nsmc_real, nsmc_plain = real["controllers"][0], plain["controllers"][0]
+    assert "velocity_filter" not in nsmc_plain
+    cutoff = nsmc_real["velocity_filter"]
+    assert 5.0 < cutoff < 200.0
+    experiment = parse_experiment(real, Path("x.toml"))
+    ref = experiment.reference()
+    chain = experiment.scenario.sensing.measurement_chain(experiment.robot, 1e-3)
+    cutoffs = auto_gains.velocity_filter_cutoffs(experiment.robot, ref.q, ref.v, ref.a, 1e-3, experiment.scenario.loop_lag(1e-3), chain)
+    assert np.all(cutoffs == pytest.approx(cutoff, rel=1e-5))
+    # every joint's loop counts the filter's lag
+    lag = auto_gains.joint_lag(experiment.scenario.loop_lag(1e-3), np.array([cutoff]))[0]
+    omega = auto_gains.loop_rate(1e-3, lag) / (1e-3 * auto_gains.coupling(auto_gains.joint_inertia(experiment.robot, ref.q[0])))
+    assert np.allclose(nsmc_real["kd"], omega * np.diag(auto_gains.joint_inertia(experiment.robot, ref.q[0])), rtol=1e-5)
+    q0, v0 = experiment.initial_state(ref)
+    args = ("computed_torque", experiment.robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    told = dict(lag=experiment.scenario.loop_lag(1e-3), delay=1)
+    assert auto_gains.resolve(*args, **told, chain=chain) == auto_gains.resolve(*args, **told)
+
+
+def test_the_noise_rule_reads_the_status_thresholds():
+    """measurement_noise (the gain rule's wing) keeps copies of the status's thresholds: the same values."""
+    from nsmc.control import measurement_noise
+    from nsmc.results import status
+
+    assert measurement_noise.CHATTERING_SHARE == status.CHATTERING_SHARE
+    assert measurement_noise.DECIDING_TORQUE_SHARE == status.DECIDING_TORQUE_SHARE

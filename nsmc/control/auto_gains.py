@@ -104,6 +104,7 @@ import pinocchio as pin
 
 from nsmc.control.controller import RefSample
 from nsmc.control.gain_rule import coupling, joint_inertia, matched_gains
+from nsmc.control.measurement_noise import DECIDING_TORQUE_SHARE, MeasurementChain, filter_cutoffs, noise_torque_power
 from nsmc.control.registry import controller_class
 from nsmc.robots.robot import Robot
 
@@ -136,10 +137,12 @@ def delayed_learning_bound(a: float, delay: int) -> float:
     return low
 
 
-def loop_rate(dt: float, lag: float = 0.0) -> float:
+def loop_rate(dt: float, lag: Any = 0.0) -> Any:
     """ρT the rule aims at for a loop sampled at ``dt`` whose sensing and actuation add ``lag``
-    [s]: RHO_T, or less where ρ (T/2 + lag) would exceed LAG_PHASE_MAX."""
-    return min(RHO_T, LAG_PHASE_MAX * dt / (dt / 2 + lag))
+    [s]: RHO_T, or less where ρ (T/2 + lag) would exceed LAG_PHASE_MAX (per joint where ``lag``
+    is one value per joint)."""
+    rate = np.minimum(RHO_T, LAG_PHASE_MAX * dt / (dt / 2 + np.asarray(lag, dtype=float)))
+    return float(rate) if np.ndim(rate) == 0 else rate
 
 
 #: ω / α: the velocity loop's pole this many times faster than the position error's
@@ -148,7 +151,7 @@ POLE_RATIO = 7.0
 GAMMA_MARGIN = 1.0
 
 
-def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: float = RHO_T) -> tuple[float, float]:
+def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: Any = RHO_T) -> tuple[Any, Any]:
     """(α, ω) [1/s] for the control period ``dt`` [s] at configuration q, the coupled velocity
     loop at ``rho_t`` (``loop_rate``)."""
     omega = rho_t / (dt * coupling(joint_inertia(robot, q)))
@@ -247,7 +250,7 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
 
 
 def sign_gain(
-    robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: float = RHO_T
+    robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: Any = RHO_T
 ) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
     at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
@@ -304,6 +307,7 @@ def resolve(
     pole_pair: tuple[np.ndarray, np.ndarray] | None = None,
     lag: float = 0.0,
     delay: int = 0,
+    chain: MeasurementChain | None = None,
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
     (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
@@ -320,11 +324,20 @@ def resolve(
             time constant shrink with ``loop_rate`` (module docstring, "The sensing chain's lag").
         delay: the pure delay in it, in whole periods (a measurement or command delay): the
             Adaline's learning rate keeps to ``delayed_learning_bound`` ("The learning rate under a delay").
+        chain: the encoders' quantum and the velocity filter of the measurement (``Scenario.measurement_chain``;
+            None: exact measurements): the NSMC then gets its own velocity filter where the
+            quantisation noise would make it chatter, and each joint's loop its lag
+            (``nsmc.control.measurement_noise``).
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     law_class = controller_class(name)
     alpha: float | np.ndarray
     omega: float | np.ndarray
+    given = dict(given or {})
+    cutoffs = None
+    if name == "neuro_sliding_mode" and chain is not None and pole_pair is None and "velocity_filter" not in given:
+        cutoffs = velocity_filter_cutoffs(robot, q_d, v_d, a_d, dt, lag, chain)
+        lag = joint_lag(lag, cutoffs)  # one value per joint: each joint's loop counts its filter
     if pole_pair is not None:
         alpha, omega = pole_pair
     else:
@@ -335,7 +348,8 @@ def resolve(
     gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
-    given = dict(given or {})
+    if cutoffs is not None and np.any(cutoffs > 0):
+        gains["velocity_filter"] = cutoffs
     if name == "neuro_sliding_mode":
         # Any: the NSMC's first_input and inputs, not Controller's
         law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
@@ -350,13 +364,47 @@ def resolve(
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
             # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
             a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
-            bound = delayed_learning_bound(a, delay)
-            share = GAMMA_MARGIN * min(loop_rate(dt, lag) / RHO_T, bound)
+            bound = np.vectorize(delayed_learning_bound)(a, delay)
+            share = GAMMA_MARGIN * np.minimum(loop_rate(dt, lag) / RHO_T, bound)
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True
     return {**out, **given}
+
+
+def joint_lag(lag: float, cutoffs: np.ndarray) -> np.ndarray:
+    """Per joint, the chain's lag plus that of the law's velocity filter, 1/(2π f_v) (none at f_v = 0)."""
+    return lag + np.where(cutoffs > 0, 1.0 / (2 * np.pi * np.where(cutoffs > 0, cutoffs, 1.0)), 0.0)
+
+
+def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, chain: MeasurementChain) -> np.ndarray:
+    """The NSMC's velocity filter, one cutoff for every joint (``measurement_noise``): the torque
+    the reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
+    losses (bounds, not a model in the loop), gives each joint's signal; K_d,j and α_j follow the lag."""
+    stride = max(1, len(q_d) // 2000)
+    tau = np.array(
+        [
+            pin.rnea(robot.model, robot.data, q, v, a) + robot.damping * v + robot.friction * np.sign(v)
+            for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])
+        ]
+    )
+    H = joint_inertia(robot, q_d[0])
+    kappa = coupling(H)
+
+    def gains_at(j: int, cutoff: float) -> tuple[float, float]:
+        omega = float(loop_rate(dt, joint_lag(lag, np.array([cutoff]))[0])) / (dt * kappa)
+        return max(omega * H[j, j], robot.damping[j] / 2), omega / POLE_RATIO
+
+    signal = tau.var(axis=0)
+    # a joint decides the status where its RMS torque, the noise's included, is DECIDING_TORQUE_SHARE of the largest
+    noise = np.array([noise_torque_power(chain, j, *gains_at(j, 0.0), 0.0) for j in range(robot.n)])
+    rms = np.sqrt(np.mean(tau**2, axis=0) + noise)
+    deciding = rms >= DECIDING_TORQUE_SHARE * rms.max()
+    cutoffs = filter_cutoffs(chain, gains_at, signal, deciding)
+    # one cutoff for every joint, the lowest: a joint's velocity noise reaches every joint's torque
+    # through the Adaline's inputs (measurement_noise's docstring)
+    return np.full(robot.n, cutoffs[cutoffs > 0].min()) if np.any(cutoffs > 0) else cutoffs
 
 
 def rule_warnings(robot: Robot, gains: dict, q: np.ndarray, dt: float) -> list[str]:

@@ -239,11 +239,12 @@ def build_doc(
     ref = probe.reference()
     q0, v0 = probe.initial_state(ref)
     lag = probe.scenario.loop_lag(DT)  # the preset's sensing and actuation, told to the rule
+    chain = probe.scenario.sensing.measurement_chain(probe.robot, DT)
     doc["controllers"] = [
         {
             "name": name,
             "label": label,
-            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay)),
+            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay, chain=chain)),
         }
         for name, label in (every_laws(controller_names()) if every_law else LAWS)
     ]

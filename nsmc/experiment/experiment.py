@@ -474,7 +474,10 @@ def law_setup(
         # the chain's lag and pure delay, told to the rule
         lag = experiment.scenario.loop_lag(experiment.dt) + extra_delay * experiment.dt
         delay = experiment.scenario.sensing.delay + extra_delay
-        resolved = resolve(spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params, lag=lag, delay=delay)
+        chain = experiment.scenario.sensing.measurement_chain(known, experiment.dt)
+        resolved = resolve(
+            spec.name, known, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=params, lag=lag, delay=delay, chain=chain
+        )
         from_model = {k: v for k, v in resolved.items() if k not in params}
         params = {**from_model, **params}
     return known, params, from_model

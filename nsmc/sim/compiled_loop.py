@@ -86,6 +86,7 @@ def _nsmc(law: Any) -> dict[str, Any]:
         "friction_velocity": law.friction_velocity,
         "leakage": float(law.leakage),
         "tau_max": law.tau_max,
+        "velocity_cutoff": law.velocity_cutoff,
         "t0": float(law.t0),
         "tbg": tbg is not None,
         **(

@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
+from nsmc.control.measurement_noise import MeasurementChain
 from nsmc.errors import BadParameter, close_matches
 from nsmc.robots.frames import frame_id
 from nsmc.robots.robot import Robot
@@ -228,6 +229,15 @@ class Sensing:
             )
             step[joint.idx_v : joint.idx_v + joint.nv] = value
         return step
+
+    def measurement_chain(self, robot: Robot, dt: float) -> MeasurementChain | None:
+        """What the gain rule is told about the quantisation noise in the velocity the law reads:
+        the encoders' quantum and the chain's velocity filter, where the velocity is differenced
+        from quantised positions (None otherwise: the rule then sizes nothing on it)."""
+        if not self.quantised or self.velocity not in ("finite_difference", "filtered"):
+            return None
+        cutoff = self.velocity_cutoff if self.velocity == "filtered" else None
+        return MeasurementChain(self.steps(robot), dt, cutoff)
 
     def lag(self, dt: float) -> float:
         """The lag [s] this sensing adds to the velocity loop beyond sampling: the delay's

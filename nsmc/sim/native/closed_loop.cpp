@@ -169,8 +169,10 @@ struct NeuroSlidingMode : Law {
   double* sigma;  // the Python law's own σ and Ŵ (p × n, row-major), advanced in place
   double* weights;
   std::vector<int> blocks;
-  bool bias, friction_inputs, anti_windup, tbg;
+  bool bias, friction_inputs, anti_windup, tbg, velocity_filter;
   double friction_velocity, leakage, t0, tbg_time, tbg_delta, tbg_t0;
+  Vector velocity_cutoff, v_filtered;  // the law's own velocity low-pass (velocity_filter), from the first reading
+  bool have_v_filtered = false;
   // the step's pending update (t, sign S_q, X, S_r)
   bool pending = false;
   double t_prev = 0.0;
@@ -197,6 +199,11 @@ struct NeuroSlidingMode : Law {
     leakage = s.number("leakage");
     anti_windup = s.has("tau_max");
     if (anti_windup) tau_max = vector_of(s, "tau_max", n);
+    velocity_filter = s.has("velocity_cutoff");
+    if (velocity_filter) {
+      velocity_cutoff = vector_of(s, "velocity_cutoff", n);
+      v_filtered.resize(n);
+    }
     t0 = s.number("t0");
     tbg = s.flag("tbg");
     if (tbg) {
@@ -254,8 +261,19 @@ struct NeuroSlidingMode : Law {
     pending = false;
   }
 
-  void compute(double t, const Vector& q, const Vector& v, const Vector& qd, const double* vd, const double* ad, Vector& tau,
-               double* switches) override {
+  void compute(double t, const Vector& q, const Vector& v_measured, const Vector& qd, const double* vd, const double* ad,
+               Vector& tau, double* switches) override {
+    if (velocity_filter) {  // _filtered: v_f ← v_f + (1 − e^{−2π f_v T})(q̇ − v_f), exact over the period that ended
+      if (!have_v_filtered || !pending)
+        v_filtered = v_measured;
+      else
+        for (Eigen::Index j = 0; j < n; ++j) {
+          const double blend = velocity_cutoff[j] > 0 ? 1.0 - std::exp(-2.0 * M_PI * velocity_cutoff[j] * (t - t_prev)) : 1.0;
+          v_filtered[j] = v_filtered[j] + blend * (v_measured[j] - v_filtered[j]);
+        }
+      have_v_filtered = true;
+    }
+    const Vector& v = velocity_filter ? v_filtered : v_measured;
     advance(t);
     if (tbg) tbg_alpha(t);
     const Vector& a = tbg ? alpha_t : alpha;
