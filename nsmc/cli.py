@@ -528,8 +528,11 @@ def cmd_gains(args: argparse.Namespace) -> int:
     """Matched gains (nsmc.control.gain_rule) for an experiment's robot at its q_d(0), as TOML:
     complete [[controllers]] blocks, the NSMC's K_i and Γ_j included (nsmc.control.auto_gains)."""
 
+    import numpy as np
+
     from nsmc.control import auto_gains
     from nsmc.control.gain_rule import STABLE_RHO_T, coupling, joint_inertia, matched_gains, velocity_loop_rate
+    from nsmc.control.measurement_noise import NOISE_SHARE_MAX
     from nsmc.control.registry import controller_class
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
     from nsmc.sim.nominal import nominal_robot
@@ -612,9 +615,15 @@ def cmd_gains(args: argparse.Namespace) -> int:
         pole_pair = None if args.alpha is None else (alpha, omega)
         params = auto_gains.resolve(
             name, robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, pole_pair=pole_pair, lag=lag,
-            delay=experiment.scenario.sensing.delay,
+            delay=experiment.scenario.sensing.delay, chain=experiment.scenario.sensing.measurement_chain(robot, experiment.dt),
         )  # fmt: skip
         print(f'\n[[controllers]]\nname = "{name}"')
+        if "velocity_filter" in params:
+            cutoff = float(np.min(params["velocity_filter"]))
+            print(
+                f"# the encoders' noise: the law filters its velocity at {cutoff:.3g} Hz (predicted noise share above 25 Hz"
+                f" <= {NOISE_SHARE_MAX:g} on the joints that decide the status), its lag {1e3 / (2 * np.pi * cutoff):.3g} ms counted"
+            )
         if pole_pair is None:
             scale = auto_gains.law_effort_scale(
                 name, robot, ref.q, ref.v, ref.a, q0, v0, *auto_gains.poles(robot, ref.q[0], experiment.dt, rule_rho_t)

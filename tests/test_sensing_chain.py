@@ -200,7 +200,11 @@ def test_nsmc_gains_prints_the_lag_it_was_told_and_sizes_the_blocks_for_it(tmp_p
         out[name] = done.stdout
     assert "add 2.8 ms of lag: the rule aims at rho T = 0.238" in out["real"] and "of lag" not in out["plain"]
     kd = {name: [float(x) for x in text.split("\nkd = [")[1].split("]")[0].split(",")] for name, text in out.items()}
-    np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), 0.238 / 0.5, rtol=2e-3)
+    # the encoders' noise: the NSMC filters its velocity, and its loop counts that lag too
+    assert "the law filters its velocity at" in out["real"] and "velocity_filter" not in out["plain"]
+    cutoff = float(out["real"].split("\nvelocity_filter = [")[1].split(",")[0])
+    lag = 1e-3 + 1 / (2 * np.pi * 200) + 1e-3 + 1 / (2 * np.pi * cutoff)
+    np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), auto_gains.loop_rate(1e-3, lag) / 0.5, rtol=2e-5)
 
 
 def test_a_default_experiment_under_a_preset_adds_the_oracle_and_tells_the_rule_its_lag():

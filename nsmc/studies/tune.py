@@ -231,8 +231,9 @@ def parse_tune(
         try:  # a law without a gain rule cannot be tuned by multipliers on it
             lag = experiment.scenario.loop_lag(experiment.dt)
             resolved = resolve(
-                spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params, lag=lag
-            )
+                spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params, lag=lag,
+                delay=experiment.scenario.sensing.delay, chain=experiment.scenario.sensing.measurement_chain(known, experiment.dt),
+            )  # fmt: skip
         except NsmcError as exc:
             raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
         matched = {k: v for k, v in resolved.items() if k not in spec.params}
