@@ -818,7 +818,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--scenario",
             metavar="PRESET",
-            help="a named scenario (realistic: encoders, filtered velocity, delay, torque noise, current loop, 1.3x friction);"
+            help="a named scenario (realistic: encoders, filtered velocity, delay, torque noise, current loop, 1.3x friction with a Stribeck term);"
             " the file's own [scenario] keys win; with --robot the gains from the model are told its lag",
         )
         p.set_defaults(func=cmd_run)

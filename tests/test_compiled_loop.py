@@ -257,6 +257,8 @@ EFFECTS = {
     "friction_payload_noise": dict(
         payload=Payload(2.0, t_on=0.3), friction=Friction(viscous=0.5, coulomb=0.2), sensing=Sensing(v_noise=1e-3, seed=5)
     ),
+    # the realistic plant's Stribeck term: static friction 1.5x the Coulomb's, falling above 0.05 rad/s
+    "stribeck": dict(friction=Friction(scale=1.3, coulomb=0.2, stribeck=0.5, stribeck_velocity=0.05)),
 }
 
 

@@ -97,6 +97,34 @@ def test_native_step_is_within_1e_12_of_the_python_one_with_friction(module, nam
     assert worst_q <= 1e-12 and worst_v <= 1e-12, (worst_q, worst_v)
 
 
+@pytest.mark.parametrize("integrator", ["rk4", "euler", "rosenbrock"])
+def test_native_step_is_within_1e_12_of_the_python_one_with_a_stribeck_term(module, integrator):
+    """The realistic plant's Stribeck term (F + S e^{−(q̇/v_st)²} at the tanh) in both steps, at
+    speeds around v_st where it falls: the same step to the last bits, as with plain dry friction."""
+    from nsmc.sim.scenario import Friction
+
+    robot = _rubbing_planar2()
+    scenario = Scenario(friction=Friction(stribeck=0.5, stribeck_velocity=0.05))
+    python = Plant(robot, scenario, SimOptions())
+    native = NativePlant(robot, scenario, SimOptions(), module)
+    assert python.stribeck is not None and np.allclose(python.stribeck, 0.5 * robot.friction)
+    rng = np.random.default_rng(11)
+    q, v = random_state(robot, seed=4, speed=0.05)
+    h = 1e-3 / auto_substeps(robot, q, 1e-3, FRICTION_SMOOTHING, integrator, 0.5) if integrator != "rosenbrock" else 1e-3
+    worst_q = worst_v = 0.0
+    for k in range(300):
+        if k % 10 == 0:
+            tau = rng.uniform(-2.0, 2.0, robot.n)
+        q_py, v_py = python.step(q, v, tau, h, integrator)
+        q_c, v_c = native.step(q, v, tau, h, integrator)
+        worst_q, worst_v = max(worst_q, np.abs(q_c - q_py).max()), max(worst_v, np.abs(v_c - v_py).max())
+        q, v = q_py, v_py
+    assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-4
+    assert worst_q <= 1e-12 and worst_v <= 1e-12, (worst_q, worst_v)
+    plain = Plant(robot, Scenario(), SimOptions())
+    assert np.abs(plain.step(q, v, tau, h, integrator)[1] - python.step(q, v, tau, h, integrator)[1]).max() > 0  # it acts
+
+
 def _rubbing_planar2() -> nsmc.Robot:
     """planar2 with damping and dry friction on both joints (a heavy arm: not stiff)."""
     model = nsmc.load_robot("planar2").model.copy()

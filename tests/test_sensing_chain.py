@@ -156,7 +156,7 @@ def test_a_files_keys_override_the_presets_and_an_unknown_preset_is_refused():
     merged = with_preset({"preset": "realistic", "sensing": {"delay": 2}, "actuation": {"current_lag": 0.0}})
     assert merged["sensing"]["delay"] == 2 and merged["sensing"]["velocity"] == "filtered"
     assert merged["actuation"] == {**PRESETS["realistic"]["actuation"], "current_lag": 0.0}
-    assert merged["friction"] == {"scale": 1.3}
+    assert merged["friction"] == PRESETS["realistic"]["friction"] and merged["friction"]["scale"] == 1.3
     with pytest.raises(BadParameter, match="unknown scenario preset 'realistc'.*realistic"):
         with_preset({"preset": "realistc"})
 
@@ -275,3 +275,23 @@ def test_the_noise_rule_reads_the_status_thresholds():
 
     assert measurement_noise.CHATTERING_SHARE == status.CHATTERING_SHARE
     assert measurement_noise.DECIDING_TORQUE_SHARE == status.DECIDING_TORQUE_SHARE
+
+
+def test_the_stribeck_term_raises_the_dry_friction_at_rest_and_falls_to_coulomb_above_its_velocity():
+    """Friction(stribeck=s, stribeck_velocity=v_st): the plant's dry friction is (1 + s) F just
+    above the tanh band and F well above v_st; the realistic preset has one (s = 0.5, 0.05 rad/s)."""
+    from nsmc.sim.joint_losses import joint_losses
+    from nsmc.sim.scenario import Friction
+
+    F, D = np.array([2.0]), np.array([0.0])
+    share, v_st = 0.5, 0.05
+    S = Friction(stribeck=share, stribeck_velocity=v_st).stribeck_term(nsmc.load_robot("xarm7"))
+    assert S is not None and np.allclose(S, share * nsmc.load_robot("xarm7").friction)
+    slow, fast = np.array([0.2 * v_st]), np.array([10 * v_st])
+    at_slow = joint_losses(D, F, slow, 1e-4, share * F, v_st)
+    assert at_slow[0] == pytest.approx((F + share * F * np.exp(-0.04))[0], rel=1e-12)
+    assert joint_losses(D, F, fast, 1e-4, share * F, v_st)[0] == pytest.approx(F[0], rel=1e-12)
+    assert Friction(**PRESETS["realistic"]["friction"]).stribeck == share
+    assert Friction().stribeck_term(nsmc.load_robot("xarm7")) is None
+    with pytest.raises(BadParameter, match="stribeck"):
+        Friction(stribeck=-1.0)

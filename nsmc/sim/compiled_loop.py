@@ -252,6 +252,7 @@ def run(
     p, e_q = np.zeros((rows, 3)), np.zeros((rows, n))
     final_q, final_v = np.zeros(nq), np.zeros(n)
     friction = robot.friction if np.any(robot.friction) else None
+    stribeck = scenario.friction.stribeck_term(robot) if scenario.friction is not None and friction is not None else None
     payload = scenario.payload
     c = np.ascontiguousarray
     spec = {
@@ -260,6 +261,8 @@ def run(
         "payload_on": float(payload.t_on) if payload is not None else float("inf"),
         "damping": c(robot.damping, dtype=float),
         "friction": None if friction is None else c(friction, dtype=float),
+        "stribeck": None if stribeck is None else c(stribeck, dtype=float),
+        "stribeck_velocity": float(scenario.friction.stribeck_velocity) if stribeck is not None else 1.0,
         "v_smooth": float(options.friction_smoothing),
         "gamma": ROS2_GAMMA,
         "integrator": integrator,

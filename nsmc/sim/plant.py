@@ -127,6 +127,9 @@ class Plant:
         # per stage (τ − 0·q̇ = τ exactly), a third of a microsecond each.
         self.lossless = self.friction is None and not np.any(self.damping)
         self.friction_slope = None if self.friction is None else self.friction / self.v_smooth  # F / v_s
+        # the scenario's Stribeck term S (F + S e^{−(q̇/v_st)²} at the tanh), None without one
+        self.stribeck = scenario.friction.stribeck_term(robot) if scenario.friction is not None and self.friction is not None else None
+        self.stribeck_velocity = scenario.friction.stribeck_velocity if self.stribeck is not None else 1.0
         self._factors_h: float | None = None
         self._factors: tuple[np.ndarray, ...] = (np.zeros(0),)
         self._bind()
@@ -141,9 +144,15 @@ class Plant:
             self.forward = functools.partial(pin.aba, self.model, self.data, convention=ABA_CONVENTION)
         else:  # acceleration's sum, over its values and not self (a bound method kept on self is a cycle)
             model, data, damping, friction, v_s = self.model, self.data, self.damping, self.friction, self.v_smooth
-            self.forward = lambda q, v, tau: pin.aba(
-                model, data, q, v, tau - joint_losses(damping, friction, v, v_s), ABA_CONVENTION
-            )
+            stribeck, v_st = self.stribeck, self.stribeck_velocity
+            if stribeck is None:
+                self.forward = lambda q, v, tau: pin.aba(
+                    model, data, q, v, tau - joint_losses(damping, friction, v, v_s), ABA_CONVENTION
+                )
+            else:
+                self.forward = lambda q, v, tau: pin.aba(
+                    model, data, q, v, tau - joint_losses(damping, friction, v, v_s, stribeck, v_st), ABA_CONVENTION
+                )
         self.implicit_model = pin.Model(self.model)
         self.armature = self.model.armature.copy()
 
@@ -157,9 +166,8 @@ class Plant:
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = H⁻¹(τ − damping·q̇ − friction·tanh(q̇/v_s) − C q̇ − g) (``forward`` skips the losses
         when the robot has none)."""
-        return pin.aba(
-            self.model, self.data, q, v, tau - joint_losses(self.damping, self.friction, v, self.v_smooth), ABA_CONVENTION
-        )
+        losses = joint_losses(self.damping, self.friction, v, self.v_smooth, self.stribeck, self.stribeck_velocity)
+        return pin.aba(self.model, self.data, q, v, tau - losses, ABA_CONVENTION)
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, integrator: str) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q, q̇) by h [s] with τ held (RK4 stages on the manifold: q ⊕ h·q̇)."""
@@ -200,8 +208,16 @@ class Plant:
         model, data, aba, integrate = self.implicit_model, self.data, pin.aba, pin.integrate
         gh = ROS2_GAMMA * h
         damping, friction, slope = self.damping, self.friction, self.friction_slope
+        stribeck, v_st = self.stribeck, self.stribeck_velocity
         if friction is None or slope is None:  # both None or neither (__init__)
             losses, jac = damping * v, damping
+        elif stribeck is not None:
+            # J's stiff part only: the friction's slope at the tanh, (F + S e) / v_s sech²; the Stribeck
+            # fall's own slope, negative, stays explicit (it is no stiffness)
+            t = np.tanh(v / self.v_smooth)
+            dry = friction + stribeck * np.exp(-((v / v_st) ** 2))
+            losses = damping * v + dry * t
+            jac = damping + (dry / self.v_smooth) * (1.0 - t * t)
         else:
             t = np.tanh(v / self.v_smooth)
             losses = damping * v + friction * t
@@ -211,7 +227,7 @@ class Plant:
         k1_q = v + gh * k1_v
         v2 = v + h * k1_v
         q2 = integrate(model, q, h * k1_q)
-        tau2 = tau - joint_losses(damping, friction, v2, self.v_smooth) + (2.0 * gh) * (jac * k1_v)
+        tau2 = tau - joint_losses(damping, friction, v2, self.v_smooth, stribeck, v_st) + (2.0 * gh) * (jac * k1_v)
         k2_v = aba(model, data, q2, v2, tau2, ABA_CONVENTION) - 2.0 * k1_v
         k2_q = v2 - 2.0 * k1_q + gh * k2_v
         q_next = integrate(model, q, h * (1.5 * k1_q + 0.5 * k2_q))
@@ -230,7 +246,9 @@ class Plant:
         return self._factors
 
 
-def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float, integrator: str) -> int:
+def auto_substeps(
+    robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float, integrator: str, stribeck: float = 0.0
+) -> int:
     """Fewest explicit plant steps per period that keep the joint losses stable at q.
 
     Joint damping d and the tanh friction (slope f / v_s at rest) act like a damper
@@ -239,7 +257,7 @@ def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: fl
     with ρ the largest eigenvalue of H⁻¹J (the fastest decay rate of q̈ = −H⁻¹J q̇, which the
     diagonal underestimates where joints couple).
     """
-    rate_damping = robot.damping + robot.friction / friction_smoothing
+    rate_damping = robot.damping + (1.0 + stribeck) * robot.friction / friction_smoothing  # the static friction's slope
     if not np.any(rate_damping):
         return 1
     Minv = pin.computeMinverse(robot.model, robot.model.createData(), q)
@@ -252,21 +270,22 @@ def auto_substeps(robot: Robot, q: np.ndarray, dt: float, friction_smoothing: fl
     return max(1, int(np.ceil(dt * rho / RK4_REAL_LIMIT)))
 
 
-def choose_integration(robot: Robot, q: np.ndarray, dt: float, options: SimOptions) -> tuple[str, int]:
-    """(integrator, substeps per period) for a run from q; ``options``' own where given.
+def choose_integration(robot: Robot, q: np.ndarray, dt: float, options: SimOptions, stribeck: float = 0.0) -> tuple[str, int]:
+    """(integrator, substeps per period) for a run from q; ``options``' own where given; ``stribeck``:
+    the scenario's Stribeck share (the friction's slope at rest is (1 + stribeck) F / v_s).
 
     "auto" is RK4 where its automatic substeps are at most ``RK4_AUTO_MAX_SUBSTEPS``, else ROS2
     (the losses are stiff: RK4 would spend its substeps on stability, not on accuracy).
     """
     integrator, substeps = options.integrator, options.substeps
     if integrator == "auto":
-        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4") > RK4_AUTO_MAX_SUBSTEPS
+        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4", stribeck) > RK4_AUTO_MAX_SUBSTEPS
         integrator = "rosenbrock" if stiff else "rk4"
     if substeps:
         return integrator, substeps
     if integrator == "rosenbrock":
         return integrator, ROSENBROCK_SUBSTEPS
-    return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator)
+    return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator, stribeck)
 
 
 class NativePlant(Plant):
@@ -285,7 +304,9 @@ class NativePlant(Plant):
 
     def _bind(self) -> None:
         super()._bind()
-        self._stepper.__init__(self.model.saveToString(), self.damping, self.friction, self.v_smooth, ROS2_GAMMA)
+        self._stepper.__init__(
+            self.model.saveToString(), self.damping, self.friction, self.v_smooth, ROS2_GAMMA, self.stribeck, self.stribeck_velocity
+        )
 
     def aba_loop(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, calls: int) -> None:
         """``calls`` aba per row of (q, v, tau) from C++, nothing else (``nsmc bench``'s floor)."""

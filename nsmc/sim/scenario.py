@@ -79,10 +79,25 @@ class Friction:
     coulomb: float | tuple[float, ...] = 0.0
     #: the plant's damping and dry friction are ``scale`` × the URDF's (then the extras above)
     scale: float = 1.0
+    #: a Stribeck term: the plant's dry friction F (after scale and coulomb) is (1 + ``stribeck``) F
+    #: at rest and falls to F above ``stribeck_velocity`` [rad/s or m/s]: F + stribeck F e^{−(q̇/v_st)²}
+    stribeck: float = 0.0
+    stribeck_velocity: float = 0.05
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.scale) and self.scale >= 0):
             raise BadParameter(f"friction scale must be >= 0 (1: the URDF's losses), got {self.scale}")
+        if not (np.isfinite(self.stribeck) and self.stribeck >= 0):
+            raise BadParameter(f"friction stribeck must be >= 0 (a share of the dry friction), got {self.stribeck}")
+        if not (np.isfinite(self.stribeck_velocity) and self.stribeck_velocity > 0):
+            raise BadParameter(f"friction stribeck_velocity must be > 0 [rad/s], got {self.stribeck_velocity}")
+
+    def stribeck_term(self, robot: Robot) -> np.ndarray | None:
+        """S per DOF [N m] of the plant ``robot`` (this friction already added): stribeck × its dry
+        friction, or None where there is none."""
+        if not self.stribeck or not np.any(robot.friction):
+            return None
+        return self.stribeck * robot.friction
 
     def add_to(self, robot: Robot) -> Robot:
         """The robot with its damping and dry friction scaled by ``scale`` and this friction added."""
@@ -315,8 +330,9 @@ PRESETS: dict[str, dict[str, dict]] = {
         },
         # torque noise 0.5 % of the effort limit, a 1 ms current loop
         "actuation": {"torque_noise": 0.005, "current_lag": 1e-3},
-        # the plant's Coulomb and viscous friction 1.3× the URDF's
-        "friction": {"scale": 1.3},
+        # the plant's Coulomb and viscous friction 1.3× the URDF's, its static friction 1.5× the
+        # Coulomb friction, falling to it above 0.05 rad/s (Stribeck)
+        "friction": {"scale": 1.3, "stribeck": 0.5, "stribeck_velocity": 0.05},
     }
 }
 

@@ -160,7 +160,7 @@ def simulate(
     saturating = bool(np.any(np.isfinite(limit)))
     actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
-    integrator, substeps = choose_integration(robot, q, dt, options)
+    integrator, substeps = choose_integration(robot, q, dt, options, scenario.friction.stribeck if scenario.friction else 0.0)
     if options.integrator == "auto" and integrator not in getattr(given_plant, "integrators", INTEGRATORS):
         integrator, substeps = choose_integration(robot, q, dt, dataclasses.replace(options, integrator="rk4"))  # a peer
     if substeps > MAX_SUBSTEPS:

@@ -628,10 +628,13 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
     const Eigen::Index nq = model.nq, n = model.nv;
     const double* damping = spec.in("damping", n);
     const double* friction = spec.in("friction", n, true);
-    Stepper plant(std::move(model), damping, friction, v_smooth, gamma);
+    const double* stribeck = spec.in("stribeck", n, true);
+    const double stribeck_velocity = spec.number("stribeck_velocity");
+    Stepper plant(std::move(model), damping, friction, v_smooth, gamma, stribeck, stribeck_velocity);
     std::unique_ptr<Stepper> loaded;
     if (spec.has("payload_model"))
-      loaded = std::make_unique<Stepper>(model_of(spec.text("payload_model")), damping, friction, v_smooth, gamma);
+      loaded = std::make_unique<Stepper>(model_of(spec.text("payload_model")), damping, friction, v_smooth, gamma, stribeck,
+                                         stribeck_velocity);
     const double payload_on = spec.number("payload_on");
     const Py_ssize_t rows = PyObject_Length(spec.item("t"));
     const long substeps = spec.integer("substeps");

@@ -92,9 +92,11 @@ PyObject* new_vector(const Vector& x) {
 int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
   const char* text = nullptr;
   Py_ssize_t length = 0;
-  PyObject *damping_obj = nullptr, *friction_obj = nullptr;
-  double v_smooth = 1.0, gamma = 1.0;
-  if (!PyArg_ParseTuple(args, "s#OOdd", &text, &length, &damping_obj, &friction_obj, &v_smooth, &gamma)) return -1;
+  PyObject *damping_obj = nullptr, *friction_obj = nullptr, *stribeck_obj = Py_None;
+  double v_smooth = 1.0, gamma = 1.0, stribeck_velocity = 1.0;
+  if (!PyArg_ParseTuple(args, "s#OOdd|Od", &text, &length, &damping_obj, &friction_obj, &v_smooth, &gamma, &stribeck_obj,
+                        &stribeck_velocity))
+    return -1;
   try {
     pinocchio::Model model = model_of(std::string(text, length));
     PyArrayObject* damping = vector_arg(damping_obj, model.nv, "damping");
@@ -104,11 +106,19 @@ int stepper_init(StepperObject* self, PyObject* args, PyObject*) {
       Py_DECREF(damping);
       return -1;
     }
+    PyArrayObject* stribeck = stribeck_obj == Py_None ? nullptr : vector_arg(stribeck_obj, model.nv, "stribeck");
+    if (stribeck_obj != Py_None && stribeck == nullptr) {
+      Py_DECREF(damping);
+      Py_XDECREF(friction);
+      return -1;
+    }
     delete self->stepper;
     self->stepper = new Stepper(std::move(model), static_cast<const double*>(PyArray_DATA(damping)),
-                                friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth, gamma);
+                                friction ? static_cast<const double*>(PyArray_DATA(friction)) : nullptr, v_smooth, gamma,
+                                stribeck ? static_cast<const double*>(PyArray_DATA(stribeck)) : nullptr, stribeck_velocity);
     Py_DECREF(damping);
     Py_XDECREF(friction);
+    Py_XDECREF(stribeck);
   } catch (const std::exception& e) {
     PyErr_Format(PyExc_RuntimeError, "native plant: %s", e.what());
     return -1;
@@ -228,7 +238,7 @@ PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant",
 PyMODINIT_FUNC PyInit__nsmc_plant() {
   import_array();
   StepperType.tp_name = "_nsmc_plant.Stepper";
-  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing, ros2_gamma): one plant";
+  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing, ros2_gamma[, stribeck or None, stribeck_velocity]): one plant";
   StepperType.tp_basicsize = sizeof(StepperObject);
   StepperType.tp_flags = Py_TPFLAGS_DEFAULT;
   StepperType.tp_new = PyType_GenericNew;

@@ -30,17 +30,19 @@ pinocchio::Model model_of(const std::string& text);
 struct Stepper {
   pinocchio::Model model;
   pinocchio::Data data;
-  Vector damping, friction, friction_slope, armature;
-  double v_smooth = 1.0, gamma = 1.0;
-  bool lossless = true, has_friction = false;
+  Vector damping, friction, friction_slope, armature, stribeck;
+  double v_smooth = 1.0, gamma = 1.0, stribeck_velocity = 1.0;
+  bool lossless = true, has_friction = false, has_stribeck = false;
   // every joint a vector space (revolute, prismatic): q ⊕ dq is q + dq, the very bits of
   // pinocchio::integrate there (nsmc.sim.simulator.EUCLIDEAN_JOINTS), without its joint visitor
   bool vector_space = true;
   Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
 
   // model_: the plant's model (model_of: the caller reads its sizes first, to check its arrays)
-  Stepper(pinocchio::Model model_, const double* damping_, const double* friction_, double v_smooth_, double gamma_)
-      : model(std::move(model_)), v_smooth(v_smooth_), gamma(gamma_) {
+  // stribeck_: the scenario's Stribeck term S per DOF (nullptr: none), F + S e^{−(q̇/v_st)²} at the tanh
+  Stepper(pinocchio::Model model_, const double* damping_, const double* friction_, double v_smooth_, double gamma_,
+          const double* stribeck_ = nullptr, double stribeck_velocity_ = 1.0)
+      : model(std::move(model_)), v_smooth(v_smooth_), gamma(gamma_), stribeck_velocity(stribeck_velocity_) {
     data = pinocchio::Data(model);
     for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
       const std::string kind = model.joints[j].shortname();
@@ -55,6 +57,8 @@ struct Stepper {
     friction = has_friction ? Vector(Eigen::Map<const Vector>(friction_, n)) : Vector::Zero(n);
     friction_slope.resize(n);
     for (Eigen::Index i = 0; i < n; ++i) friction_slope[i] = friction[i] / v_smooth;  // Plant.friction_slope
+    has_stribeck = has_friction && stribeck_ != nullptr;
+    stribeck = has_stribeck ? Vector(Eigen::Map<const Vector>(stribeck_, n)) : Vector::Zero(n);
     lossless = !has_friction && (damping.array() == 0.0).all();
     for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac}) x->resize(n);
     for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
@@ -72,7 +76,12 @@ struct Stepper {
   // D q̇ + F tanh(q̇/v_s) into `losses` (nsmc.sim.joint_losses)
   void joint_losses(const Vector& v_) {
     losses = damping.cwiseProduct(v_);
-    if (has_friction)
+    if (has_stribeck)  // (F + S e^{−(q̇/v_st)²}) tanh(q̇/v_s)
+      for (Eigen::Index i = 0; i < losses.size(); ++i) {
+        const double r = v_[i] / stribeck_velocity;
+        losses[i] = losses[i] + (friction[i] + stribeck[i] * std::exp(-(r * r))) * std::tanh(v_[i] / v_smooth);
+      }
+    else if (has_friction)
       for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
   }
 
@@ -80,7 +89,14 @@ struct Stepper {
   // armature (H + γhJ), so that aba solves each stage; the q-rows take γh k_v (see there)
   void rosenbrock(double h) {
     const double gh = gamma * h;
-    if (has_friction) {
+    if (has_stribeck) {  // J's stiff part: (F + S e) / v_s sech² (Plant.rosenbrock_step)
+      for (Eigen::Index i = 0; i < v.size(); ++i) {
+        const double t = std::tanh(v[i] / v_smooth), r = v[i] / stribeck_velocity;
+        const double dry = friction[i] + stribeck[i] * std::exp(-(r * r));
+        losses[i] = damping[i] * v[i] + dry * t;
+        jac[i] = damping[i] + (dry / v_smooth) * (1.0 - t * t);
+      }
+    } else if (has_friction) {
       for (Eigen::Index i = 0; i < v.size(); ++i) {
         const double t = std::tanh(v[i] / v_smooth);
         losses[i] = damping[i] * v[i] + friction[i] * t;
