@@ -396,7 +396,11 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
         omega = float(loop_rate(dt, joint_lag(lag, np.array([cutoff]))[0])) / (dt * kappa)
         return max(omega * H[j, j], robot.damping[j] / 2), omega / POLE_RATIO
 
-    signal = tau.var(axis=0)
+    # a joint with declared dry friction F_j: its torque moves through ±F_j as the joint sticks and slips
+    # (the friction weights, the stick band) whatever the reference asks; its variance there, F_j²/3
+    # (uniform over ±F_j), is the least signal it has (Talos' wrist: 0.1 % above 25 Hz measured, 96 %
+    # predicted from the reference's 0.002 N m alone)
+    signal = np.maximum(tau.var(axis=0), robot.friction**2 / 3)
     # a joint decides the status where its RMS torque, the noise's included, is DECIDING_TORQUE_SHARE of the largest
     noise = np.array([noise_torque_power(chain, j, *gains_at(j, 0.0), 0.0) for j in range(robot.n)])
     rms = np.sqrt(np.mean(tau**2, axis=0) + noise)
