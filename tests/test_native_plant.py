@@ -82,19 +82,9 @@ def test_native_step_is_within_1e_12_of_the_python_one_with_friction(module, nam
     robot = _rubbing_planar2() if name == "rubbing_planar2" else nsmc.load_robot(name)
     assert np.any(robot.friction)
     python, native = Plant(robot, Scenario(), SimOptions()), NativePlant(robot, Scenario(), SimOptions(), module)
-    rng = np.random.default_rng(7)
     q, v = random_state(robot, seed=3, speed=0.01)
     h = 1e-3 / auto_substeps(robot, q, 1e-3, FRICTION_SMOOTHING, integrator) if integrator != "rosenbrock" else 1e-3
-    worst_q = worst_v = 0.0
-    for k in range(300):
-        if k % 10 == 0:
-            tau = rng.uniform(-2.0, 2.0, robot.n)
-        q_py, v_py = python.step(q, v, tau, h, integrator)
-        q_c, v_c = native.step(q, v, tau, h, integrator)
-        worst_q, worst_v = max(worst_q, np.abs(q_c - q_py).max()), max(worst_v, np.abs(v_c - v_py).max())
-        q, v = q_py, v_py
-    assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-4
-    assert worst_q <= 1e-12 and worst_v <= 1e-12, (worst_q, worst_v)
+    _march_side_by_side(python, native, q, v, h, integrator, seed=7)
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "euler", "rosenbrock"])
@@ -108,21 +98,28 @@ def test_native_step_is_within_1e_12_of_the_python_one_with_a_stribeck_term(modu
     python = Plant(robot, scenario, SimOptions())
     native = NativePlant(robot, scenario, SimOptions(), module)
     assert python.stribeck is not None and np.allclose(python.stribeck, 0.5 * robot.friction)
-    rng = np.random.default_rng(11)
     q, v = random_state(robot, seed=4, speed=0.05)
     h = 1e-3 / auto_substeps(robot, q, 1e-3, FRICTION_SMOOTHING, integrator, 0.5) if integrator != "rosenbrock" else 1e-3
+    q, v, tau = _march_side_by_side(python, native, q, v, h, integrator, seed=11)
+    plain = Plant(robot, Scenario(), SimOptions())
+    assert np.abs(plain.step(q, v, tau, h, integrator)[1] - python.step(q, v, tau, h, integrator)[1]).max() > 0  # it acts
+
+
+def _march_side_by_side(python, native, q, v, h: float, integrator: str, seed: int):
+    """300 steps of h from the Python step's states, τ redrawn every 10: each native step within
+    1e-12 of the Python one. Returns the last state and torque."""
+    rng = np.random.default_rng(seed)
     worst_q = worst_v = 0.0
     for k in range(300):
         if k % 10 == 0:
-            tau = rng.uniform(-2.0, 2.0, robot.n)
+            tau = rng.uniform(-2.0, 2.0, v.size)
         q_py, v_py = python.step(q, v, tau, h, integrator)
         q_c, v_c = native.step(q, v, tau, h, integrator)
         worst_q, worst_v = max(worst_q, np.abs(q_c - q_py).max()), max(worst_v, np.abs(v_c - v_py).max())
         q, v = q_py, v_py
     assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-4
     assert worst_q <= 1e-12 and worst_v <= 1e-12, (worst_q, worst_v)
-    plain = Plant(robot, Scenario(), SimOptions())
-    assert np.abs(plain.step(q, v, tau, h, integrator)[1] - python.step(q, v, tau, h, integrator)[1]).max() > 0  # it acts
+    return q, v, tau
 
 
 def _rubbing_planar2() -> nsmc.Robot:
