@@ -228,10 +228,12 @@ class NeuroSlidingMode(Controller):
     def _filtered(self, t: float, v: np.ndarray) -> np.ndarray:
         """The measured velocity through the law's first-order low-pass (exact at the period that
         just ended; a DOF with cutoff 0 passes as measured)."""
+        cutoff = self.velocity_cutoff
+        assert cutoff is not None  # compute() calls it only with a filter
         if self.v_filtered is None or self._pending is None:
             self.v_filtered = np.array(v, dtype=float)
         else:
-            blend = np.where(self.velocity_cutoff > 0, 1.0 - np.exp(-2 * np.pi * self.velocity_cutoff * (t - self._pending[0])), 1.0)
+            blend = np.where(cutoff > 0, 1.0 - np.exp(-2 * np.pi * cutoff * (t - self._pending[0])), 1.0)
             self.v_filtered = self.v_filtered + blend * (v - self.v_filtered)
         return self.v_filtered
 

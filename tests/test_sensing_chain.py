@@ -245,7 +245,6 @@ def test_the_rule_filters_the_nsmcs_velocity_where_the_encoders_noise_would_chat
     the UR5's NSMC one velocity filter, at the highest cutoff whose predicted noise share on the
     joints that decide the status is NOISE_SHARE_MAX; without a chain it gives none, and the other
     laws' gains do not see the chain."""
-    from nsmc.control import measurement_noise
     from nsmc.experiment.default_experiment import build_doc
 
     real, plain = build_doc("ur5", scenario="realistic"), build_doc("ur5")
@@ -256,7 +255,9 @@ def test_the_rule_filters_the_nsmcs_velocity_where_the_encoders_noise_would_chat
     experiment = parse_experiment(real, Path("x.toml"))
     ref = experiment.reference()
     chain = experiment.scenario.sensing.measurement_chain(experiment.robot, 1e-3)
-    cutoffs = auto_gains.velocity_filter_cutoffs(experiment.robot, ref.q, ref.v, ref.a, 1e-3, experiment.scenario.loop_lag(1e-3), chain)
+    cutoffs = auto_gains.velocity_filter_cutoffs(
+        experiment.robot, ref.q, ref.v, ref.a, 1e-3, experiment.scenario.loop_lag(1e-3), chain
+    )
     assert np.all(cutoffs == pytest.approx(cutoff, rel=1e-5))
     # every joint's loop counts the filter's lag
     lag = auto_gains.joint_lag(experiment.scenario.loop_lag(1e-3), np.array([cutoff]))[0]

@@ -249,9 +249,7 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
-def sign_gain(
-    robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: Any = RHO_T
-) -> np.ndarray:
+def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: Any = RHO_T) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
     at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
     the other joints' steps reach a joint through the coupling (``limit_coupled_ripple``)."""
@@ -335,13 +333,14 @@ def resolve(
     omega: float | np.ndarray
     given = dict(given or {})
     cutoffs = None
+    loop_lag: Any = lag  # one value, or one per joint where the NSMC filters its velocity
     if name == "neuro_sliding_mode" and chain is not None and pole_pair is None and "velocity_filter" not in given:
         cutoffs = velocity_filter_cutoffs(robot, q_d, v_d, a_d, dt, lag, chain)
-        lag = joint_lag(lag, cutoffs)  # one value per joint: each joint's loop counts its filter
+        loop_lag = joint_lag(lag, cutoffs)  # each joint's loop counts its filter
     if pole_pair is not None:
         alpha, omega = pole_pair
     else:
-        alpha, omega = poles(robot, q_d[0], dt, loop_rate(dt, lag))
+        alpha, omega = poles(robot, q_d[0], dt, loop_rate(dt, loop_lag))
         scale = law_effort_scale(name, robot, q_d, v_d, a_d, q0, v0, alpha, omega)
         alpha, omega = scale * alpha, scale * omega
     rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
@@ -356,16 +355,16 @@ def resolve(
         kd = law.resolve_gains(law.params, robot.n)["kd"]  # the K_d it runs with (given, scaled)
         if "ki" not in given:
             lam = law.resolve_gains(law.params, robot.n)["lam"]
-            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, lag))
+            gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, loop_lag))
         if np.any(robot.friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
-            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt, loop_rate(dt, lag))
+            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt, loop_rate(dt, loop_lag))
         flags = {"friction_inputs": True} if "friction_gamma" in gains else {}
         if "gamma" not in given:
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
             # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
-            a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
+            a = loop_rate(dt, loop_lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
             bound = np.vectorize(delayed_learning_bound)(a, delay)
-            share = GAMMA_MARGIN * np.minimum(loop_rate(dt, lag) / RHO_T, bound)
+            share = GAMMA_MARGIN * np.minimum(loop_rate(dt, loop_lag) / RHO_T, bound)
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:

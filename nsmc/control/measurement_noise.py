@@ -59,7 +59,9 @@ class MeasurementChain:
         return 1.0 if cutoff is None or cutoff <= 0 else 1.0 - float(np.exp(-2 * np.pi * cutoff * self.dt))
 
 
-def noise_power(chain: MeasurementChain, law_cutoff: float, alpha: float, band_edge: float = BAND_EDGE, grid: int = 4096) -> float:
+def noise_power(
+    chain: MeasurementChain, law_cutoff: float, alpha: float, band_edge: float = BAND_EDGE, grid: int = 4096
+) -> float:
     """(1/π) ∫ |G|² dθ over the band above ``band_edge``, per unit quantisation variance (δ²/12 = 1):
     G(z) = (1 − z⁻¹)/T · F_c(z) F_v(z) + α, the chain's filter F_c and the law's F_v (cutoff
     ``law_cutoff``, 0: none) on the difference, α on the position error."""
@@ -92,7 +94,7 @@ def filter_cutoffs(chain: MeasurementChain, gains_at, signal: np.ndarray, decidi
     n = chain.steps.size
     cutoffs = np.zeros(n)
     nyquist = 0.5 / chain.dt
-    for j in np.flatnonzero(deciding & (chain.steps > 0)):
+    for j in (int(k) for k in np.flatnonzero(deciding & (chain.steps > 0))):
 
         def share(f: float, j: int = j) -> float:
             kd, alpha = gains_at(j, f)

@@ -244,7 +244,11 @@ def build_doc(
         {
             "name": name,
             "label": label,
-            **_rounded(resolve(name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay, chain=chain)),
+            **_rounded(
+                resolve(
+                    name, probe.robot, ref.q, ref.v, ref.a, q0, v0, DT, lag=lag, delay=probe.scenario.sensing.delay, chain=chain
+                )
+            ),
         }
         for name, label in (every_laws(controller_names()) if every_law else LAWS)
     ]

@@ -262,7 +262,7 @@ def run(
         "damping": c(robot.damping, dtype=float),
         "friction": None if friction is None else c(friction, dtype=float),
         "stribeck": None if stribeck is None else c(stribeck, dtype=float),
-        "stribeck_velocity": float(scenario.friction.stribeck_velocity) if stribeck is not None else 1.0,
+        "stribeck_velocity": float(scenario.friction.stribeck_velocity) if scenario.friction and stribeck is not None else 1.0,
         "v_smooth": float(options.friction_smoothing),
         "gamma": ROS2_GAMMA,
         "integrator": integrator,

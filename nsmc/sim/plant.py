@@ -128,8 +128,13 @@ class Plant:
         self.lossless = self.friction is None and not np.any(self.damping)
         self.friction_slope = None if self.friction is None else self.friction / self.v_smooth  # F / v_s
         # the scenario's Stribeck term S (F + S e^{−(q̇/v_st)²} at the tanh), None without one
-        self.stribeck = scenario.friction.stribeck_term(robot) if scenario.friction is not None and self.friction is not None else None
-        self.stribeck_velocity = scenario.friction.stribeck_velocity if self.stribeck is not None else 1.0
+        friction_effect = scenario.friction
+        self.stribeck = (
+            friction_effect.stribeck_term(robot) if friction_effect is not None and self.friction is not None else None
+        )
+        self.stribeck_velocity = (
+            friction_effect.stribeck_velocity if friction_effect is not None and self.stribeck is not None else 1.0
+        )
         self._factors_h: float | None = None
         self._factors: tuple[np.ndarray, ...] = (np.zeros(0),)
         self._bind()
@@ -305,7 +310,13 @@ class NativePlant(Plant):
     def _bind(self) -> None:
         super()._bind()
         self._stepper.__init__(
-            self.model.saveToString(), self.damping, self.friction, self.v_smooth, ROS2_GAMMA, self.stribeck, self.stribeck_velocity
+            self.model.saveToString(),
+            self.damping,
+            self.friction,
+            self.v_smooth,
+            ROS2_GAMMA,
+            self.stribeck,
+            self.stribeck_velocity,
         )
 
     def aba_loop(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, calls: int) -> None:
