@@ -45,7 +45,7 @@ def main() -> int:
                 for run in run_experiment(experiment):
                     rtf.setdefault((run.label, scenario), []).append(run.metrics["real_time_factor"])
                     engines.add(run.result.meta["simulation"]["engine"])
-        for label in sorted({label for label, _ in rtf}):
+        for label in sorted({label for label, scenario in rtf if scenario == "nominal"}):  # "CT oracle": realistic only
             nominal, realistic = rtf[(label, "nominal")], rtf[(label, "realistic")]
             ratio = statistics.median(realistic) / statistics.median(nominal)
             print(
