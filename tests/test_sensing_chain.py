@@ -156,7 +156,7 @@ def test_a_files_keys_override_the_presets_and_an_unknown_preset_is_refused():
     merged = with_preset({"preset": "realistic", "sensing": {"delay": 2}, "actuation": {"current_lag": 0.0}})
     assert merged["sensing"]["delay"] == 2 and merged["sensing"]["velocity"] == "filtered"
     assert merged["actuation"] == {**PRESETS["realistic"]["actuation"], "current_lag": 0.0}
-    assert merged["friction"] == {"scale": 1.3}
+    assert merged["friction"] == PRESETS["realistic"]["friction"] and merged["friction"]["scale"] == 1.3
     with pytest.raises(BadParameter, match="unknown scenario preset 'realistc'.*realistic"):
         with_preset({"preset": "realistc"})
 
@@ -200,7 +200,11 @@ def test_nsmc_gains_prints_the_lag_it_was_told_and_sizes_the_blocks_for_it(tmp_p
         out[name] = done.stdout
     assert "add 2.8 ms of lag: the rule aims at rho T = 0.238" in out["real"] and "of lag" not in out["plain"]
     kd = {name: [float(x) for x in text.split("\nkd = [")[1].split("]")[0].split(",")] for name, text in out.items()}
-    np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), 0.238 / 0.5, rtol=2e-3)
+    # the encoders' noise: the NSMC filters its velocity, and its loop counts that lag too
+    assert "the law filters its velocity at" in out["real"] and "velocity_filter" not in out["plain"]
+    cutoff = float(out["real"].split("\nvelocity_filter = [")[1].split(",")[0])
+    lag = 1e-3 + 1 / (2 * np.pi * 200) + 1e-3 + 1 / (2 * np.pi * cutoff)
+    np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), auto_gains.loop_rate(1e-3, lag) / 0.5, rtol=2e-5)
 
 
 def test_a_default_experiment_under_a_preset_adds_the_oracle_and_tells_the_rule_its_lag():
@@ -210,6 +214,85 @@ def test_a_default_experiment_under_a_preset_adds_the_oracle_and_tells_the_rule_
     assert [c["label"] for c in plain["controllers"]] == ["NSMC", "CT"] and "scenario" not in plain
     assert [c["label"] for c in real["controllers"]] == ["NSMC", "CT", "CT oracle"]
     assert real["scenario"] == {"preset": "realistic"} and real["controllers"][2]["nominal"] == "plant"
-    rho_t = auto_gains.loop_rate(1e-3, parse_experiment(real, Path("x.toml")).scenario.loop_lag(1e-3))
+    lag = parse_experiment(real, Path("x.toml")).scenario.loop_lag(1e-3)
+    # the NSMC's loop also counts its own velocity filter's lag, where the rule gave it one
+    cutoff = np.atleast_1d(real["controllers"][0].get("velocity_filter", 0.0))
+    rho_t = auto_gains.loop_rate(1e-3, auto_gains.joint_lag(lag, cutoff))
     ratio = np.divide(real["controllers"][0]["kd"], plain["controllers"][0]["kd"])
-    np.testing.assert_allclose(ratio, rho_t / auto_gains.RHO_T, rtol=1e-5)
+    np.testing.assert_allclose(ratio, np.broadcast_to(rho_t / auto_gains.RHO_T, ratio.shape), rtol=1e-5)
+
+
+def test_the_nsmcs_own_velocity_filter_is_a_first_order_low_pass():
+    """velocity_filter f_v: after a step of the measured velocity, the law's velocity is
+    1 − e^{−2π f_v k T} of it k periods on; a DOF with f_v = 0 reads the velocity as measured."""
+    robot = nsmc.load_robot("planar2")
+    law = controller_class("neuro_sliding_mode")(velocity_filter=[20.0, 0.0])
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral(), 1.0, duration=0.1, dt=1e-3)
+    from nsmc.control.controller import RefSample
+
+    sample = RefSample(ref.q[0], ref.v[0], ref.a[0])
+    law.reset(robot, 0.0, ref.q[0], np.zeros(2), sample)
+    law.compute(0.0, ref.q[0], np.zeros(2), sample)
+    step = np.array([1.0, 1.0])
+    for k in range(1, 11):
+        law.compute(k * 1e-3, ref.q[0], step, sample)
+    assert law.v_filtered[0] == pytest.approx(1 - np.exp(-2 * np.pi * 20.0 * 10e-3), rel=1e-12)
+    assert law.v_filtered[1] == 1.0
+
+
+def test_the_rule_filters_the_nsmcs_velocity_where_the_encoders_noise_would_chatter():
+    """Told the realistic chain (17-bit encoders differenced at 1 kHz, 200 Hz filter), the rule gives
+    the UR5's NSMC one velocity filter, at the highest cutoff whose predicted noise share on the
+    joints that decide the status is NOISE_SHARE_MAX; without a chain it gives none, and the other
+    laws' gains do not see the chain."""
+    from nsmc.experiment.default_experiment import build_doc
+
+    real, plain = build_doc("ur5", scenario="realistic"), build_doc("ur5")
+    nsmc_real, nsmc_plain = real["controllers"][0], plain["controllers"][0]
+    assert "velocity_filter" not in nsmc_plain
+    cutoff = nsmc_real["velocity_filter"]
+    assert 5.0 < cutoff < 200.0
+    experiment = parse_experiment(real, Path("x.toml"))
+    ref = experiment.reference()
+    chain = experiment.scenario.sensing.measurement_chain(experiment.robot, 1e-3)
+    cutoffs = auto_gains.velocity_filter_cutoffs(
+        experiment.robot, ref.q, ref.v, ref.a, 1e-3, experiment.scenario.loop_lag(1e-3), chain
+    )
+    assert np.all(cutoffs == pytest.approx(cutoff, rel=1e-5))
+    # every joint's loop counts the filter's lag
+    lag = auto_gains.joint_lag(experiment.scenario.loop_lag(1e-3), np.array([cutoff]))[0]
+    omega = auto_gains.loop_rate(1e-3, lag) / (1e-3 * auto_gains.coupling(auto_gains.joint_inertia(experiment.robot, ref.q[0])))
+    assert np.allclose(nsmc_real["kd"], omega * np.diag(auto_gains.joint_inertia(experiment.robot, ref.q[0])), rtol=1e-5)
+    q0, v0 = experiment.initial_state(ref)
+    args = ("computed_torque", experiment.robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    told = dict(lag=experiment.scenario.loop_lag(1e-3), delay=1)
+    assert auto_gains.resolve(*args, **told, chain=chain) == auto_gains.resolve(*args, **told)
+
+
+def test_the_noise_rule_reads_the_status_thresholds():
+    """measurement_noise (the gain rule's wing) keeps copies of the status's thresholds: the same values."""
+    from nsmc.control import measurement_noise
+    from nsmc.results import status
+
+    assert measurement_noise.CHATTERING_SHARE == status.CHATTERING_SHARE
+    assert measurement_noise.DECIDING_TORQUE_SHARE == status.DECIDING_TORQUE_SHARE
+
+
+def test_the_stribeck_term_raises_the_dry_friction_at_rest_and_falls_to_coulomb_above_its_velocity():
+    """Friction(stribeck=s, stribeck_velocity=v_st): the plant's dry friction is (1 + s) F just
+    above the tanh band and F well above v_st; the realistic preset has one (s = 0.5, 0.05 rad/s)."""
+    from nsmc.sim.joint_losses import joint_losses
+    from nsmc.sim.scenario import Friction
+
+    F, D = np.array([2.0]), np.array([0.0])
+    share, v_st = 0.5, 0.05
+    S = Friction(stribeck=share, stribeck_velocity=v_st).stribeck_term(nsmc.load_robot("xarm7"))
+    assert S is not None and np.allclose(S, share * nsmc.load_robot("xarm7").friction)
+    slow, fast = np.array([0.2 * v_st]), np.array([10 * v_st])
+    at_slow = joint_losses(D, F, slow, 1e-4, share * F, v_st)
+    assert at_slow[0] == pytest.approx((F + share * F * np.exp(-0.04))[0], rel=1e-12)
+    assert joint_losses(D, F, fast, 1e-4, share * F, v_st)[0] == pytest.approx(F[0], rel=1e-12)
+    assert Friction(**PRESETS["realistic"]["friction"]).stribeck == share
+    assert Friction().stribeck_term(nsmc.load_robot("xarm7")) is None
+    with pytest.raises(BadParameter, match="stribeck"):
+        Friction(stribeck=-1.0)

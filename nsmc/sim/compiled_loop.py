@@ -86,6 +86,7 @@ def _nsmc(law: Any) -> dict[str, Any]:
         "friction_velocity": law.friction_velocity,
         "leakage": float(law.leakage),
         "tau_max": law.tau_max,
+        "velocity_cutoff": law.velocity_cutoff,
         "t0": float(law.t0),
         "tbg": tbg is not None,
         **(
@@ -251,6 +252,7 @@ def run(
     p, e_q = np.zeros((rows, 3)), np.zeros((rows, n))
     final_q, final_v = np.zeros(nq), np.zeros(n)
     friction = robot.friction if np.any(robot.friction) else None
+    stribeck = scenario.friction.stribeck_term(robot) if scenario.friction is not None and friction is not None else None
     payload = scenario.payload
     c = np.ascontiguousarray
     spec = {
@@ -259,6 +261,8 @@ def run(
         "payload_on": float(payload.t_on) if payload is not None else float("inf"),
         "damping": c(robot.damping, dtype=float),
         "friction": None if friction is None else c(friction, dtype=float),
+        "stribeck": None if stribeck is None else c(stribeck, dtype=float),
+        "stribeck_velocity": float(scenario.friction.stribeck_velocity) if scenario.friction and stribeck is not None else 1.0,
         "v_smooth": float(options.friction_smoothing),
         "gamma": ROS2_GAMMA,
         "integrator": integrator,
