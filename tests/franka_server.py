@@ -53,6 +53,23 @@ model = mujoco.MjModel.from_xml_path(str(out))
 assert model.njnt == 7 and (model.dof_armature == float(armature)).all(), model.dof_armature
 """
 
+#: run in the server's venv instead of ``-m franka_sim.run_server``: the same server, which from
+#: the moment the file GARBAGE_FLAG exists publishes garbage states (every joint position
+#: GARBAGE_Q), as a faulty robot or a corrupted stream would; its physics goes on untouched
+_GARBAGE_SCRIPT = r"""
+import os, runpy
+from franka_sim.mujoco_franka_sim import MujocoFrankaSim
+value, flag, garbage = float(os.environ["GARBAGE_Q"]), os.environ["GARBAGE_FLAG"], []
+published = MujocoFrankaSim.get_robot_state
+def get_robot_state(self):
+    state = published(self)
+    if not garbage and os.path.exists(flag):
+        garbage.append(True)
+    return {**state, "q": [value] * len(state["q"])} if garbage else state
+MujocoFrankaSim.get_robot_state = get_robot_state
+runpy.run_module("franka_sim.run_server", run_name="__main__")
+"""
+
 
 def cache_folder() -> Path:
     """The user's cache folder for nsmc ($XDG_CACHE_HOME/nsmc, else ~/.cache/nsmc)."""
@@ -107,16 +124,21 @@ def handshake(timeout: float = 0.0):
 class FrankaServer:
     """One franka-sim process on 127.0.0.1:1337, its output in ``log``."""
 
-    def __init__(self, log: Path, *args: str) -> None:
+    def __init__(self, log: Path, *args: str, garbage_q: float | None = None) -> None:
         self.venv = server_venv()
         self.urdf = served_urdf(self.venv)
         self.log = log
         self.args = args
+        self.garbage_q = garbage_q  # given: the server publishes q = garbage_q on every joint after ``send_garbage``
         self.process: subprocess.Popen | None = None
 
     def start(self) -> FrankaServer:
         env = {**os.environ, "FR3_MJCF": str(mjcf_path(self.venv))}
-        command = [str(self.venv / "bin" / "python"), "-m", "franka_sim.run_server", "--no-gripper", *self.args]
+        server = ["-m", "franka_sim.run_server"] if self.garbage_q is None else ["-c", _GARBAGE_SCRIPT]
+        if self.garbage_q is not None:
+            env.update(GARBAGE_Q=repr(self.garbage_q), GARBAGE_FLAG=str(self._garbage_flag()))
+            self._garbage_flag().unlink(missing_ok=True)
+        command = [str(self.venv / "bin" / "python"), *server, "--no-gripper", *self.args]
         with open(self.log, "ab") as out:
             self.process = subprocess.Popen(
                 command, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
@@ -152,11 +174,29 @@ class FrankaServer:
             os.killpg(self.process.pid, signal.SIGKILL)
             self.process.wait(10)
 
+    def pause(self) -> None:
+        """The server stops (SIGSTOP): a robot whose states stop coming, its socket still open."""
+        if self.process is not None and self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGSTOP)
+
+    def resume(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGCONT)
+
+    def send_garbage(self) -> None:
+        """From now on the server publishes garbage states (a server started with ``garbage_q``)."""
+        assert self.garbage_q is not None
+        self._garbage_flag().touch()
+
+    def _garbage_flag(self) -> Path:
+        return self.log.with_name(self.log.name + ".garbage")
+
     def stop(self) -> None:
-        """SIGINT (its own clean shutdown), then SIGKILL after 10 s."""
+        """SIGCONT (a paused server), SIGINT (its own clean shutdown), then SIGKILL after 10 s."""
         process = self.process
         if process is None or process.poll() is not None:
             return
+        self.resume()
         process.send_signal(signal.SIGINT)
         try:
             process.wait(10)

@@ -318,3 +318,41 @@ def test_a_server_that_dies_mid_run_keeps_the_data_and_exits_3(server, urdf, tmp
     assert m["stopped"].startswith("robot lost"), m["stopped"]
     assert np.load(tmp_path / "out" / "CT" / "arrays.npz")["t"].size > 100
     assert err.strip().splitlines()[-1].startswith("nsmc: CT stopped: robot lost")
+
+
+# --- a peer that stalls or sends garbage (issue 28 item 3): the driver's rule, exit 3 ---------
+
+
+def test_a_server_that_stalls_mid_run_keeps_the_data_and_exits_3(server, urdf, tmp_path):
+    """The server stops publishing states (SIGSTOP: its socket stays open, nothing comes):
+    libfranka's receive times out inside readOnce, the driver reports the robot lost."""
+    process, lines = _drive_until_running(urdf, tmp_path)
+    _wait_ticks(1.0)
+    server.pause()
+    try:
+        out, err = process.communicate(timeout=120)
+    finally:
+        server.resume()
+    assert process.returncode == 3, "".join(lines) + out + err
+    m = metrics(tmp_path / "out", "CT")
+    assert m["stopped"].startswith("robot lost") and "Timeout" in m["stopped"], m["stopped"]
+    assert np.load(tmp_path / "out" / "CT" / "arrays.npz")["t"].size > 100
+    assert err.strip().splitlines()[-1].startswith("nsmc: CT stopped: robot lost")
+
+
+@pytest.mark.parametrize(("garbage_q", "reason"), [(float("nan"), "non-finite state (NaN)"), (10.0, "joint position guard")])
+def test_a_server_that_sends_garbage_mid_run_keeps_the_data_and_exits_3(urdf, tmp_path, garbage_q, reason):
+    """The server's published joint positions turn to garbage mid-run (NaN, or 10 rad on every
+    joint, past every limit) while its physics goes on: the safety layer's check of every state
+    trips on the first one, the arm is stopped and every sample before it kept."""
+    with FrankaServer(tmp_path / "franka-sim.log", garbage_q=garbage_q) as server:
+        process, lines = _drive_until_running(urdf, tmp_path)
+        _wait_ticks(1.0)
+        server.send_garbage()
+        out, err = process.communicate(timeout=120)
+    assert process.returncode == 3, "".join(lines) + out + err
+    m = metrics(tmp_path / "out", "CT")
+    assert m["stopped"].startswith(reason), m["stopped"]
+    q = np.load(tmp_path / "out" / "CT" / "arrays.npz")["q"]
+    assert q.shape[0] > 100 and np.all(np.isfinite(q)) and np.all(np.abs(q) < 5.0)  # the garbage state is not a sample
+    assert err.strip().splitlines()[-1].startswith(f"nsmc: CT stopped: {reason}")
