@@ -463,6 +463,36 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
     assert final_size(1.05 * bound) > 1e3
 
 
+@pytest.mark.parametrize("robot", ["planar2", "xarm7"])
+def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot):
+    """With a delay the Adaline's loop gain Γ|X|²T/K_d and the friction weights' β (xarm7 declares
+    friction, planar2 none) together stay at DELAYED_LEARNING_SHARE of the delayed bound; without
+    one the rule is what it was (the Adaline at its bound, the friction loop beside it)."""
+    doc = dx.build_doc(robot, duration=2.0)
+    experiment = parse_experiment(doc, Path(f"{robot}.toml"))
+    ref, known, n = experiment.reference(), experiment.robot, experiment.robot.n
+    q0, v0, dt = ref.q[0], np.zeros(n), experiment.dt
+    law_class = nsmc.control.registry.controller_class("neuro_sliding_mode")
+
+    def loop_gains(delay: int) -> tuple[float, float, float]:
+        gains = auto_gains.resolve("neuro_sliding_mode", known, ref.q, ref.v, ref.a, q0, v0, dt, delay=delay, lag=delay * dt)
+        law = law_class(**gains)
+        adaline = float(np.max(auto_gains.learning_rate_ratio(law, known, ref.q, ref.v, ref.a, q0, v0, dt)))
+        friction = (
+            float(np.max(auto_gains.friction_loop_gain(gains["friction_gamma"], gains["kd"], dt)))
+            if "friction_gamma" in gains
+            else 0.0
+        )
+        a = auto_gains.loop_rate(dt, delay * dt) / gain_rule.coupling(joint_inertia(known, q0))
+        return adaline, friction, auto_gains.delayed_learning_bound(a, delay)
+
+    adaline, friction, _ = loop_gains(0)
+    assert adaline == pytest.approx(auto_gains.GAMMA_MARGIN)
+    assert (friction > 0) == (robot == "xarm7")
+    adaline, friction, bound = loop_gains(1)
+    assert adaline + friction == pytest.approx(auto_gains.DELAYED_LEARNING_SHARE * bound, rel=1e-9)
+
+
 def test_the_results_folder_is_named_after_the_robot_whatever_the_written_file_is_called(tmp_path):
     cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "planar2", "--no-plots", "--no-html", "--quiet"]
     done = subprocess.run([*cmd, "--write-experiment", "mine.toml"], capture_output=True, text=True, cwd=tmp_path)

@@ -92,6 +92,19 @@ by bisection on the roots). The rule takes d from the pure delays it is told (th
 measurement delay, a driver's command delay: ``delay``), the filter's and current loop's lags
 being in the ratio above, and uses the smaller of that bound and the ratio as the Adaline's share. Measured in nsmc's simulator on the FR3 model with a one-period delay:
 the rule's Γ without it diverged in 23 ms (joint 7), Γ × 0.1 did not.
+
+**Two learning loops under a delay.** The friction weights (``friction_learning_rate``) integrate
+the same S_r as the Adaline's other weights: their loop gains add, b/a = Γ_j|X|²T/K_d,j +
+Γ_f,j|φ|²T/K_d,j, the second up to β = n T Γ_f,j / K_d,j (``friction_loop_gain``, ``RHO_T``/2 at
+the rule's rate). Each sized to its own bound, the sum passes the delayed one: on the FR3 model
+(armature 0.1 kg m², 0.2 N m dry friction per joint, one period of delay) the Adaline at its 0.475
+and the friction loop's 0.25 on top saturated every joint at once in nsmc's simulator (all of τ's
+power above 25 Hz). Under a delay (d ≥ 1) the rule scales both learning rates by one factor so
+that together they use ``DELAYED_LEARNING_SHARE`` (½) of the delayed bound: measured on that model
+with one period of delay, at the whole bound shared the torque still chattered (29 % of joint 4's
+power above 25 Hz), at half of it 3 %, the tracking unchanged (2.5e-4 rad, the delay's own lag);
+without friction learning the Adaline alone at the whole bound left 11 % on joint 4, at half 8 %.
+Runs without a delay keep the rule above unchanged.
 """
 
 from __future__ import annotations
@@ -112,6 +125,11 @@ RHO_T = 0.5
 #: the phase the loop's lags may take at the velocity loop's rate ρ [rad] (module docstring,
 #: "The sensing chain's lag"): π/4 keeps 45° of the integrator's 90° phase margin
 LAG_PHASE_MAX = np.pi / 4
+
+
+#: under a pure delay, the share of ``delayed_learning_bound`` the Adaline's and the friction
+#: weights' loops use together (module docstring, "Two learning loops under a delay")
+DELAYED_LEARNING_SHARE = 0.5
 
 
 def delayed_learning_bound(a: float, delay: int) -> float:
@@ -352,6 +370,14 @@ def resolve(
             a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
             bound = delayed_learning_bound(a, delay)
             share = GAMMA_MARGIN * min(loop_rate(dt, lag) / RHO_T, bound)
+            if delay > 0:  # both learning loops under the delay's bound, together ("Two learning loops under a delay")
+                friction = (
+                    float(np.max(friction_loop_gain(gains["friction_gamma"], kd, dt))) if "friction_gamma" in gains else 0.0
+                )
+                scale = min(1.0, DELAYED_LEARNING_SHARE * bound / (share + friction))
+                share *= scale
+                if "friction_gamma" in gains:
+                    gains["friction_gamma"] = scale * gains["friction_gamma"]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
