@@ -326,8 +326,9 @@ def cmd_drive(args: argparse.Namespace) -> int:
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}) on driver {driver_name} at {host},"
         f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
     )
+    armature = args.armature if args.armature is not None else hardware.get("armature", 0.0)
     driver = connect_driver(driver_name, host, realtime, load)
-    prepare_model(experiment, driver)
+    prepare_model(experiment, driver, armature, "--armature" if args.armature is not None else where)
     reference, summary = plan(experiment, driver, settings)
     for key, value in summary.items():
         print(f"  {key}: {value}")
@@ -831,6 +832,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--realtime", choices=("enforce", "ignore"), help="real-time scheduling: enforce (default) or ignore (a simulated robot)"
     )
+    p.add_argument(
+        "--armature", type=float, help="the motors' reflected inertia [kg m²] on every joint, added to the laws' model"
+        " (a URDF has none; default: [hardware] armature, else 0)",
+    )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="connect, read the state, print the plan; nothing moves")
     p.add_argument("--yes", action="store_true", help="move a robot that is not on a loopback address without asking")
     p.add_argument("--compare-sim", action="store_true", help="beside each driven run, a simulated run from the same start")

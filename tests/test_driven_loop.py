@@ -7,11 +7,16 @@ must use the skipped time and the reference must be sampled at the plant's time.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
+from nsmc.control.gain_rule import joint_inertia
 from nsmc.control.registry import make_controller
-from nsmc.errors import DriveStopped
+from nsmc.drivers.drive import motion_clock_ratio
+from nsmc.errors import BadParameter, DriveStopped
+from nsmc.experiment.drive_experiment import prepare_model
 from nsmc.robots.robot import load_robot
 from nsmc.sim.plant import SimOptions, make_plant
 from nsmc.sim.reference import PAPER_CIRCLE, circle
@@ -94,3 +99,39 @@ def test_a_stop_at_the_first_state_has_no_sample_to_keep(setup):
     with pytest.raises(DriveStopped) as stop:
         simulate(robot, make_controller("computed_torque"), ref, q0, loop_plant=plant)
     assert plant.stopped and stop.value.result is None
+
+
+class FastPhysicsPlant(IntegratingPlant):
+    """Its physics runs ``ratio`` periods per tick while its clock counts one (franka-sim on a
+    loaded machine: states published slower than its physics runs)."""
+
+    def __init__(self, robot, q0, dt, ratio):
+        super().__init__(robot, q0, dt)
+        self.ratio = ratio
+
+    def write(self, tau):
+        for _ in range(self.ratio):
+            self.q, self.v = self.plant.step(self.q, self.v, np.asarray(tau), self.period, "rk4")
+        self.t += self.period
+        self.k += 1
+
+
+@pytest.mark.parametrize("ratio", [1, 2])
+def test_the_motion_clock_ratio_sees_physics_that_outruns_the_robots_clock(setup, ratio):
+    robot, ref, q0 = setup
+    plant = FastPhysicsPlant(robot, q0, ref.dt, ratio)
+    result = simulate(robot, make_controller("pd_gravity", kp=(100.0, 100.0), kv=(20.0, 20.0)), ref, q0, loop_plant=plant)
+    assert motion_clock_ratio(result) == pytest.approx(ratio, rel=2e-3)
+
+
+def test_the_drivers_model_gets_the_armature_it_is_told():
+    robot = load_robot("planar2")
+    experiment, driver = SimpleNamespace(robot=robot), SimpleNamespace(gravity_compensated=True)
+    q = np.array([0.3, 0.7])
+    before = np.diag(joint_inertia(robot, q)).copy()
+    prepare_model(experiment, driver, [0.1, 0.2])
+    np.testing.assert_allclose(np.diag(joint_inertia(robot, q)), before + [0.1, 0.2])
+    assert not robot.model.gravity.linear.any()
+    for bad in ([0.1, 0.2, 0.3], -0.1, float("nan")):
+        with pytest.raises(BadParameter, match="key 'armature' must be one value or 2 values >= 0"):
+            prepare_model(experiment, driver, bad)

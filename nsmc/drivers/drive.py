@@ -181,8 +181,24 @@ def _describe(result: Result, driver: Driver, layer: SafetyLayer, guarded, move:
     sent = np.array(guarded.sent).reshape(-1, result.tau.shape[1])
     rows = min(len(sent), result.tau.shape[0])
     result.tau[:rows] = sent[:rows]
-    result.meta["driver"] = {**driver.describe(), "move_time": move, "wall_time": wall, **layer.report(guarded.first_tick)}
+    result.meta["driver"] = {
+        **driver.describe(), "move_time": move, "wall_time": wall, **layer.report(guarded.first_tick),
+        "motion_clock_ratio": motion_clock_ratio(result),
+    }  # fmt: skip
     result.meta["simulation"]["dt"] = driver.period
 
 
-__all__ = ["drive", "move_time", "ramped"]
+def motion_clock_ratio(result: Result) -> float:
+    """Σ|Δq| / Σ|q̇ Δt| over every joint and tick (q̇ by the trapezoid, Δt on the robot's clock):
+    how far the arm moved against how far its own velocities say it moved in the time its clock
+    reports. 1 (to the integration's error) on a robot whose state clock is its motion's; a
+    simulated server whose physics runs several steps per state it publishes reads above 1, and
+    its loop then runs at that many times the period the law and the gain rule assume."""
+    if result.q.shape[0] < 2 or result.q.shape[1] != result.v.shape[1]:  # a continuous joint's q is not additive
+        return float("nan")
+    moved = float(np.abs(np.diff(result.q, axis=0)).sum())
+    said = float(np.abs(0.5 * (result.v[1:] + result.v[:-1]) * np.diff(result.t[: result.q.shape[0]])[:, None]).sum())
+    return moved / said if said > 0 else float("nan")
+
+
+__all__ = ["drive", "motion_clock_ratio", "move_time", "ramped"]

@@ -21,7 +21,7 @@ from nsmc.drivers import DRIVERS
 from nsmc.drivers.drive import drive, move_time, ramped
 from nsmc.drivers.driver import Driver
 from nsmc.drivers.safety import SafetyLayer, SafetySettings
-from nsmc.errors import DriveStopped, RobotUnavailable, RunsInterrupted, SimulationDiverged
+from nsmc.errors import BadParameter, DriveStopped, RobotUnavailable, RunsInterrupted, SimulationDiverged
 from nsmc.experiment.experiment import Experiment, Run, law_setup
 from nsmc.results.metrics import compute_metrics
 from nsmc.sim.reference import Reference
@@ -39,10 +39,20 @@ def connect_driver(name: str, host: str, realtime: str = "enforce", load: tuple 
     return getattr(importlib.import_module(module), cls)(host, realtime=realtime, load=load)
 
 
-def prepare_model(experiment: Experiment, driver: Driver) -> None:
-    """The laws' model without gravity when the robot compensates it (the driver never adds g)."""
+def prepare_model(experiment: Experiment, driver: Driver, armature=0.0, where: str = "[hardware]") -> None:
+    """The laws' model without gravity when the robot compensates it (the driver never adds g),
+    with ``armature`` [kg m²] (one value, or one per joint) on its joints: the motors' reflected
+    inertia, which a URDF does not carry (franka_description's FR3 has none) and without which the
+    gain rule sizes a wrist for a thousandth of its inertia. The simulated run beside a driven one
+    (``compare_sim``) uses the same model."""
     if driver.gravity_compensated:
         experiment.robot.model.gravity.setZero()
+    n = experiment.robot.n
+    values = np.atleast_1d(np.asarray(armature, dtype=float))
+    if values.shape not in ((1,), (n,)) or not np.all(np.isfinite(values) & (values >= 0)):
+        raise BadParameter(f"{where}: key 'armature' must be one value or {n} values >= 0 [kg m²], got {armature!r}")
+    if np.any(values > 0):
+        experiment.robot.model.armature[:] = np.broadcast_to(values, (n,))  # one per degree of freedom
 
 
 def plan(experiment: Experiment, driver: Driver, settings: SafetySettings) -> tuple[Reference, dict[str, Any]]:

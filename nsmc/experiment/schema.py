@@ -113,8 +113,9 @@ class OutputTable:
 class HardwareTable(SafetySettings):
     """``[hardware]``: how ``nsmc drive`` reaches the robot (driver, host, realtime: the
     command line's flags win) and what it carries (load: mass [kg], centre of mass [m] in the
-    flange frame, inertia [kg m²], 9 values row-major), beside the safety layer's keys
-    (``nsmc.drivers.safety.SafetySettings``)."""
+    flange frame, inertia [kg m²], 9 values row-major) and the motors' reflected inertia the
+    URDF leaves out (armature [kg m²]: one value for every joint, or one per joint), added to
+    the laws' model, beside the safety layer's keys (``nsmc.drivers.safety.SafetySettings``)."""
 
     driver: str = "franka"
     host: str | None = None
@@ -122,6 +123,7 @@ class HardwareTable(SafetySettings):
     load_mass: float = 0.0
     load_centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     load_inertia: tuple[float, float, float, float, float, float, float, float, float] = (0.0,) * 9
+    armature: Vector = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
