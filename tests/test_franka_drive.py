@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from franka_server import FrankaServer, served_urdf, server_venv
+from franka_server import ARMATURE, FrankaServer, served_urdf, server_venv
 
 from nsmc.control.controller import Controller, RefSample
 from nsmc.drivers.drive import drive, ramped
@@ -142,14 +142,17 @@ def test_dry_run_reads_and_plans_without_moving(server, urdf, tmp_path):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: the NSMC with auto gains is stopped by the speed guard on franka-sim (joint 4, 0.2 s in), its"
-    " torque at the limit and the 1000 N m/s rate limit most of the time; the gain rule is told the server's one-tick"
-    " delay (in nsmc's own simulator that delay no longer makes it diverge) but not the rate limit (docs/hardware.md)",
+    reason="measured: franka-sim on this loaded 2-core machine publishes a state every 1.8-2.1 ms of wall time while its"
+    " physics runs at 0.7-0.9 of real time, so each 1 ms of state.time carries 1.25-1.6 ms of physics, jittering"
+    " (meta.json's motion_clock_ratio); the NSMC with the rule's gains, ok on a plant with one clock and the server's"
+    " one-tick delay (tools/server_clock_loop.py: 3.6e-6 rad), is stopped by the speed guard at 1.5 +- 0.5 periods per"
+    " tick there and on the server, and even a steady 1.25 leaves (1 - 1/1.25) of the reference speed in S, 1.8e-3 rad"
+    " (docs/hardware.md)",
 )
 def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     done = nsmc(
         "drive", "--urdf", urdf, "--host", "127.0.0.1", "--realtime", "ignore", "--controller", "NSMC", "--compare-sim",
-        "--out", "out", "--no-html", cwd=tmp_path,
+        "--armature", str(ARMATURE), "--out", "out", "--no-html", cwd=tmp_path,
     )  # fmt: skip
     folder = tmp_path / "out"
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr
@@ -172,6 +175,7 @@ def test_computed_torque_beside_its_simulated_run(server, urdf, tmp_path):
     compute = driver["tick_compute_us"]
     assert compute["ticks"] >= 11_000 and 0 < compute["p50"] <= compute["p99"] <= compute["max"]
     assert isinstance(driver["late_ticks"], int)
+    assert driver["motion_clock_ratio"] > 0.5  # about 1 on a robot with one clock; franka-sim here 1.25-1.6
     driven_run, simulated = metrics(folder, "CT"), metrics(folder, "CT (sim)")
     assert "stopped" not in driven_run and not driven_run["partial"]
     # the same start: the simulated run begins at the driven run's first sample
@@ -312,11 +316,16 @@ def test_a_server_that_dies_mid_run_keeps_the_data_and_exits_3(server, urdf, tmp
     process, lines = _drive_until_running(urdf, tmp_path)
     _wait_ticks(1.0)
     server.kill()
+    _assert_lost_with_the_data_kept(process, lines, tmp_path)
+
+
+def _assert_lost_with_the_data_kept(process, lines: list[str], folder: Path, why: str = "") -> None:
+    """The drive ends 'stopped: robot lost' (``why`` in the reason), exit 3, its samples kept."""
     out, err = process.communicate(timeout=120)
     assert process.returncode == 3, "".join(lines) + out + err
-    m = metrics(tmp_path / "out", "CT")
-    assert m["stopped"].startswith("robot lost"), m["stopped"]
-    assert np.load(tmp_path / "out" / "CT" / "arrays.npz")["t"].size > 100
+    m = metrics(folder / "out", "CT")
+    assert m["stopped"].startswith("robot lost") and why in m["stopped"], m["stopped"]
+    assert np.load(folder / "out" / "CT" / "arrays.npz")["t"].size > 100
     assert err.strip().splitlines()[-1].startswith("nsmc: CT stopped: robot lost")
 
 
@@ -330,14 +339,9 @@ def test_a_server_that_stalls_mid_run_keeps_the_data_and_exits_3(server, urdf, t
     _wait_ticks(1.0)
     server.pause()
     try:
-        out, err = process.communicate(timeout=120)
+        _assert_lost_with_the_data_kept(process, lines, tmp_path, "Timeout")
     finally:
         server.resume()
-    assert process.returncode == 3, "".join(lines) + out + err
-    m = metrics(tmp_path / "out", "CT")
-    assert m["stopped"].startswith("robot lost") and "Timeout" in m["stopped"], m["stopped"]
-    assert np.load(tmp_path / "out" / "CT" / "arrays.npz")["t"].size > 100
-    assert err.strip().splitlines()[-1].startswith("nsmc: CT stopped: robot lost")
 
 
 @pytest.mark.parametrize(("garbage_q", "reason"), [(float("nan"), "non-finite state (NaN)"), (10.0, "joint position guard")])

@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+from driver_tick_cost import IntegratingDriver  # this folder's
 
 from nsmc.control.registry import controller_class
 from nsmc.drivers.drive import drive, ramped
-from nsmc.drivers.driver import Driver
 from nsmc.drivers.safety import SafetyLayer
 from nsmc.errors import DriveStopped
 from nsmc.experiment.default_experiment import build_doc
@@ -31,47 +31,30 @@ from nsmc.experiment.experiment import law_setup, parse_experiment
 from nsmc.results.metrics import compute_metrics
 from nsmc.results.status import run_status
 from nsmc.robots.robot import load_robot
-from nsmc.sim.plant import SimOptions, make_plant
-from nsmc.sim.scenario import Scenario
 
 ARMATURE = 0.1  # [kg m²], tests/franka_server.py's
-SUBSTEPS = 4  # RK4 steps per period
+SUBSTEPS = 4  # RK4 steps per period (IntegratingDriver's)
 
 
-class ServerClockDriver(Driver):
-    """Each tick integrates ``ratio`` ± ``jitter`` periods (uniform, in quarter periods) and the
-    clock advances one period; a torque written after a state applies from the next tick on."""
+class ServerClockDriver(IntegratingDriver):
+    """Each tick integrates ``ratio`` ± ``jitter`` periods (uniform, in quarter periods), unpaced,
+    and the clock advances one period; a torque written after a state applies from the next tick on."""
 
     name = "server-clock"
-    gravity_compensated: ClassVar[bool] = True
     command_delay: ClassVar[int] = 1
 
     def __init__(self, robot, q0, ratio: float, jitter: float, seed: int = 0) -> None:
-        self.plant = make_plant(robot, Scenario(), SimOptions())
-        self.q, self.v, self.t = np.array(q0, dtype=float), np.zeros(robot.n), 0.0
-        self.period = 1e-3
-        self.torque_rate_limit = np.full(robot.n, 1000.0)
-        self.hold_stiffness = np.array([150.0] * 4 + [60.0, 40.0, 15.0])[: robot.n]
-        self.hold_damping = np.array([15.0] * 4 + [6.0, 4.0, 2.0])[: robot.n]
-        self.applied, self.pending = np.zeros(robot.n), np.zeros(robot.n)
+        super().__init__(robot, q0)
+        self.pending = np.zeros(robot.n)
         low, high = max(1, round((ratio - jitter) * SUBSTEPS)), max(1, round((ratio + jitter) * SUBSTEPS))
         self.steps = (low, high)
         self.rng = np.random.default_rng(seed)
 
-    def prepare(self) -> None:
-        pass
-
-    def state(self):
-        return self.q, self.v
-
-    def start(self) -> None:
-        pass
-
     def read(self):
         low, high = self.steps
         for _ in range(int(self.rng.integers(low, high + 1))):
-            self.q, self.v = self.plant.step(self.q, self.v, self.applied, self.period / SUBSTEPS, "rk4")
-        self.applied = self.pending  # the command answering the last state, from this tick on
+            self.q, self.v = self.plant.step(self.q, self.v, self.tau, self.period / SUBSTEPS, "rk4")
+        self.tau = self.pending  # the command answering the last state, from this tick on
         self.t += self.period
         return self.t, self.q, self.v
 
