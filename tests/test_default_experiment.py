@@ -466,8 +466,9 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
 @pytest.mark.parametrize("robot", ["planar2", "xarm7"])
 def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot):
     """With a delay the Adaline's loop gain Γ|X|²T/K_d and the friction weights' β (xarm7 declares
-    friction, planar2 none) together stay at DELAYED_LEARNING_SHARE of the delayed bound; without
-    one the rule is what it was (the Adaline at its bound, the friction loop beside it)."""
+    friction, planar2 none) together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline
+    alone at its bound; without one the rule is what it was (the Adaline at its bound, the friction
+    loop beside it)."""
     doc = dx.build_doc(robot, duration=2.0)
     experiment = parse_experiment(doc, Path(f"{robot}.toml"))
     ref, known, n = experiment.reference(), experiment.robot, experiment.robot.n
@@ -490,7 +491,10 @@ def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot
     assert adaline == pytest.approx(auto_gains.GAMMA_MARGIN)
     assert (friction > 0) == (robot == "xarm7")
     adaline, friction, bound = loop_gains(1)
-    assert adaline + friction == pytest.approx(auto_gains.DELAYED_LEARNING_SHARE * bound, rel=1e-9)
+    if robot == "xarm7":  # two loops on one S_r: together half the delayed bound
+        assert adaline + friction == pytest.approx(auto_gains.DELAYED_LEARNING_SHARE * bound, rel=1e-9)
+    else:  # the Adaline alone keeps its delayed bound
+        assert friction == 0.0 and adaline == pytest.approx(auto_gains.GAMMA_MARGIN * bound, rel=1e-9)
 
 
 def test_the_results_folder_is_named_after_the_robot_whatever_the_written_file_is_called(tmp_path):

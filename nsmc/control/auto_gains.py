@@ -102,9 +102,11 @@ and the friction loop's 0.25 on top saturated every joint at once in nsmc's simu
 power above 25 Hz). Under a delay (d ≥ 1) the rule scales both learning rates by one factor so
 that together they use ``DELAYED_LEARNING_SHARE`` (½) of the delayed bound: measured on that model
 with one period of delay, at the whole bound shared the torque still chattered (29 % of joint 4's
-power above 25 Hz), at half of it 3 %, the tracking unchanged (2.5e-4 rad, the delay's own lag);
-without friction learning the Adaline alone at the whole bound left 11 % on joint 4, at half 8 %.
-Runs without a delay keep the rule above unchanged.
+power above 25 Hz), at half of it 3 %, the tracking unchanged (2.5e-4 rad, the delay's own lag).
+The Adaline alone (no friction learning) keeps its delayed bound as above: on that model it left
+11 % on joint 4 there (8 % at half the bound), and halving it under the realistic preset's delay
+cost the frictionless UR5 and Panda tracking (5.7e-4 → 6.1e-4, 1.07e-3 → 1.25e-3 rad). Runs
+without a delay keep the rule above unchanged.
 """
 
 from __future__ import annotations
@@ -370,14 +372,11 @@ def resolve(
             a = loop_rate(dt, lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
             bound = delayed_learning_bound(a, delay)
             share = GAMMA_MARGIN * min(loop_rate(dt, lag) / RHO_T, bound)
-            if delay > 0:  # both learning loops under the delay's bound, together ("Two learning loops under a delay")
-                friction = (
-                    float(np.max(friction_loop_gain(gains["friction_gamma"], kd, dt))) if "friction_gamma" in gains else 0.0
-                )
+            if delay > 0 and "friction_gamma" in gains:  # two learning loops under one delayed bound
+                friction = float(np.max(friction_loop_gain(gains["friction_gamma"], kd, dt)))
                 scale = min(1.0, DELAYED_LEARNING_SHARE * bound / (share + friction))
                 share *= scale
-                if "friction_gamma" in gains:
-                    gains["friction_gamma"] = scale * gains["friction_gamma"]
+                gains["friction_gamma"] = scale * gains["friction_gamma"]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
