@@ -280,6 +280,8 @@ def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: arg
 DRIVE_LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 #: exit status of a run the safety layer stopped (or whose robot went away)
 EXIT_STOPPED = 3
+#: |motion_clock_ratio − 1| above which a driven run says its robot's clock and motion disagree
+MOTION_CLOCK_TOLERANCE = 0.05
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
@@ -395,6 +397,12 @@ def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: 
                 f" p99 {compute['p99']:.1f}, max {compute['max']:.1f} µs; clipped {sum(facts['clipped_ticks'])},"
                 f" rate-limited {sum(facts['rate_limited_ticks'])} joint-ticks"
             )
+            ratio = facts.get("motion_clock_ratio", float("nan"))
+            if abs(ratio - 1.0) > MOTION_CLOCK_TOLERANCE:  # NaN (too short a run) says nothing
+                print(
+                    f"  {run.label}: the arm moved {ratio:.2f}x what its velocities say over its clock's ticks: the robot's"
+                    " clock is not its motion's (a simulated server behind real time?); the gains assume one period per tick"
+                )
         if run.error:
             print(f"  {run.label}: {run.error}")
     if interrupted:

@@ -175,7 +175,8 @@ def test_computed_torque_beside_its_simulated_run(server, urdf, tmp_path):
     compute = driver["tick_compute_us"]
     assert compute["ticks"] >= 11_000 and 0 < compute["p50"] <= compute["p99"] <= compute["max"]
     assert isinstance(driver["late_ticks"], int)
-    assert driver["motion_clock_ratio"] > 0.5  # about 1 on a robot with one clock; franka-sim here 1.25-1.6
+    ratio = driver["motion_clock_ratio"]  # about 1 on a robot with one clock; franka-sim under load 1.25-1.6
+    assert ratio > 0.5 and ("the robot's clock is not its motion's" in done.stdout) == (abs(ratio - 1) > 0.05)
     driven_run, simulated = metrics(folder, "CT"), metrics(folder, "CT (sim)")
     assert "stopped" not in driven_run and not driven_run["partial"]
     # the same start: the simulated run begins at the driven run's first sample

@@ -189,16 +189,18 @@ def _describe(result: Result, driver: Driver, layer: SafetyLayer, guarded, move:
 
 
 def motion_clock_ratio(result: Result) -> float:
-    """Σ|Δq| / Σ|q̇ Δt| over every joint and tick (q̇ by the trapezoid, Δt on the robot's clock):
-    how far the arm moved against how far its own velocities say it moved in the time its clock
-    reports. 1 (to the integration's error) on a robot whose state clock is its motion's; a
-    simulated server whose physics runs several steps per state it publishes reads above 1, and
-    its loop then runs at that many times the period the law and the gain rule assume."""
+    """How far the arm moved per tick against how far its own velocities say it moved in the time
+    its clock reports: the least-squares slope of Δq on q̇Δt (q̇ by the trapezoid, Δt on the
+    robot's clock) over every joint and tick, so that noise in q averages out. 1 (to the
+    integration's error) on a robot whose state clock is its motion's; a simulated server whose
+    physics runs several steps per state it publishes reads above 1, and its loop then runs at
+    that many times the period the law and the gain rule assume."""
     if result.q.shape[0] < 2 or result.q.shape[1] != result.v.shape[1]:  # a continuous joint's q is not additive
         return float("nan")
-    moved = float(np.abs(np.diff(result.q, axis=0)).sum())
-    said = float(np.abs(0.5 * (result.v[1:] + result.v[:-1]) * np.diff(result.t[: result.q.shape[0]])[:, None]).sum())
-    return moved / said if said > 0 else float("nan")
+    moved = np.diff(result.q, axis=0)
+    said = 0.5 * (result.v[1:] + result.v[:-1]) * np.diff(result.t[: result.q.shape[0]])[:, None]
+    size = float(np.sum(said * said))
+    return float(np.sum(moved * said)) / size if size > 0 else float("nan")
 
 
 __all__ = ["drive", "motion_clock_ratio", "move_time", "ramped"]
