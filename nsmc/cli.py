@@ -280,6 +280,8 @@ def _save_interrupted(stop: RunsInterrupted, folder: Path, experiment, args: arg
 DRIVE_LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 #: exit status of a run the safety layer stopped (or whose robot went away)
 EXIT_STOPPED = 3
+#: |motion_clock_ratio − 1| above which a driven run says its robot's clock and motion disagree
+MOTION_CLOCK_TOLERANCE = 0.05
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
@@ -326,8 +328,9 @@ def cmd_drive(args: argparse.Namespace) -> int:
         f"experiment {experiment.name}: robot {experiment.robot.name} (n = {experiment.robot.n}) on driver {driver_name} at {host},"
         f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
     )
+    armature = args.armature if args.armature is not None else hardware.get("armature", 0.0)
     driver = connect_driver(driver_name, host, realtime, load)
-    prepare_model(experiment, driver)
+    prepare_model(experiment, driver, armature, "--armature" if args.armature is not None else where)
     reference, summary = plan(experiment, driver, settings)
     for key, value in summary.items():
         print(f"  {key}: {value}")
@@ -394,6 +397,12 @@ def _drive_claimed(experiment, driver, settings, reference, folder: Path, args: 
                 f" p99 {compute['p99']:.1f}, max {compute['max']:.1f} µs; clipped {sum(facts['clipped_ticks'])},"
                 f" rate-limited {sum(facts['rate_limited_ticks'])} joint-ticks"
             )
+            ratio = facts.get("motion_clock_ratio", float("nan"))
+            if abs(ratio - 1.0) > MOTION_CLOCK_TOLERANCE:  # NaN (too short a run) says nothing
+                print(
+                    f"  {run.label}: the arm moved {ratio:.2f}x what its velocities say over its clock's ticks: the robot's"
+                    " clock is not its motion's (a simulated server behind real time?); the gains assume one period per tick"
+                )
         if run.error:
             print(f"  {run.label}: {run.error}")
     if interrupted:
@@ -840,6 +849,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--realtime", choices=("enforce", "ignore"), help="real-time scheduling: enforce (default) or ignore (a simulated robot)"
     )
+    p.add_argument(
+        "--armature", type=float, help="the motors' reflected inertia [kg m²] on every joint, added to the laws' model"
+        " (a URDF has none; default: [hardware] armature, else 0)",
+    )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="connect, read the state, print the plan; nothing moves")
     p.add_argument("--yes", action="store_true", help="move a robot that is not on a loopback address without asking")
     p.add_argument("--compare-sim", action="store_true", help="beside each driven run, a simulated run from the same start")
