@@ -610,7 +610,7 @@ def cmd_gains(args: argparse.Namespace) -> int:
                 " saturated from 0.30); lower ki or lam"
             )
     for name in matched_gains(robot, ref.q[0], alpha, omega, names):
-        # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i and Γ_j, and (poles from the model)
+        # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i, Γ_j and anti-windup, and (poles from the model)
         # the effort-limit scale of a law that feeds back the start error
         pole_pair = None if args.alpha is None else (alpha, omega)
         params = auto_gains.resolve(
@@ -637,6 +637,8 @@ def cmd_gains(args: argparse.Namespace) -> int:
                 f"# friction weights on the joints whose URDF declares friction: Gamma_f = K_d / t_L, t_L = 2nT/(rho T)"
                 f" = {t_l:.3g} s; n T Gamma_f / K_d = {float(beta.max()):.3g} (sampled: stable below 1)"
             )
+        if params.get("anti_windup"):
+            print("# anti_windup: sigma_j and neuron j hold while tau_j is at its effort limit ((28) learns from applied torque)")
         for key, value in params.items():
             if isinstance(value, bool):
                 print(f"{key} = {str(value).lower()}")

@@ -469,3 +469,70 @@ def test_the_results_folder_is_named_after_the_robot_whatever_the_written_file_i
     assert done.returncode == 0, done.stderr
     name = tomllib.loads((tmp_path / "mine.toml").read_text())["name"]
     assert sorted(p.name for p in (tmp_path / "results").iterdir()) == [name]
+
+
+WEAK_SHOULDER = """<robot name="weak_shoulder">
+  <link name="base"/>
+  <link name="upper"><inertial><origin xyz="0.15 0 0"/><mass value="2.0"/>
+    <inertia ixx="1e-3" iyy="0.015" izz="0.015" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="fore"><inertial><origin xyz="0.1 0 0"/><mass value="0.5"/>
+    <inertia ixx="1e-4" iyy="2e-3" izz="2e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tip"/>
+  <joint name="shoulder" type="revolute"><parent link="base"/><child link="upper"/><axis xyz="0 1 0"/>
+    <limit effort="7" lower="-3" upper="3" velocity="5"/></joint>
+  <joint name="elbow" type="revolute"><parent link="upper"/><child link="fore"/><origin xyz="0.3 0 0"/>
+    <axis xyz="0 1 0"/><limit effort="5" lower="-3" upper="3" velocity="5"/></joint>
+  <joint name="tip_joint" type="fixed"><parent link="fore"/><child link="tip"/><origin xyz="0.2 0 0"/></joint>
+</robot>
+"""
+
+
+def test_auto_gains_hold_the_adaline_while_a_joint_saturates(tmp_path):
+    """A shoulder whose gravity load is most of its effort limit (the falcon Bravo7's joint 2:
+    7 of 9 N m): the NSMC starts at τ = 0 (eq. 12), gravity pulls the arm off, the command runs
+    into the limit and (28) would go on learning from a torque the plant never applied. The
+    rule turns anti-windup on where a joint's load exceeds half its limit; the same gains
+    without it chatter and track worse. The same arm with four times the limits gets no hold."""
+    urdf = tmp_path / "weak_shoulder.urdf"
+    urdf.write_text(WEAK_SHOULDER)
+    doc = dx.build_doc(str(urdf))
+    experiment = parse_experiment(doc, tmp_path / "x.toml")
+    robot, ref = experiment.robot, experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
+    assert gains["anti_windup"] is True
+    runs = {}
+    for hold in (True, False):
+        entry = {"name": "neuro_sliding_mode", "label": "NSMC", **gains, "anti_windup": hold}
+        run = run_experiment(parse_experiment({**doc, "controllers": [entry]}, tmp_path / "x.toml"))[0]
+        runs[hold] = run
+    tau = runs[False].result.tau
+    assert np.any(np.abs(tau[: tau.shape[0] // 10]) >= robot.effort_limit * (1 - 1e-9))  # the start saturates
+    assert run_status(runs[True].metrics) == "ok"
+    assert run_status(runs[False].metrics) != "ok"
+    assert max(runs[True].metrics["rms_joint_error"]) < max(runs[False].metrics["rms_joint_error"])
+    assert auto_gains.load_share(robot, ref.q, ref.v, ref.a) > auto_gains.HOLD_LOAD_SHARE
+    strong = tmp_path / "strong_shoulder.urdf"
+    strong.write_text(WEAK_SHOULDER.replace('effort="7"', 'effort="28"').replace('effort="5"', 'effort="20"'))
+    experiment = parse_experiment(dx.build_doc(str(strong)), tmp_path / "y.toml")
+    robot, ref = experiment.robot, experiment.reference()
+    q0, v0 = experiment.initial_state(ref)
+    assert auto_gains.load_share(robot, ref.q, ref.v, ref.a) < auto_gains.HOLD_LOAD_SHARE
+    assert "anti_windup" not in auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
+
+
+def test_a_load_steps_torque_through_the_integral_actions_peaks_below_twice_the_load():
+    """HOLD_LOAD_SHARE = ½: u/d = (K_d s + K_I)/(H s² + K_d s + K_I) answering a load step d on
+    1/(H s) peaks below 2 for every damping ratio (2 in the undamped limit)."""
+    dt = 1e-3
+    for zeta in (0.01, 0.2, 0.7, 1.0, 3.0):
+        # u̇ = K_I e + K_d ė with H ė = d − u (e: the velocity error the load makes), ω_n = 1 rad/s
+        kd, ki_, H = 2 * zeta, 1.0, 1.0
+        e = integral = 0.0
+        peak = 0.0
+        for _ in range(int(400 / dt)):
+            u = kd * e + ki_ * integral
+            e += dt * (1.0 - u) / H
+            integral += dt * e
+            peak = max(peak, u)
+        assert 1.0 < peak < 2.0, zeta

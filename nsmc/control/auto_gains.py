@@ -20,6 +20,23 @@ together, by the largest s ≤ 1 with |H(s²αω Δq₀ + s(α + ω) Δq̇₀)|_
 every joint whose limit is finite (``effort_scale``); a joint whose reference alone needs more
 than its limit is left out (no gain can help it).
 
+**The Adaline at the effort limit.** The NSMC starts at τ = 0 (eq. 12) whatever its load, so
+the load τ_ref,j pulls the joint off until the loop has built it; the loop then stops the motion
+the load started with a torque beyond the load. The loop carries the load through integral
+actions (the Adaline, the sign integral): the torque u answering a load step d through
+K_d + K_I/s on the joint's 1/(H s) is u/d = (K_d s + K_I)/(H s² + K_d s + K_I), whose peak lies
+below 2 for every K_d, K_I > 0 (2 in the undamped limit). A joint whose reference load stays
+below half its effort limit therefore never reaches the limit on its own start; beyond half it
+can (the falcon Bravo7's joint 2, 7 of 9 N m: commands up to 445 N m in its first 0.4 s). There
+(28), the gradient of S_r through τ = Xᵀ Ŵ, must hold: where the plant clips τ_j the applied
+torque does not move with Ŵ_j (∂τ_applied,j/∂Ŵ_j = 0), and what neuron j and σ_j learn is a
+torque never applied, unlearned afterwards only as fast as the reference excites each weight
+(the falcon's joint 2 kept a 0.1–0.6 Hz error of 1.8e-3 rad for 12 s; with the hold 4.8e-5 rad).
+The rule turns the law's ``anti_windup`` on where some joint's reference load exceeds
+``HOLD_LOAD_SHARE`` = ½ of its effort limit (``load_share``). Not below: a brief saturation of a
+light arm's start transient (the 3-joint test file's first 46 steps, at 2 % load) needs no hold,
+and holding there changed which of its marginal wrist's ripples grew (8 → 26 % above 25 Hz).
+
 **The Adaline's learning rate (eq. 28 sampled at T).** Per joint, decoupled, with the
 Adaline's torque u_j = Xᵀ Ŵ_j: S_{k+1} = (1 − a) S_k + (T/H_jj) u_k and
 u_{k+1} = u_k − T Γ_j |X_k|² S_k, two dimensionless loop gains a = K_d,j T / H_jj and
@@ -249,12 +266,34 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
+def reference_torque(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
+    """τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model along the reference (rows: time), at
+    most about 2000 samples (its spread and its peak need no more)."""
+    stride = max(1, len(q_d) // 2000)
+    return np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
+
+
+#: the reference load, as a share of a joint's effort limit, above which the rule turns the NSMC's
+#: anti-windup on (module docstring, "The Adaline at the effort limit"): a load step's torque peak
+#: through the loop's integral actions stays below twice the load
+HOLD_LOAD_SHARE = 0.5
+
+
+def load_share(robot: Robot, q_d, v_d, a_d) -> float:
+    """max over the reference and the joints with a finite effort limit of |τ_ref,j| / τ_lim,j
+    (0 for a model without limits)."""
+    limited = np.isfinite(robot.effort_limit) & (robot.effort_limit > 0)
+    if not limited.any():
+        return 0.0
+    tau = reference_torque(robot, q_d, v_d, a_d)
+    return float(np.max(np.abs(tau[:, limited]) / robot.effort_limit[limited]))
+
+
 def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: Any = RHO_T) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
     at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
     the other joints' steps reach a joint through the coupling (``limit_coupled_ripple``)."""
-    stride = max(1, len(q_d) // 2000)  # the spread of τ_ref needs no more samples than that
-    tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
+    tau = reference_torque(robot, q_d, v_d, a_d)
     ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
     ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt) * (rho_t / RHO_T))
     step = limit_coupled_ripple(kd * ki * dt, coupled_ripple(joint_inertia(robot, q_d[0]), kd, dt))
@@ -349,6 +388,7 @@ def resolve(
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
     if cutoffs is not None and np.any(cutoffs > 0):
         gains["velocity_filter"] = cutoffs
+    flags: dict[str, bool] = {}
     if name == "neuro_sliding_mode":
         # Any: the NSMC's first_input and inputs, not Controller's
         law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
@@ -358,7 +398,10 @@ def resolve(
             gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, loop_lag))
         if np.any(robot.friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
             gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt, loop_rate(dt, loop_lag))
-        flags = {"friction_inputs": True} if "friction_gamma" in gains else {}
+        if "friction_gamma" in gains:
+            flags["friction_inputs"] = True
+        if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:
+            flags["anti_windup"] = True  # (28) learns only from applied torque ("The Adaline at the effort limit")
         if "gamma" not in given:
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
             # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
@@ -369,6 +412,8 @@ def resolve(
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True
+    if flags.get("anti_windup"):
+        out["anti_windup"] = True
     return {**out, **given}
 
 
