@@ -95,6 +95,15 @@ def test_check_missing_file():
     assert_one_line_error(nsmc("check", "no/such/robot.urdf"), "no such file")
 
 
+def test_a_folder_named_like_a_robot_does_not_hide_the_robot(tmp_path):
+    """A results folder called ``planar2`` in the working directory: the name still means the robot."""
+    (tmp_path / "planar2").mkdir()
+    (tmp_path / "arms").mkdir()
+    done = nsmc("check", "planar2", cwd=tmp_path)
+    assert done.returncode == 0 and "planar2" in done.stdout, done.stderr
+    assert_one_line_error(nsmc("check", "arms", cwd=tmp_path), "arms: a folder, not a robot file")
+
+
 # --- bad experiment files ----------------------------------------------------------------------
 BASE = EXPERIMENT.read_text().replace("duration = 12.0", "duration = 0.5")
 

@@ -437,7 +437,7 @@ def _resolve(spec: str | Path) -> tuple[str, Path, tuple[Path, ...], CatalogueEn
     path = Path(spec).expanduser()
     share = example_robot_data_share()
     package_dirs = (share,) if share is not None else ()
-    if looks_like_robot_file(path) or path.exists():
+    if looks_like_robot_file(path) or path.is_file():  # a folder named like a robot is not a robot file
         if not path.is_file():
             raise UnknownRobot(f"{spec}: no such file")
         own = path.resolve().parent  # package:// also resolves beside the file, unless that is ~ or /tmp
@@ -453,6 +453,8 @@ def _resolve(spec: str | Path) -> tuple[str, Path, tuple[Path, ...], CatalogueEn
         urdf = share / "example-robot-data" / "robots" / entry.urdf
         return name, urdf, package_dirs, entry
     choices = sorted(set(shipped) | set(EXAMPLE_ROBOTS))
+    if path.is_dir():
+        raise UnknownRobot(f"{spec}: a folder, not a robot file; known robots: {', '.join(choices)}")
     raise UnknownRobot(f"unknown robot '{name}'{close_matches(name, choices)}; known robots: {', '.join(choices)}")
 
 
