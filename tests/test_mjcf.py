@@ -255,3 +255,36 @@ def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path
     assert "box.stl" in line and "outside the folders" in line and "simple geometry" in line
     with_dir = load_robot(scene, package_dirs=[tmp_path / "elsewhere"])
     assert with_dir.geometry_warnings == []
+
+
+#: orientations Pinocchio's parser misreads on bodies and inertials: an axisangle whose axis is
+#: not a unit vector (MuJoCo normalises it), euler angles about fixed axes (upper-case eulerseq)
+TURNS = """\
+<mujoco model="turns">
+  <compiler eulerseq="ZYX"/>
+  <worldbody>
+    <body name="a" pos="0 0 0.1">
+      <joint name="j1" axis="0 0 1"/>
+      <geom type="box" size="0.05 0.02 0.2" pos="0.1 0 0"/>
+      <body name="b" pos="0.2 0 0" axisangle="1 1 0 40">
+        <joint name="j2" axis="0 1 0"/>
+        <inertial pos="0.05 0.02 0.01" mass="2" diaginertia="0.01 0.02 0.03" euler="30 40 50"/>
+        <body name="c" pos="0.2 0 0.1" euler="10 20 30">
+          <joint name="j3" axis="1 0 0"/>
+          <inertial pos="0.05 0 0" mass="1" diaginertia="0.01 0.02 0.03" axisangle="0 2 1 70"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_body_and_inertial_orientations_are_read_as_mujoco_reads_them(tmp_path):
+    path = tmp_path / "turns.xml"
+    path.write_text(TURNS)
+    worst_m, worst_b = dynamics_gap(load_robot(path), path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    (tmp_path / "zero.xml").write_text(TURNS.replace('axisangle="0 2 1 70"', 'axisangle="0 0 0 70"'))
+    with pytest.raises(BadRobotFile, match=r"zero\.xml: <inertial name='\?'> orientation axisangle='0 0 0 70': a zero-length axis"):
+        load_robot(tmp_path / "zero.xml")  # MuJoCo: "axisangle too small"; it used to load with a NaN quaternion

@@ -16,6 +16,9 @@ defaults and armature. Measured here, it also
 - reads only the first body tree of ``<worldbody>`` and ignores the placement of a root body
   without a joint (a robot base turned on its side falls the wrong way): every body of
   ``<worldbody>`` is put under one added fixed body at the origin (:data:`ROOT_BODY`);
+- misreads an ``axisangle`` whose axis is not a unit vector and upper-case (fixed-axis)
+  ``eulerseq`` angles: every orientation is written as a quaternion
+  (:func:`orientations_as_quaternions`);
 - carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
   build (:func:`joint_losses`);
 - loads tendons, equality constraints and other features it cannot represent without a word:
@@ -345,28 +348,78 @@ def _quaternion(q: np.ndarray) -> np.ndarray:
     )
 
 
+#: the attributes MJCF may give an orientation by, besides ``quat``
+_TURNS = ("axisangle", "euler", "xyaxes", "zaxis")
+
+
+def orientations_as_quaternions(root: ET.Element) -> None:
+    """Every orientation below ``<worldbody>`` (bodies, inertials, geoms, sites) written as the
+    ``quat`` MuJoCo computes from it (in place). Pinocchio's parser misreads two of them: it
+    does not normalise an ``axisangle`` axis, and it takes upper-case ``eulerseq`` axes (fixed
+    axes) as moving ones; the placements and inertias of the model came out wrong without a word."""
+    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    for worldbody in root.findall("worldbody"):
+        for element in worldbody.iter():
+            if any(key in element.attrib for key in (*_TURNS, "quat")):  # a quat too: checked, normalised
+                try:
+                    turn = _orientation(element.attrib, compiler)
+                except ValueError as exc:
+                    raise ValueError(f"<{element.tag} name={element.get('name', '?')!r}> orientation {exc}") from None
+                for key in (*_TURNS, "quat"):
+                    element.attrib.pop(key, None)
+                element.set("quat", " ".join(repr(float(c)) for c in _matrix_quaternion(turn)))
+
+
+def _matrix_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of a rotation matrix, from its largest component (Shepperd's method)."""
+    m = rotation
+    trace = float(np.trace(m))
+    candidates = [trace, m[0, 0], m[1, 1], m[2, 2]]
+    k = int(np.argmax(candidates))
+    if k == 0:
+        w = math.sqrt(1 + trace) / 2
+        q = [w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w)]
+    else:
+        i, j, l = k - 1, k % 3, (k + 1) % 3
+        big = math.sqrt(1 + 2 * m[i, i] - trace) / 2
+        q = [0.0] * 4
+        q[0] = (m[l, j] - m[j, l]) / (4 * big)
+        q[1 + i] = big
+        q[1 + j] = (m[j, i] + m[i, j]) / (4 * big)
+        q[1 + l] = (m[l, i] + m[i, l]) / (4 * big)
+    return np.array(q)
+
+
 def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
-    """The geom's rotation from quat, axisangle, euler, xyaxes or zaxis (MJCF's angle units)."""
+    """The element's rotation from quat, axisangle, euler, xyaxes or zaxis (MJCF's angle units).
+
+    Raises:
+        ValueError: not the count of numbers the attribute takes, or a zero-length axis or quaternion.
+    """
     degrees = compiler.get("angle", "degree") == "degree"
     unit = math.pi / 180 if degrees else 1.0
     if "quat" in geom:
-        return _quaternion(_numbers(geom["quat"]))
+        return _quaternion(_turn_numbers(geom, "quat", 4, 4))
     if "axisangle" in geom:
-        a = _numbers(geom["axisangle"])
+        a = _turn_numbers(geom, "axisangle", 4, 3)
         axis, angle = a[:3] / np.linalg.norm(a[:3]), a[3] * unit
         return _quaternion(np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis])
     if "zaxis" in geom:
-        z = _numbers(geom["zaxis"])
+        z = _turn_numbers(geom, "zaxis", 3, 3)
         return _z_onto(z / np.linalg.norm(z))
     if "xyaxes" in geom:
-        a = _numbers(geom["xyaxes"])
+        a = _turn_numbers(geom, "xyaxes", 6, 3)
         x = a[:3] / np.linalg.norm(a[:3])
         y = a[3:] - (a[3:] @ x) * x
+        if not np.linalg.norm(y) > 1e-12 * np.linalg.norm(a[3:]):
+            raise ValueError(f"xyaxes={geom['xyaxes']!r}: the y axis is zero or along the x axis")
         y /= np.linalg.norm(y)
         return np.c_[x, y, np.cross(x, y)]
     if "euler" in geom:
-        angles = _numbers(geom["euler"]) * unit
+        angles = _turn_numbers(geom, "euler", 3, 0) * unit
         sequence = compiler.get("eulerseq", "xyz")
+        if len(sequence) != 3 or any(c not in "xyzXYZ" for c in sequence):
+            raise ValueError(f"<compiler eulerseq={sequence!r}>: three of x, y, z, X, Y, Z")
         rotation = np.eye(3)
         for axis_name, angle in zip(sequence, angles, strict=True):
             axis = np.eye(3)["xyz".index(axis_name.lower())]
@@ -375,6 +428,17 @@ def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
             rotation = rotation @ turn if axis_name.islower() else turn @ rotation
         return rotation
     return np.eye(3)
+
+
+def _turn_numbers(element: dict[str, str], key: str, count: int, axis: int) -> np.ndarray:
+    """The ``count`` numbers of an orientation attribute; the first ``axis`` of them (and, for
+    xyaxes, the next three) must not all be zero."""
+    values = _numbers(element[key])
+    if len(values) != count:
+        raise ValueError(f"{key}={element[key]!r}: {count} numbers belong there")
+    if axis and not np.linalg.norm(values[:axis]) > 0:
+        raise ValueError(f"{key}={element[key]!r}: a zero-length {'quaternion' if key == 'quat' else 'axis'}")
+    return values
 
 
 # --- what the model does not hold -----------------------------------------------------------
