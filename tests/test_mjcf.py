@@ -288,3 +288,25 @@ def test_body_and_inertial_orientations_are_read_as_mujoco_reads_them(tmp_path):
     (tmp_path / "zero.xml").write_text(TURNS.replace('axisangle="0 2 1 70"', 'axisangle="0 0 0 70"'))
     with pytest.raises(BadRobotFile, match=r"zero\.xml: <inertial name='\?'> orientation axisangle='0 0 0 70': a zero-length axis"):
         load_robot(tmp_path / "zero.xml")  # MuJoCo: "axisangle too small"; it used to load with a NaN quaternion
+
+
+def test_an_elements_class_replaces_its_bodys_childclass_main_too(tmp_path):
+    """An element's ``class`` (``main``: the top-level defaults) stands instead of its body's
+    ``childclass``. Pinocchio's parser took an attribute the class does not set from the
+    childclass (j3's axis and armature: M off by 9 %), and knew no class named main
+    ("unordered_map::at")."""
+    path = tmp_path / "classes.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><default><geom density='500'/>"
+        "<default class='arm'><geom type='capsule' size='0.03' density='2000'/><joint axis='0 1 0' damping='1' armature='0.2'/></default>"
+        "<default class='other'><geom density='300'/><joint armature='0.05'/></default>"
+        "</default><worldbody><body name='a' childclass='arm'><joint name='j1'/><geom fromto='0 0 0 0.3 0 0'/>"
+        "<body name='b' pos='0.3 0 0'><joint name='j2'/><geom class='main' type='box' size='0.05 0.05 0.05'/>"
+        "<body name='c' pos='0.3 0 0'><joint name='j3' class='other'/><geom class='other' type='box' size='0.05 0.05 0.05' pos='0.1 0 0'/>"
+        "<joint name='j4' class='main' axis='1 0 0'/><geom type='sphere' size='0.04' pos='0.2 0 0'/></body></body></body>"
+        "</worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)

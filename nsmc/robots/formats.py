@@ -229,9 +229,10 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
     try:
         warnings = mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)
-        mjcf.orientations_as_quaternions(inlined.root)
         losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)
         limits = mjcf.actuator_limits(inlined.root)
+        mjcf.explicit_defaults(inlined.root)  # after every reading of the classes above: it removes them
+        mjcf.orientations_as_quaternions(inlined.root)
     except ValueError as exc:  # a number that is not one (float("abc")), in a joint, orientation, option or compiler
         raise BadRobotFile(f"{source}: {' '.join(str(exc).split())[:200]}") from None
     prepared = PreparedFile("mjcf", source, None, dirs, [*warnings, *inlined.warnings], masses)

@@ -19,6 +19,10 @@ defaults and armature. Measured here, it also
 - misreads an ``axisangle`` whose axis is not a unit vector and upper-case (fixed-axis)
   ``eulerseq`` angles: every orientation is written as a quaternion
   (:func:`orientations_as_quaternions`);
+- resolves default classes otherwise than MuJoCo: an attribute an element's ``class`` does not
+  set is taken from its body's ``childclass`` (MuJoCo: from the class's own parents), and
+  ``class="main"`` (the top-level defaults) is refused: every element below ``<worldbody>`` is
+  given its attributes explicitly (:func:`explicit_defaults`);
 - carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
   build (:func:`joint_losses`);
 - loads tendons, equality constraints and other features it cannot represent without a word:
@@ -187,6 +191,21 @@ class Defaults:
         """The element's attributes over its class's defaults."""
         name = element.get("class", class_name)
         return {**self.classes.get(name, self.classes["main"]).get(element.tag, {}), **element.attrib}
+
+
+def explicit_defaults(root: ET.Element) -> None:
+    """Every element below ``<worldbody>`` given the attributes its class (or its body's
+    childclass) sets, and no ``class``/``childclass`` left there (in place): Pinocchio's parser
+    then reads what MuJoCo would, whatever its own resolution of classes does."""
+    defaults = Defaults(root)
+    for worldbody in root.findall("worldbody"):
+        owners = [(worldbody, "main"), *bodies_with_class(worldbody)]
+        for owner, class_name in owners:
+            for child in owner:
+                if child.tag != "body":
+                    child.attrib = {k: v for k, v in defaults.attributes(child, class_name).items() if k != "class"}
+        for body, _ in owners[1:]:
+            body.attrib.pop("childclass", None)
 
 
 def bodies_with_class(worldbody: ET.Element) -> list[tuple[ET.Element, str]]:
