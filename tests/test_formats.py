@@ -316,3 +316,17 @@ def test_what_xacro_warns_about_is_a_warning_naming_the_file(arm, tmp_path, capf
     (line,) = [w for w in robot.warnings if "xacro:" in w]
     assert line.startswith(f"{arm.resolve()}: xacro: ") and "matched no files" in line
     assert "matched no files" not in capfd.readouterr().err  # told once, as nsmc's warning
+
+
+def test_python_files_in_the_working_folder_do_not_run_when_a_xacro_expands(arm, tmp_path, monkeypatch):
+    """The expansion's child process started with ``python -m``, which puts the working folder
+    first on sys.path: a ``json.py`` or ``yaml.py`` there (a downloaded robot folder's script)
+    ran as code, and the load failed ("exit status 3")."""
+    folder = tmp_path / "work"
+    folder.mkdir()
+    marker = tmp_path / "ran"
+    for module in ("json", "yaml", "xacro"):
+        (folder / f"{module}.py").write_text(f"open({str(marker)!r}, 'w').write({module!r})\nraise SystemExit(3)\n")
+    monkeypatch.chdir(folder)
+    robot = load_robot(arm, package_dirs=[f"parts={tmp_path / 'vendor' / 'parts'}"], xacro_args={"length": "0.3"})
+    assert robot.n == 2 and not marker.exists()

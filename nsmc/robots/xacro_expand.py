@@ -95,9 +95,13 @@ def expand_xacro(
         "named": {name: str(folder) for name, folder in packages.named.items()},
         "read_roots": [str(r) for r in read_roots],
     }
+    # -P: the working folder is not put first on sys.path (a json.py or yaml.py there would run as
+    # code); the folder this nsmc is imported from comes last, so that the child finds the same nsmc
+    here = str(Path(__file__).resolve().parents[2])
+    start = f"import sys; sys.path.append({here!r}); from nsmc.robots.xacro_expand import _child; _child()"
     try:
         done = subprocess.run(
-            [sys.executable, "-m", "nsmc.robots.xacro_expand"],
+            [sys.executable, "-P", "-c", start],
             input=json.dumps(request),
             capture_output=True,
             text=True,
@@ -120,7 +124,7 @@ def expand_xacro(
 
 
 def _child() -> None:
-    """``python -m nsmc.robots.xacro_expand``: one expansion, the request on stdin (JSON), the
+    """The child process of ``expand_xacro``: one expansion, the request on stdin (JSON), the
     reply as the last line of stdout, under the limits set here first."""
     import resource
 
