@@ -286,7 +286,9 @@ def test_body_and_inertial_orientations_are_read_as_mujoco_reads_them(tmp_path):
     worst_m, worst_b = dynamics_gap(load_robot(path), path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
     (tmp_path / "zero.xml").write_text(TURNS.replace('axisangle="0 2 1 70"', 'axisangle="0 0 0 70"'))
-    with pytest.raises(BadRobotFile, match=r"zero\.xml: <inertial name='\?'> orientation axisangle='0 0 0 70': a zero-length axis"):
+    with pytest.raises(
+        BadRobotFile, match=r"zero\.xml: <inertial name='\?'> orientation axisangle='0 0 0 70': a zero-length axis"
+    ):
         load_robot(tmp_path / "zero.xml")  # MuJoCo: "axisangle too small"; it used to load with a NaN quaternion
 
 
