@@ -10,7 +10,8 @@ geometry (MuJoCo's URDF import gives a visual-only link no mass):
   its volume integrals (coal's ``computeVolume``/``computeCOM``/``computeMomentofInertia``,
   the divergence theorem over its triangles);
 - any other mesh by its convex hull (qhull through coal's ``buildConvexHull``), as MuJoCo
-  does by default for every mesh.
+  does for a mesh of ``inertia="convex"`` (its default, "legacy", integrates over the
+  triangles as they are).
 
 Density 1000 kg/m³ (water, MuJoCo's default), or a total mass shared among the computed links
 in proportion to their volumes. Meshes are read only where the mesh rule allows
@@ -70,7 +71,9 @@ def capsule(radius: float, length: float) -> Solid:
     """A cylinder of ``length`` along z with two hemispherical caps, centred."""
     r, h = float(radius), float(length)
     vc, vs = math.pi * r * r * h, 4 / 3 * math.pi * r**3
-    # each cap: 2/5 vs/2 r² about its own centre of mass (3r/8 from the flat face), moved to the middle
+    # each cap, of volume vs/2: 2/5 (vs/2) r² about the flat face's centre, about either axis; its
+    # centre of mass lies 3r/8 beyond that face, h/2 + 3r/8 from the middle:
+    # 2/5 r² - (3r/8)² + (h/2 + 3r/8)² = 2/5 r² + h²/4 + 3hr/8, times the cap's volume, about a transverse axis
     axial = vc * r * r / 2 + vs * 0.4 * r * r
     side = vc * (3 * r * r + h * h) / 12 + vs * (0.4 * r * r + h * h / 4 + 3 * h * r / 8)
     return Solid(vc + vs, np.zeros(3), np.diag([side, side, axial]), "capsule")
@@ -79,7 +82,7 @@ def capsule(radius: float, length: float) -> Solid:
 def mesh_solid(path: Path, scale: Sequence[float] | np.ndarray = (1.0, 1.0, 1.0), mode: str = "auto") -> Solid:
     """A mesh file's body: by its volume integrals when it is watertight, else its convex hull
     (``mode`` "auto"); "exact": the volume integrals whatever the surface (MJCF's
-    ``inertia="exact"``), "convex": the hull (``inertia="convex"``, MuJoCo's choice for meshes).
+    ``inertia="exact"``), "convex": the hull (``inertia="convex"``).
 
     Raises:
         ValueError: the mesh cannot be read or has no volume.

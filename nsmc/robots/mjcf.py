@@ -9,8 +9,9 @@ defaults and armature. Measured here, it also
 - gives a mesh geom 1 kg and an identity inertia, and misses a default class's geom ``mass``:
   every body without ``<inertial>`` gets an explicit one computed from its geoms here, as
   MuJoCo's ``inertiafromgeom`` does (:mod:`nsmc.robots.mass_properties`; mesh
-  ``inertia="exact"`` by the volume integrals, ``"convex"`` by the hull, unset: exact when
-  watertight, else the hull);
+  ``inertia="exact"`` (and ``"legacy"``) by the volume integrals, ``"convex"`` by the hull,
+  unset: exact when watertight, else the hull, where MuJoCo's default, "legacy", takes the
+  volume integrals of an open mesh too);
 - ignores ``<option gravity>``, ``<flag gravity="disable">`` and ``<compiler settotalmass>``:
   applied to the model after the build (:func:`model_options`);
 - reads only the first body tree of ``<worldbody>`` and ignores the placement of a root body
