@@ -312,3 +312,29 @@ def test_an_elements_class_replaces_its_bodys_childclass_main_too(tmp_path):
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
     assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)
+
+
+BAD_NUMBER = (
+    "<mujoco>{head}<worldbody><body name='a'><joint name='j' axis='0 1 0' {joint}/>{geom}</body></worldbody>{tail}</mujoco>"
+)
+GEOM = "<geom size='0.1' pos='0.1 0 0'/>"
+
+
+@pytest.mark.parametrize(
+    ("parts", "said"),
+    [
+        ({"head": "<option gravity='1 2'/>"}, "<option> gravity='1 2': 3 numbers"),  # was a Boost.Python traceback
+        ({"head": "<compiler settotalmass='abc'/>"}, "<compiler> settotalmass='abc'"),
+        ({"joint": "stiffness='x'"}, "joint 'j': stiffness='x'"),
+        ({"tail": "<actuator><motor joint='j' gear=''/></actuator>"}, "<motor joint='j'> gear=''"),
+        ({"tail": "<actuator><motor joint='j' ctrlrange='1'/></actuator>"}, "<motor joint='j'> ctrlrange='1': 2 numbers"),
+        ({"geom": "<geom size='0.1' density='heavy'/>"}, "body 'a': sphere geom density='heavy'"),
+        ({"geom": "<geom size='0.1' pos='0.1 0'/>"}, "body 'a': sphere geom pos='0.1 0': 3 numbers"),
+    ],
+)
+def test_a_number_that_is_not_one_is_refused_naming_the_file_and_the_key(tmp_path, parts, said):
+    path = tmp_path / "bad.xml"
+    path.write_text(BAD_NUMBER.format(**{"head": "", "joint": "", "geom": GEOM, "tail": "", **parts}))
+    with pytest.raises(BadRobotFile) as caught:
+        load_robot(path)
+    assert str(caught.value).startswith(f"{path.resolve()}: {said}") and "\n" not in str(caught.value)

@@ -280,8 +280,8 @@ def _geom_solid(
     kind = geom.get("type", "mesh" if "mesh" in geom else "sphere")
     half = fromto = None
     try:
-        size = _numbers(geom.get("size", "0 0 0"))
-        fromto = _numbers(geom["fromto"]) if "fromto" in geom else None
+        size = _numbers(geom.get("size", "0 0 0"), "size")
+        fromto = _numbers(geom["fromto"], "fromto", 6) if "fromto" in geom else None
         if fromto is not None and len(fromto) == 6:
             half = float(np.linalg.norm(fromto[3:] - fromto[:3])) / 2
         if kind == "sphere":
@@ -311,7 +311,7 @@ def _geom_solid(
                 warnings.append(f"{source}: body '{body}': mesh inertia 'shell' is not computed by nsmc; its volume is used")
             solid = mesh_solid(
                 checked.path,
-                _numbers(attrs.get("scale", "1 1 1")),
+                _numbers(attrs.get("scale", "1 1 1"), "scale", 3),
                 mode="convex" if mode == "convex" else "exact" if mode in ("exact", "legacy") else "auto",
             )
         else:  # plane, hfield, sdf: no volume
@@ -319,23 +319,37 @@ def _geom_solid(
     except (ValueError, IndexError) as exc:
         warnings.append(f"{source}: body '{body}': {kind} geom {exc}: no mass from it")
         return None
-    if "mass" in geom:
-        density = float(geom["mass"]) / solid.volume if solid.volume > 0 else 0.0
-    else:
-        density = float(geom.get("density", "1000"))
-    if density == 0:
-        return None
-    if fromto is not None and half is not None and kind != "mesh":
-        rotation, position = _from_to(fromto)
-    else:
-        rotation, position = _orientation(geom, compiler), _numbers(geom.get("pos", "0 0 0"))
+    try:  # MuJoCo refuses such a file: so does nsmc, naming the body
+        if "mass" in geom:
+            density = _numbers(geom["mass"], "mass", 1)[0] / solid.volume if solid.volume > 0 else 0.0
+        else:
+            density = _numbers(geom.get("density", "1000"), "density", 1)[0]
+        if density == 0:
+            return None
+        if fromto is not None and half is not None and kind != "mesh":
+            rotation, position = _from_to(fromto)
+        else:
+            rotation, position = _orientation(geom, compiler), _numbers(geom.get("pos", "0 0 0"), "pos", 3)
+    except ValueError as exc:
+        raise ValueError(f"body '{body}': {kind} geom {exc}") from None
     return density, solid.moved(rotation, position)
 
 
-def _numbers(text: str) -> np.ndarray:
-    values = np.array([float(v) for v in text.split()], dtype=float)
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"has {text!r}, not finite numbers")
+def _numbers(text: str, key: str, count: int | None = None) -> np.ndarray:
+    """The numbers of attribute ``key`` (``count`` of them when given).
+
+    Raises:
+        ValueError: naming the attribute and its text: a word that is not a finite number, or
+            another count.
+    """
+    try:
+        values = np.array([float(v) for v in text.split()], dtype=float)
+    except ValueError:
+        values = np.array([math.nan])
+    if not (len(values) and np.all(np.isfinite(values))):
+        raise ValueError(f"{key}={text!r}: not finite numbers")
+    if count is not None and len(values) != count:
+        raise ValueError(f"{key}={text!r}: {count} number{'s' if count > 1 else ''} belong{'' if count > 1 else 's'} there")
     return values
 
 
@@ -453,9 +467,7 @@ def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
 def _turn_numbers(element: dict[str, str], key: str, count: int, axis: int) -> np.ndarray:
     """The ``count`` numbers of an orientation attribute; the first ``axis`` of them (and, for
     xyaxes, the next three) must not all be zero."""
-    values = _numbers(element[key])
-    if len(values) != count:
-        raise ValueError(f"{key}={element[key]!r}: {count} numbers belong there")
+    values = _numbers(element[key], key, count)
     if axis and not np.linalg.norm(values[:axis]) > 0:
         raise ValueError(f"{key}={element[key]!r}: a zero-length {'quaternion' if key == 'quat' else 'axis'}")
     return values
@@ -477,7 +489,7 @@ def unrepresented(root: ET.Element, source: Path) -> list[str]:
         for worldbody in root.findall("worldbody")
         for body, class_name in bodies_with_class(worldbody)
         for attrs in (defaults.attributes(j, class_name) for j in body.findall("joint"))
-        if float(attrs.get("stiffness", "0") or 0) != 0  # a passive spring: not in Pinocchio's model
+        if _numbers(attrs.get("stiffness", "0"), f"joint {attrs.get('name', '?')!r}: stiffness", 1)[0] != 0  # a passive spring
     ]
     if springs:
         found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
@@ -499,13 +511,14 @@ def model_options(root: ET.Element) -> ModelOptions:
     total = None
     for option in root.iter("option"):
         if "gravity" in option.attrib:
-            gravity = _numbers(option.get("gravity", ""))
+            gravity = _numbers(option.get("gravity", ""), "<option> gravity", 3)
         for flag in option.findall("flag"):
             if flag.get("gravity") == "disable":
                 gravity = np.zeros(3)
     for compiler in root.iter("compiler"):
-        if float(compiler.get("settotalmass", "-1")) > 0:
-            total = float(compiler.get("settotalmass", "-1"))
+        given = _numbers(compiler.get("settotalmass", "-1"), "<compiler> settotalmass", 1)[0]
+        if given > 0:
+            total = float(given)
     return ModelOptions(gravity, total)
 
 
@@ -552,11 +565,12 @@ def actuator_limits(root: ET.Element) -> dict[str, float]:
             joint = attrs.get("joint")
             if not joint:
                 continue
-            gear = abs(_numbers(attrs.get("gear", "1"))[0])
+            where = f"<motor joint={joint!r}>"
+            gear = abs(_numbers(attrs.get("gear", "1"), f"{where} gear")[0])
             bounds = []
             for key, flag in (("forcerange", "forcelimited"), ("ctrlrange", "ctrllimited")):
                 if key in attrs and attrs.get(flag, "auto") != "false":
-                    low, high = _numbers(attrs[key])[:2]
+                    low, high = _numbers(attrs[key], f"{where} {key}", 2)
                     if high > low:
                         bounds.append(max(abs(low), abs(high)))
             if bounds:
