@@ -242,3 +242,21 @@ def test_check_prints_each_computed_mass_and_run_tracks_the_arm(kinematic, tmp_p
     statuses = [line.split(",")[1] for line in (tmp_path / "out" / "metrics.csv").read_text().splitlines()[1:]]
     assert statuses and all(s == "ok" for s in statuses), statuses
     assert "<inertial>" in (tmp_path / "out" / "robot.urdf").read_text()
+
+
+def test_geometry_with_words_for_numbers_gives_no_mass_and_says_which_key(kinematic):
+    """A collision origin of words raised a bare ValueError out of load_robot (a traceback on the
+    command line): it is a warning naming the link and the key, as other unreadable geometry is."""
+    kinematic.write_text(
+        KINEMATIC.replace('<origin xyz="0 0 0.2"/>', '<origin xyz="a b c"/>').replace('radius="1"', 'radius="big"')
+    )
+    with pytest.raises(BadRobotFile, match=r"kin\.urdf.*origin.*'a b c'"):
+        load_robot(kinematic, inertia_from_geometry=True)  # the URDF check refuses the origin, by name
+    from nsmc.robots.formats import FileOptions, prepare_robot_file
+
+    prepared = prepare_robot_file(kinematic, [], FileOptions(inertia_from_geometry=True))
+    said = [w for w in prepared.warnings if "link 'l1'" in w]
+    assert said == [
+        f"{kinematic.resolve()}: link 'l1': collision cylinder has origin xyz='a b c' where 3 numbers belong: no mass from it",
+        f"{kinematic.resolve()}: link 'l1': visual sphere has radius='big' where 1 number belongs: no mass from it",
+    ]

@@ -214,42 +214,41 @@ def _element_solid(
     shape = geometry[0]
     try:
         if shape.tag == "box":
-            solid = box(_floats(shape.get("size", ""), 3))
+            solid = box(_floats(shape.get("size", ""), 3, "size"))
         elif shape.tag in ("cylinder", "capsule"):
-            r, h = float(shape.get("radius", "nan")), float(shape.get("length", "nan"))
+            r, h = (_floats(shape.get(key, ""), 1, key)[0] for key in ("radius", "length"))
             solid = cylinder(r, h) if shape.tag == "cylinder" else capsule(r, h)
         elif shape.tag == "sphere":
-            solid = sphere(float(shape.get("radius", "nan")))
+            solid = sphere(_floats(shape.get("radius", ""), 1, "radius")[0])
         elif shape.tag == "mesh":
             filename = shape.get("filename", "")
             checked = check_mesh(filename, source, package_dirs)
             if checked.path is None:
                 warnings.append(f"{source}: link '{link}': mesh {shown(filename)} {checked.problem}: no mass from it")
                 return None
-            scale = _floats(shape.get("scale", "1 1 1"), 3)
+            scale = _floats(shape.get("scale", "1 1 1"), 3, "scale")
             solid = mesh_solid(checked.path, scale)
         else:
             return None
+        origin = element.find("origin")
+        xyz = _floats(origin.get("xyz", "0 0 0"), 3, "origin xyz") if origin is not None else np.zeros(3)
+        rpy = _floats(origin.get("rpy", "0 0 0"), 3, "origin rpy") if origin is not None else np.zeros(3)
     except ValueError as exc:
-        warnings.append(f"{source}: link '{link}': {kind_of(element)} {shape.tag} {exc}: no mass from it")
+        warnings.append(f"{source}: link '{link}': {element.tag} {shape.tag} {exc}: no mass from it")
         return None
     if not (solid.volume > 0 and math.isfinite(solid.volume)):
-        warnings.append(f"{source}: link '{link}': {kind_of(element)} {shape.tag} has no volume: no mass from it")
+        warnings.append(f"{source}: link '{link}': {element.tag} {shape.tag} has no volume: no mass from it")
         return None
-    origin = element.find("origin")
-    xyz = _floats(origin.get("xyz", "0 0 0"), 3) if origin is not None else np.zeros(3)
-    rpy = _floats(origin.get("rpy", "0 0 0"), 3) if origin is not None else np.zeros(3)
     return solid.moved(_rpy_matrix(rpy), xyz)
 
 
-def kind_of(element: ET.Element) -> str:
-    return element.tag
-
-
-def _floats(text: str, n: int) -> np.ndarray:
-    values = np.array([float(v) for v in text.split()], dtype=float)
+def _floats(text: str, n: int, key: str) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split()], dtype=float)
+    except ValueError:
+        values = np.array([math.nan])
     if values.shape != (n,) or not np.all(np.isfinite(values)):
-        raise ValueError(f"has {text!r} where {n} numbers belong")
+        raise ValueError(f"has {key}={text!r} where {n} number{'s belong' if n > 1 else ' belongs'}")
     return values
 
 
