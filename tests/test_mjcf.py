@@ -338,3 +338,21 @@ def test_a_number_that_is_not_one_is_refused_naming_the_file_and_the_key(tmp_pat
     with pytest.raises(BadRobotFile) as caught:
         load_robot(path)
     assert str(caught.value).startswith(f"{path.resolve()}: {said}") and "\n" not in str(caught.value)
+
+
+def test_unnamed_joints_are_named_kept_and_keep_their_losses(tmp_path):
+    """Unnamed joints were all said to be "left out" ("?, ?, ?") though the model had them, and
+    an unnamed ball joint lost its damping (nsmc carried losses by name)."""
+    path = tmp_path / "unnamed.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><worldbody><body name='a'><joint axis='0 1 0'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body pos='0.2 0 0'><joint type='ball' damping='0.4'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='c' pos='0.2 0 0'><joint name='c_joint0' axis='1 0 0'/><joint axis='0 0 1'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert not [w for w in robot.warnings if "left out" in w], robot.warnings
+    assert list(robot.model.names)[1:3] == ["a_joint0", "body2_joint0"]
+    assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

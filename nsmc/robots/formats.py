@@ -226,6 +226,7 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
 
     dirs = source_package_dirs(source, declared, with_own_package=False)
     inlined = mjcf.inline(source, allowed_roots(source, dirs))
+    mjcf.name_unnamed_joints(inlined.root)
     try:
         warnings = mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)

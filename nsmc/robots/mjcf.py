@@ -194,6 +194,25 @@ class Defaults:
         return {**self.classes.get(name, self.classes["main"]).get(element.tag, {}), **element.attrib}
 
 
+def name_unnamed_joints(root: ET.Element) -> None:
+    """Give every joint without a name one, ``<body>_joint<k>`` (k: its place among the body's
+    joints; an unnamed body is ``body<i>``, the i-th body of the file), in place. Pinocchio names
+    them after its own scheme ("aJoint_0", "cBisJoint_0"), which nsmc could not match to the
+    file's joints: they were said to be left out, and their losses were not carried."""
+    taken = {j.get("name") for j in root.iter() if j.tag in ("joint", "freejoint") and j.get("name")}
+    for worldbody in root.findall("worldbody"):
+        for index, (body, _) in enumerate(bodies_with_class(worldbody)):
+            joints = [j for j in body if j.tag in ("joint", "freejoint")]
+            for k, joint in enumerate(joints):
+                if joint.get("name"):
+                    continue
+                name = f"{body.get('name') or f'body{index}'}_joint{k}"
+                while name in taken:
+                    name += "_"
+                taken.add(name)
+                joint.set("name", name)
+
+
 def explicit_defaults(root: ET.Element) -> None:
     """Every element below ``<worldbody>`` given the attributes its class (or its body's
     childclass) sets, and no ``class``/``childclass`` left there (in place): Pinocchio's parser
