@@ -356,3 +356,19 @@ def test_unnamed_joints_are_named_kept_and_keep_their_losses(tmp_path):
     assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_primitive_geom_that_names_a_mesh_is_said_to_differ_from_mujoco(tmp_path):
+    """MuJoCo's geom type is sphere unless given, and a primitive that names a mesh is fitted to
+    it; nsmc took an untyped geom with a mesh for a mesh geom without a word (MuJoCo: a sphere)."""
+    write_stl(tmp_path / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    path = tmp_path / "fit.xml"
+    path.write_text(
+        "<mujoco><asset><mesh name='m' file='box.stl'/></asset><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom mesh='m' pos='0.1 0 0'/></body></worldbody></mujoco>"
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).geom_type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+    robot = load_robot(path)
+    (line,) = [w for w in robot.warnings if "fits" in w]
+    assert line.startswith(f"{path.resolve()}: body 'a': a sphere geom names mesh 'm': MuJoCo fits the sphere to the mesh")
+    assert robot.computed_masses == pytest.approx({"a": 6.0}, rel=1e-6)  # the mesh itself, as the warning says

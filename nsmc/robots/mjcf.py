@@ -297,6 +297,13 @@ def _geom_solid(
 ) -> tuple[float, Solid] | None:
     """(density [kg/m³], the geom's solid in the body frame), or None for a massless geom."""
     kind = geom.get("type", "mesh" if "mesh" in geom else "sphere")
+    if "mesh" in geom and geom.get("type", "sphere") != "mesh":  # MuJoCo's type is sphere unless given
+        named = geom.get("type", "sphere")
+        taken = "the mesh itself" if kind == "mesh" else f"the {kind} its size gives"
+        warnings.append(
+            f"{source}: body '{body}': a {named} geom names mesh {geom['mesh']!r}: MuJoCo fits the {named} to the mesh,"
+            f' nsmc takes {taken} (give type="mesh", or the {named}\'s size without the mesh)'
+        )
     half = fromto = None
     try:
         size = _numbers(geom.get("size", "0 0 0"), "size")
