@@ -372,3 +372,23 @@ def test_a_primitive_geom_that_names_a_mesh_is_said_to_differ_from_mujoco(tmp_pa
     (line,) = [w for w in robot.warnings if "fits" in w]
     assert line.startswith(f"{path.resolve()}: body 'a': a sphere geom names mesh 'm': MuJoCo fits the sphere to the mesh")
     assert robot.computed_masses == pytest.approx({"a": 6.0}, rel=1e-6)  # the mesh itself, as the warning says
+
+
+def test_joint_ranges_are_mujocos_slide_ranges_in_metres_none_shifted_by_ref(tmp_path):
+    """Pinocchio's parser shifted every range by the joint's ref (its q is MuJoCo's qpos: the
+    range should not move), converted a slide joint's range as if it were degrees (-0.1..0.3 m
+    became -0.0017..0.0052), and kept the range of a joint of limited="false"."""
+    path = tmp_path / "ranges.xml"
+    path.write_text(
+        "<mujoco><default><joint range='-45 45'/></default><worldbody>"
+        "<body name='a'><joint name='h' axis='0 1 0' range='-90 45' ref='20'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='b' pos='0.2 0 0'><joint name='s' type='slide' axis='1 0 0' range='-0.1 0.3' ref='0.05'/>"
+        "<joint name='u' axis='1 0 0' limited='false'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='c' pos='0.2 0 0'><joint name='d' axis='0 0 1'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    expected = np.where(mj.jnt_limited[:, None].astype(bool), mj.jnt_range, [-np.inf, np.inf])
+    assert robot.model.lowerPositionLimit == pytest.approx(expected[:, 0], rel=1e-12)
+    assert robot.model.upperPositionLimit == pytest.approx(expected[:, 1], rel=1e-12)

@@ -125,6 +125,7 @@ class PreparedFile:
     computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
     mjcf: Path | None = None  #: MJCF: the inlined file Pinocchio's parser reads
     joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
+    joint_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: hinge/slide joint -> (lower, upper)
     mjcf_options: Any = None  #: MJCF: nsmc.robots.mjcf.ModelOptions (gravity, settotalmass)
     mjcf_root: ET.Element | None = None  #: MJCF: the inlined tree
     actuator_limits: dict[str, float] = field(default_factory=dict)  #: MJCF: joint -> its motors' torque bound
@@ -231,6 +232,7 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
         warnings = mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)
         losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)
+        ranges = mjcf.joint_ranges(inlined.root)
         limits = mjcf.actuator_limits(inlined.root)
         mjcf.explicit_defaults(inlined.root)  # after every reading of the classes above: it removes them
         mjcf.orientations_as_quaternions(inlined.root)
@@ -239,6 +241,7 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
     prepared = PreparedFile("mjcf", source, None, dirs, [*warnings, *inlined.warnings], masses)
     prepared.computed_from = {body: "geoms, meshes included" for body in masses}
     prepared.joint_losses, prepared.mjcf_options, prepared.actuator_limits = losses, options, limits
+    prepared.joint_ranges = ranges
     prepared.mjcf_root = inlined.root
     prepared.mjcf = write_derived(source, ET.tostring(inlined.root, encoding="unicode"), suffix=".xml")
     return prepared

@@ -26,6 +26,8 @@ defaults and armature. Measured here, it also
   given its attributes explicitly (:func:`explicit_defaults`);
 - carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
   build (:func:`joint_losses`);
+- shifts joint ranges by ``ref``, converts a slide joint's range as if it were an angle, and
+  keeps the range of an unlimited joint: every range is set after the build (:func:`joint_ranges`);
 - loads tendons, equality constraints and other features it cannot represent without a word:
   they are named in one warning.
 """
@@ -601,6 +603,35 @@ def actuator_limits(root: ET.Element) -> dict[str, float]:
                         bounds.append(max(abs(low), abs(high)))
             if bounds:
                 out[joint] = min(out.get(joint, math.inf), gear * min(bounds))
+    return out
+
+
+def joint_ranges(root: ET.Element) -> dict[str, tuple[float, float]]:
+    """Joint name -> (lower, upper) of every named hinge and slide joint, as MuJoCo reads its
+    ``range`` (defaults applied): a hinge's in the compiler's angle unit, a slide's in metres,
+    both of qpos itself (``ref`` does not move them); (-inf, inf) when the joint is not limited
+    (``limited="false"``, or "auto" without a range or with ``autolimits="false"``). Pinocchio's
+    parser shifts ranges by ``ref``, converts a slide's as an angle and keeps an unlimited one's."""
+    defaults = Defaults(root)
+    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    unit = math.pi / 180 if compiler.get("angle", "degree") == "degree" else 1.0
+    automatic = compiler.get("autolimits", "true") == "true"
+    out = {}
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            for joint in body.findall("joint"):
+                attrs = defaults.attributes(joint, class_name)
+                kind, name = attrs.get("type", "hinge"), attrs.get("name")
+                if kind not in ("hinge", "slide") or not name:
+                    continue
+                limited = attrs.get("limited", "auto")
+                if limited == "true" or (limited == "auto" and automatic and "range" in attrs):
+                    low, high = _numbers(attrs.get("range", "0 0"), f"joint {name!r}: range", 2) * (
+                        unit if kind == "hinge" else 1.0
+                    )
+                    out[name] = (float(low), float(high))
+                else:
+                    out[name] = (-math.inf, math.inf)
     return out
 
 

@@ -543,6 +543,7 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
             rows = slice(joint.idx_v, joint.idx_v + joint.nv)
             damping[rows], upper[rows], lower[rows] = losses[0], losses[1], -losses[1]
     model.damping, model.upperDryFrictionLimit, model.lowerDryFrictionLimit = damping, upper, lower
+    model.lowerPositionLimit, model.upperPositionLimit = _mjcf_position_limits(model, prepared)
     effort = np.array(model.upperEffortLimit)
     for joint_name, bound in prepared.actuator_limits.items():  # a motor's gear x range bounds its joint
         if model.existJointName(joint_name) and model.joints[model.getJointId(joint_name)].nv == 1:
@@ -597,6 +598,25 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     )
     robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
+
+
+def _mjcf_position_limits(model: pin.Model, prepared: PreparedFile) -> tuple[np.ndarray, np.ndarray]:
+    """The model's position limits with every hinge and slide joint's range as MuJoCo reads it
+    (nsmc.robots.mjcf.joint_ranges), a body's joints inside Pinocchio's composite joint too."""
+    from nsmc.robots.mjcf import file_joints
+
+    lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    groups = {group[0]: group for group in file_joints(cast(ET.Element, prepared.mjcf_root))}
+    for j in range(1, model.njoints):
+        name, joint = model.names[j], model.joints[j]
+        if name.startswith("Composite_") and name.removeprefix("Composite_") in groups:
+            parts = list(zip(groups[name.removeprefix("Composite_")], joint.extract().joints, strict=False))
+        else:
+            parts = [(name, joint)]
+        for part_name, part in parts:
+            if part_name in prepared.joint_ranges and part.nq == 1:
+                lower[part.idx_q], upper[part.idx_q] = prepared.joint_ranges[part_name]
+    return lower, upper
 
 
 def _massless_joints(model: pin.Model, locked: Mapping[str, float]) -> list[str]:
