@@ -377,7 +377,7 @@ def test_a_primitive_geom_that_names_a_mesh_is_said_to_differ_from_mujoco(tmp_pa
 def test_joint_ranges_are_mujocos_slide_ranges_in_metres_none_shifted_by_ref(tmp_path):
     """Pinocchio's parser shifted every range by the joint's ref (its q is MuJoCo's qpos: the
     range should not move), converted a slide joint's range as if it were degrees (-0.1..0.3 m
-    became -0.0017..0.0052), and kept the range of a joint of limited="false"."""
+    with ref 0.05 became -0.052..-0.045), and kept the range of a joint of limited="false"."""
     path = tmp_path / "ranges.xml"
     path.write_text(
         "<mujoco><default><joint range='-45 45'/></default><worldbody>"
