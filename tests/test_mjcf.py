@@ -392,3 +392,19 @@ def test_joint_ranges_are_mujocos_slide_ranges_in_metres_none_shifted_by_ref(tmp
     expected = np.where(mj.jnt_limited[:, None].astype(bool), mj.jnt_range, [-np.inf, np.inf])
     assert robot.model.lowerPositionLimit == pytest.approx(expected[:, 0], rel=1e-12)
     assert robot.model.upperPositionLimit == pytest.approx(expected[:, 1], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("where", "said"), [("joint", "<joint name='j'> class='nope'"), ("body", "<joint name='j'> childclass='nope'")]
+)
+def test_a_class_no_default_declares_is_refused_as_mujoco_refuses_it(tmp_path, where, said):
+    """nsmc resolves classes itself (Pinocchio no longer sees them): an unknown one fell back to
+    the top-level defaults without a word."""
+    path = tmp_path / "unknown.xml"
+    joint, body = ("class='nope'", "") if where == "joint" else ("", "childclass='nope'")
+    path.write_text(
+        f"<mujoco><worldbody><body name='a' {body}><joint name='j' {joint}/><geom size='0.1' pos='0.1 0 0'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(BadRobotFile) as caught:
+        load_robot(path)
+    assert str(caught.value) == f"{path.resolve()}: {said}: no <default class> of that name"

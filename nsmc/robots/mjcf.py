@@ -191,9 +191,19 @@ class Defaults:
             self._read(child, child.get("class", name), own)
 
     def attributes(self, element: ET.Element, class_name: str) -> dict[str, str]:
-        """The element's attributes over its class's defaults."""
+        """The element's attributes over its class's defaults (its own ``class``, else
+        ``class_name``: its body's childclass).
+
+        Raises:
+            ValueError: a class no ``<default>`` declares.
+        """
         name = element.get("class", class_name)
-        return {**self.classes.get(name, self.classes["main"]).get(element.tag, {}), **element.attrib}
+        if name not in self.classes:  # MuJoCo: "unknown default class name"
+            which = "class" if "class" in element.attrib else "childclass"
+            raise ValueError(
+                f"<{element.tag} name={element.get('name', '?')!r}> {which}={name!r}: no <default class> of that name"
+            )
+        return {**self.classes[name].get(element.tag, {}), **element.attrib}
 
 
 def name_unnamed_joints(root: ET.Element) -> None:
