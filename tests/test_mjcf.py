@@ -408,3 +408,23 @@ def test_a_class_no_default_declares_is_refused_as_mujoco_refuses_it(tmp_path, w
     with pytest.raises(BadRobotFile) as caught:
         load_robot(path)
     assert str(caught.value) == f"{path.resolve()}: {said}: no <default class> of that name"
+
+
+def nested_chain(count: int) -> str:
+    """An MJCF file of ``count`` bodies, each inside the one before, each with a hinge."""
+    bodies = "".join(
+        f"<body name='b{i}' pos='0 0 0.01'><joint name='j{i}' axis='0 1 0'/><geom size='0.01'/>" for i in range(count)
+    )
+    return f"<mujoco><worldbody>{bodies}{'</body>' * count}</worldbody></mujoco>"
+
+
+def test_more_bodies_than_max_bodies_are_refused_before_pinocchio_builds_them(tmp_path):
+    """The URDF check refused more than max_bodies links; an MJCF file went to Pinocchio's parser
+    whatever its size (900 nested bodies took 21 GB before the kernel killed the process)."""
+    (tmp_path / "long.xml").write_text(nested_chain(300))
+    with pytest.raises(BadRobotFile, match=r"long\.xml: 300 bodies, over the limit of 256 bodies .*--max-bodies"):
+        load_robot(tmp_path / "long.xml")
+    (tmp_path / "short.xml").write_text(nested_chain(6))
+    with pytest.raises(BadRobotFile, match=r"short\.xml: 6 bodies, over the limit of 5 bodies"):
+        load_robot(tmp_path / "short.xml", max_bodies=5)
+    assert load_robot(tmp_path / "short.xml", max_bodies=6).n == 6

@@ -33,6 +33,7 @@ from nsmc.robots.formats import (
 )
 from nsmc.robots.frames import frame_id, reduced_model
 from nsmc.robots.geometry import build_visual_geometry
+from nsmc.robots.limits import over_body_limit
 from nsmc.robots.mesh_policy import broad_folders
 from nsmc.robots.packages import parse_package_dirs
 from nsmc.robots.validate import (
@@ -485,7 +486,7 @@ def load_robot(
         package_dirs: more folders ``package://NAME/...`` and xacro's ``$(find NAME)`` resolve
             against and meshes may be read from: roots holding packages, or ``"NAME=PATH"``
             for one package (the URDF's folder and the example-robot-data share always count).
-        max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
+        max_bodies: refuse a URDF with more links, an MJCF file with more bodies, before Pinocchio builds anything.
         balance_inertia: repair the moving bodies' inertias (``repair_inertia``): negative
             principal moments raised to a floor, then the moments of a body that breaks the
             triangle inequality set to their mean, like MuJoCo's ``balanceinertia``; a warning
@@ -509,7 +510,7 @@ def load_robot(
     options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
     name, urdf, package_dirs, entry, locked, tip, prepared = _prepare(spec, lock, chain, package_dirs, options)
     if prepared.kind == "mjcf":
-        return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia)
+        return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia, max_bodies)
     try:
         # not MJCF: prepare gave a URDF to build from
         robot = _load(name, cast(Path, urdf), package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
@@ -524,10 +525,18 @@ def load_robot(
     return robot
 
 
-def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_frame: str | None, balance_inertia: bool) -> Robot:
+def _load_mjcf(
+    name: str, prepared: PreparedFile, locked: dict[str, float], ee_frame: str | None, balance_inertia: bool, max_bodies: int
+) -> Robot:
     """A robot from an MJCF file (nsmc.robots.mjcf prepared it): Pinocchio's parser on the
     inlined file, then the losses of multi-DOF joints, locks, and the checks of any model."""
     source = prepared.source
+    from nsmc.robots.mjcf import ROOT_BODY
+
+    bodies = sum(1 for body in cast(ET.Element, prepared.mjcf_root).iter("body") if body.get("name") != ROOT_BODY)
+    refusal = over_body_limit(source, bodies, "bodies", max_bodies)  # as the URDF check's: before Pinocchio builds
+    if refusal is not None:
+        raise BadRobotFile(refusal)
     try:
         model = pin.buildModelFromMJCF(str(prepared.mjcf))
     except Exception as exc:  # noqa: BLE001 - ValueError, RuntimeError, IndexError (a map lookup): its message names its own source first

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from nsmc.errors import BadRobotFile, FloatingBase, close_matches
-from nsmc.robots.limits import MAX_BODIES, MAX_BYTES
+from nsmc.robots.limits import MAX_BODIES, MAX_BYTES, over_body_limit
 from nsmc.robots.mesh_policy import MeshCheck, check_mesh, shown
 
 #: joints nsmc simulates and tracks: planar ones (3 DOF, in the tangent space like continuous ones) too
@@ -351,12 +351,9 @@ def urdf_text(path: Path) -> str:
 
 def _check_size(path: Path, root: ET.Element, max_bodies: int) -> None:
     """Refuse more links than ``max_bodies`` before anything is built from them."""
-    count = len(root.findall("link"))
-    if count > max_bodies:
-        raise BadRobotFile(
-            f"{path}: {count} links, over the limit of {max_bodies} bodies (Pinocchio's memory grows about cubically"
-            " with them); raise it with [robot] max_bodies or --max-bodies if you mean it"
-        )
+    refusal = over_body_limit(path, len(root.findall("link")), "links", max_bodies)
+    if refusal is not None:
+        raise BadRobotFile(refusal)
 
 
 def _links(path: Path, root: ET.Element) -> dict[str, ET.Element]:
