@@ -90,7 +90,7 @@ def parse_package_dirs(entries: Iterable[Path | str], base: Path | None = None) 
             continue
         text = str(entry)
         match = _NAMED.match(text) if isinstance(entry, str) else None
-        if match and "/" not in match.group(1):
+        if match:
             named[match.group(1)] = _absolute(match.group(2), base)
         else:
             roots.append(_absolute(text, base))
@@ -100,7 +100,7 @@ def parse_package_dirs(entries: Iterable[Path | str], base: Path | None = None) 
 def relative_entry(entry: str, base: Path) -> str:
     """A ``package_dirs`` entry of a file in ``base`` as an absolute one (``NAME=`` kept)."""
     match = _NAMED.match(entry)
-    if match and "/" not in match.group(1):
+    if match:
         return f"{match.group(1)}={_absolute(match.group(2), base)}"
     return str(_absolute(entry, base))
 
