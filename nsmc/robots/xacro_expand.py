@@ -42,11 +42,10 @@ _LOCK = threading.Lock()  # xacro's module-global state: one expansion at a time
 
 @dataclass(frozen=True)
 class Expansion:
-    """A xacro file's URDF text, what xacro printed as warnings, and the files it read."""
+    """A xacro file's URDF text and what xacro printed as warnings."""
 
     text: str
     warnings: tuple[str, ...]
-    read: tuple[Path, ...]
 
 
 class _Refused(Exception):
@@ -120,7 +119,7 @@ def expand_xacro(
         raise BadRobotFile(f"{path}: xacro: the expansion failed ({said})") from None
     if "refused" in reply:
         raise BadRobotFile(reply["refused"])
-    return Expansion(reply["text"], tuple(reply["warnings"]), tuple(Path(p) for p in reply["read"]))
+    return Expansion(reply["text"], tuple(reply["warnings"]))
 
 
 def _child() -> None:
@@ -140,7 +139,7 @@ def _child() -> None:
             packages=PackageDirs([Path(r) for r in request["roots"]], {k: Path(v) for k, v in request["named"].items()}),
             read_roots=[Path(r) for r in request["read_roots"]],
         )
-        reply = {"text": expansion.text, "warnings": list(expansion.warnings), "read": [str(p) for p in expansion.read]}
+        reply = {"text": expansion.text, "warnings": list(expansion.warnings)}
     except BadRobotFile as exc:
         reply = {"refused": str(exc)}
     except MemoryError:
@@ -174,7 +173,6 @@ def expand_here(
 
     path = Path(path).resolve()
     allowed_env = frozenset(env)
-    read: list[Path] = []
 
     def find(package: str) -> str:
         folder = packages.find(package)
@@ -199,7 +197,6 @@ def expand_here(
         target = Path(os.fspath(file)).resolve()
         if not inside(target, read_roots):
             raise _Refused(f"reads {shown(str(target))}, outside the folders a robot file may read (--package-dir)")
-        read.append(target)
         return builtins.open(target, *rest, **kwargs)
 
     replaced = [
@@ -230,7 +227,7 @@ def expand_here(
             message = " ".join(str(exc).split()) or type(exc).__name__
             raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
-    return Expansion(text, warnings, tuple(dict.fromkeys(read)))
+    return Expansion(text, warnings)
 
 
 class _SysWithStderr:
