@@ -428,3 +428,16 @@ def test_more_bodies_than_max_bodies_are_refused_before_pinocchio_builds_them(tm
     with pytest.raises(BadRobotFile, match=r"short\.xml: 6 bodies, over the limit of 5 bodies"):
         load_robot(tmp_path / "short.xml", max_bodies=5)
     assert load_robot(tmp_path / "short.xml", max_bodies=6).n == 6
+
+
+def test_compiler_bounds_nsmc_does_not_apply_are_named(tmp_path):
+    """MuJoCo raises every body's mass to boundmass and its principal moments to boundinertia
+    (0.01 kg -> 0.5 kg here); nsmc left them out without a word."""
+    path = tmp_path / "bounds.xml"
+    path.write_text(
+        "<mujoco><compiler boundmass='0.5' boundinertia='0.01' balanceinertia='true'/><worldbody><body name='a'>"
+        "<joint name='j'/><inertial pos='0.1 0 0' mass='0.01' diaginertia='0.001 0.001 0.005'/></body></worldbody></mujoco>"
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).body_mass[1] == pytest.approx(0.5)
+    (line,) = [w for w in load_robot(path).warnings if "does not represent" in w]
+    assert "<compiler boundmass>" in line and "<compiler boundinertia>" in line and "--balance-inertia" in line

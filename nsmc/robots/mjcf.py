@@ -531,6 +531,12 @@ def unrepresented(root: ET.Element, source: Path) -> list[str]:
     ]
     if springs:
         found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
+    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    for key in ("boundmass", "boundinertia"):  # MuJoCo raises every body's mass or principal moments to it
+        if key in compiler and _numbers(compiler[key], f"<compiler> {key}", 1)[0] > 0:
+            found.append(f"<compiler {key}> (every body raised to {compiler[key]} in MuJoCo; not here)")
+    if compiler.get("balanceinertia") == "true":
+        found.append("<compiler balanceinertia> (not applied: --balance-inertia does it)")
     if not found:
         return []
     return [f"{source}: MJCF features Pinocchio's model does not represent are left out: {'; '.join(found)}"]
