@@ -441,3 +441,18 @@ def test_compiler_bounds_nsmc_does_not_apply_are_named(tmp_path):
     assert mujoco.MjModel.from_xml_path(str(path)).body_mass[1] == pytest.approx(0.5)
     (line,) = [w for w in load_robot(path).warnings if "does not represent" in w]
     assert "<compiler boundmass>" in line and "<compiler boundinertia>" in line and "--balance-inertia" in line
+
+
+def test_only_geoms_in_the_inertia_group_range_give_mass(tmp_path):
+    """MuJoCo gives a body the mass of its geoms whose group is in <compiler inertiagrouprange>;
+    nsmc counted every geom (here a visual box of group 3 doubled the body's mass)."""
+    path = tmp_path / "groups.xml"
+    path.write_text(
+        "<mujoco><compiler inertiagrouprange='0 2'/><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom type='box' size='0.1 0.1 0.1' pos='0.1 0 0'/><geom type='box' size='0.1 0.1 0.1' pos='0.3 0 0' group='3'/>"
+        "</body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert robot.model.inertias[1].mass == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).body_mass[1])
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

@@ -265,6 +265,8 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
     compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
     if compiler.get("inertiafromgeom", "auto") == "false":
         return {}
+    low, high = _numbers(compiler.get("inertiagrouprange", "0 5"), "<compiler> inertiagrouprange", 2)
+    groups = (low, high)
     meshes = {}
     for asset in root.iter("asset"):
         for mesh in asset.findall("mesh"):
@@ -276,7 +278,7 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
         for body, class_name in bodies_with_class(worldbody):
             if body.find("inertial") is not None and compiler.get("inertiafromgeom") != "true":
                 continue
-            geoms = [defaults.attributes(g, class_name) for g in body.findall("geom")]
+            geoms = [g for g in (defaults.attributes(g, class_name) for g in body.findall("geom")) if _counted(g, groups)]
             has_mesh = any(g.get("type") == "mesh" or ("mesh" in g and "type" not in g) for g in geoms)
             parts = []
             for geom in geoms:
@@ -302,6 +304,13 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
             if has_mesh:
                 masses[body.get("name", "?")] = mass
     return masses
+
+
+def _counted(geom: dict[str, str], groups: tuple[float, float]) -> bool:
+    """Whether a geom's ``group`` lies in the compiler's ``inertiagrouprange``: MuJoCo gives the
+    body the mass of those geoms only."""
+    group = _numbers(geom.get("group", "0"), f"geom {geom.get('name', '?')!r}: group", 1)[0]
+    return groups[0] <= group <= groups[1]
 
 
 def _geom_solid(
