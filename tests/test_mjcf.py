@@ -456,3 +456,21 @@ def test_only_geoms_in_the_inertia_group_range_give_mass(tmp_path):
     assert robot.model.inertias[1].mass == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).body_mass[1])
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
+    """MuJoCo sizes a box or an ellipsoid given by ``fromto`` as size[0] across the segment both
+    ways and half the segment along it; nsmc read three sizes from a two-number size, found none,
+    and refused the file for having no mass."""
+    path = tmp_path / "fromto.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom type='box' fromto='0 0 0 0.3 0.1 0.2' size='0.02 0.05'/><body name='b' pos='0.3 0 0'>"
+        "<joint name='k' axis='0 0 1'/><geom type='ellipsoid' fromto='0 0 0 0.1 0.3 0' size='0.02 0.04'/>"
+        "</body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

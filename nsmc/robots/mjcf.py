@@ -331,6 +331,8 @@ def _geom_solid(
         fromto = _numbers(geom["fromto"], "fromto", 6) if "fromto" in geom else None
         if fromto is not None and len(fromto) == 6:
             half = float(np.linalg.norm(fromto[3:] - fromto[:3])) / 2
+            if kind in ("box", "ellipsoid"):  # MuJoCo: size[0] across the segment, both ways
+                size = np.array([size[0], size[0], half])
         if kind == "sphere":
             solid = sphere(size[0])
         elif kind in ("capsule", "cylinder"):
