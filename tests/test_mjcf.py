@@ -474,3 +474,22 @@ def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
     assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
     worst_m, worst_b = dynamics_gap(robot, path)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_scene_with_a_height_field_loads_without_it_and_says_so(tmp_path):
+    """Pinocchio's parser refuses any file declaring an <hfield> ("hfields are not supported
+    yet"): a robot on terrain was refused for its floor."""
+    path = tmp_path / "terrain.xml"
+    path.write_text(
+        "<mujoco><default><default class='ground'><geom type='hfield'/></default></default>"
+        "<asset><hfield name='h' nrow='2' ncol='2' size='1 1 0.1 0.1'/></asset><worldbody>"
+        "<geom class='ground' hfield='h'/><body name='a'><joint name='j' axis='0 1 0'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert (
+        robot.n == 1
+        and f"{path.resolve()}: 1 height field (<hfield>, terrain for contacts) left out of the model" in robot.warnings
+    )
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

@@ -235,6 +235,7 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
         ranges = mjcf.joint_ranges(inlined.root)
         limits = mjcf.actuator_limits(inlined.root)
         mjcf.explicit_defaults(inlined.root)  # after every reading of the classes above: it removes them
+        warnings += mjcf.without_height_fields(inlined.root, source)
         mjcf.orientations_as_quaternions(inlined.root)
     except ValueError as exc:  # a number that is not one (float("abc")), in a joint, orientation, option or compiler
         raise BadRobotFile(f"{source}: {' '.join(str(exc).split())[:200]}") from None

@@ -435,6 +435,24 @@ def _quaternion(q: np.ndarray) -> np.ndarray:
 _TURNS = ("axisangle", "euler", "xyaxes", "zaxis")
 
 
+def without_height_fields(root: ET.Element, source: Path) -> list[str]:
+    """Remove every ``<hfield>`` asset and height-field geom (in place; the geoms' classes
+    already written out by :func:`explicit_defaults`): Pinocchio's parser refuses a file that
+    declares one ("hfields are not supported yet"), and a height field is terrain, massless,
+    for contacts nsmc does not simulate. One warning naming how many, or none."""
+    removed = 0
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag == "hfield" or (child.tag == "geom" and child.get("type") == "hfield"):
+                parent.remove(child)
+                removed += child.tag == "hfield"
+    if not removed:
+        return []
+    return [
+        f"{source}: {removed} height field{'s' if removed > 1 else ''} (<hfield>, terrain for contacts) left out of the model"
+    ]
+
+
 def orientations_as_quaternions(root: ET.Element) -> None:
     """Every orientation below ``<worldbody>`` (bodies, inertials, geoms, sites) written as the
     ``quat`` MuJoCo computes from it (in place). Pinocchio's parser misreads two of them: it
