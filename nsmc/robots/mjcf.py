@@ -169,6 +169,11 @@ def _inline_into(
             element.insert(index + offset, grandchild)
 
 
+def compiler_settings(root: ET.Element) -> dict[str, str]:
+    """The ``<compiler>`` attributes of the file, a later element's over an earlier one's."""
+    return {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+
+
 # --- defaults ------------------------------------------------------------------------------
 
 
@@ -262,7 +267,7 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
     an explicit ``<inertial>`` from its geoms (in place); body -> mass [kg] of those with a mesh."""
     root = mjcf.root
     defaults = Defaults(root)
-    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    compiler = compiler_settings(root)
     if compiler.get("inertiafromgeom", "auto") == "false":
         return {}
     low, high = _numbers(compiler.get("inertiagrouprange", "0 5"), "<compiler> inertiagrouprange", 2)
@@ -458,7 +463,7 @@ def orientations_as_quaternions(root: ET.Element) -> None:
     ``quat`` MuJoCo computes from it (in place). Pinocchio's parser misreads two of them: it
     does not normalise an ``axisangle`` axis, and it takes upper-case ``eulerseq`` axes (fixed
     axes) as moving ones; the placements and inertias of the model came out wrong without a word."""
-    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    compiler = compiler_settings(root)
     for worldbody in root.findall("worldbody"):
         for element in worldbody.iter():
             if any(key in element.attrib for key in (*_TURNS, "quat")):  # a quat too: checked, normalised
@@ -560,7 +565,7 @@ def unrepresented(root: ET.Element, source: Path) -> list[str]:
     ]
     if springs:
         found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
-    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    compiler = compiler_settings(root)
     for key in ("boundmass", "boundinertia"):  # MuJoCo raises every body's mass or principal moments to it
         if key in compiler and _numbers(compiler[key], f"<compiler> {key}", 1)[0] > 0:
             found.append(f"<compiler {key}> (every body raised to {compiler[key]} in MuJoCo; not here)")
@@ -658,7 +663,7 @@ def joint_ranges(root: ET.Element) -> dict[str, tuple[float, float]]:
     (``limited="false"``, or "auto" without a range or with ``autolimits="false"``). Pinocchio's
     parser shifts ranges by ``ref``, converts a slide's as an angle and keeps an unlimited one's."""
     defaults = Defaults(root)
-    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    compiler = compiler_settings(root)
     unit = math.pi / 180 if compiler.get("angle", "degree") == "degree" else 1.0
     automatic = compiler.get("autolimits", "true") == "true"
     out = {}
