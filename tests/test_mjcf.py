@@ -255,3 +255,241 @@ def test_an_mjcf_mesh_outside_the_allowed_folders_draws_simple_geometry(tmp_path
     assert "box.stl" in line and "outside the folders" in line and "simple geometry" in line
     with_dir = load_robot(scene, package_dirs=[tmp_path / "elsewhere"])
     assert with_dir.geometry_warnings == []
+
+
+#: orientations Pinocchio's parser misreads on bodies and inertials: an axisangle whose axis is
+#: not a unit vector (MuJoCo normalises it), euler angles about fixed axes (upper-case eulerseq)
+TURNS = """\
+<mujoco model="turns">
+  <compiler eulerseq="ZYX"/>
+  <worldbody>
+    <body name="a" pos="0 0 0.1">
+      <joint name="j1" axis="0 0 1"/>
+      <geom type="box" size="0.05 0.02 0.2" pos="0.1 0 0"/>
+      <body name="b" pos="0.2 0 0" axisangle="1 1 0 40">
+        <joint name="j2" axis="0 1 0"/>
+        <inertial pos="0.05 0.02 0.01" mass="2" diaginertia="0.01 0.02 0.03" euler="30 40 50"/>
+        <body name="c" pos="0.2 0 0.1" euler="10 20 30">
+          <joint name="j3" axis="1 0 0"/>
+          <inertial pos="0.05 0 0" mass="1" diaginertia="0.01 0.02 0.03" axisangle="0 2 1 70"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_body_and_inertial_orientations_are_read_as_mujoco_reads_them(tmp_path):
+    path = tmp_path / "turns.xml"
+    path.write_text(TURNS)
+    worst_m, worst_b = dynamics_gap(load_robot(path), path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    (tmp_path / "zero.xml").write_text(TURNS.replace('axisangle="0 2 1 70"', 'axisangle="0 0 0 70"'))
+    with pytest.raises(
+        BadRobotFile, match=r"zero\.xml: <inertial name='\?'> orientation axisangle='0 0 0 70': a zero-length axis"
+    ):
+        load_robot(tmp_path / "zero.xml")  # MuJoCo: "axisangle too small"; it used to load with a NaN quaternion
+
+
+def test_an_elements_class_replaces_its_bodys_childclass_main_too(tmp_path):
+    """An element's ``class`` (``main``: the top-level defaults) stands instead of its body's
+    ``childclass``. Pinocchio's parser took an attribute the class does not set from the
+    childclass (j3's axis and armature: M off by 9 %), and knew no class named main
+    ("unordered_map::at")."""
+    path = tmp_path / "classes.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><default><geom density='500'/>"
+        "<default class='arm'><geom type='capsule' size='0.03' density='2000'/><joint axis='0 1 0' damping='1' armature='0.2'/></default>"
+        "<default class='other'><geom density='300'/><joint armature='0.05'/></default>"
+        "</default><worldbody><body name='a' childclass='arm'><joint name='j1'/><geom fromto='0 0 0 0.3 0 0'/>"
+        "<body name='b' pos='0.3 0 0'><joint name='j2'/><geom class='main' type='box' size='0.05 0.05 0.05'/>"
+        "<body name='c' pos='0.3 0 0'><joint name='j3' class='other'/><geom class='other' type='box' size='0.05 0.05 0.05' pos='0.1 0 0'/>"
+        "<joint name='j4' class='main' axis='1 0 0'/><geom type='sphere' size='0.04' pos='0.2 0 0'/></body></body></body>"
+        "</worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)
+
+
+BAD_NUMBER = (
+    "<mujoco>{head}<worldbody><body name='a'><joint name='j' axis='0 1 0' {joint}/>{geom}</body></worldbody>{tail}</mujoco>"
+)
+GEOM = "<geom size='0.1' pos='0.1 0 0'/>"
+
+
+@pytest.mark.parametrize(
+    ("parts", "said"),
+    [
+        ({"head": "<option gravity='1 2'/>"}, "<option> gravity='1 2': 3 numbers"),  # was a Boost.Python traceback
+        ({"head": "<compiler settotalmass='abc'/>"}, "<compiler> settotalmass='abc'"),
+        ({"joint": "stiffness='x'"}, "joint 'j': stiffness='x'"),
+        ({"tail": "<actuator><motor joint='j' gear=''/></actuator>"}, "<motor joint='j'> gear=''"),
+        ({"tail": "<actuator><motor joint='j' ctrlrange='1'/></actuator>"}, "<motor joint='j'> ctrlrange='1': 2 numbers"),
+        ({"geom": "<geom size='0.1' density='heavy'/>"}, "body 'a': sphere geom density='heavy'"),
+        ({"geom": "<geom size='0.1' pos='0.1 0'/>"}, "body 'a': sphere geom pos='0.1 0': 3 numbers"),
+    ],
+)
+def test_a_number_that_is_not_one_is_refused_naming_the_file_and_the_key(tmp_path, parts, said):
+    path = tmp_path / "bad.xml"
+    path.write_text(BAD_NUMBER.format(**{"head": "", "joint": "", "geom": GEOM, "tail": "", **parts}))
+    with pytest.raises(BadRobotFile) as caught:
+        load_robot(path)
+    assert str(caught.value).startswith(f"{path.resolve()}: {said}") and "\n" not in str(caught.value)
+
+
+def test_unnamed_joints_are_named_kept_and_keep_their_losses(tmp_path):
+    """Unnamed joints were all said to be "left out" ("?, ?, ?") though the model had them, and
+    an unnamed ball joint lost its damping (nsmc carried losses by name)."""
+    path = tmp_path / "unnamed.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><worldbody><body name='a'><joint axis='0 1 0'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body pos='0.2 0 0'><joint type='ball' damping='0.4'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='c' pos='0.2 0 0'><joint name='c_joint0' axis='1 0 0'/><joint axis='0 0 1'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert not [w for w in robot.warnings if "left out" in w], robot.warnings
+    assert list(robot.model.names)[1:3] == ["a_joint0", "body2_joint0"]
+    assert robot.damping == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).dof_damping)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_primitive_geom_that_names_a_mesh_is_said_to_differ_from_mujoco(tmp_path):
+    """MuJoCo's geom type is sphere unless given, and a primitive that names a mesh is fitted to
+    it; nsmc took an untyped geom with a mesh for a mesh geom without a word (MuJoCo: a sphere)."""
+    write_stl(tmp_path / "box.stl", *box_mesh((0.1, 0.2, 0.3)))
+    path = tmp_path / "fit.xml"
+    path.write_text(
+        "<mujoco><asset><mesh name='m' file='box.stl'/></asset><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom mesh='m' pos='0.1 0 0'/></body></worldbody></mujoco>"
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).geom_type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+    robot = load_robot(path)
+    (line,) = [w for w in robot.warnings if "fits" in w]
+    assert line.startswith(f"{path.resolve()}: body 'a': a sphere geom names mesh 'm': MuJoCo fits the sphere to the mesh")
+    assert robot.computed_masses == pytest.approx({"a": 6.0}, rel=1e-6)  # the mesh itself, as the warning says
+
+
+def test_joint_ranges_are_mujocos_slide_ranges_in_metres_none_shifted_by_ref(tmp_path):
+    """Pinocchio's parser shifted every range by the joint's ref (its q is MuJoCo's qpos: the
+    range should not move), converted a slide joint's range as if it were degrees (-0.1..0.3 m
+    with ref 0.05 became -0.052..-0.045), and kept the range of a joint of limited="false"."""
+    path = tmp_path / "ranges.xml"
+    path.write_text(
+        "<mujoco><default><joint range='-45 45'/></default><worldbody>"
+        "<body name='a'><joint name='h' axis='0 1 0' range='-90 45' ref='20'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='b' pos='0.2 0 0'><joint name='s' type='slide' axis='1 0 0' range='-0.1 0.3' ref='0.05'/>"
+        "<joint name='u' axis='1 0 0' limited='false'/><geom size='0.1' pos='0.1 0 0'/>"
+        "<body name='c' pos='0.2 0 0'><joint name='d' axis='0 0 1'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    expected = np.where(mj.jnt_limited[:, None].astype(bool), mj.jnt_range, [-np.inf, np.inf])
+    assert robot.model.lowerPositionLimit == pytest.approx(expected[:, 0], rel=1e-12)
+    assert robot.model.upperPositionLimit == pytest.approx(expected[:, 1], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("where", "said"), [("joint", "<joint name='j'> class='nope'"), ("body", "<joint name='j'> childclass='nope'")]
+)
+def test_a_class_no_default_declares_is_refused_as_mujoco_refuses_it(tmp_path, where, said):
+    """nsmc resolves classes itself (Pinocchio no longer sees them): an unknown one fell back to
+    the top-level defaults without a word."""
+    path = tmp_path / "unknown.xml"
+    joint, body = ("class='nope'", "") if where == "joint" else ("", "childclass='nope'")
+    path.write_text(
+        f"<mujoco><worldbody><body name='a' {body}><joint name='j' {joint}/><geom size='0.1' pos='0.1 0 0'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(BadRobotFile) as caught:
+        load_robot(path)
+    assert str(caught.value) == f"{path.resolve()}: {said}: no <default class> of that name"
+
+
+def nested_chain(count: int) -> str:
+    """An MJCF file of ``count`` bodies, each inside the one before, each with a hinge."""
+    bodies = "".join(
+        f"<body name='b{i}' pos='0 0 0.01'><joint name='j{i}' axis='0 1 0'/><geom size='0.01'/>" for i in range(count)
+    )
+    return f"<mujoco><worldbody>{bodies}{'</body>' * count}</worldbody></mujoco>"
+
+
+def test_more_bodies_than_max_bodies_are_refused_before_pinocchio_builds_them(tmp_path):
+    """The URDF check refused more than max_bodies links; an MJCF file went to Pinocchio's parser
+    whatever its size (900 nested bodies took 21 GB before the kernel killed the process)."""
+    (tmp_path / "long.xml").write_text(nested_chain(300))
+    with pytest.raises(BadRobotFile, match=r"long\.xml: 300 bodies, over the limit of 256 bodies .*--max-bodies"):
+        load_robot(tmp_path / "long.xml")
+    (tmp_path / "short.xml").write_text(nested_chain(6))
+    with pytest.raises(BadRobotFile, match=r"short\.xml: 6 bodies, over the limit of 5 bodies"):
+        load_robot(tmp_path / "short.xml", max_bodies=5)
+    assert load_robot(tmp_path / "short.xml", max_bodies=6).n == 6
+
+
+def test_compiler_bounds_nsmc_does_not_apply_are_named(tmp_path):
+    """MuJoCo raises every body's mass to boundmass and its principal moments to boundinertia
+    (0.01 kg -> 0.5 kg here); nsmc left them out without a word."""
+    path = tmp_path / "bounds.xml"
+    path.write_text(
+        "<mujoco><compiler boundmass='0.5' boundinertia='0.01' balanceinertia='true'/><worldbody><body name='a'>"
+        "<joint name='j'/><inertial pos='0.1 0 0' mass='0.01' diaginertia='0.001 0.001 0.005'/></body></worldbody></mujoco>"
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).body_mass[1] == pytest.approx(0.5)
+    (line,) = [w for w in load_robot(path).warnings if "does not represent" in w]
+    assert "<compiler boundmass>" in line and "<compiler boundinertia>" in line and "--balance-inertia" in line
+
+
+def test_only_geoms_in_the_inertia_group_range_give_mass(tmp_path):
+    """MuJoCo gives a body the mass of its geoms whose group is in <compiler inertiagrouprange>;
+    nsmc counted every geom (here a visual box of group 3 doubled the body's mass)."""
+    path = tmp_path / "groups.xml"
+    path.write_text(
+        "<mujoco><compiler inertiagrouprange='0 2'/><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom type='box' size='0.1 0.1 0.1' pos='0.1 0 0'/><geom type='box' size='0.1 0.1 0.1' pos='0.3 0 0' group='3'/>"
+        "</body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert robot.model.inertias[1].mass == pytest.approx(mujoco.MjModel.from_xml_path(str(path)).body_mass[1])
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
+    """MuJoCo sizes a box or an ellipsoid given by ``fromto`` as size[0] across the segment both
+    ways and half the segment along it; nsmc read three sizes from a two-number size, found none,
+    and refused the file for having no mass."""
+    path = tmp_path / "fromto.xml"
+    path.write_text(
+        "<mujoco><compiler angle='radian'/><worldbody><body name='a'><joint name='j' axis='0 1 0'/>"
+        "<geom type='box' fromto='0 0 0 0.3 0.1 0.2' size='0.02 0.05'/><body name='b' pos='0.3 0 0'>"
+        "<joint name='k' axis='0 0 1'/><geom type='ellipsoid' fromto='0 0 0 0.1 0.3 0' size='0.02 0.04'/>"
+        "</body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
+def test_a_scene_with_a_height_field_loads_without_it_and_says_so(tmp_path):
+    """Pinocchio's parser refuses any file declaring an <hfield> ("hfields are not supported
+    yet"): a robot on terrain was refused for its floor."""
+    path = tmp_path / "terrain.xml"
+    path.write_text(
+        "<mujoco><default><default class='ground'><geom type='hfield'/></default></default>"
+        "<asset><hfield name='h' nrow='2' ncol='2' size='1 1 0.1 0.1'/></asset><worldbody>"
+        "<geom class='ground' hfield='h'/><body name='a'><joint name='j' axis='0 1 0'/><geom size='0.1' pos='0.1 0 0'/>"
+        "</body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert (
+        robot.n == 1
+        and f"{path.resolve()}: 1 height field (<hfield>, terrain for contacts) left out of the model" in robot.warnings
+    )
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)

@@ -9,15 +9,25 @@ defaults and armature. Measured here, it also
 - gives a mesh geom 1 kg and an identity inertia, and misses a default class's geom ``mass``:
   every body without ``<inertial>`` gets an explicit one computed from its geoms here, as
   MuJoCo's ``inertiafromgeom`` does (:mod:`nsmc.robots.mass_properties`; mesh
-  ``inertia="exact"`` by the volume integrals, ``"convex"`` by the hull, unset: exact when
-  watertight, else the hull);
+  ``inertia="exact"`` (and ``"legacy"``) by the volume integrals, ``"convex"`` by the hull,
+  unset: exact when watertight, else the hull, where MuJoCo's default, "legacy", takes the
+  volume integrals of an open mesh too);
 - ignores ``<option gravity>``, ``<flag gravity="disable">`` and ``<compiler settotalmass>``:
   applied to the model after the build (:func:`model_options`);
 - reads only the first body tree of ``<worldbody>`` and ignores the placement of a root body
   without a joint (a robot base turned on its side falls the wrong way): every body of
   ``<worldbody>`` is put under one added fixed body at the origin (:data:`ROOT_BODY`);
+- misreads an ``axisangle`` whose axis is not a unit vector and upper-case (fixed-axis)
+  ``eulerseq`` angles: every orientation is written as a quaternion
+  (:func:`orientations_as_quaternions`);
+- resolves default classes otherwise than MuJoCo: an attribute an element's ``class`` does not
+  set is taken from its body's ``childclass`` (MuJoCo: from the class's own parents), and
+  ``class="main"`` (the top-level defaults) is refused: every element below ``<worldbody>`` is
+  given its attributes explicitly (:func:`explicit_defaults`);
 - carries damping and frictionloss only on one-DOF joints: ball joints get theirs after the
   build (:func:`joint_losses`);
+- shifts joint ranges by ``ref``, converts a slide joint's range as if it were an angle, and
+  keeps the range of an unlimited joint: every range is set after the build (:func:`joint_ranges`);
 - loads tendons, equality constraints and other features it cannot represent without a word:
   they are named in one warning.
 """
@@ -159,6 +169,11 @@ def _inline_into(
             element.insert(index + offset, grandchild)
 
 
+def compiler_settings(root: ET.Element) -> dict[str, str]:
+    """The ``<compiler>`` attributes of the file, a later element's over an earlier one's."""
+    return {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+
+
 # --- defaults ------------------------------------------------------------------------------
 
 
@@ -181,9 +196,53 @@ class Defaults:
             self._read(child, child.get("class", name), own)
 
     def attributes(self, element: ET.Element, class_name: str) -> dict[str, str]:
-        """The element's attributes over its class's defaults."""
+        """The element's attributes over its class's defaults (its own ``class``, else
+        ``class_name``: its body's childclass).
+
+        Raises:
+            ValueError: a class no ``<default>`` declares.
+        """
         name = element.get("class", class_name)
-        return {**self.classes.get(name, self.classes["main"]).get(element.tag, {}), **element.attrib}
+        if name not in self.classes:  # MuJoCo: "unknown default class name"
+            which = "class" if "class" in element.attrib else "childclass"
+            raise ValueError(
+                f"<{element.tag} name={element.get('name', '?')!r}> {which}={name!r}: no <default class> of that name"
+            )
+        return {**self.classes[name].get(element.tag, {}), **element.attrib}
+
+
+def name_unnamed_joints(root: ET.Element) -> None:
+    """Give every joint without a name one, ``<body>_joint<k>`` (k: its place among the body's
+    joints; an unnamed body is ``body<i>``, the i-th body of the file), in place. Pinocchio names
+    them after its own scheme ("aJoint_0", "cBisJoint_0"), which nsmc could not match to the
+    file's joints: they were said to be left out, and their losses were not carried."""
+    taken = {j.get("name") for j in root.iter() if j.tag in ("joint", "freejoint") and j.get("name")}
+    for worldbody in root.findall("worldbody"):
+        for index, (body, _) in enumerate(bodies_with_class(worldbody)):
+            joints = [j for j in body if j.tag in ("joint", "freejoint")]
+            for k, joint in enumerate(joints):
+                if joint.get("name"):
+                    continue
+                name = f"{body.get('name') or f'body{index}'}_joint{k}"
+                while name in taken:
+                    name += "_"
+                taken.add(name)
+                joint.set("name", name)
+
+
+def explicit_defaults(root: ET.Element) -> None:
+    """Every element below ``<worldbody>`` given the attributes its class (or its body's
+    childclass) sets, and no ``class``/``childclass`` left there (in place): Pinocchio's parser
+    then reads what MuJoCo would, whatever its own resolution of classes does."""
+    defaults = Defaults(root)
+    for worldbody in root.findall("worldbody"):
+        owners = [(worldbody, "main"), *bodies_with_class(worldbody)]
+        for owner, class_name in owners:
+            for child in owner:
+                if child.tag != "body":
+                    child.attrib = {k: v for k, v in defaults.attributes(child, class_name).items() if k != "class"}
+        for body, _ in owners[1:]:
+            body.attrib.pop("childclass", None)
 
 
 def bodies_with_class(worldbody: ET.Element) -> list[tuple[ET.Element, str]]:
@@ -208,9 +267,11 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
     an explicit ``<inertial>`` from its geoms (in place); body -> mass [kg] of those with a mesh."""
     root = mjcf.root
     defaults = Defaults(root)
-    compiler = {k: v for c in root.iter("compiler") for k, v in c.attrib.items()}
+    compiler = compiler_settings(root)
     if compiler.get("inertiafromgeom", "auto") == "false":
         return {}
+    low, high = _numbers(compiler.get("inertiagrouprange", "0 5"), "<compiler> inertiagrouprange", 2)
+    groups = (low, high)
     meshes = {}
     for asset in root.iter("asset"):
         for mesh in asset.findall("mesh"):
@@ -222,7 +283,7 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
         for body, class_name in bodies_with_class(worldbody):
             if body.find("inertial") is not None and compiler.get("inertiafromgeom") != "true":
                 continue
-            geoms = [defaults.attributes(g, class_name) for g in body.findall("geom")]
+            geoms = [g for g in (defaults.attributes(g, class_name) for g in body.findall("geom")) if _counted(g, groups)]
             has_mesh = any(g.get("type") == "mesh" or ("mesh" in g and "type" not in g) for g in geoms)
             parts = []
             for geom in geoms:
@@ -250,17 +311,33 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
     return masses
 
 
+def _counted(geom: dict[str, str], groups: tuple[float, float]) -> bool:
+    """Whether a geom's ``group`` lies in the compiler's ``inertiagrouprange``: MuJoCo gives the
+    body the mass of those geoms only."""
+    group = _numbers(geom.get("group", "0"), f"geom {geom.get('name', '?')!r}: group", 1)[0]
+    return groups[0] <= group <= groups[1]
+
+
 def _geom_solid(
     geom: dict[str, str], meshes: dict, compiler: dict, source: Path, package_dirs: Sequence[Path], body: str, warnings: list[str]
 ) -> tuple[float, Solid] | None:
     """(density [kg/m³], the geom's solid in the body frame), or None for a massless geom."""
     kind = geom.get("type", "mesh" if "mesh" in geom else "sphere")
+    if "mesh" in geom and geom.get("type", "sphere") != "mesh":  # MuJoCo's type is sphere unless given
+        named = geom.get("type", "sphere")
+        taken = "the mesh itself" if kind == "mesh" else f"the {kind} its size gives"
+        warnings.append(
+            f"{source}: body '{body}': a {named} geom names mesh {geom['mesh']!r}: MuJoCo fits the {named} to the mesh,"
+            f' nsmc takes {taken} (give type="mesh", or the {named}\'s size without the mesh)'
+        )
     half = fromto = None
     try:
-        size = _numbers(geom.get("size", "0 0 0"))
-        fromto = _numbers(geom["fromto"]) if "fromto" in geom else None
+        size = _numbers(geom.get("size", "0 0 0"), "size")
+        fromto = _numbers(geom["fromto"], "fromto", 6) if "fromto" in geom else None
         if fromto is not None and len(fromto) == 6:
             half = float(np.linalg.norm(fromto[3:] - fromto[:3])) / 2
+            if kind in ("box", "ellipsoid"):  # MuJoCo: size[0] across the segment, both ways
+                size = np.array([size[0], size[0], half])
         if kind == "sphere":
             solid = sphere(size[0])
         elif kind in ("capsule", "cylinder"):
@@ -288,7 +365,7 @@ def _geom_solid(
                 warnings.append(f"{source}: body '{body}': mesh inertia 'shell' is not computed by nsmc; its volume is used")
             solid = mesh_solid(
                 checked.path,
-                _numbers(attrs.get("scale", "1 1 1")),
+                _numbers(attrs.get("scale", "1 1 1"), "scale", 3),
                 mode="convex" if mode == "convex" else "exact" if mode in ("exact", "legacy") else "auto",
             )
         else:  # plane, hfield, sdf: no volume
@@ -296,23 +373,37 @@ def _geom_solid(
     except (ValueError, IndexError) as exc:
         warnings.append(f"{source}: body '{body}': {kind} geom {exc}: no mass from it")
         return None
-    if "mass" in geom:
-        density = float(geom["mass"]) / solid.volume if solid.volume > 0 else 0.0
-    else:
-        density = float(geom.get("density", "1000"))
-    if density == 0:
-        return None
-    if fromto is not None and half is not None and kind != "mesh":
-        rotation, position = _from_to(fromto)
-    else:
-        rotation, position = _orientation(geom, compiler), _numbers(geom.get("pos", "0 0 0"))
+    try:  # MuJoCo refuses such a file: so does nsmc, naming the body
+        if "mass" in geom:
+            density = _numbers(geom["mass"], "mass", 1)[0] / solid.volume if solid.volume > 0 else 0.0
+        else:
+            density = _numbers(geom.get("density", "1000"), "density", 1)[0]
+        if density == 0:
+            return None
+        if fromto is not None and half is not None and kind != "mesh":
+            rotation, position = _from_to(fromto)
+        else:
+            rotation, position = _orientation(geom, compiler), _numbers(geom.get("pos", "0 0 0"), "pos", 3)
+    except ValueError as exc:
+        raise ValueError(f"body '{body}': {kind} geom {exc}") from None
     return density, solid.moved(rotation, position)
 
 
-def _numbers(text: str) -> np.ndarray:
-    values = np.array([float(v) for v in text.split()], dtype=float)
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"has {text!r}, not finite numbers")
+def _numbers(text: str, key: str, count: int | None = None) -> np.ndarray:
+    """The numbers of attribute ``key`` (``count`` of them when given).
+
+    Raises:
+        ValueError: naming the attribute and its text: a word that is not a finite number, or
+            another count.
+    """
+    try:
+        values = np.array([float(v) for v in text.split()], dtype=float)
+    except ValueError:
+        values = np.array([math.nan])
+    if not (len(values) and np.all(np.isfinite(values))):
+        raise ValueError(f"{key}={text!r}: not finite numbers")
+    if count is not None and len(values) != count:
+        raise ValueError(f"{key}={text!r}: {count} number{'s' if count > 1 else ''} belong{'' if count > 1 else 's'} there")
     return values
 
 
@@ -345,28 +436,96 @@ def _quaternion(q: np.ndarray) -> np.ndarray:
     )
 
 
+#: the attributes MJCF may give an orientation by, besides ``quat``
+_TURNS = ("axisangle", "euler", "xyaxes", "zaxis")
+
+
+def without_height_fields(root: ET.Element, source: Path) -> list[str]:
+    """Remove every ``<hfield>`` asset and height-field geom (in place; the geoms' classes
+    already written out by :func:`explicit_defaults`): Pinocchio's parser refuses a file that
+    declares one ("hfields are not supported yet"), and a height field is terrain, massless,
+    for contacts nsmc does not simulate. One warning naming how many, or none."""
+    removed = 0
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag == "hfield" or (child.tag == "geom" and child.get("type") == "hfield"):
+                parent.remove(child)
+                removed += child.tag == "hfield"
+    if not removed:
+        return []
+    return [
+        f"{source}: {removed} height field{'s' if removed > 1 else ''} (<hfield>, terrain for contacts) left out of the model"
+    ]
+
+
+def orientations_as_quaternions(root: ET.Element) -> None:
+    """Every orientation below ``<worldbody>`` (bodies, inertials, geoms, sites) written as the
+    ``quat`` MuJoCo computes from it (in place). Pinocchio's parser misreads two of them: it
+    does not normalise an ``axisangle`` axis, and it takes upper-case ``eulerseq`` axes (fixed
+    axes) as moving ones; the placements and inertias of the model came out wrong without a word."""
+    compiler = compiler_settings(root)
+    for worldbody in root.findall("worldbody"):
+        for element in worldbody.iter():
+            if any(key in element.attrib for key in (*_TURNS, "quat")):  # a quat too: checked, normalised
+                try:
+                    turn = _orientation(element.attrib, compiler)
+                except ValueError as exc:
+                    raise ValueError(f"<{element.tag} name={element.get('name', '?')!r}> orientation {exc}") from None
+                for key in (*_TURNS, "quat"):
+                    element.attrib.pop(key, None)
+                element.set("quat", " ".join(repr(float(c)) for c in _matrix_quaternion(turn)))
+
+
+def _matrix_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of a rotation matrix, from its largest component (Shepperd's method)."""
+    m = rotation
+    trace = float(np.trace(m))
+    candidates = [trace, m[0, 0], m[1, 1], m[2, 2]]
+    k = int(np.argmax(candidates))
+    if k == 0:
+        w = math.sqrt(1 + trace) / 2
+        q = [w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w)]
+    else:
+        i, j, l = k - 1, k % 3, (k + 1) % 3
+        big = math.sqrt(1 + 2 * m[i, i] - trace) / 2
+        q = [0.0] * 4
+        q[0] = (m[l, j] - m[j, l]) / (4 * big)
+        q[1 + i] = big
+        q[1 + j] = (m[j, i] + m[i, j]) / (4 * big)
+        q[1 + l] = (m[l, i] + m[i, l]) / (4 * big)
+    return np.array(q)
+
+
 def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
-    """The geom's rotation from quat, axisangle, euler, xyaxes or zaxis (MJCF's angle units)."""
+    """The element's rotation from quat, axisangle, euler, xyaxes or zaxis (MJCF's angle units).
+
+    Raises:
+        ValueError: not the count of numbers the attribute takes, or a zero-length axis or quaternion.
+    """
     degrees = compiler.get("angle", "degree") == "degree"
     unit = math.pi / 180 if degrees else 1.0
     if "quat" in geom:
-        return _quaternion(_numbers(geom["quat"]))
+        return _quaternion(_turn_numbers(geom, "quat", 4, 4))
     if "axisangle" in geom:
-        a = _numbers(geom["axisangle"])
+        a = _turn_numbers(geom, "axisangle", 4, 3)
         axis, angle = a[:3] / np.linalg.norm(a[:3]), a[3] * unit
         return _quaternion(np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis])
     if "zaxis" in geom:
-        z = _numbers(geom["zaxis"])
+        z = _turn_numbers(geom, "zaxis", 3, 3)
         return _z_onto(z / np.linalg.norm(z))
     if "xyaxes" in geom:
-        a = _numbers(geom["xyaxes"])
+        a = _turn_numbers(geom, "xyaxes", 6, 3)
         x = a[:3] / np.linalg.norm(a[:3])
         y = a[3:] - (a[3:] @ x) * x
+        if not np.linalg.norm(y) > 1e-12 * np.linalg.norm(a[3:]):
+            raise ValueError(f"xyaxes={geom['xyaxes']!r}: the y axis is zero or along the x axis")
         y /= np.linalg.norm(y)
         return np.c_[x, y, np.cross(x, y)]
     if "euler" in geom:
-        angles = _numbers(geom["euler"]) * unit
+        angles = _turn_numbers(geom, "euler", 3, 0) * unit
         sequence = compiler.get("eulerseq", "xyz")
+        if len(sequence) != 3 or any(c not in "xyzXYZ" for c in sequence):
+            raise ValueError(f"<compiler eulerseq={sequence!r}>: three of x, y, z, X, Y, Z")
         rotation = np.eye(3)
         for axis_name, angle in zip(sequence, angles, strict=True):
             axis = np.eye(3)["xyz".index(axis_name.lower())]
@@ -375,6 +534,15 @@ def _orientation(geom: dict[str, str], compiler: dict) -> np.ndarray:
             rotation = rotation @ turn if axis_name.islower() else turn @ rotation
         return rotation
     return np.eye(3)
+
+
+def _turn_numbers(element: dict[str, str], key: str, count: int, axis: int) -> np.ndarray:
+    """The ``count`` numbers of an orientation attribute; the first ``axis`` of them (and, for
+    xyaxes, the next three) must not all be zero."""
+    values = _numbers(element[key], key, count)
+    if axis and not np.linalg.norm(values[:axis]) > 0:
+        raise ValueError(f"{key}={element[key]!r}: a zero-length {'quaternion' if key == 'quat' else 'axis'}")
+    return values
 
 
 # --- what the model does not hold -----------------------------------------------------------
@@ -393,10 +561,16 @@ def unrepresented(root: ET.Element, source: Path) -> list[str]:
         for worldbody in root.findall("worldbody")
         for body, class_name in bodies_with_class(worldbody)
         for attrs in (defaults.attributes(j, class_name) for j in body.findall("joint"))
-        if float(attrs.get("stiffness", "0") or 0) != 0  # a passive spring: not in Pinocchio's model
+        if _numbers(attrs.get("stiffness", "0"), f"joint {attrs.get('name', '?')!r}: stiffness", 1)[0] != 0  # a passive spring
     ]
     if springs:
         found.append(f"joint stiffness on {', '.join(springs[:5])}{' ...' if len(springs) > 5 else ''}")
+    compiler = compiler_settings(root)
+    for key in ("boundmass", "boundinertia"):  # MuJoCo raises every body's mass or principal moments to it
+        if key in compiler and _numbers(compiler[key], f"<compiler> {key}", 1)[0] > 0:
+            found.append(f"<compiler {key}> (every body raised to {compiler[key]} in MuJoCo; not here)")
+    if compiler.get("balanceinertia") == "true":
+        found.append("<compiler balanceinertia> (not applied: --balance-inertia does it)")
     if not found:
         return []
     return [f"{source}: MJCF features Pinocchio's model does not represent are left out: {'; '.join(found)}"]
@@ -415,13 +589,14 @@ def model_options(root: ET.Element) -> ModelOptions:
     total = None
     for option in root.iter("option"):
         if "gravity" in option.attrib:
-            gravity = _numbers(option.get("gravity", ""))
+            gravity = _numbers(option.get("gravity", ""), "<option> gravity", 3)
         for flag in option.findall("flag"):
             if flag.get("gravity") == "disable":
                 gravity = np.zeros(3)
     for compiler in root.iter("compiler"):
-        if float(compiler.get("settotalmass", "-1")) > 0:
-            total = float(compiler.get("settotalmass", "-1"))
+        given = _numbers(compiler.get("settotalmass", "-1"), "<compiler> settotalmass", 1)[0]
+        if given > 0:
+            total = float(given)
     return ModelOptions(gravity, total)
 
 
@@ -468,15 +643,45 @@ def actuator_limits(root: ET.Element) -> dict[str, float]:
             joint = attrs.get("joint")
             if not joint:
                 continue
-            gear = abs(_numbers(attrs.get("gear", "1"))[0])
+            where = f"<motor joint={joint!r}>"
+            gear = abs(_numbers(attrs.get("gear", "1"), f"{where} gear")[0])
             bounds = []
             for key, flag in (("forcerange", "forcelimited"), ("ctrlrange", "ctrllimited")):
                 if key in attrs and attrs.get(flag, "auto") != "false":
-                    low, high = _numbers(attrs[key])[:2]
+                    low, high = _numbers(attrs[key], f"{where} {key}", 2)
                     if high > low:
                         bounds.append(max(abs(low), abs(high)))
             if bounds:
                 out[joint] = min(out.get(joint, math.inf), gear * min(bounds))
+    return out
+
+
+def joint_ranges(root: ET.Element) -> dict[str, tuple[float, float]]:
+    """Joint name -> (lower, upper) of every named hinge and slide joint, as MuJoCo reads its
+    ``range`` (defaults applied): a hinge's in the compiler's angle unit, a slide's in metres,
+    both of qpos itself (``ref`` does not move them); (-inf, inf) when the joint is not limited
+    (``limited="false"``, or "auto" without a range or with ``autolimits="false"``). Pinocchio's
+    parser shifts ranges by ``ref``, converts a slide's as an angle and keeps an unlimited one's."""
+    defaults = Defaults(root)
+    compiler = compiler_settings(root)
+    unit = math.pi / 180 if compiler.get("angle", "degree") == "degree" else 1.0
+    automatic = compiler.get("autolimits", "true") == "true"
+    out = {}
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            for joint in body.findall("joint"):
+                attrs = defaults.attributes(joint, class_name)
+                kind, name = attrs.get("type", "hinge"), attrs.get("name")
+                if kind not in ("hinge", "slide") or not name:
+                    continue
+                limited = attrs.get("limited", "auto")
+                if limited == "true" or (limited == "auto" and automatic and "range" in attrs):
+                    low, high = _numbers(attrs.get("range", "0 0"), f"joint {name!r}: range", 2) * (
+                        unit if kind == "hinge" else 1.0
+                    )
+                    out[name] = (float(low), float(high))
+                else:
+                    out[name] = (-math.inf, math.inf)
     return out
 
 

@@ -33,6 +33,7 @@ from nsmc.robots.formats import (
 )
 from nsmc.robots.frames import frame_id, reduced_model
 from nsmc.robots.geometry import build_visual_geometry
+from nsmc.robots.limits import over_body_limit
 from nsmc.robots.mesh_policy import broad_folders
 from nsmc.robots.packages import parse_package_dirs
 from nsmc.robots.validate import (
@@ -485,7 +486,7 @@ def load_robot(
         package_dirs: more folders ``package://NAME/...`` and xacro's ``$(find NAME)`` resolve
             against and meshes may be read from: roots holding packages, or ``"NAME=PATH"``
             for one package (the URDF's folder and the example-robot-data share always count).
-        max_bodies: refuse a URDF with more links, before Pinocchio builds anything.
+        max_bodies: refuse a URDF with more links, an MJCF file with more bodies, before Pinocchio builds anything.
         balance_inertia: repair the moving bodies' inertias (``repair_inertia``): negative
             principal moments raised to a floor, then the moments of a body that breaks the
             triangle inequality set to their mean, like MuJoCo's ``balanceinertia``; a warning
@@ -509,7 +510,7 @@ def load_robot(
     options = FileOptions(dict(xacro_args or {}), tuple(xacro_env), inertia_from_geometry, density, total_mass)
     name, urdf, package_dirs, entry, locked, tip, prepared = _prepare(spec, lock, chain, package_dirs, options)
     if prepared.kind == "mjcf":
-        return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia)
+        return _load_mjcf(name, prepared, locked, ee_frame, balance_inertia, max_bodies)
     try:
         # not MJCF: prepare gave a URDF to build from
         robot = _load(name, cast(Path, urdf), package_dirs, entry, locked, tip, ee_frame, max_bodies, balance_inertia, chain)
@@ -524,10 +525,18 @@ def load_robot(
     return robot
 
 
-def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_frame: str | None, balance_inertia: bool) -> Robot:
+def _load_mjcf(
+    name: str, prepared: PreparedFile, locked: dict[str, float], ee_frame: str | None, balance_inertia: bool, max_bodies: int
+) -> Robot:
     """A robot from an MJCF file (nsmc.robots.mjcf prepared it): Pinocchio's parser on the
     inlined file, then the losses of multi-DOF joints, locks, and the checks of any model."""
     source = prepared.source
+    from nsmc.robots.mjcf import ROOT_BODY
+
+    bodies = sum(1 for body in cast(ET.Element, prepared.mjcf_root).iter("body") if body.get("name") != ROOT_BODY)
+    refusal = over_body_limit(source, bodies, "bodies", max_bodies)  # as the URDF check's: before Pinocchio builds
+    if refusal is not None:
+        raise BadRobotFile(refusal)
     try:
         model = pin.buildModelFromMJCF(str(prepared.mjcf))
     except Exception as exc:  # noqa: BLE001 - ValueError, RuntimeError, IndexError (a map lookup): its message names its own source first
@@ -543,6 +552,7 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
             rows = slice(joint.idx_v, joint.idx_v + joint.nv)
             damping[rows], upper[rows], lower[rows] = losses[0], losses[1], -losses[1]
     model.damping, model.upperDryFrictionLimit, model.lowerDryFrictionLimit = damping, upper, lower
+    model.lowerPositionLimit, model.upperPositionLimit = _mjcf_position_limits(model, prepared)
     effort = np.array(model.upperEffortLimit)
     for joint_name, bound in prepared.actuator_limits.items():  # a motor's gear x range bounds its joint
         if model.existJointName(joint_name) and model.joints[model.getJointId(joint_name)].nv == 1:
@@ -597,6 +607,25 @@ def _load_mjcf(name: str, prepared: PreparedFile, locked: dict[str, float], ee_f
     )
     robot.computed_masses, robot.computed_from = dict(prepared.computed_masses), dict(prepared.computed_from)
     return robot
+
+
+def _mjcf_position_limits(model: pin.Model, prepared: PreparedFile) -> tuple[np.ndarray, np.ndarray]:
+    """The model's position limits with every hinge and slide joint's range as MuJoCo reads it
+    (nsmc.robots.mjcf.joint_ranges), a body's joints inside Pinocchio's composite joint too."""
+    from nsmc.robots.mjcf import file_joints
+
+    lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    groups = {group[0]: group for group in file_joints(cast(ET.Element, prepared.mjcf_root))}
+    for j in range(1, model.njoints):
+        name, joint = model.names[j], model.joints[j]
+        if name.startswith("Composite_") and name.removeprefix("Composite_") in groups:
+            parts = list(zip(groups[name.removeprefix("Composite_")], joint.extract().joints, strict=False))
+        else:
+            parts = [(name, joint)]
+        for part_name, part in parts:
+            if part_name in prepared.joint_ranges and part.nq == 1:
+                lower[part.idx_q], upper[part.idx_q] = prepared.joint_ranges[part_name]
+    return lower, upper
 
 
 def _massless_joints(model: pin.Model, locked: Mapping[str, float]) -> list[str]:
