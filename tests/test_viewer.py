@@ -203,6 +203,18 @@ def empty_scene(work):
         yield server, pixels
 
 
+def test_python_files_in_the_working_folder_do_not_run_in_the_server(tmp_path, monkeypatch):
+    """The server's child process starts with ``-m``, which would put the working folder first
+    on its import path: a ``zmq.py`` or ``json.py`` there (a downloaded robot folder's script) ran."""
+    marker = tmp_path / "ran"
+    for module in ("zmq", "json", "meshcat"):
+        (tmp_path / f"{module}.py").write_text(f"open({str(marker)!r}, 'w').write({module!r})\nraise SystemExit(3)\n")
+    monkeypatch.chdir(tmp_path)
+    with MeshcatServer() as server:
+        assert server.web_url.startswith("http://127.0.0.1:")
+    assert not marker.exists()
+
+
 def test_the_empty_scene_has_none_of_the_robots_colours(empty_scene):
     _, pixels = empty_scene
     for colour in (LINK1_ORANGE, LINK2_BLUE, UR5_SLATE, *map(hex_rgb, GHOST_COLOURS[:2])):

@@ -59,7 +59,8 @@ class MeshcatServer:
         return self.proc.pid if self.proc else 0
 
     def start(self) -> MeshcatServer:
-        args = [sys.executable, "-u", "-m", "nsmc.viewer.server", "--web-port", str(self.requested_port)]
+        # -P: the working folder is not on the server's import path (a json.py or zmq.py there would run)
+        args = [sys.executable, "-u", "-P", "-m", "nsmc.viewer.server", "--web-port", str(self.requested_port)]
         # stderr to a file: the server writes a line per browser connection (read by
         # ``browsers``); a pipe nobody reads would fill up and block it.
         self._log = tempfile.TemporaryDirectory(prefix="nsmc-meshcat-")
