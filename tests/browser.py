@@ -60,6 +60,9 @@ def screenshot(
         f"--user-data-dir={profile}",
         f"--window-size={size[0]},{size[1]}",
         f"--virtual-time-budget={budget_ms}",
+        # a backstop in real time: a live page whose websocket never lets the renderer idle can
+        # hold virtual time back for good on a loaded machine; Chromium then shoots what it has
+        f"--timeout={int(max(timeout - 30, timeout / 2) * 1000)}",
         f"--screenshot={out}",
         url,
     ]

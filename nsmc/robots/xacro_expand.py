@@ -67,7 +67,7 @@ def parse_xacro_args(items: Iterable[str] | Mapping[str, str], where: str = "--x
 
 #: what one expansion may take, in a process of its own: xacro evaluates the file's Python
 #: expressions (``${...}``), which may loop or allocate without end
-XACRO_CPU_SECONDS = 10  # a large robot expands in a second or two
+XACRO_CPU_SECONDS = 5  # a large robot expands in a second or two (CPU time: the same on a loaded machine)
 XACRO_MEMORY_BYTES = 2 * 2**30
 
 
