@@ -280,8 +280,27 @@ def test_the_tuned_names_are_each_laws_matched_gains(tmp_path):
         assert set(rule[law.spec.name]) <= set(law.names), law.spec.name
         scaled = law.gains(dict.fromkeys(law.names, 2.0))
         for name in law.names:
-            value = law.matched[name]
+            value = law.centre[name]
             assert scaled[name] == pytest.approx([2 * x for x in value] if isinstance(value, list) else 2 * value)
+
+
+def test_the_box_is_centred_on_the_unscaled_poles_and_matched_is_what_run_gives():
+    """CT on the tune file starts 0.3 rad off: its matched poles are scaled down (effort_scale)
+    so that its start torque stays inside the limits; the box is centred on the unscaled ones
+    (kp = αω, ×s²), the NSMC's (zero start torque) on its matched gains."""
+    from nsmc.control.auto_gains import resolve
+
+    tune = tuning.load_tune(EXPERIMENTS_DIR / "tune_planar2_payload.toml")
+    laws = {law.spec.label: law for law in tune.laws}
+    ref, robot = tune.reference, tune.base.robot
+    q0, v0 = tune.base.initial_state(ref)
+    ct = laws["CT"]
+    matched = resolve("computed_torque", robot, ref.q, ref.v, ref.a, q0, v0, tune.base.dt)
+    assert ct.matched_spec().params["kp"] == pytest.approx(matched["kp"])
+    s = math.sqrt(ct.matched["kp"][0] / ct.centre["kp"][0])
+    assert 0 < s < 0.5  # this start needs the scaling: the test means something
+    assert ct.matched["kv"] == pytest.approx([s * x for x in ct.centre["kv"]])
+    assert laws["NSMC"].centre == laws["NSMC"].matched
 
 
 def test_also_adds_a_parameter_at_the_entrys_value(tmp_path):
@@ -334,7 +353,10 @@ def test_ctrl_c_in_a_real_process_exits_130_and_the_same_command_resumes(tmp_pat
     assert done.returncode == 0, done.stderr
     assert "resuming the study" in done.stdout
     trials = _csv(tmp_path / "out" / "trials.csv")
-    assert {law: sum(row["law"] == law for row in trials) for law in LAWS} == dict.fromkeys(LAWS, 3)
+    meta = json.loads((tmp_path / "out" / "meta.json").read_text())
+    counts = {law: sum(row["law"] == law for row in trials) for law in LAWS}
+    assert counts == {law: meta["laws"][law]["trials"] for law in LAWS}  # each law's whole box budget
+    assert all(count >= 3 for count in counts.values())
 
 
 def test_a_law_without_a_gain_rule_is_refused_naming_its_entry(tmp_path, monkeypatch, capsys):

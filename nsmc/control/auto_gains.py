@@ -365,6 +365,7 @@ def resolve(
     lag: float = 0.0,
     delay: int = 0,
     chain: MeasurementChain | None = None,
+    effort_scaling: bool = True,
 ) -> dict:
     """Complete gains for the law ``name``: its matched-gain rule at the poles ``poles`` gives
     (scaled by ``effort_scale`` for a law that feeds back the start error), K_d ≥ D/2 on damped
@@ -385,6 +386,8 @@ def resolve(
             None: exact measurements): the NSMC then gets its own velocity filter where the
             quantisation noise would make it chatter, and each joint's loop its lag
             (``nsmc.control.measurement_noise``).
+        effort_scaling: False keeps the poles unscaled where a law's start torque would pass an
+            effort limit (``nsmc tune``'s box is relative to them: the plant clips τ anyway).
     Returns: the law's parameters as plain floats and lists (TOML-ready), ``given`` included.
     """
     law_class = controller_class(name)
@@ -400,8 +403,9 @@ def resolve(
         alpha, omega = pole_pair
     else:
         alpha, omega = poles(robot, q_d[0], dt, loop_rate(dt, loop_lag))
-        scale = law_effort_scale(name, robot, q_d, v_d, a_d, q0, v0, alpha, omega)
-        alpha, omega = scale * alpha, scale * omega
+        if effort_scaling:
+            scale = law_effort_scale(name, robot, q_d, v_d, a_d, q0, v0, alpha, omega)
+            alpha, omega = scale * alpha, scale * omega
     rule = matched_gains(robot, q_d[0], alpha, omega, [name])[name]
     gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:

@@ -147,8 +147,9 @@ class TuneDraw:
 class TuneTable:
     """``[tune]``: read by ``nsmc tune`` only (nsmc.studies.tune). trials per law; seed; the
     objective (a per-joint metric, its worst joint) and how the draws combine (max or mean);
-    each gain's multiplier range [low, high]; the tuning and held-out draws; also: per law,
-    parameters its gain rule does not set, searched the same way."""
+    each gain's multiplier range [low, high], and how many times a law's range may widen where
+    its best sits at a bound (widenings; nsmc.studies.tune_box); the tuning and held-out draws;
+    also: per law, parameters its gain rule does not set, searched the same way."""
 
     trials: int = 30
     seed: int = 0
@@ -156,6 +157,7 @@ class TuneTable:
     aggregate: str = "max"
     low: float = 0.1
     high: float = 10.0
+    widenings: int = 3
     draws: tuple[TuneDraw, ...] = ()
     held_out: tuple[TuneDraw, ...] = ()
     also: dict[str, Any] = dataclasses.field(default_factory=dict)

@@ -2,9 +2,12 @@
 
 An experiment file with a ``[tune]`` table is tuned law by law. For each ``[[controllers]]``
 entry (gains from the model: it gives no gain, or ``gains = "auto"``) the tune searches one
-multiplier per gain name on the matched gains (``nsmc.control.auto_gains.resolve``), on a log
-scale between ``low`` and ``high`` (×0.1 to ×10); the names are whatever the law's gain rule
-returns, so a law's renamed gain is tuned under its new name.
+multiplier per gain name on the matched gains at the law's unscaled poles
+(``nsmc.control.auto_gains.resolve`` without its effort scaling: every law's box is relative
+to the same poles, and the plant clips τ at the limits anyway), on a log scale between ``low``
+and ``high`` (×0.1 to ×10), widened where the best sits at a bound (``nsmc.studies.tune_box``,
+``[tune] widenings``); the names are whatever the law's gain rule returns, so a law's renamed
+gain is tuned under its new name.
 
 - Objective (``[tune] objective``, default ``rms_joint_error``): the metric over the metrics
   window, its worst joint for a per-joint metric, then the worst (``aggregate = "max"``) or
@@ -13,8 +16,9 @@ returns, so a law's renamed gain is tuned under its new name.
   saturated, not chattering). A trial with a draw that is not ok is infeasible: TPE is told
   so (``Trial.set_constraint``: the number of such draws), and it is never the best. A trial with
   a diverged draw has the value ``PENALTY``.
-- Budget: ``trials`` complete trials for every law; trial 0 is the matched gains themselves
-  (every multiplier 1). Trial k of a law samples with ``TPESampler(seed = seed + k)`` given
+- Budget: ``trials`` complete trials for every law in the first box, and half as many more
+  after each widening; trial 0 is the box's centre (every multiplier 1: the matched gains
+  themselves wherever no effort limit scales a law's poles down). Trial k of a law samples with ``TPESampler(seed = seed + k)`` given
   the trials before it, so a tune is deterministic given its seed, interrupted or not.
 - The study is an Optuna journal in the output folder (``study.journal``): an interrupted tune
   resumes from its finished trials when the same command runs again.
@@ -67,6 +71,7 @@ from nsmc.robots.packages import relative_entry
 from nsmc.sim.nominal import URDF, nominal_robot
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import with_scenario_preset
+from nsmc.studies.tune_box import best_trial, law_box
 
 #: [tune] objective -> what it measures (a per-joint metric is reduced to its worst joint)
 OBJECTIVES = {
@@ -77,7 +82,7 @@ OBJECTIVES = {
 }
 AGGREGATES = {"max": "the worst tuning draw", "mean": "the mean over the tuning draws"}
 #: [tune]'s scalar settings and their defaults (the schema's TuneTable)
-DEFAULTS = {key: default(TuneTable, key) for key in ("trials", "seed", "objective", "aggregate", "low", "high")}
+DEFAULTS = {key: default(TuneTable, key) for key in ("trials", "seed", "objective", "aggregate", "low", "high", "widenings")}
 #: the value of a trial in which a draw diverged (in the objective's unit; every such trial is infeasible too)
 PENALTY = 1e3
 #: TPE's random start: this many trials (at most a third of the budget) before its model is used
@@ -87,6 +92,7 @@ SETTINGS_FILE = "tune.json"
 TUNED_FILE = "tuned.toml"
 MAX_TRIALS = 100_000
 MAX_DRAWS = 100
+MAX_WIDENINGS = 10
 
 
 @dataclasses.dataclass
@@ -102,26 +108,35 @@ class Draw:
 
 @dataclasses.dataclass
 class Law:
-    """One [[controllers]] entry to tune: its spec, its matched gains and the tuned names."""
+    """One [[controllers]] entry to tune: its spec, the centre of its box (the matched gains at
+    unscaled poles, what the multipliers multiply), its matched gains as ``nsmc run`` gives them
+    (effort-scaled where the start would pass a limit) and the tuned names."""
 
     spec: ControllerSpec
-    matched: dict[str, Any]  #: gain name -> matched value (a float or one per DOF)
+    centre: dict[str, Any]  #: gain name -> value at multiplier 1 (a float or one per DOF)
+    matched: dict[str, Any]  #: gain name -> matched value
 
     @property
     def names(self) -> list[str]:
-        return list(self.matched)
+        return list(self.centre)
 
     def gains(self, multipliers: Mapping[str, float]) -> dict[str, Any]:
         """The law's parameters at these multipliers: its own keys, then every tuned gain scaled."""
         scaled = {
             name: [float(x * multipliers[name]) for x in value] if isinstance(value, list) else float(value * multipliers[name])
-            for name, value in self.matched.items()
+            for name, value in self.centre.items()
         }
         return {**self.spec.params, **scaled}
 
     def at(self, multipliers: Mapping[str, float]) -> ControllerSpec:
         """The [[controllers]] entry with explicit gains, as tuned.toml's parses to."""
         return ControllerSpec(self.spec.name, self.spec.label, self.gains(multipliers), self.spec.nominal, auto=False)
+
+    def matched_spec(self) -> ControllerSpec:
+        """The entry with the matched gains, as ``nsmc run`` of the file runs it."""
+        return ControllerSpec(
+            self.spec.name, self.spec.label, {**self.spec.params, **self.matched}, self.spec.nominal, auto=False
+        )
 
 
 @dataclasses.dataclass
@@ -136,6 +151,7 @@ class Tune:
     aggregate: str
     low: float
     high: float
+    widenings: int
     draws: list[Draw]
     held_out: list[Draw]
     laws: list[Law]
@@ -149,7 +165,7 @@ class Tune:
     def settings(self) -> dict[str, Any]:
         """What a stored study must have been made with to be resumed (the budget may grow)."""
         doc = {k: v for k, v in self.doc.items() if k not in ("tune", "output", "name", "description")}
-        tune = {k: v for k, v in self.doc["tune"].items() if k != "trials"}
+        tune = {k: v for k, v in self.doc["tune"].items() if k not in ("trials", "widenings")}
         text = json.dumps(
             [doc, tune, self.seed, self.objective, self.aggregate, self.low, self.high], sort_keys=True, default=str
         )
@@ -209,6 +225,11 @@ def parse_tune(
     low, high = float(settings["low"]), float(settings["high"])
     if not (0 < low < high and math.isfinite(high)):
         raise BadExperimentFile(f"{path}: keys 'low' and 'high' in [tune] need 0 < low < high (finite), got {low:g} and {high:g}")
+    widenings = settings["widenings"]
+    if isinstance(widenings, bool) or not isinstance(widenings, int) or not 0 <= widenings <= MAX_WIDENINGS:
+        raise BadExperimentFile(
+            f"{path}: key 'widenings' in [tune] must be an integer from 0 to {MAX_WIDENINGS}, got {widenings!r}"
+        )
 
     base = {k: v for k, v in doc.items() if k != "tune"}
     draws = _draws(table.get("draws"), "draws", base, path, held_out=False)
@@ -228,16 +249,22 @@ def parse_tune(
                 ' gains: give no gain (or gains = "auto")'
             )
         known = nominal_robot(experiment.robot, spec.nominal, experiment.scenario.friction)
-        try:  # a law without a gain rule cannot be tuned by multipliers on it
-            lag = experiment.scenario.loop_lag(experiment.dt)
-            resolved = resolve(
-                spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params, lag=lag,
-                delay=experiment.scenario.sensing.delay, chain=experiment.scenario.sensing.measurement_chain(known, experiment.dt),
-            )  # fmt: skip
-        except NsmcError as exc:
-            raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
-        matched = {k: v for k, v in resolved.items() if k not in spec.params}
-        laws.append(Law(spec, {**matched, **_also(table.get("also", {}), spec, matched, path)}))
+        lag = experiment.scenario.loop_lag(experiment.dt)
+        chain = experiment.scenario.sensing.measurement_chain(known, experiment.dt)
+
+        rules = {}
+        for effort_scaling in (True, False):  # the matched gains as nsmc run has them, and the box's centre
+            try:  # a law without a gain rule cannot be tuned by multipliers on it
+                resolved = resolve(
+                    spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params,
+                    lag=lag, delay=experiment.scenario.sensing.delay, chain=chain, effort_scaling=effort_scaling,
+                )  # fmt: skip
+            except NsmcError as exc:
+                raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
+            rules[effort_scaling] = {k: v for k, v in resolved.items() if k not in spec.params}
+        matched, centre = rules[True], rules[False]
+        also = _also(table.get("also", {}), spec, centre, path)
+        laws.append(Law(spec, {**centre, **also}, {**matched, **also}))
     unknown = set(table.get("also", {})) - {law.spec.label for law in laws}
     if unknown:
         label = sorted(unknown)[0]
@@ -253,6 +280,7 @@ def parse_tune(
         aggregate=settings["aggregate"],
         low=low,
         high=high,
+        widenings=widenings,
         draws=draws,
         held_out=held,
         laws=laws,
@@ -458,23 +486,29 @@ def tune_law(
     evaluate: Callable | None = None,
     stop: threading.Event | None = None,
 ) -> None:
-    """Run ``law``'s trials until ``tune.trials`` are complete (resuming a stored study);
-    ``stop`` set (another law's study failed or was interrupted) ends it before its next trial."""
+    """Run ``law``'s trials until its box's budget is complete (``tune_box.law_box``: ``tune.trials``
+    and more after each widening; resuming a stored study); ``stop`` set (another law's study
+    failed or was interrupted) ends it before its next trial."""
     evaluate = evaluate or _evaluate
     _optuna()
     from optuna.trial import TrialState
 
     for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # an interrupted run's trial
         study.tell(stale.number, state=TrialState.FAIL)
-    done = len(_complete(study))
-    if done == 0 and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
-        study.enqueue_trial(dict.fromkeys(law.names, 1.0))  # trial 0: the matched gains
-    while done < tune.trials:
+    complete = _complete(study)
+    if not complete and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        centre = min(max(1.0, tune.low), tune.high)  # the box's centre, or the bound nearest to it
+        study.enqueue_trial(dict.fromkeys(law.names, centre))  # trial 0
+    while True:
+        box = law_box(complete, law.names, tune)
+        done = len(complete)
+        if done >= box.budget:
+            break
         if stop is not None and stop.is_set():
             raise KeyboardInterrupt
         study.sampler = _sampler(tune, done)
         trial = study.ask()
-        multipliers = {name: trial.suggest_float(name, tune.low, tune.high, log=True) for name in law.names}
+        multipliers = {name: trial.suggest_float(name, *box.ranges[name], log=True) for name in law.names}
         wall, cpu = time.perf_counter(), time.process_time()
         try:
             outcomes = evaluate(draw_cases(tune.draws, law.at(multipliers)), tune.reference)
@@ -489,9 +523,9 @@ def tune_law(
         trial.set_user_attr("wall_s", time.perf_counter() - wall)
         trial.set_user_attr("cpu_s", time.process_time() - cpu)
         study.tell(trial, value)
-        done += 1
+        complete = _complete(study)
         if progress:
-            progress(law.spec.label, done, tune.trials)
+            progress(law.spec.label, len(complete), box.budget)
 
 
 def _side_by_side(jobs: Sequence[Callable[[], None]], stop: threading.Event) -> None:
@@ -512,14 +546,6 @@ def _side_by_side(jobs: Sequence[Callable[[], None]], stop: threading.Event) -> 
 def trials_time(trials: Sequence, key: str = "wall_s") -> float:
     """The time the trials took [s], summed over every invocation that ran them."""
     return float(sum(t.user_attrs.get(key, 0.0) for t in trials))
-
-
-def best_trial(trials: Sequence):
-    """The feasible trial of lowest value (the earliest of equals); else the least infeasible
-    one (fewest draws not ok, then lowest value); None when there is no trial."""
-    if not trials:
-        return None
-    return min(trials, key=lambda t: (t.user_attrs.get("not_ok", 0) > 0, t.user_attrs.get("not_ok", 0), t.value, t.number))
 
 
 def multipliers_of(trial, law: Law) -> dict[str, float]:
@@ -560,14 +586,16 @@ def run_tune(
 
     def judged(law: Law) -> dict[str, Any]:
         """The law's matched and best gains on every draw."""
-        trials = _complete(studies[law.spec.label])[: tune.trials]  # a smaller --trials than a stored study has: its first ones
+        complete = _complete(studies[law.spec.label])
+        box = law_box(complete, law.names, tune)
+        trials = complete[: box.budget]  # a smaller --trials than a stored study has: its first ones
         best = best_trial(trials)
-        matched = dict.fromkeys(law.names, 1.0)
         chosen = multipliers_of(best, law)
-        outcomes = evaluate(draw_cases(every, law.at(matched)) + draw_cases(every, law.at(chosen)), tune.reference)
+        outcomes = evaluate(draw_cases(every, law.matched_spec()) + draw_cases(every, law.at(chosen)), tune.reference)
         return {
             "law": law,
             "best": best,
+            "box": box,
             "multipliers": chosen,
             "matched_outcomes": outcomes[: len(every)],
             "tuned_outcomes": outcomes[len(every) :],

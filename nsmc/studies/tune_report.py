@@ -113,6 +113,10 @@ def summary_rows(tune: Tune, results: dict[str, Any]) -> list[dict[str, Any]]:
                 row[f"{which} {part}"] = aggregate_value(values, tune.aggregate) if all(map(math.isfinite, values)) else math.inf
                 row[f"{which} {part} status"] = _status_summary([s for s, _, _ in chunk])
         row["multipliers"] = " ".join(f"{k}×{v:.3g}" for k, v in item["multipliers"].items())
+        box = item["box"]
+        ranges = box.describe(trials, (tune.low, tune.high))
+        row["range"] = "; ".join(f"{k} {v}" for k, v in ranges.items())
+        row["stopped"] = box.stopped
         rows.append(row)
     return rows
 
@@ -127,9 +131,10 @@ def summary_markdown(tune: Tune, rows: list[dict[str, Any]]) -> str:
     note = (
         f"\nObjective: {OBJECTIVES[tune.objective]}, {AGGREGATES[tune.aggregate]} ('tune': the {len(tune.draws)} draw(s) tuned on,"
         f" 'held-out': the {len(tune.held_out)} other(s), {AGGREGATES[tune.aggregate].replace('tuning', 'held-out')}); 'matched':"
-        " the matched gains (trial 0), 'tuned': the best trial's (feasible trials first). Status: every"
+        " the matched gains as nsmc run gives them (trial 0, the box's centre, unless an effort limit scaled the poles), 'tuned': the best trial's (feasible trials first). Status: every"
         f" draw ok, else the draws that are not. {tune.trials} trials per law, seed {tune.seed}, multipliers ×{tune.low:g} to"
-        f" ×{tune.high:g} (log scale) on the matched gains.\n"
+        f" ×{tune.high:g} (log scale) on the matched gains at unscaled poles; where the best sat at a bound its range"
+        f" widened (at most {tune.widenings} times, half the budget more each: 'range', 'stopped').\n"
     )
     return "\n".join(lines) + "\n" + note
 
@@ -229,7 +234,8 @@ def write_outputs(tune: Tune, results: dict[str, Any], folder: Path, plots: bool
         "penalty": PENALTY,
         "trials_per_law": tune.trials,
         "seed": tune.seed,
-        "multiplier_range": [tune.low, tune.high],
+        "multiplier_range": [tune.low, tune.high],  # the first box; each law's final one under "laws"
+        "widenings": tune.widenings,
         "sampler": {
             "name": "TPESampler",
             "multivariate": True,
@@ -243,8 +249,11 @@ def write_outputs(tune: Tune, results: dict[str, Any], folder: Path, plots: bool
                 "feasible": row["feasible"],
                 "best_trial": row["best trial"],
                 "tuned": row["tuned gains"],
+                "ranges": {k: list(v) for k, v in item["box"].ranges.items()},
+                "widenings": item["box"].widened,
+                "stopped": item["box"].stopped,
             }
-            for row in rows
+            for row, item in zip(rows, results["summary"])
         },
         "wall_s": results["wall_s"],  # this invocation: its trials and the final evaluation
         "tuning_wall_s": results["tuning_wall_s"],
