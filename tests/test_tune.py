@@ -225,6 +225,8 @@ def test_a_folder_holding_another_tune_is_refused(small_tune, capsys):
         (("seed = 3", 'seed = 3\nobjective = "speed"'), ("key 'objective' in [tune]", "rms_joint_error")),
         (("seed = 3", 'seed = 3\naggregate = "median"'), ("key 'aggregate' in [tune]",)),
         (("seed = 3", "seed = 3\nlow = 10"), ("'low' and 'high' in [tune]",)),
+        (("seed = 3", "seed = 3\nwidenings = -1"), ("key 'widenings' in [tune]", "from 0 to 10")),
+        (("seed = 3", "seed = 3\nwidenings = true"), ("key 'widenings' in [tune]",)),
         (('label = "1 kg"', 'label = "1 kg"\npayload = 1.0'), ("unknown key 'payload' in [tune.draws]",)),
         (('label = "3 kg"', 'label = "1 kg"'), ("draw label '1 kg' is used twice",)),
         (("{ mass = 3.0 }", "{ mass = -3.0 }"), ("payload mass must be >= 0", "[[tune.held_out]] '3 kg'")),

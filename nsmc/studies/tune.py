@@ -18,8 +18,9 @@ gain is tuned under its new name.
   a diverged draw has the value ``PENALTY``.
 - Budget: ``trials`` complete trials for every law in the first box, and half as many more
   after each widening; trial 0 is the box's centre (every multiplier 1: the matched gains
-  themselves wherever no effort limit scales a law's poles down). Trial k of a law samples with ``TPESampler(seed = seed + k)`` given
-  the trials before it, so a tune is deterministic given its seed, interrupted or not.
+  themselves wherever no effort limit scales a law's poles down). Trial k of a law samples
+  with ``TPESampler(seed = seed + k)`` given the trials before it, so a tune is deterministic
+  given its seed, interrupted or not.
 - The study is an Optuna journal in the output folder (``study.journal``): an interrupted tune
   resumes from its finished trials when the same command runs again.
 - ``[tune] also = { LABEL = ["name", ...] }`` adds a law's parameters that the gain rule does
