@@ -48,8 +48,9 @@ run_stage() {
 }
 
 # two workers (pytest-xdist), a test module to each: the suite is mostly one process waiting
-# on another (a command, a browser, a build), so two keep both cores busy
-pytest_stage() { (cd "$repo" && "$python" -m pytest -q -n 2 --dist loadscope); }
+# on another (a command, a browser, a build), so two keep both cores busy; the 25 slowest
+# tests are listed at the end (where the suite's time goes, in every CI log)
+pytest_stage() { (cd "$repo" && "$python" -m pytest -q -n 2 --dist loadscope --durations=25); }
 if wants pytest; then
     echo "== pytest"
     run_stage pytest pytest_stage
