@@ -484,8 +484,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     with claim(folder):
         resumed = tuning.prepare_folder(tune, folder, args.overwrite)
         print(
-            f"tune {tune.path.name}: robot {tune.base.robot.name}, {len(tune.laws)} law(s) x {tune.trials} trials (more where a range widens) x"
-            f" {len(tune.draws)} draw(s) ({len(tune.held_out)} held out), seed {tune.seed}, objective {tune.objective}"
+            f"tune {tune.path.name}: robot {tune.base.robot.name}, {len(tune.laws)} law(s) x {tune.trials} trials"
+            f" (more where a range widens) x {len(tune.draws)} draw(s) ({len(tune.held_out)} held out), seed {tune.seed}, objective {tune.objective}"
             f" ({tuning.AGGREGATES[tune.aggregate]})" + (f"; resuming the study in {folder}" if resumed else "")
         )
         for warning in tune.base.warnings:

@@ -57,7 +57,8 @@ def tuned_toml(tune: Tune, results: dict[str, Any]) -> str:
     doc = absolute_paths({k: v for k, v in tune.doc.items() if k not in ("tune", "scenario", "output", "controllers")}, tune.path)
     name = f"{tune.base.name}_tuned"
     lines = [
-        f"# Written by nsmc tune {tune.path.name}: the best gains of every law ({tune.trials} trials each, seed {tune.seed},",
+        f"# Written by nsmc tune {tune.path.name}: the best gains of every law ({tune.trials} trials each, more where a"
+        f" range widened; seed {tune.seed},",
         f"# objective {tune.objective}, {AGGREGATES[tune.aggregate]}). `nsmc run` this file to reproduce them: the cases",
         "# 'tune: ...' are the draws the gains were tuned on, 'held-out: ...' the others.",
         f"name = {_toml_value(name)}",
@@ -131,7 +132,8 @@ def summary_markdown(tune: Tune, rows: list[dict[str, Any]]) -> str:
     note = (
         f"\nObjective: {OBJECTIVES[tune.objective]}, {AGGREGATES[tune.aggregate]} ('tune': the {len(tune.draws)} draw(s) tuned on,"
         f" 'held-out': the {len(tune.held_out)} other(s), {AGGREGATES[tune.aggregate].replace('tuning', 'held-out')}); 'matched':"
-        " the matched gains as nsmc run gives them (trial 0, the box's centre, unless an effort limit scaled the poles), 'tuned': the best trial's (feasible trials first). Status: every"
+        " the matched gains as nsmc run gives them (trial 0, the box's centre, unless an effort limit scaled the poles),"
+        " 'tuned': the best trial's (feasible trials first). Status: every"
         f" draw ok, else the draws that are not. {tune.trials} trials per law, seed {tune.seed}, multipliers ×{tune.low:g} to"
         f" ×{tune.high:g} (log scale) on the matched gains at unscaled poles; where the best sat at a bound its range"
         f" widened (at most {tune.widenings} times, half the budget more each: 'range', 'stopped').\n"
