@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
+from nsmc.errors import BadParameter, BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -286,6 +286,7 @@ MOTION_CLOCK_TOLERANCE = 0.05
 
 def cmd_drive(args: argparse.Namespace) -> int:
     """``nsmc drive``: the experiment's laws on a robot through a driver, behind the safety layer."""
+    from nsmc.drivers.driver import MAX_COMMAND_DELAY
     from nsmc.drivers.safety import SafetySettings
     from nsmc.experiment.drive_experiment import connect_driver, plan, prepare_model
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
@@ -329,7 +330,13 @@ def cmd_drive(args: argparse.Namespace) -> int:
         f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
     )
     armature = args.armature if args.armature is not None else hardware.get("armature", 0.0)
+    delay = args.command_delay if args.command_delay is not None else hardware.get("command_delay")
+    if delay is not None and (isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_COMMAND_DELAY):
+        where_delay = "--command-delay" if args.command_delay is not None else f"{where} key 'command_delay'"
+        raise BadParameter(f"{where_delay} must be a whole number of ticks from 0 to {MAX_COMMAND_DELAY}, got {delay!r}")
     driver = connect_driver(driver_name, host, realtime, load)
+    if delay is not None:
+        driver.command_delay = delay  # this robot's, told to the gain rule
     prepare_model(experiment, driver, armature, "--armature" if args.armature is not None else where)
     reference, summary = plan(experiment, driver, settings)
     for key, value in summary.items():
@@ -854,6 +861,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--armature", type=float, help="the motors' reflected inertia [kg m²] on every joint, added to the laws' model"
         " (a URDF has none; default: [hardware] armature, else 0)",
+    )  # fmt: skip
+    p.add_argument(
+        "--command-delay", type=int, help="ticks between a state and the first physics step its answer acts on, the worst"
+        " case, told to the gain rule (default: [hardware] command_delay, else the driver's: franka 2)",
     )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="connect, read the state, print the plan; nothing moves")
     p.add_argument("--yes", action="store_true", help="move a robot that is not on a loopback address without asking")

@@ -140,26 +140,40 @@ def test_dry_run_reads_and_plans_without_moving(server, urdf, tmp_path):
 # --- the laws on the simulated FR3 ----------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured: franka-sim on this loaded 2-core machine publishes a state every 1.8-2.1 ms of wall time while its"
-    " physics runs at 0.7-0.9 of real time, so each 1 ms of state.time carries 1.25-1.6 ms of physics, jittering"
-    " (meta.json's motion_clock_ratio); the NSMC with the rule's gains, ok on a plant with one clock and the server's"
-    " one-tick delay (tools/server_clock_loop.py: 3.6e-6 rad), is stopped by the speed guard at 1.5 +- 0.5 periods per"
-    " tick there and on the server, and even a steady 1.25 leaves (1 - 1/1.25) of the reference speed in S, 1.8e-3 rad"
-    " (docs/hardware.md)",
-)
+#: franka-sim keeps one clock (motion/clock ratio 1.004-1.008 measured on a quiet machine) only
+#: while its state stream keeps 1 kHz; on a loaded machine each 1 ms of state.time carries 1.25-1.6
+#: ms of physics, jittering, and no gain made for 1 ms tracks (docs/hardware.md)
+CLOCK_TOLERANCE = 0.05
+
+
 def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
+    """The NSMC with gains from the model, told the driver's two ticks of command delay, meets
+    the issue's floors on the served FR3, status ok; when the server's clock is off its physics'
+    (a loaded machine: the ratio is measured in the run), the floors cannot be asked and the
+    test says so with the ratio."""
     done = nsmc(
         "drive", "--urdf", urdf, "--host", "127.0.0.1", "--realtime", "ignore", "--controller", "NSMC", "--compare-sim",
         "--armature", str(ARMATURE), "--out", "out", "--no-html", cwd=tmp_path,
     )  # fmt: skip
     folder = tmp_path / "out"
+    driver = meta(folder, "NSMC")["driver"]
+    assert driver["command_delay"] == FrankaDriver.command_delay == 2
+    ratio = driver["motion_clock_ratio"]
+    if abs(ratio - 1) > CLOCK_TOLERANCE:
+        pytest.xfail(f"franka-sim's clock is off its physics' here (motion/clock {ratio:.3f}): the machine is too loaded")
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr
     m = metrics(folder, "NSMC")
     assert m["window"][0] == pytest.approx(0.3 * 12.0, abs=2e-3)
     assert max(m["rms_joint_error"]) <= FLOOR_JOINT_RMS and m["max_cartesian_error"] <= FLOOR_CARTESIAN_MAX
     assert "status                     ok" in done.stdout.split("run                        NSMC")[1].splitlines()[1]
+
+
+def test_a_command_delay_that_is_not_a_whole_number_of_ticks_is_refused(urdf, tmp_path):
+    done = nsmc("drive", "--urdf", urdf, "--host", "127.0.0.1", "--command-delay", "-1", "--out", "out", cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert lines == ["nsmc: error: --command-delay must be a whole number of ticks from 0 to 10, got -1"], lines
+    assert not (tmp_path / "out").exists()
 
 
 def test_computed_torque_beside_its_simulated_run(server, urdf, tmp_path):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 from driver_tick_cost import IntegratingDriver  # this folder's
@@ -41,7 +40,7 @@ class ServerClockDriver(IntegratingDriver):
     and the clock advances one period; a torque written after a state applies from the next tick on."""
 
     name = "server-clock"
-    command_delay: ClassVar[int] = 1
+    command_delay = 1
 
     def __init__(self, robot, q0, ratio: float, jitter: float, seed: int = 0) -> None:
         super().__init__(robot, q0)

@@ -14,6 +14,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+#: the most ticks of command delay a driver may be told ([hardware] command_delay): the gain rule's
+#: delayed bounds are found by bisection on (z − 1)² z^d + a(z − 1) + b, and 10 ticks is a 10 ms loop
+MAX_COMMAND_DELAY = 10
+
 
 class Driver(abc.ABC):
     """One connected robot with a torque interface.
@@ -27,8 +31,8 @@ class Driver(abc.ABC):
         gravity_compensated: the robot adds g(q) to every command itself; the laws' model
             must then hold no gravity.
         command_delay: the ticks between the state a command answers and the tick the robot
-            applies it from (the gain rule is told: nsmc.control.auto_gains, "The learning rate
-            under a delay").
+            applies it from, the worst case (the gain rule is told: nsmc.control.auto_gains, "The
+            learning rate under a delay"); a family's default, ``[hardware] command_delay`` a robot's.
     """
 
     name: ClassVar[str]
@@ -37,7 +41,7 @@ class Driver(abc.ABC):
     hold_stiffness: np.ndarray
     hold_damping: np.ndarray
     gravity_compensated: ClassVar[bool] = False
-    command_delay: ClassVar[int] = 0
+    command_delay: int = 0
 
     @abc.abstractmethod
     def prepare(self) -> None:
@@ -65,4 +69,7 @@ class Driver(abc.ABC):
 
     def describe(self) -> dict[str, Any]:
         """What ran, for meta.json."""
-        return {"name": self.name, "period": self.period, "torque_rate_limit": self.torque_rate_limit.tolist()}
+        return {
+            "name": self.name, "period": self.period, "torque_rate_limit": self.torque_rate_limit.tolist(),
+            "command_delay": self.command_delay,
+        }  # fmt: skip

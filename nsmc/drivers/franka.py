@@ -37,8 +37,14 @@ class FrankaDriver(Driver):
 
     name = "franka"
     gravity_compensated = True
-    #: measured on franka-sim: a torque sent after state k moves the arm from state k + 2 on
-    command_delay = 1
+    #: ticks between a state and the first physics step its answer acts on, the worst case the gain
+    #: rule is told (``[hardware] command_delay`` overrides it): libfranka's cycle applies a torque
+    #: from the next tick (1), and franka-sim's physics and its state stream are two pacers out of
+    #: phase, so there an answer that misses the next physics step acts one tick later (2).
+    #: Measured on franka-sim on a quiet machine (motion/clock ratio 1.004): the NSMC told 1 was
+    #: stopped by the speed guard in 0.54 s, twice; told 2 it tracked the circle to 1.1e-4 and
+    #: 1.8e-4 rad (docs/hardware.md). On a real arm 2 costs loop speed (ρT 0.5 → 0.31), not stability.
+    command_delay = 2
 
     def __init__(self, host: str, realtime: str = "enforce", load: tuple | None = None) -> None:
         if importlib.util.find_spec("pylibfranka") is None:

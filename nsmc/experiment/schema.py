@@ -115,7 +115,9 @@ class HardwareTable(SafetySettings):
     command line's flags win) and what it carries (load: mass [kg], centre of mass [m] in the
     flange frame, inertia [kg m²], 9 values row-major) and the motors' reflected inertia the
     URDF leaves out (armature [kg m²]: one value for every joint, or one per joint), added to
-    the laws' model, beside the safety layer's keys (``nsmc.drivers.safety.SafetySettings``)."""
+    the laws' model, and the ticks between a state and the first physics step its answer acts on
+    (command_delay: the worst case the gain rule is told; default the driver's), beside the safety
+    layer's keys (``nsmc.drivers.safety.SafetySettings``)."""
 
     driver: str = "franka"
     host: str | None = None
@@ -124,6 +126,7 @@ class HardwareTable(SafetySettings):
     load_centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     load_inertia: tuple[float, float, float, float, float, float, float, float, float] = (0.0,) * 9
     armature: Vector = 0.0
+    command_delay: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
