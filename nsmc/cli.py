@@ -864,7 +864,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--command-delay", type=int, help="ticks between a state and the first physics step its answer acts on, the worst"
-        " case, told to the gain rule (default: [hardware] command_delay, else the driver's: franka 2)",
+        " case, told to the gain rule (default: [hardware] command_delay, else the driver's: franka 3)",
     )  # fmt: skip
     p.add_argument("--dry-run", action="store_true", help="connect, read the state, print the plan; nothing moves")
     p.add_argument("--yes", action="store_true", help="move a robot that is not on a loopback address without asking")

@@ -147,7 +147,7 @@ CLOCK_TOLERANCE = 0.05
 
 
 def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
-    """The NSMC with gains from the model, told the driver's two ticks of command delay, meets
+    """The NSMC with gains from the model, told the driver's ticks of command delay, meets
     the issue's floors on the served FR3, status ok; when the server's clock is off its physics'
     (a loaded machine: the ratio is measured in the run), the floors cannot be asked and the
     test says so with the ratio."""
@@ -157,7 +157,7 @@ def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     )  # fmt: skip
     folder = tmp_path / "out"
     driver = meta(folder, "NSMC")["driver"]
-    assert driver["command_delay"] == FrankaDriver.command_delay == 2
+    assert driver["command_delay"] == FrankaDriver.command_delay
     ratio = driver["motion_clock_ratio"]
     if abs(ratio - 1) > CLOCK_TOLERANCE:
         pytest.xfail(f"franka-sim's clock is off its physics' here (motion/clock {ratio:.3f}): the machine is too loaded")

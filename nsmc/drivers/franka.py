@@ -39,12 +39,14 @@ class FrankaDriver(Driver):
     gravity_compensated = True
     #: ticks between a state and the first physics step its answer acts on, the worst case the gain
     #: rule is told (``[hardware] command_delay`` overrides it): libfranka's cycle applies a torque
-    #: from the next tick (1), and franka-sim's physics and its state stream are two pacers out of
-    #: phase, so there an answer that misses the next physics step acts one tick later (2).
-    #: Measured on franka-sim on a quiet machine (motion/clock ratio 1.004): the NSMC told 1 was
-    #: stopped by the speed guard in 0.54 s, twice; told 2 it tracked the circle to 1.1e-4 and
-    #: 1.8e-4 rad (docs/hardware.md). On a real arm 2 costs loop speed (ρT 0.5 → 0.31), not stability.
-    command_delay = 2
+    #: from the next tick (1); franka-sim's physics and its state stream are two pacers out of phase
+    #: and slipping (its physics runs at 0.992-0.996 of the stream's rate), so an answer acts one or
+    #: two ticks after the state, and more where the physics slips a step. Measured on franka-sim on a
+    #: quiet machine (docs/hardware.md): told 1, the NSMC was stopped by the speed guard within 0.54 s,
+    #: twice; told 2 it tracked to 1.1e-4-1.8e-4 rad but joint 4's torque above 25 Hz was 3, 9 and
+    #: 17 % of its power (chattering once in three); told 3, 1.3e-4 and 1.8e-4 rad at 0.9 and 1.4 %.
+    #: On a real arm this costs loop speed (ρT 0.5 → 0.22), not stability: set 1 there once checked.
+    command_delay = 3
 
     def __init__(self, host: str, realtime: str = "enforce", load: tuple | None = None) -> None:
         if importlib.util.find_spec("pylibfranka") is None:
