@@ -93,10 +93,22 @@ class Scripted(Controller):
         return self.law(t, hold)
 
 
+#: the watchdog of the tests of the other trips: wide enough that a loaded machine's stall of the
+#: server (89 ms measured under two busy loops) cannot fire before the trip under test; the
+#: watchdog's own test keeps the default gap and asks for 5 late ticks
+PATIENT = {"max_gap": 1.0, "late_ticks": 1000}
+
+
+def trip(**keys) -> SafetySettings:
+    """The settings of one trip's test: its keys, and the patient watchdog."""
+    return SafetySettings(**{**PATIENT, **keys})
+
+
 def driven(experiment, reference, law, settings: SafetySettings | None = None, host="127.0.0.1"):
-    """(driver, layer, result or DriveStopped) of one law on the running server."""
+    """(driver, layer, result or DriveStopped) of one law on the running server (no settings:
+    the defaults with the patient watchdog)."""
     driver = FrankaDriver(host, realtime="ignore")
-    layer = SafetyLayer(experiment.robot, driver, settings)
+    layer = SafetyLayer(experiment.robot, driver, settings if settings is not None else trip())
     try:
         return driver, layer, drive(driver, layer, experiment.robot, law, reference)
     except DriveStopped as stop:
@@ -209,7 +221,7 @@ def test_joint_position_guard(server, short):
     room = np.minimum(q - robot.model.lowerPositionLimit, robot.model.upperPositionLimit - q)  # per sample, per joint
     start, closest = room[0].min(), room.min()
     assert closest < start - 0.01  # the path comes closer to a limit than its start
-    settings = SafetySettings(position_margin=float((start + closest) / 2))
+    settings = trip(position_margin=float((start + closest) / 2))
     driver, _, outcome = driven(experiment, reference, Scripted(lambda t, hold: hold), settings)
     assert_stopped(driver, outcome, "joint position guard")
 
@@ -219,7 +231,7 @@ def test_joint_velocity_guard(server, short):
     push = np.zeros(7)
     push[0] = 15.0  # joint 1 pushed past its guard (the divergence trip set wide, so this one fires first)
     law = Scripted(lambda t, hold: push if t > 0.3 else hold)
-    driver, _, outcome = driven(experiment, reference, law, SafetySettings(max_tracking_error=2.0))
+    driver, _, outcome = driven(experiment, reference, law, trip(max_tracking_error=2.0))
     assert_stopped(driver, outcome, "joint velocity guard: 'joint1'")
 
 
@@ -228,7 +240,7 @@ def test_workspace_box(server, short):
     p = reference.p
     low, high = p.min(axis=0) - 0.3, p.max(axis=0) + 0.3
     high[2] = p[0, 2] + 0.005  # a ceiling just above the start: a push up crosses it
-    settings = SafetySettings(workspace=(tuple(low), tuple(high)))
+    settings = trip(workspace=(tuple(low), tuple(high)))
     lift = np.zeros(7)
     lift[1], lift[3] = -8.0, 8.0
     driver, _, outcome = driven(experiment, reference, Scripted(lambda t, hold: hold + (lift if t > 0.3 else 0.0)), settings)
@@ -252,7 +264,7 @@ def test_divergence(server, short):
     experiment, reference = short
     drift = np.zeros(7)
     drift[6] = 1.0  # joint 7 pushed off its reference, within its speed guard
-    settings = SafetySettings(max_tracking_error=0.05)
+    settings = trip(max_tracking_error=0.05)
     driver, _, outcome = driven(experiment, reference, Scripted(lambda t, hold: drift if t > 0.3 else hold), settings)
     assert_stopped(driver, outcome, "divergence: 'joint7'")
 
