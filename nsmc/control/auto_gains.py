@@ -286,11 +286,14 @@ def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> 
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
-def reference_torque(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
+def reference_torque(robot: Robot, q_d, v_d, a_d, losses: bool = False) -> np.ndarray:
     """τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model along the reference (rows: time), at
-    most about 2000 samples (its spread and its peak need no more)."""
+    most about 2000 samples (its spread and its peak need no more); with ``losses``, plus the
+    URDF's declared D q̇_d + F sign(q̇_d)."""
     stride = max(1, len(q_d) // 2000)
-    return np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])])
+    q_s, v_s, a_s = q_d[::stride], v_d[::stride], a_d[::stride]
+    tau = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(q_s, v_s, a_s)])
+    return tau + robot.damping * v_s + robot.friction * np.sign(v_s) if losses else tau
 
 
 #: the reference load, as a share of a joint's effort limit, above which the rule turns the NSMC's
@@ -455,13 +458,7 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
     """The NSMC's velocity filter, one cutoff for every joint (``measurement_noise``): the torque
     the reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
     losses (bounds, not a model in the loop), gives each joint's signal; K_d,j and α_j follow the lag."""
-    stride = max(1, len(q_d) // 2000)
-    tau = np.array(
-        [
-            pin.rnea(robot.model, robot.data, q, v, a) + robot.damping * v + robot.friction * np.sign(v)
-            for q, v, a in zip(q_d[::stride], v_d[::stride], a_d[::stride])
-        ]
-    )
+    tau = reference_torque(robot, q_d, v_d, a_d, losses=True)
     H = joint_inertia(robot, q_d[0])
     kappa = coupling(H)
 
