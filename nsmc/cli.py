@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadParameter, BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
+from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -286,7 +286,7 @@ MOTION_CLOCK_TOLERANCE = 0.05
 
 def cmd_drive(args: argparse.Namespace) -> int:
     """``nsmc drive``: the experiment's laws on a robot through a driver, behind the safety layer."""
-    from nsmc.drivers.driver import MAX_COMMAND_DELAY
+    from nsmc.drivers.driver import checked_command_delay
     from nsmc.drivers.safety import SafetySettings
     from nsmc.experiment.drive_experiment import connect_driver, plan, prepare_model
     from nsmc.experiment.experiment import find_experiment, parse_experiment, read_toml
@@ -330,10 +330,10 @@ def cmd_drive(args: argparse.Namespace) -> int:
         f" {experiment.duration:g} s, {len(experiment.controllers)} controller(s)"
     )
     armature = args.armature if args.armature is not None else hardware.get("armature", 0.0)
-    delay = args.command_delay if args.command_delay is not None else hardware.get("command_delay")
-    if delay is not None and (isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_COMMAND_DELAY):
-        where_delay = "--command-delay" if args.command_delay is not None else f"{where} key 'command_delay'"
-        raise BadParameter(f"{where_delay} must be a whole number of ticks from 0 to {MAX_COMMAND_DELAY}, got {delay!r}")
+    if args.command_delay is not None:
+        delay = checked_command_delay(args.command_delay, "--command-delay")
+    else:
+        delay = checked_command_delay(hardware.get("command_delay"), f"{where} key 'command_delay'")
     driver = connect_driver(driver_name, host, realtime, load)
     if delay is not None:
         driver.command_delay = delay  # this robot's, told to the gain rule

@@ -14,9 +14,19 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from nsmc.errors import BadParameter
+
 #: the most ticks of command delay a driver may be told ([hardware] command_delay): the gain rule's
 #: delayed bounds are found by bisection on (z − 1)² z^d + a(z − 1) + b, and 10 ticks is a 10 ms loop
 MAX_COMMAND_DELAY = 10
+
+
+def checked_command_delay(value: Any, where: str) -> int | None:
+    """A robot's command delay as given (``--command-delay`` or ``[hardware] command_delay``, named
+    by ``where``), None when not given; BadParameter unless a whole number of ticks in [0, MAX]."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_COMMAND_DELAY):
+        raise BadParameter(f"{where} must be a whole number of ticks from 0 to {MAX_COMMAND_DELAY}, got {value!r}")
+    return value
 
 
 class Driver(abc.ABC):
