@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from franka_server import ARMATURE, FrankaServer, served_urdf, server_venv
 
+from nsmc.cli import MOTION_CLOCK_TOLERANCE
 from nsmc.control.controller import Controller, RefSample
 from nsmc.drivers.drive import drive, ramped
 from nsmc.drivers.franka import FrankaDriver
@@ -152,12 +153,6 @@ def test_dry_run_reads_and_plans_without_moving(server, urdf, tmp_path):
 # --- the laws on the simulated FR3 ----------------------------------------------------------
 
 
-#: franka-sim keeps one clock (motion/clock ratio 1.004-1.008 measured on a quiet machine) only
-#: while its state stream keeps 1 kHz; on a loaded machine each 1 ms of state.time carries 1.25-1.6
-#: ms of physics, jittering, and no gain made for 1 ms tracks (docs/hardware.md)
-CLOCK_TOLERANCE = 0.05
-
-
 def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     """The NSMC with gains from the model, told the driver's ticks of command delay, meets
     the issue's floors on the served FR3, status ok; when the server's clock is off its physics'
@@ -170,8 +165,11 @@ def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     folder = tmp_path / "out"
     driver = meta(folder, "NSMC")["driver"]
     assert driver["command_delay"] == FrankaDriver.command_delay
+    # franka-sim keeps one clock (motion/clock 1.004-1.008 on a quiet machine) only while its state
+    # stream keeps 1 kHz; loaded, each 1 ms of state.time carries 1.25-1.6 ms of physics, jittering,
+    # and no gain made for 1 ms tracks (docs/hardware.md): the tolerance nsmc drive warns past
     ratio = driver["motion_clock_ratio"]
-    if abs(ratio - 1) > CLOCK_TOLERANCE:
+    if abs(ratio - 1) > MOTION_CLOCK_TOLERANCE:
         pytest.xfail(f"franka-sim's clock is off its physics' here (motion/clock {ratio:.3f}): the machine is too loaded")
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr
     m = metrics(folder, "NSMC")
