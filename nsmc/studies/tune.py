@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.control.auto_gains import resolve
+from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
 from nsmc.experiment.experiment import (
     ControllerSpec,
@@ -254,7 +255,10 @@ def parse_tune(
         chain = experiment.scenario.sensing.measurement_chain(known, experiment.dt)
 
         rules = {}
-        for effort_scaling in (True, False):  # the matched gains as nsmc run has them, and the box's centre
+        # the matched gains as nsmc run has them, and the box's centre: the same where no effort limit
+        # can scale the law's poles (a law whose start torque does not feed back the start error)
+        scalings = (True, False) if controller_class(spec.name).feeds_back_start_error else (True,)
+        for effort_scaling in scalings:
             try:  # a law without a gain rule cannot be tuned by multipliers on it
                 resolved = resolve(
                     spec.name, known, reference.q, reference.v, reference.a, q0, v0, experiment.dt, given=spec.params,
@@ -263,7 +267,7 @@ def parse_tune(
             except NsmcError as exc:
                 raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
             rules[effort_scaling] = {k: v for k, v in resolved.items() if k not in spec.params}
-        matched, centre = rules[True], rules[False]
+        matched, centre = rules[True], rules.get(False, rules[True])
         also = _also(table.get("also", {}), spec, centre, path)
         laws.append(Law(spec, {**centre, **also}, {**matched, **also}))
     unknown = set(table.get("also", {})) - {law.spec.label for law in laws}
@@ -294,8 +298,6 @@ def parse_tune(
 def _also(table: Mapping[str, Any], spec: ControllerSpec, matched: Mapping[str, Any], path: Path) -> dict[str, float]:
     """The parameters ``[tune] also`` adds to this law's tuned names, at the entry's value (or
     the law's default): positive numbers the gain rule does not set (Slotine–Li's γ, say)."""
-    from nsmc.control.registry import controller_class
-
     names = table.get(spec.label, [])
     where = f"{path}: key '{spec.label}' in [tune.also]"
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
