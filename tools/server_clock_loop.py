@@ -77,7 +77,9 @@ def main() -> None:
         robot.model.armature[:] = ARMATURE
     reference = ramped(experiment.reference(), experiment.robot)
     driver = ServerClockDriver(plant, reference.q[0], ratio, jitter)
-    known, params, _ = law_setup(experiment, experiment.controllers[0], reference, reference.q[0], np.zeros(plant.n), 1)
+    known, params, _ = law_setup(
+        experiment, experiment.controllers[0], reference, reference.q[0], np.zeros(plant.n), driver.command_delay
+    )
     layer = SafetyLayer(experiment.robot, driver)
     try:
         result, status = drive(driver, layer, known, controller_class(law)(**params), reference), None
