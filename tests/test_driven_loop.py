@@ -2,21 +2,30 @@
 
 Driven by a plant that integrates the robot's exact dynamics the way the simulator does, the
 loop must give the simulator's own run; with a clock that skips ticks, the law's integrators
-must use the skipped time and the reference must be sampled at the plant's time.
+must use the skipped time and the reference must be sampled at the plant's time. The law's
+ticks go to its compiled twin (nsmc.sim.compiled_step) when it has one: every such law, every
+NSMC option and a robot with continuous joints must give the Python law's run.
 """
 
 from __future__ import annotations
 
+import gc
 from types import SimpleNamespace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from nsmc.control.auto_gains import resolve
 from nsmc.control.gain_rule import joint_inertia
-from nsmc.control.registry import make_controller
-from nsmc.drivers.drive import motion_clock_ratio
+from nsmc.control.registry import controller_class, make_controller
+from nsmc.drivers.drive import drive, motion_clock_ratio, ramped
+from nsmc.drivers.driver import Driver
+from nsmc.drivers.safety import SafetyLayer, SafetySettings
 from nsmc.errors import BadParameter, DriveStopped
 from nsmc.experiment.drive_experiment import prepare_model
+from nsmc.experiment.experiment import load_experiment
+from nsmc.sim import native_build
 from nsmc.robots.robot import load_robot
 from nsmc.sim.plant import SimOptions, make_plant
 from nsmc.sim.reference import PAPER_CIRCLE, circle
@@ -135,3 +144,177 @@ def test_the_drivers_model_gets_the_armature_it_is_told():
     for bad in ([0.1, 0.2, 0.3], -0.1, float("nan")):
         with pytest.raises(BadParameter, match="key 'armature' must be one value or 2 values >= 0"):
             prepare_model(experiment, driver, bad)
+
+
+# --- the compiled law step ------------------------------------------------------------------------
+#: (label, registry name, parameters beyond the law's defaults on planar2 / matched poles on Panda)
+STEP_LAWS = [
+    ("neuro_sliding_mode", "neuro_sliding_mode", {}),
+    ("computed_torque", "computed_torque", {}),
+    ("computed_torque_integral", "computed_torque_integral", {}),
+    ("pd_gravity", "pd_gravity", {}),
+    ("sliding_mode", "sliding_mode", {}),
+    ("sliding_mode_sign", "sliding_mode", {"phi": 0.0}),
+    ("slotine_li", "slotine_li", {}),
+]
+#: where every sign decision came out the same, the two runs agree to the last bits of numpy's
+#: exp, tanh and dot (as the compiled loop does, tests/test_compiled_loop.py); a sign law flips
+#: a decision an ulp either side of zero now and then, and is held to 1e-8 rad
+STEP_Q_TOL, FLIPPED_STEP_Q_TOL = 1e-12, 1e-8
+
+
+def _step_case(robot_name: str):
+    if robot_name == "planar2":
+        robot = load_robot("planar2")
+        ref = circle(robot, duration=1.0, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)
+        return robot, ref, ref.q[0] + 0.05
+    experiment = load_experiment("panda_circle")
+    full = experiment.reference()
+    k = 1001  # its first second
+    ref = type(full)(full.t[:k], full.q[:k], full.v[:k], full.a[:k], full.p[:k], full.kind)
+    return experiment.robot, ref, full.q[0] + 0.02
+
+
+def _both_ticks(robot, make_law, ref, q0, skip=(400, 401, 700)):
+    """The driven run with the Python law's ticks and with the compiled step's, on the same plant."""
+    runs = {}
+    for engine in ("python", "auto"):
+        plant = IntegratingPlant(robot, q0, ref.dt, skip=skip)
+        runs[engine] = simulate(robot, make_law(), ref, q0, loop_plant=plant, options=SimOptions(engine=engine))
+    return runs["python"], runs["auto"]
+
+
+def _agree(a, b, tol=STEP_Q_TOL):
+    assert a.meta["simulation"]["law_step"] == "python" and b.meta["simulation"]["law_step"] == "compiled"
+    np.testing.assert_array_equal(a.t, b.t)
+    dq = float(np.max(np.abs(a.q - b.q)))
+    assert dq <= tol, f"max |Δq| = {dq:.3g} rad > {tol:g}"
+    return dq
+
+
+@pytest.mark.parametrize("robot_name", ["planar2", "panda"])
+@pytest.mark.parametrize("label, name, extra", STEP_LAWS, ids=[law[0] for law in STEP_LAWS])
+def test_the_compiled_step_gives_the_python_laws_ticks(label, name, extra, robot_name):
+    assert native_build.prepare() is not None, "the native build failed here"
+    robot, ref, q0 = _step_case(robot_name)
+
+    def make_law():
+        if robot_name == "planar2":  # the laws' defaults were tuned there
+            return controller_class(name)(**extra)
+        params = resolve(name, robot, ref.q, ref.v, ref.a, q0, np.zeros(robot.n), ref.dt, given=extra)
+        return controller_class(name)(**params)
+
+    a, b = _both_ticks(robot, make_law, ref, q0)
+    assert np.abs(a.e_q).max() > 1e-3  # the law has an error to act on
+    dq = _agree(a, b, FLIPPED_STEP_Q_TOL if name == "sliding_mode" and extra else STEP_Q_TOL)
+    print(f"{label} on {robot_name}: max |Δq| {dq:.2g} rad over {a.t.size} ticks (three late)")
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"inputs": "eq24", "bias": False},
+        {"friction_inputs": True, "friction_gamma": [40.0, 0.0]},
+        {"tbg_time": 0.6, "tbg_delta": 1e-3, "alpha_floor": 2.0},
+        {"inertia_scaling": True, "leakage": 0.5},
+        {"anti_windup": True, "tau_max": [5.0, 1.0], "inputs": "reference"},
+        {"velocity_filter": [30.0, 0.0]},
+    ],
+    ids=["eq24", "friction_gamma", "tbg", "inertia_scaling_leakage", "anti_windup", "velocity_filter"],
+)
+def test_the_compiled_nsmc_step_follows_every_option(setup, params):
+    robot, ref, q0 = setup
+    a, b = _both_ticks(robot, lambda: make_controller("neuro_sliding_mode", **params), ref, q0)
+    _agree(a, b)
+
+
+def test_the_compiled_step_on_continuous_joints_and_the_laws_state_it_leaves():
+    robot = load_robot("double_pendulum_continuous")  # nq = 4 > nv = 2: ⊖ is more than −
+    ref = circle(load_robot("planar2"), duration=1.0, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)
+    q_d = np.array([pin.integrate(robot.model, robot.neutral(), x) for x in ref.q])
+    ref = type(ref)(ref.t, q_d, ref.v, ref.a, ref.p, ref.kind)
+    q0 = pin.integrate(robot.model, q_d[0], np.array([0.05, -0.05]))
+    laws = []
+
+    def make_law():
+        laws.append(make_controller("neuro_sliding_mode", kd=[0.3, 0.1], gamma=1.0, inputs="eq24"))
+        return laws[-1]
+
+    a, b = _both_ticks(robot, make_law, ref, q0)
+    assert a.q.shape[1] == 4
+    _agree(a, b)
+    python, compiled = laws
+    np.testing.assert_allclose(compiled.sigma, python.sigma, atol=1e-12)  # σ and Ŵ advanced in place
+    np.testing.assert_allclose(compiled.adaline.weights, python.adaline.weights, atol=1e-9)
+
+
+def test_engine_compiled_refuses_a_driven_law_it_cannot_step(setup):
+    robot, ref, q0 = setup
+    law = make_controller("pd_gravity")
+    law.compute = law.compute  # replaced on the instance: only Python can run it
+    with pytest.raises(BadParameter, match="engine 'compiled' cannot run this law's ticks: 'pd_gravity' has its compute replaced"):
+        simulate(robot, law, ref, q0, loop_plant=IntegratingPlant(robot, q0, ref.dt), options=SimOptions(engine="compiled"))
+    result = simulate(robot, law, ref, q0, loop_plant=IntegratingPlant(robot, q0, ref.dt))
+    assert result.meta["simulation"]["law_step"] == "python"
+
+
+class PacelessDriver(Driver):
+    """A Driver on IntegratingPlant's dynamics (gravity off: a robot that compensates it), which
+    records at each tick whether Python's garbage collector could run."""
+
+    name = "paceless"
+    gravity_compensated = True
+
+    def __init__(self, robot, q0, dt, stop_at=None):
+        self.loop = IntegratingPlant(robot, q0, dt, stop_at=stop_at)
+        self.period = dt
+        self.torque_rate_limit = np.full(robot.n, 1e4)
+        self.hold_stiffness, self.hold_damping = np.full(robot.n, 200.0), np.full(robot.n, 30.0)
+        self.collector_on: list[bool] = []
+
+    def prepare(self):
+        pass
+
+    def state(self):
+        return self.loop.q, self.loop.v
+
+    def start(self):
+        pass
+
+    def read(self):
+        self.collector_on.append(gc.isenabled())
+        return self.loop.read()
+
+    def write(self, tau):
+        self.loop.write(tau)
+
+    def stop(self):
+        self.loop.stop()
+
+
+def _weightless_planar2():
+    robot = load_robot("planar2")
+    robot.model.gravity.setZero()
+    ref = circle(robot, duration=2.0, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)
+    return robot, ramped(ref, robot)
+
+
+def test_a_drive_runs_the_compiled_step_with_the_collector_paused():
+    robot, ref = _weightless_planar2()
+    driver = PacelessDriver(robot, ref.q[0] + 0.1, ref.dt)
+    layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
+    assert gc.isenabled()
+    result = drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref)
+    assert result.meta["simulation"]["law_step"] == "compiled" and not result.partial
+    assert np.abs(result.e_q[-500:]).max() < 5e-3  # it tracked (the paper's gains, weightless: 1.8 mrad)
+    assert len(driver.collector_on) > ref.t.size and not any(driver.collector_on)  # move, run and hold
+    assert gc.isenabled() and not gc.get_freeze_count()  # as it was before
+
+
+def test_a_stopped_drive_turns_the_collector_back_on():
+    robot, ref = _weightless_planar2()
+    driver = PacelessDriver(robot, ref.q[0], ref.dt, stop_at=2500)  # in the law's run
+    layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
+    with pytest.raises(DriveStopped, match="test trip"):
+        drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref)
+    assert driver.loop.stopped and gc.isenabled() and not gc.get_freeze_count()

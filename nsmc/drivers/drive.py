@@ -10,8 +10,10 @@ per-tick compute in its meta.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pinocchio as pin
@@ -107,6 +109,23 @@ def _holder(driver: Driver) -> Controller:
     return controller_class("pd_gravity")(kp=tuple(driver.hold_stiffness), kv=tuple(driver.hold_damping))
 
 
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off while the robot waits on each tick's torque (a
+    collection of the oldest generation walks every object of the process: milliseconds), the
+    objects alive before the drive frozen out of its generations; on again afterwards."""
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+
 def drive(
     driver: Driver,
     layer: SafetyLayer,
@@ -127,6 +146,11 @@ def drive(
             holds the law's samples so far (or the move's, if it stopped before the run).
     """
     say = started or (lambda phase: None)
+    with _collector_paused():
+        return _drive(driver, layer, robot, controller, reference, say)
+
+
+def _drive(driver: Driver, layer: SafetyLayer, robot: Robot, controller: Controller, reference: Reference, say) -> Result:
     try:
         wall = time.perf_counter()
         driver.prepare()

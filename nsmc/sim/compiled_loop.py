@@ -43,7 +43,7 @@ from nsmc.sim.plant import ENGINES, ROS2_GAMMA, SimOptions
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import CurrentLoop, Scenario, Sensor, TorqueNoise
 
-__all__ = ["ENGINES", "LAWS", "choose", "recording_switches", "run", "why_not"]
+__all__ = ["ENGINES", "LAWS", "choose", "law_params", "recording_switches", "run", "why_not"]
 
 #: Per thread: where the compiled runs put each step's switching decisions (recording_switches)
 _recorder = threading.local()
@@ -291,7 +291,7 @@ def run(
         "previous_q": sensor.previous_q if sensor.previous_q is not None else c(q_meas, dtype=float),
         "law": controller.name,
         "law_model": _model_text(controller_robot.model) if controller.name != "neuro_sliding_mode" else None,
-        "law_params": _params(controller),
+        "law_params": law_params(controller),
         "log_q": log.q,
         "log_v": log.v,
         "log_tau_cmd": log.tau_cmd,
@@ -351,7 +351,7 @@ def _chain(sensor: Sensor, scenario: Scenario, robot: Robot, dt: float, substeps
     return out
 
 
-def _params(controller: Controller) -> dict[str, Any]:
+def law_params(controller: Controller) -> dict[str, Any]:
     """The law's parameters for the C++ loop, every array C-contiguous float64 (the law's own
     state arrays are passed as they are: the loop advances them in place)."""
     out = {}

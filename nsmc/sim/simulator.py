@@ -31,7 +31,7 @@ from nsmc.errors import BadParameter, DriveStopped, RobotLost, SimulationDiverge
 from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
-from nsmc.sim import compiled_loop
+from nsmc.sim import compiled_loop, compiled_step
 from nsmc.sim.loop_plant import LoopPlant, SimulatedPlant
 from nsmc.sim.manifold import is_vector_space
 from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
@@ -212,6 +212,12 @@ def simulate(
         )  # fmt: skip
     clip_low, clip_high = -limit, limit
     read, write = loop_plant.read, loop_plant.write
+    # a plant with its own clock waits on the torque: the law's ticks go to C++ when they can,
+    # bound after the reset on the first state (the model is parsed here, before the first read)
+    step = compiled_step.for_loop(options, controller, controller_robot) if own_clock else None
+    compute: compiled_step.Compute = controller.compute
+    if own_clock:
+        integration["law_step"] = "compiled" if step is not None else "python"
     log_q, log_v, log_tau_cmd, ctrl_time = log.q, log.v, log.tau_cmd, log.ctrl_time  # locals: no attribute look-ups
 
     clock = time.perf_counter
@@ -241,12 +247,14 @@ def simulate(
                 if k == 0:  # the robot's own first state, not the q0 given
                     q_meas, v_meas = q, v
                     controller.reset(controller_robot, t, q, v, samples[0])
+                    if step is not None:
+                        compute = step.bind(controller)
             if k > 0 and not ideal:
                 q_meas, v_meas = sensor.measure(q, v)
             elif k > 0:
                 q_meas, v_meas = q, v
             tic = clock()
-            tau_cmd = controller.compute(t, q_meas, v_meas, samples[j])
+            tau_cmd = compute(t, q_meas, v_meas, samples[j])
             tic_plant = clock()
             ctrl_time[k] = tic_plant - tic
             log_q[k] = q

@@ -792,3 +792,70 @@ PyObject* run_loop(PyObject*, PyObject* arg) {
 }
 
 }  // namespace nsmc_native
+
+namespace nsmc_native {
+
+// One tick of a law at a time, for a loop whose plant is not simulated here (a robot behind a
+// driver: nsmc/sim/compiled_step.py): the closed loop's own Law, bound to a reset Python law's
+// gains and state (its σ and Ŵ, z or π̂, advanced in place as the closed loop advances them).
+// The Python type around it is plant_step.cpp's LawStep.
+struct LawStepper {
+  pinocchio::Model model;  // the law's robot (the NSMC's ⊖ reads only its joints)
+  std::string model_text;  // for the model-based laws, which parse it again (model_of keeps it)
+  bool vector_space = false;
+  std::unique_ptr<Law> law;
+  PyObject* spec = nullptr;  // the bound spec: it holds the arrays the law advances in place
+  Vector q, v, qd, tau;
+};
+
+LawStepper* law_stepper_new(const std::string& model_text, bool vector_space) {
+  auto stepper = std::make_unique<LawStepper>();
+  stepper->model = model_of(model_text);
+  stepper->model_text = model_text;
+  stepper->vector_space = vector_space;
+  stepper->q.resize(stepper->model.nq);
+  stepper->qd.resize(stepper->model.nq);
+  stepper->v.resize(stepper->model.nv);
+  stepper->tau.resize(stepper->model.nv);
+  return stepper.release();
+}
+
+void law_stepper_delete(LawStepper* stepper) {
+  if (stepper == nullptr) return;
+  Py_XDECREF(stepper->spec);
+  delete stepper;
+}
+
+Eigen::Index law_stepper_nq(const LawStepper& stepper) { return stepper.model.nq; }
+Eigen::Index law_stepper_nv(const LawStepper& stepper) { return stepper.model.nv; }
+
+// bind(name, law_params): the law of that registry name, with compiled_loop._params' values
+void law_stepper_bind(LawStepper& stepper, const std::string& name, PyObject* params) {
+  PyObject* spec = Py_BuildValue("{sOss}", "law_params", params, "law_model", stepper.model_text.c_str());
+  if (spec == nullptr) throw std::runtime_error("law step: cannot build its spec");
+  try {
+    Spec view(spec);
+    stepper.law = make_law(name, stepper.model, view);
+  } catch (...) {
+    Py_DECREF(spec);
+    throw;
+  }
+  Py_XDECREF(stepper.spec);
+  stepper.spec = spec;
+}
+
+// τ of one tick (q: nq values, v, q̇_d, q̈_d: nv, q_d: nq); the law's state then advances as
+// the Python law's would at its next compute
+void law_stepper_compute(LawStepper& stepper, double t, const double* q, const double* v, const double* qd, const double* vd,
+                         const double* ad, double* tau) {
+  if (!stepper.law) throw std::runtime_error("law step: no law bound");
+  vector_space = stepper.vector_space;
+  const Eigen::Index nq = stepper.model.nq, n = stepper.model.nv;
+  stepper.q = RowMap(q, nq);
+  stepper.v = RowMap(v, n);
+  stepper.qd = RowMap(qd, nq);
+  stepper.law->compute(t, stepper.q, stepper.v, stepper.qd, vd, ad, stepper.tau, nullptr);
+  Eigen::Map<Vector>(tau, n) = stepper.tau;
+}
+
+}  // namespace nsmc_native

@@ -53,6 +53,15 @@ pinocchio::Model model_of(const std::string& text) {
 
 // closed_loop.cpp: the whole closed loop, compiled beside this file
 PyObject* run_loop(PyObject*, PyObject* arg);
+// and one law's tick at a time (the LawStep type below wraps it)
+struct LawStepper;
+LawStepper* law_stepper_new(const std::string& model_text, bool vector_space);
+void law_stepper_delete(LawStepper* stepper);
+Eigen::Index law_stepper_nq(const LawStepper& stepper);
+Eigen::Index law_stepper_nv(const LawStepper& stepper);
+void law_stepper_bind(LawStepper& stepper, const std::string& name, PyObject* params);
+void law_stepper_compute(LawStepper& stepper, double t, const double* q, const double* v, const double* qd, const double* vd,
+                         const double* ad, double* tau);
 
 }  // namespace nsmc_native
 
@@ -215,6 +224,91 @@ PyObject* stepper_aba_loop(StepperObject* self, PyObject* args) {
 }
 
 
+struct LawStepObject {
+  PyObject_HEAD LawStepper* stepper;
+};
+
+LawStepper* law_stepper_of(LawStepObject* self) {
+  if (self->stepper == nullptr) PyErr_SetString(PyExc_RuntimeError, "law step: LawStep was not initialised");
+  return self->stepper;
+}
+
+int law_step_init(LawStepObject* self, PyObject* args, PyObject*) {
+  const char* text = nullptr;
+  Py_ssize_t length = 0;
+  int vector_space = 0;
+  if (!PyArg_ParseTuple(args, "s#p", &text, &length, &vector_space)) return -1;
+  try {
+    LawStepper* stepper = law_stepper_new(std::string(text, length), vector_space != 0);
+    law_stepper_delete(self->stepper);
+    self->stepper = stepper;
+  } catch (const std::exception& e) {
+    PyErr_Format(PyExc_RuntimeError, "law step: %s", e.what());
+    return -1;
+  }
+  return 0;
+}
+
+void law_step_dealloc(LawStepObject* self) {
+  law_stepper_delete(self->stepper);
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+// bind(name, params): the compiled law of that name, on a reset Python law's parameters
+PyObject* law_step_bind(LawStepObject* self, PyObject* args) {
+  const char* name = nullptr;
+  PyObject* params = nullptr;
+  if (law_stepper_of(self) == nullptr || !PyArg_ParseTuple(args, "sO!", &name, &PyDict_Type, &params)) return nullptr;
+  try {
+    law_stepper_bind(*self->stepper, name, params);
+  } catch (const std::exception& e) {
+    if (!PyErr_Occurred()) PyErr_Format(PyExc_RuntimeError, "law step: %s", e.what());
+    return nullptr;
+  }
+  Py_RETURN_NONE;
+}
+
+// compute(t, q, v, q_d, v_d, a_d) -> τ (a new array): one tick of the bound law
+PyObject* law_step_compute(LawStepObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 6) {
+    PyErr_SetString(PyExc_TypeError, "compute(t, q, v, q_d, v_d, a_d) takes 6 arguments");
+    return nullptr;
+  }
+  if (law_stepper_of(self) == nullptr) return nullptr;
+  LawStepper& s = *self->stepper;
+  const double t = PyFloat_AsDouble(args[0]);
+  if (PyErr_Occurred()) return nullptr;
+  const Eigen::Index nq = law_stepper_nq(s), n = law_stepper_nv(s);
+  PyArrayObject* arrays[5] = {vector_arg(args[1], nq, "q"), vector_arg(args[2], n, "v"), vector_arg(args[3], nq, "q_d"),
+                              vector_arg(args[4], n, "v_d"), vector_arg(args[5], n, "a_d")};
+  PyObject* result = nullptr;
+  if (arrays[0] && arrays[1] && arrays[2] && arrays[3] && arrays[4]) {
+    npy_intp size = n;
+    result = PyArray_SimpleNew(1, &size, NPY_DOUBLE);
+    auto data = [&](int i) { return static_cast<const double*>(PyArray_DATA(arrays[i])); };
+    if (result != nullptr) {
+      try {
+        law_stepper_compute(s, t, data(0), data(1), data(2), data(3), data(4),
+                            static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(result))));
+      } catch (const std::exception& e) {
+        Py_CLEAR(result);
+        PyErr_Format(PyExc_RuntimeError, "law step: %s", e.what());
+      }
+    }
+  }
+  for (PyArrayObject* a : arrays) Py_XDECREF(a);
+  return result;
+}
+
+PyMethodDef law_step_methods[] = {
+    {"bind", reinterpret_cast<PyCFunction>(law_step_bind), METH_VARARGS,
+     "bind(name, params): the compiled law of that name on a reset law's parameters (nsmc/sim/compiled_step.py)"},
+    {"compute", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(law_step_compute)), METH_FASTCALL,
+     "compute(t, q, v, q_d, v_d, a_d) -> tau: one tick of the bound law"},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyTypeObject LawStepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
 PyMethodDef module_methods[] = {
     {"run_loop", reinterpret_cast<PyCFunction>(run_loop), METH_O,
      "run_loop(spec) -> (rows, diverged, controller s, plant s): a whole closed-loop run (nsmc/sim/compiled_loop.py)"},
@@ -246,13 +340,24 @@ PyMODINIT_FUNC PyInit__nsmc_plant() {
   StepperType.tp_dealloc = reinterpret_cast<destructor>(stepper_dealloc);
   StepperType.tp_methods = stepper_methods;
   if (PyType_Ready(&StepperType) < 0) return nullptr;
+  LawStepType.tp_name = "_nsmc_plant.LawStep";
+  LawStepType.tp_doc = "LawStep(model_text, vector_space): one tick of a compiled law at a time (bind, then compute)";
+  LawStepType.tp_basicsize = sizeof(LawStepObject);
+  LawStepType.tp_flags = Py_TPFLAGS_DEFAULT;
+  LawStepType.tp_new = PyType_GenericNew;
+  LawStepType.tp_init = reinterpret_cast<initproc>(law_step_init);
+  LawStepType.tp_dealloc = reinterpret_cast<destructor>(law_step_dealloc);
+  LawStepType.tp_methods = law_step_methods;
+  if (PyType_Ready(&LawStepType) < 0) return nullptr;
   PyObject* module = PyModule_Create(&module_def);
   if (module == nullptr) return nullptr;
-  Py_INCREF(&StepperType);
-  if (PyModule_AddObject(module, "Stepper", reinterpret_cast<PyObject*>(&StepperType)) < 0) {
-    Py_DECREF(&StepperType);
-    Py_DECREF(module);
-    return nullptr;
+  for (auto [name, type] : {std::pair<const char*, PyTypeObject*>{"Stepper", &StepperType}, {"LawStep", &LawStepType}}) {
+    Py_INCREF(type);
+    if (PyModule_AddObject(module, name, reinterpret_cast<PyObject*>(type)) < 0) {
+      Py_DECREF(type);
+      Py_DECREF(module);
+      return nullptr;
+    }
   }
   return module;
 }
