@@ -144,6 +144,49 @@ def test_a_scene_including_its_robot_loads_with_mesh_inertias_as_mujoco_computes
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)  # the same float32 vertices, the same integrals
 
 
+def test_an_included_file_may_have_any_root_and_a_fragment_alone_is_refused_by_what_it_is(scene):
+    """MuJoCo drops an included file's root element whatever its name (``<mujocoinclude>`` by
+    convention: gym-aloha's and gymnasium-robotics' robots are written so); the fragment on its
+    own is no model."""
+    fragment = scene.parent / "robot" / "robot.xml"
+    fragment.write_text(ROBOT.replace("<mujoco>", "<mujocoinclude>").replace("</mujoco>", "</mujocoinclude>"))
+    robot = load_robot(scene)
+    assert robot.n == 3
+    mj = mujoco.MjModel.from_xml_path(str(scene))  # MuJoCo reads the same scene
+    assert mj.nv == 3
+    worst_m, worst_b = dynamics_gap(robot, scene)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    with pytest.raises(BadRobotFile, match=r"robot\.xml: an MJCF fragment \(root <mujocoinclude>\) that a model pulls in with <include>; load the model file that includes it"):
+        load_robot(fragment)
+
+
+def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_refused(tmp_path):
+    """A task scene: the arm, a cube and a peg each on a free joint (gym-xarm's push.xml,
+    gym-aloha's insertion); without the arm, the same free joint is a floating base."""
+    objects = """
+    <body name="cube" pos="0.5 0 0.05"><freejoint/><geom type="box" size="0.02 0.02 0.02" mass="0.1"/></body>
+    <body name="peg" pos="0.6 0 0.05"><joint name="peg_joint" type="free"/><geom type="capsule" size="0.01 0.05" mass="0.05"/></body>
+  </worldbody>
+  <keyframe><key qpos="0 0 0 0 0 0 0.5 0 0.05 1 0 0 0 0.6 0 0.05 1 0 0 0"/></keyframe>"""
+    scene = tmp_path / "task.xml"
+    scene.write_text(ARM.replace("  </worldbody>", objects, 1))
+    robot = load_robot(scene)
+    assert robot.n == 6 and "cube" not in robot.dof_names and "peg_joint" not in robot.dof_names
+    (line,) = [w for w in robot.warnings if "loose object" in w]
+    assert "2 loose objects held by a free joint left out of the arm's model" in line and "cube, peg" in line and "<keyframe>" in line
+    alone = tmp_path / "alone.xml"
+    alone.write_text(f"<mujoco><worldbody>{objects.split('</worldbody>')[0]}</worldbody></mujoco>")
+    with pytest.raises(FloatingBase, match="is a floating base"):
+        load_robot(alone)
+
+
+def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
+    fragment = tmp_path / "robot.xml"
+    fragment.write_text(ROBOT.replace("<worldbody>", "").replace("</worldbody>", ""))
+    with pytest.raises(BadRobotFile, match=r"robot\.xml: an MJCF fragment \(bodies directly under <mujoco>, no <worldbody>\)"):
+        load_robot(fragment)
+
+
 def test_pinocchio_alone_drops_an_included_robot(scene):
     with pytest.raises((ValueError, RuntimeError), match="No such node|no body"):
         pin.buildModelFromMJCF(str(scene))  # why nsmc inlines includes itself

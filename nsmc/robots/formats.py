@@ -144,8 +144,8 @@ class PreparedFile:
 
 
 def detect_format(path: Path) -> str:
-    """ "urdf", "xacro", "mjcf" or "sdf", from the root element (``<robot>`` with or without
-    xacro markup, ``<mujoco>``, ``<sdf>``); "urdf" when the root cannot be read (the URDF
+    """ "urdf", "xacro", "mjcf", "mjcf fragment" or "sdf", from the root element (``<robot>`` with
+    or without xacro markup, ``<mujoco>``, ``<mujocoinclude>``, ``<sdf>``); "urdf" when the root cannot be read (the URDF
     checks then say what is wrong with the file)."""
     try:
         with open(path, "rb") as stream:
@@ -155,6 +155,8 @@ def detect_format(path: Path) -> str:
     root = _root_tag(head)
     if root == "mujoco":
         return "mjcf"
+    if root == "mujocoinclude":
+        return "mjcf fragment"
     if root == "sdf":
         return "sdf"
     if root == "robot" and _has_xacro_markup(head, path):
@@ -174,6 +176,11 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     source = Path(path).resolve()
     kind = detect_format(source)
     declared = parse_package_dirs(package_dirs)
+    if kind == "mjcf fragment":
+        raise BadRobotFile(
+            f"{source}: an MJCF fragment (root <mujocoinclude>) that a model pulls in with <include>; load the"
+            " model file that includes it"
+        )
     if kind == "sdf":
         raise BadRobotFile(
             f"{source}: an SDF file; nsmc reads URDF, xacro and MJCF: convert it with `gz sdf -p {source.name} > "
@@ -229,7 +236,8 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
     inlined = mjcf.inline(source, allowed_roots(source, dirs))
     mjcf.name_unnamed_joints(inlined.root)
     try:
-        warnings = mjcf.unrepresented(inlined.root, source)
+        warnings = mjcf.without_loose_objects(inlined.root, source)  # before their masses are computed
+        warnings += mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)
         losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)
         ranges = mjcf.joint_ranges(inlined.root)

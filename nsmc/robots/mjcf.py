@@ -86,6 +86,11 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
     except RecursionError:  # elements nested thousands deep (a body chain no arm has)
         raise BadRobotFile(f"{source}: elements nest too deep to read (bodies inside bodies thousands of levels down)") from None
     _merge_sections(root)
+    if not root.findall("worldbody") and root.findall("body"):  # gym's robot.xml, xarm.xml
+        raise BadRobotFile(
+            f"{source}: an MJCF fragment (bodies directly under <mujoco>, no <worldbody>) that a model pulls in with"
+            " <include> inside its <worldbody>; load the model file that includes it"
+        )
     for worldbody in root.findall("worldbody")[:1]:
         bodies = worldbody.findall("body")
         if bodies:
@@ -124,7 +129,9 @@ def _merge_sections(root: ET.Element) -> None:
             first[child.tag] = child
 
 
-def _parse(path: Path, source: Path) -> ET.Element:
+def _parse(path: Path, source: Path, included: bool = False) -> ET.Element:
+    """The file's root element; the main file's must be ``<mujoco>``, an included file's may
+    be any (MuJoCo drops it and inserts its children: ``<mujocoinclude>`` by convention)."""
     try:
         size = path.stat().st_size
         if size > MAX_BYTES:
@@ -139,7 +146,7 @@ def _parse(path: Path, source: Path) -> ET.Element:
         root = ET.fromstring(raw.rstrip(b"\x00 \t\r\n"))
     except ET.ParseError as exc:
         raise BadRobotFile(f"{source}: {shown(str(path))} is not valid XML ({exc})") from None
-    if root.tag != "mujoco":
+    if root.tag != "mujoco" and not included:
         raise BadRobotFile(f"{source}: {shown(str(path))} has root <{root.tag}>, not <mujoco>")
     return root
 
@@ -162,7 +169,7 @@ def _inline_into(
             )
         if target in chain or depth >= MAX_INCLUDE_DEPTH:
             raise BadRobotFile(f"{source}: <include file={shown(name)!r}> includes itself or nests too deep")
-        included = _parse(target, source)
+        included = _parse(target, source, included=True)
         _inline_into(included, source, base, read_roots, depth + 1, (*chain, target))
         element.remove(child)
         for offset, grandchild in enumerate(list(included)):
@@ -455,6 +462,42 @@ def without_height_fields(root: ET.Element, source: Path) -> list[str]:
         return []
     return [
         f"{source}: {removed} height field{'s' if removed > 1 else ''} (<hfield>, terrain for contacts) left out of the model"
+    ]
+
+
+def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
+    """Remove the top-level bodies a free joint holds (in place) when another top-level tree is
+    moved by joints of its own: a task scene's loose objects (a cube, a peg, a kettle) beside
+    the arm, which nsmc, simulating no contacts, could only watch fall. A free joint at the root
+    of every moving tree is a floating-base robot (an ant, a humanoid), left for the loader to
+    refuse. The ``<keyframe>`` sections go too (their qpos counts the objects' seven numbers).
+    One warning naming the objects, or none."""
+    defaults = Defaults(root)
+
+    def free(body: ET.Element) -> bool:
+        return any(
+            j.tag == "freejoint" or (j.tag == "joint" and defaults.attributes(j, body.get("childclass", "main")).get("type") == "free")
+            for j in body
+        )
+
+    tops = []
+    for worldbody in root.findall("worldbody")[:1]:
+        for holder in (worldbody, *worldbody.findall(f"body[@name='{ROOT_BODY}']")):
+            tops += [(holder, body) for body in holder.findall("body") if body.get("name") != ROOT_BODY]
+    loose = [(holder, body) for holder, body in tops if free(body)]
+    moving = [body for _, body in tops if not free(body) and any(j.tag == "joint" for j in body.iter())]
+    if not loose or not moving:
+        return []
+    for holder, body in loose:
+        holder.remove(body)
+    keyframes = root.findall("keyframe")
+    for keyframe in keyframes:
+        root.remove(keyframe)
+    names = [body.get("name") or "unnamed" for _, body in loose]
+    return [
+        f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} held by a free joint left out of the arm's"
+        f" model (nsmc simulates no contacts): {', '.join(names[:6])}{' ...' if len(names) > 6 else ''}"
+        + (" (and the <keyframe> poses, which count their joints)" if keyframes else "")
     ]
 
 
