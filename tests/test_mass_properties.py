@@ -210,6 +210,25 @@ def test_a_link_with_its_own_inertial_keeps_it(kinematic):
     assert "l1" not in robot.computed_masses and robot.masses["j1"] == pytest.approx(0.5)
 
 
+def test_an_inertial_with_a_mass_and_no_inertia_gets_its_geometrys_at_that_mass(kinematic):
+    """airo-models' grippers write <inertial><mass/></inertial>: refused as shipped (urdfdom
+    refuses it too), naming the flag; with it, the file's mass and centre stay and the rotational
+    inertia is the geometry's at that mass, in the inertial's own axes."""
+    text = KINEMATIC.replace(
+        '<link name="l1">', '<link name="l1"><inertial><origin xyz="0 0 0.25" rpy="0.4 0 0"/><mass value="0.5"/></inertial>'
+    )
+    kinematic.write_text(text)
+    with pytest.raises(BadRobotFile, match=r"link 'l1': <inertial> has no <inertia>; --inertia-from-geometry gives it"):
+        load_robot(kinematic)
+    robot = load_robot(kinematic, inertia_from_geometry=True)
+    assert robot.masses["j1"] == pytest.approx(0.5) and robot.computed_masses["l1"] == pytest.approx(0.5)
+    assert "the mass and centre as the file gives them" in robot.computed_from["l1"]
+    body = robot.model.inertias[1]
+    assert body.mass == pytest.approx(0.5) and body.lever == pytest.approx([0, 0, 0.25])
+    cylinder = mp.cylinder(0.04, 0.4)  # l1's collision in the link's axes, whatever axes the inertial has
+    np.testing.assert_allclose(body.inertia, 0.5 / cylinder.volume * cylinder.inertia, rtol=1e-9, atol=1e-15)
+
+
 def test_a_mesh_outside_the_allowed_folders_gives_no_mass_and_says_so(kinematic, tmp_path):
     outside = write_stl(tmp_path / "elsewhere" / "link.stl", *box_mesh((0.3, 0.1, 0.1)))
     text = KINEMATIC.replace("../meshes/link.stl", str(outside))

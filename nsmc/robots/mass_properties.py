@@ -26,6 +26,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -170,8 +171,9 @@ def add_inertia_from_geometry(
     root: ET.Element, source: Path, package_dirs: Sequence[Path], density: float, total_mass: float | None
 ) -> tuple[dict[str, float], dict[str, str], list[str]]:
     """Give every link of the URDF tree ``root`` that has no ``<inertial>`` one computed from its
-    collision geometry, else its visual geometry (in place). Mesh filenames are read as the
-    mesh rule allows them for ``source``.
+    collision geometry, else its visual geometry (in place); a link whose ``<inertial>`` gives a
+    mass but no ``<inertia>`` keeps its mass and centre of mass and gets the rotational inertia of
+    that geometry at that mass. Mesh filenames are read as the mesh rule allows them for ``source``.
 
     Returns:
         (link -> mass [kg], link -> what it was computed from, warnings: geometry that gave no volume).
@@ -179,23 +181,26 @@ def add_inertia_from_geometry(
     solids: dict[str, Solid] = {}
     sources: dict[str, str] = {}
     warnings: list[str] = []
+    masses = {}
     for link in root.findall("link"):
-        if link.find("inertial") is not None:
+        inertial = link.find("inertial")
+        partial = inertial is not None and inertial.find("mass") is not None and inertial.find("inertia") is None
+        if inertial is not None and not partial:
             continue
         name = link.get("name", "")
-        for kind in ("collision", "visual"):
-            parts = []
-            for element in link.findall(kind):
-                solid = _element_solid(element, source, package_dirs, name, warnings)
-                if solid is not None:
-                    parts.append(solid)
-            if parts:
-                solids[name] = combined(parts)
-                sources[name] = f"{kind}: {solids[name].how}"
-                break
+        solid, how = _link_solid(link, source, package_dirs, name, warnings)
+        if solid is None:
+            continue
+        if partial:
+            assert inertial is not None
+            mass = _given_mass(inertial)
+            if mass is not None:
+                _write_inertia(inertial, mass / solid.volume * solid.inertia)
+                masses[name], sources[name] = mass, f"{how} (the inertia; the mass and centre as the file gives them)"
+            continue
+        solids[name], sources[name] = solid, how
     total_volume = sum(s.volume for s in solids.values())
     rho = total_mass / total_volume if total_mass is not None and total_volume > 0 else density
-    masses = {}
     for name, solid in solids.items():
         link = next(link for link in root.findall("link") if link.get("name") == name)
         masses[name] = rho * solid.volume
@@ -203,6 +208,42 @@ def add_inertia_from_geometry(
     if total_mass is not None and not solids:
         warnings.append(f"{source}: --total-mass {total_mass:g}: no link without <inertial> has geometry to share it")
     return masses, sources, warnings
+
+
+def _link_solid(
+    link: ET.Element, source: Path, package_dirs: Sequence[Path], name: str, warnings: list[str]
+) -> tuple[Solid | None, str]:
+    """The solid of a link's collision geometry, else its visual geometry, and which it was."""
+    for kind in ("collision", "visual"):
+        parts = [s for e in link.findall(kind) if (s := _element_solid(e, source, package_dirs, name, warnings)) is not None]
+        if parts:
+            solid = combined(parts)
+            return solid, f"{kind}: {solid.how}"
+    return None, ""
+
+
+def _given_mass(inertial: ET.Element) -> float | None:
+    """The ``<mass value>`` of an inertial when it is a finite positive number (else the file's
+    check refuses it by name)."""
+    try:
+        mass = float(cast(ET.Element, inertial.find("mass")).get("value", ""))
+    except ValueError:
+        return None
+    return mass if 0 < mass < math.inf else None
+
+
+def _write_inertia(inertial: ET.Element, inertia: np.ndarray) -> None:
+    """An ``<inertia>`` for an inertial that has none: ``inertia`` (about the centre, in the base
+    axes of the link) turned into the inertial's own frame (its origin's rpy)."""
+    origin = inertial.find("origin")
+    try:
+        rpy = _floats(origin.get("rpy", "0 0 0"), 3, "rpy") if origin is not None else np.zeros(3)
+    except ValueError:
+        return  # the file's check refuses the origin by name
+    turn = _rpy_matrix(rpy)
+    local = turn.T @ inertia @ turn
+    keys = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
+    ET.SubElement(inertial, "inertia", {k: repr(float(local[i, j])) for k, (i, j) in keys.items()})
 
 
 def _element_solid(

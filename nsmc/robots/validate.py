@@ -625,8 +625,12 @@ def _check_inertial(path: Path, name: str, link: ET.Element) -> Inertial | None:
     _check_origin(path, where + " <inertial>", inertial)
     mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
     if mass_el is None or inertia_el is None:
-        missing = "<mass>" if mass_el is None else "<inertia>"
-        raise BadRobotFile(f"{path}: {where}: <inertial> has no {missing}")
+        if mass_el is None:
+            raise BadRobotFile(f"{path}: {where}: <inertial> has no <mass>")
+        raise BadRobotFile(
+            f"{path}: {where}: <inertial> has no <inertia>; --inertia-from-geometry gives it the inertia of the link's"
+            " geometry at the mass the file gives"
+        )
     mass = _number(path, where + " <mass>", mass_el, "value")
     values = [_number(path, where + " <inertia>", inertia_el, key) for key in INERTIA_KEYS]
     if mass == 0 and not any(values):
