@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted
+from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted, interrupt_requested, sticky_interrupts
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -954,10 +954,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    with sticky_interrupts():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         # inside the try: building the parser imports modules, and a Ctrl-C may land there
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        code = args.func(args)
+        if interrupt_requested() and code == 0:  # a Ctrl-C a library swallowed, after the last checkpoint
+            print("nsmc: interrupted", file=sys.stderr)
+            return 130
+        return code
     except NsmcError as exc:
         print(f"nsmc: error: {exc}", file=sys.stderr)
         return 2

@@ -146,6 +146,50 @@ def interrupts_deferred(notice: str | None = None) -> Iterator[DeferredInterrupt
         signal.signal(signal.SIGINT, previous)
 
 
+#: a Ctrl-C came since the command started (``sticky_interrupts``), whether or not its
+#: KeyboardInterrupt got through
+_interrupt_requested = False
+
+
+@contextlib.contextmanager
+def sticky_interrupts() -> Iterator[None]:
+    """Within the block, Ctrl-C raises KeyboardInterrupt as Python's own handler does, and is
+    remembered: where a library swallows the exception (importlib's module-lock callback prints
+    "Exception ignored" and goes on; an ``except BaseException`` around an optional import says
+    nothing), the command still stops at its next checkpoint (:func:`raise_if_interrupted`). The
+    command line runs inside it (main thread only); the handler and the memory end with it."""
+    global _interrupt_requested
+
+    def handler(signum, frame) -> None:
+        global _interrupt_requested
+        _interrupt_requested = True
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _interrupt_requested = False
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _interrupt_requested = False
+
+
+def interrupt_requested() -> bool:
+    """Whether a Ctrl-C came since :func:`sticky_interrupts` was installed."""
+    return _interrupt_requested
+
+
+def raise_if_interrupted() -> None:
+    """A checkpoint: KeyboardInterrupt if a Ctrl-C came (a swallowed one included). Every nsmc
+    command that caught one on purpose ends right after, so a checkpoint never re-raises into
+    work that should go on."""
+    if _interrupt_requested:
+        raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
 def uninterrupted_import() -> Iterator[None]:
     """An import during which Ctrl-C is held back and raised after it (never swallowed)."""

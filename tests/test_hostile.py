@@ -39,7 +39,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from nsmc.cli import main
-from nsmc.errors import BadExperimentFile, BadResults, NsmcError
+from nsmc.errors import BadExperimentFile, BadResults, NsmcError, interrupt_requested, raise_if_interrupted, sticky_interrupts
 
 #: No raw numpy warning reaches the user: in this process and in the commands it starts.
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
@@ -768,6 +768,51 @@ def test_ctrl_c_in_the_first_second_of_run_exits_130_and_writes_nothing(delay, t
     code, out, err = sigint_after(started("run", path, "--out", "out", cwd=tmp_path), delay)
     assert code == 130 and "Traceback" not in err, (code, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+#: nsmc run with a parse_experiment that catches everything around its own first steps, as some
+#: libraries do around their imports (importlib's module-lock callback swallows a Ctrl-C too,
+#: printing "Exception ignored": found under load, 2 runs in 150)
+SWALLOWING = """
+import os, signal, sys
+import nsmc.cli
+import nsmc.experiment.experiment as ex
+parse = ex.parse_experiment
+def swallowing(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):
+            pass
+    except BaseException:
+        print("swallowed", file=sys.stderr, flush=True)
+    return parse(*args, **kwargs)
+ex.parse_experiment = swallowing
+sys.exit(nsmc.cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_ctrl_c_a_library_swallows_still_stops_the_run_before_it_simulates(tmp_path):
+    path = write(tmp_path, "long.toml", experiment(duration=30.0))
+    proc = subprocess.run(
+        [sys.executable, "-c", SWALLOWING, "run", str(path), "--out", "out"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert "swallowed" in proc.stderr and proc.returncode == 130 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+def test_sticky_interrupts_remember_a_swallowed_ctrl_c_and_forget_it_after():
+    before = signal.getsignal(signal.SIGINT)
+    with sticky_interrupts():
+        raise_if_interrupted()  # nothing came yet
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            pass  # swallowed
+        assert interrupt_requested()
+        with pytest.raises(KeyboardInterrupt):
+            raise_if_interrupted()
+    assert not interrupt_requested() and signal.getsignal(signal.SIGINT) is before
+    raise_if_interrupted()  # outside the block: forgotten
 
 
 #: what the ``nsmc`` console script does, announcing "ready" once its entry point is imported

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.control.controller import Controller, RefSample
-from nsmc.errors import BadParameter, DriveStopped, RobotLost, SimulationDiverged
+from nsmc.errors import BadParameter, DriveStopped, RobotLost, SimulationDiverged, raise_if_interrupted
 from nsmc.results.provenance import versions
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
@@ -132,6 +132,7 @@ def simulate(
     Raises:
         SimulationDiverged: with the time and joint, carrying the partial Result.
     """
+    raise_if_interrupted()  # a Ctrl-C that a library swallowed while the run was being prepared
     if not isinstance(robot, Robot):
         robot = Robot.from_model(robot)
     if controller_robot is not None and not isinstance(controller_robot, Robot):
