@@ -154,10 +154,11 @@ _interrupt_requested = False
 @contextlib.contextmanager
 def sticky_interrupts() -> Iterator[None]:
     """Within the block, Ctrl-C raises KeyboardInterrupt as Python's own handler does, and is
-    remembered: where a library swallows the exception (importlib's module-lock callback prints
-    "Exception ignored" and goes on; an ``except BaseException`` around an optional import says
-    nothing), the command still stops at its next checkpoint (:func:`raise_if_interrupted`). The
-    command line runs inside it (main thread only); the handler and the memory end with it."""
+    remembered: where a library swallows the exception (importlib's module-lock callback, a
+    weakref callback, goes on after Python's "Exception ignored" traceback, which is then not
+    printed; an ``except BaseException`` around an optional import says nothing), the command
+    still stops at its next checkpoint (:func:`raise_if_interrupted`). The command line runs
+    inside it (main thread only); the handler, the hook and the memory end with it."""
     global _interrupt_requested
 
     def handler(signum, frame) -> None:
@@ -165,15 +166,21 @@ def sticky_interrupts() -> Iterator[None]:
         _interrupt_requested = True
         raise KeyboardInterrupt
 
+    def unraisable(info) -> None:  # "Exception ignored in ...": not a traceback for a Ctrl-C remembered
+        if not (isinstance(info.exc_value, KeyboardInterrupt) and _interrupt_requested):
+            hook(info)
+
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     _interrupt_requested = False
-    previous = signal.signal(signal.SIGINT, handler)
+    previous, hook = signal.signal(signal.SIGINT, handler), sys.unraisablehook
+    sys.unraisablehook = unraisable
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = hook
         _interrupt_requested = False
 
 

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import gc
 import gzip
 import io
 import json
+import operator
 import os
 import re
 import signal
@@ -29,6 +31,7 @@ import subprocess
 import sys
 import threading
 import time
+import weakref
 import zipfile
 from pathlib import Path
 from urllib.parse import quote
@@ -813,6 +816,26 @@ def test_sticky_interrupts_remember_a_swallowed_ctrl_c_and_forget_it_after():
             raise_if_interrupted()
     assert not interrupt_requested() and signal.getsignal(signal.SIGINT) is before
     raise_if_interrupted()  # outside the block: forgotten
+
+
+class Dropped:
+    """An object whose finaliser runs in a weakref callback, where exceptions are 'ignored'."""
+
+
+def test_a_ctrl_c_ignored_in_a_callback_prints_no_traceback_and_other_ignored_errors_still_do():
+    ignored: list = []
+    hook, sys.unraisablehook = sys.unraisablehook, ignored.append  # what the block's hook hands on
+    try:
+        with sticky_interrupts():
+            weakref.finalize(Dropped(), signal.raise_signal, signal.SIGINT)  # importlib's module lock, in small
+            gc.collect()
+            assert interrupt_requested()
+            weakref.finalize(Dropped(), operator.truediv, 1, 0)
+            gc.collect()
+        assert sys.unraisablehook == ignored.append  # the block's own hook is gone
+    finally:
+        sys.unraisablehook = hook
+    assert [type(i.exc_value) for i in ignored] == [ZeroDivisionError]
 
 
 #: what the ``nsmc`` console script does, announcing "ready" once its entry point is imported
