@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import gc
 import gzip
 import io
 import json
+import operator
 import os
 import re
 import signal
@@ -29,6 +31,7 @@ import subprocess
 import sys
 import threading
 import time
+import weakref
 import zipfile
 from pathlib import Path
 from urllib.parse import quote
@@ -39,7 +42,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from nsmc.cli import main
-from nsmc.errors import BadExperimentFile, BadResults, NsmcError
+from nsmc.errors import BadExperimentFile, BadResults, NsmcError, interrupt_requested, raise_if_interrupted, sticky_interrupts
 
 #: No raw numpy warning reaches the user: in this process and in the commands it starts.
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
@@ -768,6 +771,71 @@ def test_ctrl_c_in_the_first_second_of_run_exits_130_and_writes_nothing(delay, t
     code, out, err = sigint_after(started("run", path, "--out", "out", cwd=tmp_path), delay)
     assert code == 130 and "Traceback" not in err, (code, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+#: nsmc run with a parse_experiment that catches everything around its own first steps, as some
+#: libraries do around their imports (importlib's module-lock callback swallows a Ctrl-C too,
+#: printing "Exception ignored": found under load, 2 runs in 150)
+SWALLOWING = """
+import os, signal, sys
+import nsmc.cli
+import nsmc.experiment.experiment as ex
+parse = ex.parse_experiment
+def swallowing(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):
+            pass
+    except BaseException:
+        print("swallowed", file=sys.stderr, flush=True)
+    return parse(*args, **kwargs)
+ex.parse_experiment = swallowing
+sys.exit(nsmc.cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_ctrl_c_a_library_swallows_still_stops_the_run_before_it_simulates(tmp_path):
+    path = write(tmp_path, "long.toml", experiment(duration=30.0))
+    proc = subprocess.run(
+        [sys.executable, "-c", SWALLOWING, "run", str(path), "--out", "out"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert "swallowed" in proc.stderr and proc.returncode == 130 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+def test_sticky_interrupts_remember_a_swallowed_ctrl_c_and_forget_it_after():
+    before = signal.getsignal(signal.SIGINT)
+    with sticky_interrupts():
+        raise_if_interrupted()  # nothing came yet
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            pass  # swallowed
+        assert interrupt_requested()
+        with pytest.raises(KeyboardInterrupt):
+            raise_if_interrupted()
+    assert not interrupt_requested() and signal.getsignal(signal.SIGINT) is before
+    raise_if_interrupted()  # outside the block: forgotten
+
+
+class Dropped:
+    """An object whose finaliser runs in a weakref callback, where exceptions are 'ignored'."""
+
+
+def test_a_ctrl_c_ignored_in_a_callback_prints_no_traceback_and_other_ignored_errors_still_do():
+    ignored: list = []
+    hook, sys.unraisablehook = sys.unraisablehook, ignored.append  # what the block's hook hands on
+    try:
+        with sticky_interrupts():
+            weakref.finalize(Dropped(), signal.raise_signal, signal.SIGINT)  # importlib's module lock, in small
+            gc.collect()
+            assert interrupt_requested()
+            weakref.finalize(Dropped(), operator.truediv, 1, 0)
+            gc.collect()
+        assert sys.unraisablehook == ignored.append  # the block's own hook is gone
+    finally:
+        sys.unraisablehook = hook
+    assert [type(i.exc_value) for i in ignored] == [ZeroDivisionError]
 
 
 #: what the ``nsmc`` console script does, announcing "ready" once its entry point is imported
