@@ -189,6 +189,13 @@ def interrupt_requested() -> bool:
     return _interrupt_requested
 
 
+def interrupt_answered() -> None:
+    """A command for which Ctrl-C is the usual way to end (``nsmc view``'s live replay) says it
+    took this one as that: the command then ends as it would have (exit 0)."""
+    global _interrupt_requested
+    _interrupt_requested = False
+
+
 def raise_if_interrupted() -> None:
     """A checkpoint: KeyboardInterrupt if a Ctrl-C came (a swallowed one included). Every nsmc
     command that caught one on purpose ends right after, so a checkpoint never re-raises into

@@ -767,7 +767,11 @@ def test_ctrl_c_is_honoured_in_the_first_second_of_check(delay, tmp_path):
 
 @pytest.mark.parametrize("delay", [0.1, 0.6])
 def test_ctrl_c_in_the_first_second_of_run_exits_130_and_writes_nothing(delay, tmp_path):
-    path = write(tmp_path, "long.toml", experiment(duration=30.0))
+    # the Python loop over 120 s: seconds of simulation, so that on a quiet machine too the
+    # Ctrl-C lands before the run is done (a compiled 30 s run was writing its folder by 0.6 s)
+    text = experiment(duration=120.0).replace("[simulation]\n", '[simulation]\nengine = "python"\n', 1)
+    assert 'engine = "python"' in text
+    path = write(tmp_path, "long.toml", text)
     code, out, err = sigint_after(started("run", path, "--out", "out", cwd=tmp_path), delay)
     assert code == 130 and "Traceback" not in err, (code, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from nsmc.errors import ViewerError
+from nsmc.errors import ViewerError, interrupt_answered
 from nsmc.results.folder import load_results_folder
 from nsmc.viewer.scene import Scene, Track, robot_of, tracks_for
 from nsmc.viewer.server import MeshcatServer, sigterm_as_interrupt
@@ -49,7 +49,7 @@ def view_folder(folder: Path, rate: float = 1.0, loops: int = 0, port: int = 700
             out(f"replaying {len(tracks)} run(s) at {rate:g}x real time, {how}")
             replay_live(scene, rate, loops)
     except KeyboardInterrupt:
-        pass
+        interrupt_answered()  # Ctrl-C is how a live replay ends
     out("viewer stopped")
 
 
