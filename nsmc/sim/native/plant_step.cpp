@@ -327,28 +327,34 @@ PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_nsmc_plant",
                           "nsmc's plant step and closed loop in C++ (nsmc/sim/native/plant_step.cpp, closed_loop.cpp)", -1,
                           module_methods};
 
+// One of the module's types, filled in and readied (PyType_Ready's status).
+int ready_type(PyTypeObject& type, const char* name, const char* doc, Py_ssize_t size, initproc init, destructor dealloc,
+               PyMethodDef* methods) {
+  type.tp_name = name;
+  type.tp_doc = doc;
+  type.tp_basicsize = size;
+  type.tp_flags = Py_TPFLAGS_DEFAULT;
+  type.tp_new = PyType_GenericNew;
+  type.tp_init = init;
+  type.tp_dealloc = dealloc;
+  type.tp_methods = methods;
+  return PyType_Ready(&type);
+}
+
 }  // namespace
 
 PyMODINIT_FUNC PyInit__nsmc_plant() {
   import_array();
-  StepperType.tp_name = "_nsmc_plant.Stepper";
-  StepperType.tp_doc = "Stepper(model_text, damping, friction or None, friction_smoothing, ros2_gamma[, stribeck or None, stribeck_velocity]): one plant";
-  StepperType.tp_basicsize = sizeof(StepperObject);
-  StepperType.tp_flags = Py_TPFLAGS_DEFAULT;
-  StepperType.tp_new = PyType_GenericNew;
-  StepperType.tp_init = reinterpret_cast<initproc>(stepper_init);
-  StepperType.tp_dealloc = reinterpret_cast<destructor>(stepper_dealloc);
-  StepperType.tp_methods = stepper_methods;
-  if (PyType_Ready(&StepperType) < 0) return nullptr;
-  LawStepType.tp_name = "_nsmc_plant.LawStep";
-  LawStepType.tp_doc = "LawStep(model_text, vector_space): one tick of a compiled law at a time (bind, then compute)";
-  LawStepType.tp_basicsize = sizeof(LawStepObject);
-  LawStepType.tp_flags = Py_TPFLAGS_DEFAULT;
-  LawStepType.tp_new = PyType_GenericNew;
-  LawStepType.tp_init = reinterpret_cast<initproc>(law_step_init);
-  LawStepType.tp_dealloc = reinterpret_cast<destructor>(law_step_dealloc);
-  LawStepType.tp_methods = law_step_methods;
-  if (PyType_Ready(&LawStepType) < 0) return nullptr;
+  if (ready_type(StepperType, "_nsmc_plant.Stepper",
+                 "Stepper(model_text, damping, friction or None, friction_smoothing, ros2_gamma[, stribeck or None, "
+                 "stribeck_velocity]): one plant",
+                 sizeof(StepperObject), reinterpret_cast<initproc>(stepper_init), reinterpret_cast<destructor>(stepper_dealloc),
+                 stepper_methods) < 0 ||
+      ready_type(LawStepType, "_nsmc_plant.LawStep",
+                 "LawStep(model_text, vector_space): one tick of a compiled law at a time (bind, then compute)",
+                 sizeof(LawStepObject), reinterpret_cast<initproc>(law_step_init), reinterpret_cast<destructor>(law_step_dealloc),
+                 law_step_methods) < 0)
+    return nullptr;
   PyObject* module = PyModule_Create(&module_def);
   if (module == nullptr) return nullptr;
   for (auto [name, type] : {std::pair<const char*, PyTypeObject*>{"Stepper", &StepperType}, {"LawStep", &LawStepType}}) {
