@@ -570,3 +570,46 @@ def test_a_load_steps_torque_through_the_integral_actions_peaks_below_twice_the_
             integral += dt * e
             peak = max(peak, u)
         assert 1.0 < peak < 2.0, zeta
+
+
+#: a two-link arm on a rail whose damping pins it (as MuJoCo files pin a mobile base: gymnasium's
+#: Fetch has 1e11 N s/m on its base slides); with damping="1e4" the rail moves like any joint
+ON_A_PINNED_RAIL = """
+<robot name="railed">
+  <link name="world"/>
+  <link name="cart"><inertial><mass value="5"/><inertia ixx="0.05" iyy="0.05" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="rail" type="prismatic"><parent link="world"/><child link="cart"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="1e3" velocity="1"/><dynamics damping="1e6"/></joint>
+  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="1"/><inertia ixx="1e-3" iyy="0.014" izz="0.014" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="cart"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+  <link name="l2"><inertial><origin xyz="0.15 0 0"/><mass value="0.6"/><inertia ixx="5e-4" iyy="5e-3" izz="5e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.4 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="30" velocity="3"/></joint>
+  <link name="tool"/>
+  <joint name="tool_joint" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+</robot>
+"""
+
+
+def test_the_default_experiment_locks_a_joint_its_damping_holds_and_the_arm_then_tracks(tmp_path):
+    """Unlocked, the rail's damping (D T / H = 152 per period) saturates both laws (NSMC 7.4e-2 rad,
+    CT 0.34 rad, measured); locked, both meet the floors."""
+    pinned = tmp_path / "railed.urdf"
+    pinned.write_text(ON_A_PINNED_RAIL)
+    assert dx.held_by_damping(nsmc.load_robot(pinned)) == {"rail": pytest.approx(1e6 * 1e-3 / 6.6)}  # H = the 6.6 kg it carries
+    notes: list[str] = []
+    doc = dx.build_doc(str(pinned), notes=notes)
+    assert doc["robot"]["lock"] == ["rail"]
+    (note,) = [n for n in notes if "held by their damping" in n]
+    assert "'rail' (152)" in note and "--lock chooses others" in note
+    experiment = parse_experiment(doc, tmp_path / "x.toml")
+    assert experiment.robot.n == 2
+    for run in run_experiment(experiment):
+        assert run_status(run.metrics) == "ok", run.label
+        assert max(run.metrics["rms_joint_error"]) < 1.5e-3 and run.metrics["max_cartesian_error"] < 2e-3, run.label
+    moving = tmp_path / "moving.urdf"
+    moving.write_text(ON_A_PINNED_RAIL.replace('damping="1e6"', 'damping="1e4"'))
+    assert dx.held_by_damping(nsmc.load_robot(moving)) == {}
+    assert "lock" not in dx.build_doc(str(moving))["robot"]
+    assert dx.held_by_damping(nsmc.load_robot("xarm7")) == {}  # the most damped arm of the robot table: 14 per period

@@ -193,6 +193,26 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
 
 #: the laws of the default experiment, with their labels
 LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
+#: D_j T / H_jj above which a joint counts as held by its damping: over one period its own
+#: damping takes its velocity to e^-100 of itself, and the rule's K_d >= D/2 would put the
+#: sampled velocity loop at K_d T / H >= 50 (the rule is derived for <= 0.9). MuJoCo files pin
+#: joints this way (gymnasium's Fetch: base slides at 1e11 N s/m, D T/H = 1.2e6; torso 926).
+HELD_BY_DAMPING = 100.0
+
+
+def held_by_damping(robot: Robot, dt: float = DT) -> dict[str, float]:
+    """The joints whose URDF/MJCF damping holds them still at the control rate (``HELD_BY_DAMPING``),
+    with their largest D_j T / H_jj (H at the neutral configuration). The default experiment locks
+    them: no law moves them in a period, and the circle's inverse kinematics must not use them."""
+    model = robot.model
+    H = pin.crba(model, model.createData(), robot.neutral())
+    ratio = robot.damping * dt / np.maximum(np.diag(H), np.finfo(float).tiny)
+    held = {}
+    for j in range(1, model.njoints):
+        dofs = slice(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
+        if model.joints[j].nv and ratio[dofs].max() > HELD_BY_DAMPING:
+            held[model.names[j]] = float(ratio[dofs].max())
+    return held
 
 
 def build_doc(
@@ -220,6 +240,17 @@ def build_doc(
     if "lock" in keys and not isinstance(keys["lock"], dict):
         keys["lock"] = list(keys["lock"])
     robot = load_robot(robot_name, **load_keywords(keys))
+    held = held_by_damping(robot) if "lock" not in keys else {}
+    if held:  # the user's own lock list wins: a file that names one is taken as it is
+        keys["lock"] = list(held)
+        robot = load_robot(robot_name, **load_keywords(keys))
+        if notes is not None:
+            notes.append(
+                "the default experiment locks the joints held by their damping (D T / H > "
+                f"{HELD_BY_DAMPING:g} per period, no law moves them at this rate): "
+                + ", ".join(f"'{name}' ({ratio:.3g})" for name, ratio in held.items())
+                + "; --lock chooses others"
+            )
     stem = robot_file_stem(robot_name)
     robot_table = {"name": robot_name, **keys}
     if "chain" in keys:
