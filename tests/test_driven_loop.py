@@ -25,8 +25,8 @@ from nsmc.drivers.safety import SafetyLayer, SafetySettings
 from nsmc.errors import BadParameter, DriveStopped
 from nsmc.experiment.drive_experiment import prepare_model
 from nsmc.experiment.experiment import load_experiment
-from nsmc.sim import native_build
 from nsmc.robots.robot import load_robot
+from nsmc.sim import native_build
 from nsmc.sim.plant import SimOptions, make_plant
 from nsmc.sim.reference import PAPER_CIRCLE, circle
 from nsmc.sim.scenario import Scenario
@@ -252,7 +252,9 @@ def test_engine_compiled_refuses_a_driven_law_it_cannot_step(setup):
     robot, ref, q0 = setup
     law = make_controller("pd_gravity")
     law.compute = law.compute  # replaced on the instance: only Python can run it
-    with pytest.raises(BadParameter, match="engine 'compiled' cannot run this law's ticks: 'pd_gravity' has its compute replaced"):
+    with pytest.raises(
+        BadParameter, match="engine 'compiled' cannot run this law's ticks: 'pd_gravity' has its compute replaced"
+    ):
         simulate(robot, law, ref, q0, loop_plant=IntegratingPlant(robot, q0, ref.dt), options=SimOptions(engine="compiled"))
     result = simulate(robot, law, ref, q0, loop_plant=IntegratingPlant(robot, q0, ref.dt))
     assert result.meta["simulation"]["law_step"] == "python"

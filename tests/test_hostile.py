@@ -801,9 +801,16 @@ sys.exit(nsmc.cli.main(sys.argv[1:]))
 def test_a_ctrl_c_a_library_swallows_still_stops_the_run_before_it_simulates(tmp_path):
     path = write(tmp_path, "long.toml", experiment(duration=30.0))
     proc = subprocess.run(
-        [sys.executable, "-c", SWALLOWING, "run", str(path), "--out", "out"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", SWALLOWING, "run", str(path), "--out", "out"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
-    assert "swallowed" in proc.stderr and proc.returncode == 130 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
+    assert "swallowed" in proc.stderr and proc.returncode == 130 and "Traceback" not in proc.stderr, (
+        proc.returncode,
+        proc.stderr,
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
 
 

@@ -156,7 +156,10 @@ def test_an_included_file_may_have_any_root_and_a_fragment_alone_is_refused_by_w
     assert mj.nv == 3
     worst_m, worst_b = dynamics_gap(robot, scene)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
-    with pytest.raises(BadRobotFile, match=r"robot\.xml: an MJCF fragment \(root <mujocoinclude>\) that a model pulls in with <include>; load the model file that includes it"):
+    with pytest.raises(
+        BadRobotFile,
+        match=r"robot\.xml: an MJCF fragment \(root <mujocoinclude>\) that a model pulls in with <include>; load the model file that includes it",
+    ):
         load_robot(fragment)
 
 
@@ -173,7 +176,11 @@ def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_ref
     robot = load_robot(scene)
     assert robot.n == 6 and "cube" not in robot.dof_names and "peg_joint" not in robot.dof_names
     (line,) = [w for w in robot.warnings if "loose object" in w]
-    assert "2 loose objects held by a free joint left out of the arm's model" in line and "cube, peg" in line and "<keyframe>" in line
+    assert (
+        "2 loose objects held by a free joint left out of the arm's model" in line
+        and "cube, peg" in line
+        and "<keyframe>" in line
+    )
     alone = tmp_path / "alone.xml"
     alone.write_text(f"<mujoco><worldbody>{objects.split('</worldbody>')[0]}</worldbody></mujoco>")
     with pytest.raises(FloatingBase, match="is a floating base"):

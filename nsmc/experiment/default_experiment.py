@@ -196,7 +196,7 @@ LAWS = (("neuro_sliding_mode", "NSMC"), ("computed_torque", "CT"))
 #: D_j T / H_jj above which a joint counts as held by its damping: over one period its own
 #: damping takes its velocity to e^-100 of itself, and the rule's K_d >= D/2 would put the
 #: sampled velocity loop at K_d T / H >= 50 (the rule is derived for <= 0.9). MuJoCo files pin
-#: joints this way (gymnasium's Fetch: base slides at 1e11 N s/m, D T/H = 1.2e6; torso 926).
+#: joints this way (gymnasium's Fetch at neutral: base slides at 1e11 N s/m, 8.3e5; its torso 266).
 HELD_BY_DAMPING = 100.0
 
 

@@ -476,7 +476,8 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
 
     def free(body: ET.Element) -> bool:
         return any(
-            j.tag == "freejoint" or (j.tag == "joint" and defaults.attributes(j, body.get("childclass", "main")).get("type") == "free")
+            j.tag == "freejoint"
+            or (j.tag == "joint" and defaults.attributes(j, body.get("childclass", "main")).get("type") == "free")
             for j in body
         )
 
