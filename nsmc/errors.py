@@ -170,8 +170,8 @@ def sticky_interrupts() -> Iterator[None]:
         if not (isinstance(info.exc_value, KeyboardInterrupt) and _interrupt_requested):
             hook(info)
 
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, None):
+        yield  # off the main thread signals cannot be handled; an ignored Ctrl-C (a job in the background) stays so
         return
     _interrupt_requested = False
     previous, hook = signal.signal(signal.SIGINT, handler), sys.unraisablehook

@@ -600,7 +600,7 @@ def test_the_default_experiment_locks_a_joint_its_damping_holds_and_the_arm_then
     assert dx.held_by_damping(nsmc.load_robot(pinned)) == {"rail": pytest.approx(1e6 * 1e-3 / 6.6)}  # H = the 6.6 kg it carries
     notes: list[str] = []
     doc = dx.build_doc(str(pinned), notes=notes)
-    assert doc["robot"]["lock"] == ["rail"]
+    assert doc["robot"]["lock"] == {"rail": 0.0}
     (note,) = [n for n in notes if "held by their damping" in n]
     assert "'rail' (152)" in note and "--lock chooses others" in note
     experiment = parse_experiment(doc, tmp_path / "x.toml")

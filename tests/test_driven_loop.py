@@ -10,6 +10,7 @@ NSMC option and a robot with continuous joints must give the Python law's run.
 from __future__ import annotations
 
 import gc
+import signal
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,16 +18,17 @@ import pinocchio as pin
 import pytest
 
 from nsmc.control.auto_gains import resolve
+from nsmc.control.controller import RefSample
 from nsmc.control.gain_rule import joint_inertia
 from nsmc.control.registry import controller_class, make_controller
 from nsmc.drivers.drive import drive, motion_clock_ratio, ramped
 from nsmc.drivers.driver import Driver
 from nsmc.drivers.safety import SafetyLayer, SafetySettings
-from nsmc.errors import BadParameter, DriveStopped
+from nsmc.errors import BadParameter, DriveStopped, sticky_interrupts
 from nsmc.experiment.drive_experiment import prepare_model
 from nsmc.experiment.experiment import load_experiment
 from nsmc.robots.robot import load_robot
-from nsmc.sim import native_build
+from nsmc.sim import compiled_step, native_build
 from nsmc.sim.plant import SimOptions, make_plant
 from nsmc.sim.reference import PAPER_CIRCLE, circle
 from nsmc.sim.scenario import Scenario
@@ -248,6 +250,21 @@ def test_the_compiled_step_on_continuous_joints_and_the_laws_state_it_leaves():
     np.testing.assert_allclose(compiled.adaline.weights, python.adaline.weights, atol=1e-9)
 
 
+def test_a_failed_bind_leaves_no_law_to_step(setup):
+    robot, ref, q0 = setup
+    step = compiled_step.CompiledStep(robot)
+    law = make_controller("neuro_sliding_mode")
+    law.reset(robot, 0.0, q0, np.zeros(2), RefSample(ref.q[0], ref.v[0], ref.a[0]))
+    compute = step.bind(law)
+    assert np.all(np.isfinite(compute(0.0, q0, np.zeros(2), RefSample(ref.q[0], ref.v[0], ref.a[0]))))
+    with pytest.raises(RuntimeError, match="missing 'neg_k'"):
+        step._native.bind("neuro_sliding_mode", {})  # parameters with none of the law's state
+    with pytest.raises(RuntimeError, match="no law bound"):  # not the law before it, whose sigma it would advance
+        compute(1e-3, q0, np.zeros(2), RefSample(ref.q[1], ref.v[1], ref.a[1]))
+    with pytest.raises(ValueError, match="q needs 2 values, got 1"):  # the first bad argument is the one named
+        step._native.compute(0.0, [1.0], [0.0], [0.0], [0.0], [0.0])
+
+
 def test_engine_compiled_refuses_a_driven_law_it_cannot_step(setup):
     robot, ref, q0 = setup
     law = make_controller("pd_gravity")
@@ -262,17 +279,19 @@ def test_engine_compiled_refuses_a_driven_law_it_cannot_step(setup):
 
 class PacelessDriver(Driver):
     """A Driver on IntegratingPlant's dynamics (gravity off: a robot that compensates it), which
-    records at each tick whether Python's garbage collector could run."""
+    records at each tick whether Python's garbage collector could run; ``swallow_at``: at that
+    tick a Ctrl-C arrives and some library swallows its KeyboardInterrupt."""
 
     name = "paceless"
     gravity_compensated = True
 
-    def __init__(self, robot, q0, dt, stop_at=None):
+    def __init__(self, robot, q0, dt, stop_at=None, swallow_at=None):
         self.loop = IntegratingPlant(robot, q0, dt, stop_at=stop_at)
         self.period = dt
         self.torque_rate_limit = np.full(robot.n, 1e4)
         self.hold_stiffness, self.hold_damping = np.full(robot.n, 200.0), np.full(robot.n, 30.0)
         self.collector_on: list[bool] = []
+        self.swallow_at = swallow_at
 
     def prepare(self):
         pass
@@ -285,6 +304,11 @@ class PacelessDriver(Driver):
 
     def read(self):
         self.collector_on.append(gc.isenabled())
+        if self.loop.k == self.swallow_at:
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                pass  # swallowed
         return self.loop.read()
 
     def write(self, tau):
@@ -306,11 +330,15 @@ def test_a_drive_runs_the_compiled_step_with_the_collector_paused():
     driver = PacelessDriver(robot, ref.q[0] + 0.1, ref.dt)
     layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
     assert gc.isenabled()
-    result = drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref)
+    between: list[bool] = []  # at each phase's start, after the last one's simulate restored it
+    result = drive(
+        driver, layer, robot, make_controller("neuro_sliding_mode"), ref, started=lambda _: between.append(gc.isenabled())
+    )
     assert result.meta["simulation"]["law_step"] == "compiled" and not result.partial
     assert np.abs(result.e_q[-500:]).max() < 5e-3  # it tracked (the paper's gains, weightless: 1.8 mrad)
     assert len(driver.collector_on) > ref.t.size and not any(driver.collector_on)  # move, run and hold
-    assert gc.isenabled() and not gc.get_freeze_count()  # as it was before
+    assert between == [False, False, False]  # the robot waits in torque control between phases too
+    assert gc.isenabled()  # as it was before
 
 
 def test_a_stopped_drive_turns_the_collector_back_on():
@@ -319,4 +347,35 @@ def test_a_stopped_drive_turns_the_collector_back_on():
     layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
     with pytest.raises(DriveStopped, match="test trip"):
         drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref)
-    assert driver.loop.stopped and gc.isenabled() and not gc.get_freeze_count()
+    assert driver.loop.stopped and gc.isenabled()
+
+
+def test_a_stop_during_the_hold_keeps_the_laws_whole_run():
+    robot, ref = _weightless_planar2()
+    driver = PacelessDriver(robot, ref.q[0], ref.dt)
+    layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
+    phases: list[str] = []
+
+    def started(phase):
+        phases.append(phase)
+        if phase == "hold":
+            driver.loop.stop_at = driver.loop.k + 100  # 0.1 s into the hold
+
+    with pytest.raises(DriveStopped) as stop:
+        drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref, started=started)
+    assert stop.value.reason == "test trip (holding after the run)"
+    result = stop.value.result
+    assert phases == ["move", "run", "hold"] and result.t.size == ref.t.size and not result.partial  # the run's, whole
+    assert result.meta["stopped"] == "test trip (holding after the run)"
+
+
+def test_a_ctrl_c_a_library_swallows_stops_a_drive_at_the_next_tick_with_the_samples_kept():
+    robot, ref = _weightless_planar2()
+    with sticky_interrupts():
+        driver = PacelessDriver(robot, ref.q[0], ref.dt, swallow_at=2500)  # in the law's run
+        layer = SafetyLayer(robot, driver, SafetySettings(workspace=((-2.0, -2.0, -2.0), (2.0, 2.0, 2.0))))
+        with pytest.raises(DriveStopped) as stop:
+            drive(driver, layer, robot, make_controller("neuro_sliding_mode"), ref)
+    assert stop.value.interrupted and driver.loop.stopped
+    result = stop.value.result
+    assert result is not None and result.partial and 0 < result.t.size < ref.t.size

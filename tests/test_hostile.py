@@ -829,6 +829,17 @@ def test_sticky_interrupts_remember_a_swallowed_ctrl_c_and_forget_it_after():
     raise_if_interrupted()  # outside the block: forgotten
 
 
+def test_an_ignored_ctrl_c_stays_ignored():
+    """A job started in the background (`nsmc sweep ... &` from a script) inherits SIGINT ignored."""
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with sticky_interrupts():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 class Dropped:
     """An object whose finaliser runs in a weakref callback, where exceptions are 'ignored'."""
 

@@ -229,6 +229,22 @@ def test_an_inertial_with_a_mass_and_no_inertia_gets_its_geometrys_at_that_mass(
     np.testing.assert_allclose(body.inertia, 0.5 / cylinder.volume * cylinder.inertia, rtol=1e-9, atol=1e-15)
 
 
+def test_a_mass_only_inertial_without_geometry_is_refused_by_what_it_lacks_and_mass_0_is_massless(kinematic):
+    kinematic.write_text(
+        KINEMATIC.replace('<link name="tool"/>', '<link name="tool"><inertial><mass value="0.2"/></inertial></link>')
+    )
+    with pytest.raises(
+        BadRobotFile,
+        match=r"link 'tool': <inertial> has a mass but no <inertia>, and the link has no collision or visual geometry",
+    ):
+        load_robot(kinematic, inertia_from_geometry=True)
+    kinematic.write_text(
+        KINEMATIC.replace('<link name="tool"/>', '<link name="tool"><inertial><mass value="0"/></inertial></link>')
+    )
+    robot = load_robot(kinematic, inertia_from_geometry=True)
+    assert "tool" not in robot.computed_masses and robot.masses["j2"] == pytest.approx(0.3 * 0.05 * 0.05 * 1000)
+
+
 def test_a_mesh_outside_the_allowed_folders_gives_no_mass_and_says_so(kinematic, tmp_path):
     outside = write_stl(tmp_path / "elsewhere" / "link.stl", *box_mesh((0.3, 0.1, 0.1)))
     text = KINEMATIC.replace("../meshes/link.stl", str(outside))

@@ -187,6 +187,29 @@ def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_ref
         load_robot(alone)
 
 
+def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_path):
+    """A free body with joints of its own below it is a robot on a floating base, not a loose object:
+    leaving it out would leave the cabinet's door as 'the arm'."""
+    scene = tmp_path / "floating.xml"
+    robot = ARM.replace(
+        '<body name="b1" pos="0 0 0.1">',
+        '<body name="base" pos="0 0 0.1"><freejoint/><geom type="box" size="0.1 0.1 0.05"/><body name="b1">',
+        1,
+    )
+    robot = robot.replace(
+        "  </worldbody>",
+        """    </body>
+    <body name="cabinet" pos="1 0 0"><geom type="box" size="0.2 0.2 0.4"/>
+      <body name="door" pos="0.2 0 0"><joint name="door" type="hinge" axis="0 0 1"/><geom type="box" size="0.01 0.2 0.4" mass="2"/></body>
+    </body>
+  </worldbody>""",
+        1,
+    )
+    scene.write_text(robot)
+    with pytest.raises(FloatingBase, match="is a floating base"):
+        load_robot(scene)
+
+
 def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
     fragment = tmp_path / "robot.xml"
     fragment.write_text(ROBOT.replace("<worldbody>", "").replace("</worldbody>", ""))

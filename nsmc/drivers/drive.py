@@ -111,18 +111,17 @@ def _holder(driver: Driver) -> Controller:
 
 @contextlib.contextmanager
 def _collector_paused() -> Iterator[None]:
-    """Python's cyclic garbage collector off while the robot waits on each tick's torque (a
-    collection of the oldest generation walks every object of the process: milliseconds), the
-    objects alive before the drive frozen out of its generations; on again afterwards."""
-    was_enabled = gc.isenabled()
+    """Python's cyclic garbage collector off for the whole drive: ``simulate`` pauses it within
+    each phase, and between phases the robot is still in torque control, waiting on the next
+    tick (a collection of the whole heap is tens of milliseconds). What is garbage before the
+    drive is collected first; the collector's state is restored after."""
+    enabled = gc.isenabled()
     gc.collect()
-    gc.freeze()
     gc.disable()
     try:
         yield
     finally:
-        gc.unfreeze()
-        if was_enabled:
+        if enabled:
             gc.enable()
 
 
@@ -182,11 +181,14 @@ def _drive(driver: Driver, layer: SafetyLayer, robot: Robot, controller: Control
         result = _phase(layer, robot, controller, reference, tracked=True, done=ran)
         say("hold")
         hold = quintic(robot, result.q[-1], result.q[-1], HOLD_TIME / 2, HOLD_TIME, reference.dt)
-        _phase(layer, robot, _holder(driver), hold, tracked=False, hand_over=False)  # its end stops the robot
-        counts = layer.report()  # the counts of every phase, the hold's included; the compute stays the run's
-        result.meta["driver"].update({k: v for k, v in counts.items() if k != "tick_compute_us"})
-        result.meta["driver"]["wall_time"] = time.perf_counter() - wall
-        return result
+        try:
+            _phase(layer, robot, _holder(driver), hold, tracked=False, hand_over=False)  # its end stops the robot
+        except DriveStopped as stop:  # the law's run is whole: it is the result, marked with the stop
+            stop.reason = f"{stop.reason} (holding after the run)"
+            stop.result = _counted(result, layer, wall)
+            result.meta["stopped"] = stop.reason
+            raise
+        return _counted(result, layer, wall)
     except DriveStopped:
         raise  # the loop has stopped the robot (through the driver's stop)
     except BaseException as exc:  # Ctrl-C between ticks, or anything unforeseen: stop the arm first
@@ -197,6 +199,15 @@ def _drive(driver: Driver, layer: SafetyLayer, robot: Robot, controller: Control
         if isinstance(exc, KeyboardInterrupt):
             raise DriveStopped("interrupted (Ctrl-C)", None, interrupted=True) from None
         raise
+
+
+def _counted(result: Result, layer: SafetyLayer, wall: float) -> Result:
+    """The run's Result with the counts of every phase (the hold's included; the compute stays the
+    run's) and the drive's wall time."""
+    counts = layer.report()
+    result.meta["driver"].update({k: v for k, v in counts.items() if k != "tick_compute_us"})
+    result.meta["driver"]["wall_time"] = time.perf_counter() - wall
+    return result
 
 
 def _describe(result: Result, driver: Driver, layer: SafetyLayer, guarded, move: float, wall: float) -> None:

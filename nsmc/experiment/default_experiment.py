@@ -242,7 +242,7 @@ def build_doc(
     robot = load_robot(robot_name, **load_keywords(keys))
     held = held_by_damping(robot) if "lock" not in keys else {}
     if held:  # the user's own lock list wins: a file that names one is taken as it is
-        keys["lock"] = list(held)
+        keys["lock"] = {**robot.locked, **{name: 0.0 for name in held}}  # beside the locks it has (a catalogue's gripper)
         robot = load_robot(robot_name, **load_keywords(keys))
         if notes is not None:
             notes.append(

@@ -30,6 +30,7 @@ from typing import cast
 
 import numpy as np
 
+from nsmc.errors import BadRobotFile
 from nsmc.robots.mesh_policy import check_mesh, shown
 
 
@@ -188,8 +189,16 @@ def add_inertia_from_geometry(
         if inertial is not None and not partial:
             continue
         name = link.get("name", "")
+        if partial and _given_mass(cast(ET.Element, inertial)) == 0.0:
+            _write_inertia(cast(ET.Element, inertial), np.zeros((3, 3)))  # <mass value="0"/> alone: a massless link
+            continue
         solid, how = _link_solid(link, source, package_dirs, name, warnings)
         if solid is None:
+            if partial:
+                raise BadRobotFile(
+                    f"{source}: link '{name}': <inertial> has a mass but no <inertia>, and the link has no collision or"
+                    " visual geometry to compute it from"
+                )
             continue
         if partial:
             assert inertial is not None
@@ -223,13 +232,13 @@ def _link_solid(
 
 
 def _given_mass(inertial: ET.Element) -> float | None:
-    """The ``<mass value>`` of an inertial when it is a finite positive number (else the file's
-    check refuses it by name)."""
+    """The ``<mass value>`` of an inertial when it is a finite number >= 0 (else the file's check
+    refuses it by name)."""
     try:
         mass = float(cast(ET.Element, inertial.find("mass")).get("value", ""))
     except ValueError:
         return None
-    return mass if 0 < mass < math.inf else None
+    return mass if 0 <= mass < math.inf else None
 
 
 def _write_inertia(inertial: ET.Element, inertia: np.ndarray) -> None:

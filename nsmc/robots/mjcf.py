@@ -468,10 +468,10 @@ def without_height_fields(root: ET.Element, source: Path) -> list[str]:
 def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     """Remove the top-level bodies a free joint holds (in place) when another top-level tree is
     moved by joints of its own: a task scene's loose objects (a cube, a peg, a kettle) beside
-    the arm, which nsmc, simulating no contacts, could only watch fall. A free joint at the root
-    of every moving tree is a floating-base robot (an ant, a humanoid), left for the loader to
-    refuse. The ``<keyframe>`` sections go too (their qpos counts the objects' seven numbers).
-    One warning naming the objects, or none."""
+    the arm, which nsmc, simulating no contacts, could only watch fall. A free body with joints
+    of its own below it is a floating-base robot (an ant, a humanoid, one beside a cabinet), left
+    for the loader to refuse. The ``<keyframe>`` sections go too (their qpos counts the objects'
+    seven numbers). One warning naming the objects, or none."""
     defaults = Defaults(root)
 
     def free(body: ET.Element) -> bool:
@@ -485,7 +485,11 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     for worldbody in root.findall("worldbody")[:1]:
         for holder in (worldbody, *worldbody.findall(f"body[@name='{ROOT_BODY}']")):
             tops += [(holder, body) for body in holder.findall("body") if body.get("name") != ROOT_BODY]
-    loose = [(holder, body) for holder, body in tops if free(body)]
+
+    def jointed_inside(body: ET.Element) -> bool:  # a floating robot, not an object
+        return any(j.tag in ("joint", "freejoint") for inner in body.iter("body") if inner is not body for j in inner)
+
+    loose = [(holder, body) for holder, body in tops if free(body) and not jointed_inside(body)]
     moving = [body for _, body in tops if not free(body) and any(j.tag == "joint" for j in body.iter())]
     if not loose or not moving:
         return []

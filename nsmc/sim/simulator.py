@@ -229,6 +229,8 @@ def simulate(
     try:
         for k in range(steps + 1):
             t, q, v = read()
+            if ticks is not None:
+                raise_if_interrupted()  # a swallowed Ctrl-C stops a robot at its next tick, samples kept
             j = k if ticks is None else min(int(round(t / dt)), steps)  # the reference sample of this tick
             # One cheap test per step, the detailed mask only when it fails: NaN fails <=, and
             # q·q is finite iff every q_i is (a |q| past 1e154 counts as divergence too).

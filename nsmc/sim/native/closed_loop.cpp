@@ -831,6 +831,8 @@ Eigen::Index law_stepper_nv(const LawStepper& stepper) { return stepper.model.nv
 
 // bind(name, law_params): the law of that registry name, with compiled_loop._params' values
 void law_stepper_bind(LawStepper& stepper, const std::string& name, PyObject* params) {
+  stepper.law.reset();  // a bind that fails leaves no law, not the one before it (whose state it would advance)
+  Py_CLEAR(stepper.spec);
   PyObject* spec = Py_BuildValue("{sOss}", "law_params", params, "law_model", stepper.model_text.c_str());
   if (spec == nullptr) throw std::runtime_error("law step: cannot build its spec");
   try {
@@ -840,7 +842,6 @@ void law_stepper_bind(LawStepper& stepper, const std::string& name, PyObject* pa
     Py_DECREF(spec);
     throw;
   }
-  Py_XDECREF(stepper.spec);
   stepper.spec = spec;
 }
 
@@ -848,7 +849,7 @@ void law_stepper_bind(LawStepper& stepper, const std::string& name, PyObject* pa
 // the Python law's would at its next compute
 void law_stepper_compute(LawStepper& stepper, double t, const double* q, const double* v, const double* qd, const double* vd,
                          const double* ad, double* tau) {
-  if (!stepper.law) throw std::runtime_error("law step: no law bound");
+  if (!stepper.law) throw std::runtime_error("no law bound (bind failed or was never called)");
   vector_space = stepper.vector_space;
   const Eigen::Index nq = stepper.model.nq, n = stepper.model.nv;
   stepper.q = RowMap(q, nq);

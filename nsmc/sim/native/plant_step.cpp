@@ -279,10 +279,16 @@ PyObject* law_step_compute(LawStepObject* self, PyObject* const* args, Py_ssize_
   const double t = PyFloat_AsDouble(args[0]);
   if (PyErr_Occurred()) return nullptr;
   const Eigen::Index nq = law_stepper_nq(s), n = law_stepper_nv(s);
-  PyArrayObject* arrays[5] = {vector_arg(args[1], nq, "q"), vector_arg(args[2], n, "v"), vector_arg(args[3], nq, "q_d"),
-                              vector_arg(args[4], n, "v_d"), vector_arg(args[5], n, "a_d")};
+  const Eigen::Index sizes[5] = {nq, n, nq, n, n};
+  const char* names[5] = {"q", "v", "q_d", "v_d", "a_d"};
+  PyArrayObject* arrays[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
+  bool converted = true;
+  for (int i = 0; i < 5 && converted; ++i) {  // one at a time: the first that fails is the error raised
+    arrays[i] = vector_arg(args[i + 1], sizes[i], names[i]);
+    converted = arrays[i] != nullptr;
+  }
   PyObject* result = nullptr;
-  if (arrays[0] && arrays[1] && arrays[2] && arrays[3] && arrays[4]) {
+  if (converted) {
     npy_intp size = n;
     result = PyArray_SimpleNew(1, &size, NPY_DOUBLE);
     auto data = [&](int i) { return static_cast<const double*>(PyArray_DATA(arrays[i])); };
