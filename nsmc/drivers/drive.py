@@ -10,10 +10,9 @@ per-tick compute in its meta.
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -26,7 +25,7 @@ from nsmc.errors import BadParameter, DriveStopped, RobotLost
 from nsmc.results.result import Result
 from nsmc.robots.robot import Robot
 from nsmc.sim.reference import Reference, quintic
-from nsmc.sim.simulator import simulate
+from nsmc.sim.simulator import cyclic_gc_paused, simulate
 
 #: peak joint speed of the move to the start [rad/s], and its shortest duration [s]
 MOVE_SPEED, MOVE_MIN_TIME = 0.4, 1.0
@@ -109,22 +108,6 @@ def _holder(driver: Driver) -> Controller:
     return controller_class("pd_gravity")(kp=tuple(driver.hold_stiffness), kv=tuple(driver.hold_damping))
 
 
-@contextlib.contextmanager
-def _collector_paused() -> Iterator[None]:
-    """Python's cyclic garbage collector off for the whole drive: ``simulate`` pauses it within
-    each phase, and between phases the robot is still in torque control, waiting on the next
-    tick (a collection of the whole heap is tens of milliseconds). What is garbage before the
-    drive is collected first; the collector's state is restored after."""
-    enabled = gc.isenabled()
-    gc.collect()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
-
-
 def drive(
     driver: Driver,
     layer: SafetyLayer,
@@ -145,7 +128,10 @@ def drive(
             holds the law's samples so far (or the move's, if it stopped before the run).
     """
     say = started or (lambda phase: None)
-    with _collector_paused():
+    # the collector off for the whole drive: simulate pauses it within each phase, and between phases
+    # the robot is still in torque control, waiting on the next tick; what is garbage now goes first
+    gc.collect()
+    with cyclic_gc_paused():
         return _drive(driver, layer, robot, controller, reference, say)
 
 

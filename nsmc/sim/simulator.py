@@ -14,6 +14,7 @@ same numbers to about 1e-15 rad.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import gc
@@ -21,7 +22,7 @@ import math
 import sys
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pinocchio as pin
@@ -71,24 +72,32 @@ def _samples(reference: Reference) -> list[RefSample]:
     return samples
 
 
-def _without_cyclic_gc(func: Callable) -> Callable:
-    """Run ``func`` with Python's cyclic garbage collector paused (and restored after).
+@contextlib.contextmanager
+def cyclic_gc_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector paused within the block (and restored after).
 
     The loop makes no reference cycles (its arrays and tuples are freed by reference
     counting as they go), but the 12 000 reference samples of a 12 s run can trigger a full
     collection of the whole heap mid-run: measured at about 90 ms, 8 µs per step, once
-    MuJoCo and the Robotics Toolbox are imported (170 000 tracked objects).
+    MuJoCo and the Robotics Toolbox are imported (170 000 tracked objects). A batch of runs
+    on threads and a drive's phases hold it around all of theirs.
     """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _without_cyclic_gc(func: Callable) -> Callable:
+    """``func`` run within :func:`cyclic_gc_paused`."""
 
     @functools.wraps(func)
     def paused(*args, **kwargs):
-        enabled = gc.isenabled()
-        gc.disable()
-        try:
+        with cyclic_gc_paused():
             return func(*args, **kwargs)
-        finally:
-            if enabled:
-                gc.enable()
 
     return paused
 

@@ -40,7 +40,7 @@ from nsmc.results.status import run_status
 from nsmc.robots.robot import Robot, load_robot
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import Scenario
-from nsmc.sim.simulator import SimOptions, simulate
+from nsmc.sim.simulator import SimOptions, cyclic_gc_paused, simulate
 
 #: The status of a run refused before it started (a bad gain, an unknown law, a bad file).
 REFUSED = "error"
@@ -127,21 +127,6 @@ def cores() -> int:
 _CORE_SLOTS = threading.BoundedSemaphore(cores())
 
 
-@contextlib.contextmanager
-def _cyclic_gc_paused() -> Iterator[None]:
-    """``simulate`` pauses the cyclic collector per run and restores it after; runs that overlap
-    in threads would restore it under each other, so the batch pauses it once around them all
-    and collects every ``COLLECT_EVERY`` runs (nsmc's own runs leave no cycle, a user's law
-    may; one full collection costs milliseconds, a run ten or more)."""
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
-
-
 # --- the batch -----------------------------------------------------------------------------------
 def run_batch(
     items: Sequence[Item],
@@ -192,7 +177,7 @@ def run_batch(
 
         interrupted = threading.Event()
         with (
-            _cyclic_gc_paused(),
+            cyclic_gc_paused(),  # once around every run: overlapping runs would restore it under each other
             ThreadPoolExecutor(max_workers=size, thread_name_prefix="nsmc-batch") as pool,
             _ctrl_c_sets(interrupted),
         ):
