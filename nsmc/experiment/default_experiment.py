@@ -204,9 +204,10 @@ def held_by_damping(robot: Robot, dt: float = DT) -> dict[str, float]:
     """The joints whose URDF/MJCF damping holds them still at the control rate (``HELD_BY_DAMPING``),
     with their largest D_j T / H_jj (H at the neutral configuration). The default experiment locks
     them: no law moves them in a period, and the circle's inverse kinematics must not use them."""
+    from nsmc.control.gain_rule import joint_inertia
+
     model = robot.model
-    H = pin.crba(model, model.createData(), robot.neutral())
-    ratio = robot.damping * dt / np.maximum(np.diag(H), np.finfo(float).tiny)
+    ratio = robot.damping * dt / np.maximum(np.diag(joint_inertia(robot, robot.neutral())), np.finfo(float).tiny)
     held = {}
     for j in range(1, model.njoints):
         dofs = slice(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)

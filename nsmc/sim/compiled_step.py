@@ -3,7 +3,7 @@
 A robot behind a driver runs ``simulate``'s Python loop (its plant is the driver), where the law's
 numpy arithmetic is most of a tick: the 7-DOF NSMC costs some 70 µs in Python. This hands each
 tick to the compiled closed loop's own law (nsmc/sim/native/closed_loop.cpp, the same operations
-in numpy's order, tests/test_compiled_step.py), bound after the Python law's ``reset`` to its
+in numpy's order, tests/test_driven_loop.py), bound after the Python law's ``reset`` to its
 gains and its state arrays, which the C++ law advances in place as the compiled loop does.
 
 The loop builds a :class:`CompiledStep` before its first read (the model is parsed then, not in

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import gc
 import math
 import sys
@@ -91,18 +90,7 @@ def cyclic_gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def _without_cyclic_gc(func: Callable) -> Callable:
-    """``func`` run within :func:`cyclic_gc_paused`."""
-
-    @functools.wraps(func)
-    def paused(*args, **kwargs):
-        with cyclic_gc_paused():
-            return func(*args, **kwargs)
-
-    return paused
-
-
-@_without_cyclic_gc
+@cyclic_gc_paused()  # a contextlib context manager decorates too: each call in its own block
 def simulate(
     robot: Robot | pin.Model | pin.RobotWrapper,
     controller: Controller,
