@@ -178,9 +178,18 @@ def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_ref
     (line,) = [w for w in robot.warnings if "loose object" in w]
     assert (
         "2 loose objects held by a free joint left out of the arm's model" in line
-        and "cube, peg" in line
+        and "cube, peg (joints cube_joint0, peg_joint)" in line
         and "<keyframe>" in line
     )
+    # gym-xarm's peg: a free object with an undriven slide inside, beside an arm an actuator drives
+    peg = """<body name="peg2" pos="0.7 0 0.05"><freejoint/><geom type="capsule" size="0.01 0.05" mass="0.05"/>
+      <body name="tip"><joint name="tip_slide" type="slide" axis="0 0 1"/><geom type="sphere" size="0.01" mass="0.01"/></body></body>
+  </worldbody>
+  <actuator><motor joint="j1" gear="10"/></actuator>"""
+    scene.write_text(ARM.replace("  </worldbody>", peg, 1))
+    robot = load_robot(scene)
+    assert robot.n == 6 and "tip_slide" not in robot.dof_names
+    assert any("1 loose object" in w and "peg2 (joints peg2_joint0, tip_slide)" in w for w in robot.warnings)
     alone = tmp_path / "alone.xml"
     alone.write_text(f"<mujoco><worldbody>{objects.split('</worldbody>')[0]}</worldbody></mujoco>")
     with pytest.raises(FloatingBase, match="is a floating base"):

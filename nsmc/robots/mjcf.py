@@ -469,8 +469,8 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     """Remove the top-level bodies a free joint holds (in place) when another top-level tree is
     moved by joints of its own: a task scene's loose objects (a cube, a peg, a kettle) beside
     the arm, which nsmc, simulating no contacts, could only watch fall. A free body with joints
-    of its own below it is a floating-base robot (an ant, a humanoid, one beside a cabinet), left
-    for the loader to refuse. The ``<keyframe>`` sections go too (their qpos counts the objects'
+    of its own below it that an actuator drives (or in a file that drives none) is a floating-base
+    robot (an ant, a humanoid, one beside a cabinet), left for the loader to refuse. The ``<keyframe>`` sections go too (their qpos counts the objects'
     seven numbers). One warning naming the objects, or none."""
     defaults = Defaults(root)
 
@@ -486,10 +486,15 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
         for holder in (worldbody, *worldbody.findall(f"body[@name='{ROOT_BODY}']")):
             tops += [(holder, body) for body in holder.findall("body") if body.get("name") != ROOT_BODY]
 
-    def jointed_inside(body: ET.Element) -> bool:  # a floating robot, not an object
-        return any(j.tag in ("joint", "freejoint") for inner in body.iter("body") if inner is not body for j in inner)
+    actuated = {a.get("joint") for section in root.findall("actuator") for a in section if a.get("joint")}
 
-    loose = [(holder, body) for holder, body in tops if free(body) and not jointed_inside(body)]
+    def robot_inside(body: ET.Element) -> bool:
+        """Joints below the free one make a floating robot where an actuator drives one of them, or
+        where the file drives none at all (no way to tell); undriven ones are an object's (a peg's)."""
+        inner = [j.get("name") for b in body.iter("body") if b is not body for j in b if j.tag in ("joint", "freejoint")]
+        return bool(inner) and (not actuated or any(name in actuated for name in inner))
+
+    loose = [(holder, body) for holder, body in tops if free(body) and not robot_inside(body)]
     moving = [body for _, body in tops if not free(body) and any(j.tag == "joint" for j in body.iter())]
     if not loose or not moving:
         return []
@@ -499,9 +504,11 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     for keyframe in keyframes:
         root.remove(keyframe)
     names = [body.get("name") or "unnamed" for _, body in loose]
+    joints = [j.get("name", "?") for _, body in loose for j in body.iter() if j.tag in ("joint", "freejoint")]  # all, named
+    more = " ..." if len(names) > 6 else ""
     return [
         f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} held by a free joint left out of the arm's"
-        f" model (nsmc simulates no contacts): {', '.join(names[:6])}{' ...' if len(names) > 6 else ''}"
+        f" model (nsmc simulates no contacts): {', '.join(names[:6])}{more} (joints {', '.join(joints[:6])}{more})"
         + (" (and the <keyframe> poses, which count their joints)" if keyframes else "")
     ]
 
