@@ -4,6 +4,8 @@ configurations, mesh inertias in the same inertia mode."""
 
 from __future__ import annotations
 
+import re
+
 import sys
 from pathlib import Path
 
@@ -215,8 +217,13 @@ def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_pa
         1,
     )
     scene.write_text(robot)
-    with pytest.raises(FloatingBase, match="is a floating base"):
+    with pytest.raises(FloatingBase, match="is a floating base") as caught:
         load_robot(scene)
+    # the refusal names the retry that loads it: the free joint locked, the base held where the file puts it
+    free = re.search(r"--lock (\S+) \(\[robot\] lock", str(caught.value))
+    assert free is not None and "--chain" not in str(caught.value)  # --chain needs a URDF tree
+    held = load_robot(scene, lock=free.group(1).split(","))
+    assert held.joint_names[0] == "j1" and held.joint_names[-1] == "door" and free.group(1) not in held.joint_names
 
 
 def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
@@ -224,6 +231,14 @@ def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
     fragment.write_text(ROBOT.replace("<worldbody>", "").replace("</worldbody>", ""))
     with pytest.raises(BadRobotFile, match=r"robot\.xml: an MJCF fragment \(bodies directly under <mujoco>, no <worldbody>\)"):
         load_robot(fragment)
+
+
+def test_a_worldbody_without_bodies_is_refused_by_what_it_lacks(tmp_path):
+    """dm_control's lqr.xml: a floor and lights, its bodies made in code (Pinocchio: 'No such node (body)')."""
+    empty = tmp_path / "lqr.xml"
+    empty.write_text("<mujoco><worldbody><light pos='0 0 2'/><geom type='plane' size='1 1 0.1'/></worldbody></mujoco>")
+    with pytest.raises(BadRobotFile, match=r"lqr\.xml: no <body> in <worldbody>: the file holds no robot to simulate$"):
+        load_robot(empty)
 
 
 def test_pinocchio_alone_drops_an_included_robot(scene):

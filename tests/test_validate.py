@@ -35,7 +35,6 @@ HOSTILE = {
     "bad_two_roots": "2 root links (world, camera)",
     "bad_cycle": "the joints form a cycle",
     "bad_two_parents": "link 'tool' is the child of two joints ('tool_joint' and 'extra')",
-    "bad_zero_mass": "link 'link1' has mass 0;",
     "bad_negative_mass": "link 'link1' has mass -7.19;",
     "bad_nan_mass": "link 'link1' <mass>: value is NaN",
     "bad_inf_inertia": "link 'link1' <inertia>: izz=inf is not finite",
@@ -111,8 +110,9 @@ def test_free_base_raises_floating_base(name: str, fragment: str) -> None:
     message = str(caught.value)
     assert_one_line_about(message, path)
     assert fragment in message
-    assert "fixed" in message and "lock=['base_mount']" in message
+    assert "fixed" in message and '--lock base_mount ([robot] lock = ["base_mount"])' in message
     assert isinstance(caught.value, NsmcError)
+    assert load_robot(path, lock=["base_mount"]).n == 2  # the retry the refusal names loads it
 
 
 @pytest.mark.parametrize("path", GOOD, ids=lambda p: p.name)
@@ -155,6 +155,23 @@ def test_joint_moving_no_mass_is_locked_with_a_warning(tmp_path: Path) -> None:
     assert check_urdf(path, lock=["joint2"]) == []  # locked, the massless link is a leaf of link1's body
 
 
+def test_a_moving_link_of_mass_0_with_a_rotational_inertia_loads_with_a_warning() -> None:
+    """iCub's torso_1: mass 0 and a rotational inertia. Pinocchio models it; the warning names the link,
+    and the simulated inertia is the file's (joint 1 carries link1's 0.02 kg m² whatever its offset)."""
+    import pinocchio as pin
+
+    path = DATA / "zero_mass_rotor.urdf"
+    (warning,) = check_urdf(path)
+    assert warning.startswith(f"{path}: link 'link1' has mass 0 and a rotational inertia (moments 0.02, 0.02, 0.02)")
+    robot = load_robot(path)
+    assert robot.warnings == [warning] and robot.n == 2
+    q = np.array([0.0, 0.7])
+    rotor = pin.crba(robot.model, robot.model.createData(), q)
+    model = robot.model.copy()
+    model.inertias[1] = pin.Inertia.Zero()
+    assert rotor[0, 0] - pin.crba(model, model.createData(), q)[0, 0] == pytest.approx(0.02, rel=1e-12)
+
+
 def test_ur5_passes_and_finds_its_meshes() -> None:
     assert check_urdf(erd_urdf("ur_description/urdf/ur5_robot.urdf"), [erd_share()]) == []
 
@@ -192,6 +209,9 @@ def test_resolve_mesh_schemes(tmp_path: Path) -> None:
     assert resolve_mesh("package://pkg/meshes/a.stl", elsewhere) is None
     assert resolve_mesh(f"file://{mesh}", tmp_path / "pkg" / "robot.urdf") == mesh
     assert resolve_mesh(f"file://{mesh}", elsewhere) is None  # outside the allowed folders
+    # file:// with a relative path (gym-ignition-models' Gazebo files): relative to the URDF, not the cwd
+    assert resolve_mesh("file://meshes/a.stl", tmp_path / "pkg" / "robot.urdf") == mesh
+    assert resolve_mesh("file://a.stl", tmp_path / "pkg" / "robot.urdf") is None
     assert resolve_mesh(str(mesh), elsewhere) is None
     assert resolve_mesh("meshes/a.stl", tmp_path / "pkg" / "robot.urdf") == mesh
     assert resolve_mesh("../meshes/a.stl", tmp_path / "pkg" / "urdf" / "robot.urdf") == mesh  # parent's tree

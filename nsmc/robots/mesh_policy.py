@@ -86,7 +86,8 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
         if not candidates:
             return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
     elif filename.startswith("file://"):
-        candidates = [Path(unquote(filename[len("file://") :]))]
+        # file:///abs/path is absolute; file://meshes/a.stl (Gazebo's models) is relative to the file, not the cwd
+        candidates = [urdf.parent / unquote(filename[len("file://") :])]
     elif "://" in filename:
         return MeshCheck(filename, None, "is a URL; only files are read", refused=True)
     else:

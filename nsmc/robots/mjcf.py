@@ -91,6 +91,8 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
             f"{source}: an MJCF fragment (bodies directly under <mujoco>, no <worldbody>) that a model pulls in with"
             " <include> inside its <worldbody>; load the model file that includes it"
         )
+    if not any(worldbody.findall("body") for worldbody in root.findall("worldbody")):  # dm_control's lqr.xml: made in code
+        raise BadRobotFile(f"{source}: no <body> in <worldbody>: the file holds no robot to simulate")
     for worldbody in root.findall("worldbody")[:1]:
         bodies = worldbody.findall("body")
         if bodies:

@@ -41,6 +41,7 @@ from nsmc.robots.validate import (
     NEGATIVE_ACCEPT,
     automatic_locks,
     check_urdf,
+    hold_base_hint,
     inertia_problem,
     refused_meshes,
     sub_chain,
@@ -572,7 +573,7 @@ def _load_mjcf(
     locked = {**locked, **{joint: 0.0 for joint in massless}}
     if locked:
         model = _lock_joints(model, locked, source)
-    _refuse_floating_base(model, source)
+    _refuse_floating_base(model, source, chain=False)  # --chain needs a URDF tree
     if model.nv == 0:
         raise BadRobotFile(f"{source}: no movable joint (locked: {', '.join(locked) or 'none'})")
     masses = np.array([model.inertias[j].mass for j in range(1, model.njoints)])
@@ -768,17 +769,16 @@ def repair_inertia(matrix: np.ndarray) -> np.ndarray | None:
     return (fixed + fixed.T) / 2
 
 
-def _refuse_floating_base(model: pin.Model, urdf: Path | str) -> None:
+def _refuse_floating_base(model: pin.Model, urdf: Path | str, chain: bool = True) -> None:
     """A free-flyer joint is a floating base (nsmc simulates no contacts). Planar and spherical
     joints, at the root too (a base moving in a plane, a ball joint fixed in the world), are joints
     Pinocchio models exactly: they are simulated and tracked in the tangent space."""
-    for j in range(1, model.njoints):
-        kind = model.joints[j].shortname()
-        if kind == "JointModelFreeFlyer":
-            raise FloatingBase(
-                f"{urdf}: joint '{model.names[j]}' ({kind}) is a floating base; nsmc simulates fixed-base arms: "
-                "fix the root link to the world in the URDF, or load a sub-chain with lock=[...]"
-            )
+    free = [model.names[j] for j in range(1, model.njoints) if model.joints[j].shortname() == "JointModelFreeFlyer"]
+    if free:
+        raise FloatingBase(
+            f"{urdf}: joint '{free[0]}' (JointModelFreeFlyer) is a floating base; nsmc simulates fixed-base arms:"
+            f" {hold_base_hint(free, chain)}"
+        )
 
 
 def _lock_joints(model: pin.Model, locked: Mapping[str, float], urdf: Path) -> pin.Model:

@@ -456,11 +456,16 @@ def _check_lock(path: Path, joints: dict[str, Joint], lock: Iterable[str]) -> se
 def _check_free_joint(path: Path, joint: Joint, locked: set[str]) -> None:
     """Raise FloatingBase for an unlocked floating or planar joint."""
     if joint.type in FREE_TYPES and joint.name not in locked:
-        raise FloatingBase(
-            f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base:"
-            f" attach the root link to the world with a fixed joint, or pass"
-            f" lock=[{joint.name!r}] to hold it (or chain = 'from_link..to_link')"
-        )
+        raise FloatingBase(f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base: {hold_base_hint([joint.name])}")
+
+
+def hold_base_hint(joints: Sequence[str], chain: bool = True) -> str:
+    """How to load a file whose base floats: lock the free joints (held where the file places the
+    base, as a fixed joint would), named as the command line and [robot] spell it; ``chain``: a
+    URDF tree, whose one arm --chain also loads."""
+    listed = ", ".join(f'"{name}"' for name in joints)
+    hint = f"--lock {','.join(joints)} ([robot] lock = [{listed}]) holds the base where the file places it"
+    return hint + (", or --chain FROM..TO loads one arm" if chain else "")
 
 
 def _lock_mimics(path: Path, joints: dict[str, Joint], locked: set[str]) -> list[str]:
@@ -759,12 +764,13 @@ def check_bodies(
         mass, matrix = merged_inertia(parts)  # type: ignore[arg-type]
         where = f"link {body!r}" + (f" (with welded {', '.join(m for m in members if m != body)})" if len(members) > 1 else "")
         if mass == 0:
-            if np.any(matrix):
-                message = (
-                    "has mass 0; with a non-zero inertia on a moving body it must be > 0 (omit <inertial> for a massless link)"
-                )
-                _fail(problems, BadRobotFile(f"{path}: {where} {message}"))
-            continue
+            if not np.any(matrix):
+                continue
+            # Pinocchio models it (a spatial inertia without mass; MuJoCo refuses it): iCub's torso_1, a rotor
+            warnings.append(
+                f"{path}: {where} has mass 0 and a rotational inertia (moments {_moments(matrix)}); loaded as it is,"
+                " an inertia without mass that gravity does not load (give it its mass if it has one)"
+            )
         found = inertia_problem(matrix)  # another name than the str ``problem`` above: mypy types both
         if found is None or balance_inertia:
             continue

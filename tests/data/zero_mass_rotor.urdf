@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- link1 has mass 0 but a non-zero inertia -->
+<!-- link1 has mass 0 but a non-zero inertia: a rotor without mass, loaded with a warning -->
 <robot name="planar2">
   <link name="world"/>
   <joint name="base_mount" type="fixed">
