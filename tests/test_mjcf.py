@@ -198,6 +198,31 @@ def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_ref
         load_robot(alone)
 
 
+def test_undriven_trees_beside_a_driven_arm_are_left_out_whatever_their_joints(tmp_path):
+    """dm_control's manipulator.xml: a ball and a peg on two slides and a hinge each beside an arm whose
+    gripper a motor drives through a tendon; gymnasium's kitchen: cabinet doors on hinges. Nothing drives
+    them: they are left out by name with every joint; the arm, driven only through its tendon, stays."""
+    objects = """
+    <body name="ball" pos="0.5 0 0.05"><joint name="ball_x" type="slide" axis="1 0 0"/>
+      <joint name="ball_z" type="slide" axis="0 0 1"/><joint name="ball_y" type="hinge" axis="0 1 0"/>
+      <geom type="sphere" size="0.02" mass="0.1"/></body>
+    <body name="cabinet" pos="1 0 0"><geom type="box" size="0.2 0.2 0.4"/>
+      <body name="door" pos="0.2 0 0"><joint name="door" type="hinge" axis="0 0 1"/><geom type="box" size="0.01 0.2 0.4" mass="2"/></body>
+    </body>
+  </worldbody>
+  <actuator><motor tendon="t" gear="5"/></actuator>"""
+    scene = tmp_path / "manipulator.xml"
+    scene.write_text(ARM.replace("  </worldbody>", objects, 1))
+    robot = load_robot(scene)
+    assert robot.n == 6 and not {"ball_x", "ball_z", "ball_y", "door"} & set(robot.dof_names)
+    (line,) = [w for w in robot.warnings if "loose object" in w]
+    assert "2 loose objects that no actuator drives left out of the arm's model" in line
+    assert "ball, cabinet (joints ball_x, ball_z, ball_y, door)" in line
+    # with nothing driven at all there is no telling the arm from the objects: all stay
+    scene.write_text(ARM.replace("  </worldbody>", objects.split("<actuator>")[0], 1))
+    assert load_robot(scene).n == 10
+
+
 def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_path):
     """A free body with joints of its own below it is a robot on a floating base, not a loose object:
     leaving it out would leave the cabinet's door as 'the arm'."""

@@ -172,6 +172,27 @@ def test_a_moving_link_of_mass_0_with_a_rotational_inertia_loads_with_a_warning(
     assert rotor[0, 0] - pin.crba(model, model.createData(), q)[0, 0] == pytest.approx(0.02, rel=1e-12)
 
 
+def test_commas_between_a_vectors_numbers_are_read_as_spaces_with_a_warning(tmp_path: Path) -> None:
+    """armar6's rpy="1.5707963, 1.3089969 1.5707963" (urdfdom refuses the comma): the same model as with
+    spaces, one warning naming the joint and the key; a word that is not a number is still refused."""
+    text = (REPO / "urdf" / "planar2.urdf").read_text()
+    spaced = text.replace('<origin xyz="0.5 0 0"/>', '<origin xyz="0.5 0 0" rpy="0.3 0.2 0.1"/>', 1)
+    assert spaced != text
+    (tmp_path / "spaced.urdf").write_text(spaced)
+    path = tmp_path / "commas.urdf"
+    path.write_text(spaced.replace('rpy="0.3 0.2 0.1"', 'rpy="0.3, 0.2,0.1"'))
+    (warning,) = check_urdf(path)
+    assert warning == f"{path}: joint 'joint2' <origin>: rpy='0.3, 0.2,0.1' separates numbers with commas; read as spaces"
+    robot, reference = load_robot(path), load_robot(tmp_path / "spaced.urdf")
+    assert robot.warnings == [warning]
+    q = np.array([0.4, -0.9])
+    assert np.array_equal(robot.ee_position(q), reference.ee_position(q))
+    assert not np.allclose(robot.ee_position(q), load_robot(REPO / "urdf" / "planar2.urdf").ee_position(q))  # rpy acts
+    path.write_text(spaced.replace('rpy="0.3 0.2 0.1"', 'rpy="0.3, x, 0.1"'))
+    with pytest.raises(BadRobotFile, match=r"joint 'joint2' <origin>: rpy='0.3, x, 0.1' is not three numbers"):
+        check_urdf(path)
+
+
 def test_ur5_passes_and_finds_its_meshes() -> None:
     assert check_urdf(erd_urdf("ur_description/urdf/ur5_robot.urdf"), [erd_share()]) == []
 

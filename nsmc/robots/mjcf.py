@@ -468,12 +468,15 @@ def without_height_fields(root: ET.Element, source: Path) -> list[str]:
 
 
 def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
-    """Remove the top-level bodies a free joint holds (in place) when another top-level tree is
-    moved by joints of its own: a task scene's loose objects (a cube, a peg, a kettle) beside
-    the arm, which nsmc, simulating no contacts, could only watch fall. A free body with joints
-    of its own below it that an actuator drives (or in a file that drives none) is a floating-base
-    robot (an ant, a humanoid, one beside a cabinet), left for the loader to refuse. The ``<keyframe>`` sections go too (their qpos counts the objects'
-    seven numbers). One warning naming the objects, or none."""
+    """Remove a task scene's objects (in place): the top-level trees beside the arm that nothing
+    drives, which nsmc, simulating no contacts, could only watch fall or drift (a cube or a kettle
+    on a free joint, dm_control's ball and peg on slides and a hinge, a kitchen's cabinet doors).
+    In a file with actuators, those are the trees none of whose joints, sites or bodies an actuator
+    acts on (through a tendon too), when another tree is driven; a driven tree on a free joint is a
+    floating-base robot (an ant, a humanoid), left for the loader to refuse. In a file without
+    actuators (no way to tell), a free body without joints below it beside a tree moved by joints
+    of its own. The ``<keyframe>`` sections go too (their qpos counts the objects' joints). One
+    warning naming the objects and all their joints, or none."""
     defaults = Defaults(root)
 
     def free(body: ET.Element) -> bool:
@@ -483,22 +486,25 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
             for j in body
         )
 
+    def joints(body: ET.Element) -> list[ET.Element]:
+        return [j for j in body.iter() if j.tag in ("joint", "freejoint")]
+
     tops = []
     for worldbody in root.findall("worldbody")[:1]:
         for holder in (worldbody, *worldbody.findall(f"body[@name='{ROOT_BODY}']")):
             tops += [(holder, body) for body in holder.findall("body") if body.get("name") != ROOT_BODY]
+    driven = _driven(root)
+    if driven:
 
-    actuated = {a.get("joint") for section in root.findall("actuator") for a in section if a.get("joint")}
+        def is_driven(body: ET.Element) -> bool:
+            return any(e.get("name") in driven for e in body.iter() if e.tag in ("joint", "site", "body"))
 
-    def robot_inside(body: ET.Element) -> bool:
-        """Joints below the free one make a floating robot where an actuator drives one of them, or
-        where the file drives none at all (no way to tell); undriven ones are an object's (a peg's)."""
-        inner = [j.get("name") for b in body.iter("body") if b is not body for j in b if j.tag in ("joint", "freejoint")]
-        return bool(inner) and (not actuated or any(name in actuated for name in inner))
-
-    loose = [(holder, body) for holder, body in tops if free(body) and not robot_inside(body)]
-    moving = [body for _, body in tops if not free(body) and any(j.tag == "joint" for j in body.iter())]
-    if not loose or not moving:
+        loose = [(holder, body) for holder, body in tops if joints(body) and not is_driven(body)]
+        arms = [body for _, body in tops if is_driven(body)]
+    else:
+        loose = [(holder, body) for holder, body in tops if free(body) and len(joints(body)) == 1]
+        arms = [body for _, body in tops if not free(body) and joints(body)]
+    if not loose or not arms:
         return []
     for holder, body in loose:
         holder.remove(body)
@@ -506,13 +512,28 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     for keyframe in keyframes:
         root.remove(keyframe)
     names = [body.get("name") or "unnamed" for _, body in loose]
-    joints = [j.get("name", "?") for _, body in loose for j in body.iter() if j.tag in ("joint", "freejoint")]  # all, named
-    more = " ..." if len(names) > 6 else ""
+    named = [j.get("name", "?") for _, body in loose for j in joints(body)]  # all of them, named
+    more, cut = (" ..." if len(names) > 6 else ""), (" ..." if len(named) > 6 else "")
+    held = "that no actuator drives" if driven else "held by a free joint"
     return [
-        f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} held by a free joint left out of the arm's"
-        f" model (nsmc simulates no contacts): {', '.join(names[:6])}{more} (joints {', '.join(joints[:6])}{more})"
+        f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} {held} left out of the arm's model"
+        f" (nsmc simulates no contacts): {', '.join(names[:6])}{more} (joints {', '.join(named[:6])}{cut})"
         + (" (and the <keyframe> poses, which count their joints)" if keyframes else "")
     ]
+
+
+def _driven(root: ET.Element) -> set[str]:
+    """The names of the joints, sites and bodies the file's actuators act on, a tendon's joints and
+    sites included (dm_control's gripper: a motor on a tendon over the finger joints)."""
+    tendons = {t.get("name"): t for section in root.findall("tendon") for t in section}
+    names: set[str] = set()
+    for section in root.findall("actuator"):
+        for actuator in section:
+            names.update(actuator.get(key) for key in ("joint", "jointinparent", "site", "body") if actuator.get(key))
+            tendon = tendons.get(actuator.get("tendon"))
+            if tendon is not None:
+                names.update(e.get(e.tag) for e in tendon if e.tag in ("joint", "site") and e.get(e.tag))
+    return names
 
 
 def orientations_as_quaternions(root: ET.Element) -> None:

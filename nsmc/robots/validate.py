@@ -128,7 +128,8 @@ def _check(
         except FloatingBase as exc:
             _fail(problems, exc)
     known = len(problems or ())  # a free base does not stop the body checks below
-    warnings = _world_warnings(path, root, joints) + _transmission_warnings(path, root) + _lock_mimics(path, joints, locked)
+    warnings = _comma_warnings(path, root) + _world_warnings(path, root, joints) + _transmission_warnings(path, root)
+    warnings += _lock_mimics(path, joints, locked)
     inertials: dict[str, Inertial | None] = {}
     for joint in joints.values():
         try:
@@ -262,6 +263,7 @@ def _parse(path: Path) -> ET.Element:
     if not root.get("name"):
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
     _declare_world(root)
+    _read_commas(root)
     return root
 
 
@@ -304,6 +306,42 @@ def _declare_world(root: ET.Element) -> None:
         ET.SubElement(root, "link", {"name": "world", _DECLARED: "world"})
 
 
+#: the vector attributes a URDF writes as numbers separated by spaces
+_VECTORS = ("xyz", "rpy", "size", "scale", "rgba")
+_COMMAS = "nsmc-commas"  # marks an element whose vectors were written with commas
+
+
+def _read_commas(root: ET.Element) -> None:
+    """armar's ``rpy="1.5707963, 1.3089969 1.5707963"``: numbers that commas (with or without spaces)
+    separate have one meaning; read them as urdfdom's spaces (marked, so that :func:`_comma_warnings`
+    says so). Anything else that is not a number stays as written and is refused where it is read."""
+    for element in root.iter():
+        fixed = []
+        for attr in _VECTORS:
+            text = element.get(attr)
+            if text is None or "," not in text:
+                continue
+            words = text.replace(",", " ").split()
+            try:
+                [float(word) for word in words]
+            except ValueError:
+                continue
+            element.set(attr, " ".join(words))
+            fixed.append(f"{attr}={text!r}")
+        if fixed:
+            element.set(_COMMAS, "; ".join(fixed))
+
+
+def _comma_warnings(path: Path, root: ET.Element) -> list[str]:
+    warnings = []
+    for owner in root:
+        for element in owner.iter():
+            if element.get(_COMMAS):
+                where = f"{owner.tag} {owner.get('name', '?')!r}" + (f" <{element.tag}>" if element is not owner else "")
+                warnings.append(f"{path}: {where}: {element.get(_COMMAS)} separates numbers with commas; read as spaces")
+    return warnings
+
+
 def _world_warnings(path: Path, root: ET.Element, joints: dict[str, Joint]) -> list[str]:
     if root.find(f"link[@{_DECLARED}]") is None:
         return []
@@ -339,13 +377,18 @@ def _transmission_warnings(path: Path, root: ET.Element) -> list[str]:
 
 def urdf_text(path: Path) -> str:
     """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
-    trailing NUL bytes and whitespace, with an undeclared ``world`` parent link declared."""
+    trailing NUL bytes and whitespace, with an undeclared ``world`` parent link declared and
+    comma-separated vectors written with spaces."""
     path = Path(path)
     root = _parse(path)
     added = root.find(f"link[@{_DECLARED}]")
-    if added is None:
+    commas = [element for element in root.iter() if element.get(_COMMAS)]
+    if added is None and not commas:
         return path.read_bytes().rstrip(b"\x00 \t\r\n").decode("utf-8", errors="replace")
-    del added.attrib[_DECLARED]
+    if added is not None:
+        del added.attrib[_DECLARED]
+    for element in commas:
+        del element.attrib[_COMMAS]
     return ET.tostring(root, encoding="unicode")
 
 
