@@ -257,6 +257,27 @@ def test_a_mesh_outside_the_allowed_folders_gives_no_mass_and_says_so(kinematic,
     assert any("link 'l2'" in w and "outside the folders" in w and "no mass from it" in w for w in robot.warnings)
 
 
+def test_an_obj_mesh_whose_material_library_is_missing_still_gives_its_mass(kinematic, tmp_path):
+    """robosuite's ur5e base: OBJ files naming .mtl files it does not ship. The shape is all the
+    mass needs; a material library outside the allowed folders still refuses the mesh."""
+    vertices, faces = box_mesh((0.3, 0.1, 0.1))
+    obj = tmp_path / "robot" / "meshes" / "link.obj"
+
+    def write_obj(mtllib: str) -> None:
+        lines = [f"mtllib {mtllib}", *(f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices)]
+        obj.write_text("\n".join(lines + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]) + "\n")
+
+    write_obj("Black.001.mtl")
+    kinematic.write_text(KINEMATIC.replace("../meshes/link.stl", "../meshes/link.obj"))
+    robot = load_robot(kinematic, inertia_from_geometry=True)
+    assert robot.computed_masses["l2"] == pytest.approx(0.3 * 0.05 * 0.05 * 1000, rel=1e-6)
+    assert not any("no mass from it" in w for w in robot.warnings)
+    write_obj(str(tmp_path / "elsewhere" / "secret.mtl"))
+    robot = load_robot(kinematic, inertia_from_geometry=True)
+    assert "l2" not in robot.computed_masses
+    assert any("link 'l2'" in w and "outside the folders" in w and "no mass from it" in w for w in robot.warnings)
+
+
 def test_check_prints_each_computed_mass_and_run_tracks_the_arm(kinematic, tmp_path):
     environment = {k: v for k, v in os.environ.items() if k != "NSMC_CACHE_DIR"}  # the native build's cache
 

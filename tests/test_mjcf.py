@@ -223,6 +223,26 @@ def test_undriven_trees_beside_a_driven_arm_are_left_out_whatever_their_joints(t
     assert load_robot(scene).n == 10
 
 
+def test_joints_no_actuator_drives_are_named_in_a_warning(tmp_path):
+    """acrobot's shoulder, gym-xarm's mocap-moved arm: MuJoCo moves them only by applied forces; the
+    laws drive them so too, unbounded, and the warning says which (a tendon's joints are driven)."""
+    arm = tmp_path / "acrobot.xml"
+    arm.write_text(ARM.replace("</mujoco>", '<actuator><motor joint="j1" ctrlrange="-2 2"/></actuator></mujoco>'))
+    robot = load_robot(arm)
+    (line,) = [w for w in robot.warnings if "no actuator drives" in w]
+    undriven = [j for j in robot.joint_names if j != "j1"]
+    assert line == (
+        f"{arm}: no actuator drives joints {', '.join(repr(j) for j in undriven)}: the laws drive them as applied"
+        " joint torques, with no effort limit (--lock holds them)"
+    )
+    assert robot.effort_limit[0] == 2 and np.all(np.isinf(robot.effort_limit[1:]))
+    arm.write_text(ARM.replace("</mujoco>", '<actuator><motor tendon="t"/></actuator></mujoco>'))
+    (line,) = [w for w in load_robot(arm).warnings if "no actuator drives" in w]
+    assert "'j1'" not in line and "'j2'" not in line and "'j3'" in line  # t couples j1 and j2
+    arm.write_text(ARM)
+    assert not [w for w in load_robot(arm).warnings if "no actuator drives" in w]  # no actuators: no telling
+
+
 def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_path):
     """A free body with joints of its own below it is a robot on a floating base, not a loose object:
     leaving it out would leave the cabinet's door as 'the arm'."""

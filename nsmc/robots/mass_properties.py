@@ -272,7 +272,7 @@ def _element_solid(
             solid = sphere(_floats(shape.get("radius", ""), 1, "radius")[0])
         elif shape.tag == "mesh":
             filename = shape.get("filename", "")
-            checked = check_mesh(filename, source, package_dirs)
+            checked = check_mesh(filename, source, package_dirs, named_needed=False)  # its shape alone
             if checked.path is None:
                 warnings.append(f"{source}: link '{link}': mesh {shown(filename)} {checked.problem}: no mass from it")
                 return None

@@ -72,8 +72,11 @@ def inside(path: Path, roots: Sequence[Path]) -> bool:
     return any(path == root or path.is_relative_to(root) for root in roots)
 
 
-def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> MeshCheck:
-    """Resolve a URDF mesh filename and check it, and the files it names, against the rule."""
+def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), named_needed: bool = True) -> MeshCheck:
+    """Resolve a URDF mesh filename and check it, and the files it names, against the rule.
+    ``named_needed``: False for a mesh read for its shape alone (its volume, for mass properties):
+    a material library or image it names that is missing does not matter, one outside the
+    allowed folders still refuses it (the mesh loader would open it)."""
     urdf = Path(urdf)
     roots = allowed_roots(urdf, package_dirs)
     if not filename.strip():
@@ -117,7 +120,7 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = ()) -> 
     for reference, target in named:
         if not inside(target, roots):
             return MeshCheck(filename, None, f"names {shown(reference)}, outside the folders a URDF may read", refused=True)
-        if not target.is_file():
+        if not target.is_file() and named_needed:
             return MeshCheck(filename, None, f"names {shown(reference)}, which is not found")
     return MeshCheck(filename, found)
 

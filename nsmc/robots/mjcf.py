@@ -363,7 +363,7 @@ def _geom_solid(
             if attrs is None:
                 warnings.append(f"{source}: body '{body}': geom names mesh {geom.get('mesh')!r}, which no <asset> declares")
                 return None
-            checked = check_mesh(attrs.get("file", ""), source, package_dirs)
+            checked = check_mesh(attrs.get("file", ""), source, package_dirs, named_needed=False)  # its shape alone
             if checked.path is None:
                 warnings.append(
                     f"{source}: body '{body}': mesh {shown(attrs.get('file', ''))} {checked.problem}: no mass from it"
@@ -493,7 +493,7 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     for worldbody in root.findall("worldbody")[:1]:
         for holder in (worldbody, *worldbody.findall(f"body[@name='{ROOT_BODY}']")):
             tops += [(holder, body) for body in holder.findall("body") if body.get("name") != ROOT_BODY]
-    driven = _driven(root)
+    driven = driven_names(root)
     if driven:
 
         def is_driven(body: ET.Element) -> bool:
@@ -522,7 +522,29 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     ]
 
 
-def _driven(root: ET.Element) -> set[str]:
+def undriven_joints(root: ET.Element) -> list[str]:
+    """In a file with actuators, the named joints none drives (directly, through a tendon, a site or
+    a body): acrobot's shoulder, a cart-pole's hinge, an arm a mocap body moves (gym-xarm). MuJoCo
+    moves them only by applied forces. Free joints are the loader's (a floating base). None in a
+    file without actuators (no way to tell)."""
+    driven = driven_names(root)
+    if not driven:
+        return []
+    defaults = Defaults(root)
+    names = []
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            if body.get("name") in driven:
+                continue  # a body an actuator pushes: its joints move under that force
+            for joint in body.findall("joint"):
+                name = joint.get("name")
+                kind = defaults.attributes(joint, class_name).get("type", "hinge")
+                if name and kind != "free" and name not in driven and not any(s.get("name") in driven for s in body.findall("site")):
+                    names.append(name)
+    return names
+
+
+def driven_names(root: ET.Element) -> set[str]:
     """The names of the joints, sites and bodies the file's actuators act on, a tendon's joints and
     sites included (dm_control's gripper: a motor on a tendon over the finger joints)."""
     tendons = {t.get("name"): t for section in root.findall("tendon") for t in section}

@@ -583,6 +583,15 @@ def _load_mjcf(
     if not masses.sum() > 0:
         raise BadRobotFile(f"{source}: no body moved by a joint has mass (give the bodies <inertial> or geoms with a density)")
     warnings = [*prepared.warnings, *left]
+    from nsmc.robots.mjcf import undriven_joints
+
+    undriven = [name for name in undriven_joints(cast(ET.Element, prepared.mjcf_root)) if name in model.names]
+    if undriven:  # said, not silent: MuJoCo itself would move them only by applied forces (qfrc_applied), unbounded too
+        warnings.append(
+            f"{source}: no actuator drives joint{'s' if len(undriven) > 1 else ''} {', '.join(repr(j) for j in undriven)}:"
+            f" the laws drive {'them' if len(undriven) > 1 else 'it'} as applied joint torques, with no effort limit"
+            f" (--lock holds {'them' if len(undriven) > 1 else 'it'})"
+        )
     warnings += [
         f"{source}: joint '{joint}' moves only massless bodies: it is locked at neutral (its mass-matrix row would be"
         " zero; give a body below it mass to simulate it, or lock it at a value to choose)"
