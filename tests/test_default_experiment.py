@@ -338,6 +338,26 @@ def test_the_rule_gives_friction_weights_only_where_the_urdf_declares_friction()
         assert "friction_gamma" not in given and given["friction_inputs"] is False  # a file's own choice is kept
 
 
+def test_friction_that_is_a_sliver_of_a_joints_load_gets_no_friction_weights():
+    """robosuite's UR5e: 0.01 N m on every joint. Its shoulder and elbow (tens of N m) get no friction
+    weights of their own, its wrist (a load of milli-N m, where that friction dominates) does; the
+    xArm7's 1 N m stays on every joint."""
+    robot = nsmc.load_robot("ur5")
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+    peak = np.max(np.abs(auto_gains.reference_torque(robot, ref.q, ref.v, ref.a)), axis=0)
+    model = robot.model.copy()
+    friction = np.where(np.arange(robot.n) == robot.n - 1, 1.0, 0.01) * peak  # 1 % of the load, and 100 % at the wrist
+    model.upperDryFrictionLimit, model.lowerDryFrictionLimit = friction, -friction
+    sliver = robot.copy_with_model(model)
+    np.testing.assert_array_equal(auto_gains.significant_friction(sliver, ref.q, ref.v, ref.a), np.where(friction == peak, peak, 0.0))
+    gains = auto_gains.resolve("neuro_sliding_mode", sliver, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3)
+    assert gains["friction_inputs"] is True
+    assert np.flatnonzero(gains["friction_gamma"]).tolist() == [robot.n - 1]
+    xarm7 = nsmc.load_robot("xarm7")
+    ref = nsmc.quintic(xarm7, xarm7.neutral(), xarm7.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+    np.testing.assert_array_equal(auto_gains.significant_friction(xarm7, ref.q, ref.v, ref.a), xarm7.friction)
+
+
 @pytest.mark.parametrize("arm", ["xarm7", "z1"])
 def test_frictional_arms_meet_the_floors_with_gains_from_the_model(arm, tmp_path):
     """The whole default run (12 s, metrics over the last 70 %): worst-joint RMS ≤ 1.5e-3 rad,

@@ -87,8 +87,16 @@ bounds it too**: the fastest mode, μ = ρ = ``RHO_T``/T, has the damping ratio
 loop's fastest rate n/t_L is half the velocity loop's), t_L = 2n/ρ = 2nT/``RHO_T`` (4nT: 28 ms
 for a 7-joint arm at T = 1 ms), β ≤ ``RHO_T``/2 = 0.25, well inside the sampling bound. Slower
 modes are less damped (ζ ∝ √μ), which the joints' own damping helps. The rule reads the URDF's
-friction only to choose the joints (F_j > 0, a bound: no magnitude enters Γ_f); docs/robots.md
+friction only to choose the joints (a bound: no magnitude enters Γ_f); docs/robots.md
 has the measured plateau (t_L 10–100 ms) and the runs with 1.5× the declared losses.
+**Where the friction matters.** Γ_f does not scale with F_j, so on a joint whose friction is a
+sliver of its load the friction weights' own wander at that rate is the largest torque they add:
+robosuite's UR5e (F = 0.01 N m on every joint, 35 N m on the shoulder) chattered with them (35 %
+of joint 2's power above 25 Hz, a 0.8 N m ripple, 8.1e-5 rad) and tracked with them on its wrist
+alone (F/τ = 77 there: 4.1e-6 rad, 0.6 %). The rule gives friction weights of their own only to
+the joints whose F_j is at least ``FRICTION_LOAD_SHARE`` (2 %) of the largest |τ_ref,j| along the
+reference (``significant_friction``); the arms it was derived on sit well above it (xArm7, Z1,
+Tiago, Talos: 5.6 % and more on every joint), the UR5e's heavy joints well below (0.03–1.4 %).
 
 **The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
 1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
@@ -274,6 +282,21 @@ def friction_learning_rate(kd: np.ndarray, friction: np.ndarray, dt: float, rho_
     return np.where(np.asarray(friction) > 0, kd / friction_time(kd.size, dt, rho_t), 0.0)
 
 
+#: declared dry friction below this share of a joint's largest reference torque gets no friction
+#: weights of its own (module docstring, "Dry friction": where the friction matters)
+FRICTION_LOAD_SHARE = 0.02
+
+
+def significant_friction(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
+    """The URDF's dry friction F_j on the joints where it is at least ``FRICTION_LOAD_SHARE`` of the
+    largest |τ_ref,j| along the reference (rnea of the nominal model), 0 elsewhere."""
+    friction = np.asarray(robot.friction, dtype=float)
+    if not np.any(friction > 0):
+        return friction
+    peak = np.max(np.abs(reference_torque(robot, q_d, v_d, a_d)), axis=0)
+    return np.where(friction >= FRICTION_LOAD_SHARE * peak, friction, 0.0)
+
+
 def friction_loop_gain(friction_gamma: np.ndarray, kd: np.ndarray, dt: float) -> np.ndarray:
     """β_j = n T Γ_f,j / K_d,j: the friction loop's sampled gain at |φ|² = n (stable below 1)."""
     kd = np.asarray(kd, dtype=float)
@@ -423,8 +446,9 @@ def resolve(
         if "ki" not in given:
             lam = law.resolve_gains(law.params, robot.n)["lam"]
             gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, loop_lag))
-        if np.any(robot.friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
-            gains["friction_gamma"] = friction_learning_rate(kd, robot.friction, dt, loop_rate(dt, loop_lag))
+        friction = significant_friction(robot, q_d, v_d, a_d)
+        if np.any(friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
+            gains["friction_gamma"] = friction_learning_rate(kd, friction, dt, loop_rate(dt, loop_lag))
         if "friction_gamma" in gains:
             flags["friction_inputs"] = True
         if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:
