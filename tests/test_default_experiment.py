@@ -349,7 +349,9 @@ def test_friction_that_is_a_sliver_of_a_joints_load_gets_no_friction_weights():
     friction = np.where(np.arange(robot.n) == robot.n - 1, 1.0, 0.01) * peak  # 1 % of the load, and 100 % at the wrist
     model.upperDryFrictionLimit, model.lowerDryFrictionLimit = friction, -friction
     sliver = robot.copy_with_model(model)
-    np.testing.assert_array_equal(auto_gains.significant_friction(sliver, ref.q, ref.v, ref.a), np.where(friction == peak, peak, 0.0))
+    np.testing.assert_array_equal(
+        auto_gains.significant_friction(sliver, ref.q, ref.v, ref.a), np.where(friction == peak, peak, 0.0)
+    )
     gains = auto_gains.resolve("neuro_sliding_mode", sliver, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3)
     assert gains["friction_inputs"] is True
     assert np.flatnonzero(gains["friction_gamma"]).tolist() == [robot.n - 1]

@@ -5,7 +5,6 @@ configurations, mesh inertias in the same inertia mode."""
 from __future__ import annotations
 
 import re
-
 import sys
 from pathlib import Path
 

@@ -109,9 +109,7 @@ def row(entry: dict, site: Path, prefix: Path, out: Path) -> str:
     status = run_status(metrics)
     rms, cart = max(metrics["rms_joint_error"]), metrics["max_cartesian_error"]
     met = "met" if status == "ok" and rms <= FLOORS[0] and cart <= FLOORS[1] else "missed"
-    return (
-        f"| {cell} | {loaded} | {warnings} | | {status} | {rms:.2e} | {cart * 1e3:.3f} | {met} | {time.perf_counter() - start:.0f} |"
-    )
+    return f"| {cell} | {loaded} | {warnings} | | {status} | {rms:.2e} | {cart * 1e3:.3f} | {met} | {time.perf_counter() - start:.0f} |"
 
 
 def main() -> int:

@@ -446,9 +446,9 @@ def resolve(
         if "ki" not in given:
             lam = law.resolve_gains(law.params, robot.n)["lam"]
             gains["ki"] = sign_gain(robot, kd, q_d, v_d, a_d, dt, lam, loop_rate(dt, loop_lag))
-        friction = significant_friction(robot, q_d, v_d, a_d)
-        if np.any(friction > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
-            gains["friction_gamma"] = friction_learning_rate(kd, friction, dt, loop_rate(dt, loop_lag))
+        significant = significant_friction(robot, q_d, v_d, a_d)
+        if np.any(significant > 0) and not {"friction_inputs", "friction_gamma"} & set(given):
+            gains["friction_gamma"] = friction_learning_rate(kd, significant, dt, loop_rate(dt, loop_lag))
         if "friction_gamma" in gains:
             flags["friction_inputs"] = True
         if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:

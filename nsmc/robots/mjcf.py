@@ -539,7 +539,12 @@ def undriven_joints(root: ET.Element) -> list[str]:
             for joint in body.findall("joint"):
                 name = joint.get("name")
                 kind = defaults.attributes(joint, class_name).get("type", "hinge")
-                if name and kind != "free" and name not in driven and not any(s.get("name") in driven for s in body.findall("site")):
+                if (
+                    name
+                    and kind != "free"
+                    and name not in driven
+                    and not any(s.get("name") in driven for s in body.findall("site"))
+                ):
                     names.append(name)
     return names
 
@@ -551,10 +556,11 @@ def driven_names(root: ET.Element) -> set[str]:
     names: set[str] = set()
     for section in root.findall("actuator"):
         for actuator in section:
-            names.update(actuator.get(key) for key in ("joint", "jointinparent", "site", "body") if actuator.get(key))
+            names.update(actuator.get(key, "") for key in ("joint", "jointinparent", "site", "body"))
             tendon = tendons.get(actuator.get("tendon"))
             if tendon is not None:
-                names.update(e.get(e.tag) for e in tendon if e.tag in ("joint", "site") and e.get(e.tag))
+                names.update(e.get(e.tag, "") for e in tendon if e.tag in ("joint", "site"))
+    names.discard("")
     return names
 
 

@@ -499,7 +499,9 @@ def _check_lock(path: Path, joints: dict[str, Joint], lock: Iterable[str]) -> se
 def _check_free_joint(path: Path, joint: Joint, locked: set[str]) -> None:
     """Raise FloatingBase for an unlocked floating or planar joint."""
     if joint.type in FREE_TYPES and joint.name not in locked:
-        raise FloatingBase(f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base: {hold_base_hint([joint.name])}")
+        raise FloatingBase(
+            f"{path}: joint {joint.name!r} is {joint.type}, but nsmc needs a fixed base: {hold_base_hint([joint.name])}"
+        )
 
 
 def hold_base_hint(joints: Sequence[str], chain: bool = True) -> str:
