@@ -435,6 +435,21 @@ def test_auto_records_its_choice_and_substeps_in_meta(xarm7, planar2):
     assert rk4.meta["simulation"]["integrator_used"] == "rk4" and rk4.meta["simulation"]["substeps_used"] > 100
 
 
+def test_auto_substeps_count_where_the_reference_goes_not_only_the_start(planar2):
+    """gymnasium's kitchen Franka: h·ρ 1.76 at its start, 3.33 at q_d(0); one RK4 step per period
+    blew up at 0.16 s under both laws. planar2 damped so that stretched (q2 = 0) one RK4 step is
+    past its limit and folded (q2 = 1.77, the start here) it is not: the run takes the path's count."""
+    model = planar2.model.copy()
+    model.damping = np.array([66.0, 66.0])
+    damped = planar2.copy_with_model(model)
+    stretched, folded = np.array([0.0, 0.0]), np.array([0.0, 1.77])
+    assert nsmc.sim.plant.auto_substeps(damped, folded, DT, 0.02, "rk4") == 1
+    assert nsmc.sim.plant.auto_substeps(damped, folded, DT, 0.02, "rk4", postures=[stretched]) == 2
+    ref = nsmc.quintic(damped, stretched, stretched, 0.01, 20 * DT, DT)
+    run = nsmc.simulate(damped, ZeroTorque(), ref, folded, options=nsmc.SimOptions(integrator="rk4"))
+    assert run.meta["simulation"]["substeps_used"] == 2
+
+
 def test_a_run_of_over_1000_substeps_says_so_before_it_starts(xarm7, capsys):
     options = nsmc.SimOptions(integrator="rk4", friction_smoothing=0.001)  # 20× steeper friction: ~2700 substeps
     result = nsmc.simulate(xarm7, ZeroTorque(), _hold(xarm7, 1), xarm7.neutral(), options=options)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -54,6 +54,10 @@ CHOICES = ("auto", *INTEGRATORS)
 #: RK4's stability limit on the negative real axis: |1 + z + z²/2 + z³/6 + z⁴/24| ≤ 1 for
 #: −2.785 ≤ z ≤ 0; a substep h keeps the loss term's fastest rate ρ at h·ρ within it.
 RK4_REAL_LIMIT = 2.785
+#: reference postures "auto" checks besides the start state, evenly spaced over the run: the start
+#: (0.1 rad or m off q_d(0)) may be far less stiff than the path (gymnasium's kitchen Franka:
+#: h·ρ 1.76 at its start, 3.33 at q_d(0); one RK4 step per period blew up at 0.16 s, both laws)
+POSTURES_CHECKED = 16
 #: "auto" keeps RK4 up to this many substeps per period; beyond, the losses are stiff.
 RK4_AUTO_MAX_SUBSTEPS = 4
 #: ROS2 steps per control period under "auto" (docs/speed.md: the error against substeps).
@@ -252,9 +256,16 @@ class Plant:
 
 
 def auto_substeps(
-    robot: Robot, q: np.ndarray, dt: float, friction_smoothing: float, integrator: str, stribeck: float = 0.0
+    robot: Robot,
+    q: np.ndarray,
+    dt: float,
+    friction_smoothing: float,
+    integrator: str,
+    stribeck: float = 0.0,
+    postures: Sequence[np.ndarray] = (),
 ) -> int:
-    """Fewest explicit plant steps per period that keep the joint losses stable at q.
+    """Fewest explicit plant steps per period that keep the joint losses stable at q and at
+    every one of ``postures`` (the stiffest of them decides).
 
     Joint damping d and the tanh friction (slope f / v_s at rest) act like a damper
     J = diag(d + f / v_s). Euler keeps h·ρ ≤ 1 with ρ = max_i J_i (H⁻¹)_ii [1/s] (its limit is
@@ -265,32 +276,41 @@ def auto_substeps(
     rate_damping = robot.damping + (1.0 + stribeck) * robot.friction / friction_smoothing  # the static friction's slope
     if not np.any(rate_damping):
         return 1
-    Minv = pin.computeMinverse(robot.model, robot.model.createData(), q)
-    if integrator != "rk4":
-        rho = float(np.max(rate_damping * np.diag(Minv)))
-        return max(1, int(np.ceil(dt * rho)))
-    root = np.sqrt(rate_damping)  # eig(H⁻¹J) = eig(√J H⁻¹ √J), a symmetric matrix
-    Minv = np.triu(Minv) + np.triu(Minv, 1).T  # computeMinverse fills the upper triangle
-    rho = float(np.linalg.eigvalsh(root[:, None] * Minv * root[None, :])[-1])
-    return max(1, int(np.ceil(dt * rho / RK4_REAL_LIMIT)))
+    data, root, rho = robot.model.createData(), np.sqrt(rate_damping), 0.0
+    for at in (q, *postures):
+        Minv = pin.computeMinverse(robot.model, data, at)
+        if integrator != "rk4":
+            rho = max(rho, float(np.max(rate_damping * np.diag(Minv))))
+            continue
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T  # computeMinverse fills the upper triangle
+        rho = max(rho, float(np.linalg.eigvalsh(root[:, None] * Minv * root[None, :])[-1]))  # eig(H⁻¹J) = eig(√J H⁻¹ √J)
+    return max(1, int(np.ceil(dt * rho / (RK4_REAL_LIMIT if integrator == "rk4" else 1.0))))
 
 
-def choose_integration(robot: Robot, q: np.ndarray, dt: float, options: SimOptions, stribeck: float = 0.0) -> tuple[str, int]:
-    """(integrator, substeps per period) for a run from q; ``options``' own where given; ``stribeck``:
-    the scenario's Stribeck share (the friction's slope at rest is (1 + stribeck) F / v_s).
+def choose_integration(
+    robot: Robot,
+    q: np.ndarray,
+    dt: float,
+    options: SimOptions,
+    stribeck: float = 0.0,
+    postures: Sequence[np.ndarray] = (),
+) -> tuple[str, int]:
+    """(integrator, substeps per period) for a run from q through ``postures`` (the reference's);
+    ``options``' own where given; ``stribeck``: the scenario's Stribeck share (the friction's slope
+    at rest is (1 + stribeck) F / v_s).
 
     "auto" is RK4 where its automatic substeps are at most ``RK4_AUTO_MAX_SUBSTEPS``, else ROS2
     (the losses are stiff: RK4 would spend its substeps on stability, not on accuracy).
     """
     integrator, substeps = options.integrator, options.substeps
     if integrator == "auto":
-        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4", stribeck) > RK4_AUTO_MAX_SUBSTEPS
+        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4", stribeck, postures) > RK4_AUTO_MAX_SUBSTEPS
         integrator = "rosenbrock" if stiff else "rk4"
     if substeps:
         return integrator, substeps
     if integrator == "rosenbrock":
         return integrator, ROSENBROCK_SUBSTEPS
-    return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator, stribeck)
+    return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator, stribeck, postures)
 
 
 class NativePlant(Plant):

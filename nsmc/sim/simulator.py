@@ -34,7 +34,7 @@ from nsmc.robots.robot import Robot
 from nsmc.sim import compiled_loop, compiled_step
 from nsmc.sim.loop_plant import LoopPlant, SimulatedPlant
 from nsmc.sim.manifold import is_vector_space
-from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, Plant, SimOptions, choose_integration, make_plant
+from nsmc.sim.plant import INTEGRATORS, MANY_SUBSTEPS, POSTURES_CHECKED, Plant, SimOptions, choose_integration, make_plant
 from nsmc.sim.reference import Reference
 from nsmc.sim.scenario import CurrentLoop, Scenario, Sensor, TorqueNoise
 
@@ -158,9 +158,12 @@ def simulate(
     saturating = bool(np.any(np.isfinite(limit)))
     actuator = scenario.actuator_gains(reference.t, robot)  # None unless an actuator fails
     v_max = np.where(np.isfinite(robot.velocity_limit), options.divergence_factor * robot.velocity_limit, 1000.0)
-    integrator, substeps = choose_integration(robot, q, dt, options, scenario.friction.stribeck if scenario.friction else 0.0)
+    path = list(reference.q[:: max(1, len(reference.t) // POSTURES_CHECKED)])  # where the run goes, not only its start
+    stribeck = scenario.friction.stribeck if scenario.friction else 0.0
+    integrator, substeps = choose_integration(robot, q, dt, options, stribeck, path)
     if options.integrator == "auto" and integrator not in getattr(given_plant, "integrators", INTEGRATORS):
-        integrator, substeps = choose_integration(robot, q, dt, dataclasses.replace(options, integrator="rk4"))  # a peer
+        rk4 = dataclasses.replace(options, integrator="rk4")  # a peer
+        integrator, substeps = choose_integration(robot, q, dt, rk4, postures=path)
     if substeps > MAX_SUBSTEPS:
         raise BadParameter(
             f"{substeps} {integrator} substeps per period, over the limit of {MAX_SUBSTEPS}; lower dt, the damping, or use integrator 'auto'"
