@@ -278,6 +278,19 @@ def test_an_obj_mesh_whose_material_library_is_missing_still_gives_its_mass(kine
     assert any("link 'l2'" in w and "outside the folders" in w and "no mass from it" in w for w in robot.warnings)
 
 
+def test_a_relative_file_uri_and_commas_read_the_same_under_inertia_from_geometry(kinematic):
+    """gym-ignition-models' file://meshes/... and armar's comma vectors, in the file nsmc derives:
+    the mesh is found from the derived file too (no "not found"), the box's size read as spaces."""
+    text = KINEMATIC.replace("../meshes/link.stl", "file://../meshes/link.stl").replace(
+        'size="0.2 0.2 0.1"', 'size="0.2,0.2,0.1"'
+    )
+    kinematic.write_text(text)
+    robot = load_robot(kinematic, inertia_from_geometry=True)
+    assert robot.computed_masses == pytest.approx({"base": 4.0, "l1": math.pi * 0.04**2 * 0.4 * 1000, "l2": 0.75}, rel=1e-6)
+    assert not any("not found" in w or "no mass from it" in w for w in robot.warnings)
+    assert any("size='0.2,0.2,0.1' separates numbers with commas" in w for w in robot.warnings)
+
+
 def test_check_prints_each_computed_mass_and_run_tracks_the_arm(kinematic, tmp_path):
     environment = {k: v for k, v in os.environ.items() if k != "NSMC_CACHE_DIR"}  # the native build's cache
 

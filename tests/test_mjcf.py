@@ -240,6 +240,12 @@ def test_joints_no_actuator_drives_are_named_in_a_warning(tmp_path):
     assert "'j1'" not in line and "'j2'" not in line and "'j3'" in line  # t couples j1 and j2
     arm.write_text(ARM)
     assert not [w for w in load_robot(arm).warnings if "no actuator drives" in w]  # no actuators: no telling
+    # a wrench on a site drives every joint above it; a slider-crank's sites drive its arm too
+    with_site = ARM.replace('<joint name="j4" type="slide"', '<site name="s4"/><joint name="j4" type="slide"')
+    for actuator in ('<general site="s4" gear="0 0 1 0 0 0"/>', '<general cranksite="s4" slidersite="s4" cranklength="0.1"/>'):
+        arm.write_text(with_site.replace("</mujoco>", f"<actuator>{actuator}</actuator></mujoco>"))
+        robot = load_robot(arm)
+        assert robot.n == 6 and not [w for w in robot.warnings if "no actuator drives" in w], actuator
 
 
 def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_path):

@@ -155,7 +155,7 @@ def test_joint_moving_no_mass_is_locked_with_a_warning(tmp_path: Path) -> None:
     assert check_urdf(path, lock=["joint2"]) == []  # locked, the massless link is a leaf of link1's body
 
 
-def test_a_moving_link_of_mass_0_with_a_rotational_inertia_loads_with_a_warning() -> None:
+def test_a_moving_link_of_mass_0_with_a_rotational_inertia_loads_with_a_warning(tmp_path: Path) -> None:
     """iCub's torso_1: mass 0 and a rotational inertia. Pinocchio models it; the warning names the link,
     and the simulated inertia is the file's (joint 1 carries link1's 0.02 kg m² whatever its offset)."""
     import pinocchio as pin
@@ -170,6 +170,15 @@ def test_a_moving_link_of_mass_0_with_a_rotational_inertia_loads_with_a_warning(
     model = robot.model.copy()
     model.inertias[1] = pin.Inertia.Zero()
     assert rotor[0, 0] - pin.crba(model, model.createData(), q)[0, 0] == pytest.approx(0.02, rel=1e-12)
+    # a rotor at the tip: its joint's mass-matrix row is not zero, so it is not locked as massless
+    tip = tmp_path / "rotor_tip.urdf"
+    swapped = (
+        path.read_text()
+        .replace('<mass value="0"/>', '<mass value="7.19"/>', 1)
+        .replace('<mass value="1.89"/>', '<mass value="0"/>')
+    )
+    tip.write_text(swapped)
+    assert load_robot(tip).n == 2 and not load_robot(tip).locked
 
 
 def test_commas_between_a_vectors_numbers_are_read_as_spaces_with_a_warning(tmp_path: Path) -> None:
@@ -191,6 +200,11 @@ def test_commas_between_a_vectors_numbers_are_read_as_spaces_with_a_warning(tmp_
     path.write_text(spaced.replace('rpy="0.3 0.2 0.1"', 'rpy="0.3, x, 0.1"'))
     with pytest.raises(BadRobotFile, match=r"joint 'joint2' <origin>: rpy='0.3, x, 0.1' is not three numbers"):
         check_urdf(path)
+    # a decimal comma, or two numbers: refused as the file writes them (never a 5 m offset read from "0,5 0")
+    for written in ("0,3 0,2 0,1", "0.3, 0.2"):
+        path.write_text(spaced.replace('rpy="0.3 0.2 0.1"', f'rpy="{written}"'))
+        with pytest.raises(BadRobotFile, match=rf"joint 'joint2' <origin>: rpy='{written}' is not three"):
+            check_urdf(path)
 
 
 def test_ur5_passes_and_finds_its_meshes() -> None:

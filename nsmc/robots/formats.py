@@ -28,6 +28,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
@@ -306,7 +307,7 @@ def _parse_derived(source: Path, text: str) -> ET.Element:
 
 def _absolute_meshes(root: ET.Element, source: Path, dirs: PackageDirs) -> None:
     """Make every mesh path of the URDF absolute (it moves to the cache folder): a relative one
-    against the source's folder, ``package://`` through the package folders (the first file
+    against the source's folder (a relative ``file://`` too), ``package://`` through the package folders (the first file
     that exists; left as it is when none does, so the mesh rule says what is wrong)."""
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
@@ -314,6 +315,8 @@ def _absolute_meshes(root: ET.Element, source: Path, dirs: PackageDirs) -> None:
             found = next((c for c in dirs.candidates(filename[len("package://") :].lstrip("/")) if c.is_file()), None)
             if found is not None:
                 mesh.set("filename", str(found))
+        elif filename.startswith("file://") and not os.path.isabs(unquote(filename[len("file://") :])):
+            mesh.set("filename", str(source.parent / unquote(filename[len("file://") :])))  # Gazebo's file://meshes/...
         elif filename and "://" not in filename and not os.path.isabs(filename):
             mesh.set("filename", str(source.parent / filename))
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from nsmc.errors import BadRobotFile
 from nsmc.robots.mesh_policy import check_mesh, shown
+from nsmc.robots.validate import comma_separated
 
 
 @dataclass(frozen=True)
@@ -294,7 +295,7 @@ def _element_solid(
 
 def _floats(text: str, n: int, key: str) -> np.ndarray:
     try:
-        values = np.array([float(v) for v in text.split()], dtype=float)
+        values = np.array([float(v) for v in comma_separated(text, n).split()], dtype=float)
     except ValueError:
         values = np.array([math.nan])
     if values.shape != (n,) or not np.all(np.isfinite(values)):

@@ -91,7 +91,7 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
             f"{source}: an MJCF fragment (bodies directly under <mujoco>, no <worldbody>) that a model pulls in with"
             " <include> inside its <worldbody>; load the model file that includes it"
         )
-    if not any(worldbody.findall("body") for worldbody in root.findall("worldbody")):  # dm_control's lqr.xml: made in code
+    if not any(any(worldbody.iter("body")) for worldbody in root.findall("worldbody")):  # dm_control's lqr.xml: made in code
         raise BadRobotFile(f"{source}: no <body> in <worldbody>: the file holds no robot to simulate")
     for worldbody in root.findall("worldbody")[:1]:
         bodies = worldbody.findall("body")
@@ -531,20 +531,25 @@ def undriven_joints(root: ET.Element) -> list[str]:
     if not driven:
         return []
     defaults = Defaults(root)
+    pushed: set[int] = set()  # bodies a driven site or body is on or below: a wrench there drives every joint above it
+
+    def mark(body: ET.Element, above: tuple[ET.Element, ...]) -> None:
+        chain = (*above, body)
+        if body.get("name") in driven or any(site.get("name") in driven for site in body.findall("site")):
+            pushed.update(id(b) for b in chain)
+        for child in body.findall("body"):
+            mark(child, chain)
+
+    for worldbody in root.findall("worldbody"):
+        for top in worldbody.findall("body"):
+            mark(top, ())
     names = []
     for worldbody in root.findall("worldbody"):
         for body, class_name in bodies_with_class(worldbody):
-            if body.get("name") in driven:
-                continue  # a body an actuator pushes: its joints move under that force
             for joint in body.findall("joint"):
                 name = joint.get("name")
                 kind = defaults.attributes(joint, class_name).get("type", "hinge")
-                if (
-                    name
-                    and kind != "free"
-                    and name not in driven
-                    and not any(s.get("name") in driven for s in body.findall("site"))
-                ):
+                if name and kind != "free" and name not in driven and id(body) not in pushed:
                     names.append(name)
     return names
 
@@ -556,7 +561,7 @@ def driven_names(root: ET.Element) -> set[str]:
     names: set[str] = set()
     for section in root.findall("actuator"):
         for actuator in section:
-            names.update(actuator.get(key, "") for key in ("joint", "jointinparent", "site", "body"))
+            names.update(actuator.get(key, "") for key in ("joint", "jointinparent", "site", "body", "cranksite", "slidersite"))
             tendon = tendons.get(actuator.get("tendon"))
             if tendon is not None:
                 names.update(e.get(e.tag, "") for e in tendon if e.tag in ("joint", "site"))

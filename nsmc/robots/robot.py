@@ -587,8 +587,9 @@ def _load_mjcf(
 
     undriven = [name for name in undriven_joints(cast(ET.Element, prepared.mjcf_root)) if name in model.names]
     if undriven:  # said, not silent: MuJoCo itself would move them only by applied forces (qfrc_applied), unbounded too
+        listed = ", ".join(repr(j) for j in undriven[:6]) + (f" and {len(undriven) - 6} more" if len(undriven) > 6 else "")
         warnings.append(
-            f"{source}: no actuator drives joint{'s' if len(undriven) > 1 else ''} {', '.join(repr(j) for j in undriven)}:"
+            f"{source}: no actuator drives joint{'s' if len(undriven) > 1 else ''} {listed}:"
             f" the laws drive {'them' if len(undriven) > 1 else 'it'} as applied joint torques, with no effort limit"
             f" (--lock holds {'them' if len(undriven) > 1 else 'it'})"
         )
@@ -642,10 +643,11 @@ def _massless_joints(model: pin.Model, locked: Mapping[str, float]) -> list[str]
     """The joints not in ``locked`` whose whole subtree has no mass, in a model that has mass
     somewhere (an MJCF target marker on slide joints): locked like the URDF check's
     (nsmc.robots.validate.automatic_locks), since their mass-matrix rows are zero."""
-    subtree = np.array([model.inertias[j].mass for j in range(model.njoints)], dtype=float)
+    # mass, or a rotational inertia alone (a rotor of mass 0: its joint's row is not zero)
+    subtree = np.array([model.inertias[j].mass + np.trace(model.inertias[j].inertia) for j in range(model.njoints)])
     for j in range(model.njoints - 1, 0, -1):  # children come after their parents
         subtree[model.parents[j]] += subtree[j]
-    if not subtree[0] > 0:
+    if not sum(model.inertias[j].mass for j in range(model.njoints)) > 0:
         return []  # no mass at all: the caller refuses the file
     return [model.names[j] for j in range(1, model.njoints) if subtree[j] <= 0 and model.names[j] not in locked]
 

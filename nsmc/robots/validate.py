@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Sequence, Set
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -145,8 +145,10 @@ def _check(
     if problems and len(problems) > known:  # bodies and motion need sound joints and links
         return warnings
     massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
+    # a rotor of mass 0 (a rotational inertia alone) gives its joint a mass-matrix row too
+    rotors = {name for name, inertial in inertials.items() if inertial is not None and np.any(inertial.inertia)}
     # locked before the bodies are checked: their links are welded into the parent's body, as Pinocchio builds it
-    warnings += _lock_massless(path, joints, locked, _check_motion(path, root_link, joints, locked, massive))
+    warnings += _lock_massless(path, joints, locked, _check_motion(path, root_link, joints, locked, massive, rotors))
     warnings += check_bodies(path, root_link, joints, locked, inertials, problems, balance_inertia)
     warnings += _check_meshes(path, links, package_dirs)
     return warnings
@@ -163,8 +165,10 @@ def automatic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
     joints = _joints(path, root, links)
     locked = set(lock)
     _lock_mimics(path, joints, locked)
-    massive = {name for name, link in links.items() if (inertial := _check_inertial(path, name, link)) and inertial.mass > 0}
-    locked |= set(_check_motion(path, _check_tree(path, links, joints), joints, locked, massive))
+    inertials = {name: _check_inertial(path, name, link) for name, link in links.items()}
+    massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
+    rotors = {name for name, inertial in inertials.items() if inertial is not None and np.any(inertial.inertia)}
+    locked |= set(_check_motion(path, _check_tree(path, links, joints), joints, locked, massive, rotors))
     return sorted(locked - set(lock))
 
 
@@ -306,27 +310,35 @@ def _declare_world(root: ET.Element) -> None:
         ET.SubElement(root, "link", {"name": "world", _DECLARED: "world"})
 
 
-#: the vector attributes a URDF writes as numbers separated by spaces
-_VECTORS = ("xyz", "rpy", "size", "scale", "rgba")
+#: the vector attributes a URDF writes as numbers separated by spaces, and how many numbers each holds
+_VECTORS = {"xyz": 3, "rpy": 3, "size": 3, "scale": 3, "rgba": 4}
 _COMMAS = "nsmc-commas"  # marks an element whose vectors were written with commas
 
 
+def comma_separated(text: str, count: int) -> str:
+    """``text`` with commas read as spaces where that gives ``count`` numbers (armar's
+    ``rpy="1.5707963, 1.3089969 1.5707963"``), else ``text`` as written: a decimal comma
+    (``"0,5 0"``) or a wrong count is refused where it is read, quoting the file."""
+    if "," not in text:
+        return text
+    words = text.replace(",", " ").split()
+    try:
+        [float(word) for word in words]
+    except ValueError:
+        return text
+    return " ".join(words) if len(words) == count else text
+
+
 def _read_commas(root: ET.Element) -> None:
-    """armar's ``rpy="1.5707963, 1.3089969 1.5707963"``: numbers that commas (with or without spaces)
-    separate have one meaning; read them as urdfdom's spaces (marked, so that :func:`_comma_warnings`
-    says so). Anything else that is not a number stays as written and is refused where it is read."""
+    """Commas between a vector's numbers read as urdfdom's spaces (``comma_separated``), the
+    element marked so that :func:`_comma_warnings` says so."""
     for element in root.iter():
         fixed = []
-        for attr in _VECTORS:
+        for attr, count in _VECTORS.items():
             text = element.get(attr)
-            if text is None or "," not in text:
+            if text is None or comma_separated(text, count) == text:
                 continue
-            words = text.replace(",", " ").split()
-            try:
-                [float(word) for word in words]
-            except ValueError:
-                continue
-            element.set(attr, " ".join(words))
+            element.set(attr, comma_separated(text, count))
             fixed.append(f"{attr}={text!r}")
         if fixed:
             element.set(_COMMAS, "; ".join(fixed))
@@ -766,7 +778,7 @@ def check_bodies(
 
     A body is a link moved by a joint (not locked) together with every link welded below it by
     fixed or locked joints, merged into one inertia. A moving body with mass 0 and a non-zero
-    inertia is refused; a triangle-inequality excess of any size, and a negative eigenvalue down to
+    inertia is a warning (Pinocchio models it); a triangle-inequality excess of any size, and a negative eigenvalue down to
     NEGATIVE_ACCEPT of the largest moment, are one warning each naming ``--balance-inertia``; a
     larger negative eigenvalue is refused naming it. With ``balance_inertia`` the moving bodies'
     inertias are repaired by the loader, which says so itself: nothing is refused or warned here
@@ -842,11 +854,14 @@ def _describe(problem: tuple[str, float] | None) -> str:
     return "a negative eigenvalue" if kind == "negative" else f"a triangle-inequality excess of {100 * excess:.2g} %"
 
 
-def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str]) -> list[str]:
+def _check_motion(
+    path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str], rotors: Set[str] = frozenset()
+) -> list[str]:
     """Refuse a model with no movable joint or no moving mass; return the movable joints that
     move no mass (every link below them is massless: their mass-matrix row is zero, so forward
     dynamics fails), which the loader locks. Massless leaf links under a joint that also moves
-    mass are fine.
+    mass are fine; so is a joint that moves only ``rotors`` (links of mass 0 with a rotational
+    inertia: its row is not zero).
 
     Two passes over the tree (no walk per joint): top-down for which links move, bottom-up
     for which subtrees carry mass.
@@ -860,7 +875,7 @@ def _check_motion(path: Path, root: str, joints: dict[str, Joint], locked: set[s
     for link in order[1:]:
         joint = into[link]
         moves[link] = moves[joint.parent] or (joint.type in MOVABLE_TYPES and joint.name not in locked)
-    heavy = {link: link in massive for link in order}  # the subtree below the link carries mass
+    heavy = {link: link in massive or link in rotors for link in order}  # the subtree below the link carries inertia
     for link in reversed(order[1:]):
         heavy[into[link].parent] = heavy[into[link].parent] or heavy[link]
     if not any(moves[link] and link in massive for link in order):

@@ -211,9 +211,13 @@ class Sensing:
         for key in ("resolution", "linear_resolution"):
             step = getattr(self, key)
             if 0 < step < FINEST_QUANTUM:
-                raise BadParameter(f"sensing {key} = {step:g} is finer than any encoder (at least {FINEST_QUANTUM:g} rad or m, or 0 for none)")
+                raise BadParameter(
+                    f"sensing {key} = {step:g} is finer than any encoder (at least {FINEST_QUANTUM:g} rad or m, or 0 for none)"
+                )
         if self.counts_per_revolution > 2 * np.pi / FINEST_QUANTUM:
-            raise BadParameter(f"sensing counts_per_revolution = {self.counts_per_revolution} is finer than any encoder (step below {FINEST_QUANTUM:g} rad)")
+            raise BadParameter(
+                f"sensing counts_per_revolution = {self.counts_per_revolution} is finer than any encoder (step below {FINEST_QUANTUM:g} rad)"
+            )
         if self.velocity not in VELOCITY_SENSING:
             raise BadParameter(f"unknown velocity sensing '{self.velocity}'; choose from {', '.join(VELOCITY_SENSING)}")
         if not (np.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):

@@ -163,7 +163,7 @@ def simulate(
     integrator, substeps = choose_integration(robot, q, dt, options, stribeck, path)
     if options.integrator == "auto" and integrator not in getattr(given_plant, "integrators", INTEGRATORS):
         rk4 = dataclasses.replace(options, integrator="rk4")  # a peer
-        integrator, substeps = choose_integration(robot, q, dt, rk4, postures=path)
+        integrator, substeps = choose_integration(robot, q, dt, rk4, stribeck, path)
     if substeps > MAX_SUBSTEPS:
         raise BadParameter(
             f"{substeps} {integrator} substeps per period, over the limit of {MAX_SUBSTEPS}; lower dt, the damping, or use integrator 'auto'"
