@@ -18,8 +18,6 @@ from nsmc.experiment import default_experiment as dx
 from nsmc.experiment.experiment import load_experiment, parse_experiment, run_experiment
 from nsmc.results.status import run_status
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def _jury_growth(a: float, b: float, steps: int = 4000) -> float:
     """|state| after ``steps`` of the sampled joint loop with the Adaline (the module's model)."""
@@ -235,20 +233,6 @@ def test_the_planar_arm_gets_a_circle_through_its_end_effector_and_the_file_runs
     assert tomllib.loads(dx.to_toml(doc)) == doc  # what --write-experiment saves is the document that runs
     runs = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
     assert [run_status(r.metrics, r.error) for r in runs] == ["ok", "ok"]
-
-
-def test_the_start_is_0_1_off_at_most_a_quarter_of_a_joints_range(tmp_path):
-    """airo-models' Schunk gripper: two 5 cm slides started 10 cm off, at 1 m/s within 10 ms, and both
-    laws hit the divergence guard (10x its 0.1 m/s limit); its fingers now start 1.25 cm off. An arm
-    whose every range is wider than 0.4 keeps the one number."""
-    assert dx.start_offset(nsmc.load_robot("planar2")) == dx.OFFSET
-    text = (REPO / "urdf" / "planar2.urdf").read_text()
-    narrow = text.replace('<limit lower="-6.2832" upper="6.2832" effort="100"', '<limit lower="-0.1" upper="0.1" effort="100"')
-    assert narrow != text
-    path = tmp_path / "narrow.urdf"
-    path.write_text(narrow)
-    assert dx.start_offset(nsmc.load_robot(path)) == [dx.OFFSET, 0.05]
-    assert dx.build_doc(str(path))["initial"]["offset"] == [dx.OFFSET, 0.05]
 
 
 def test_an_arm_that_cannot_move_horizontally_gets_a_multisine():

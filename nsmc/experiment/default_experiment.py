@@ -11,8 +11,8 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
   fails (``TRIES`` of them), then those postures with a circle of 10 % of the reach below 5 cm
   (a small arm), and a joint multisine of the same period where none works or the arm cannot
   move horizontally;
-- 12 s at T = 1 ms, starting at rest 0.1 rad (or m) off q_d(0) on every joint, at most a quarter
-  of a joint's range (``start_offset``), the metrics over the last 70 % of the run;
+- 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
+  last 70 % of the run;
 - the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
   under a named scenario (``--scenario``, its lag told to the rule) also computed torque handed
   the plant's own losses, labelled ``CT oracle`` (``nominal = "plant"``).
@@ -49,21 +49,6 @@ def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
     lower[unbounded], upper[unbounded] = neutral[unbounded] - np.pi / 2, neutral[unbounded] + np.pi / 2
     return lower, upper
-
-
-def start_offset(robot: Robot) -> float | list[float]:
-    """The start's offset from q_d(0) per DOF: ``OFFSET``, at most a quarter of a joint's range (a
-    finger's 4 cm slide starts 1 cm off, not 10 cm: q_d(0) lies in the middle half of each range,
-    so the start stays inside it). One number where every DOF takes ``OFFSET``."""
-    model = robot.model
-    offsets = np.full(model.nv, OFFSET)
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        if joint.nq == 1 and joint.nv == 1:
-            span = model.upperPositionLimit[joint.idx_q] - model.lowerPositionLimit[joint.idx_q]
-            if np.isfinite(span) and span > 0:
-                offsets[joint.idx_v] = min(OFFSET, span / 4)
-    return OFFSET if np.all(offsets == OFFSET) else [round(float(x), 6) for x in offsets]
 
 
 def _candidates(robot: Robot, seed: int = 0) -> list[np.ndarray]:
@@ -277,7 +262,7 @@ def build_doc(
         "robot": robot_table,
         "reference": reference_spec(robot, duration),
         "simulation": {"duration": duration, "dt": DT},
-        "initial": {"offset": start_offset(robot)},
+        "initial": {"offset": OFFSET},
         "metrics": {"t_start": round(0.3 * duration, 6)},
         "controllers": [{"name": "computed_torque", "label": "probe"}],
         **({"scenario": {"preset": scenario}} if scenario else {}),
