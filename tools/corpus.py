@@ -91,9 +91,9 @@ def row(entry: dict, site: Path, prefix: Path, out: Path) -> str:
     name = entry["package"].split("==")[0]
     cell = f"{entry['package']} | `{entry['path']}`"
     start = time.perf_counter()
-    checked, flag = nsmc("check", str(path)), []
-    if checked.returncode != 0 and named_flag(checked.stderr):
-        flag = named_flag(checked.stderr)
+    checked = nsmc("check", str(path))
+    flag = named_flag(checked.stderr) if checked.returncode != 0 else []
+    if flag:
         checked = nsmc("check", str(path), *flag)
     loaded = f"with `{' '.join(flag)}`" if flag else "yes"
     warnings = sum(1 for line in checked.stdout.splitlines() if line.strip().startswith("warning:"))

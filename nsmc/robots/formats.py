@@ -28,11 +28,10 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from urllib.parse import unquote
 
 from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
-from nsmc.robots.mesh_policy import allowed_roots, broad_folders
+from nsmc.robots.mesh_policy import allowed_roots, broad_folders, file_uri_path
 from nsmc.robots.packages import PackageDirs, own_package, parse_package_dirs
 
 #: suffixes that make a robot spec a path even before the file is found
@@ -315,8 +314,8 @@ def _absolute_meshes(root: ET.Element, source: Path, dirs: PackageDirs) -> None:
             found = next((c for c in dirs.candidates(filename[len("package://") :].lstrip("/")) if c.is_file()), None)
             if found is not None:
                 mesh.set("filename", str(found))
-        elif filename.startswith("file://") and not os.path.isabs(unquote(filename[len("file://") :])):
-            mesh.set("filename", str(source.parent / unquote(filename[len("file://") :])))  # Gazebo's file://meshes/...
+        elif (named := file_uri_path(filename)) is not None and not os.path.isabs(named):
+            mesh.set("filename", str(source.parent / named))  # Gazebo's file://meshes/...
         elif filename and "://" not in filename and not os.path.isabs(filename):
             mesh.set("filename", str(source.parent / filename))
 

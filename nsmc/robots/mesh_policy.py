@@ -72,6 +72,12 @@ def inside(path: Path, roots: Sequence[Path]) -> bool:
     return any(path == root or path.is_relative_to(root) for root in roots)
 
 
+def file_uri_path(name: str) -> str | None:
+    """The path a ``file://`` URI names (``file:///abs/x`` absolute, ``file://meshes/x``, Gazebo's,
+    relative to the file that names it), None for any other name."""
+    return unquote(name[len("file://") :]) if name.startswith("file://") else None
+
+
 def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), named_needed: bool = True) -> MeshCheck:
     """Resolve a URDF mesh filename and check it, and the files it names, against the rule.
     ``named_needed``: False for a mesh read for its shape alone (its volume, for mass properties):
@@ -88,9 +94,8 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), nam
         candidates = as_package_dirs(package_dirs).candidates(rest)
         if not candidates:
             return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
-    elif filename.startswith("file://"):
-        # file:///abs/path is absolute; file://meshes/a.stl (Gazebo's models) is relative to the file, not the cwd
-        candidates = [urdf.parent / unquote(filename[len("file://") :])]
+    elif (uri_path := file_uri_path(filename)) is not None:
+        candidates = [urdf.parent / uri_path]  # relative to the file, not the cwd (an absolute one stays absolute)
     elif "://" in filename:
         return MeshCheck(filename, None, "is a URL; only files are read", refused=True)
     else:
@@ -178,8 +183,7 @@ def _resolve_reference(text: str, folder: Path) -> Path:
     """A file reference inside a mesh file, resolved like the viewer's loader does (relative
     to the mesh's folder; ``file://`` URIs as paths), symlinks included."""
     name = text.strip()
-    if name.startswith("file://"):
-        name = unquote(name[len("file://") :])
-    path = Path(name)
+    uri = file_uri_path(name)
+    path = Path(name if uri is None else uri)
     # Pinocchio's Collada reader uses the text unstripped; a stripped name that resolves is the same file.
     return (path if path.is_absolute() else folder / path).resolve()

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence, Set
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -144,11 +144,8 @@ def _check(
             inertials[name] = None
     if problems and len(problems) > known:  # bodies and motion need sound joints and links
         return warnings
-    massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
-    # a rotor of mass 0 (a rotational inertia alone) gives its joint a mass-matrix row too
-    rotors = {name for name, inertial in inertials.items() if inertial is not None and np.any(inertial.inertia)}
     # locked before the bodies are checked: their links are welded into the parent's body, as Pinocchio builds it
-    warnings += _lock_massless(path, joints, locked, _check_motion(path, root_link, joints, locked, massive, rotors))
+    warnings += _lock_massless(path, joints, locked, _check_motion(path, root_link, joints, locked, inertials))
     warnings += check_bodies(path, root_link, joints, locked, inertials, problems, balance_inertia)
     warnings += _check_meshes(path, links, package_dirs)
     return warnings
@@ -166,9 +163,7 @@ def automatic_locks(path: Path, lock: Iterable[str] = ()) -> list[str]:
     locked = set(lock)
     _lock_mimics(path, joints, locked)
     inertials = {name: _check_inertial(path, name, link) for name, link in links.items()}
-    massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
-    rotors = {name for name, inertial in inertials.items() if inertial is not None and np.any(inertial.inertia)}
-    locked |= set(_check_motion(path, _check_tree(path, links, joints), joints, locked, massive, rotors))
+    locked |= set(_check_motion(path, _check_tree(path, links, joints), joints, locked, inertials))
     return sorted(locked - set(lock))
 
 
@@ -336,10 +331,10 @@ def _read_commas(root: ET.Element) -> None:
         fixed = []
         for attr, count in _VECTORS.items():
             text = element.get(attr)
-            if text is None or comma_separated(text, count) == text:
-                continue
-            element.set(attr, comma_separated(text, count))
-            fixed.append(f"{attr}={text!r}")
+            spaced = comma_separated(text, count) if text is not None else None
+            if spaced is not None and spaced != text:
+                element.set(attr, spaced)
+                fixed.append(f"{attr}={text!r}")
         if fixed:
             element.set(_COMMAS, "; ".join(fixed))
 
@@ -855,12 +850,12 @@ def _describe(problem: tuple[str, float] | None) -> str:
 
 
 def _check_motion(
-    path: Path, root: str, joints: dict[str, Joint], locked: set[str], massive: set[str], rotors: Set[str] = frozenset()
+    path: Path, root: str, joints: dict[str, Joint], locked: set[str], inertials: Mapping[str, Inertial | None]
 ) -> list[str]:
     """Refuse a model with no movable joint or no moving mass; return the movable joints that
     move no mass (every link below them is massless: their mass-matrix row is zero, so forward
     dynamics fails), which the loader locks. Massless leaf links under a joint that also moves
-    mass are fine; so is a joint that moves only ``rotors`` (links of mass 0 with a rotational
+    mass are fine; so is a joint that moves only rotors (links of mass 0 with a rotational
     inertia: its row is not zero).
 
     Two passes over the tree (no walk per joint): top-down for which links move, bottom-up
@@ -875,6 +870,8 @@ def _check_motion(
     for link in order[1:]:
         joint = into[link]
         moves[link] = moves[joint.parent] or (joint.type in MOVABLE_TYPES and joint.name not in locked)
+    massive = {name for name, inertial in inertials.items() if inertial is not None and inertial.mass > 0}
+    rotors = {name for name, inertial in inertials.items() if inertial is not None and np.any(inertial.inertia)}
     heavy = {link: link in massive or link in rotors for link in order}  # the subtree below the link carries inertia
     for link in reversed(order[1:]):
         heavy[into[link].parent] = heavy[into[link].parent] or heavy[link]

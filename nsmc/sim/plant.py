@@ -303,13 +303,16 @@ def choose_integration(
     (the losses are stiff: RK4 would spend its substeps on stability, not on accuracy).
     """
     integrator, substeps = options.integrator, options.substeps
+    rk4 = None  # RK4's own count, found once: "auto" decides by it and then runs it
     if integrator == "auto":
-        stiff = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4", stribeck, postures) > RK4_AUTO_MAX_SUBSTEPS
-        integrator = "rosenbrock" if stiff else "rk4"
+        rk4 = auto_substeps(robot, q, dt, options.friction_smoothing, "rk4", stribeck, postures)
+        integrator = "rosenbrock" if rk4 > RK4_AUTO_MAX_SUBSTEPS else "rk4"
     if substeps:
         return integrator, substeps
     if integrator == "rosenbrock":
         return integrator, ROSENBROCK_SUBSTEPS
+    if integrator == "rk4" and rk4 is not None:
+        return integrator, rk4
     return integrator, auto_substeps(robot, q, dt, options.friction_smoothing, integrator, stribeck, postures)
 
 
