@@ -217,6 +217,14 @@ def test_undriven_trees_beside_a_driven_arm_are_left_out_whatever_their_joints(t
     (line,) = [w for w in robot.warnings if "loose object" in w]
     assert "2 loose objects that no actuator drives left out of the arm's model" in line
     assert "ball, cabinet (joints ball_x, ball_z, ball_y, door)" in line
+    # every joint left out is named, however many (gymnasium's kitchen desk has dozens)
+    many = "".join(
+        f'<body name="box{i}" pos="{i} 2 0"><joint name="box{i}_x" type="slide" axis="1 0 0"/><geom type="box" size="0.02 0.02 0.02" mass="0.1"/></body>'
+        for i in range(9)
+    )
+    scene.write_text(ARM.replace("  </worldbody>", many + objects, 1))
+    (line,) = [w for w in load_robot(scene).warnings if "loose object" in w]
+    assert all(f"box{i}_x" in line for i in range(9)) and "door" in line and "\n" not in line
     # with nothing driven at all there is no telling the arm from the objects: all stay
     scene.write_text(ARM.replace("  </worldbody>", objects.split("<actuator>")[0], 1))
     assert load_robot(scene).n == 10

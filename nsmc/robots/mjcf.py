@@ -513,11 +513,11 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
         root.remove(keyframe)
     names = [body.get("name") or "unnamed" for _, body in loose]
     named = [j.get("name", "?") for _, body in loose for j in joints(body)]  # all of them, named
-    more, cut = (" ..." if len(names) > 6 else ""), (" ..." if len(named) > 6 else "")
+    more = " ..." if len(names) > 6 else ""  # the bodies may be cut; every joint left out is named (DECISIONS.md)
     held = "that no actuator drives" if driven else "held by a free joint"
     return [
         f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} {held} left out of the arm's model"
-        f" (nsmc simulates no contacts): {', '.join(names[:6])}{more} (joints {', '.join(named[:6])}{cut})"
+        f" (nsmc simulates no contacts): {', '.join(names[:6])}{more} (joints {', '.join(named)})"
         + (" (and the <keyframe> poses, which count their joints)" if keyframes else "")
     ]
 
