@@ -64,6 +64,11 @@ class NeuroSlidingModeParams:
         in place of Γ_j: dry friction is a load that the velocity loop must carry on its own time
         scale, not the whole Adaline's (the gain rule sets Γ_f,j = K_d,j / t_L where the URDF
         declares friction, docs/method.md); 0 (the default) keeps Γ_j;
+    a_cont_rate: per DOF k, a factor on the learning rate of every neuron's weight on the input
+        q̈_cont,k (where the input set has q̈_cont): 1 (the default) keeps Γ_j; 0 keeps those
+        weights at their start, 0. q̈_cont,k carries −α Δq̇_k, so those weights are velocity
+        feedback of joint k; where k's damping settles its velocity within a period, learning it
+        takes the sampled loop past its bound (the gain rule sets 0 there, docs/method.md);
     tbg_time: t_g [s] (0: Theorem 1, constant α); tbg_delta: δ; alpha_floor: α_c [1/s];
     anti_windup: while joint j's command is at or beyond its torque limit, hold σ_j and
         neuron j's weights (the saturated plant does not respond to τ_j, so learning from
@@ -95,6 +100,7 @@ class NeuroSlidingModeParams:
     friction_inputs: bool = False
     friction_velocity: float = 0.1
     friction_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
+    a_cont_rate: float | tuple[float, ...] = gain(1.0, minimum="nonnegative")
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
     inertia_scaling: bool = False
@@ -154,6 +160,14 @@ class NeuroSlidingMode(Controller):
             rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
             rows = slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)
             rates[rows] = np.where(friction_gamma > 0, friction_gamma, rates[rows])
+            self.adaline.gamma = rates
+        # per input of X, the factor on Γ_j of its weights' rates: a_cont_rate_k on input q̈_cont,k
+        self.input_factors = np.ones(self.adaline.shape[0])
+        if "a_cont" in self.blocks and np.any(g["a_cont_rate"] != 1.0):
+            start = self.blocks.index("a_cont") * n
+            self.input_factors[start : start + n] = g["a_cont_rate"]
+            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
+            rates[start : start + n] *= g["a_cont_rate"][:, None]
             self.adaline.gamma = rates
         self.sigma = np.zeros(n)
         self.leakage = p.leakage

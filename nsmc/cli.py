@@ -13,7 +13,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nsmc.errors import BadRobotFile, FloatingBase, NsmcError, RunsInterrupted, interrupt_requested, sticky_interrupts
+from nsmc.errors import (
+    BadParameter,
+    BadRobotFile,
+    FloatingBase,
+    NsmcError,
+    RunsInterrupted,
+    interrupt_requested,
+    sticky_interrupts,
+)
 
 #: What ``nsmc run`` runs with no file: the paper's Theorem 1 experiment (a shipped one, by name).
 DEFAULT_EXPERIMENT = "paper_theorem1"
@@ -202,10 +210,16 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     print(f"building the default experiment for {args.robot} (posture, circle, gains from the model)", flush=True)
     notes: list[str] = []
     doc = build_doc(args.robot, notes=notes, scenario=args.scenario, every_law=every, **_loading_options(args))
-    text = to_toml(doc)
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
+    if Path(args.robot).is_file():  # an experiment file's robot path is read relative to that file's folder
+        doc["robot"]["name"] = os.path.relpath(Path(args.robot).resolve(), path.resolve().parent)
+    text = to_toml(doc)
     if args.write_experiment:
-        write_file(path, lambda tmp: tmp.write_text(text))
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)  # as --out makes its folder
+            write_file(path, lambda tmp: tmp.write_text(text))
+        except OSError as exc:
+            raise BadParameter(f"--write-experiment {path}: cannot write it ({exc.strerror or exc})") from None
         print(f"experiment written to {path}")
     # the run's folder is the robot's experiment's, whatever the written file is called
     doc = {**doc, "output": {**doc.get("output", {}), "folder": str(Path("results") / doc["name"])}}

@@ -360,6 +360,51 @@ def test_friction_that_is_a_sliver_of_a_joints_load_gets_no_friction_weights():
     np.testing.assert_array_equal(auto_gains.significant_friction(xarm7, ref.q, ref.v, ref.a), xarm7.friction)
 
 
+DAMPED_FINGERS = Path(__file__).parent / "data" / "damped_fingers.urdf"
+
+
+def test_the_rule_keeps_the_velocity_weights_of_joints_their_damping_holds_at_zero():
+    """D T / H_jj ≥ 1 (the fingers of the test file: 30): every weight on that joint's q̈_cont
+    input stays at 0, and Γ is sized on the inputs that learn; the xArm7's light wrist (14) is
+    one such joint, the UR5 (no damping) has none."""
+    for name, held in ((str(DAMPED_FINGERS), [0, 1]), ("xarm7", [6]), ("ur5", [])):
+        robot = nsmc.load_robot(name)
+        ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+        ratio = robot.damping * 1e-3 / np.diag(joint_inertia(robot, ref.q[0]))
+        np.testing.assert_array_equal(np.flatnonzero(auto_gains.damping_dominated(robot, ref.q[0], 1e-3)), held)
+        np.testing.assert_array_equal(np.flatnonzero(ratio >= auto_gains.DAMPING_DOMINATED), held)
+        gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3)
+        if not held:
+            assert "a_cont_rate" not in gains
+            continue
+        np.testing.assert_array_equal(np.flatnonzero(np.asarray(gains["a_cont_rate"]) == 0), held)
+        law = nsmc.make_controller("neuro_sliding_mode", **gains)
+        x2 = auto_gains.run_input_size(law, robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n))
+        counted = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, law.first_input(
+            robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0])), law.input_factors)  # fmt: skip
+        assert x2 == pytest.approx(counted)
+        every = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, law.first_input(
+            robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0])))  # fmt: skip
+        assert x2 < every  # the frozen inputs add nothing to the learning loop's gain
+
+
+def test_damped_fingers_track_where_learning_their_velocity_weights_diverges(tmp_path):
+    """The default run on the test file: with the rule's a_cont_rate the NSMC tracks (status ok,
+    within the floors); the same run with every q̈_cont weight learning (a_cont_rate = 1, Γ
+    re-sized for it) is lost: the Adaline's velocity feedback passes the damping's bound and the
+    torque swings between the effort limits (unlimited, as on robosuite's Jaco hand, it diverges)."""
+    doc = dx.build_doc(str(DAMPED_FINGERS))
+    (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
+    assert entry["a_cont_rate"] == 0.0
+    learning = {"name": "neuro_sliding_mode", "label": "learning", "gains": "auto", "a_cont_rate": 1.0}
+    doc["controllers"] = [entry, learning]
+    held, learned = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    assert run_status(held.metrics, held.error) == "ok"
+    assert max(held.metrics["rms_joint_error"]) <= 1.5e-3
+    assert run_status(learned.metrics, learned.error) in ("saturated", "diverged")
+    assert max(learned.metrics["rms_joint_error"]) > 10 * 1.5e-3
+
+
 @pytest.mark.parametrize("arm", ["xarm7", "z1"])
 def test_frictional_arms_meet_the_floors_with_gains_from_the_model(arm, tmp_path):
     """The whole default run (12 s, metrics over the last 70 %): worst-joint RMS ≤ 1.5e-3 rad,
@@ -525,6 +570,24 @@ def test_the_results_folder_is_named_after_the_robot_whatever_the_written_file_i
     assert done.returncode == 0, done.stderr
     name = tomllib.loads((tmp_path / "mine.toml").read_text())["name"]
     assert sorted(p.name for p in (tmp_path / "results").iterdir()) == [name]
+
+
+def test_a_written_experiment_names_a_robot_file_relative_to_its_own_folder(tmp_path):
+    """A relative robot path written into a file in another folder still finds the robot: [robot]
+    name is read relative to the experiment file (it was written relative to the working folder,
+    and the run that followed the write failed: 'no such file'); its folder is made, and a path
+    that cannot be written is a one-line refusal."""
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "fingers.urdf").write_text(DAMPED_FINGERS.read_text())
+    cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "robots/fingers.urdf", "--no-plots", "--no-html", "--quiet"]
+    done = subprocess.run([*cmd, "--write-experiment", "experiments/fingers.toml"], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert tomllib.loads((tmp_path / "experiments" / "fingers.toml").read_text())["robot"]["name"] == "../robots/fingers.urdf"
+    assert load_experiment(tmp_path / "experiments" / "fingers.toml").robot.n == 2
+    (tmp_path / "taken").write_text("a file, not a folder")
+    refused = subprocess.run([*cmd, "--write-experiment", "taken/fingers.toml"], capture_output=True, text=True, cwd=tmp_path)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert refused.stderr.strip().splitlines()[0].startswith("nsmc: error: --write-experiment taken/fingers.toml: cannot write it")
 
 
 WEAK_SHOULDER = """<robot name="weak_shoulder">

@@ -177,6 +177,29 @@ def test_friction_weights_learn_at_their_own_rate(planar2):
     np.testing.assert_array_equal(w_fast[others], w_plain[others])
 
 
+def test_a_cont_rate_scales_every_neurons_rate_on_that_joints_q_cont_input(planar2):
+    """a_cont_rate_k multiplies Γ_j on input q̈_cont,k for every neuron j (0: those weights stay 0),
+    beside the friction rows' own rates, and nowhere else."""
+    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
+    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.3, -0.1])
+    params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "friction_inputs": True, "friction_gamma": [40.0, 0.0]}
+    plain = nsmc.make_controller("neuro_sliding_mode", **params)
+    scaled = nsmc.make_controller("neuro_sliding_mode", a_cont_rate=[0.0, 0.5], **params)
+    for c in (plain, scaled):
+        c.reset(planar2, 0.0, q, v, ref)
+        c.compute(0.0, q, v, ref)
+        c.compute(1e-3, q, v, ref)  # advances Ŵ over the first period
+    w_plain, w_scaled = plain.adaline.weights, scaled.adaline.weights
+    a_cont = slice(2, 4)  # q+a_cont: q (n), q̈_cont (n), friction (n), bias
+    assert np.all(w_plain[a_cont] != 0)
+    np.testing.assert_array_equal(w_scaled[2], 0.0)
+    np.testing.assert_allclose(w_scaled[3], 0.5 * w_plain[3], rtol=1e-12)
+    others = np.ones(w_plain.shape[0], dtype=bool)
+    others[a_cont] = False
+    np.testing.assert_array_equal(w_scaled[others], w_plain[others])
+    np.testing.assert_array_equal(scaled.input_factors, [1, 1, 0, 0.5, 1, 1, 1])
+
+
 def test_law_does_not_read_the_model_dynamics(planar2):
     """Scrambling every inertial parameter of the model given to reset changes nothing."""
     ref = circle(planar2, duration=0.3, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)

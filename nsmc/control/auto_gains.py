@@ -98,6 +98,20 @@ the joints whose F_j is at least ``FRICTION_LOAD_SHARE`` (2 %) of the largest |�
 reference (``significant_friction``); the arms it was derived on sit well above it (xArm7, Z1,
 Tiago, Talos: 5.6 % and more on every joint), the UR5e's heavy joints well below (0.03–1.4 %).
 
+**Joints their damping holds.** On a joint whose URDF damping dominates its inertia over one
+period (D_j T / H_jj ≥ ``DAMPING_DOMINATED`` = 1: the fingers of MuJoCo's grippers, 5 to 60, and
+the xArm7's and Z1's light wrists, 14 and 1.3), a torque held for a period moves the velocity to
+τ/D_j, not by τT/H_jj: the sampled velocity loop's map is −K/D_j, stable for a velocity gain K
+below D_j only (the rule's K_d = D_j/2 sits at half of it). The Adaline's input q̈_cont,k carries
+−α Δq̇_k, so every weight on it is a velocity feedback of joint k; fitting the damping load
+D_k q̇_d,k, which no other input of [q, q̈_cont] represents, the Adaline grows those weights until
+K_d + α W passes D (measured on robosuite's Jaco fingers: their cross weights drift until the
+per-period map's spectral radius passes 1, divergence in 67 ms at the rule's Γ, in 9 s at Γ/100).
+The rule keeps every weight on a damping-dominated joint's q̈_cont at 0 (``a_cont_rate`` 0 there):
+the damping is the velocity loop such a joint has. Measured (docs/robots.md): robosuite's Jaco
+gripper and dm_control's manipulator stop diverging; the xArm7, the Z1, robosuite's Jaco arm,
+gymnasium's kitchen Franka and the Adroit hand are unchanged to three digits.
+
 **The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
 1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
 The velocity loop is an integrator closed at its rate ρ: its phase margin is 90° less
@@ -239,12 +253,20 @@ def learning_rate(kd: np.ndarray, x2: float, dt: float, margin: float = GAMMA_MA
 
 
 def largest_input(
-    inputs: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray], q_d, v_d, a_d, first: np.ndarray
+    inputs: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    q_d,
+    v_d,
+    a_d,
+    first: np.ndarray,
+    factors: np.ndarray | None = None,
 ) -> float:
     """max |X|² along the reference at perfect tracking (q = q_d, q̇ = q̇_r = q̇_d, q̈_cont = q̈_d)
-    and at the first sample ``first`` (the law's own X at t₀, the start offset included)."""
-    along = max(float(x @ x) for x in (inputs(q, v, v, a) for q, v, a in zip(q_d, v_d, a_d)))
-    return max(along, float(first @ first))
+    and at the first sample ``first`` (the law's own X at t₀, the start offset included); with
+    ``factors``, Σ_i f_i X_i²: an input whose weights learn at f_i Γ_j adds f_i X_i² to the
+    learning loop's gain (0: weights that do not learn add nothing)."""
+    f = np.ones(first.size) if factors is None else factors
+    along = max(float(x @ (f * x)) for x in (inputs(q, v, v, a) for q, v, a in zip(q_d, v_d, a_d)))
+    return max(along, float(first @ (f * first)))
 
 
 #: K_i, the ripple side: σ moves by ±T each period, so τ_j steps by K_d,j K_i,j T. The rule
@@ -295,6 +317,18 @@ def significant_friction(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
         return friction
     peak = np.max(np.abs(reference_torque(robot, q_d, v_d, a_d)), axis=0)
     return np.where(friction >= FRICTION_LOAD_SHARE * peak, friction, 0.0)
+
+
+#: a joint whose URDF damping settles its velocity within this many control periods' worth of
+#: its inertia (D_j T / H_jj at q_d(0) at least this) is damping-dominated (module docstring,
+#: "Joints their damping holds"): its q̈_cont weights do not learn
+DAMPING_DOMINATED = 1.0
+
+
+def damping_dominated(robot: Robot, q: np.ndarray, dt: float) -> np.ndarray:
+    """Per DOF, whether D_j T / H_jj(q) ≥ ``DAMPING_DOMINATED``: the joint's velocity answers a
+    torque held over one period as τ/D_j, not τT/H_jj."""
+    return np.asarray(robot.damping, dtype=float) * dt >= DAMPING_DOMINATED * np.diag(joint_inertia(robot, q))
 
 
 def friction_loop_gain(friction_gamma: np.ndarray, kd: np.ndarray, dt: float) -> np.ndarray:
@@ -451,6 +485,9 @@ def resolve(
             gains["friction_gamma"] = friction_learning_rate(kd, significant, dt, loop_rate(dt, loop_lag))
         if "friction_gamma" in gains:
             flags["friction_inputs"] = True
+        held = damping_dominated(robot, q_d[0], dt)
+        if np.any(held) and "a_cont_rate" not in given:
+            gains["a_cont_rate"] = np.where(held, 0.0, 1.0)  # "Joints their damping holds"
         if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:
             flags["anti_windup"] = True  # (28) learns only from applied torque ("The Adaline at the effort limit")
         if "gamma" not in given:
@@ -525,9 +562,10 @@ def rule_warnings(robot: Robot, gains: dict, q: np.ndarray, dt: float) -> list[s
 
 def run_input_size(law, robot: Robot, q_d, v_d, a_d, q0, v0) -> float:
     """X² of ``learning_rate``: the largest |X|² an NSMC ``law`` (its input set, α, k, ...) sees
-    on this reference from (q0, v0): along the reference and at its first sample."""
-    first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))
-    return largest_input(law.inputs, q_d, v_d, a_d, first)
+    on this reference from (q0, v0): along the reference and at its first sample, each input
+    counted at the factor its weights learn with (``a_cont_rate``)."""
+    first = law.first_input(robot, q0, v0, RefSample(q_d[0], v_d[0], a_d[0]))  # leaves the law reset
+    return largest_input(law.inputs, q_d, v_d, a_d, first, law.input_factors)
 
 
 def learning_rate_ratio(law, robot: Robot, q_d, v_d, a_d, q0, v0, dt: float) -> np.ndarray:
