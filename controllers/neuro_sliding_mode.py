@@ -37,6 +37,8 @@ INPUT_SETS = {
     "eq24": ("q", "v", "v_r", "a_cont"),  # the paper's eq. (24), 4n inputs
     "reference": ("v_r", "a_cont"),  # 2n: nominal reference and its continuous derivative
     "state": ("q", "v"),  # 2n: the measured state
+    # 3n: the default pair and v_r, which carries q̇_d (a damping load D q̇_d is linear in it)
+    "q+v_r+a_cont": ("q", "v_r", "a_cont"),
     # the other four pairings of two of eq. (24)'s blocks (2n each), for the ablation
     "q+v_r": ("q", "v_r"),
     "q+a_cont": ("q", "a_cont"),
@@ -64,6 +66,11 @@ class NeuroSlidingModeParams:
         in place of Γ_j: dry friction is a load that the velocity loop must carry on its own time
         scale, not the whole Adaline's (the gain rule sets Γ_f,j = K_d,j / t_L where the URDF
         declares friction, docs/method.md); 0 (the default) keeps Γ_j;
+    v_r_gamma: per neuron j, the learning rate Γ_v,j of its weights on the v_r inputs (input
+        sets with v_r), in place of Γ_j: v_r carries q̇_d, so those weights learn a damping load
+        D q̇_d, which no linear function of [q, q̈_cont] represents; the gain rule sets it where
+        the URDF declares damping that matters, with the input set 'q+v_r+a_cont'
+        (docs/method.md); 0 (the default) keeps Γ_j;
     a_cont_rate: per DOF k, a factor on the learning rate of every neuron's weight on the input
         q̈_cont,k (where the input set has q̈_cont): 1 (the default) keeps Γ_j; 0 keeps those
         weights at their start, 0. q̈_cont,k carries −α Δq̇_k, so those weights are velocity
@@ -100,6 +107,7 @@ class NeuroSlidingModeParams:
     friction_inputs: bool = False
     friction_velocity: float = 0.1
     friction_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
+    v_r_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
     a_cont_rate: float | tuple[float, ...] = gain(1.0, minimum="nonnegative")
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
@@ -161,8 +169,15 @@ class NeuroSlidingMode(Controller):
             rows = slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)
             rates[rows] = np.where(friction_gamma > 0, friction_gamma, rates[rows])
             self.adaline.gamma = rates
-        # per input of X, the factor on Γ_j of its weights' rates: a_cont_rate_k on input q̈_cont,k
+        # per input of X, the factor on Γ_j of its weights' rates: a_cont_rate_k on input q̈_cont,k,
+        # 0 on the v_r inputs where every neuron learns them at its Γ_v,j (a loop of their own)
         self.input_factors = np.ones(self.adaline.shape[0])
+        if "v_r" in self.blocks and np.any(g["v_r_gamma"] > 0):
+            start = self.blocks.index("v_r") * n
+            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
+            rates[start : start + n] = np.where(g["v_r_gamma"] > 0, g["v_r_gamma"], rates[start : start + n])
+            self.adaline.gamma = rates
+            self.input_factors[start : start + n] = 0.0 if np.all(g["v_r_gamma"] > 0) else 1.0
         if "a_cont" in self.blocks and np.any(g["a_cont_rate"] != 1.0):
             start = self.blocks.index("a_cont") * n
             self.input_factors[start : start + n] = g["a_cont_rate"]

@@ -325,7 +325,16 @@ def test_every_integrator_and_effect(integrator, substeps, effects):
         {"velocity_filter": [30.0, 0.0]},  # the law's own low-pass on joint 1, joint 2 as measured
         {"a_cont_rate": [0.0, 1.0], "friction_inputs": True, "friction_gamma": [40.0, 0.0]},  # both rate matrices
     ],
-    ids=["eq24", "friction_inputs", "friction_gamma", "tbg", "inertia_scaling_leakage", "anti_windup", "velocity_filter", "a_cont_rate"],
+    ids=[
+        "eq24",
+        "friction_inputs",
+        "friction_gamma",
+        "tbg",
+        "inertia_scaling_leakage",
+        "anti_windup",
+        "velocity_filter",
+        "a_cont_rate",
+    ],
 )
 def test_every_nsmc_option(params):
     experiment, ref, q0, v0 = _short("planar2", 3.0)

@@ -587,7 +587,9 @@ def test_a_written_experiment_names_a_robot_file_relative_to_its_own_folder(tmp_
     (tmp_path / "taken").write_text("a file, not a folder")
     refused = subprocess.run([*cmd, "--write-experiment", "taken/fingers.toml"], capture_output=True, text=True, cwd=tmp_path)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
-    assert refused.stderr.strip().splitlines()[0].startswith("nsmc: error: --write-experiment taken/fingers.toml: cannot write it")
+    assert (
+        refused.stderr.strip().splitlines()[0].startswith("nsmc: error: --write-experiment taken/fingers.toml: cannot write it")
+    )
 
 
 WEAK_SHOULDER = """<robot name="weak_shoulder">

@@ -319,6 +319,46 @@ def significant_friction(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
     return np.where(friction >= FRICTION_LOAD_SHARE * peak, friction, 0.0)
 
 
+#: declared damping whose load D_j max|q̇_d,j| is below this share of a joint's largest reference
+#: torque does not call for the damping weights (module docstring, "Damping: the v_r weights")
+DAMPING_LOAD_SHARE = 0.02
+#: the damping weights' loop gain, Γ_v,j V² T / (K_d,j + D_j), a share of its sampled bound 1
+DAMPING_RATE_SHARE = 0.25
+
+
+def significant_damping(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
+    """The URDF's damping D_j on the joints whose damping load D_j max|q̇_d,j| is at least
+    ``DAMPING_LOAD_SHARE`` of the largest |τ_ref,j| along the reference, 0 elsewhere."""
+    damping = np.asarray(robot.damping, dtype=float)
+    if not np.any(damping > 0):
+        return damping
+    peak = np.max(np.abs(reference_torque(robot, q_d, v_d, a_d)), axis=0)
+    load = damping * np.max(np.abs(v_d), axis=0)
+    return np.where((load > 0) & (load >= DAMPING_LOAD_SHARE * peak), damping, 0.0)
+
+
+def damping_input_size(law, robot: Robot, q_d, v_d, q0, v0, dt: float) -> float:
+    """V²: the largest |v_r|² along the reference at perfect tracking (v_r = q̇_d) and along the
+    law's ideal start transient, S_r = 0 and σ = 0: Δq̇ + α Δq = S_d = S(t₀) e^{−k t}, so
+    Δq(t) = e^{−αt} Δq₀ + S(t₀)(e^{−kt} − e^{−αt})/(α − k) and v_r = q̇ = q̇_d + Δq̇."""
+    g = law.resolve_gains(law.params, robot.n)
+    alpha, k = g["alpha"], g["k"]
+    dq0 = pin.difference(robot.model, q_d[0], q0)
+    s0 = (v0 - v_d[0]) + alpha * dq0
+    t = np.arange(len(v_d))[:, None] * dt
+    ea, ek = np.exp(-alpha * t), np.exp(-k * t)
+    same = np.isclose(alpha, k)
+    dq = ea * dq0 + s0 * np.where(same, t * ea, (ek - ea) / np.where(same, 1.0, alpha - k))
+    v_r = v_d + (-alpha * dq + s0 * ek)
+    return float(np.max(np.sum(v_r**2, axis=1)))
+
+
+def damping_learning_rate(kd: np.ndarray, damping: np.ndarray, v2: float, dt: float, share) -> np.ndarray:
+    """Γ_v,j = c (K_d,j + D_j) / (T V²): the damping weights' rate, a share c of their sampled
+    bound (module docstring, "Damping: the v_r weights")."""
+    return share * (np.asarray(kd, dtype=float) + np.asarray(damping, dtype=float)) / (dt * v2)
+
+
 #: a joint whose URDF damping settles its velocity within this many control periods' worth of
 #: its inertia (D_j T / H_jj at q_d(0) at least this) is damping-dominated (module docstring,
 #: "Joints their damping holds"): its q̈_cont weights do not learn
@@ -473,6 +513,7 @@ def resolve(
     if cutoffs is not None and np.any(cutoffs > 0):
         gains["velocity_filter"] = cutoffs
     flags: dict[str, bool] = {}
+    choices: dict[str, Any] = {}  # the NSMC's input set, where the rule chooses it
     if name == "neuro_sliding_mode":
         # Any: the NSMC's first_input and inputs, not Controller's
         law: Any = law_class(**{**{k: list(v) for k, v in gains.items()}, **given})
@@ -488,26 +529,37 @@ def resolve(
         held = damping_dominated(robot, q_d[0], dt)
         if np.any(held) and "a_cont_rate" not in given:
             gains["a_cont_rate"] = np.where(held, 0.0, 1.0)  # "Joints their damping holds"
+        damping_share: Any = 0.0
+        if np.any(significant_damping(robot, q_d, v_d, a_d) > 0) and not {"inputs", "v_r_gamma"} & set(given):
+            choices["inputs"] = "q+v_r+a_cont"  # v_r carries q̇_d ("Damping: the v_r weights")
+            damping_share = DAMPING_RATE_SHARE * loop_rate(dt, loop_lag) / RHO_T
+            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **choices, **given})
+            v2 = damping_input_size(law, robot, q_d, v_d, q0, v0, dt)
+            gains["v_r_gamma"] = damping_learning_rate(kd, robot.damping, v2, dt, damping_share)
         if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:
             flags["anti_windup"] = True  # (28) learns only from applied torque ("The Adaline at the effort limit")
         if "gamma" not in given:
-            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **given})
+            law = law_class(**{**{k: list(v) for k, v in gains.items()}, **flags, **choices, **given})
             # the Adaline's loop slows with the velocity loop, and a delay shrinks its bound
             a = loop_rate(dt, loop_lag) / coupling(joint_inertia(robot, q_d[0]))  # ω T, the per-joint K_d T / H_jj
             bound = np.vectorize(delayed_learning_bound)(a, delay)
             share = GAMMA_MARGIN * np.minimum(loop_rate(dt, loop_lag) / RHO_T, bound)
-            if delay > 0 and "friction_gamma" in gains:  # two learning loops under one delayed bound
-                friction = float(np.max(friction_loop_gain(gains["friction_gamma"], kd, dt)))
-                scale = np.minimum(1.0, DELAYED_LEARNING_SHARE * bound / (share + friction))
+            if delay > 0 and {"friction_gamma", "v_r_gamma"} & set(gains):  # learning loops under one delayed bound
+                friction = (
+                    float(np.max(friction_loop_gain(gains["friction_gamma"], kd, dt))) if "friction_gamma" in gains else 0.0
+                )
+                scale = np.minimum(1.0, DELAYED_LEARNING_SHARE * bound / (share + friction + damping_share))
                 share = share * scale
-                gains["friction_gamma"] = scale * gains["friction_gamma"]
+                for key in ("friction_gamma", "v_r_gamma"):
+                    if key in gains:
+                        gains[key] = scale * gains[key]
             gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True
     if flags.get("anti_windup"):
         out["anti_windup"] = True
-    return {**out, **given}
+    return {**out, **choices, **given}
 
 
 def joint_lag(lag: float, cutoffs: np.ndarray) -> np.ndarray:
