@@ -669,9 +669,23 @@ def cmd_gains(args: argparse.Namespace) -> int:
             )
         if params.get("anti_windup"):
             print("# anti_windup: sigma_j and neuron j hold while tau_j is at its effort limit ((28) learns from applied torque)")
+        if "a_cont_rate" in params:
+            held = [robot.dof_names[j] for j in np.flatnonzero(np.asarray(params["a_cont_rate"]) == 0)]
+            print(
+                f"# joints their damping holds (D T / H_jj >= {auto_gains.DAMPING_DOMINATED:g}): {', '.join(held)}; the weights on"
+                " their q_cont inputs (velocity feedback past the sampled bound K < D) do not learn (a_cont_rate 0)"
+            )
+        if "v_r_gamma" in params:
+            print(
+                f"# damping weights: inputs q+v_r+a_cont (v_r carries qd_dot, the damping load D qd_dot is linear in it),"
+                f" Gamma_v = {auto_gains.DAMPING_RATE_SHARE:g} (K_d + D) / (T V^2), V^2 the largest |v_r|^2 of the reference"
+                " and the ideal start transient"
+            )
         for key, value in params.items():
             if isinstance(value, bool):
                 print(f"{key} = {str(value).lower()}")
+            elif isinstance(value, str):
+                print(f'{key} = "{value}"')
             else:
                 print(f"{key} = [{', '.join(f'{x:.6g}' for x in value)}]")
     return 0

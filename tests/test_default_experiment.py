@@ -199,8 +199,11 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     assert status == "ok" and entry["ki"] == pytest.approx(bound[0], rel=1e-5)
     ripple = [0.56, 0.85]
     assert min(auto_gains.sign_loop_gain(np.array(ripple), 50.0, 1e-3, kappa)) > 2 * auto_gains.SIGN_LOOP_MAX
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple)[0] == "diverged"
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
+    # the law the bound was derived on: the default inputs (the rule's damping weights, for its
+    # 0.05 N m s/rad, keep even the ripple's K_i from diverging)
+    plain = {"inputs": "q+a_cont", "v_r_gamma": 0.0}
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple, **plain)[0] == "diverged"
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple], **plain)[0] == "ok"
 
 
 def test_nsmc_gains_warns_when_a_given_ki_is_over_its_bound(tmp_path):
@@ -405,6 +408,68 @@ def test_damped_fingers_track_where_learning_their_velocity_weights_diverges(tmp
     assert max(learned.metrics["rms_joint_error"]) > 10 * 1.5e-3
 
 
+DAMPED_ARM = Path(__file__).parent / "data" / "damped_arm.urdf"
+
+
+def test_the_rule_gives_damping_weights_where_the_damping_load_matters():
+    """Where D_j max|q̇_d,j| ≥ 2 % of a joint's largest reference torque, the NSMC gets the v_r
+    block (q+v_r+a_cont) and Γ_v,j = ``DAMPING_RATE_SHARE`` (K_d,j + D_j) / (T V²); an arm
+    without damping keeps the default set, so does one with friction weights (the xArm7: its
+    damping matters, its friction weights keep the loop to themselves), and a file's own input
+    set is kept."""
+    for name, damped in ((str(DAMPED_ARM), True), ("double_pendulum", True), ("xarm7", False), ("ur5", False)):
+        robot = nsmc.load_robot(name)
+        ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+        q0, v0 = ref.q[0] + 0.1, np.zeros(robot.n)
+        assert bool(np.any(auto_gains.significant_damping(robot, ref.q, ref.v, ref.a) > 0)) is (name != "ur5"), name
+        gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+        assert ("friction_gamma" in gains) is (name == "xarm7")
+        if not damped:
+            assert "inputs" not in gains and "v_r_gamma" not in gains
+            continue
+        assert gains["inputs"] == "q+v_r+a_cont"
+        law = nsmc.make_controller("neuro_sliding_mode", **gains)
+        v2 = auto_gains.damping_input_size(law, robot, ref.q, ref.v, q0, v0, 1e-3)
+        assert v2 >= np.max(np.sum(ref.v**2, axis=1))
+        np.testing.assert_allclose(
+            gains["v_r_gamma"], auto_gains.DAMPING_RATE_SHARE * (np.asarray(gains["kd"]) + robot.damping) / (1e-3 * v2)
+        )
+        loop = auto_gains.damping_loop_gain(gains["v_r_gamma"], gains["kd"], robot.damping, v2, 1e-3)
+        np.testing.assert_allclose(loop, auto_gains.DAMPING_RATE_SHARE)
+        own = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3, given={"inputs": "q+a_cont"})
+        assert own["inputs"] == "q+a_cont" and "v_r_gamma" not in own
+
+
+def test_the_damping_input_size_follows_the_laws_ideal_start_transient():
+    """V² from the closed form equals the larger of |q̇_d|² (perfect tracking) and |v_r|² of the
+    ideal loop integrated step by step: Δq̇ = −α Δq + S(t₀) e^{−k t}, v_r = q̇_d + Δq̇ (S_r = 0, σ = 0)."""
+    robot = nsmc.load_robot(str(DAMPED_ARM))
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.3, 0.5, duration=0.5, dt=1e-4)
+    law = nsmc.make_controller("neuro_sliding_mode", alpha=[6.0, 9.0], k=[20.0, 9.0], kd=1.0)  # α = k on joint 2
+    q0, v0 = ref.q[0] + np.array([0.1, -0.05]), np.array([0.2, 0.0])
+    dq, s0 = q0 - ref.q[0], (v0 - ref.v[0]) + np.array([6.0, 9.0]) * (q0 - ref.q[0])
+    best = float(np.max(np.sum(ref.v**2, axis=1)))  # perfect tracking
+    for i in range(len(ref.v)):
+        dv = -np.array([6.0, 9.0]) * dq + s0 * np.exp(-np.array([20.0, 9.0]) * i * 1e-4)
+        best = max(best, float(np.sum((ref.v[i] + dv) ** 2)))
+        dq = dq + 1e-4 * dv
+    assert auto_gains.damping_input_size(law, robot, ref.q, ref.v, q0, v0, 1e-4) == pytest.approx(best, rel=2e-3)
+
+
+def test_a_damped_arm_tracks_with_the_damping_weights_and_not_without(tmp_path):
+    """The test file's light arm, whose damping is most of its load: the default run meets the
+    floors with the rule's damping weights; with the default input set alone it does not."""
+    doc = dx.build_doc(str(DAMPED_ARM))
+    (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
+    assert entry["inputs"] == "q+v_r+a_cont"
+    plain = {"name": "neuro_sliding_mode", "label": "plain", "gains": "auto", "inputs": "q+a_cont"}
+    doc["controllers"] = [entry, plain]
+    weights, without = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    assert run_status(weights.metrics, weights.error) == "ok"
+    assert max(weights.metrics["rms_joint_error"]) <= 1.5e-3 and weights.metrics["max_cartesian_error"] <= 2e-3
+    assert max(without.metrics["rms_joint_error"]) > 10 * 1.5e-3
+
+
 @pytest.mark.parametrize("arm", ["xarm7", "z1"])
 def test_frictional_arms_meet_the_floors_with_gains_from_the_model(arm, tmp_path):
     """The whole default run (12 s, metrics over the last 70 %): worst-joint RMS ≤ 1.5e-3 rad,
@@ -530,12 +595,12 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
     assert final_size(1.05 * bound) > 1e3
 
 
-@pytest.mark.parametrize("robot", ["planar2", "xarm7"])
+@pytest.mark.parametrize("robot", ["planar2", "xarm7", "double_pendulum"])
 def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot):
     """With a delay the Adaline's loop gain Γ|X|²T/K_d and the friction weights' β (xarm7 declares
-    friction, planar2 none) together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline
-    alone at its bound; without one the rule is what it was (the Adaline at its bound, the friction
-    loop beside it)."""
+    friction, planar2 none), or the damping weights' Γ_v V² T/(K_d + D) (the double pendulum's
+    damping), together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline alone at its
+    bound; without one the rule is what it was (the Adaline at its bound, the other loop beside it)."""
     doc = dx.build_doc(robot, duration=2.0)
     experiment = parse_experiment(doc, Path(f"{robot}.toml"))
     ref, known, n = experiment.reference(), experiment.robot, experiment.robot.n
@@ -551,14 +616,17 @@ def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot
             if "friction_gamma" in gains
             else 0.0
         )
+        if "v_r_gamma" in gains:  # the damping weights' loop in its place
+            v2 = auto_gains.damping_input_size(law, known, ref.q, ref.v, q0, v0, dt)
+            friction = float(np.max(auto_gains.damping_loop_gain(gains["v_r_gamma"], gains["kd"], known.damping, v2, dt)))
         a = auto_gains.loop_rate(dt, delay * dt) / gain_rule.coupling(joint_inertia(known, q0))
         return adaline, friction, auto_gains.delayed_learning_bound(a, delay)
 
     adaline, friction, _ = loop_gains(0)
     assert adaline == pytest.approx(auto_gains.GAMMA_MARGIN)
-    assert (friction > 0) == (robot == "xarm7")
+    assert (friction > 0) == (robot != "planar2")
     adaline, friction, bound = loop_gains(1)
-    if robot == "xarm7":  # two loops on one S_r: together half the delayed bound
+    if robot != "planar2":  # two loops on one S_r: together half the delayed bound
         assert adaline + friction == pytest.approx(auto_gains.DELAYED_LEARNING_SHARE * bound, rel=1e-9)
     else:  # the Adaline alone keeps its delayed bound
         assert friction == 0.0 and adaline == pytest.approx(auto_gains.GAMMA_MARGIN * bound, rel=1e-9)

@@ -200,6 +200,29 @@ def test_a_cont_rate_scales_every_neurons_rate_on_that_joints_q_cont_input(plana
     np.testing.assert_array_equal(scaled.input_factors, [1, 1, 0, 0.5, 1, 1, 1])
 
 
+def test_v_r_gamma_replaces_gamma_on_the_v_r_inputs(planar2):
+    """Input set q+v_r+a_cont: v_r_gamma Γ_v,j replaces Γ_j on neuron j's weights on the v_r block,
+    and only there; where every neuron has one, those inputs leave Γ_j's input size."""
+    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
+    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.3, -0.1])
+    params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "inputs": "q+v_r+a_cont"}
+    plain = nsmc.make_controller("neuro_sliding_mode", **params)
+    own = nsmc.make_controller("neuro_sliding_mode", v_r_gamma=[300.0, 50.0], **params)
+    for c in (plain, own):
+        c.reset(planar2, 0.0, q, v, ref)
+        c.compute(0.0, q, v, ref)
+        c.compute(1e-3, q, v, ref)
+    rows = slice(2, 4)  # q (n), v_r (n), q̈_cont (n), bias
+    w_plain, w_own = plain.adaline.weights, own.adaline.weights
+    assert np.all(w_plain[rows] != 0)
+    np.testing.assert_allclose(w_own[rows], w_plain[rows] * np.array([300.0 / 2.0, 50.0 / 0.5]), rtol=1e-12)
+    others = np.ones(w_plain.shape[0], dtype=bool)
+    others[rows] = False
+    np.testing.assert_array_equal(w_own[others], w_plain[others])
+    np.testing.assert_array_equal(own.input_factors, [1, 1, 0, 0, 1, 1, 1])
+    np.testing.assert_array_equal(plain.input_factors, np.ones(7))
+
+
 def test_law_does_not_read_the_model_dynamics(planar2):
     """Scrambling every inertial parameter of the model given to reset changes nothing."""
     ref = circle(planar2, duration=0.3, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)

@@ -98,6 +98,25 @@ the joints whose F_j is at least ``FRICTION_LOAD_SHARE`` (2 %) of the largest |�
 reference (``significant_friction``); the arms it was derived on sit well above it (xArm7, Z1,
 Tiago, Talos: 5.6 % and more on every joint), the UR5e's heavy joints well below (0.03–1.4 %).
 
+**Damping: the v_r weights.** A joint whose URDF damping D_j carries a load D_j q̇_d,j of at least
+``DAMPING_LOAD_SHARE`` (2 %) of its largest reference torque (``significant_damping``) carries a
+torque that no linear function of the default inputs [q, q̈_cont] represents: q̈_cont holds q̇_d
+only as −α Δq̇, velocity feedback. The rule then gives the NSMC the paper's v_r block as well
+(input set ``q+v_r+a_cont``): v_r = q̇_d − α Δq + S_d − K_i σ carries q̇_d, and D q̇_d is linear in
+it. Its weights learn at a rate of their own, Γ_v,j = ``DAMPING_RATE_SHARE`` (K_d,j + D_j)/(T V²)
+(``damping_learning_rate``): the Γ derivation above with the joint's damping in the velocity loop
+(a = (K_d,j + D_j) T / H_jj) and V² the largest |v_r|² of the run, along the reference (q̇_d) and
+along the law's ideal start transient (v_r = q̇ while S_r = 0: ``damping_input_size``), at a
+quarter of the bound because, unlike X², V² is not inflated by the start. The Adaline's own Γ_j,
+sized on the start's q̈_cont, would learn them a thousand times slower (the manipulator of
+dm_control, every joint damped: 1.9e-2 rad with that Γ, 8.9e-4 with Γ_v). Not beside the friction
+weights: both are integral loops of their own on one S_r, and the friction loop is designed alone
+(damping ratio 1/√2); together they made the Z1's first second chatter (joints 2 and 4: 6 % of τ's
+power above 25 Hz without the damping weights, 10 % with them at a tenth of the bound, 15 % at a
+quarter), for 5.3e-4 rad against 8.0e-4 over the whole run: where the URDF declares friction that
+matters, the friction weights keep the loop. Under a delay the damping loop shares the delayed
+bound with the Adaline's (``DELAYED_LEARNING_SHARE``), as the friction loop does.
+
 **Joints their damping holds.** On a joint whose URDF damping dominates its inertia over one
 period (D_j T / H_jj ≥ ``DAMPING_DOMINATED`` = 1: the fingers of MuJoCo's grippers, 5 to 60, and
 the xArm7's and Z1's light wrists, 14 and 1.3), a torque held for a period moves the velocity to
@@ -350,13 +369,18 @@ def damping_input_size(law, robot: Robot, q_d, v_d, q0, v0, dt: float) -> float:
     same = np.isclose(alpha, k)
     dq = ea * dq0 + s0 * np.where(same, t * ea, (ek - ea) / np.where(same, 1.0, alpha - k))
     v_r = v_d + (-alpha * dq + s0 * ek)
-    return float(np.max(np.sum(v_r**2, axis=1)))
+    return max(float(np.max(np.sum(v_d**2, axis=1))), float(np.max(np.sum(v_r**2, axis=1))))
 
 
 def damping_learning_rate(kd: np.ndarray, damping: np.ndarray, v2: float, dt: float, share) -> np.ndarray:
     """Γ_v,j = c (K_d,j + D_j) / (T V²): the damping weights' rate, a share c of their sampled
-    bound (module docstring, "Damping: the v_r weights")."""
+    bound, ``damping_loop_gain`` < 1 (module docstring, "Damping: the v_r weights")."""
     return share * (np.asarray(kd, dtype=float) + np.asarray(damping, dtype=float)) / (dt * v2)
+
+
+def damping_loop_gain(v_r_gamma: np.ndarray, kd: np.ndarray, damping: np.ndarray, v2: float, dt: float) -> np.ndarray:
+    """Γ_v,j V² T / (K_d,j + D_j): the damping weights' sampled loop gain (stable below 1)."""
+    return np.asarray(v_r_gamma, dtype=float) * v2 * dt / (np.asarray(kd, dtype=float) + np.asarray(damping, dtype=float))
 
 
 #: a joint whose URDF damping settles its velocity within this many control periods' worth of
@@ -530,7 +554,9 @@ def resolve(
         if np.any(held) and "a_cont_rate" not in given:
             gains["a_cont_rate"] = np.where(held, 0.0, 1.0)  # "Joints their damping holds"
         damping_share: Any = 0.0
-        if np.any(significant_damping(robot, q_d, v_d, a_d) > 0) and not {"inputs", "v_r_gamma"} & set(given):
+        # not beside the friction weights: two integral loops of their own on one S_r ("Damping: the v_r weights")
+        damped = np.any(significant_damping(robot, q_d, v_d, a_d) > 0) and "friction_gamma" not in gains
+        if damped and not {"inputs", "v_r_gamma"} & set(given):
             choices["inputs"] = "q+v_r+a_cont"  # v_r carries q̇_d ("Damping: the v_r weights")
             damping_share = DAMPING_RATE_SHARE * loop_rate(dt, loop_lag) / RHO_T
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **choices, **given})

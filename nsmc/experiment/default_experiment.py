@@ -311,11 +311,11 @@ def every_laws(names: list[str]) -> list[tuple[str, str]]:
 
 
 def _rounded(gains: dict) -> dict:
-    """6 significant digits; a list of equal values becomes one number; switches as they are."""
+    """6 significant digits; a list of equal values becomes one number; switches and names as they are."""
     out: dict[str, Any] = {}
     for key, value in gains.items():
-        if isinstance(value, bool):  # a switch the rule turned on (the NSMC's friction_inputs)
-            out[key] = value
+        if isinstance(value, (bool, str)):  # a switch or a choice the rule made (friction_inputs, inputs)
+            out[key] = str(value) if isinstance(value, str) else value
             continue
         values = [float(f"{x:.6g}") for x in np.atleast_1d(value)]
         out[key] = values[0] if len(set(values)) == 1 else values
