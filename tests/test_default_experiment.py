@@ -199,11 +199,8 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     assert status == "ok" and entry["ki"] == pytest.approx(bound[0], rel=1e-5)
     ripple = [0.56, 0.85]
     assert min(auto_gains.sign_loop_gain(np.array(ripple), 50.0, 1e-3, kappa)) > 2 * auto_gains.SIGN_LOOP_MAX
-    # the law the bound was derived on: the default inputs (the rule's damping weights, for its
-    # 0.05 N m s/rad, keep even the ripple's K_i from diverging)
-    plain = {"inputs": "q+a_cont", "v_r_gamma": 0.0}
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple, **plain)[0] == "diverged"
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple], **plain)[0] == "ok"
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple)[0] == "diverged"
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
 
 
 def test_nsmc_gains_warns_when_a_given_ki_is_over_its_bound(tmp_path):
@@ -412,16 +409,18 @@ DAMPED_ARM = Path(__file__).parent / "data" / "damped_arm.urdf"
 
 
 def test_the_rule_gives_damping_weights_where_the_damping_load_matters():
-    """Where D_j max|q̇_d,j| ≥ 2 % of a joint's largest reference torque, the NSMC gets the v_r
-    block (q+v_r+a_cont) and Γ_v,j = ``DAMPING_RATE_SHARE`` (K_d,j + D_j) / (T V²); an arm
-    without damping keeps the default set, so does one with friction weights (the xArm7: its
-    damping matters, its friction weights keep the loop to themselves), and a file's own input
-    set is kept."""
-    for name, damped in ((str(DAMPED_ARM), True), ("double_pendulum", True), ("xarm7", False), ("ur5", False)):
+    """Where D_j max|q̇_d,j| is at least half of a joint's largest reference torque, the NSMC gets
+    the v_r block (q+v_r+a_cont) and Γ_v,j = ``DAMPING_RATE_SHARE`` (K_d,j + D_j) / (T V²); an arm
+    without damping keeps the default set, so does one whose damping is a small load (the double
+    pendulum's 0.05 N m s/rad: 19 and 42 %) and one with friction weights (the xArm7: its damping
+    matters, its friction weights keep the loop to themselves), and a file's own input set is kept."""
+    for name, damped in ((str(DAMPED_ARM), True), ("double_pendulum", False), ("xarm7", False), ("ur5", False)):
         robot = nsmc.load_robot(name)
         ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
         q0, v0 = ref.q[0] + 0.1, np.zeros(robot.n)
-        assert bool(np.any(auto_gains.significant_damping(robot, ref.q, ref.v, ref.a) > 0)) is (name != "ur5"), name
+        assert bool(np.any(auto_gains.significant_damping(robot, ref.q, ref.v, ref.a) > 0)) is (
+            name in (str(DAMPED_ARM), "xarm7")
+        ), name
         gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
         assert ("friction_gamma" in gains) is (name == "xarm7")
         if not damped:
@@ -595,14 +594,14 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
     assert final_size(1.05 * bound) > 1e3
 
 
-@pytest.mark.parametrize("robot", ["planar2", "xarm7", "double_pendulum"])
+@pytest.mark.parametrize("robot", ["planar2", "xarm7", str(DAMPED_ARM)])
 def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot):
     """With a delay the Adaline's loop gain Γ|X|²T/K_d and the friction weights' β (xarm7 declares
-    friction, planar2 none), or the damping weights' Γ_v V² T/(K_d + D) (the double pendulum's
-    damping), together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline alone at its
+    friction, planar2 none), or the damping weights' Γ_v V² T/(K_d + D) (the damped test arm),
+    together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline alone at its
     bound; without one the rule is what it was (the Adaline at its bound, the other loop beside it)."""
     doc = dx.build_doc(robot, duration=2.0)
-    experiment = parse_experiment(doc, Path(f"{robot}.toml"))
+    experiment = parse_experiment(doc, Path(f"{Path(robot).stem}.toml"))
     ref, known, n = experiment.reference(), experiment.robot, experiment.robot.n
     q0, v0, dt = ref.q[0], np.zeros(n), experiment.dt
     law_class = nsmc.control.registry.controller_class("neuro_sliding_mode")

@@ -98,8 +98,8 @@ the joints whose F_j is at least ``FRICTION_LOAD_SHARE`` (2 %) of the largest |�
 reference (``significant_friction``); the arms it was derived on sit well above it (xArm7, Z1,
 Tiago, Talos: 5.6 % and more on every joint), the UR5e's heavy joints well below (0.03–1.4 %).
 
-**Damping: the v_r weights.** A joint whose URDF damping D_j carries a load D_j q̇_d,j of at least
-``DAMPING_LOAD_SHARE`` (2 %) of its largest reference torque (``significant_damping``) carries a
+**Damping: the v_r weights.** A joint whose URDF damping D_j carries a load D_j max|q̇_d,j| of at
+least ``DAMPING_LOAD_SHARE`` (½) of its largest reference torque (``significant_damping``) carries a
 torque that no linear function of the default inputs [q, q̈_cont] represents: q̈_cont holds q̇_d
 only as −α Δq̇, velocity feedback. The rule then gives the NSMC the paper's v_r block as well
 (input set ``q+v_r+a_cont``): v_r = q̇_d − α Δq + S_d − K_i σ carries q̇_d, and D q̇_d is linear in
@@ -109,13 +109,18 @@ it. Its weights learn at a rate of their own, Γ_v,j = ``DAMPING_RATE_SHARE`` (K
 along the law's ideal start transient (v_r = q̇ while S_r = 0: ``damping_input_size``), at a
 quarter of the bound because, unlike X², V² is not inflated by the start. The Adaline's own Γ_j,
 sized on the start's q̈_cont, would learn them a thousand times slower (the manipulator of
-dm_control, every joint damped: 1.9e-2 rad with that Γ, 8.9e-4 with Γ_v). Not beside the friction
-weights: both are integral loops of their own on one S_r, and the friction loop is designed alone
-(damping ratio 1/√2); together they made the Z1's first second chatter (joints 2 and 4: 6 % of τ's
-power above 25 Hz without the damping weights, 10 % with them at a tenth of the bound, 15 % at a
-quarter), for 5.3e-4 rad against 8.0e-4 over the whole run: where the URDF declares friction that
-matters, the friction weights keep the loop. Under a delay the damping loop shares the delayed
-bound with the Adaline's (``DELAYED_LEARNING_SHARE``), as the friction loop does.
+dm_control, every joint damped: 1.9e-2 rad with that Γ, 8.9e-4 with Γ_v). Why half: where the
+damping is a small share of the load the weights cost more than they carry (σ, which v_r holds,
+is not in V²): at 2 % the continuous double pendulum (5 and 8 %) went from 1.15e-3 to 2.84e-3 rad,
+the double pendulum (19 and 42 %) from 6.6e-6 to 1.4e-5; the arms that gain sit at 50 % and far
+beyond (iCub's arm 50–290 %, the manipulator 130–8000 %, the kitchen Franka 70–4300 %). Not beside
+the friction weights: both are integral loops of their own on one S_r, and the friction loop is
+designed alone (damping ratio 1/√2); together they made the Z1's first second chatter (joints 2
+and 4: 6 % of τ's power above 25 Hz without the damping weights, 10 % with them at a tenth of the
+bound, 15 % at a quarter), for 5.3e-4 rad against 8.0e-4 over the whole run: where the URDF
+declares friction that matters, the friction weights keep the loop. Under a delay the damping
+loop shares the delayed bound with the Adaline's (``DELAYED_LEARNING_SHARE``), as the friction
+loop does.
 
 **Joints their damping holds.** On a joint whose URDF damping dominates its inertia over one
 period (D_j T / H_jj ≥ ``DAMPING_DOMINATED`` = 1: the fingers of MuJoCo's grippers, 5 to 60, and
@@ -340,7 +345,7 @@ def significant_friction(robot: Robot, q_d, v_d, a_d) -> np.ndarray:
 
 #: declared damping whose load D_j max|q̇_d,j| is below this share of a joint's largest reference
 #: torque does not call for the damping weights (module docstring, "Damping: the v_r weights")
-DAMPING_LOAD_SHARE = 0.02
+DAMPING_LOAD_SHARE = 0.5
 #: the damping weights' loop gain, Γ_v,j V² T / (K_d,j + D_j), a share of its sampled bound 1
 DAMPING_RATE_SHARE = 0.25
 
