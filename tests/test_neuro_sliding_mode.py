@@ -154,20 +154,25 @@ def test_friction_inputs_add_n_inputs_tanh_of_the_reference_velocity(planar2):
         nsmc.make_controller("neuro_sliding_mode", friction_inputs=True, friction_velocity=0.0).reset(planar2, 0.0, q, v, ref)
 
 
+def _after_one_period(robot, params: dict, **changed):
+    """Two laws, ``params`` and ``params`` with ``changed``, each reset and stepped over one
+    period from the same state (Ŵ advanced once): (plain, changed)."""
+    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
+    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.3, -0.1])
+    laws = nsmc.make_controller("neuro_sliding_mode", **params), nsmc.make_controller("neuro_sliding_mode", **params, **changed)
+    for c in laws:
+        c.reset(robot, 0.0, q, v, ref)
+        c.compute(0.0, q, v, ref)
+        c.compute(1e-3, q, v, ref)  # advances Ŵ over the first period
+    return laws
+
+
 def test_friction_weights_learn_at_their_own_rate(planar2):
     """friction_gamma Γ_f,j replaces Γ_j on neuron j's weights on the friction inputs (all n of
     them), and only there; a 0 keeps Γ_j."""
-    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
-    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.0, 0.0])
     params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "friction_inputs": True}
-    plain = nsmc.make_controller("neuro_sliding_mode", **params)
-    fast = nsmc.make_controller("neuro_sliding_mode", friction_gamma=[300.0, 0.0], **params)
-    for c in (plain, fast):
-        c.reset(planar2, 0.0, q, v, ref)
-        c.compute(0.0, q, v, ref)
-        c.compute(1e-3, q, v, ref)  # advances Ŵ over the first period
+    plain, fast = _after_one_period(planar2, params, friction_gamma=[300.0, 0.0])
     rows = slice(2 * 2, 3 * 2)  # q+a_cont (2n), then the n friction inputs, then the bias
-    _, _, x, S_r = plain._pending
     w_plain, w_fast = plain.adaline.weights, fast.adaline.weights
     assert np.all(w_plain[rows] != 0)
     np.testing.assert_allclose(w_fast[rows, 0], w_plain[rows, 0] * 300.0 / 2.0, rtol=1e-12)
@@ -180,15 +185,8 @@ def test_friction_weights_learn_at_their_own_rate(planar2):
 def test_a_cont_rate_scales_every_neurons_rate_on_that_joints_q_cont_input(planar2):
     """a_cont_rate_k multiplies Γ_j on input q̈_cont,k for every neuron j (0: those weights stay 0),
     beside the friction rows' own rates, and nowhere else."""
-    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
-    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.3, -0.1])
     params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "friction_inputs": True, "friction_gamma": [40.0, 0.0]}
-    plain = nsmc.make_controller("neuro_sliding_mode", **params)
-    scaled = nsmc.make_controller("neuro_sliding_mode", a_cont_rate=[0.0, 0.5], **params)
-    for c in (plain, scaled):
-        c.reset(planar2, 0.0, q, v, ref)
-        c.compute(0.0, q, v, ref)
-        c.compute(1e-3, q, v, ref)  # advances Ŵ over the first period
+    plain, scaled = _after_one_period(planar2, params, a_cont_rate=[0.0, 0.5])
     w_plain, w_scaled = plain.adaline.weights, scaled.adaline.weights
     a_cont = slice(2, 4)  # q+a_cont: q (n), q̈_cont (n), friction (n), bias
     assert np.all(w_plain[a_cont] != 0)
@@ -203,15 +201,8 @@ def test_a_cont_rate_scales_every_neurons_rate_on_that_joints_q_cont_input(plana
 def test_v_r_gamma_replaces_gamma_on_the_v_r_inputs(planar2):
     """Input set q+v_r+a_cont: v_r_gamma Γ_v,j replaces Γ_j on neuron j's weights on the v_r block,
     and only there; where every neuron has one, those inputs leave Γ_j's input size."""
-    q, v = np.array([0.2, 1.0]), np.array([0.05, -0.3])
-    ref = _ref([0.25, 0.9], [0.1, -0.2], [0.3, -0.1])
     params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5], "inputs": "q+v_r+a_cont"}
-    plain = nsmc.make_controller("neuro_sliding_mode", **params)
-    own = nsmc.make_controller("neuro_sliding_mode", v_r_gamma=[300.0, 50.0], **params)
-    for c in (plain, own):
-        c.reset(planar2, 0.0, q, v, ref)
-        c.compute(0.0, q, v, ref)
-        c.compute(1e-3, q, v, ref)
+    plain, own = _after_one_period(planar2, params, v_r_gamma=[300.0, 50.0])
     rows = slice(2, 4)  # q (n), v_r (n), q̈_cont (n), bias
     w_plain, w_own = plain.adaline.weights, own.adaline.weights
     assert np.all(w_plain[rows] != 0)
