@@ -211,7 +211,8 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     notes: list[str] = []
     doc = build_doc(args.robot, notes=notes, scenario=args.scenario, every_law=every, **_loading_options(args))
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
-    if Path(args.robot).is_file():  # an experiment file's robot path is read relative to that file's folder
+    if Path(args.robot).is_file() and not Path(args.robot).is_absolute():
+        # an experiment file's relative robot path is read relative to that file's folder
         doc["robot"]["name"] = os.path.relpath(Path(args.robot).resolve(), path.resolve().parent)
     text = to_toml(doc)
     if args.write_experiment:

@@ -413,7 +413,8 @@ def test_the_rule_gives_damping_weights_where_the_damping_load_matters():
     the v_r block (q+v_r+a_cont) and Γ_v,j = ``DAMPING_RATE_SHARE`` (K_d,j + D_j) / (T V²); an arm
     without damping keeps the default set, so does one whose damping is a small load (the double
     pendulum's 0.05 N m s/rad: 19 and 42 %) and one with friction weights (the xArm7: its damping
-    matters, its friction weights keep the loop to themselves), and a file's own input set is kept."""
+    matters, its friction weights keep the loop to themselves), and a file's own input set is kept.
+    With the damping weights the law holds its learning at the effort limit."""
     for name, damped in ((str(DAMPED_ARM), True), ("double_pendulum", False), ("xarm7", False), ("ur5", False)):
         robot = nsmc.load_robot(name)
         ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
@@ -427,6 +428,7 @@ def test_the_rule_gives_damping_weights_where_the_damping_load_matters():
             assert "inputs" not in gains and "v_r_gamma" not in gains
             continue
         assert gains["inputs"] == "q+v_r+a_cont"
+        assert gains["anti_windup"] is True  # that fast a loop must not learn from a clipped torque
         law = nsmc.make_controller("neuro_sliding_mode", **gains)
         v2 = auto_gains.damping_input_size(law, robot, ref.q, ref.v, q0, v0, 1e-3)
         assert v2 >= np.max(np.sum(ref.v**2, axis=1))

@@ -120,7 +120,11 @@ and 4: 6 % of τ's power above 25 Hz without the damping weights, 10 % with them
 bound, 15 % at a quarter), for 5.3e-4 rad against 8.0e-4 over the whole run: where the URDF
 declares friction that matters, the friction weights keep the loop. Under a delay the damping
 loop shares the delayed bound with the Adaline's (``DELAYED_LEARNING_SHARE``), as the friction
-loop does.
+loop does. With the damping weights the law holds its learning while a joint's torque is at its
+limit (``anti_windup``, "The Adaline at the effort limit"), whatever the load's share: gymnasium's
+pusher saturates for its first second, its v_r weights learned there what the plant never applied
+and unlearned it only as fast as q̇_d excites them (2.5e-3 rad over the window, the default inputs
+1.2e-4); with the hold 2.3e-7 rad.
 
 **Joints their damping holds.** On a joint whose URDF damping dominates its inertia over one
 period (D_j T / H_jj ≥ ``DAMPING_DOMINATED`` = 1: the fingers of MuJoCo's grippers, 5 to 60, and
@@ -567,6 +571,8 @@ def resolve(
             law = law_class(**{**{k: list(v) for k, v in gains.items()}, **choices, **given})
             v2 = damping_input_size(law, robot, q_d, v_d, q0, v0, dt)
             gains["v_r_gamma"] = damping_learning_rate(kd, robot.damping, v2, dt, damping_share)
+            if "anti_windup" not in given:  # a loop that fast must not learn from a torque the plant clips
+                flags["anti_windup"] = True
         if "anti_windup" not in given and load_share(robot, q_d, v_d, a_d) > HOLD_LOAD_SHARE:
             flags["anti_windup"] = True  # (28) learns only from applied torque ("The Adaline at the effort limit")
         if "gamma" not in given:
