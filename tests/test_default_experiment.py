@@ -653,6 +653,15 @@ def test_a_written_experiment_names_a_robot_file_relative_to_its_own_folder(tmp_
     assert done.returncode == 0, done.stderr
     assert tomllib.loads((tmp_path / "experiments" / "fingers.toml").read_text())["robot"]["name"] == "../robots/fingers.urdf"
     assert load_experiment(tmp_path / "experiments" / "fingers.toml").robot.n == 2
+    absolute = str(tmp_path / "robots" / "fingers.urdf")
+    kept = subprocess.run(
+        [*cmd[:5], absolute, *cmd[6:], "--overwrite", "--write-experiment", "experiments/absolute.toml"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert kept.returncode == 0, kept.stderr
+    assert tomllib.loads((tmp_path / "experiments" / "absolute.toml").read_text())["robot"]["name"] == absolute  # kept as given
     (tmp_path / "taken").write_text("a file, not a folder")
     refused = subprocess.run([*cmd, "--write-experiment", "taken/fingers.toml"], capture_output=True, text=True, cwd=tmp_path)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
