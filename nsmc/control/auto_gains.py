@@ -136,9 +136,10 @@ D_k q̇_d,k, which no other input of [q, q̈_cont] represents, the Adaline grows
 K_d + α W passes D (measured on robosuite's Jaco fingers: their cross weights drift until the
 per-period map's spectral radius passes 1, divergence in 67 ms at the rule's Γ, in 9 s at Γ/100).
 The rule keeps every weight on a damping-dominated joint's q̈_cont at 0 (``a_cont_rate`` 0 there):
-the damping is the velocity loop such a joint has. Measured (docs/robots.md): robosuite's Jaco
-gripper and dm_control's manipulator stop diverging; the xArm7, the Z1, robosuite's Jaco arm,
-gymnasium's kitchen Franka and the Adroit hand are unchanged to three digits.
+the damping is the velocity loop such a joint has, and Γ_j is sized on the inputs that learn
+(``largest_input``'s factors). Measured (docs/robots.md): robosuite's Jaco gripper tracks at
+1.75e-6 rad (it diverged in 67 ms), dm_control's manipulator stops diverging; the xArm7 moves
+from 5.51e-4 to 5.41e-4 rad, the Z1 from 8.61e-4 to 7.99e-4.
 
 **The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
 1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
