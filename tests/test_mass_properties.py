@@ -179,6 +179,30 @@ def test_a_kinematic_only_urdf_is_refused_naming_the_flag(kinematic):
         load_robot(kinematic)
 
 
+EMPTY_FINGERS = """<robot name="empty_fingers">
+  <link name="base"><inertial><mass value="1.0"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="mount"/>
+  <joint name="slide" type="prismatic"><parent link="base"/><child link="mount"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.05" effort="10" velocity="0.1"/></joint>
+</robot>"""
+
+
+def test_a_refusal_after_the_flag_does_not_name_the_flag_again(tmp_path):
+    """airo-models' Schunk gripper: the finger mounts are empty links. With --inertia-from-geometry
+    nothing can give them mass, and the refusal says so instead of naming the flag once more."""
+    path = tmp_path / "empty_fingers.urdf"
+    path.write_text(EMPTY_FINGERS)
+    with pytest.raises(BadRobotFile, match="--inertia-from-geometry: mass properties") as plain:
+        load_robot(path)
+    assert "no link carries mass" in str(plain.value)
+    with pytest.raises(BadRobotFile) as derived:
+        load_robot(path, inertia_from_geometry=True)
+    message = str(derived.value)
+    assert "no link carries mass" in message and "or load it with --inertia-from-geometry" not in message
+    assert "--inertia-from-geometry found no geometry on them" in message
+
+
 def test_links_get_the_mass_of_their_collision_else_visual_geometry(kinematic):
     robot = load_robot(kinematic, inertia_from_geometry=True)
     assert robot.file == kinematic.resolve() and robot.urdf_path != kinematic.resolve()

@@ -33,6 +33,7 @@ from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
 from nsmc.robots.mesh_policy import allowed_roots, broad_folders, file_uri_path
 from nsmc.robots.packages import PackageDirs, own_package, parse_package_dirs
+from nsmc.robots.validate import MASSLESS_HINT
 
 #: suffixes that make a robot spec a path even before the file is found
 ROBOT_FILE_SUFFIXES = (".urdf", ".xacro", ".xml", ".mjcf", ".sdf")
@@ -122,6 +123,7 @@ class PreparedFile:
     package_dirs: PackageDirs
     warnings: list[str] = field(default_factory=list)
     computed_masses: dict[str, float] = field(default_factory=dict)
+    from_geometry: bool = False  #: built with --inertia-from-geometry
     computed_from: dict[str, str] = field(default_factory=dict)  #: link -> the geometry its mass came from
     mjcf: Path | None = None  #: MJCF: the inlined file Pinocchio's parser reads
     joint_losses: dict[str, tuple[float, float]] = field(default_factory=dict)  #: MJCF: joint -> (damping, frictionloss)
@@ -140,6 +142,10 @@ class PreparedFile:
         if not self.derived:
             return message
         label = f"{self.source} (as {'expanded by xacro' if self.kind == 'xacro' else 'nsmc derived it'})"
+        if self.from_geometry:  # the refusal must not name the flag that was given
+            message = message.replace(
+                MASSLESS_HINT, " (--inertia-from-geometry found no geometry on them: no <collision> or <visual>)"
+            )
         return message.replace(str(self.urdf or self.mjcf), label)
 
 
@@ -223,6 +229,7 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
             extra = f" (and {len(more) - 1} more)" if len(more) > 1 else ""
             raise BadRobotFile(f"{source}: --inertia-from-geometry: no link's geometry gives it a mass{why}{extra}")
         prepared.computed_masses, prepared.computed_from = masses, sources
+        prepared.from_geometry = True
         prepared.warnings += more
     prepared.urdf = write_derived(source, ET.tostring(root, encoding="unicode"))
     return prepared

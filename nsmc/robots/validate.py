@@ -849,6 +849,13 @@ def _describe(problem: tuple[str, float] | None) -> str:
     return "a negative eigenvalue" if kind == "negative" else f"a triangle-inequality excess of {100 * excess:.2g} %"
 
 
+#: how the "no link carries mass" refusal says a file loads (PreparedFile.shown rewords it where
+#: the flag was given already)
+MASSLESS_HINT = (
+    " (add <inertial> to the moving links, or load it with --inertia-from-geometry: mass properties from the links' geometry)"
+)
+
+
 def _check_motion(
     path: Path, root: str, joints: dict[str, Joint], locked: set[str], inertials: Mapping[str, Inertial | None]
 ) -> list[str]:
@@ -876,10 +883,7 @@ def _check_motion(
     for link in reversed(order[1:]):
         heavy[into[link].parent] = heavy[into[link].parent] or heavy[link]
     if not any(moves[link] and link in massive for link in order):
-        raise BadRobotFile(
-            f"{path}: no link carries mass: every link moved by a joint is massless (add <inertial> to the moving links,"
-            " or load it with --inertia-from-geometry: mass properties from the links' geometry)"
-        )
+        raise BadRobotFile(f"{path}: no link carries mass: every link moved by a joint is massless{MASSLESS_HINT}")
     return [joint.name for joint in movable if not heavy[joint.child]]
 
 
