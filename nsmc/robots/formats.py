@@ -33,7 +33,6 @@ from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
 from nsmc.robots.mesh_policy import allowed_roots, broad_folders, file_uri_path
 from nsmc.robots.packages import PackageDirs, own_package, parse_package_dirs
-from nsmc.robots.validate import MASSLESS_HINT
 
 #: suffixes that make a robot spec a path even before the file is found
 ROBOT_FILE_SUFFIXES = (".urdf", ".xacro", ".xml", ".mjcf", ".sdf")
@@ -143,6 +142,8 @@ class PreparedFile:
             return message
         label = f"{self.source} (as {'expanded by xacro' if self.kind == 'xacro' else 'nsmc derived it'})"
         if self.from_geometry:  # the refusal must not name the flag that was given
+            from nsmc.robots.validate import MASSLESS_HINT  # here: validate needs numpy, `nsmc --help` must not
+
             message = message.replace(
                 MASSLESS_HINT, " (--inertia-from-geometry found no geometry on them: no <collision> or <visual>)"
             )
