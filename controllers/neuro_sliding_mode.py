@@ -161,28 +161,8 @@ class NeuroSlidingMode(Controller):
         extra = int(p.bias) + (n if p.friction_inputs else 0)
         self._eq24_only = self._block_index == (0, 1, 2, 3) and not extra
         self.adaline = Adaline(len(self.blocks) * n + extra, n, gamma)
-        friction_gamma = g["friction_gamma"]
-        if p.friction_inputs and np.any(friction_gamma > 0):
-            # neuron j's weights on the n friction inputs learn at Γ_f,j (all of them: a joint's
-            # velocity loop also feels the others' friction through H⁻¹); every other weight at Γ_j
-            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
-            rows = slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)
-            rates[rows] = np.where(friction_gamma > 0, friction_gamma, rates[rows])
-            self.adaline.gamma = rates
-        # per input of X, the factor on Γ_j of its weights' rates: a_cont_rate_k on input q̈_cont,k,
-        # 0 on the v_r inputs where every neuron learns them at its Γ_v,j (a loop of their own)
-        self.input_factors = np.ones(self.adaline.shape[0])
-        if "v_r" in self.blocks and np.any(g["v_r_gamma"] > 0):
-            start = self.blocks.index("v_r") * n
-            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
-            rates[start : start + n] = np.where(g["v_r_gamma"] > 0, g["v_r_gamma"], rates[start : start + n])
-            self.adaline.gamma = rates
-            self.input_factors[start : start + n] = 0.0 if np.all(g["v_r_gamma"] > 0) else 1.0
-        if "a_cont" in self.blocks and np.any(g["a_cont_rate"] != 1.0):
-            start = self.blocks.index("a_cont") * n
-            self.input_factors[start : start + n] = g["a_cont_rate"]
-            rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
-            rates[start : start + n] *= g["a_cont_rate"][:, None]
+        rates, self.input_factors = self._learning_rates(n, g, p.friction_inputs)
+        if rates is not None:
             self.adaline.gamma = rates
         self.sigma = np.zeros(n)
         self.leakage = p.leakage
@@ -194,6 +174,34 @@ class NeuroSlidingMode(Controller):
         alpha, _ = self._alpha(t0)
         self.S0 = (v0 - ref0.v) + alpha * pin.difference(self.model, ref0.q, q0)  # S(t0), eq. (12)
         self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _learning_rates(self, n: int, g: dict, friction_inputs: bool) -> tuple[np.ndarray | None, np.ndarray]:
+        """One rate per weight where some inputs learn at a rate of their own (None where none
+        does), and per input of X the factor its weights carry into Γ_j's input size.
+
+        Neuron j's weights on the n friction inputs learn at Γ_f,j (all of them: a joint's velocity
+        loop also feels the others' friction through H⁻¹), on the v_r inputs at Γ_v,j (a loop of
+        their own: factor 0 where every neuron has one), and every neuron's weight on q̈_cont,k at
+        a_cont_rate_k Γ_j (factor a_cont_rate_k); every other weight at Γ_j."""
+        rates = np.broadcast_to(self.adaline.gamma, self.adaline.shape).copy()
+        factors = np.ones(rates.shape[0])
+        block = {name: slice(i * n, (i + 1) * n) for i, name in enumerate(self.blocks)}
+        own = False
+        if friction_inputs and np.any(g["friction_gamma"] > 0):
+            rows = slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)
+            rates[rows] = np.where(g["friction_gamma"] > 0, g["friction_gamma"], rates[rows])
+            own = True
+        if "v_r" in block and np.any(g["v_r_gamma"] > 0):
+            rows = block["v_r"]
+            rates[rows] = np.where(g["v_r_gamma"] > 0, g["v_r_gamma"], rates[rows])
+            factors[rows] = 0.0 if np.all(g["v_r_gamma"] > 0) else 1.0
+            own = True
+        if "a_cont" in block and np.any(g["a_cont_rate"] != 1.0):
+            rows = block["a_cont"]
+            rates[rows] *= g["a_cont_rate"][:, None]
+            factors[rows] = g["a_cont_rate"]
+            own = True
+        return (rates if own else None), factors
 
     def describe(self) -> dict:
         """Parameters plus the Adaline's (p, n), fixed at reset from n and the input set."""

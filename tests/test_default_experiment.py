@@ -380,11 +380,9 @@ def test_the_rule_keeps_the_velocity_weights_of_joints_their_damping_holds_at_ze
         np.testing.assert_array_equal(np.flatnonzero(np.asarray(gains["a_cont_rate"]) == 0), held)
         law = nsmc.make_controller("neuro_sliding_mode", **gains)
         x2 = auto_gains.run_input_size(law, robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n))
-        counted = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, law.first_input(
-            robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0])), law.input_factors)  # fmt: skip
-        assert x2 == pytest.approx(counted)
-        every = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, law.first_input(
-            robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0])))  # fmt: skip
+        first = law.first_input(robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0]))
+        assert x2 == pytest.approx(auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, first, law.input_factors))
+        every = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, first)
         assert x2 < every  # the frozen inputs add nothing to the learning loop's gain
 
 

@@ -315,7 +315,7 @@ def _rounded(gains: dict) -> dict:
     out: dict[str, Any] = {}
     for key, value in gains.items():
         if isinstance(value, (bool, str)):  # a switch or a choice the rule made (friction_inputs, inputs)
-            out[key] = str(value) if isinstance(value, str) else value
+            out[key] = value
             continue
         values = [float(f"{x:.6g}") for x in np.atleast_1d(value)]
         out[key] = values[0] if len(set(values)) == 1 else values
