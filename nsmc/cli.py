@@ -629,16 +629,17 @@ def cmd_gains(args: argparse.Namespace) -> int:
         gains = law.resolve_gains(law.params, robot.n)
         kappa = coupling(joint_inertia(known, ref.q[0]))
         loop = auto_gains.sign_loop_gain(gains["ki"], gains["lam"], experiment.dt, kappa)
+        sign_bound = float(np.min(auto_gains.sign_loop_bound(rule_rho_t)))
         print(
             f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"
-            f" (kappa = {kappa:.3g}; the sign integral's tanh path: the rule keeps it <= {auto_gains.SIGN_LOOP_MAX})"
+            f" (kappa = {kappa:.3g}; the sign integral's tanh path: the rule keeps it <= {sign_bound:.3g})"
         )
-        joints = _joints_over(loop, auto_gains.SIGN_LOOP_MAX)
+        joints = _joints_over(loop, sign_bound)
         if joints:
             print(
-                f"# warning: '{spec.label}': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) {joints}: the"
-                " Adaline's tanh(lambda S_q) path closes a velocity loop too fast for the period (runs diverged or"
-                " saturated from 0.30); lower ki or lam"
+                f"# warning: '{spec.label}': K_i lambda T kappa > {sign_bound:.3g} on joint(s) {joints}: the"
+                " Adaline's tanh(lambda S_q) path closes a velocity loop too fast for the period (runs chattered at 0.25,"
+                " diverged or saturated from 0.30); lower ki or lam"
             )
     for name in matched_gains(robot, ref.q[0], alpha, omega, names):
         # what gains = "auto" runs: K_d ≥ D/2, the NSMC's K_i, Γ_j and anti-windup, and (poles from the model)

@@ -203,6 +203,46 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
 
 
+def test_the_sign_loop_bound_keeps_the_romeo_arm_from_chattering(tmp_path):
+    """example-robot-data's Romeo arm (κ = 6.1): the rule's K_i sits at its bound on joints 4-6;
+    at the old bound K_i λ T κ = 0.25 three joints chattered (19-48 % above 25 Hz), at the rule's
+    0.125 the run is ok and within the floors."""
+    from nsmc.robots.robot import example_robot_data_share
+
+    share = example_robot_data_share()
+    urdf = share / "example-robot-data" / "robots" / "romeo_description" / "urdf" / "romeo_small.urdf"
+    doc = dx.build_doc(str(urdf), chain="torso..l_wrist")
+    nsmc_entry = next(c for c in doc["controllers"] if c["name"] == "neuro_sliding_mode")
+    experiment = parse_experiment(doc, tmp_path / "romeo.toml")
+    robot, ref = experiment.robot, experiment.reference()
+    kappa = gain_rule.coupling(joint_inertia(robot, ref.q[0]))
+    loop = auto_gains.sign_loop_gain(np.asarray(nsmc_entry["ki"]), 50.0, 1e-3, kappa)
+    at_bound = np.isclose(loop, auto_gains.SIGN_LOOP_MAX, rtol=1e-4)
+    assert at_bound.sum() >= 3 and np.all(loop <= auto_gains.SIGN_LOOP_MAX * (1 + 1e-4))
+
+    def run(entry):
+        doc["controllers"] = [entry]
+        path = tmp_path / "romeo.toml"
+        path.write_text(dx.to_toml(doc))
+        (result,) = run_experiment(load_experiment(path))
+        return run_status(result.metrics, result.error), result.metrics
+
+    status, metrics = run(nsmc_entry)
+    assert status == "ok" and max(metrics["rms_joint_error"]) < 1.5e-3 and metrics["max_cartesian_error"] < 2e-3
+    old = [2 * k if bound else k for k, bound in zip(nsmc_entry["ki"], at_bound)]  # the old bound, 0.25, on those joints
+    status, metrics = run({**nsmc_entry, "ki": old})
+    assert status == "chattering"
+
+
+def test_under_a_lag_the_sign_loop_bound_is_half_the_velocity_loops_rate():
+    """The realistic preset's NSMC aims its velocity loop at ρT 0.115-0.24: there the share binds
+    (as the old bound's lag scaling did), without lag the absolute bound."""
+    assert auto_gains.sign_loop_bound() == pytest.approx(auto_gains.SIGN_LOOP_MAX)
+    rates = np.array([0.115, 0.238])
+    np.testing.assert_allclose(auto_gains.sign_loop_bound(rates), auto_gains.SIGN_LOOP_SHARE * rates)
+    np.testing.assert_allclose(auto_gains.sign_loop_bound(rates), 0.25 * rates / auto_gains.RHO_T)  # unchanged there
+
+
 def test_nsmc_gains_warns_when_a_given_ki_is_over_its_bound(tmp_path):
     doc = dx.build_doc("double_pendulum")  # 12 s: where the rule's K_i is the bound on both joints
     doc["controllers"] = [{**doc["controllers"][0], "label": "over", "ki": 0.56}, {**doc["controllers"][0], "label": "rule"}]
@@ -216,7 +256,7 @@ def test_nsmc_gains_warns_when_a_given_ki_is_over_its_bound(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "# 'over': K_i,j lambda_j T kappa = [0.516, 0.516]" in done.stdout
     assert f"warning: 'over': K_i lambda T kappa > {auto_gains.SIGN_LOOP_MAX} on joint(s) [1, 2]" in done.stdout
-    assert "# 'rule': K_i,j lambda_j T kappa = [0.25, 0.25]" in done.stdout and "warning: 'rule'" not in done.stdout
+    assert "# 'rule': K_i,j lambda_j T kappa = [0.125, 0.125]" in done.stdout and "warning: 'rule'" not in done.stdout
     block = tomllib.loads(done.stdout.split("[[controllers]]", 1)[1].join(["", ""]).replace("#", "# "))
     assert block["ki"] == pytest.approx([float(f"{doc['controllers'][1]['ki']:.6g}")] * 2)  # what gains = "auto" runs
 

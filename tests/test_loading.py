@@ -327,20 +327,6 @@ def test_a_small_arm_gets_a_circle_of_a_tenth_of_its_reach_when_the_5_cm_one_doe
     assert spec["radius"] == pytest.approx(0.1 * reach(robot, np.array(spec["posture"])), rel=1e-5)
 
 
-def test_the_rule_says_where_k_i_sits_at_its_stability_bound() -> None:
-    from nsmc.experiment import default_experiment as dx
-
-    notes: list[str] = []
-    dx.build_doc("double_pendulum", notes=notes)  # 12 s: the rule's K_i is the bound on both joints
-    assert notes == [
-        "NSMC: K_i is at its stability bound (K_i lambda T kappa = 0.25) on joint1, joint2; if the run's status is"
-        " chattering, set ki lower there (half the rule's value held the runs measured)"
-    ]
-    quiet: list[str] = []
-    dx.build_doc("planar2", duration=2.0, notes=quiet)  # the ripple rule binds far below the bound
-    assert quiet == []
-
-
 def test_an_mjcf_joint_moving_only_massless_bodies_is_locked(tmp_path: Path) -> None:
     from nsmc.robots.robot import load_robot
 

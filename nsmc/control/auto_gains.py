@@ -55,8 +55,16 @@ continuous stand-in of the relay, −K_i tanh(λ S_q) in q̈_cont: where the Ada
 H q̈_cont (eq. 26) the torque holds −H K_i tanh(λ S_q), near S_q = 0 a second velocity-loop
 gain H_jj K_i,j λ_j beside K_d,j = ω H_jj, coupled through H⁻¹ like it; its sampled rate is
 T λ_max(H⁻¹ diag(K_i λ H_jj)) ≤ max_j K_i,j λ_j T κ, κ = λ_max(H⁻¹ diag H). The rule keeps
-K_i,j λ_j T κ ≤ ``SIGN_LOOP_MAX`` (``sign_gain_bound``), below the ρT headroom (0.9 − 0.5) because
-the Adaline's weights on q̈_cont drift above H_jj (docs/robots.md: measured limits).
+K_i,j λ_j T κ ≤ ``sign_loop_bound`` = min(``SIGN_LOOP_MAX``, ``SIGN_LOOP_SHARE`` ρT)
+(``sign_gain_bound``): at most half the velocity loop's own rate, so that under a lag it slows
+with that loop, and never above 0.125 of the period's rate, well inside the ρT headroom (0.9 − 0.5)
+because the Adaline's weights on q̈_cont drift above H_jj. Measured at the bound (docs/robots.md):
+runs diverged from 0.30 (the double pendulum) and chattered at 0.25 (example-robot-data's Romeo
+arm, 19–48 % of three joints' torque power above 25 Hz, where the rule's K_i sat at 0.25 on its
+joints 4–6); at 0.125 the Romeo arm tracks at 8.7e-4 rad, `ok`, and the other arms of the robot
+table move by at most 2× and stay within the floors. Under the realistic preset's lag the share
+binds (ρT 0.12–0.24: 0.06–0.12) and nothing changes there: halving it cost the Panda's tracking
+2.8 → 4.9e-3 rad and the UR5's 1.2 → 1.4e-3 without its chattering being the sign loop's.
 
 **The ripple through the coupling.** A joint's torque also ripples with the other joints' steps:
 a step δ_k = K_d,k K_i,k T of τ_k held for one period moves every velocity by T H⁻¹ e_k δ_k,
@@ -147,8 +155,9 @@ The velocity loop is an integrator closed at its rate ρ: its phase margin is 90
 ρ(T/2 + lag), T/2 the zero-order hold's. The rule keeps that phase at most ``LAG_PHASE_MAX``
 (π/4: 45° of margin left) by aiming at ρT = min(``RHO_T``, (π/4) T / (T/2 + lag))
 (``loop_rate``; without lag the hold alone would allow 1.57, so ``RHO_T`` binds and nothing
-changes), and scales by the same ratio what is sized on the velocity loop: the poles, K_i's
-stability bound, the Adaline's share of its Γ bound and the friction time constant.
+changes), and scales by the same ratio what is sized on the velocity loop: the poles, the
+Adaline's share of its Γ bound and the friction time constant; K_i's bound stays at most half
+the slower loop's ρT.
 
 **The learning rate under a delay.** A torque applied d periods after the state it answers
 (a measurement delay, or a robot that applies each command at its next tick) changes the
@@ -311,8 +320,11 @@ SIGN_GAIN_MIN = 0.003
 COUPLED_RIPPLE_MAX = 1.5
 #: K_i, the stability side (module docstring, "The sign integral's gain"): the largest K_i,j λ_j T κ, the
 #: sampled loop gain of the relay's continuous stand-in K_i tanh(λ S_q) (eq. 16) through the
-#: Adaline; runs diverged or saturated from 0.30 (double pendulum, 120 s) to 0.5 (planar2, UR5, Panda).
-SIGN_LOOP_MAX = 0.25
+#: Adaline; runs diverged or saturated from 0.30 (double pendulum, 120 s) to 0.5 (planar2, UR5, Panda)
+#: and chattered at 0.25 (the Romeo arm): half of that
+SIGN_LOOP_MAX = 0.125
+#: ... and at most this share of the velocity loop's own ρT (the bound slows with that loop under a lag)
+SIGN_LOOP_SHARE = 0.5
 
 
 #: n/t_L over ρ = RHO_T/T: the friction loop's fastest rate as a share of the velocity loop's
@@ -413,7 +425,7 @@ def friction_loop_gain(friction_gamma: np.ndarray, kd: np.ndarray, dt: float) ->
 
 def sign_loop_gain(ki: np.ndarray, lam: np.ndarray, dt: float, kappa: float) -> np.ndarray:
     """K_i,j λ_j T κ per joint: the sampled rate of the tanh path of q̈_cont (eq. 16), coupled
-    like the velocity loop (κ = λ_max(H⁻¹ diag H)); the rule keeps it ≤ SIGN_LOOP_MAX."""
+    like the velocity loop (κ = λ_max(H⁻¹ diag H)); the rule keeps it ≤ ``sign_loop_bound``."""
     return np.asarray(ki) * np.asarray(lam) * dt * kappa
 
 
@@ -445,11 +457,11 @@ def load_share(robot: Robot, q_d, v_d, a_d) -> float:
 
 def sign_gain(robot: Robot, kd: np.ndarray, q_d, v_d, a_d, dt: float, lam: float | np.ndarray, rho_t: Any = RHO_T) -> np.ndarray:
     """K_i per joint: the ripple rule above (τ_ref = rnea(q_d, q̇_d, q̈_d) of the nominal model),
-    at most the stability bound K_i,j λ_j T κ = SIGN_LOOP_MAX (κ at q_d(0)), then lowered where
+    at most the stability bound K_i,j λ_j T κ = ``sign_loop_bound(rho_t)`` (κ at q_d(0)), then lowered where
     the other joints' steps reach a joint through the coupling (``limit_coupled_ripple``)."""
     tau = reference_torque(robot, q_d, v_d, a_d)
     ripple = np.maximum(RIPPLE_SHARE * tau.std(axis=0) / (kd * dt), SIGN_GAIN_MIN)
-    ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt) * (rho_t / RHO_T))
+    ki = np.minimum(ripple, sign_gain_bound(robot, q_d[0], lam, dt, rho_t))
     step = limit_coupled_ripple(kd * ki * dt, coupled_ripple(joint_inertia(robot, q_d[0]), kd, dt))
     # the coupling limit only lowers K_i, and not below the floor (or the bound, where that is lower)
     return np.minimum(np.maximum(step / (kd * dt), np.minimum(SIGN_GAIN_MIN, ki)), ki)
@@ -479,10 +491,16 @@ def limit_coupled_ripple(step: np.ndarray, C: np.ndarray, most: float = COUPLED_
     return step
 
 
-def sign_gain_bound(robot: Robot, q: np.ndarray, lam: float | np.ndarray, dt: float) -> np.ndarray:
-    """The largest K_i,j [1/s] with K_i,j λ_j T κ ≤ SIGN_LOOP_MAX at configuration q."""
+def sign_loop_bound(rho_t: Any = RHO_T) -> Any:
+    """The largest K_i,j λ_j T κ the rule gives, for a velocity loop aimed at ``rho_t`` (``loop_rate``):
+    min(SIGN_LOOP_MAX, SIGN_LOOP_SHARE ρT) (module docstring, "The sign integral's gain K_i")."""
+    return np.minimum(SIGN_LOOP_MAX, SIGN_LOOP_SHARE * np.asarray(rho_t, dtype=float))
+
+
+def sign_gain_bound(robot: Robot, q: np.ndarray, lam: float | np.ndarray, dt: float, rho_t: Any = RHO_T) -> np.ndarray:
+    """The largest K_i,j [1/s] with K_i,j λ_j T κ ≤ ``sign_loop_bound(rho_t)`` at configuration q."""
     kappa = coupling(joint_inertia(robot, q))
-    return SIGN_LOOP_MAX / (np.broadcast_to(np.asarray(lam, dtype=float), (robot.n,)) * dt * kappa)
+    return sign_loop_bound(rho_t) / (np.broadcast_to(np.asarray(lam, dtype=float), (robot.n,)) * dt * kappa)
 
 
 def resolve(
@@ -630,24 +648,6 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
     # one cutoff for every joint, the lowest: a joint's velocity noise reaches every joint's torque
     # through the Adaline's inputs (measurement_noise's docstring)
     return np.full(robot.n, cutoffs[cutoffs > 0].min()) if np.any(cutoffs > 0) else cutoffs
-
-
-def rule_warnings(robot: Robot, gains: dict, q: np.ndarray, dt: float) -> list[str]:
-    """What to set where the rule's NSMC gains sit at a measured edge: joints whose K_i is at the
-    stability bound K_i λ T κ = SIGN_LOOP_MAX (at κ of q, the reference's start). Runs there diverged
-    from 0.30 (the double pendulum) and chattered at 0.25 (the Panda, 54 % above 25 Hz; the Romeo
-    arm of example-robot-data, 18-48 % on three joints, where half the rule's K_i ran ok)."""
-    if "ki" not in gains or "lam" not in gains:
-        return []
-    kappa = coupling(joint_inertia(robot, q))
-    loop = sign_loop_gain(np.broadcast_to(gains["ki"], (robot.n,)), np.broadcast_to(gains["lam"], (robot.n,)), dt, kappa)
-    joints = [robot.dof_names[j] for j in np.flatnonzero(loop >= SIGN_LOOP_MAX * (1 - 1e-6))]
-    if not joints:
-        return []
-    return [
-        f"NSMC: K_i is at its stability bound (K_i lambda T kappa = {SIGN_LOOP_MAX}) on {', '.join(joints)}; if the run's"
-        " status is chattering, set ki lower there (half the rule's value held the runs measured)"
-    ]
 
 
 def run_input_size(law, robot: Robot, q_d, v_d, a_d, q0, v0) -> float:

@@ -230,8 +230,8 @@ def build_doc(
 
     ``keys``: ``[robot]`` keys (lock, ee_frame, chain, balance_inertia, package_dirs as absolute
     entries, max_bodies, xacro_args, inertia_from_geometry, ...), used to load it and written into
-    the document. ``notes``, when given, receives the gain rule's warnings (``auto_gains.rule_warnings``)."""
-    from nsmc.control.auto_gains import resolve, rule_warnings
+    the document. ``notes``, when given, receives what the rule chose that a user should know (joints it locks)."""
+    from nsmc.control.auto_gains import resolve
     from nsmc.control.registry import controller_names
     from nsmc.experiment.experiment import parse_experiment
     from nsmc.robots.formats import load_keywords, robot_file_stem
@@ -287,21 +287,7 @@ def build_doc(
     if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
         ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
         doc["controllers"].append({**ct, "label": "CT oracle", "nominal": "plant"})
-    if notes is not None:
-        nsmc = probe_law_gains(doc, "neuro_sliding_mode", probe.robot.n)
-        notes += rule_warnings(probe.robot, nsmc, ref.q[0], DT) if nsmc else []
     return doc
-
-
-def probe_law_gains(doc: dict, name: str, n: int) -> dict | None:
-    """The resolved gains of the law ``name`` in ``doc``, every one as n values (a law's default λ included)."""
-    from nsmc.control.registry import controller_class
-
-    entry = next((c for c in doc["controllers"] if c["name"] == name), None)
-    if entry is None:
-        return None
-    law = controller_class(name)(**{k: v for k, v in entry.items() if k not in ("name", "label")})
-    return law.resolve_gains(law.params, n)
 
 
 def every_laws(names: list[str]) -> list[tuple[str, str]]:
