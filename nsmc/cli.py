@@ -629,7 +629,9 @@ def cmd_gains(args: argparse.Namespace) -> int:
         gains = law.resolve_gains(law.params, robot.n)
         kappa = coupling(joint_inertia(known, ref.q[0]))
         loop = auto_gains.sign_loop_gain(gains["ki"], gains["lam"], experiment.dt, kappa)
-        sign_bound = float(np.min(auto_gains.sign_loop_bound(rule_rho_t)))
+        cutoffs = np.broadcast_to(np.asarray(spec.params.get("velocity_filter", 0.0), dtype=float), (robot.n,))
+        own_rho_t = auto_gains.loop_rate(experiment.dt, auto_gains.joint_lag(lag, cutoffs))  # its own filter's lag counted
+        sign_bound = float(np.min(auto_gains.sign_loop_bound(own_rho_t)))
         print(
             f"# '{spec.label}': K_i,j lambda_j T kappa = {[float(f'{x:.3g}') for x in loop]}"
             f" (kappa = {kappa:.3g}; the sign integral's tanh path: the rule keeps it <= {sign_bound:.3g})"
