@@ -613,6 +613,25 @@ def test_only_geoms_in_the_inertia_group_range_give_mass(tmp_path):
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
 
 
+def test_with_inertiafromgeom_true_geoms_that_collide_with_nothing_give_mass_as_in_mujoco(tmp_path):
+    """MuJoCo counts every geom of the inertia group range, colliding or not; Pinocchio's own
+    inertiafromgeom="true" left out those with contype = conaffinity = 0, and gymnasium's swimmer
+    (every geom such) was refused as massless. nsmc's inertials are now the ones Pinocchio reads."""
+    path = tmp_path / "visual_only.xml"
+    path.write_text(
+        "<mujoco><compiler angle='degree' inertiafromgeom='true'/><default><geom contype='0' conaffinity='0'/></default>"
+        "<worldbody><body name='a'><joint name='j' type='hinge' axis='0 0 1'/>"
+        "<geom type='capsule' fromto='0 0 0 0.5 0 0' size='0.05' density='1000'/><body name='b' pos='0.5 0 0'>"
+        "<joint name='k' type='hinge' axis='0 0 1'/><geom type='capsule' fromto='0 0 0 0.4 0 0' size='0.04'/>"
+        "<geom type='sphere' size='0.03' pos='0.4 0 0' contype='1' conaffinity='1'/></body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
 def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
     """MuJoCo sizes a box or an ellipsoid given by ``fromto`` as size[0] across the segment both
     ways and half the segment along it; nsmc read three sizes from a two-number size, found none,

@@ -317,6 +317,11 @@ def add_mesh_inertias(mjcf: InlinedMjcf, source: Path, package_dirs: Sequence[Pa
             body.insert(0, element)
             if has_mesh:
                 masses[body.get("name", "?")] = mass
+    # every body now carries MuJoCo's inertial: Pinocchio must read it, not recompute its own from the
+    # geoms ("true" makes it), which leaves out geoms that collide with nothing (contype = conaffinity = 0:
+    # gymnasium's swimmer came out massless)
+    for element in root.iter("compiler"):
+        element.set("inertiafromgeom", "false")
     return masses
 
 
