@@ -613,6 +613,15 @@ def test_only_geoms_in_the_inertia_group_range_give_mass(tmp_path):
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
 
 
+def assert_two_bodies_as_in_mujoco(path: Path) -> None:
+    """The file's two moving bodies have MuJoCo's masses, and M and the bias forces agree to 1e-9."""
+    robot = load_robot(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
+    worst_m, worst_b = dynamics_gap(robot, path)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+
+
 def test_with_inertiafromgeom_true_geoms_that_collide_with_nothing_give_mass_as_in_mujoco(tmp_path):
     """MuJoCo counts every geom of the inertia group range, colliding or not; Pinocchio's own
     inertiafromgeom="true" left out those with contype = conaffinity = 0, and gymnasium's swimmer
@@ -625,11 +634,7 @@ def test_with_inertiafromgeom_true_geoms_that_collide_with_nothing_give_mass_as_
         "<joint name='k' type='hinge' axis='0 0 1'/><geom type='capsule' fromto='0 0 0 0.4 0 0' size='0.04'/>"
         "<geom type='sphere' size='0.03' pos='0.4 0 0' contype='1' conaffinity='1'/></body></body></worldbody></mujoco>"
     )
-    robot = load_robot(path)
-    mj = mujoco.MjModel.from_xml_path(str(path))
-    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
-    worst_m, worst_b = dynamics_gap(robot, path)
-    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    assert_two_bodies_as_in_mujoco(path)
 
 
 def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
@@ -643,11 +648,7 @@ def test_a_box_or_ellipsoid_given_by_fromto_has_mujocos_size(tmp_path):
         "<joint name='k' axis='0 0 1'/><geom type='ellipsoid' fromto='0 0 0 0.1 0.3 0' size='0.02 0.04'/>"
         "</body></body></worldbody></mujoco>"
     )
-    robot = load_robot(path)
-    mj = mujoco.MjModel.from_xml_path(str(path))
-    assert [robot.model.inertias[j].mass for j in (1, 2)] == pytest.approx(mj.body_mass[1:], rel=1e-12)
-    worst_m, worst_b = dynamics_gap(robot, path)
-    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    assert_two_bodies_as_in_mujoco(path)
 
 
 def test_a_scene_with_a_height_field_loads_without_it_and_says_so(tmp_path):
