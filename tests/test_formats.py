@@ -152,6 +152,53 @@ def test_find_resolves_through_a_root_by_package_xml_name_or_folder_name(arm, tm
     assert by_name.masses == pytest.approx({"j1": 1.0, "j2": 1.0})
 
 
+def ros_industrial_layout(root: Path) -> Path:
+    """Two description packages side by side, without package.xml (as pip packages ship them):
+    the support package's xacro finds itself and its sibling's materials by $(find)."""
+    (root / "abb_resources" / "urdf").mkdir(parents=True)
+    (root / "abb_resources" / "urdf" / "materials.xacro").write_text(
+        "<robot xmlns:xacro='http://wiki.ros.org/xacro'><material name='orange'><color rgba='1 0.4 0 1'/></material></robot>"
+    )
+    support = root / "abb_irb_support" / "urdf"
+    support.mkdir(parents=True)
+    (support / "macro.xacro").write_text(
+        LINK_MACRO.replace(
+            "<xacro:macro", "<xacro:include filename='$(find abb_resources)/urdf/materials.xacro'/>\n  <xacro:macro"
+        )
+    )
+    xacro = support / "irb.xacro"
+    xacro.write_text(ARM.replace("$(find parts)/link.xacro", "$(find abb_irb_support)/urdf/macro.xacro"))
+    return xacro
+
+
+def test_a_package_without_package_xml_finds_itself_and_names_the_folder_of_its_sibling(tmp_path):
+    """$(find abb_irb_support) from abb_irb_support/urdf/irb.xacro: the file's parent folder named as
+    the package (a folder it may read anyway); $(find abb_resources), a sibling: refused with the
+    one --package-dir that finds it, and loaded on that one retry."""
+    xacro = ros_industrial_layout(tmp_path / "site" / "robots")
+    root = tmp_path / "site" / "robots"
+    line = one_line_error(nsmc("check", xacro, cwd=tmp_path), "$(find abb_resources)")
+    assert line.endswith(f"a folder 'abb_resources' is at {root / 'abb_resources'}: --package-dir {root}")
+    robot = load_robot(xacro, package_dirs=[root])
+    assert robot.masses == pytest.approx({"j1": 1.0, "j2": 1.0})
+    checked = nsmc("check", xacro, "--package-dir", root, cwd=tmp_path)
+    assert checked.returncode == 0, checked.stderr
+
+
+def test_the_search_for_an_unknown_package_stays_near_the_file(tmp_path):
+    """A folder of the package's name above NEARBY_LEVELS, or beyond a broad folder, is not offered."""
+    from nsmc.robots.packages import NEARBY_LEVELS, nearby_root
+
+    deep = tmp_path / "a" / "b" / "c" / "d" / "e" / "f" / "urdf"
+    deep.mkdir(parents=True)
+    (tmp_path / "a" / "wanted").mkdir()
+    robot_file = deep / "r.xacro"
+    assert NEARBY_LEVELS < 6 and nearby_root(robot_file, "wanted") is None  # a is 7 folders above urdf/
+    (tmp_path / "a" / "b" / "c" / "d" / "wanted").mkdir()
+    assert nearby_root(robot_file, "wanted") == (tmp_path / "a" / "b" / "c" / "d", tmp_path / "a" / "b" / "c" / "d" / "wanted")
+    assert nearby_root(robot_file, "wanted", skip=[tmp_path / "a" / "b" / "c" / "d" / "e"]) is None
+
+
 def test_what_xacro_cannot_resolve_is_one_line_naming_the_file(arm, tmp_path):
     with pytest.raises(BadRobotFile, match=r"arm\.urdf\.xacro: xacro: \$\(find parts\): no package 'parts'.*--package-dir"):
         load_robot(arm)

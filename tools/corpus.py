@@ -13,7 +13,8 @@ as a user would and with this checkout's nsmc:
 and prints a Markdown table (loaded, warnings, the first refusal, the NSMC's status, worst-joint
 RMS Δq and max Cartesian error over the default run's last 70 %), also written to
 ``<out>/corpus.md``. Files are taken as shipped: no flag is added, except that a refusal which names
-a flag that loads the file (``--inertia-from-geometry``, ``--balance-inertia``, ``--lock JOINTS``) is
+a flag that loads the file (``--inertia-from-geometry``, ``--balance-inertia``, ``--lock JOINTS``,
+``--package-dir ROOT`` where it names the folder) is
 retried once with it, and the run then uses it too (the table's "loaded" says which). A script, not
 a suite test: it installs packages and runs minutes.
 
@@ -83,7 +84,10 @@ def named_flag(refusal: str) -> list[str]:
         if flag in refusal:
             return [flag]
     lock = re.search(r"--lock (\S+)", refusal)
-    return ["--lock", lock.group(1)] if lock else []
+    if lock:
+        return ["--lock", lock.group(1)]
+    root = re.search(r": --package-dir (/.+)$", refusal.strip().splitlines()[-1] if refusal.strip() else "")
+    return ["--package-dir", root.group(1)] if root else []  # the folder an unknown package was found in
 
 
 def row(entry: dict, site: Path, prefix: Path, out: Path) -> str:

@@ -8,7 +8,11 @@ A ROS install finds packages through its index; nsmc has none, so the user decla
 - ``--package-dir NAME=PATH``: one package, for the many description packages on PyPI that
   ship without a ``package.xml`` or under another folder name.
 - the package that holds a xacro file itself, found by walking up from the file to a
-  ``package.xml``.
+  ``package.xml``; or, without one, the file's folder or its parent named as the package
+  (``pkg/urdf/robot.xacro`` finds ``$(find pkg)``: both are folders the file may read anyway).
+
+Where none of these holds a package, the refusal names the ``--package-dir`` that would: a folder
+of that name up to ``NEARBY_LEVELS`` above the file (``nearby_root``, by folder names alone).
 
 Every declared folder is also a folder a robot file may read from (``nsmc.robots.mesh_policy``).
 """
@@ -161,4 +165,40 @@ def _index(root: Path) -> dict[str, Path]:
             except OSError:
                 continue
         level = following
+    by_folder.setdefault(root.name, root)  # the root itself, named as the package: the last resort
     return {**by_folder, **by_manifest}
+
+
+#: how many folders above a robot file's own the refusal of an unknown package looks for it
+NEARBY_LEVELS = 4
+#: at most this many folders listed in that search (a hint must not walk a whole disk)
+NEARBY_BUDGET = 5000
+
+
+def nearby_root(path: Path, name: str, skip: Iterable[Path] = ()) -> tuple[Path, Path] | None:
+    """(ROOT, folder) for a refusal to name: the nearest folder above ``path``'s own, at most
+    NEARBY_LEVELS up and none of ``skip``, that holds a folder called ``name`` at most SEARCH_DEPTH
+    below it (so that ``--package-dir ROOT`` finds it), or None. Folder names only: no file is read."""
+    skipped = {Path(f) for f in skip}
+    budget = NEARBY_BUDGET
+    for root in list(Path(path).resolve().parents)[1 : 1 + NEARBY_LEVELS]:
+        if root in skipped:
+            break  # above a broad folder (home, the temporary folder, /) lies no robot's package tree
+        level = [root]
+        for _ in range(SEARCH_DEPTH):
+            following: list[Path] = []
+            for folder in level:
+                try:
+                    with os.scandir(folder) as entries:
+                        children = sorted(Path(e.path) for e in entries if e.is_dir() and not e.name.startswith("."))
+                except OSError:
+                    continue
+                budget -= len(children)
+                for child in children:
+                    if child.name == name:
+                        return root, child
+                if budget <= 0:
+                    return None
+                following += children
+            level = following
+    return None

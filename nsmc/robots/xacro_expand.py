@@ -34,8 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from nsmc.errors import BadRobotFile
-from nsmc.robots.mesh_policy import inside, shown
-from nsmc.robots.packages import PackageDirs
+from nsmc.robots.mesh_policy import broad_folders, inside, shown
+from nsmc.robots.packages import PackageDirs, nearby_root
 
 _LOCK = threading.Lock()  # xacro's module-global state: one expansion at a time
 
@@ -177,10 +177,13 @@ def expand_here(
     def find(package: str) -> str:
         folder = packages.find(package)
         if folder is None:
-            raise _Refused(
-                f"$(find {package}): no package {package!r} among the declared package folders"
-                f" (--package-dir ROOT or --package-dir {package}=PATH)"
+            nearby = nearby_root(path, package, broad_folders())
+            retry = (
+                f"; a folder {package!r} is at {shown(str(nearby[1]))}: --package-dir {shown(str(nearby[0]))}"
+                if nearby
+                else f" (--package-dir ROOT or --package-dir {package}=PATH)"
             )
+            raise _Refused(f"$(find {package}): no package {package!r} among the declared package folders{retry}")
         return str(folder)
 
     def env_value(name: str) -> str:
