@@ -198,6 +198,50 @@ def test_trailing_nul_and_whitespace_and_an_undeclared_world_parent_load(tmp_pat
     assert checked.returncode == 0, checked.stderr
 
 
+def test_blank_lines_before_the_xml_declaration_load_and_errors_keep_the_files_line_numbers(tmp_path: Path) -> None:
+    """pybullet's biped2d puts three blank lines before ``<?xml?>``, which XML allows only at the
+    very start (expat: "XML or text declaration not at start of entity"); urdfdom reads it."""
+    from nsmc.robots.robot import load_robot
+
+    text = PLANAR2.read_text()
+    assert text.startswith("<?xml")
+    blank = tmp_path / "blank.urdf"
+    blank.write_text("\n\n\n" + text)
+    robot = load_robot(blank)
+    assert robot.n == 2 and robot.warnings == []
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("\n\n\n" + text.replace("</robot>", "<link></robot>"))
+    line = text.count("\n", 0, text.index("</robot>")) + 1 + 3  # the closing tag's line in the file as written
+    assert nsmc("check", broken).stderr.startswith(f"nsmc: error: {broken}: not valid XML: mismatched tag at line {line},")
+
+
+def test_a_spherical_joint_of_pybullet_is_held_fixed_with_a_warning(tmp_path: Path) -> None:
+    """pybullet reads ``type="spherical"`` in URDF; URDF and Pinocchio's parser have no such type.
+    The joint is held fixed, named in a warning; the rest of the chain is the model."""
+    from nsmc.robots.robot import load_robot
+
+    path = write_urdf(
+        tmp_path,
+        "ball",
+        _link("base"),
+        _joint("j1", "base", "l1"),
+        _link("l1"),
+        _joint("shoulder", "l1", "l2", kind="spherical", xyz="0.4 0 0").replace(
+            "</joint>", '<limit lower="0" upper="1"/></joint>'
+        ),
+        _link("l2"),
+        _joint("j3", "l2", "l3", xyz="0.4 0 0"),
+        _link("l3"),
+    )
+    robot = load_robot(path)
+    assert robot.dof_names == ["j1", "j3"]
+    assert robot.warnings == [
+        f"{path}: joint(s) 'shoulder' of type 'spherical' (pybullet's extension; URDF and Pinocchio's URDF parser have"
+        " no such type): held fixed at the identity rotation, left out of the model"
+    ]
+    assert robot.masses == pytest.approx({"j1": 2.0, "j3": 1.0})  # l2 welded to l1
+
+
 def test_an_undeclared_namespace_prefix_of_drake_is_read(tmp_path: Path) -> None:
     from nsmc.robots.robot import load_robot
 

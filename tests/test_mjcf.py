@@ -291,6 +291,29 @@ def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
         load_robot(fragment)
 
 
+def test_a_fixed_joint_of_pybullet_welds_its_body_and_another_unknown_type_is_refused(tmp_path):
+    """pybullet's humanoid_fixed.xml holds its torso with ``<joint type="fixed">``, which MuJoCo does
+    not compile and Pinocchio refused with "Unknown joint type" alone: the joint is removed with a
+    warning; a type MuJoCo has not (here ``"screw"``) is refused naming the joint."""
+    body = "<body name='b' pos='0.3 0 0'><joint name='k' axis='0 0 1'/><geom type='sphere' size='0.05'/></body>"
+    path = tmp_path / "fixed.xml"
+    path.write_text(
+        "<mujoco><worldbody><body name='a'><joint name='root' type='fixed'/><geom type='sphere' size='0.05'/>"
+        f"<body name='arm'><joint name='j' axis='0 1 0'/><geom type='box' size='0.1 0.02 0.02' pos='0.1 0 0'/>{body}"
+        "</body></body></worldbody></mujoco>"
+    )
+    robot = load_robot(path)
+    assert robot.dof_names == ["j", "k"]
+    assert f"{path}: joint(s) 'root' of type 'fixed' (pybullet's extension; MuJoCo has no such type): removed, each body" in (
+        " ".join(robot.warnings)
+    )
+    path.write_text(path.read_text().replace("type='fixed'", "type='screw'"))
+    with pytest.raises(
+        BadRobotFile, match=r"fixed\.xml: joint 'root' has type 'screw'; MuJoCo's types are free, ball, slide, hinge"
+    ):
+        load_robot(path)
+
+
 def test_a_worldbody_without_bodies_is_refused_by_what_it_lacks(tmp_path):
     """dm_control's lqr.xml: a floor and lights, its bodies made in code (Pinocchio: 'No such node (body)')."""
     empty = tmp_path / "lqr.xml"

@@ -244,7 +244,8 @@ def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
     inlined = mjcf.inline(source, allowed_roots(source, dirs))
     mjcf.name_unnamed_joints(inlined.root)
     try:
-        warnings = mjcf.without_loose_objects(inlined.root, source)  # before their masses are computed
+        warnings = mjcf.without_fixed_joints(inlined.root, source)
+        warnings += mjcf.without_loose_objects(inlined.root, source)  # before their masses are computed
         warnings += mjcf.unrepresented(inlined.root, source)
         masses = mjcf.add_mesh_inertias(inlined, source, dirs)
         losses, options = mjcf.joint_losses(inlined.root), mjcf.model_options(inlined.root)

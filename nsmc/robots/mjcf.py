@@ -239,6 +239,39 @@ def name_unnamed_joints(root: ET.Element) -> None:
                 joint.set("name", name)
 
 
+#: the joint types MuJoCo compiles
+JOINT_TYPES = ("free", "ball", "slide", "hinge")
+
+
+def without_fixed_joints(root: ET.Element, source: Path) -> list[str]:
+    """Remove every ``<joint type="fixed">`` (pybullet reads it, its humanoid_fixed.xml holds the
+    torso so; MuJoCo and Pinocchio have no such type, and Pinocchio said only "Unknown joint
+    type"): its body is welded to its parent, as a body without a joint is. A warning names them.
+
+    Raises:
+        ValueError: a joint of another type MuJoCo does not compile, named.
+    """
+    defaults = Defaults(root)
+    removed = []
+    for worldbody in root.findall("worldbody"):
+        for body, class_name in bodies_with_class(worldbody):
+            for joint in body.findall("joint"):
+                kind = defaults.attributes(joint, class_name).get("type", "hinge")
+                if kind == "fixed":
+                    body.remove(joint)
+                    removed.append(joint.get("name", "?"))
+                elif kind not in JOINT_TYPES:
+                    raise ValueError(
+                        f"joint {joint.get('name', '?')!r} has type {kind!r}; MuJoCo's types are {', '.join(JOINT_TYPES)}"
+                    )
+    if not removed:
+        return []
+    return [
+        f"{source}: joint(s) {', '.join(repr(j) for j in removed)} of type 'fixed' (pybullet's extension; MuJoCo has"
+        " no such type): removed, each body welded to its parent"
+    ]
+
+
 def explicit_defaults(root: ET.Element) -> None:
     """Every element below ``<worldbody>`` given the attributes its class (or its body's
     childclass) sets, and no ``class``/``childclass`` left there (in place): Pinocchio's parser

@@ -129,6 +129,7 @@ def _check(
             _fail(problems, exc)
     known = len(problems or ())  # a free base does not stop the body checks below
     warnings = _comma_warnings(path, root) + _world_warnings(path, root, joints) + _transmission_warnings(path, root)
+    warnings += _spherical_warnings(path, root)
     warnings += _lock_mimics(path, joints, locked)
     inertials: dict[str, Inertial | None] = {}
     for joint in joints.values():
@@ -233,13 +234,13 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(
             f"{path}: file is {size / 2**20:.0f} MB, over the {MAX_BYTES // 2**20} MB limit for a URDF; refusing to parse it"
         )
-    raw = path.read_bytes().rstrip(b"\x00 \t\r\n")  # a file that ends in NUL bytes (one on PyPI does) is text
+    raw, skipped = _text_bytes(path)
     if b"\x00" in raw:
         raise BadRobotFile(f"{path}: not a text file (NUL bytes; UTF-16/32 is not supported)")
     text = raw.decode("utf-8", errors="replace").upper()
     for marker in ("<!DOCTYPE", "<!ENTITY"):
         if marker in text:
-            line = text[: text.index(marker)].count("\n") + 1
+            line = skipped + text[: text.index(marker)].count("\n") + 1
             raise BadRobotFile(
                 f"{path}: line {line}: {marker} declaration refused (entity expansion is unsafe and URDF does not need it)"
             )
@@ -254,7 +255,7 @@ def _parse(path: Path) -> ET.Element:
         except ET.ParseError:
             line, column = exc.position
             reason = str(exc).split(":")[0]
-            raise BadRobotFile(f"{path}: not valid XML: {reason} at line {line}, column {column + 1}") from None
+            raise BadRobotFile(f"{path}: not valid XML: {reason} at line {skipped + line}, column {column + 1}") from None
     if root.tag != "robot":
         raise BadRobotFile(f"{path}: root element is <{root.tag}>, not <robot>; not a URDF")
     if any(el.tag.startswith(XACRO_NS) for el in root.iter() if isinstance(el.tag, str)):
@@ -263,7 +264,45 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
     _declare_world(root)
     _read_commas(root)
+    _hold_spherical(root)
     return root
+
+
+def _text_bytes(path: Path) -> tuple[bytes, int]:
+    """The file's bytes as a URDF reader is given them, and how many lines were dropped before them:
+    without trailing NUL bytes and whitespace (a file on PyPI ends in NUL bytes), nor leading blank
+    lines (pybullet's biped2d puts three before its ``<?xml?>`` declaration, which XML allows only
+    at the very start; urdfdom and pybullet read it)."""
+    raw = path.read_bytes().rstrip(b"\x00 \t\r\n")
+    text = raw.lstrip(b" \t\r\n")
+    return text, raw[: len(raw) - len(text)].count(b"\n")
+
+
+#: marks a joint of type "spherical" (pybullet's URDF extension) that nsmc holds fixed
+_SPHERICAL = "nsmc-spherical"
+
+
+def _hold_spherical(root: ET.Element) -> None:
+    """pybullet reads ``type="spherical"`` in URDF (its humanoid's chest, neck, shoulders); URDF has
+    no such type and Pinocchio's URDF parser refuses it. Such a joint is held fixed (locked at its
+    identity rotation, marked so that :func:`_check` says so): item 4 of the loading rules allows a
+    spherical joint locked with a warning, and an MJCF ball joint is what nsmc tracks."""
+    for joint in root.findall("joint"):
+        if joint.get("type") == "spherical":
+            joint.set("type", "fixed")
+            joint.set(_SPHERICAL, "1")
+            for limit in joint.findall("limit"):  # pybullet's cone limit: nothing for a fixed joint to keep
+                joint.remove(limit)
+
+
+def _spherical_warnings(path: Path, root: ET.Element) -> list[str]:
+    held = [joint.get("name", "?") for joint in root.findall("joint") if joint.get(_SPHERICAL)]
+    if not held:
+        return []
+    return [
+        f"{path}: joint(s) {', '.join(repr(j) for j in held)} of type 'spherical' (pybullet's extension; URDF and"
+        " Pinocchio's URDF parser have no such type): held fixed at the identity rotation, left out of the model"
+    ]
 
 
 def _xml(raw: bytes) -> ET.Element:
@@ -384,18 +423,22 @@ def _transmission_warnings(path: Path, root: ET.Element) -> list[str]:
 
 def urdf_text(path: Path) -> str:
     """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
-    trailing NUL bytes and whitespace, with an undeclared ``world`` parent link declared and
-    comma-separated vectors written with spaces."""
+    trailing NUL bytes and whitespace and its leading blank lines, with an undeclared ``world``
+    parent link declared, comma-separated vectors written with spaces and pybullet's spherical
+    joints fixed."""
     path = Path(path)
     root = _parse(path)
     added = root.find(f"link[@{_DECLARED}]")
     commas = [element for element in root.iter() if element.get(_COMMAS)]
-    if added is None and not commas:
-        return path.read_bytes().rstrip(b"\x00 \t\r\n").decode("utf-8", errors="replace")
+    held = [joint for joint in root.findall("joint") if joint.get(_SPHERICAL)]
+    if added is None and not commas and not held:
+        return _text_bytes(path)[0].decode("utf-8", errors="replace")
     if added is not None:
         del added.attrib[_DECLARED]
     for element in commas:
         del element.attrib[_COMMAS]
+    for joint in held:
+        del joint.attrib[_SPHERICAL]
     return ET.tostring(root, encoding="unicode")
 
 
