@@ -193,7 +193,7 @@ def test_the_search_for_an_unknown_package_stays_near_the_file(tmp_path):
     deep.mkdir(parents=True)
     (tmp_path / "a" / "wanted").mkdir()
     robot_file = deep / "r.xacro"
-    assert NEARBY_LEVELS < 6 and nearby_root(robot_file, "wanted") is None  # a is 7 folders above urdf/
+    assert NEARBY_LEVELS < 6 and nearby_root(robot_file, "wanted") is None  # a is 6 folders above urdf/
     (tmp_path / "a" / "b" / "c" / "d" / "wanted").mkdir()
     assert nearby_root(robot_file, "wanted") == (tmp_path / "a" / "b" / "c" / "d", tmp_path / "a" / "b" / "c" / "d" / "wanted")
     assert nearby_root(robot_file, "wanted", skip=[tmp_path / "a" / "b" / "c" / "d" / "e"]) is None

@@ -285,8 +285,8 @@ _SPHERICAL = "nsmc-spherical"
 def _hold_spherical(root: ET.Element) -> None:
     """pybullet reads ``type="spherical"`` in URDF (its humanoid's chest, neck, shoulders); URDF has
     no such type and Pinocchio's URDF parser refuses it. Such a joint is held fixed (locked at its
-    identity rotation, marked so that :func:`_check` says so): item 4 of the loading rules allows a
-    spherical joint locked with a warning, and an MJCF ball joint is what nsmc tracks."""
+    identity rotation, as a mimic joint is locked, marked so that :func:`_check` says so); a ball
+    joint nsmc tracks comes from MJCF."""
     for joint in root.findall("joint"):
         if joint.get("type") == "spherical":
             joint.set("type", "fixed")
