@@ -242,6 +242,22 @@ def test_a_spherical_joint_of_pybullet_is_held_fixed_with_a_warning(tmp_path: Pa
     assert robot.masses == pytest.approx({"j1": 2.0, "j3": 1.0})  # l2 welded to l1
 
 
+def test_a_limit_without_effort_or_velocity_is_no_bound_with_a_warning(tmp_path: Path) -> None:
+    """PartNet-Mobility's URDFs (genesis ships one) give ``<limit lower upper>`` alone; urdfdom refuses
+    such a limit (nsmc named the missing attribute), pybullet reads it. Now: no bound, said."""
+    from nsmc.robots.robot import load_robot
+
+    joint = _joint("j1", "base", "l1").replace('effort="50" velocity="2"', 'velocity="2"')
+    path = write_urdf(
+        tmp_path, "partnet", _link("base"), joint, _link("l1"), _joint("j2", "l1", "l2", xyz="0.4 0 0"), _link("l2")
+    )
+    robot = load_robot(path)
+    assert robot.effort_limit.tolist() == [np.inf, 50.0] and robot.velocity_limit.tolist() == [2.0, 2.0]
+    assert robot.warnings == [
+        f"{path}: joint 'j1' <limit> has no effort: taken as no bound (urdfdom refuses such a limit; pybullet reads it)"
+    ]
+
+
 def test_an_undeclared_namespace_prefix_of_drake_is_read(tmp_path: Path) -> None:
     from nsmc.robots.robot import load_robot
 

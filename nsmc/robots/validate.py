@@ -129,7 +129,7 @@ def _check(
             _fail(problems, exc)
     known = len(problems or ())  # a free base does not stop the body checks below
     warnings = _comma_warnings(path, root) + _world_warnings(path, root, joints) + _transmission_warnings(path, root)
-    warnings += _spherical_warnings(path, root)
+    warnings += _spherical_warnings(path, root) + _limit_warnings(path, root)
     warnings += _lock_mimics(path, joints, locked)
     inertials: dict[str, Inertial | None] = {}
     for joint in joints.values():
@@ -265,6 +265,7 @@ def _parse(path: Path) -> ET.Element:
     _declare_world(root)
     _read_commas(root)
     _hold_spherical(root)
+    _complete_limits(root)
     return root
 
 
@@ -302,6 +303,34 @@ def _spherical_warnings(path: Path, root: ET.Element) -> list[str]:
     return [
         f"{path}: joint(s) {', '.join(repr(j) for j in held)} of type 'spherical' (pybullet's extension; URDF and"
         " Pinocchio's URDF parser have no such type): held fixed at the identity rotation, left out of the model"
+    ]
+
+
+#: marks a joint whose ``<limit>`` lacked effort or velocity (the attributes nsmc wrote as "0": none)
+_UNBOUNDED = "nsmc-unbounded"
+
+
+def _complete_limits(root: ET.Element) -> None:
+    """A ``<limit>`` without ``effort`` or ``velocity`` (PartNet-Mobility's objects, which pybullet and
+    other simulators read) gets "0" there, nsmc's "no bound", the joint marked so that :func:`_check`
+    says so: urdfdom refuses such a limit, and URDF gives no default for either."""
+    for joint in root.findall("joint"):
+        limit = joint.find("limit")
+        if limit is None:
+            continue
+        missing = [attr for attr in ("effort", "velocity") if limit.get(attr) is None]
+        for attr in missing:
+            limit.set(attr, "0")
+        if missing:
+            joint.set(_UNBOUNDED, " and ".join(missing))
+
+
+def _limit_warnings(path: Path, root: ET.Element) -> list[str]:
+    return [
+        f"{path}: joint {joint.get('name', '?')!r} <limit> has no {joint.get(_UNBOUNDED)}: taken as no bound"
+        " (urdfdom refuses such a limit; pybullet reads it)"
+        for joint in root.findall("joint")
+        if joint.get(_UNBOUNDED)
     ]
 
 
@@ -424,14 +453,15 @@ def _transmission_warnings(path: Path, root: ET.Element) -> list[str]:
 def urdf_text(path: Path) -> str:
     """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
     trailing NUL bytes and whitespace and its leading blank lines, with an undeclared ``world``
-    parent link declared, comma-separated vectors written with spaces and pybullet's spherical
-    joints fixed."""
+    parent link declared, comma-separated vectors written with spaces, pybullet's spherical
+    joints fixed and a limit's missing effort or velocity written as "0" (none)."""
     path = Path(path)
     root = _parse(path)
     added = root.find(f"link[@{_DECLARED}]")
     commas = [element for element in root.iter() if element.get(_COMMAS)]
     held = [joint for joint in root.findall("joint") if joint.get(_SPHERICAL)]
-    if added is None and not commas and not held:
+    unbounded = [joint for joint in root.findall("joint") if joint.get(_UNBOUNDED)]
+    if added is None and not commas and not held and not unbounded:
         return _text_bytes(path)[0].decode("utf-8", errors="replace")
     if added is not None:
         del added.attrib[_DECLARED]
@@ -439,6 +469,8 @@ def urdf_text(path: Path) -> str:
         del element.attrib[_COMMAS]
     for joint in held:
         del joint.attrib[_SPHERICAL]
+    for joint in unbounded:
+        del joint.attrib[_UNBOUNDED]
     return ET.tostring(root, encoding="unicode")
 
 
