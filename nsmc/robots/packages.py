@@ -181,6 +181,7 @@ def nearby_root(path: Path, name: str, skip: Iterable[Path] = ()) -> tuple[Path,
     below it (so that ``--package-dir ROOT`` finds it), or None. Folder names only: no file is read."""
     skipped = {Path(f) for f in skip}
     budget = NEARBY_BUDGET
+    searched: Path | None = None  # the folder below, whose tree the level before went through deeper
     for root in list(Path(path).resolve().parents)[1 : 1 + NEARBY_LEVELS]:
         if root in skipped:
             break  # above a broad folder (home, the temporary folder, /) lies no robot's package tree
@@ -190,7 +191,11 @@ def nearby_root(path: Path, name: str, skip: Iterable[Path] = ()) -> tuple[Path,
             for folder in level:
                 try:
                     with os.scandir(folder) as entries:
-                        children = sorted(Path(e.path) for e in entries if e.is_dir() and not e.name.startswith("."))
+                        children = sorted(
+                            Path(e.path)
+                            for e in entries
+                            if e.is_dir() and not e.name.startswith(".") and Path(e.path) != searched
+                        )
                 except OSError:
                     continue
                 budget -= len(children)
@@ -201,4 +206,5 @@ def nearby_root(path: Path, name: str, skip: Iterable[Path] = ()) -> tuple[Path,
                     return None
                 following += children
             level = following
+        searched = root
     return None

@@ -279,8 +279,11 @@ def _text_bytes(path: Path) -> tuple[bytes, int]:
     return text, raw[: len(raw) - len(text)].count(b"\n")
 
 
+#: the prefix of the attributes with which _parse marks what it changed (for the warnings; ``urdf_text``
+#: removes every one of them)
+_MARK = "nsmc-"
 #: marks a joint of type "spherical" (pybullet's URDF extension) that nsmc holds fixed
-_SPHERICAL = "nsmc-spherical"
+_SPHERICAL = _MARK + "spherical"
 
 
 def _hold_spherical(root: ET.Element) -> None:
@@ -307,7 +310,7 @@ def _spherical_warnings(path: Path, root: ET.Element) -> list[str]:
 
 
 #: marks a joint whose ``<limit>`` lacked effort or velocity (the attributes nsmc wrote as "0": none)
-_UNBOUNDED = "nsmc-unbounded"
+_UNBOUNDED = _MARK + "unbounded"
 
 
 def _complete_limits(root: ET.Element) -> None:
@@ -362,7 +365,7 @@ def _declare_prefixes(raw: bytes) -> bytes | None:
 
 
 #: the attribute that marks the ``<link name="world"/>`` nsmc declares for a file that only names it
-_DECLARED = "nsmc-declared"
+_DECLARED = _MARK + "declared"
 
 
 def _declare_world(root: ET.Element) -> None:
@@ -375,7 +378,7 @@ def _declare_world(root: ET.Element) -> None:
 
 #: the vector attributes a URDF writes as numbers separated by spaces, and how many numbers each holds
 _VECTORS = {"xyz": 3, "rpy": 3, "size": 3, "scale": 3, "rgba": 4}
-_COMMAS = "nsmc-commas"  # marks an element whose vectors were written with commas
+_COMMAS = _MARK + "commas"  # marks an element whose vectors were written with commas
 
 
 def comma_separated(text: str, count: int) -> str:
@@ -457,20 +460,13 @@ def urdf_text(path: Path) -> str:
     joints fixed and a limit's missing effort or velocity written as "0" (none)."""
     path = Path(path)
     root = _parse(path)
-    added = root.find(f"link[@{_DECLARED}]")
-    commas = [element for element in root.iter() if element.get(_COMMAS)]
-    held = [joint for joint in root.findall("joint") if joint.get(_SPHERICAL)]
-    unbounded = [joint for joint in root.findall("joint") if joint.get(_UNBOUNDED)]
-    if added is None and not commas and not held and not unbounded:
+    changed = False
+    for element in root.iter():  # what _parse changed carries its mark: the text is rewritten without the marks
+        for key in [key for key in element.attrib if key.startswith(_MARK)]:
+            del element.attrib[key]
+            changed = True
+    if not changed:
         return _text_bytes(path)[0].decode("utf-8", errors="replace")
-    if added is not None:
-        del added.attrib[_DECLARED]
-    for element in commas:
-        del element.attrib[_COMMAS]
-    for joint in held:
-        del joint.attrib[_SPHERICAL]
-    for joint in unbounded:
-        del joint.attrib[_UNBOUNDED]
     return ET.tostring(root, encoding="unicode")
 
 
