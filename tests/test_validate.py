@@ -81,7 +81,7 @@ def test_hostile_file_is_refused(name: str, fragment: str) -> None:
     assert fragment in message
 
 
-#: fixtures that were refused once and now load with a warning (DECISIONS.md "Mimic joints")
+#: fixtures that were refused once and now load with a warning (a mimic joint is locked with a warning)
 LOADED_WITH_WARNING = {"bad_mimic", "bad_inertia_triangle"}
 
 

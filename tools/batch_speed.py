@@ -19,7 +19,7 @@ Three measurements, each printed as a table (and all of them written to ``--out`
     python tools/batch_speed.py --engine compiled --baseline python
     python tools/batch_speed.py --before /tmp/before --draws 10 --sweep-reps 3
 
-Warm caches as DECISIONS.md asks: the circle references are solved and the native plant step
+Warm caches, as a before/after speed claim needs them: the circle references are solved and the native plant step
 is built before anything is timed; each sweep gets a new output folder (no stored points).
 """
 

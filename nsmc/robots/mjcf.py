@@ -551,7 +551,7 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
         root.remove(keyframe)
     names = [body.get("name") or "unnamed" for _, body in loose]
     named = [j.get("name", "?") for _, body in loose for j in joints(body)]  # all of them, named
-    more = " ..." if len(names) > 6 else ""  # the bodies may be cut; every joint left out is named (DECISIONS.md)
+    more = " ..." if len(names) > 6 else ""  # the bodies may be cut; every joint left out is named (a refusal otherwise)
     held = "that no actuator drives" if driven else "held by a free joint"
     return [
         f"{source}: {len(names)} loose object{'s' if len(names) > 1 else ''} {held} left out of the arm's model"
