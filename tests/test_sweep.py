@@ -374,6 +374,35 @@ def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
     assert len(table) == 24 and table.point.is_unique and sorted(table.point) == list(range(24))
 
 
+def test_the_records_a_ctrl_c_races_into_the_logs_are_dropped_and_nothing_else():
+    """Two races a Ctrl-C can leave in the logs (seen in CI): a worker's heartbeat fails because
+    its own connection pool is closing; distributed's sync() cancel callback reads its future
+    before it is assigned. Those records are dropped; the same messages for any other cause, and
+    every other record, are kept."""
+    import logging
+
+    from distributed.comm.core import CommClosedError
+
+    from nsmc.studies.sweep.run import ShutdownRaces
+
+    def record(message: str, cause: BaseException | None) -> logging.LogRecord:
+        info = (type(cause), cause, None) if cause else None
+        return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, message, None, info)
+
+    heartbeat = "Failed to communicate with scheduler during heartbeat."
+    keep = ShutdownRaces().filter
+    assert not keep(record(heartbeat, CommClosedError("ConnectionPool closing.")))
+    assert keep(record(heartbeat, CommClosedError("in <TCP (closed)>: Stream is closed")))
+    assert keep(record(heartbeat, OSError("connection refused")))
+    assert keep(record("Compute Failed", CommClosedError("ConnectionPool closing.")))
+    assert keep(record(heartbeat, None))
+    cancel = "Exception in callback functools.partial(<function sync.<locals>.cancel at 0x7f1fa84cb1a0>)"
+    unbound = NameError("cannot access free variable 'future' where it is not associated with a value in enclosing scope")
+    assert not keep(record(cancel, unbound))
+    assert keep(record(cancel, RuntimeError("IOLoop is closed")))
+    assert keep(record("Exception in callback functools.partial(<function other at 0x1>)", unbound))
+
+
 def test_an_interrupted_sweep_resumes(tmp_path):
     file = write(tmp_path, '[random]\ndraws = 20\nseed = 2\n"initial.offset" = { uniform = [0.02, 0.1] }\n', duration=1.5)
     out = tmp_path / "out"

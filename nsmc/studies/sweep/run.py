@@ -135,11 +135,42 @@ def batches(points: list[Point], threads: int) -> list[list[Point]]:
     return [points[i : i + size] for i in range(0, len(points), size)]
 
 
+class ShutdownRaces(logging.Filter):
+    """Drops the two error records a Ctrl-C can leave behind when the driver closes the cluster
+    while Dask is mid-call, each seen in CI about 1 in 8 runs on a loaded machine, where nothing
+    failed: a worker's "Failed to communicate with scheduler during heartbeat" whose cause is its
+    own connection pool closing, and in the driver tornado's "Exception in callback" for
+    distributed's ``sync.<locals>.cancel``, which reads its ``future`` before ``sync`` assigned it
+    (a NameError, distributed 2026.11). Every other record passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        cause = record.exc_info[1] if record.exc_info else None
+        message = record.getMessage()
+        heartbeat = (
+            message.startswith("Failed to communicate with scheduler during heartbeat")
+            and type(cause).__name__ == "CommClosedError"
+            and "ConnectionPool closing" in str(cause)
+        )
+        cancel = (
+            message.startswith("Exception in callback") and "sync.<locals>.cancel" in message and isinstance(cause, NameError)
+        )
+        return not (heartbeat or cancel)
+
+
+def quiet_shutdown_races(logger_name: str) -> None:
+    """``ShutdownRaces`` on the logger ``logger_name``, once."""
+    logger = logging.getLogger(logger_name)
+    if not any(isinstance(f, ShutdownRaces) for f in logger.filters):
+        logger.addFilter(ShutdownRaces())
+
+
 def dask_setup(worker: Any) -> None:
     """Worker preload of a local cluster: Ctrl-C on a terminal reaches the whole process group;
-    the driver shuts the cluster down, so the workers ignore it (no tracebacks, no lost point)."""
+    the driver shuts the cluster down, so the workers ignore it (no tracebacks, no lost point),
+    and a heartbeat caught by that shutdown is not reported as an error (``ShutdownRaces``)."""
     with contextlib.suppress(ValueError):  # not the main thread: nothing to do
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    quiet_shutdown_races("distributed.worker")
 
 
 @dataclasses.dataclass
@@ -194,6 +225,7 @@ def dask_client(
     """
     from distributed import Client, LocalCluster
 
+    quiet_shutdown_races("tornado.application")  # the driver's side of a Ctrl-C (``ShutdownRaces``)
     if scheduler:
         try:
             client = Client(scheduler, timeout="10s")
