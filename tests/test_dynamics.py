@@ -54,10 +54,19 @@ def crba_full(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
 
 
 def random_states(robot: nsmc.Robot, count: int, seed: int):
+    """Reproducible (q, q̇, τ) draws: each coordinate within its joint's limits, a continuous joint's
+    angle anywhere on its circle. (pin.randomConfiguration draws from Pinocchio's own generator,
+    which numpy's seed does not reach and which other tests in the same process move.)"""
     rng = np.random.default_rng(seed)
-    np.random.seed(seed)  # pin.randomConfiguration draws from numpy's global generator
+    model = robot.model
     for _ in range(count):
-        q = pin.randomConfiguration(robot.model)
+        u = np.empty(model.nv)
+        for joint in model.joints[1:]:
+            iq, iv, nq, nv = joint.idx_q, joint.idx_v, joint.nq, joint.nv
+            lower, upper = model.lowerPositionLimit[iq : iq + nq], model.upperPositionLimit[iq : iq + nq]
+            bounded = nq == nv and np.all(np.isfinite(upper - lower)) and np.all(upper - lower < 1e10)
+            u[iv : iv + nv] = rng.uniform(lower, upper) if bounded else rng.uniform(-np.pi, np.pi, nv)
+        q = pin.integrate(model, pin.neutral(model), u)  # u itself for revolute and prismatic joints
         yield q, rng.uniform(-2.0, 2.0, robot.n), rng.uniform(-5.0, 5.0, robot.n)
 
 
@@ -156,7 +165,9 @@ def test_Hdot_minus_2C_is_skew_symmetric(name):
         C = pin.computeCoriolisMatrix(model, data, q, v).copy()
         N = H_dot - 2 * C
         scale = np.abs(H_dot).max() + np.abs(C).max()
-        assert np.abs(N + N.T).max() < 1e-7 * scale, f"{name}: Ḣ − 2C is not skew at q = {q}"
+        # the central difference's own rounding, about ε|H|/eps, beside the identity's 1e-7 of scale
+        rounding = 10 * np.finfo(float).eps * np.abs(H_plus).max() / eps
+        assert np.abs(N + N.T).max() < 1e-7 * scale + rounding, f"{name}: Ḣ − 2C is not skew at q = {q}"
         # The same C reproduces the bias: C q̇ + g = nonLinearEffects.
         b = pin.nonLinearEffects(model, data, q, v)
         np.testing.assert_allclose(C @ v + pin.computeGeneralizedGravity(model, data, q), b, atol=1e-10)
