@@ -64,7 +64,7 @@ def random_states(robot: nsmc.Robot, count: int, seed: int):
         for joint in model.joints[1:]:
             iq, iv, nq, nv = joint.idx_q, joint.idx_v, joint.nq, joint.nv
             lower, upper = model.lowerPositionLimit[iq : iq + nq], model.upperPositionLimit[iq : iq + nq]
-            bounded = nq == nv and np.all(np.isfinite(upper - lower)) and np.all(upper - lower < 1e10)
+            bounded = nq == nv and np.all(upper - lower < 1e10)  # False for ±inf or ±the largest float too
             u[iv : iv + nv] = rng.uniform(lower, upper) if bounded else rng.uniform(-np.pi, np.pi, nv)
         q = pin.integrate(model, pin.neutral(model), u)  # u itself for revolute and prismatic joints
         yield q, rng.uniform(-2.0, 2.0, robot.n), rng.uniform(-5.0, 5.0, robot.n)

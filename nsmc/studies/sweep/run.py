@@ -144,11 +144,13 @@ class ShutdownRaces(logging.Filter):
     (a NameError, distributed 2026.11). Every other record passes."""
 
     def filter(self, record: logging.LogRecord) -> bool:
+        from distributed.comm.core import CommClosedError  # installed only where distributed runs
+
         cause = record.exc_info[1] if record.exc_info else None
         message = record.getMessage()
         heartbeat = (
             message.startswith("Failed to communicate with scheduler during heartbeat")
-            and type(cause).__name__ == "CommClosedError"
+            and isinstance(cause, CommClosedError)
             and "ConnectionPool closing" in str(cause)
         )
         cancel = (
