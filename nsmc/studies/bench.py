@@ -16,8 +16,10 @@ from C++ for the native plant (``pinocchio``) and through ``pin.aba`` for the Py
 cost alone.
 
 Clocks: the machine this runs on may be shared, and a process that waits for a core still
-sees wall time pass. So the µs columns are CPU time of the process (``time.process_time``;
-one core, since nothing here runs threads): ``total`` is measured as CPU time, and
+sees wall time pass. So the µs columns are CPU time of the thread that runs the loop
+(``time.thread_time``; the loop, the law and the plant all run in it, and a process's clock
+would also count threads it has no part in, such as a server a test left running, which can
+make the process's CPU time exceed the wall time): ``total`` is measured as CPU time, and
 simulate's own wall-clock split into ``ctrl`` and ``plant`` is scaled by the run's CPU/wall
 ratio. Two real-time factors: simulated seconds over CPU seconds (what one free core gives)
 and over wall seconds (what this run got). The floor is CPU time too.
@@ -259,32 +261,32 @@ def floor_us(setup: Setup, result, integrator: str, substeps: int, plant: Any) -
     steps = result.t.size - 1
     calls = {"rk4": 4, "rosenbrock": 2, "euler": 1}[integrator] * substeps
     if isinstance(plant, NativePlant):
-        tic = time.process_time()
+        tic = time.thread_time()
         plant.aba_loop(result.q[:-1], result.v[:-1], result.tau[:-1], calls)
-        return (time.process_time() - tic) / steps * 1e6
+        return (time.thread_time() - tic) / steps * 1e6
     q, v, tau = list(result.q[:-1]), list(result.v[:-1]), list(result.tau[:-1])
     if hasattr(plant, "toolbox_robot"):  # the toolbox's accel, as often as aba would be called
         accel = plant.toolbox_robot.accel
-        tic = time.process_time()
+        tic = time.thread_time()
         for k in range(steps):
             for _ in range(calls):
                 accel(q[k], v[k], tau[k])
-        return (time.process_time() - tic) / steps * 1e6
+        return (time.thread_time() - tic) / steps * 1e6
     if isinstance(plant, Plant):
         model, data, aba = setup.robot.model, setup.robot.model.createData(), pin.aba
-        tic = time.process_time()
+        tic = time.thread_time()
         for k in range(steps):
             for _ in range(calls):
                 aba(model, data, q[k], v[k], tau[k], ABA_CONVENTION)
-        return (time.process_time() - tic) / steps * 1e6
+        return (time.thread_time() - tic) / steps * 1e6
     import mujoco  # the MuJoCo plant: mj_step alone, substeps times per control step
 
     model, data = plant.model, plant.data
-    tic = time.process_time()
+    tic = time.thread_time()
     for _ in range(steps):
         for _ in range(substeps):
             mujoco.mj_step(model, data)
-    return (time.process_time() - tic) / steps * 1e6
+    return (time.thread_time() - tic) / steps * 1e6
 
 
 @dataclasses.dataclass(eq=False)
@@ -311,9 +313,9 @@ class Config:
         law = _law(self.setup, self.controller)
         options = SimOptions(integrator=self.integrator, engine=self.engine)
         given = plant if self.engine == "python" else None  # the compiled loop steps its own C++ plant
-        tic, tic_cpu = time.perf_counter(), time.process_time()
+        tic, tic_cpu = time.perf_counter(), time.thread_time()
         result = simulate(self.setup.robot, law, self.reference, self.setup.q0, v0=self.setup.v0, options=options, plant=given)
-        return result, time.perf_counter() - tic, time.process_time() - tic_cpu, plant
+        return result, time.perf_counter() - tic, time.thread_time() - tic_cpu, plant
 
     def run_once(self) -> None:
         """One timed repetition (and the floor on its states)."""
