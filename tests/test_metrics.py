@@ -68,11 +68,14 @@ def test_high_frequency_fraction_of_sines(duration):
     t = np.arange(0, duration, DT)
     low = np.sin(2 * np.pi * 5 * t + 0.3)
     high = 0.2 * np.sin(2 * np.pi * 100 * t + 1.1)
-    fractions = high_frequency_fraction(np.column_stack([low + 7.0, high, low + high]), DT, 25.0)
+    held = 7.0 + high  # a held torque of 7 with the 100 Hz ripple on it
+    fractions = high_frequency_fraction(np.column_stack([low + 7.0, high, low + high, held]), DT, 25.0)
     assert fractions[0] < 1e-4  # a 5 Hz sine (and an offset): no power above 25 Hz
     assert fractions[1] > 1 - 1e-4  # a 100 Hz sine: all of it
-    # amplitudes 1 and 0.2: the 100 Hz share of the power is 0.04 / 1.04
-    assert fractions[2] == pytest.approx(0.04 / 1.04, rel=1e-3)
+    # amplitudes 1 and 0.2: the 100 Hz share of the power is 0.02 / (0.5 + 0.02)
+    assert fractions[2] == pytest.approx(0.02 / 0.52, rel=1e-3)
+    # the mean counts in the power (7² against the ripple's 0.02): about the mean it would be 1
+    assert fractions[3] == pytest.approx(0.02 / (49 + 0.02), rel=1e-3)
 
 
 def test_high_frequency_fraction_of_a_constant_is_zero():

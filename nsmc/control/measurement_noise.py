@@ -10,9 +10,10 @@ transfer from e to K_d's input (``noise_power``). At 17 bits, 1 kHz and 200 Hz t
 rad/s, nearly all of it above 25 Hz (the difference's spectrum rises as f²), and K_d of the
 velocity loop turns it into N m: 3.3 N m on the UR5's shoulder, whose torque varies by 1 N m.
 
-The run's status counts the share of τ's variance above f_h (``nsmc.results.status``): the noise
+The run's status counts the share of τ's power above f_h, its mean included
+(``nsmc.results.metrics``); the rule bounds it from above by the share of τ's variance, the noise
 share N_j / (N_j + S_j), S_j the variance of the torque the reference needs (τ_ref along q_d with
-the URDF's declared damping and friction as bounds; the metric is mean-removed). Two ways lower it:
+the URDF's declared damping and friction as bounds; a holding torque only lowers the status's share). Two ways lower it:
 a smaller K_d,j (N_j ∝ K_d,j²: the share falls only as fast as the joint slows), or a first-order
 low-pass of cutoff f_v on the law's velocity, which cuts the noise's high band as (f_v/f)² and
 costs the loop the lag 1/(2π f_v), which the rule counts in ρ (``auto_gains.loop_rate``): on the

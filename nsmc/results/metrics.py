@@ -38,15 +38,24 @@ def settling_time(t: np.ndarray, error: np.ndarray, tol: float) -> float:
 
 
 def high_frequency_fraction(signal: np.ndarray, dt: float, cutoff: float) -> np.ndarray:
-    """Per column, the share of the (mean-removed, Hann-windowed) power above ``cutoff`` [Hz]."""
+    """Per column, the share of the signal's power above ``cutoff`` [Hz], the mean included in
+    the power: the band's power over the Hann-windowed mean square. A joint that holds a steady
+    torque with a small ripple has a small share; taken about the mean, the better a law held
+    such a joint still, the nearer its share came to 1 (the ripple being all that varies)."""
     rows = signal.shape[0]
-    x = (signal - signal.mean(axis=0)) * _hann(rows)[:, None]
-    spectrum = np.fft.rfft(x, axis=0)
+    window = _hann(rows)[:, None]
+    # the band from the mean-removed signal: a constant has no power above the cutoff, and the
+    # window's leakage of a large mean (1e-9 of it at 500 samples) is not the signal's
+    spectrum = np.fft.rfft((signal - signal.mean(axis=0)) * window, axis=0)
     power = spectrum.real**2 + spectrum.imag**2  # |X|², without the square root abs() takes
-    # rfftfreq(rows, dt)[k] = k / (rows·dt) rises with k: the band above the cutoff is a tail
+    # rfftfreq(rows, dt)[k] = k / (rows·dt) rises with k: the band above the cutoff is a tail;
+    # each of its bins stands for itself and its negative frequency (an even length's last bin,
+    # Nyquist's, for itself alone)
     first_high = int(np.searchsorted(np.fft.rfftfreq(rows, dt), cutoff, side="right"))
-    total = power[1:].sum(axis=0)
-    high = power[first_high:].sum(axis=0)
+    high = 2.0 * power[first_high:].sum(axis=0)
+    if rows % 2 == 0 and first_high < power.shape[0]:
+        high -= power[-1]
+    total = rows * np.sum((signal * window) ** 2, axis=0)  # Parseval: Σ_k |X_k|² = N Σ_n x_n²
     return np.divide(high, total, out=np.zeros_like(total), where=total > 0)
 
 

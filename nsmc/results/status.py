@@ -26,7 +26,8 @@ STOPPED_PREFIX = "stopped: "
 
 #: share of the window's steps at the torque limit above which a run is ``saturated``
 SATURATED_SHARE = 0.05
-#: share of the torque's power above the chattering band's edge above which a run is ``chattering``
+#: share of the torque's power (its mean included: metrics.high_frequency_fraction) above the
+#: chattering band's edge above which a run is ``chattering``
 CHATTERING_SHARE = 0.10
 #: a joint's RMS torque, as a share of the largest joint's, from which its chattering decides the status
 DECIDING_TORQUE_SHARE = 0.02
