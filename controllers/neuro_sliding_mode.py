@@ -71,6 +71,11 @@ class NeuroSlidingModeParams:
         D q̇_d, which no linear function of [q, q̈_cont] represents; the gain rule sets it where
         the URDF declares damping that matters, with the input set 'q+v_r+a_cont'
         (docs/method.md); 0 (the default) keeps Γ_j;
+    q_gamma: per neuron j, the learning rate Γ_q,j of its weights on the q inputs and the bias
+        (input sets with q), in place of Γ_j: those weights carry the posture's load (gravity
+        and whatever varies with q alone), whose inputs are small beside q̈_cont's, so sized on
+        the whole X² they learn far slower than their own loop allows; the gain rule sets it
+        (docs/method.md, "The posture weights"); 0 (the default) keeps Γ_j;
     a_cont_rate: per DOF k, a factor on the learning rate of every neuron's weight on the input
         q̈_cont,k (where the input set has q̈_cont): 1 (the default) keeps Γ_j; 0 keeps those
         weights at their start, 0. q̈_cont,k carries −α Δq̇_k, so those weights are velocity
@@ -108,6 +113,7 @@ class NeuroSlidingModeParams:
     friction_velocity: float = 0.1
     friction_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
     v_r_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
+    q_gamma: float | tuple[float, ...] = gain(0.0, minimum="nonnegative")
     a_cont_rate: float | tuple[float, ...] = gain(1.0, minimum="nonnegative")
     tbg_time: float = 0.0
     tbg_delta: float = 1e-3
@@ -196,12 +202,23 @@ class NeuroSlidingMode(Controller):
             rates[rows] = np.where(g["v_r_gamma"] > 0, g["v_r_gamma"], rates[rows])
             factors[rows] = 0.0 if np.all(g["v_r_gamma"] > 0) else 1.0
             own = True
+        # the posture weights: the q block and the bias (the last row, where there is one)
+        posture = [*(range(block["q"].start, block["q"].stop) if "q" in block else ()), *([rates.shape[0] - 1] if self.params.bias else [])]
+        if posture and np.any(g["q_gamma"] > 0):
+            rows = posture
+            rates[rows] = np.where(g["q_gamma"] > 0, g["q_gamma"], rates[rows])
+            factors[rows] = 0.0 if np.all(g["q_gamma"] > 0) else 1.0
+            own = True
         if "a_cont" in block and np.any(g["a_cont_rate"] != 1.0):
             rows = block["a_cont"]
             rates[rows] *= g["a_cont_rate"][:, None]
             factors[rows] = g["a_cont_rate"]
             own = True
         return (rates if own else None), factors
+
+    def has_posture_inputs(self) -> bool:
+        """Whether X holds posture inputs, the q block or the bias, which ``q_gamma`` rates."""
+        return self.params.bias or "q" in INPUT_SETS[self.params.inputs]
 
     def describe(self) -> dict:
         """Parameters plus the Adaline's (p, n), fixed at reset from n and the input set."""

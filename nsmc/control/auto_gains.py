@@ -609,7 +609,12 @@ def resolve(
                 for key in ("friction_gamma", "v_r_gamma"):
                     if key in gains:
                         gains[key] = scale * gains[key]
-            gains["gamma"] = learning_rate(kd, run_input_size(law, robot, q_d, v_d, a_d, q0, v0), dt, share)
+            x2 = run_input_size(law, robot, q_d, v_d, a_d, q0, v0)
+            if law.has_posture_inputs() and "q_gamma" not in given:  # the posture weights' own share ("The posture weights")
+                # an integral loop on S_r proportional to K_d + D, as the damping weights' (the joint's damping in its loop)
+                gains["q_gamma"] = learning_rate(kd + robot.damping, posture_input_size(robot, q_d, q0, law.params.bias), dt, POSTURE_SHARE * share)
+                share = (1.0 - POSTURE_SHARE) * share
+            gains["gamma"] = learning_rate(kd, x2, dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True
@@ -648,6 +653,20 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
     # one cutoff for every joint, the lowest: a joint's velocity noise reaches every joint's torque
     # through the Adaline's inputs (measurement_noise's docstring)
     return np.full(robot.n, cutoffs[cutoffs > 0].min()) if np.any(cutoffs > 0) else cutoffs
+
+
+#: the share of the Adaline's learning bound its posture weights (the q block and the bias) take,
+#: each part sized on its own inputs' largest |X|²: ζ = 1/√2 at the fastest mode (ρT = 0.5), as
+#: the friction loop. A MEASURED LEAD on this branch, not the rule on main (see the commit message)
+POSTURE_SHARE = 0.25
+
+
+def posture_input_size(robot: Robot, q_d, q0, bias: bool) -> float:
+    """Q²: the largest |q ⊖ q_neutral|² (the law's q inputs) along the reference and at the start
+    q0, plus 1 for the bias input where the law has one."""
+    model, origin = robot.model, pin.neutral(robot.model)
+    q2 = max(float(np.sum(pin.difference(model, origin, q) ** 2)) for q in [*q_d, np.asarray(q0, dtype=float)])
+    return q2 + (1.0 if bias else 0.0)
 
 
 def run_input_size(law, robot: Robot, q_d, v_d, a_d, q0, v0) -> float:
