@@ -214,6 +214,20 @@ def test_v_r_gamma_replaces_gamma_on_the_v_r_inputs(planar2):
     np.testing.assert_array_equal(plain.input_factors, np.ones(7))
 
 
+def test_q_gamma_replaces_gamma_on_the_q_inputs_and_the_bias(planar2):
+    """q_gamma Γ_q,j replaces Γ_j on neuron j's weights on the q block and the bias, and only
+    there; where every neuron has one, those inputs leave Γ_j's input size."""
+    params = {"kd": [30.0, 1.8], "ki": 0.01, "gamma": [2.0, 0.5]}
+    plain, own = _after_one_period(planar2, params, q_gamma=[300.0, 50.0])
+    rows = [0, 1, 4]  # q+a_cont: q (n), q̈_cont (n), bias
+    w_plain, w_own = plain.adaline.weights, own.adaline.weights
+    assert np.all(w_plain[rows] != 0)
+    np.testing.assert_allclose(w_own[rows], w_plain[rows] * np.array([300.0 / 2.0, 50.0 / 0.5]), rtol=1e-12)
+    np.testing.assert_array_equal(w_own[2:4], w_plain[2:4])
+    np.testing.assert_array_equal(own.input_factors, [0, 0, 1, 1, 0])
+    assert own.has_posture_inputs() and not nsmc.make_controller("neuro_sliding_mode", inputs="reference", bias=False).has_posture_inputs()
+
+
 def test_law_does_not_read_the_model_dynamics(planar2):
     """Scrambling every inertial parameter of the model given to reset changes nothing."""
     ref = circle(planar2, duration=0.3, dt=1e-3, posture=[-0.5, 1.5], **PAPER_CIRCLE)
