@@ -614,6 +614,8 @@ def resolve(
                 # an integral loop on S_r proportional to K_d + D, as the damping weights' (the joint's damping in its loop)
                 gains["q_gamma"] = learning_rate(kd + robot.damping, posture_input_size(robot, q_d, q0, law.params.bias), dt, POSTURE_SHARE * share)
                 share = (1.0 - POSTURE_SHARE) * share
+                if "anti_windup" not in given:  # a fast integral loop must not learn from a torque the plant clips
+                    flags["anti_windup"] = True
             gains["gamma"] = learning_rate(kd, x2, dt, share)
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
