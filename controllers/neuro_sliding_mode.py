@@ -203,11 +203,13 @@ class NeuroSlidingMode(Controller):
             factors[rows] = 0.0 if np.all(g["v_r_gamma"] > 0) else 1.0
             own = True
         # the posture weights: the q block and the bias (the last row, where there is one)
-        posture = [*(range(block["q"].start, block["q"].stop) if "q" in block else ()), *([rates.shape[0] - 1] if self.params.bias else [])]
+        posture = [
+            *(range(block["q"].start, block["q"].stop) if "q" in block else ()),
+            *([rates.shape[0] - 1] if self.params.bias else []),
+        ]
         if posture and np.any(g["q_gamma"] > 0):
-            rows = posture
-            rates[rows] = np.where(g["q_gamma"] > 0, g["q_gamma"], rates[rows])
-            factors[rows] = 0.0 if np.all(g["q_gamma"] > 0) else 1.0
+            rates[posture] = np.where(g["q_gamma"] > 0, g["q_gamma"], rates[posture])
+            factors[posture] = 0.0 if np.all(g["q_gamma"] > 0) else 1.0
             own = True
         if "a_cont" in block and np.any(g["a_cont_rate"] != 1.0):
             rows = block["a_cont"]

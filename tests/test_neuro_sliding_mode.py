@@ -225,7 +225,10 @@ def test_q_gamma_replaces_gamma_on_the_q_inputs_and_the_bias(planar2):
     np.testing.assert_allclose(w_own[rows], w_plain[rows] * np.array([300.0 / 2.0, 50.0 / 0.5]), rtol=1e-12)
     np.testing.assert_array_equal(w_own[2:4], w_plain[2:4])
     np.testing.assert_array_equal(own.input_factors, [0, 0, 1, 1, 0])
-    assert own.has_posture_inputs() and not nsmc.make_controller("neuro_sliding_mode", inputs="reference", bias=False).has_posture_inputs()
+    assert (
+        own.has_posture_inputs()
+        and not nsmc.make_controller("neuro_sliding_mode", inputs="reference", bias=False).has_posture_inputs()
+    )
 
 
 def test_law_does_not_read_the_model_dynamics(planar2):

@@ -612,7 +612,9 @@ def resolve(
             x2 = run_input_size(law, robot, q_d, v_d, a_d, q0, v0)
             if law.has_posture_inputs() and "q_gamma" not in given:  # the posture weights' own share ("The posture weights")
                 # an integral loop on S_r proportional to K_d + D, as the damping weights' (the joint's damping in its loop)
-                gains["q_gamma"] = learning_rate(kd + robot.damping, posture_input_size(robot, q_d, q0, law.params.bias), dt, POSTURE_SHARE * share)
+                gains["q_gamma"] = learning_rate(
+                    kd + robot.damping, posture_input_size(robot, q_d, q0, law.params.bias), dt, POSTURE_SHARE * share
+                )
                 share = (1.0 - POSTURE_SHARE) * share
                 if "anti_windup" not in given:  # a fast integral loop must not learn from a torque the plant clips
                     flags["anti_windup"] = True
