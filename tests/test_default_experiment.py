@@ -9,6 +9,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import nsmc
@@ -398,6 +399,23 @@ def test_friction_that_is_a_sliver_of_a_joints_load_gets_no_friction_weights():
     xarm7 = nsmc.load_robot("xarm7")
     ref = nsmc.quintic(xarm7, xarm7.neutral(), xarm7.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
     np.testing.assert_array_equal(auto_gains.significant_friction(xarm7, ref.q, ref.v, ref.a), xarm7.friction)
+
+
+def test_the_posture_weights_take_their_share_of_the_learning_bound():
+    """q_gamma = c (K_d + D)/(T Q²), Q² the largest |q ⊖ neutral|² + 1 of the run; the other weights
+    keep (1 − c) of Γ's bound on the X² that counts every input; the law holds its learning at
+    the effort limit with them."""
+    robot = nsmc.load_robot("panda")
+    ref = nsmc.quintic(robot, robot.neutral(), robot.neutral() + 0.2, 1.0, duration=1.0, dt=1e-3)
+    q0, v0 = ref.q[0] + 0.1, np.zeros(robot.n)
+    gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+    kd, c = np.asarray(gains["kd"]), auto_gains.POSTURE_SHARE
+    q2 = max(float(np.sum(pin.difference(robot.model, robot.neutral(), q) ** 2)) for q in [*ref.q, q0]) + 1.0
+    np.testing.assert_allclose(gains["q_gamma"], c * (kd + robot.damping) / (1e-3 * q2), rtol=1e-12)
+    every = nsmc.make_controller("neuro_sliding_mode", **{k: v for k, v in gains.items() if k != "q_gamma"})
+    x2 = auto_gains.run_input_size(every, robot, ref.q, ref.v, ref.a, q0, v0)
+    np.testing.assert_allclose(gains["gamma"], (1 - c) * kd / (1e-3 * x2), rtol=1e-12)
+    assert gains["anti_windup"] is True
 
 
 DAMPED_FINGERS = Path(__file__).parent / "data" / "damped_fingers.urdf"
