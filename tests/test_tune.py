@@ -50,6 +50,9 @@ t_start = 0.5
 [tune]
 trials = 5
 seed = 3
+# the first box only: a law whose best sits at a bound would widen and take more trials than the
+# counts below (widening has its own tests, tests/test_tune_box.py)
+widenings = 0
 [[tune.draws]]
 label = "1 kg"
 [[tune.draws]]
@@ -225,8 +228,8 @@ def test_a_folder_holding_another_tune_is_refused(small_tune, capsys):
         (("seed = 3", 'seed = 3\nobjective = "speed"'), ("key 'objective' in [tune]", "rms_joint_error")),
         (("seed = 3", 'seed = 3\naggregate = "median"'), ("key 'aggregate' in [tune]",)),
         (("seed = 3", "seed = 3\nlow = 10"), ("'low' and 'high' in [tune]",)),
-        (("seed = 3", "seed = 3\nwidenings = -1"), ("key 'widenings' in [tune]", "from 0 to 10")),
-        (("seed = 3", "seed = 3\nwidenings = true"), ("key 'widenings' in [tune]",)),
+        (("widenings = 0", "widenings = -1"), ("key 'widenings' in [tune]", "from 0 to 10")),
+        (("widenings = 0", "widenings = true"), ("key 'widenings' in [tune]",)),
         (('label = "1 kg"', 'label = "1 kg"\npayload = 1.0'), ("unknown key 'payload' in [tune.draws]",)),
         (('label = "3 kg"', 'label = "1 kg"'), ("draw label '1 kg' is used twice",)),
         (("{ mass = 3.0 }", "{ mass = -3.0 }"), ("payload mass must be >= 0", "[[tune.held_out]] '3 kg'")),

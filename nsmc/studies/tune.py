@@ -267,6 +267,11 @@ def parse_tune(
             except NsmcError as exc:
                 raise BadExperimentFile(f"{path}: [[controllers]] entry {i + 1} ('{spec.label}'): {exc}") from None
             rules[effort_scaling] = {k: v for k, v in resolved.items() if k not in spec.params}
+        # the rule's switches (anti_windup, friction_inputs) and choices (an input set) are the entry's,
+        # not multipliers' to scale: only numbers are tuned
+        fixed = {k: v for k, v in rules[True].items() if not _is_gain(v)}
+        spec = dataclasses.replace(spec, params={**spec.params, **fixed})
+        rules = {scaled: {k: v for k, v in rule.items() if k not in fixed} for scaled, rule in rules.items()}
         matched, centre = rules[True], rules.get(False, rules[True])
         also = _also(table.get("also", {}), spec, centre, path)
         laws.append(Law(spec, {**centre, **also}, {**matched, **also}))
@@ -293,6 +298,12 @@ def parse_tune(
         # beside the folder `nsmc run` of the file writes, so that its --overwrite cannot take the study
         output=Path(out) if out else experiment.output.with_name(f"{experiment.output.name}.tune"),
     )
+
+
+def _is_gain(value: Any) -> bool:
+    """A number, or one per DOF: what a multiplier scales (a bool is a switch, a str a choice)."""
+    values = value if isinstance(value, list) else [value]
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values)
 
 
 def _also(table: Mapping[str, Any], spec: ControllerSpec, matched: Mapping[str, Any], path: Path) -> dict[str, float]:
