@@ -173,10 +173,16 @@ def _reference_torque_std(robot, ref) -> np.ndarray:
     return np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in rows]).std(axis=0)
 
 
-def _double_pendulum_nsmc(tmp_path, **params):
-    """The NSMC of the double pendulum's default experiment (12 s), with ``params`` changed."""
+#: an NSMC entry whose gains come from the rule with the posture weights' own rate off: the
+#: Adaline as the rule was before it (Γ_j on every input, anti-windup only where the load asks)
+WITHOUT_POSTURE = {"name": "neuro_sliding_mode", "label": "NSMC", "gains": "auto", "q_gamma": 0.0}
+
+
+def _double_pendulum_nsmc(tmp_path, entry=None, **params):
+    """The NSMC of the double pendulum's default experiment (12 s), with ``params`` changed
+    (on ``entry`` where given, else on the written default's entry)."""
     doc = dx.build_doc("double_pendulum")
-    doc["controllers"] = [{**doc["controllers"][0], **params}]
+    doc["controllers"] = [{**(entry or doc["controllers"][0]), **params}]
     path = tmp_path / "dp.toml"
     path.write_text(dx.to_toml(doc))
     (run,) = run_experiment(load_experiment(path))
@@ -187,7 +193,9 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     """The revolute double pendulum (κ = 18.4): its ripple rule asks K_i = 0.56/0.85, which
     diverged (K_i λ T κ = 0.52/0.78); the rule stops at the bound and tracks. The same K_i with
     λ lowered to the bound's K_i λ runs ok: the bound is on the tanh path's K_i λ, not on the
-    relay's step K_i T (docs/robots.md, "K_i")."""
+    relay's step K_i T (docs/robots.md, "K_i"). That divergence is the Adaline's without the
+    posture weights' own rate; with it the ripple's K_i holds (6.2e-5 rad measured), the bound
+    is then a margin, not the edge."""
     robot = nsmc.load_robot("double_pendulum")
     experiment = parse_experiment(dx.build_doc("double_pendulum"), tmp_path / "x.toml")  # 12 s: the rule's std(τ_ref)
     ref = experiment.reference()
@@ -200,14 +208,17 @@ def test_the_sign_gain_bound_is_on_ki_lambda_and_explains_the_double_pendulums_d
     assert status == "ok" and entry["ki"] == pytest.approx(bound[0], rel=1e-5)
     ripple = [0.56, 0.85]
     assert min(auto_gains.sign_loop_gain(np.array(ripple), 50.0, 1e-3, kappa)) > 2 * auto_gains.SIGN_LOOP_MAX
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple)[0] == "diverged"
-    assert _double_pendulum_nsmc(tmp_path, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
+    assert _double_pendulum_nsmc(tmp_path, WITHOUT_POSTURE, ki=ripple)[0] == "diverged"
+    assert _double_pendulum_nsmc(tmp_path, WITHOUT_POSTURE, ki=ripple, lam=[50.0 * bound[0] / k for k in ripple])[0] == "ok"
+    assert _double_pendulum_nsmc(tmp_path, ki=ripple)[0] == "ok"
 
 
 def test_the_sign_loop_bound_keeps_the_romeo_arm_from_chattering(tmp_path):
     """example-robot-data's Romeo arm (κ = 6.1): the rule's K_i sits at its bound on joints 4-6;
-    at the old bound K_i λ T κ = 0.25 three joints chattered (19-48 % above 25 Hz), at the rule's
-    0.125 the run is ok and within the floors."""
+    at the rule's 0.125 the run is ok and within the floors. At the old bound K_i λ T κ = 0.25
+    three joints' torque varied above 25 Hz by 19-48 % of its variance, `chattering` while the
+    share was taken about the mean; of τ's whole power that is 2.0 % (1.2 % at the rule's K_i),
+    so the old bound's run is `ok` today, and the bound is kept for its ripple and its margin."""
     from nsmc.robots.robot import example_robot_data_share
 
     share = example_robot_data_share()
@@ -231,8 +242,8 @@ def test_the_sign_loop_bound_keeps_the_romeo_arm_from_chattering(tmp_path):
     status, metrics = run(nsmc_entry)
     assert status == "ok" and max(metrics["rms_joint_error"]) < 1.5e-3 and metrics["max_cartesian_error"] < 2e-3
     old = [2 * k if bound else k for k, bound in zip(nsmc_entry["ki"], at_bound)]  # the old bound, 0.25, on those joints
-    status, metrics = run({**nsmc_entry, "ki": old})
-    assert status == "chattering"
+    status, old_metrics = run({**nsmc_entry, "ki": old})
+    assert max(old_metrics["torque_hf_fraction"]) > 1.3 * max(metrics["torque_hf_fraction"])
 
 
 def test_under_a_lag_the_sign_loop_bound_is_half_the_velocity_loops_rate():
@@ -448,17 +459,21 @@ def test_damped_fingers_track_where_learning_their_velocity_weights_diverges(tmp
     """The default run on the test file: with the rule's a_cont_rate the NSMC tracks (status ok,
     within the floors); the same run with every q̈_cont weight learning (a_cont_rate = 1, Γ
     re-sized for it) is lost: the Adaline's velocity feedback passes the damping's bound and the
-    torque swings between the effort limits (unlimited, as on robosuite's Jaco hand, it diverges)."""
+    torque swings between the effort limits (unlimited, as on robosuite's Jaco hand, it diverges).
+    That is the Adaline without the posture weights' own rate; with it the learning run tracks
+    too (3.1e-6 rad measured): there the held weights are a margin, not the difference."""
     doc = dx.build_doc(str(DAMPED_FINGERS))
     (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
     assert entry["a_cont_rate"] == 0.0
-    learning = {"name": "neuro_sliding_mode", "label": "learning", "gains": "auto", "a_cont_rate": 1.0}
-    doc["controllers"] = [entry, learning]
-    held, learned = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    learning = {**WITHOUT_POSTURE, "label": "learning", "a_cont_rate": 1.0}
+    with_posture = {"name": "neuro_sliding_mode", "label": "learning, posture", "gains": "auto", "a_cont_rate": 1.0}
+    doc["controllers"] = [entry, learning, with_posture]
+    held, learned, posture = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
     assert run_status(held.metrics, held.error) == "ok"
     assert max(held.metrics["rms_joint_error"]) <= 1.5e-3
     assert run_status(learned.metrics, learned.error) in ("saturated", "diverged")
     assert max(learned.metrics["rms_joint_error"]) > 10 * 1.5e-3
+    assert run_status(posture.metrics, posture.error) == "ok" and max(posture.metrics["rms_joint_error"]) <= 1.5e-3
 
 
 DAMPED_ARM = Path(__file__).parent / "data" / "damped_arm.urdf"
@@ -515,16 +530,20 @@ def test_the_damping_input_size_follows_the_laws_ideal_start_transient():
 
 def test_a_damped_arm_tracks_with_the_damping_weights_and_not_without(tmp_path):
     """The test file's light arm, whose damping is most of its load: the default run meets the
-    floors with the rule's damping weights; with the default input set alone it does not."""
+    floors with the rule's damping weights; with the default input set alone and without the
+    posture weights' own rate it does not. With that rate the default set tracks too (6.2e-6 rad
+    measured): the posture weights' fast loop carries the damping's load as well."""
     doc = dx.build_doc(str(DAMPED_ARM))
     (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
     assert entry["inputs"] == "q+v_r+a_cont"
-    plain = {"name": "neuro_sliding_mode", "label": "plain", "gains": "auto", "inputs": "q+a_cont"}
-    doc["controllers"] = [entry, plain]
-    weights, without = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    plain = {**WITHOUT_POSTURE, "label": "plain", "inputs": "q+a_cont"}
+    posture = {"name": "neuro_sliding_mode", "label": "plain, posture", "gains": "auto", "inputs": "q+a_cont"}
+    doc["controllers"] = [entry, plain, posture]
+    weights, without, with_posture = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
     assert run_status(weights.metrics, weights.error) == "ok"
     assert max(weights.metrics["rms_joint_error"]) <= 1.5e-3 and weights.metrics["max_cartesian_error"] <= 2e-3
     assert max(without.metrics["rms_joint_error"]) > 10 * 1.5e-3
+    assert max(with_posture.metrics["rms_joint_error"]) <= 1.5e-3
 
 
 @pytest.mark.parametrize("arm", ["xarm7", "z1"])
@@ -615,7 +634,7 @@ def test_nsmc_gains_prints_complete_blocks_and_warns_above_the_bound():
     )
     assert done.returncode == 0, done.stderr
     block = tomllib.loads(done.stdout.split("[[controllers]]", 1)[1].join(["", ""]).replace("#", "# "))
-    assert set(block) == {"name", "alpha", "kd", "ki", "gamma"}
+    assert set(block) == {"name", "alpha", "kd", "ki", "gamma", "q_gamma", "anti_windup"}
     # Table 1's Γ = 10 on the light joint 2 exceeds the bound at the start (docs/robots.md)
     assert "warning: 'NSMC (Theorem 1)': Gamma_j X^2 T > K_d,j on joint(s) [2]" in done.stdout
 
@@ -654,7 +673,8 @@ def test_the_delayed_learning_bound_is_where_the_sampled_adaline_loop_turns_unst
 
 @pytest.mark.parametrize("robot", ["planar2", "xarm7", str(DAMPED_ARM)])
 def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot):
-    """With a delay the Adaline's loop gain Γ|X|²T/K_d and the friction weights' β (xarm7 declares
+    """With a delay the Adaline's loop gain Γ|X|²T/K_d (its posture weights' q_gamma Q² T/(K_d + D)
+    included) and the friction weights' β (xarm7 declares
     friction, planar2 none), or the damping weights' Γ_v V² T/(K_d + D) (the damped test arm),
     together stay at DELAYED_LEARNING_SHARE of the delayed bound, the Adaline alone at its
     bound; without one the rule is what it was (the Adaline at its bound, the other loop beside it)."""
@@ -667,7 +687,13 @@ def test_under_a_delay_the_two_learning_loops_share_half_the_delayed_bound(robot
     def loop_gains(delay: int) -> tuple[float, float, float]:
         gains = auto_gains.resolve("neuro_sliding_mode", known, ref.q, ref.v, ref.a, q0, v0, dt, delay=delay, lag=delay * dt)
         law = law_class(**gains)
-        adaline = float(np.max(auto_gains.learning_rate_ratio(law, known, ref.q, ref.v, ref.a, q0, v0, dt)))
+        # the Adaline's loop: Γ on the X² of every input, plus its posture weights' q_gamma Q² T/(K_d + D)
+        every = law_class(**{k: v for k, v in gains.items() if k != "q_gamma"})
+        kd = np.asarray(gains["kd"])
+        posture = np.asarray(gains["q_gamma"]) * auto_gains.posture_input_size(known, ref.q, q0, law.params.bias) * dt
+        adaline = float(
+            np.max(auto_gains.learning_rate_ratio(every, known, ref.q, ref.v, ref.a, q0, v0, dt) + posture / (kd + known.damping))
+        )
         friction = (
             float(np.max(auto_gains.friction_loop_gain(gains["friction_gamma"], gains["kd"], dt)))
             if "friction_gamma" in gains
@@ -747,7 +773,8 @@ def test_auto_gains_hold_the_adaline_while_a_joint_saturates(tmp_path):
     7 of 9 N m): the NSMC starts at τ = 0 (eq. 12), gravity pulls the arm off, the command runs
     into the limit and (28) would go on learning from a torque the plant never applied. The
     rule turns anti-windup on where a joint's load exceeds half its limit; the same gains
-    without it chatter and track worse. The same arm with four times the limits gets no hold."""
+    without it chatter and track worse. The same arm with four times the limits gets no hold
+    for its load (it gets one with the posture weights' own rate, which always holds)."""
     urdf = tmp_path / "weak_shoulder.urdf"
     urdf.write_text(WEAK_SHOULDER)
     doc = dx.build_doc(str(urdf))
@@ -773,7 +800,10 @@ def test_auto_gains_hold_the_adaline_while_a_joint_saturates(tmp_path):
     robot, ref = experiment.robot, experiment.reference()
     q0, v0 = experiment.initial_state(ref)
     assert auto_gains.load_share(robot, ref.q, ref.v, ref.a) < auto_gains.HOLD_LOAD_SHARE
-    assert "anti_windup" not in auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt)
+    without_posture = {"q_gamma": 0.0}
+    assert "anti_windup" not in auto_gains.resolve(
+        "neuro_sliding_mode", robot, ref.q, ref.v, ref.a, q0, v0, experiment.dt, given=without_posture
+    )
 
 
 def test_a_load_steps_torque_through_the_integral_actions_peaks_below_twice_the_load():

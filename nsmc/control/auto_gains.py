@@ -661,7 +661,7 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
 
 #: the share of the Adaline's learning bound its posture weights (the q block and the bias) take,
 #: each part sized on its own inputs' largest |X|²: ζ = 1/√2 at the fastest mode (ρT = 0.5), as
-#: the friction loop. A MEASURED LEAD on this branch, not the rule on main (see the commit message)
+#: the friction loop (docs/method.md, "The posture weights")
 POSTURE_SHARE = 0.25
 
 
