@@ -113,6 +113,45 @@ def test_rosenbrock_does_not_resolve_the_friction_band_of_a_light_wrist(xarm7):
     assert abs(q_r[6] - q_ref[6]) < 1e-4
 
 
+LIGHT_ROLL = """<?xml version="1.0"?>
+<robot name="light_roll">
+  <link name="base"/>
+  <link name="forearm">
+    <inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <joint name="roll" type="revolute">
+    <parent link="base"/><child link="forearm"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="100" velocity="30"/>
+    <dynamics damping="0" friction="30"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: one ROS2 step whose loss Jacobian is taken outside the friction band jumps across it "
+    "(-0.125 -> -214 rad/s here; gym-aloha's MJCF, 30 N m of frictionloss on a light forearm roll, diverges so)",
+)
+def test_rosenbrock_does_not_jump_across_the_band_of_a_large_dry_friction(tmp_path):
+    """A light link (1e-4 kg m²) with 30 N m of dry friction, pushed by 29.7 N m against its motion
+    at -0.125 rad/s: the friction wins, and the exact solution settles at the tanh model's creep
+    speed, v_s atanh(29.7/30) = -0.053 rad/s, within a period. One ROS2 step of 1 ms takes its loss
+    Jacobian at -0.125 rad/s, where the tanh is flat (J about 0): the explicit stage overshoots the
+    band by 3 rad/s, the second stage sees the friction reversed, and the step ends near -214 rad/s."""
+    urdf = tmp_path / "light_roll.urdf"
+    urdf.write_text(LIGHT_ROLL)
+    robot = nsmc.load_robot(urdf)
+    plant = Plant(robot, Scenario(), SimOptions())
+    tau, q, v = np.array([-29.7]), robot.neutral(), np.array([-0.125])
+    q_ref, v_ref = q, v
+    for _ in range(4000):
+        q_ref, v_ref = plant.step(q_ref, v_ref, tau, 1e-3 / 4000, "rk4")
+    assert v_ref[0] == pytest.approx(FRICTION_SMOOTHING * np.arctanh(-29.7 / 30.0), rel=1e-3)
+    _, v_ros2 = plant.step(q, v, tau, 1e-3, "rosenbrock")
+    assert abs(v_ros2[0]) <= 0.125  # the friction outweighs the torque: the joint can only slow
+
+
 def test_rk4_real_axis_limit_is_its_stability_boundary():
     def amplification(z):
         return abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
