@@ -91,11 +91,12 @@ def test_rosenbrock_damps_a_stiff_wrist_in_one_step_where_rk4_blows_up(xarm7):
     assert not np.abs(v_e[6]) < 10.0  # RK4 at one step: unstable (or NaN)
 
 
-def test_rosenbrock_does_not_resolve_the_friction_band_of_a_light_wrist(xarm7):
-    """The limitation docs/speed.md reports: with dry friction (1 N m, tanh over 0.02 rad/s) the
-    wrist brought to rest by it stops in the exact solution but, at one ROS2 step per 1 ms,
-    ends in a period-2 cycle of about ±0.18 rad/s (the loss Jacobian at the step's start does
-    not see the band it jumps across). Its position stays within 0.1 mrad of the exact one."""
+def test_rosenbrock_brings_a_light_wrist_to_rest_in_its_friction_band(xarm7):
+    """With dry friction (1 N m, tanh over 0.02 rad/s) the wrist set moving at 0.5 rad/s stops in
+    the exact solution. One whole ROS2 step per 1 ms jumped across the band and left it in a
+    period-2 cycle of about ±0.18 rad/s (the loss Jacobian at the step's start does not see the
+    band); the step now halves where its first stage would jump (BAND_TOL), and the wrist rests
+    from the first period on, within 0.1 mrad of the exact position."""
     plant = Plant(xarm7, Scenario(), SimOptions())
     q = xarm7.neutral()
     g = pin.computeGeneralizedGravity(xarm7.model, xarm7.model.createData(), q)
@@ -109,7 +110,7 @@ def test_rosenbrock_does_not_resolve_the_friction_band_of_a_light_wrist(xarm7):
             q_ref, v_ref = plant.step(q_ref, v_ref, g, 1e-3 / 2000, "rk4")
         speeds.append(v_r[6])
     assert abs(v_ref[6]) < 1e-3
-    assert 0.1 < min(np.abs(speeds[2:])) and max(np.abs(speeds)) < 0.5 and np.all(np.sign(speeds[2:-1]) != np.sign(speeds[3:]))
+    assert max(np.abs(speeds)) < 1e-3
     assert abs(q_r[6] - q_ref[6]) < 1e-4
 
 
@@ -128,17 +129,14 @@ LIGHT_ROLL = """<?xml version="1.0"?>
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: one ROS2 step whose loss Jacobian is taken outside the friction band jumps across it "
-    "(-0.125 -> -214 rad/s here; gym-aloha's MJCF, 30 N m of frictionloss on a light forearm roll, diverges so)",
-)
 def test_rosenbrock_does_not_jump_across_the_band_of_a_large_dry_friction(tmp_path):
     """A light link (1e-4 kg m²) with 30 N m of dry friction, pushed by 29.7 N m against its motion
     at -0.125 rad/s: the friction wins, and the exact solution settles at the tanh model's creep
-    speed, v_s atanh(29.7/30) = -0.053 rad/s, within a period. One ROS2 step of 1 ms takes its loss
-    Jacobian at -0.125 rad/s, where the tanh is flat (J about 0): the explicit stage overshoots the
-    band by 3 rad/s, the second stage sees the friction reversed, and the step ends near -214 rad/s."""
+    speed, v_s atanh(29.7/30) = -0.053 rad/s, within a period. One whole ROS2 step of 1 ms takes its
+    loss Jacobian at -0.125 rad/s, where the tanh is flat (J about 0): its first stage overshoots the
+    band by 3 rad/s, the second sees the friction reversed, and it ended near -214 rad/s (gym-aloha's
+    MJCF files, 30-60 N m of frictionloss, diverged so). The step now halves there (BAND_TOL) and
+    lands on the creep speed; from inside the band it is one step, as before."""
     urdf = tmp_path / "light_roll.urdf"
     urdf.write_text(LIGHT_ROLL)
     robot = nsmc.load_robot(urdf)
@@ -150,6 +148,18 @@ def test_rosenbrock_does_not_jump_across_the_band_of_a_large_dry_friction(tmp_pa
     assert v_ref[0] == pytest.approx(FRICTION_SMOOTHING * np.arctanh(-29.7 / 30.0), rel=1e-3)
     _, v_ros2 = plant.step(q, v, tau, 1e-3, "rosenbrock")
     assert abs(v_ros2[0]) <= 0.125  # the friction outweighs the torque: the joint can only slow
+    assert v_ros2[0] == pytest.approx(v_ref[0], rel=1e-3)
+    # at the creep speed the first stage stays on the linearisation: one step, no halving
+    calls = []
+    step = plant.rosenbrock_step
+
+    def counted(*args, **kwargs):
+        calls.append(args[3])
+        return step(*args, **kwargs)
+
+    plant.rosenbrock_step = counted
+    plant.step(q, v_ref, tau, 1e-3, "rosenbrock")
+    assert calls == [1e-3]
 
 
 def test_rk4_real_axis_limit_is_its_stability_boundary():

@@ -62,6 +62,11 @@ POSTURES_CHECKED = 16
 RK4_AUTO_MAX_SUBSTEPS = 4
 #: ROS2 steps per control period under "auto" (docs/speed.md: the error against substeps).
 ROSENBROCK_SUBSTEPS = 1
+#: a ROS2 step halves where a frictional joint's friction changes over the step's first stage by more
+#: than this share of it from what the loss Jacobian at the step's start predicts (the step would jump
+#: across the tanh band that Jacobian does not see), at most ``BAND_SPLITS`` times (h / 4096)
+BAND_TOL = 0.1
+BAND_SPLITS = 12
 #: γ = 1 + 1/√2 of ROS2 (the L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: What ``SimOptions.engine`` accepts: the compiled closed loop where it can ("auto"), or one of the two.
@@ -197,7 +202,9 @@ class Plant:
         q_next = integrate(model, q, sixth * (v + two * v2 + two * v3 + v4))
         return q_next, v + sixth * (a1 + two * a2 + two * a3 + a4)
 
-    def rosenbrock_step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def rosenbrock_step(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float, depth: int = 0
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One ROS2 step of h, linearly implicit in the joint losses L(q̇) = D q̇ + F tanh(q̇/v_s).
 
         ROS2 on y = (q, q̇): (I − γhA) k1 = f(y), (I − γhA) k2 = f(y + h k1) − 2 k1,
@@ -212,7 +219,13 @@ class Plant:
         H⁻¹ of stage 2 is taken at q₂ (k2 then differs by O(h²), the step by O(h³): still order
         2). The q-rows of A make q take the relaxed speed: where hJ/H → ∞ (a joint stuck in its
         friction) q⁺ = q ⊕ h q̇* with q̇* the quasi-static speed, not the step's start speed.
-        The C++ step (plant_step.cpp) does the same operations in the same order.
+        The Jacobian at the step's start does not see the friction's tanh band where the step starts
+        outside it: a joint pushed against a large dry friction would jump across the band and out
+        the other side (a 1e-4 kg m² link with 30 N m of friction: −0.125 → −214 rad/s in one 1 ms
+        step, where it creeps at −0.053). So where the first stage's friction change parts from its
+        linearisation by more than ``BAND_TOL`` of the friction, the step is two steps of h/2, down
+        to ``BAND_SPLITS`` halvings; elsewhere it is one step, the same bits as without the check.
+        The C++ step (stepper.hpp) does the same operations in the same order.
         """
         model, data, aba, integrate = self.implicit_model, self.data, pin.aba, pin.integrate
         gh = ROS2_GAMMA * h
@@ -235,6 +248,12 @@ class Plant:
         k1_v = aba(model, data, q, v, tau - losses, ABA_CONVENTION)
         k1_q = v + gh * k1_v
         v2 = v + h * k1_v
+        if friction is not None and depth < BAND_SPLITS:
+            dry_now = dry if stribeck is not None else friction
+            change = dry_now * (np.tanh(v2 / self.v_smooth) - t)
+            if np.any(np.abs(change - (jac - damping) * (v2 - v)) > BAND_TOL * dry_now):
+                q_mid, v_mid = self.rosenbrock_step(q, v, tau, 0.5 * h, depth + 1)
+                return self.rosenbrock_step(q_mid, v_mid, tau, 0.5 * h, depth + 1)
         q2 = integrate(model, q, h * k1_q)
         tau2 = tau - joint_losses(damping, friction, v2, self.v_smooth, stribeck, v_st) + (2.0 * gh) * (jac * k1_v)
         k2_v = aba(model, data, q2, v2, tau2, ABA_CONVENTION) - 2.0 * k1_v

@@ -85,9 +85,14 @@ struct Stepper {
       for (Eigen::Index i = 0; i < losses.size(); ++i) losses[i] = losses[i] + friction[i] * std::tanh(v_[i] / v_smooth);
   }
 
+  // Plant.BAND_TOL and Plant.BAND_SPLITS: where the first stage's friction change parts from its
+  // linearisation at the step's start by more than this share of the friction, two steps of h/2
+  static constexpr double kBandTol = 0.1;
+  static constexpr int kBandSplits = 12;
+
   // Plant.rosenbrock_step: ROS2, the joint losses' diagonal Jacobian J folded into the
   // armature (H + γhJ), so that aba solves each stage; the q-rows take γh k_v (see there)
-  void rosenbrock(double h) {
+  void rosenbrock(double h, int depth = 0) {
     const double gh = gamma * h;
     if (has_stribeck) {  // J's stiff part: (F + S e) / v_s sech² (Plant.rosenbrock_step)
       for (Eigen::Index i = 0; i < v.size(); ++i) {
@@ -112,6 +117,12 @@ struct Stepper {
     a1 = data.ddq;         // k1_v
     a3 = v + gh * a1;      // k1_q
     v2 = v + h * a1;
+    if (has_friction && depth < kBandSplits && jumps_the_band()) {
+      model.armature = armature;
+      rosenbrock(0.5 * h, depth + 1);  // q, v: the first half's end, where the second starts
+      rosenbrock(0.5 * h, depth + 1);
+      return;
+    }
     dq = h * a3;
     integrate(q, dq, q_stage);
     joint_losses(v2);
@@ -126,6 +137,21 @@ struct Stepper {
     integrate(q, dq, q_next);
     v = v + h * (1.5 * a1 + 0.5 * a2);
     q = q_next;
+  }
+
+  // whether some joint's friction, from v to the first stage's v2, parts from J's prediction by more
+  // than kBandTol of it (Plant.rosenbrock_step; J's stiff part is jac − damping)
+  bool jumps_the_band() const {
+    for (Eigen::Index i = 0; i < v.size(); ++i) {
+      double dry = friction[i];
+      if (has_stribeck) {
+        const double r = v[i] / stribeck_velocity;
+        dry = friction[i] + stribeck[i] * std::exp(-(r * r));
+      }
+      const double change = dry * (std::tanh(v2[i] / v_smooth) - std::tanh(v[i] / v_smooth));
+      if (std::abs(change - (jac[i] - damping[i]) * (v2[i] - v[i])) > kBandTol * dry) return true;
+    }
+    return false;
   }
 
   // q̈ = aba(q, q̇, τ − D q̇ − F tanh(q̇/v_s)) (Plant.acceleration and nsmc.sim.joint_losses)
