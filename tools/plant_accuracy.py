@@ -119,7 +119,15 @@ def run(experiment, reference, integrator: str, substeps: int):
     law = controller_class(spec.name)(**spec.params)
     tic = time.process_time()
     result = simulate(
-        robot, law, reference, q0, v0, experiment.scenario, options, nominal_robot(robot, spec.nominal), plant=plant
+        robot,
+        law,
+        reference,
+        q0,
+        v0=v0,
+        scenario=experiment.scenario,
+        options=options,
+        controller_robot=nominal_robot(robot, spec.nominal),
+        plant=plant,
     )
     cpu = time.process_time() - tic
     return result, compute_metrics(result, experiment.metric_options), cpu
