@@ -155,14 +155,16 @@ def broadcast_gain(controller: str, key: str, value, n: int, minimum: str = "pos
     return arr
 
 
+def is_gain_value(value: Any) -> bool:
+    """A number, or a list or tuple of numbers (one per DOF): what a gain holds (a bool is not one)."""
+    values = value if isinstance(value, (list, tuple)) else [value]
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values)
+
+
 def _check_type(controller: str, key: str, value, hint, field) -> Any:
     """Coerce TOML values to the field's type, or raise naming the key."""
     if "gain" in field.metadata:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        ok = ok or (
-            isinstance(value, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
-        )
-        if not ok:
+        if not is_gain_value(value):
             raise BadParameter(f"controller '{controller}': gain '{key}' must be a number or a list of numbers, got {value!r}")
         return tuple(float(x) for x in value) if isinstance(value, (list, tuple)) else float(value)
     origin = typing.get_origin(hint)

@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from nsmc.control.auto_gains import resolve
+from nsmc.control.controller import is_gain_value
 from nsmc.control.registry import controller_class
 from nsmc.errors import BadExperimentFile, NsmcError, close_matches
 from nsmc.experiment.experiment import (
@@ -269,7 +270,7 @@ def parse_tune(
             rules[effort_scaling] = {k: v for k, v in resolved.items() if k not in spec.params}
         # the rule's switches (anti_windup, friction_inputs) and choices (an input set) are the entry's,
         # not multipliers' to scale: only numbers are tuned
-        fixed = {k: v for k, v in rules[True].items() if not _is_gain(v)}
+        fixed = {k: v for k, v in rules[True].items() if not is_gain_value(v)}
         spec = dataclasses.replace(spec, params={**spec.params, **fixed})
         rules = {scaled: {k: v for k, v in rule.items() if k not in fixed} for scaled, rule in rules.items()}
         matched, centre = rules[True], rules.get(False, rules[True])
@@ -298,12 +299,6 @@ def parse_tune(
         # beside the folder `nsmc run` of the file writes, so that its --overwrite cannot take the study
         output=Path(out) if out else experiment.output.with_name(f"{experiment.output.name}.tune"),
     )
-
-
-def _is_gain(value: Any) -> bool:
-    """A number, or one per DOF: what a multiplier scales (a bool is a switch, a str a choice)."""
-    values = value if isinstance(value, list) else [value]
-    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values)
 
 
 def _also(table: Mapping[str, Any], spec: ControllerSpec, matched: Mapping[str, Any], path: Path) -> dict[str, float]:
