@@ -36,7 +36,7 @@ struct Stepper {
   // every joint a vector space (revolute, prismatic): q ⊕ dq is q + dq, the very bits of
   // pinocchio::integrate there (nsmc.sim.simulator.EUCLIDEAN_JOINTS), without its joint visitor
   bool vector_space = true;
-  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac;
+  Vector q, v, tau, a1, a2, a3, a4, v2, v3, v4, dq, q_stage, q_next, tau_net, losses, jac, tanh_v, dry_v;
 
   // model_: the plant's model (model_of: the caller reads its sizes first, to check its arrays)
   // stribeck_: the scenario's Stribeck term S per DOF (nullptr: none), F + S e^{−(q̇/v_st)²} at the tanh
@@ -60,7 +60,7 @@ struct Stepper {
     has_stribeck = has_friction && stribeck_ != nullptr;
     stribeck = has_stribeck ? Vector(Eigen::Map<const Vector>(stribeck_, n)) : Vector::Zero(n);
     lossless = !has_friction && (damping.array() == 0.0).all();
-    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac}) x->resize(n);
+    for (Vector* x : {&v, &tau, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &dq, &tau_net, &losses, &jac, &tanh_v, &dry_v}) x->resize(n);
     for (Vector* x : {&q, &q_stage, &q_next}) x->resize(model.nq);
   }
 
@@ -100,12 +100,16 @@ struct Stepper {
         const double dry = friction[i] + stribeck[i] * std::exp(-(r * r));
         losses[i] = damping[i] * v[i] + dry * t;
         jac[i] = damping[i] + (dry / v_smooth) * (1.0 - t * t);
+        tanh_v[i] = t;  // kept for jumps_the_band
+        dry_v[i] = dry;
       }
     } else if (has_friction) {
       for (Eigen::Index i = 0; i < v.size(); ++i) {
         const double t = std::tanh(v[i] / v_smooth);
         losses[i] = damping[i] * v[i] + friction[i] * t;
         jac[i] = damping[i] + friction_slope[i] * (1.0 - t * t);
+        tanh_v[i] = t;  // kept for jumps_the_band
+        dry_v[i] = friction[i];
       }
     } else {
       losses = damping.cwiseProduct(v);
@@ -140,16 +144,12 @@ struct Stepper {
   }
 
   // whether some joint's friction, from v to the first stage's v2, parts from J's prediction by more
-  // than kBandTol of it (Plant.rosenbrock_step; J's stiff part is jac − damping)
+  // than kBandTol of it (Plant.rosenbrock_step; J's stiff part is jac − damping; tanh_v and dry_v
+  // from the step's loss loop)
   bool jumps_the_band() const {
     for (Eigen::Index i = 0; i < v.size(); ++i) {
-      double dry = friction[i];
-      if (has_stribeck) {
-        const double r = v[i] / stribeck_velocity;
-        dry = friction[i] + stribeck[i] * std::exp(-(r * r));
-      }
-      const double change = dry * (std::tanh(v2[i] / v_smooth) - std::tanh(v[i] / v_smooth));
-      if (std::abs(change - (jac[i] - damping[i]) * (v2[i] - v[i])) > kBandTol * dry) return true;
+      const double change = dry_v[i] * (std::tanh(v2[i] / v_smooth) - tanh_v[i]);
+      if (std::abs(change - (jac[i] - damping[i]) * (v2[i] - v[i])) > kBandTol * dry_v[i]) return true;
     }
     return false;
   }
