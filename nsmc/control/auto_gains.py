@@ -11,6 +11,17 @@ to ρT ≈ 0.9 on every arm measured. The rule takes ω = ρT* / (T λ_max(H⁻�
 shipped files: α = 5, ω = 35). A joint whose URDF damping D_j exceeds the velocity loop's
 gain keeps K_d,j ≥ D_j / 2 (the xArm7's light wrist).
 
+**A damped joint's position pole.** On a joint whose URDF declares damping D_j the velocity
+loop is K_d,j + D_j, not K_d,j alone, and D_j acts on the true velocity, without the chain's lag.
+The position error's pole keeps its place against that whole loop: α_j = α (K_d,j + D_j/m)/K_d,j
+(``damped_alpha``), so that the position stiffness K_d,j α_j is what an undamped joint with the
+velocity gain K_d,j + D_j/m gets, and the position loop's crossover, about K_d,j α_j/(K_d,j + D_j)
+on a damped joint, stays at or below the undamped α, well inside the lagged velocity loop. m =
+``DECLARED_LOSS_MARGIN`` (1.5): the URDF's damping is a bound, and a plant with D_j/m still
+keeps the crossover below α (more damping only lowers it). Where D_j = 0, α_j = α. Without it
+the xArm7's wrist (K_d,6 at its floor D/2 = 1, D = 2 N m s/rad) kept the shared α, 7.3 under the
+realistic preset, and its error 1.83e-3 rad; with it α_6 = 7.3 × 2.33 and 1.1e-3 rad (docs/robots.md).
+
 **The effort limits.** A law that feeds the whole start error back at t₀ (every law but the
 NSMC, whose S_d(t₀) = S(t₀), eq. 12, makes its start torque zero) commands at t₀, with the
 matched poles, τ(t₀) = H(αω Δq₀ + (α + ω) Δq̇₀) + τ_ref(t₀), τ_ref = H q̈_d + C q̇_d + g. Where
@@ -196,7 +207,7 @@ import pinocchio as pin
 
 from nsmc.control.controller import RefSample
 from nsmc.control.gain_rule import coupling, joint_inertia, matched_gains
-from nsmc.control.measurement_noise import DECIDING_TORQUE_SHARE, MeasurementChain, filter_cutoffs, noise_torque_power
+from nsmc.control.measurement_noise import MeasurementChain, filter_cutoffs
 from nsmc.control.registry import controller_class
 from nsmc.robots.robot import Robot
 
@@ -246,6 +257,21 @@ def loop_rate(dt: float, lag: Any = 0.0) -> Any:
 POLE_RATIO = 7.0
 #: c in Γ_j = c K_d,j / (T X²): the share of the discrete stability bound b < a used
 GAMMA_MARGIN = 1.0
+
+
+#: the margin on a loss the URDF declares where the rule uses it as a bound: the plant's damping at
+#: least D/m ("A damped joint's position pole")
+DECLARED_LOSS_MARGIN = 1.5
+
+
+def damped_alpha(alpha: Any, kd: np.ndarray, damping: np.ndarray) -> Any:
+    """α_j = α (K_d,j + D_j/m)/K_d,j: a damped joint's position pole against its whole velocity
+    loop (module docstring, "A damped joint's position pole"); α unchanged without damping."""
+    damping = np.asarray(damping, dtype=float)
+    if not np.any(damping > 0):
+        return alpha
+    kd = np.asarray(kd, dtype=float)
+    return np.asarray(alpha, dtype=float) * (1.0 + damping / (DECLARED_LOSS_MARGIN * kd))
 
 
 def poles(robot: Robot, q: np.ndarray, dt: float, rho_t: Any = RHO_T) -> tuple[Any, Any]:
@@ -562,6 +588,8 @@ def resolve(
     gains = {key: np.asarray(value) for key, value in rule.items()}
     if "kd" in gains:
         gains["kd"] = np.maximum(gains["kd"], robot.damping / 2)
+    if name == "neuro_sliding_mode" and pole_pair is None:
+        gains["alpha"] = damped_alpha(gains["alpha"], gains["kd"], robot.damping)
     if cutoffs is not None and np.any(cutoffs > 0):
         gains["velocity_filter"] = cutoffs
     flags: dict[str, bool] = {}
@@ -633,8 +661,8 @@ def joint_lag(lag: float, cutoffs: np.ndarray) -> np.ndarray:
 
 
 def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, chain: MeasurementChain) -> np.ndarray:
-    """The NSMC's velocity filter, one cutoff for every joint (``measurement_noise``): the torque
-    the reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
+    """The NSMC's velocity filter, a cutoff per joint (``measurement_noise``): the torque the
+    reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
     losses (bounds, not a model in the loop), gives each joint's signal; K_d,j and α_j follow the lag."""
     tau = reference_torque(robot, q_d, v_d, a_d, losses=True)
     H = joint_inertia(robot, q_d[0])
@@ -642,21 +670,15 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
 
     def gains_at(j: int, cutoff: float) -> tuple[float, float]:
         omega = float(loop_rate(dt, joint_lag(lag, np.array([cutoff]))[0])) / (dt * kappa)
-        return max(omega * H[j, j], robot.damping[j] / 2), omega / POLE_RATIO
+        kd = max(omega * H[j, j], robot.damping[j] / 2)
+        return kd, float(damped_alpha(omega / POLE_RATIO, kd, robot.damping[j]))
 
     # a joint with declared dry friction F_j: its torque moves through ±F_j as the joint sticks and slips
     # (the friction weights, the stick band) whatever the reference asks; its variance there, F_j²/3
     # (uniform over ±F_j), is the least signal it has (Talos' wrist: 0.1 % above 25 Hz measured, 96 %
     # predicted from the reference's 0.002 N m alone)
     signal = np.maximum(tau.var(axis=0), robot.friction**2 / 3)
-    # a joint decides the status where its RMS torque, the noise's included, is DECIDING_TORQUE_SHARE of the largest
-    noise = np.array([noise_torque_power(chain, j, *gains_at(j, 0.0), 0.0) for j in range(robot.n)])
-    rms = np.sqrt(np.mean(tau**2, axis=0) + noise)
-    deciding = rms >= DECIDING_TORQUE_SHARE * rms.max()
-    cutoffs = filter_cutoffs(chain, gains_at, signal, deciding)
-    # one cutoff for every joint, the lowest: a joint's velocity noise reaches every joint's torque
-    # through the Adaline's inputs (measurement_noise's docstring)
-    return np.full(robot.n, cutoffs[cutoffs > 0].min()) if np.any(cutoffs > 0) else cutoffs
+    return filter_cutoffs(chain, gains_at, signal)
 
 
 #: the share of the Adaline's learning bound its posture weights (the q block and the bias) take,
