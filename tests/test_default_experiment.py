@@ -559,6 +559,45 @@ def test_frictional_arms_meet_the_floors_with_gains_from_the_model(arm, tmp_path
     assert run.metrics["max_cartesian_error"] <= 2e-3
 
 
+def test_a_damped_joints_position_pole_counts_its_declared_damping():
+    """α_j = α (K_d,j + D_j/1.5)/K_d,j for the NSMC (the URDF's damping a bound, acting without the
+    chain's lag); α as ``poles`` gives it where D_j = 0, and the other laws keep the shared α."""
+    for arm in ("xarm7", "ur5"):
+        experiment = parse_experiment(dx.build_doc(arm), Path("x.toml"))
+        robot, ref = experiment.robot, experiment.reference()
+        q0, v0 = experiment.initial_state(ref)
+        args = (robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
+        gains = auto_gains.resolve("neuro_sliding_mode", *args)
+        alpha, _ = auto_gains.poles(robot, ref.q[0], 1e-3)
+        expected = alpha * (1 + robot.damping / (auto_gains.DECLARED_LOSS_MARGIN * np.asarray(gains["kd"])))
+        np.testing.assert_allclose(gains["alpha"], expected, rtol=1e-9)
+        if arm == "ur5":
+            assert not np.any(robot.damping > 0) and np.ptp(gains["alpha"]) == 0
+        else:  # the last wrist joint at its K_d floor D/2 = 1: α × (1 + 2/1.5)
+            assert gains["kd"][6] == pytest.approx(1.0) and gains["alpha"][6] == pytest.approx(alpha * (1 + 2 / 1.5), rel=1e-9)
+        assert np.ptp(auto_gains.resolve("slotine_li", *args)["surface_rate"]) == 0  # one rate for every joint
+
+
+@pytest.mark.parametrize("arm", ["ur5", "xarm7"])
+def test_under_the_realistic_preset_the_nsmc_meets_the_floors(arm, tmp_path):
+    """The default run under the realistic preset (encoders, filtered and delayed velocity, torque
+    noise, current loop, 1.3x friction with a Stribeck term), gains from the model: status ok,
+    worst-joint RMS ≤ 1.5e-3 rad, max Cartesian ≤ 2 mm. On the xArm7 not with one α for every
+    joint: its damped wrist then misses (1.8e-3 rad measured)."""
+    doc = dx.build_doc(arm, scenario="realistic")
+    (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
+    doc["controllers"] = [entry]
+    if arm == "xarm7":
+        shared = float(np.min(entry["alpha"]))  # the α of a joint without damping, one value for all
+        doc["controllers"].append({**entry, "label": "one alpha", "alpha": shared})
+    runs = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    rule = runs[0]
+    assert run_status(rule.metrics, rule.error) == "ok"
+    assert max(rule.metrics["rms_joint_error"]) <= 1.5e-3 and rule.metrics["max_cartesian_error"] <= 2e-3
+    if arm == "xarm7":
+        assert max(runs[1].metrics["rms_joint_error"]) > 1.5e-3
+
+
 def test_load_experiment_reads_a_written_default(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text(dx.to_toml(dx.build_doc("planar2", duration=0.5)))
