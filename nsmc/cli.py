@@ -653,10 +653,10 @@ def cmd_gains(args: argparse.Namespace) -> int:
         )  # fmt: skip
         print(f'\n[[controllers]]\nname = "{name}"')
         if "velocity_filter" in params:
-            cutoffs = [float(f"{f:.3g}") for f in np.atleast_1d(params["velocity_filter"])]
+            cutoff = float(np.min(params["velocity_filter"]))
             print(
-                f"# the encoders' noise: the law filters each joint's velocity at {cutoffs} Hz (0: none; predicted noise"
-                f" share above 25 Hz <= {NOISE_SHARE_MAX:g} on every joint), each joint's loop counting its own filter's lag"
+                f"# the encoders' noise: the law filters its velocity at {cutoff:.3g} Hz (predicted noise share above 25 Hz"
+                f" <= {NOISE_SHARE_MAX:g} on the joints that decide the status), its lag {1e3 / (2 * np.pi * cutoff):.3g} ms counted"
             )
         if pole_pair is None:
             scale = auto_gains.law_effort_scale(

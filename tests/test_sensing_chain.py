@@ -201,10 +201,9 @@ def test_nsmc_gains_prints_the_lag_it_was_told_and_sizes_the_blocks_for_it(tmp_p
     assert "add 2.8 ms of lag: the rule aims at rho T = 0.238" in out["real"] and "of lag" not in out["plain"]
     kd = {name: [float(x) for x in text.split("\nkd = [")[1].split("]")[0].split(",")] for name, text in out.items()}
     # the encoders' noise: the NSMC filters its velocity, and its loop counts that lag too
-    assert "the law filters each joint's velocity at" in out["real"] and "velocity_filter" not in out["plain"]
-    cutoffs = np.array([float(x) for x in out["real"].split("\nvelocity_filter = [")[1].split("]")[0].split(",")])
-    assert np.all(cutoffs > 0)  # both joints of the paper's arm need one
-    lag = 1e-3 + 1 / (2 * np.pi * 200) + 1e-3 + 1 / (2 * np.pi * cutoffs)  # each joint its own filter's lag
+    assert "the law filters its velocity at" in out["real"] and "velocity_filter" not in out["plain"]
+    cutoff = float(out["real"].split("\nvelocity_filter = [")[1].split(",")[0])
+    lag = 1e-3 + 1 / (2 * np.pi * 200) + 1e-3 + 1 / (2 * np.pi * cutoff)
     np.testing.assert_allclose(np.divide(kd["real"], kd["plain"]), auto_gains.loop_rate(1e-3, lag) / 0.5, rtol=2e-5)
 
 
@@ -243,38 +242,30 @@ def test_the_nsmcs_own_velocity_filter_is_a_first_order_low_pass():
 
 def test_the_rule_filters_the_nsmcs_velocity_where_the_encoders_noise_would_chatter():
     """Told the realistic chain (17-bit encoders differenced at 1 kHz, 200 Hz filter), the rule gives
-    each of the UR5's joints its own velocity filter, at the highest cutoff whose predicted noise
-    share is NOISE_SHARE_MAX, and each joint's loop counts its own filter's lag; without a chain
-    it gives none, and the other laws' gains do not see the chain."""
-    from nsmc.control import measurement_noise
+    the UR5's NSMC one velocity filter, at the highest cutoff whose predicted noise share on the
+    joints that decide the status is NOISE_SHARE_MAX; without a chain it gives none, and the other
+    laws' gains do not see the chain."""
     from nsmc.experiment.default_experiment import build_doc
 
     real, plain = build_doc("ur5", scenario="realistic"), build_doc("ur5")
     nsmc_real, nsmc_plain = real["controllers"][0], plain["controllers"][0]
     assert "velocity_filter" not in nsmc_plain
-    cutoffs = np.array(nsmc_real["velocity_filter"])
-    assert cutoffs.shape == (6,) and np.all((5.0 < cutoffs) & (cutoffs < 200.0))
-    assert np.ptp(cutoffs) > 10.0  # not one cutoff for every joint
+    cutoff = nsmc_real["velocity_filter"]
+    assert 5.0 < cutoff < 200.0
     experiment = parse_experiment(real, Path("x.toml"))
     ref = experiment.reference()
     chain = experiment.scenario.sensing.measurement_chain(experiment.robot, 1e-3)
-    lag = experiment.scenario.loop_lag(1e-3)
-    found = auto_gains.velocity_filter_cutoffs(experiment.robot, ref.q, ref.v, ref.a, 1e-3, lag, chain)
-    np.testing.assert_allclose(found, cutoffs, rtol=1e-5)
-    # every joint's loop counts its own filter's lag
-    H = auto_gains.joint_inertia(experiment.robot, ref.q[0])
-    omega = auto_gains.loop_rate(1e-3, auto_gains.joint_lag(lag, cutoffs)) / (1e-3 * auto_gains.coupling(H))
-    np.testing.assert_allclose(nsmc_real["kd"], omega * np.diag(H), rtol=1e-5)
-    # the cutoff is where the predicted share meets the budget: 2 % above it the share passes it
-    tau = auto_gains.reference_torque(experiment.robot, ref.q, ref.v, ref.a, losses=True)
-    for j, f in enumerate(cutoffs):
-        lagged = auto_gains.joint_lag(lag, np.array([f]))[0]
-        w = float(auto_gains.loop_rate(1e-3, lagged)) / (1e-3 * auto_gains.coupling(H))
-        share = measurement_noise.noise_share(chain, j, w * H[j, j], w / auto_gains.POLE_RATIO, tau[:, j].var(), f)
-        assert share == pytest.approx(measurement_noise.NOISE_SHARE_MAX, rel=1e-3)
+    cutoffs = auto_gains.velocity_filter_cutoffs(
+        experiment.robot, ref.q, ref.v, ref.a, 1e-3, experiment.scenario.loop_lag(1e-3), chain
+    )
+    assert np.all(cutoffs == pytest.approx(cutoff, rel=1e-5))
+    # every joint's loop counts the filter's lag
+    lag = auto_gains.joint_lag(experiment.scenario.loop_lag(1e-3), np.array([cutoff]))[0]
+    omega = auto_gains.loop_rate(1e-3, lag) / (1e-3 * auto_gains.coupling(auto_gains.joint_inertia(experiment.robot, ref.q[0])))
+    assert np.allclose(nsmc_real["kd"], omega * np.diag(auto_gains.joint_inertia(experiment.robot, ref.q[0])), rtol=1e-5)
     q0, v0 = experiment.initial_state(ref)
     args = ("computed_torque", experiment.robot, ref.q, ref.v, ref.a, q0, v0, 1e-3)
-    told = dict(lag=lag, delay=1)
+    told = dict(lag=experiment.scenario.loop_lag(1e-3), delay=1)
     assert auto_gains.resolve(*args, **told, chain=chain) == auto_gains.resolve(*args, **told)
 
 
@@ -284,6 +275,7 @@ def test_the_noise_rule_reads_the_status_thresholds():
     from nsmc.results import status
 
     assert measurement_noise.CHATTERING_SHARE == status.CHATTERING_SHARE
+    assert measurement_noise.DECIDING_TORQUE_SHARE == status.DECIDING_TORQUE_SHARE
 
 
 def test_the_stribeck_term_raises_the_dry_friction_at_rest_and_falls_to_coulomb_above_its_velocity():

@@ -20,7 +20,7 @@ on a damped joint, stays at or below the undamped α, well inside the lagged vel
 ``DECLARED_LOSS_MARGIN`` (1.5): the URDF's damping is a bound, and a plant with D_j/m still
 keeps the crossover below α (more damping only lowers it). Where D_j = 0, α_j = α. Without it
 the xArm7's wrist (K_d,6 at its floor D/2 = 1, D = 2 N m s/rad) kept the shared α, 7.3 under the
-realistic preset, and its error 1.83e-3 rad; with it α_6 = 7.3 × 2.33 and 1.1e-3 rad (docs/robots.md).
+realistic preset, and its error 1.83e-3 rad; with it α_6 = 7.3 × 2.33 and 1.14e-3 rad (docs/robots.md).
 
 **The effort limits.** A law that feeds the whole start error back at t₀ (every law but the
 NSMC, whose S_d(t₀) = S(t₀), eq. 12, makes its start torque zero) commands at t₀, with the
@@ -207,7 +207,7 @@ import pinocchio as pin
 
 from nsmc.control.controller import RefSample
 from nsmc.control.gain_rule import coupling, joint_inertia, matched_gains
-from nsmc.control.measurement_noise import MeasurementChain, filter_cutoffs
+from nsmc.control.measurement_noise import DECIDING_TORQUE_SHARE, MeasurementChain, filter_cutoffs, noise_torque_power
 from nsmc.control.registry import controller_class
 from nsmc.robots.robot import Robot
 
@@ -661,8 +661,8 @@ def joint_lag(lag: float, cutoffs: np.ndarray) -> np.ndarray:
 
 
 def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, chain: MeasurementChain) -> np.ndarray:
-    """The NSMC's velocity filter, a cutoff per joint (``measurement_noise``): the torque the
-    reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
+    """The NSMC's velocity filter, one cutoff for every joint (``measurement_noise``): the torque
+    the reference needs, τ_ref = rnea(q_d, q̇_d, q̈_d) + D q̇_d + F sign(q̇_d) with the URDF's declared
     losses (bounds, not a model in the loop), gives each joint's signal; K_d,j and α_j follow the lag."""
     tau = reference_torque(robot, q_d, v_d, a_d, losses=True)
     H = joint_inertia(robot, q_d[0])
@@ -678,7 +678,14 @@ def velocity_filter_cutoffs(robot: Robot, q_d, v_d, a_d, dt: float, lag: float, 
     # (uniform over ±F_j), is the least signal it has (Talos' wrist: 0.1 % above 25 Hz measured, 96 %
     # predicted from the reference's 0.002 N m alone)
     signal = np.maximum(tau.var(axis=0), robot.friction**2 / 3)
-    return filter_cutoffs(chain, gains_at, signal)
+    # a joint decides the status where its RMS torque, the noise's included, is DECIDING_TORQUE_SHARE of the largest
+    noise = np.array([noise_torque_power(chain, j, *gains_at(j, 0.0), 0.0) for j in range(robot.n)])
+    rms = np.sqrt(np.mean(tau**2, axis=0) + noise)
+    deciding = rms >= DECIDING_TORQUE_SHARE * rms.max()
+    cutoffs = filter_cutoffs(chain, gains_at, signal, deciding)
+    # one cutoff for every joint, the lowest: a joint's velocity noise reaches every joint's torque
+    # through the Adaline's inputs (measurement_noise's docstring)
+    return np.full(robot.n, cutoffs[cutoffs > 0].min()) if np.any(cutoffs > 0) else cutoffs
 
 
 #: the share of the Adaline's learning bound its posture weights (the q block and the bias) take,

@@ -20,17 +20,10 @@ costs the loop the lag 1/(2π f_v), which the rule counts in ρ (``auto_gains.lo
 UR5's shoulder the share 0.9 → 0.05 takes K_d ÷ 13, or the filter at about 30 Hz with K_d ÷ 3.
 So the rule filters: per joint, the largest f_v whose predicted share, with K_d,j and α_j at
 that joint's lag, is at most ``NOISE_SHARE_MAX`` (a quarter of the status's 10 %); none where
-the unfiltered share is already below it. Each joint keeps its own cutoff, and its own loop
-counts its own filter's lag (``auto_gains.velocity_filter_cutoffs``). Every joint is filtered,
-not only those that decide the status: a light wrist's torque is mostly noise unfiltered (the
-UR5's wrists: 43–48 % above 25 Hz), though the status does not count it. One cutoff for every
-joint, the lowest, was the rule before: a joint's velocity noise also reaches the others'
+the unfiltered share is already below it. The law then gets the lowest of those cutoffs on every
+joint (``auto_gains.velocity_filter_cutoffs``): a joint's velocity noise also reaches the others'
 torques through the Adaline's inputs (α Δq̇ and K_i tanh(λ S_q) in q̈_cont), and with only the
-deciding joints filtered the UR5's shoulder had chattered (15–20 % above 25 Hz); with every joint
-filtered at its own cutoff the measured shares stay within the status (the UR5's shoulder 2.3 %,
-its wrists ≤ 7.6 %), while the shared lowest cutoff (the Panda's 45 Hz, set by its first joint)
-slowed every other joint's loop: its torque-noise wander on joint 7 was 1.55e-3 rad, 1.35e-3 with
-each joint's own cutoff (docs/robots.md).
+deciding joints filtered the UR5's shoulder chattered (15–20 % above 25 Hz, 2.5 % predicted).
 """
 
 from __future__ import annotations
@@ -39,9 +32,10 @@ import dataclasses
 
 import numpy as np
 
-#: the status's chattering share (nsmc.results.status, a higher wing than the gain rule's;
-#: tests/test_sensing_chain.py checks they are the same)
+#: the status's chattering share and deciding torque share (nsmc.results.status, a higher wing
+#: than the gain rule's; tests/test_sensing_chain.py checks they are the same)
 CHATTERING_SHARE = 0.10
+DECIDING_TORQUE_SHARE = 0.02
 #: the predicted noise share of τ's power above the band's edge the rule allows a joint: a quarter
 #: of the status's, the other HF sources (torque noise, the sign integral's ripple) taking their part
 #: and the measured shares running to 1.7× the prediction (the UR5's shoulder: 2.5 % → 4.3 %)
@@ -92,16 +86,16 @@ def noise_share(chain: MeasurementChain, j: int, kd: float, alpha: float, signal
     return N / (N + signal) if N + signal > 0 else 0.0
 
 
-def filter_cutoffs(chain: MeasurementChain, gains_at, signal: np.ndarray) -> np.ndarray:
+def filter_cutoffs(chain: MeasurementChain, gains_at, signal: np.ndarray, deciding: np.ndarray) -> np.ndarray:
     """Per DOF, the law's velocity filter cutoff [Hz] (0: none): the largest f_v whose predicted
-    share is at most NOISE_SHARE_MAX.
+    share is at most NOISE_SHARE_MAX on a joint that decides the status (``deciding``).
 
     ``gains_at(j, f)`` gives (K_d,j, α_j) with joint j's loop slowed by the filter's lag (f = 0: none);
     ``signal``: S_j, the variance of the torque the reference needs."""
     n = chain.steps.size
     cutoffs = np.zeros(n)
     nyquist = 0.5 / chain.dt
-    for j in (int(k) for k in np.flatnonzero(chain.steps > 0)):
+    for j in (int(k) for k in np.flatnonzero(deciding & (chain.steps > 0))):
 
         def share(f: float, j: int = j) -> float:
             kd, alpha = gains_at(j, f)
