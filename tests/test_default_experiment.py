@@ -292,6 +292,35 @@ def test_an_arm_that_cannot_move_horizontally_gets_a_multisine():
     assert spec["kind"] == "multisine" and spec["frequencies"] == [1 / dx.PERIOD]
 
 
+SLIDES = """<robot name="slides">
+  <link name="base"><inertial><mass value="1.0"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="left"><inertial><mass value="0.02"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="right"><inertial><mass value="0.02"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="left_slide" type="prismatic"><parent link="base"/><child link="left"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.05" effort="10" velocity="0.1"/></joint>
+  <joint name="right_slide" type="prismatic"><parent link="base"/><child link="right"/><axis xyz="1 0 0"/>
+    <limit lower="-0.05" upper="0" effort="10" velocity="0.1"/></joint>
+</robot>
+"""
+
+
+def test_a_short_slide_starts_and_moves_within_its_range(tmp_path):
+    """A gripper's two 5 cm slides (airo-models' Schunk EGK40 has them): the default experiment's
+    start offset and multisine amplitude keep to a quarter of each range (0.1 m off, the slides
+    started outside their limits and both laws passed 10x the 0.1 m/s velocity limit at once:
+    'diverged'); both laws then track."""
+    urdf = tmp_path / "slides.urdf"
+    urdf.write_text(SLIDES)
+    doc = dx.build_doc(str(urdf))
+    assert doc["initial"]["offset"] == [0.0125, 0.0125]
+    assert doc["reference"]["kind"] == "multisine" and doc["reference"]["amplitude"] == pytest.approx(0.0125)
+    runs = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    assert [run_status(r.metrics, r.error) for r in runs] == ["ok", "ok"]
+    far = parse_experiment({**doc, "initial": {"offset": dx.OFFSET}}, tmp_path / "x.toml")
+    assert all(run_status(r.metrics, r.error) == "diverged" for r in run_experiment(far))
+    assert dx.start_offset(nsmc.load_robot("ur5")) == dx.OFFSET  # every range wide: one number, as before
+
+
 def test_nsmc_run_robot_writes_the_experiment_and_the_file_reproduces_the_run(tmp_path):
     written = tmp_path / "planar2_default.toml"
     cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "planar2", "--no-plots", "--no-html", "--quiet"]
@@ -578,7 +607,7 @@ def test_a_damped_joints_position_pole_counts_its_declared_damping():
         assert np.ptp(auto_gains.resolve("slotine_li", *args)["surface_rate"]) == 0  # one rate for every joint
 
 
-@pytest.mark.parametrize("arm", ["ur5", "xarm7"])
+@pytest.mark.parametrize("arm", ["ur5", "panda", "xarm7"])
 def test_under_the_realistic_preset_the_nsmc_meets_the_floors(arm, tmp_path):
     """The default run under the realistic preset (encoders, filtered and delayed velocity, torque
     noise, current loop, 1.3x friction with a Stribeck term), gains from the model: status ok,

@@ -37,6 +37,9 @@ OFFSET = 0.1
 RADIUS_SHARE, RADIUS_MIN = 0.1, 0.05
 #: posture candidates drawn besides the middle of the ranges
 DRAWS = 64
+#: the start offset and a multisine's amplitude are at most this share of a joint's range (a
+#: gripper's 5 cm slide: 0.1 m off would start it outside its limits)
+RANGE_SHARE = 0.25
 
 
 def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -49,6 +52,25 @@ def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
     lower[unbounded], upper[unbounded] = neutral[unbounded] - np.pi / 2, neutral[unbounded] + np.pi / 2
     return lower, upper
+
+
+def _dof_widths(robot: Robot) -> np.ndarray:
+    """Per DOF, the width of its range (``_ranges``; inf for a joint whose coordinates are not its
+    DOF, a continuous joint's angle or a spherical joint, and for limits of zero width: files
+    write lower = upper = 0 for "none", and the plant enforces no limits)."""
+    lower, upper = _ranges(robot)
+    width = np.full(robot.model.nv, np.inf)
+    for joint in robot.model.joints[1:]:
+        if joint.nq == joint.nv:
+            width[joint.idx_v : joint.idx_v + joint.nv] = (upper - lower)[joint.idx_q : joint.idx_q + joint.nq]
+    return np.where(width > 0, width, np.inf)
+
+
+def start_offset(robot: Robot) -> float | list[float]:
+    """The default experiment's start offset: OFFSET [rad or m] on every DOF, at most
+    ``RANGE_SHARE`` of a joint's range (one value where no range is that short)."""
+    offset = np.minimum(OFFSET, RANGE_SHARE * _dof_widths(robot))
+    return OFFSET if np.all(offset == OFFSET) else [float(f"{x:.6g}") for x in offset]
 
 
 def _candidates(robot: Robot, seed: int = 0) -> list[np.ndarray]:
@@ -181,7 +203,7 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
             except BadReference:
                 continue
     lower, upper = _ranges(robot)
-    amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
+    amplitude = min(float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3)), RANGE_SHARE * float(np.min(_dof_widths(robot))))
     return {
         "kind": "multisine",
         "posture": [float(x) for x in ranked[0]],
@@ -262,7 +284,7 @@ def build_doc(
         "robot": robot_table,
         "reference": reference_spec(robot, duration),
         "simulation": {"duration": duration, "dt": DT},
-        "initial": {"offset": OFFSET},
+        "initial": {"offset": start_offset(robot)},
         "metrics": {"t_start": round(0.3 * duration, 6)},
         "controllers": [{"name": "computed_torque", "label": "probe"}],
         **({"scenario": {"preset": scenario}} if scenario else {}),
