@@ -617,7 +617,8 @@ def test_under_the_realistic_preset_the_nsmc_meets_the_floors(arm, tmp_path):
     (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
     doc["controllers"] = [entry]
     if arm == "xarm7":
-        shared = float(np.min(entry["alpha"]))  # the α of a joint without damping, one value for all
+        damping = nsmc.load_robot("xarm7").damping  # every joint damped: undo the pole's factor on one
+        shared = entry["alpha"][0] / (1 + damping[0] / (auto_gains.DECLARED_LOSS_MARGIN * entry["kd"][0]))
         doc["controllers"].append({**entry, "label": "one alpha", "alpha": shared})
     runs = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
     rule = runs[0]
