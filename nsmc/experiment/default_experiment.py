@@ -37,8 +37,8 @@ OFFSET = 0.1
 RADIUS_SHARE, RADIUS_MIN = 0.1, 0.05
 #: posture candidates drawn besides the middle of the ranges
 DRAWS = 64
-#: the start offset and a multisine's amplitude are at most this share of a joint's range (a
-#: gripper's 5 cm slide: 0.1 m off would start it outside its limits)
+#: on a prismatic joint the start offset is at most this share of its range: OFFSET is 0.1 m
+#: there, which puts a gripper's 5 cm slide outside its limits
 RANGE_SHARE = 0.25
 
 
@@ -67,9 +67,11 @@ def _dof_widths(robot: Robot) -> np.ndarray:
 
 
 def start_offset(robot: Robot) -> float | list[float]:
-    """The default experiment's start offset: OFFSET [rad or m] on every DOF, at most
-    ``RANGE_SHARE`` of a joint's range (one value where no range is that short)."""
-    offset = np.minimum(OFFSET, RANGE_SHARE * _dof_widths(robot))
+    """The default experiment's start offset: OFFSET [rad or m] on every DOF, on a prismatic one at
+    most ``RANGE_SHARE`` of its range (one value where no slide is that short). Revolute joints keep
+    0.1 rad whatever their range: the NSMC's Γ is sized on the start's |X|² (docs/method.md), and
+    robosuite's Robotiq 85, whose joints span 0.014-0.03 rad, diverged from 0.0035 rad off."""
+    offset = np.where(robot.linear, np.minimum(OFFSET, RANGE_SHARE * _dof_widths(robot)), OFFSET)
     return OFFSET if np.all(offset == OFFSET) else [float(f"{x:.6g}") for x in offset]
 
 
@@ -203,7 +205,9 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
             except BadReference:
                 continue
     lower, upper = _ranges(robot)
-    amplitude = min(float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3)), RANGE_SHARE * float(np.min(_dof_widths(robot))))
+    amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
+    slides = _dof_widths(robot)[robot.linear]  # a slide's motion stays inside its range, as its start
+    amplitude = min(amplitude, RANGE_SHARE * float(np.min(slides, initial=np.inf)))
     return {
         "kind": "multisine",
         "posture": [float(x) for x in ranked[0]],

@@ -263,6 +263,15 @@ class Robot:
         return np.array(self.model.upperDryFrictionLimit, dtype=float)
 
     @property
+    def linear(self) -> np.ndarray:
+        """Per DOF, whether it is a prismatic joint's (a length [m], not an angle [rad])."""
+        out = np.zeros(self.n, dtype=bool)
+        for joint in self.model.joints[1:]:
+            kind = joint.shortname().removeprefix("JointModel")  # PX, PY, PZ, PrismaticUnaligned
+            out[joint.idx_v : joint.idx_v + joint.nv] = kind.startswith("P") and not kind.startswith("Planar")
+        return out
+
+    @property
     def masses(self) -> dict[str, float]:
         """Mass of each moving body [kg] (fixed links merged into their parent)."""
         return {self.model.names[i]: float(self.model.inertias[i].mass) for i in range(1, self.model.njoints)}

@@ -237,17 +237,8 @@ class Sensing:
         """The quantisation step per DOF [rad or m] (0: not quantised)."""
         if self.resolution:
             return np.full(robot.n, float(self.resolution))
-        step = np.zeros(robot.n)
-        for joint in robot.model.joints[1:]:
-            kind = joint.shortname().removeprefix("JointModel")  # PX, PY, PZ, PrismaticUnaligned: linear
-            prismatic = kind.startswith("P") and not kind.startswith("Planar")
-            value = (
-                self.linear_resolution
-                if prismatic
-                else (2 * np.pi / self.counts_per_revolution if self.counts_per_revolution else 0.0)
-            )
-            step[joint.idx_v : joint.idx_v + joint.nv] = value
-        return step
+        angular = 2 * np.pi / self.counts_per_revolution if self.counts_per_revolution else 0.0
+        return np.where(robot.linear, float(self.linear_resolution), angular)
 
     def measurement_chain(self, robot: Robot, dt: float) -> MeasurementChain | None:
         """What the gain rule is told about the quantisation noise in the velocity the law reads:
