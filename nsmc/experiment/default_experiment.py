@@ -71,7 +71,7 @@ def start_offset(robot: Robot) -> float | list[float]:
     most ``RANGE_SHARE`` of its range (one value where no slide is that short). Revolute joints keep
     0.1 rad whatever their range: the NSMC's Γ is sized on the start's |X|² (docs/method.md), and
     robosuite's Robotiq 85, whose joints span 0.014-0.03 rad, diverged from 0.0035 rad off."""
-    offset = np.where(robot.linear, np.minimum(OFFSET, RANGE_SHARE * _dof_widths(robot)), OFFSET)
+    offset = np.where(robot.prismatic, np.minimum(OFFSET, RANGE_SHARE * _dof_widths(robot)), OFFSET)
     return OFFSET if np.all(offset == OFFSET) else [float(f"{x:.6g}") for x in offset]
 
 
@@ -206,7 +206,7 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
                 continue
     lower, upper = _ranges(robot)
     amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
-    slides = _dof_widths(robot)[robot.linear]  # a slide's motion stays inside its range, as its start
+    slides = _dof_widths(robot)[robot.prismatic]  # a slide's motion stays inside its range, as its start
     amplitude = min(amplitude, RANGE_SHARE * float(np.min(slides, initial=np.inf)))
     return {
         "kind": "multisine",

@@ -263,7 +263,7 @@ class Robot:
         return np.array(self.model.upperDryFrictionLimit, dtype=float)
 
     @property
-    def linear(self) -> np.ndarray:
+    def prismatic(self) -> np.ndarray:
         """Per DOF, whether it is a prismatic joint's (a length [m], not an angle [rad])."""
         out = np.zeros(self.n, dtype=bool)
         for joint in self.model.joints[1:]:

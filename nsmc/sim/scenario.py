@@ -238,7 +238,7 @@ class Sensing:
         if self.resolution:
             return np.full(robot.n, float(self.resolution))
         angular = 2 * np.pi / self.counts_per_revolution if self.counts_per_revolution else 0.0
-        return np.where(robot.linear, float(self.linear_resolution), angular)
+        return np.where(robot.prismatic, float(self.linear_resolution), angular)
 
     def measurement_chain(self, robot: Robot, dt: float) -> MeasurementChain | None:
         """What the gain rule is told about the quantisation noise in the velocity the law reads:
