@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow
 
 #: |motion/clock − 1| up to which franka-sim's ticks are one period each often enough for the
 #: floors to be asked of a law sized for one period per tick. Measured with the NSMC on this test
-#: (a quiet machine, 2026-12-23/24): every run at 1.004–1.0123 met them (0.43–1.66 mm, 25 runs),
+#: (a quiet machine, 2026-12-23/24): every run at 1.004–1.0123 met them (0.43–1.66 mm, 23 runs),
 #: at 1.019–1.053 three of four missed (2.01 mm at 1.019, 2.55 at 1.024, 3.19 at 1.053; 1.33 mm
 #: at 1.022), the posture weights' rate on or off alike (0.46–1.45 mm over 10 runs with it,
 #: 0.60–2.55 mm over 10 without, the miss at 1.024).
