@@ -27,6 +27,10 @@ CHROMIUM = "/usr/bin/chromium"
 SIZE = (800, 600)
 
 
+class ChromiumTimeout(AssertionError):
+    """Chromium ran past its real-time limit (its own ``--timeout`` backstop did not end it)."""
+
+
 def screenshot(
     url: str, out: Path, budget_ms: int = 5000, size: tuple[int, int] = SIZE, timeout: float = 300, real_wait: float = 0.0
 ) -> np.ndarray:
@@ -73,7 +77,7 @@ def screenshot(
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-        raise AssertionError(f"chromium took more than {timeout} s on {url}") from None
+        raise ChromiumTimeout(f"chromium took more than {timeout} s on {url}") from None
     finally:
         if proc.poll() is not None:
             with contextlib.suppress(ProcessLookupError):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import centroid, hue_mask, screenshot
+from browser import ChromiumTimeout, centroid, hue_mask, screenshot
 
 from nsmc.results.result import Result
 from nsmc.viewer.scene import GHOST_COLOURS, TRAIL_COLOUR, hex_rgb, stage
@@ -377,9 +377,15 @@ def test_live_view_of_a_mesh_robot(ur5_run, work):
         url, pid = found.group(1), int(found.group(2))
         session.wait_for(r"replaying 1 run")
         # the meshes reach the page over the websocket, minutes later on a loaded machine: look
-        # again, each wait twice the last, until they are drawn (or the last wait has passed)
+        # again, each wait twice the last, until they are drawn (or the last wait has passed).
+        # A Chromium that hangs on the live page past its wait and a minute (it ran 300 s twice in
+        # CI, its own --timeout backstop not firing) is killed and the next wait tried in a new one.
+        pixels = np.zeros((1, 1, 3), dtype=np.uint8)
         for wait in (3.0, 6.0, 12.0, 24.0, 48.0, 96.0):
-            pixels = screenshot(url, work / "live_ur5.png", real_wait=wait)
+            try:
+                pixels = screenshot(url, work / "live_ur5.png", real_wait=wait, timeout=wait + 60.0)
+            except ChromiumTimeout:
+                continue
             if hue_mask(pixels, UR5_SLATE, hue_tol=15, min_sat=0.2).sum() > FEW:
                 break
         session.proc.send_signal(signal.SIGINT)
