@@ -376,9 +376,9 @@ def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
 
 def test_the_records_a_ctrl_c_races_into_the_logs_are_dropped_and_nothing_else():
     """Two races a Ctrl-C can leave in the logs (seen in CI): a worker's heartbeat fails because
-    its own connection pool is closing; distributed's sync() cancel callback reads its future
-    before it is assigned. Those records are dropped; the same messages for any other cause, and
-    every other record, are kept."""
+    its own connection pool is closing (or, once the Ctrl-C has reached it, any closed comm);
+    distributed's sync() cancel callback reads its future before it is assigned. Those records
+    are dropped; the same messages for any other cause, and every other record, are kept."""
     import logging
 
     from distributed.comm.core import CommClosedError
@@ -401,6 +401,15 @@ def test_the_records_a_ctrl_c_races_into_the_logs_are_dropped_and_nothing_else()
     assert not keep(record(cancel, unbound))
     assert keep(record(cancel, RuntimeError("IOLoop is closed")))
     assert keep(record("Exception in callback functools.partial(<function other at 0x1>)", unbound))
+    # once the Ctrl-C has reached the worker, a heartbeat whose stream the shutdown closed is its race too
+    from nsmc.studies.sweep import run
+
+    run._INTERRUPTED.set()
+    try:
+        assert not keep(record(heartbeat, CommClosedError("in <TCP (closed)>: Stream is closed")))
+        assert keep(record(heartbeat, OSError("connection refused")))
+    finally:
+        run._INTERRUPTED.clear()
 
 
 def test_an_interrupted_sweep_resumes(tmp_path):

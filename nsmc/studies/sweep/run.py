@@ -135,13 +135,19 @@ def batches(points: list[Point], threads: int) -> list[list[Point]]:
     return [points[i : i + size] for i in range(0, len(points), size)]
 
 
+#: set in a worker of the local cluster when the terminal's Ctrl-C reaches it (``dask_setup``)
+_INTERRUPTED = threading.Event()
+
+
 class ShutdownRaces(logging.Filter):
     """Drops the two error records a Ctrl-C can leave behind when the driver closes the cluster
     while Dask is mid-call, each seen in CI about 1 in 8 runs on a loaded machine, where nothing
     failed: a worker's "Failed to communicate with scheduler during heartbeat" whose cause is its
-    own connection pool closing, and in the driver tornado's "Exception in callback" for
-    distributed's ``sync.<locals>.cancel``, which reads its ``future`` before ``sync`` assigned it
-    (a NameError, distributed 2026.11). Every other record passes."""
+    own connection pool closing, or, once the Ctrl-C has reached that worker, any closed comm
+    (the stream the shutdown closed under the heartbeat: "Stream is closed", seen in CI on
+    2026-12-24), and in the driver tornado's "Exception in callback" for distributed's
+    ``sync.<locals>.cancel``, which reads its ``future`` before ``sync`` assigned it (a NameError,
+    distributed 2026.11). Every other record passes."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         from distributed.comm.core import CommClosedError  # installed only where distributed runs
@@ -151,7 +157,7 @@ class ShutdownRaces(logging.Filter):
         heartbeat = (
             message.startswith("Failed to communicate with scheduler during heartbeat")
             and isinstance(cause, CommClosedError)
-            and "ConnectionPool closing" in str(cause)
+            and ("ConnectionPool closing" in str(cause) or _INTERRUPTED.is_set())
         )
         cancel = (
             message.startswith("Exception in callback") and "sync.<locals>.cancel" in message and isinstance(cause, NameError)
@@ -171,7 +177,7 @@ def dask_setup(worker: Any) -> None:
     the driver shuts the cluster down, so the workers ignore it (no tracebacks, no lost point),
     and a heartbeat caught by that shutdown is not reported as an error (``ShutdownRaces``)."""
     with contextlib.suppress(ValueError):  # not the main thread: nothing to do
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, lambda signum, frame: _INTERRUPTED.set())  # ignored, but noted
     quiet_shutdown_races("distributed.worker")
 
 
