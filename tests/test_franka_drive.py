@@ -174,7 +174,7 @@ def test_nsmc_tracks_the_default_circle_to_the_floors(server, urdf, tmp_path):
     folder = tmp_path / "out"
     driver = meta(folder, "NSMC")["driver"]
     assert driver["command_delay"] == FrankaDriver.command_delay
-    # franka-sim keeps one clock (motion/clock 1.004-1.008 on a quiet machine) only while its state
+    # franka-sim keeps one clock (motion/clock 1.004-1.012 on a quiet machine) only while its state
     # stream keeps 1 kHz; loaded, each 1 ms of state.time carries 1.25-1.6 ms of physics, jittering,
     # and no gain made for 1 ms tracks (docs/hardware.md); the floors hold within FAITHFUL_CLOCK
     ratio = driver["motion_clock_ratio"]
