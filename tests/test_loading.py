@@ -118,35 +118,58 @@ def write_urdf(tmp_path: Path, name: str, *parts: str, tail: str = "") -> Path:
     return path
 
 
-def test_a_posture_search_skips_singular_inertia_and_names_the_joint_when_it_is_singular_everywhere(tmp_path: Path) -> None:
+def test_a_posture_search_skips_singular_inertia(tmp_path: Path) -> None:
     import pinocchio as pin
 
-    from nsmc.errors import BadRobotFile
     from nsmc.experiment.default_experiment import postures
     from nsmc.robots.robot import load_robot
 
     # a turntable carrying a point mass on a slider: H_11 = m x², singular at the middle of the
     # slider's range, the first posture the search tries (it raised LinAlgError)
-    point = '<link name="slider"><inertial><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>'
     slider = write_urdf(
         tmp_path, "slider", '<link name="base"/>', _joint("turn", "base", "arm"), '<link name="arm"/>',
-        _joint("slide", "arm", "slider", "prismatic", axis="1 0 0"), point,
+        _joint("slide", "arm", "slider", "prismatic", axis="1 0 0"), POINT_MASS,
     )  # fmt: skip
     robot = load_robot(slider)
+    assert robot.n == 2 and not robot.locked
     best = postures(robot)[0]
     H = pin.crba(robot.model, robot.model.createData(), best)
     assert abs(best[1]) > 1e-3 and np.linalg.eigvalsh(H).min() > 0
     checked = nsmc("check", slider)
     assert checked.returncode == 0 and "Traceback" not in checked.stderr, checked.stderr
-    # the point mass on the turntable's axis itself: singular wherever the arm stands
-    axis = write_urdf(tmp_path, "axis", '<link name="base"/>', _joint("turn", "base", "slider"), point)
-    with pytest.raises(
-        BadRobotFile, match=r"axis.urdf: the joint-space inertia is singular at every posture tried .* joint 'turn'"
-    ):
-        postures(load_robot(axis))
+
+
+#: a link that is a point mass at its joint's origin: on the axis of a revolute joint into it
+POINT_MASS = '<link name="slider"><inertial><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>'
+
+
+def test_a_joint_that_moves_no_inertia_about_its_axis_is_locked_with_a_warning(tmp_path: Path) -> None:
+    from nsmc.robots.robot import load_robot
+
+    # rtb-data's lynxmotion AL5D: every link a point mass at its frame, the wrist's on the
+    # wrist's own axis, so H's wrist row is zero at every posture (the run was refused)
+    wrist = write_urdf(
+        tmp_path, "wrist", '<link name="base"/>', _joint("shoulder", "base", "arm", axis="0 1 0"), _link("arm"),
+        _joint("wrist", "arm", "slider", xyz="0.4 0 0", axis="1 0 0"), POINT_MASS,
+    )  # fmt: skip
+    robot = load_robot(wrist)
+    assert robot.n == 1 and "wrist" in robot.locked
+    assert any("joint 'wrist' moves no inertia about its axis" in w and "locked" in w for w in robot.warnings)
+    ran = nsmc("run", "--robot", wrist, "--no-plots", "--no-html", "--quiet", "--out", tmp_path / "run")
+    assert ran.returncode == 0, ran.stderr
+    # the wrist turned about another axis (y: the point mass off it) moves inertia: kept
+    kept = write_urdf(
+        tmp_path, "kept", '<link name="base"/>', _joint("shoulder", "base", "arm", axis="0 1 0"), _link("arm"),
+        _joint("wrist", "arm", "slider", xyz="0.4 0 0", axis="0 0 1"), POINT_MASS, '<joint name="tip" type="fixed"><parent'
+        ' link="slider"/><child link="tip"/><origin xyz="0.1 0 0"/></joint><link name="tip"><inertial><mass value="0.5"/>'
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>',
+    )  # fmt: skip
+    assert load_robot(kept).n == 2
+    # a point mass on the only joint's axis: nothing is left to simulate, a one-line refusal
+    axis = write_urdf(tmp_path, "axis", '<link name="base"/>', _joint("turn", "base", "slider"), POINT_MASS)
     ran = nsmc("run", "--robot", axis, "--out", tmp_path / "never")
     assert ran.returncode == 2 and "Traceback" not in ran.stderr and len(ran.stderr.strip().splitlines()) == 1, ran.stderr
-    assert "singular at every posture tried" in ran.stderr and not (tmp_path / "never").exists()
+    assert "no joint moves any inertia about its axis" in ran.stderr and not (tmp_path / "never").exists()
 
 
 def test_lock_and_chain_on_a_file_whose_link_and_joint_share_a_name(tmp_path: Path) -> None:

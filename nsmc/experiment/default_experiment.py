@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from nsmc.errors import BadReference, BadRobotFile
+from nsmc.robots import inertialess
 from nsmc.robots.robot import Robot
 
 DURATION = 12.0
@@ -42,14 +43,19 @@ DRAWS = 64
 RANGE_SHARE = 0.25
 
 
+#: a range at least this wide [rad or m] is no limit: files write ±1e6 or ±1e9 for "none" (a
+#: mobile base's slides), and postures drawn 5e5 m out make H's coupling look singular
+UNBOUNDED_WIDTH = 1e3
+
+
 def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Per configuration coordinate, a finite (lower, upper) to draw postures from: the URDF's
     limits, or ±π/2 about neutral for unbounded joints (continuous joints' cos/sin pairs excluded)."""
     model = robot.model
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     neutral = pin.neutral(model)
-    with np.errstate(over="ignore"):  # ±the largest float: a model built in memory without limits
-        unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower > 1e10)
+    with np.errstate(over="ignore", invalid="ignore"):  # ±the largest float: a model built in memory without limits
+        unbounded = ~(np.isfinite(lower) & np.isfinite(upper)) | (upper - lower >= UNBOUNDED_WIDTH)
     lower[unbounded], upper[unbounded] = neutral[unbounded] - np.pi / 2, neutral[unbounded] + np.pi / 2
     return lower, upper
 
@@ -103,10 +109,6 @@ def dexterity(robot: Robot, q: np.ndarray, rows: slice = slice(0, 3)) -> float:
     return float(np.linalg.svd(J, compute_uv=False).min()) if robot.n >= J.shape[0] else 0.0
 
 
-#: H(q) counts as singular where its smallest eigenvalue is below this share of its largest
-SINGULAR_RTOL = 1e-10
-
-
 def postures(robot: Robot) -> list[np.ndarray]:
     """Candidates best first. Away from singularities: those within half of the best
     dexterity (the smallest singular value of the translational Jacobian for a spatial arm,
@@ -119,7 +121,7 @@ def postures(robot: Robot) -> list[np.ndarray]:
 
     candidates = _candidates(robot)
     inertias = [joint_inertia(robot, q) for q in candidates]
-    regular = [i for i, H in enumerate(inertias) if _regular(H)]
+    regular = [i for i, H in enumerate(inertias) if inertialess.regular(H)]
     if not regular:
         raise BadRobotFile(f"{robot.source}: {_singular_joint(robot, inertias[0])}")
     candidates, inertias = [candidates[i] for i in regular], [inertias[i] for i in regular]
@@ -130,12 +132,6 @@ def postures(robot: Robot) -> list[np.ndarray]:
     cost = np.array([coupling(H) for H in inertias])
     order = sorted(range(len(candidates)), key=lambda i: (not dexterous[i], cost[i] if dexterous[i] else -scores[i]))
     return [candidates[i] for i in order]
-
-
-def _regular(H: np.ndarray) -> bool:
-    """Whether H is positive definite to working precision."""
-    moments = np.linalg.eigvalsh(H)
-    return bool(np.all(np.isfinite(moments)) and moments[0] > SINGULAR_RTOL * max(moments[-1], 0.0))
 
 
 def _singular_joint(robot: Robot, H: np.ndarray) -> str:

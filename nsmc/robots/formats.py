@@ -32,7 +32,7 @@ from typing import Any
 from nsmc.errors import BadRobotFile
 from nsmc.robots.limits import MAX_BYTES
 from nsmc.robots.mesh_policy import allowed_roots, broad_folders, file_uri_path
-from nsmc.robots.packages import PackageDirs, own_package, parse_package_dirs
+from nsmc.robots.packages import PackageDirs, beside_the_file, beside_warnings, own_package, parse_package_dirs
 
 #: suffixes that make a robot spec a path even before the file is found
 ROBOT_FILE_SUFFIXES = (".urdf", ".xacro", ".xml", ".mjcf", ".sdf")
@@ -219,7 +219,8 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     else:
         text = source.read_bytes().decode("utf-8", errors="replace").rstrip("\x00 \t\r\n")
     root = _parse_derived(source, text)
-    _absolute_meshes(root, source, dirs)
+    warnings += _absolute_meshes(root, source, dirs)
+    warnings = list(dict.fromkeys(warnings))  # xacro's $(find) and a mesh may say the same
     prepared = PreparedFile(kind, source, None, dirs, warnings)
     if options.inertia_from_geometry:
         from nsmc.robots.mass_properties import add_inertia_from_geometry
@@ -313,20 +314,30 @@ def _parse_derived(source: Path, text: str) -> ET.Element:
         raise BadRobotFile(f"{source}: the expanded file is not valid XML ({exc})") from None
 
 
-def _absolute_meshes(root: ET.Element, source: Path, dirs: PackageDirs) -> None:
+def _absolute_meshes(root: ET.Element, source: Path, dirs: PackageDirs) -> list[str]:
     """Make every mesh path of the URDF absolute (it moves to the cache folder): a relative one
-    against the source's folder (a relative ``file://`` too), ``package://`` through the package folders (the first file
-    that exists; left as it is when none does, so the mesh rule says what is wrong)."""
+    against the source's folder (a relative ``file://`` too), ``package://`` through the package
+    folders, else beside the source (``beside_the_file``: one warning per such package), the first
+    file that exists; left as it is when none does, so the mesh rule says what is wrong. The warnings."""
+    beside: dict[str, Path] = {}
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
         if filename.startswith("package://"):
-            found = next((c for c in dirs.candidates(filename[len("package://") :].lstrip("/")) if c.is_file()), None)
+            rest = filename[len("package://") :].lstrip("/")
+            found = next((c for c in dirs.candidates(rest) if c.is_file()), None)
+            if found is None:
+                name, _, tail = rest.partition("/")
+                folder = beside_the_file(source, tail, broad_folders())
+                if folder is not None and (folder / tail).is_file():
+                    found = folder / tail
+                    beside.setdefault(name, folder)
             if found is not None:
                 mesh.set("filename", str(found))
         elif (named := file_uri_path(filename)) is not None and not os.path.isabs(named):
             mesh.set("filename", str(source.parent / named))  # Gazebo's file://meshes/...
         elif filename and "://" not in filename and not os.path.isabs(filename):
             mesh.set("filename", str(source.parent / filename))
+    return beside_warnings(source, beside)
 
 
 _COMMENT = re.compile(rb"<!--.*?-->", re.S)

@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import unquote
 
-from nsmc.robots.packages import as_package_dirs
+from nsmc.robots.packages import as_package_dirs, beside_the_file
 
 #: Mesh formats nsmc draws; others (glTF with external buffers, ...) could name further files.
 MESH_FORMATS = (".stl", ".dae", ".obj")
@@ -43,13 +43,16 @@ class MeshCheck:
     """What became of one mesh filename: ``path`` to read, or why not (``problem``).
 
     ``refused`` is True when the file lies outside the folders a URDF may read (or names a
-    file that does); False with a problem when it is missing or unreadable.
+    file that does); False with a problem when it is missing or unreadable. ``beside``: (package,
+    folder) where a ``package://`` name declared nowhere was taken as a folder beside the file
+    (:func:`nsmc.robots.packages.beside_the_file`), for the loader's warning.
     """
 
     filename: str
     path: Path | None
     problem: str | None = None
     refused: bool = False
+    beside: tuple[str, Path] | None = None
 
 
 def broad_folders() -> set[Path]:
@@ -92,6 +95,12 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), nam
         # dir/a/b, never the absolute /a/b that Path(dir) / "/a/b" would give
         rest = filename[len("package://") :].lstrip("/")
         candidates = as_package_dirs(package_dirs).candidates(rest)
+        name, _, tail = rest.partition("/")
+        beside = None if any(c.is_file() for c in candidates) else beside_the_file(urdf, tail, broad_folders())
+        if beside is not None:
+            return dataclasses.replace(
+                check_mesh(str(beside / tail), urdf, package_dirs, named_needed), filename=filename, beside=(name, beside)
+            )
         if not candidates:
             return MeshCheck(filename, None, "is a package:// path, but no package folder is declared (--package-dir)")
     elif (uri_path := file_uri_path(filename)) is not None:

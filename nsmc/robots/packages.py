@@ -11,8 +11,12 @@ A ROS install finds packages through its index; nsmc has none, so the user decla
   ``package.xml``; or, without one, the file's folder or its parent named as the package
   (``pkg/urdf/robot.xacro`` finds ``$(find pkg)``: both are folders the file may read anyway).
 
-Where none of these holds a package, the refusal names the ``--package-dir`` that would: a folder
-of that name up to ``NEARBY_LEVELS`` above the file (``nearby_root``, by folder names alone).
+A package none of these holds is taken as the robot file's own folder or its parent when the
+path asked below it is there (``beside_the_file``), with a warning: description packages on PyPI
+often rename their folders (rtb-data ships ROS-Industrial's ``abb_irb140_support`` as
+``abb_irb140_description``, its ``package://`` and ``$(find)`` names unchanged), and both are
+folders the file may read anyway. Else the refusal names the ``--package-dir`` that would find it:
+a folder of that name up to ``NEARBY_LEVELS`` above the file (``nearby_root``, by folder names alone).
 
 Every declared folder is also a folder a robot file may read from (``nsmc.robots.mesh_policy``).
 """
@@ -167,6 +171,32 @@ def _index(root: Path) -> dict[str, Path]:
         level = following
     by_folder.setdefault(root.name, root)  # the root itself, named as the package: the last resort
     return {**by_folder, **by_manifest}
+
+
+def beside_the_file(source: Path, tail: str, skip: Iterable[Path] = ()) -> Path | None:
+    """The folder a package declared nowhere is taken as: the robot file's own folder, else its
+    parent (none of ``skip``: folders too broad to be one robot's), the first in which ``tail``,
+    the path asked below the package, exists; None when neither holds it or ``tail`` is empty."""
+    tail = tail.strip().lstrip("/")
+    if not tail:
+        return None
+    skipped = {Path(f) for f in skip}
+    own = Path(source).resolve().parent
+    for folder in (own, own.parent):
+        if folder not in skipped and (folder / tail).exists():
+            return folder
+    return None
+
+
+def beside_warnings(source: Path | str, found: Mapping[str, Path]) -> list[str]:
+    """One warning per package ``beside_the_file`` found (package -> folder), except one whose
+    folder bears its name: that is how a package is found anyway (``pkg/urdf/robot.urdf``)."""
+    return [
+        f"{source}: package {name!r} is declared nowhere; what the file asks of it is in {folder}, beside the"
+        f" file: read from there (--package-dir {name}=PATH to name another folder)"
+        for name, folder in found.items()
+        if folder.name != name
+    ]
 
 
 #: how many folders above a robot file's own the refusal of an unknown package looks for it

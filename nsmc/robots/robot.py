@@ -591,7 +591,8 @@ def _load_mjcf(
         raise BadRobotFile(f"{source}: the body of joint '{bad}' has mass {masses.min():g}; it must be finite and >= 0")
     if not masses.sum() > 0:
         raise BadRobotFile(f"{source}: no body moved by a joint has mass (give the bodies <inertial> or geoms with a density)")
-    warnings = [*prepared.warnings, *left]
+    model, inertialess = _lock_inertialess(model, locked, source)
+    warnings = [*prepared.warnings, *left, *inertialess]
     from nsmc.robots.mjcf import undriven_joints
 
     undriven = [name for name in undriven_joints(cast(ET.Element, prepared.mjcf_root)) if name in model.names]
@@ -686,6 +687,8 @@ def _load(
     _refuse_floating_base(model, urdf)
     if model.nv == 0:
         raise BadRobotFile(f"{urdf}: no movable joint left (locked: {', '.join(locked) or 'none'})")
+    model, more = _lock_inertialess(model, locked, urdf)
+    warnings += more
     if balance_inertia:
         warnings += _balance_inertias(model, urdf)
 
@@ -799,6 +802,28 @@ def _refuse_floating_base(model: pin.Model, urdf: Path | str, chain: bool = True
             f"{urdf}: joint '{free[0]}' (JointModelFreeFlyer) is a floating base; nsmc simulates fixed-base arms:"
             f" {hold_base_hint(free, chain)}"
         )
+
+
+def _lock_inertialess(model: pin.Model, locked: dict[str, float], source: Path) -> tuple[pin.Model, list[str]]:
+    """The model with every joint that moves no inertia about its axis at any posture
+    (nsmc.robots.inertialess) locked at neutral, added to ``locked``; a warning each. Refused
+    when no joint would be left."""
+    from nsmc.robots.inertialess import inertialess_joints
+
+    joints = inertialess_joints(model)
+    if not joints:
+        return model, []
+    if sum(model.joints[model.getJointId(joint)].nv for joint in joints) == model.nv:
+        raise BadRobotFile(
+            f"{source}: no joint moves any inertia about its axis (point masses on every axis); nothing to simulate"
+        )
+    locked.update({joint: 0.0 for joint in joints})
+    model = _lock_joints(model, {joint: 0.0 for joint in joints}, source)
+    return model, [
+        f"{source}: joint {joint!r} moves no inertia about its axis at any posture (its links are point masses on it):"
+        " it is locked at neutral (its mass-matrix row is zero; give those links an <inertia> to simulate it)"
+        for joint in joints
+    ]
 
 
 def _lock_joints(model: pin.Model, locked: Mapping[str, float], urdf: Path) -> pin.Model:

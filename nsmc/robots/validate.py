@@ -22,6 +22,7 @@ import numpy as np
 from nsmc.errors import BadRobotFile, FloatingBase, close_matches
 from nsmc.robots.limits import MAX_BODIES, MAX_BYTES, over_body_limit
 from nsmc.robots.mesh_policy import MeshCheck, check_mesh, shown
+from nsmc.robots.packages import beside_warnings
 
 #: joints nsmc simulates and tracks: planar ones (3 DOF, in the tangent space like continuous ones) too
 MOVABLE_TYPES = frozenset({"revolute", "continuous", "prismatic", "planar"})
@@ -981,10 +982,13 @@ def _mesh_checks(path: Path, links: dict[str, ET.Element], package_dirs: Sequenc
 
 
 def _check_meshes(path: Path, links: dict[str, ET.Element], package_dirs: Sequence[Path]) -> list[str]:
-    """Warn once per (link, mesh filename) that is missing, unreadable or refused."""
-    return [
+    """Warn once per (link, mesh filename) that is missing, unreadable or refused, and once per
+    package declared nowhere whose meshes were found beside the file."""
+    checks = _mesh_checks(path, links, package_dirs)
+    beside = dict(check.beside for _, check in checks if check.beside is not None)
+    return beside_warnings(path, beside) + [
         f"{path}: mesh {shown(check.filename) or '(no filename)'} of link {name!r} {check.problem}; the viewer will draw simple geometry"
-        for name, check in _mesh_checks(path, links, package_dirs)
+        for name, check in checks
         if check.problem
     ]
 

@@ -8,7 +8,9 @@ environment for ``$(env)``/``$(optenv)``, and opens every include and ``load_yam
 told to. Expansion here replaces those hooks while it runs:
 
 - ``$(find PKG)`` is the package's folder among the declared package folders
-  (:mod:`nsmc.robots.packages`), or a refusal that says how to declare it;
+  (:mod:`nsmc.robots.packages`); declared nowhere, the file's own folder or its parent where the
+  path after it (``$(find PKG)/urdf/arm.xacro``) is there, with a warning; else a refusal that
+  says how to declare it;
 - ``$(optenv NAME default)`` is its default, ``$(env NAME)`` a refusal unless the user allows
   that variable (``--xacro-env NAME``): a robot file does not get to read the environment;
 - every file xacro opens (includes, ``load_yaml``) is checked against the rule of which files a
@@ -25,6 +27,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -35,7 +38,7 @@ from pathlib import Path
 
 from nsmc.errors import BadRobotFile
 from nsmc.robots.mesh_policy import broad_folders, inside, shown
-from nsmc.robots.packages import PackageDirs, nearby_root
+from nsmc.robots.packages import PackageDirs, beside_the_file, beside_warnings, nearby_root
 
 _LOCK = threading.Lock()  # xacro's module-global state: one expansion at a time
 
@@ -174,8 +177,34 @@ def expand_here(
     path = Path(path).resolve()
     allowed_env = frozenset(env)
 
+    beside: dict[str, Path] = {}
+    texts: list[str] = []  # the attribute texts xacro is evaluating, outermost first
+    eval_text = xacro.eval_text
+
+    def evaluating(text, symbols):
+        """xacro's ``eval_text``, noting the text: ``$(find PKG)`` is resolved alone, without the
+        path that follows it, which the fallback beside the file needs."""
+        texts.append(text if isinstance(text, str) else "")
+        try:
+            return eval_text(text, symbols)
+        finally:
+            texts.pop()
+
+    def below(package: str) -> str:
+        """The path the text being evaluated asks below ``$(find package)``, up to a space or a
+        ``$`` (a substitution not yet made): ``$(find pkg)/urdf/${name}.xacro`` asks ``urdf/``."""
+        for text in reversed(texts):
+            before, found, after = text.partition(f"$(find {package})")
+            if found:
+                return re.split(r"[\s$]", after, maxsplit=1)[0]
+        return ""
+
     def find(package: str) -> str:
         folder = packages.find(package)
+        if folder is None:  # declared nowhere: the folder beside the file that holds what it asks, if one does
+            folder = beside.get(package) or beside_the_file(path, below(package), broad_folders())
+            if folder is not None:
+                beside.setdefault(package, folder)
         if folder is None:
             nearby = nearby_root(path, package, broad_folders())
             retry = (
@@ -204,6 +233,7 @@ def expand_here(
 
     replaced = [
         (substitution, "_eval_find", find),
+        (xacro, "eval_text", evaluating),
         (substitution, "_eval_env", env_value),
         (substitution, "_eval_optenv", optenv_value),
         (xacro, "root_dir", os.curdir),
@@ -230,7 +260,7 @@ def expand_here(
             message = " ".join(str(exc).split()) or type(exc).__name__
             raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
-    return Expansion(text, warnings)
+    return Expansion(text, (*beside_warnings(path, beside), *warnings))
 
 
 class _SysWithStderr:
