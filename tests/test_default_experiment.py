@@ -292,6 +292,42 @@ def test_an_arm_that_cannot_move_horizontally_gets_a_multisine():
     assert spec["kind"] == "multisine" and spec["frequencies"] == [1 / dx.PERIOD]
 
 
+def test_the_default_circle_fits_the_effort_limits(tmp_path):
+    """Of the circles solved, the first whose own torque takes at most FEASIBLE_SHARE of every
+    effort limit; where none does, the least demanding one shrunk to fit (a Pepper leaning on its
+    knee, a Panda on a 121 kg base: both laws saturated on the first circle). Here the paper's arm
+    with weak motors: its circle wants 1.6x the limit at every posture; the shrunk one fits."""
+    from nsmc.sim.reference_cache import cached_circle
+
+    def circle(robot, spec):
+        return cached_circle(robot, 12.0, dx.DT, **{k: v for k, v in spec.items() if k != "kind"})
+
+    strong = nsmc.load_robot("planar2")
+    spec = dx.reference_spec(strong)
+    share, moving = dx.effort_share(strong, circle(strong, spec))
+    assert share == pytest.approx(moving) and 0 < share < dx.FEASIBLE_SHARE  # no gravity on its joints
+    effort = 200 * share / 1.6
+    urdf = tmp_path / "weak.urdf"
+    urdf.write_text((Path(nsmc.__file__).parents[1] / "urdf" / "planar2.urdf").read_text().replace('effort="200"', f'effort="{effort:.6g}"'))
+    weak = nsmc.load_robot(urdf)
+    shrunk = dx.reference_spec(weak)
+    assert shrunk["kind"] == "circle" and dx.SMALLEST_RADIUS <= shrunk["radius"] < 0.6 * spec["radius"]
+    assert dx.effort_share(weak, circle(weak, shrunk))[0] <= dx.FEASIBLE_SHARE
+    start = np.array(shrunk["centre"]) + [shrunk["radius"], 0.0, 0.0]  # it still starts at the end effector
+    np.testing.assert_allclose(dx.ee_position(weak, np.array(shrunk["posture"])), start, atol=1e-6)
+
+
+def test_posture_draws_take_a_range_of_a_million_metres_as_open():
+    """Files write ±1e6 for a mobile base's slides (rtb-data's frankie): drawn from the middle
+    half of that range, postures stood 5e5 m out and H looked singular at every one of them."""
+    robot = nsmc.load_robot("planar2")
+    model = robot.model.copy()
+    model.lowerPositionLimit[:] = -1e6
+    model.upperPositionLimit[:] = 1e6
+    lower, upper = dx._ranges(robot.copy_with_model(model))
+    np.testing.assert_allclose(upper - lower, np.pi)
+
+
 SLIDES = """<robot name="slides">
   <link name="base"><inertial><mass value="1.0"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
   <link name="left"><inertial><mass value="0.02"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>

@@ -185,6 +185,38 @@ def test_a_package_without_package_xml_finds_itself_and_names_the_folder_of_its_
     assert checked.returncode == 0, checked.stderr
 
 
+def test_a_package_declared_nowhere_is_read_beside_the_file_with_a_warning(tmp_path):
+    """rtb-data's layout: ROS-Industrial's kuka_kr10_support shipped as a folder kuka_kr10, its
+    $(find) and package:// names unchanged. Where what the file asks of the package is in the
+    file's folder or its parent, the package is taken as that folder, with a warning that names
+    the --package-dir to choose another; where it is not, the refusal stays."""
+    package = tmp_path / "site" / "kuka_description" / "kuka_kr10"
+    (package / "urdf").mkdir(parents=True)
+    cube_stl(package / "meshes" / "cube.stl", 0.1)
+    (package / "urdf" / "macro.xacro").write_text(LINK_MACRO.replace("my_robot_description", "kuka_kr10_support"))
+    xacro = package / "urdf" / "kr10.xacro"
+    xacro.write_text(ARM.replace("$(find parts)/link.xacro", "$(find kuka_kr10_support)/urdf/macro.xacro"))
+    robot = load_robot(xacro)
+    assert robot.masses == pytest.approx({"j1": 1.0, "j2": 1.0}) and robot.geometry_warnings == []
+    (said,) = [w for w in robot.warnings if "declared nowhere" in w]  # once: $(find) and package:// agree
+    assert f"package 'kuka_kr10_support' is declared nowhere; what the file asks of it is in {package}" in said
+    assert said.endswith("(--package-dir kuka_kr10_support=PATH to name another folder)")
+    assert [Path(g.meshPath) for g in robot.visual_model.geometryObjects] == [package / "meshes" / "cube.stl"] * 2
+    # a plain URDF's package:// meshes, the same way (here the folder bears the package's name: no warning)
+    urdf = package / "urdf" / "kr10.urdf"
+    text = PLANAR2.read_text()
+    visual = '<visual><geometry><mesh filename="package://{}/meshes/cube.stl"/></geometry></visual>'
+    urdf.write_text(text.replace('<link name="link1">', '<link name="link1">' + visual.format("kuka_kr10_support"), 1))
+    plain = load_robot(urdf)
+    assert plain.geometry_warnings == [] and any("package 'kuka_kr10_support' is declared nowhere" in w for w in plain.warnings)
+    urdf.write_text(text.replace('<link name="link1">', '<link name="link1">' + visual.format("kuka_kr10"), 1))
+    assert not any("declared nowhere" in w for w in load_robot(urdf).warnings) and load_robot(urdf).geometry_warnings == []
+    # what it asks is not there: refused as before, naming the flag
+    xacro.write_text(ARM.replace("$(find parts)/link.xacro", "$(find kuka_kr10_support)/urdf/other.xacro"))
+    with pytest.raises(BadRobotFile, match=r"\$\(find kuka_kr10_support\): no package 'kuka_kr10_support'.*--package-dir"):
+        load_robot(xacro)
+
+
 def test_the_search_for_an_unknown_package_stays_near_the_file(tmp_path):
     """A folder of the package's name above NEARBY_LEVELS, or beyond a broad folder, is not offered."""
     from nsmc.robots.packages import NEARBY_LEVELS, nearby_root

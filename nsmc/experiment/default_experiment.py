@@ -10,7 +10,9 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
   least 0.05 m, one revolution per 2.5 s; the next posture where the inverse kinematics
   fails (``TRIES`` of them), then those postures with a circle of 10 % of the reach below 5 cm
   (a small arm), and a joint multisine of the same period where none works or the arm cannot
-  move horizontally;
+  move horizontally; of the circles solved, the first whose own torque (inverse dynamics along
+  it) takes at most 80 % of every joint's effort limit, else the least demanding one shrunk to
+  fit (a Pepper leaning on its knee, a Panda on a 121 kg base: every law saturated on the first);
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
 - the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
@@ -167,9 +169,10 @@ def ee_position(robot: Robot, q: np.ndarray) -> np.ndarray:
 TRIES = 5
 
 
-def circle_spec(robot: Robot, q: np.ndarray, floor: float = RADIUS_MIN) -> dict:
-    """The circle through the end effector at q: radius 10 % of the reach (at least ``floor`` [m])."""
-    radius = max(RADIUS_SHARE * reach(robot, q), floor)
+def circle_spec(robot: Robot, q: np.ndarray, floor: float = RADIUS_MIN, radius: float | None = None) -> dict:
+    """The circle through the end effector at q: radius 10 % of the reach (at least ``floor`` [m]),
+    or ``radius``."""
+    radius = max(RADIUS_SHARE * reach(robot, q), floor) if radius is None else radius
     centre = ee_position(robot, q) - np.array([radius, 0.0, 0.0])  # the circle starts at the end effector
     return {
         "kind": "circle",
@@ -181,13 +184,47 @@ def circle_spec(robot: Robot, q: np.ndarray, floor: float = RADIUS_MIN) -> dict:
     }
 
 
+#: the circle's own torque (inverse dynamics along it, the file's damping and friction included)
+#: may take at most this share of a joint's effort limit: the rest is the laws' margin for the
+#: start 0.1 rad off and their transients. Past it on every posture tried, the least demanding
+#: circle is shrunk to fit (at least SMALLEST_RADIUS)
+FEASIBLE_SHARE = 0.8
+SMALLEST_RADIUS = 1e-3
+
+
+def effort_share(robot: Robot, ref, span: float = PERIOD) -> tuple[float, float]:
+    """(the largest share of a joint's effort limit that the reference's own torque takes over
+    its first ``span`` seconds, that of its part that moves: the torque less the one holding the
+    posture against gravity), over the joints with a finite positive limit; (0, 0) where none has."""
+    model, data = robot.model, robot.model.createData()
+    limit = robot.effort_limit
+    limited = np.isfinite(limit) & (limit > 0)
+    if not limited.any():
+        return 0.0, 0.0
+    dt = float(ref.t[1] - ref.t[0]) if len(ref.t) > 1 else DT
+    samples = range(0, min(len(ref.t), round(span / dt) + 1), max(1, round(0.01 / dt)))  # every 10 ms
+    losses = lambda v: robot.damping * v + robot.friction * np.sign(v)  # noqa: E731 - the file's own, as the plant
+    tau = np.array([pin.rnea(model, data, ref.q[i], ref.v[i], ref.a[i]) + losses(ref.v[i]) for i in samples])
+    held = np.array([pin.computeGeneralizedGravity(model, data, ref.q[i]) for i in samples])
+    share = np.abs(tau[:, limited]).max(axis=0) / limit[limited]
+    moving = np.abs(tau - held)[:, limited].max(axis=0) / limit[limited]
+    worst = int(np.argmax(share))
+    return float(share[worst]), float(moving[worst])
+
+
 def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
     """The [reference] table of the default experiment: a circle where one is reachable from
-    one of the ``TRIES`` best postures, else a multisine about the best posture."""
+    one of the ``TRIES`` best postures, the first whose torque fits the effort limits
+    (``FEASIBLE_SHARE``; else the least demanding one, shrunk to fit), else a multisine about the
+    best posture."""
     from nsmc.sim.reference_cache import cached_circle
+
+    def solved(spec: dict):
+        return cached_circle(robot, duration, DT, **{k: v for k, v in spec.items() if k != "kind"})
 
     ranked = postures(robot)
     for floor in (RADIUS_MIN, 0.0):  # a small arm (a child humanoid's) may not fit the 5 cm circle: then 10 % of its reach
+        tried: list[tuple[float, float, dict]] = []
         for q in ranked[:TRIES]:
             if dexterity(robot, q, slice(0, 2)) <= 1e-6:
                 continue  # the end effector cannot move horizontally here
@@ -195,11 +232,14 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
             if floor == 0.0 and not 1e-3 <= spec["radius"] < RADIUS_MIN:
                 continue  # the same circle as the first pass, or none (the end effector on the first joint)
             try:
-                args = {k: v for k, v in spec.items() if k != "kind"}
-                cached_circle(robot, duration, DT, **args)
-                return spec
+                share, moving = effort_share(robot, solved(spec))
             except BadReference:
                 continue
+            if share <= FEASIBLE_SHARE:
+                return spec
+            tried.append((share, moving, spec))
+        if tried:
+            return _shrunk(robot, min(tried, key=lambda t: t[0]), solved)
     lower, upper = _ranges(robot)
     amplitude = float(np.clip(0.1 * np.min(upper - lower), 0.05, 0.3))
     slides = _dof_widths(robot)[robot.prismatic]  # a slide's motion stays inside its range, as its start
@@ -211,6 +251,24 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
         "frequencies": [1 / PERIOD],
         "seed": 0,
     }
+
+
+def _shrunk(robot: Robot, tried: tuple[float, float, dict], solved) -> dict:
+    """The circle ``tried`` = (share, moving share, spec) with its radius scaled down so that its
+    torque fits FEASIBLE_SHARE of the limits, taking the moving part as proportional to the radius
+    (its accelerations are; the velocity terms shrink faster); as it is where gravity alone takes
+    more, or where the smaller circle cannot be solved."""
+    share, moving, spec = tried
+    scale = (FEASIBLE_SHARE - (share - moving)) / moving if moving > 0 else 0.0
+    if scale <= 0:
+        return spec  # holding the posture alone takes more than FEASIBLE_SHARE
+    radius = max(spec["radius"] * min(scale, 1.0), SMALLEST_RADIUS)
+    smaller = circle_spec(robot, np.asarray(spec["posture"]), radius=radius)
+    try:
+        solved(smaller)
+    except BadReference:
+        return spec
+    return smaller
 
 
 #: the laws of the default experiment, with their labels
