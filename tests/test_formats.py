@@ -217,6 +217,24 @@ def test_a_package_declared_nowhere_is_read_beside_the_file_with_a_warning(tmp_p
         load_robot(xacro)
 
 
+def test_ros1_xacro_tags_without_the_prefix_are_read_with_a_warning(arm, tmp_path):
+    """ROS-Industrial's KR210 macro (rtb-data) writes <property name="deg" .../>: ROS 1's xacro
+    read unprefixed tags, the PyPI xacro does not ('name deg is not defined')."""
+    macro = tmp_path / "vendor" / "parts" / "link.xacro"
+    macro.write_text(
+        LINK_MACRO.replace("<xacro:macro", '<property name="twice" value="2"/>\n  <macro', 1)
+        .replace("</xacro:macro>", "</macro>")
+        .replace("${length * 2}", "${length * twice}")
+    )
+    robot = load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    assert robot.masses == pytest.approx({"j1": 1.0, "j2": 1.0})
+    (said,) = [w for w in robot.warnings if "without the xacro: prefix" in w]
+    assert str(macro.resolve()) in said
+    macro.write_text(macro.read_text().replace('xmlns:xacro="http://www.ros.org/wiki/xacro"', ""))
+    with pytest.raises(BadRobotFile, match="xacro"):  # no xacro namespace: the tags are not xacro's
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+
+
 def test_the_search_for_an_unknown_package_stays_near_the_file(tmp_path):
     """A folder of the package's name above NEARBY_LEVELS, or beyond a broad folder, is not offered."""
     from nsmc.robots.packages import NEARBY_LEVELS, nearby_root

@@ -225,11 +225,21 @@ def expand_here(
     def optenv_value(name: str, default: str = "") -> str:
         return os.environ[name] if name in allowed_env and name in os.environ else default
 
+    unprefixed: list[Path] = []  # files written with ROS 1's xacro tags without the prefix
+
     def guarded_open(file, *rest, **kwargs):
         target = Path(os.fspath(file)).resolve()
         if not inside(target, read_roots):
             raise _Refused(f"reads {shown(str(target))}, outside the folders a robot file may read (--package-dir)")
-        return builtins.open(target, *rest, **kwargs)
+        stream = builtins.open(target, *rest, **kwargs)
+        if rest or kwargs:  # not xacro's own read of an XML file
+            return stream
+        with stream:
+            text = stream.read()
+        prefixed, count = with_xacro_prefix(text)
+        if count:
+            unprefixed.append(target)
+        return io.StringIO(prefixed)
 
     replaced = [
         (substitution, "_eval_find", find),
@@ -260,7 +270,29 @@ def expand_here(
             message = " ".join(str(exc).split()) or type(exc).__name__
             raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
+    warnings = (
+        *(
+            f"{path}: xacro: {shown(str(f))} writes ROS 1's xacro tags without the xacro: prefix (<property>, <macro>, ...):"
+            " read as xacro's, as ROS 1's xacro did (the PyPI xacro no longer does)"
+            for f in dict.fromkeys(unprefixed)
+        ),
+        *warnings,
+    )
     return Expansion(text, (*beside_warnings(path, beside), *warnings))
+
+
+#: ROS 1's xacro read these tags without the ``xacro:`` prefix (deprecated there, dropped since)
+_UNPREFIXED = re.compile(r"<(/?)(property|macro|include|insert_block|arg|if|unless)(?=[\s/>])")
+
+
+def with_xacro_prefix(text: str) -> tuple[str, int]:
+    """``text`` with ROS 1's unprefixed xacro tags (``<property>``, ``<macro>``, ``<include>``,
+    ``<insert_block>``, ``<arg>``, ``<if>``, ``<unless>``) given the ``xacro:`` prefix, and how
+    many there were; unchanged where the file does not declare the xacro namespace (none of these
+    is a URDF element)."""
+    if "xmlns:xacro" not in text:
+        return text, 0
+    return _UNPREFIXED.subn(r"<\1xacro:\2", text)
 
 
 class _SysWithStderr:
