@@ -308,7 +308,9 @@ def test_the_default_circle_fits_the_effort_limits(tmp_path):
     assert share == pytest.approx(moving) and 0 < share < dx.FEASIBLE_SHARE  # no gravity on its joints
     effort = 200 * share / 1.6
     urdf = tmp_path / "weak.urdf"
-    urdf.write_text((Path(nsmc.__file__).parents[1] / "urdf" / "planar2.urdf").read_text().replace('effort="200"', f'effort="{effort:.6g}"'))
+    urdf.write_text(
+        (Path(nsmc.__file__).parents[1] / "urdf" / "planar2.urdf").read_text().replace('effort="200"', f'effort="{effort:.6g}"')
+    )
     weak = nsmc.load_robot(urdf)
     shrunk = dx.reference_spec(weak)
     assert shrunk["kind"] == "circle" and dx.SMALLEST_RADIUS <= shrunk["radius"] < 0.6 * spec["radius"]
