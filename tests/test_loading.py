@@ -140,7 +140,9 @@ def test_a_posture_search_skips_singular_inertia(tmp_path: Path) -> None:
 
 
 #: a link that is a point mass at its joint's origin: on the axis of a revolute joint into it
-POINT_MASS = '<link name="slider"><inertial><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>'
+POINT_MASS = (
+    '<link name="slider"><inertial><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>'
+)
 
 
 def test_a_joint_that_moves_no_inertia_about_its_axis_is_locked_with_a_warning(tmp_path: Path) -> None:
