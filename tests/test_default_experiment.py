@@ -293,10 +293,10 @@ def test_an_arm_that_cannot_move_horizontally_gets_a_multisine():
 
 
 def test_the_default_circle_fits_the_effort_limits(tmp_path):
-    """Of the circles solved, the first whose own torque takes at most FEASIBLE_SHARE of every
-    effort limit; where none does, the least demanding one shrunk to fit (a Pepper leaning on its
-    knee, a Panda on a 121 kg base: both laws saturated on the first circle). Here the paper's arm
-    with weak motors: its circle wants 1.6x the limit at every posture; the shrunk one fits."""
+    """Of the circles solved, the first whose own torque fits every effort limit; where none does,
+    the least demanding one shrunk to SHRUNK_SHARE of them (a Pepper leaning on its knee, a Panda
+    on a 121 kg base: both laws saturated on the first circle). Here the paper's arm with weak
+    motors: its circle wants 1.6x the limit at every posture; the shrunk one fits."""
     from nsmc.sim.reference_cache import cached_circle
 
     def circle(robot, spec):
@@ -305,7 +305,7 @@ def test_the_default_circle_fits_the_effort_limits(tmp_path):
     strong = nsmc.load_robot("planar2")
     spec = dx.reference_spec(strong)
     share, moving = dx.effort_share(strong, circle(strong, spec))
-    assert share == pytest.approx(moving) and 0 < share < dx.FEASIBLE_SHARE  # no gravity on its joints
+    assert share == pytest.approx(moving) and 0 < share < dx.SHRUNK_SHARE  # no gravity on its joints
     effort = 200 * share / 1.6
     urdf = tmp_path / "weak.urdf"
     urdf.write_text(
@@ -314,7 +314,7 @@ def test_the_default_circle_fits_the_effort_limits(tmp_path):
     weak = nsmc.load_robot(urdf)
     shrunk = dx.reference_spec(weak)
     assert shrunk["kind"] == "circle" and dx.SMALLEST_RADIUS <= shrunk["radius"] < 0.6 * spec["radius"]
-    assert dx.effort_share(weak, circle(weak, shrunk))[0] <= dx.FEASIBLE_SHARE
+    assert dx.effort_share(weak, circle(weak, shrunk))[0] <= dx.SHRUNK_SHARE
     start = np.array(shrunk["centre"]) + [shrunk["radius"], 0.0, 0.0]  # it still starts at the end effector
     np.testing.assert_allclose(dx.ee_position(weak, np.array(shrunk["posture"])), start, atol=1e-6)
 
@@ -510,16 +510,44 @@ def test_the_rule_keeps_the_velocity_weights_of_joints_their_damping_holds_at_ze
         np.testing.assert_array_equal(np.flatnonzero(auto_gains.damping_dominated(robot, ref.q[0], 1e-3)), held)
         np.testing.assert_array_equal(np.flatnonzero(ratio >= auto_gains.DAMPING_DOMINATED), held)
         gains = auto_gains.resolve("neuro_sliding_mode", robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n), 1e-3)
+        assert np.all(auto_gains.cross_path_share(joint_inertia(robot, ref.q[0])) == 1.0)  # κ under the cap
         if not held:
             assert "a_cont_rate" not in gains
             continue
-        np.testing.assert_array_equal(np.flatnonzero(np.asarray(gains["a_cont_rate"]) == 0), held)
         law = nsmc.make_controller("neuro_sliding_mode", **gains)
         x2 = auto_gains.run_input_size(law, robot, ref.q, ref.v, ref.a, ref.q[0] + 0.1, np.zeros(robot.n))
         first = law.first_input(robot, ref.q[0] + 0.1, np.zeros(robot.n), nsmc.RefSample(ref.q[0], ref.v[0], ref.a[0]))
         assert x2 == pytest.approx(auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, first, law.input_factors))
         every = auto_gains.largest_input(law.inputs, ref.q, ref.v, ref.a, first)
         assert x2 < every  # the frozen inputs add nothing to the learning loop's gain
+
+
+LIGHT_WRIST = Path(__file__).parent / "data" / "light_wrist.urdf"
+
+
+def test_the_cross_paths_of_a_light_wrists_velocity_weights_are_slowed_and_the_arm_tracks(tmp_path):
+    """Every neuron's weight on q̈_cont,k feeds joint k's velocity back through its own torque and
+    (H⁻¹)_kj: together κ_k times as fast as joint k's own neuron. A KR5's inertias (H_jj from 2.7
+    to 3e-5 kg m², no effort limits): κ is 30 on the wrist; with every weight at its Γ_j the NSMC
+    diverges within 10 ms (rtb-data's KR5 did), slowed by CROSS_PATH_CAP/κ_k it tracks."""
+    H = np.array([[2.0, 0.0], [0.0, 1e-3]])
+    np.testing.assert_allclose(auto_gains.cross_path_share(H), [1.0, 1.0])  # decoupled: nothing slowed
+    coupled = np.array([[2.0, 0.0447], [0.0447, 1e-3]])  # H_12² at 0.999 of H_11 H_22: κ_2 ≈ 46
+    inverse = np.linalg.inv(coupled)
+    kappa = (np.abs(inverse) @ np.diag(coupled)) / (np.diag(inverse) * np.diag(coupled))
+    np.testing.assert_allclose(auto_gains.cross_path_share(coupled), np.minimum(1, auto_gains.CROSS_PATH_CAP / kappa))
+    assert kappa[1] > auto_gains.CROSS_PATH_CAP > kappa[0]
+    doc = dx.build_doc(str(LIGHT_WRIST), duration=2.0)
+    (entry,) = [c for c in doc["controllers"] if c["label"] == "NSMC"]
+    robot = nsmc.load_robot(LIGHT_WRIST)
+    share = auto_gains.cross_path_share(joint_inertia(robot, np.array(doc["reference"]["posture"])))
+    np.testing.assert_allclose(entry["a_cont_rate"], share, rtol=1e-5)
+    assert share[-1] < 0.5 and np.all(share[:3] == 1.0)  # κ 30 on the wrist, the heavy joints under the cap
+    flat = {**entry, "label": "flat", "a_cont_rate": 1.0}  # the same Γ, every weight learning at it
+    doc["controllers"] = [entry, flat]
+    slowed, learned = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))
+    assert run_status(slowed.metrics, slowed.error) == "ok" and max(slowed.metrics["rms_joint_error"]) <= 1.5e-3
+    assert run_status(learned.metrics, learned.error) == "diverged"
 
 
 def test_damped_fingers_track_where_learning_their_velocity_weights_diverges(tmp_path):

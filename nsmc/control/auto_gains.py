@@ -160,6 +160,22 @@ the damping is the velocity loop such a joint has, and Γ_j is sized on the inpu
 1.75e-6 rad (it diverged in 67 ms), dm_control's manipulator stops diverging; the xArm7 moves
 from 5.51e-4 to 5.41e-4 rad, the Z1 from 8.61e-4 to 7.99e-4.
 
+**The cross paths of the velocity weights.** Every neuron j has a weight on q̈_cont,k, which
+carries −α Δq̇_k: a velocity feedback of joint k through joint j's torque, which reaches joint k's
+acceleration through (H⁻¹)_kj. Γ_j's bound is that of joint j's own loop; with Γ_j ∝ K_d,j ∝ H_jj,
+the paths through every neuron together learn joint k's velocity feedback κ_k = Σ_j |(H⁻¹)_kj| H_jj
+/ ((H⁻¹)_kk H_kk) ≥ 1 times as fast as its own neuron alone. κ_k is 1 on a decoupled arm and
+grows where a light wrist hangs under heavy links: 1.2–2.2 on the UR5, at most 6–9 on the Panda,
+Kinova, xArm7, iCub and Talos, 30 on the wrist of rtb-data's KUKA KR5 (H_jj from 2.7 down to
+3e-5 kg m², no effort limits), where the NSMC diverged within 11 ms. The rule slows every
+neuron's weights on q̈_cont,k by min(1, ``CROSS_PATH_CAP``/κ_k) (``cross_path_share``, at q_d(0),
+on ``a_cont_rate``), after Γ_j is sized: its X² counts those inputs whole (their cross paths carry
+κ_k times what they learn). The cap, 10, is measured, not derived: the sum of the cross paths
+passes the own path's bound on every coupled arm, yet arms up to κ 9 track, and slowing by 1/κ_k
+everywhere made the Panda's realistic run miss (1.41e-3 → 2.07e-3 rad) and moved the robot
+table's Kinova 1.8× (within the floors); the KR5 diverges at factor 1 on its wrist and tracks at
+0.5 (1.4e-4 rad over 0.3–1 s) and at the cap's 0.33 (docs/method.md).
+
 **The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
 1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
 The velocity loop is an integrator closed at its rate ρ: its phase margin is 90° less
@@ -647,12 +663,29 @@ def resolve(
                 if "anti_windup" not in given:  # a fast integral loop must not learn from a torque the plant clips
                     flags["anti_windup"] = True
             gains["gamma"] = learning_rate(kd, x2, dt, share)
+        cross = cross_path_share(joint_inertia(robot, q_d[0]))
+        if "a_cont_rate" not in given and np.any(cross < 1):  # after Γ: its X² counts them whole ("The cross paths")
+            gains["a_cont_rate"] = gains.get("a_cont_rate", np.ones(robot.n)) * cross
     out = {key: [float(x) for x in value] if np.ndim(value) else float(value) for key, value in gains.items()}
     if "friction_gamma" in gains:
         out["friction_inputs"] = True
     if flags.get("anti_windup"):
         out["anti_windup"] = True
     return {**out, **choices, **given}
+
+
+#: κ_k up to which the cross paths of joint k's velocity weights learn at Γ_j unslowed (module
+#: docstring, "The cross paths of the velocity weights"): measured, not derived
+CROSS_PATH_CAP = 10.0
+
+
+def cross_path_share(H: np.ndarray) -> np.ndarray:
+    """Per DOF k, min(1, CROSS_PATH_CAP / κ_k), κ_k = Σ_j |(H⁻¹)_kj| H_jj / ((H⁻¹)_kk H_kk) ≥ 1:
+    the rate factor on every neuron's weights on q̈_cont,k (module docstring, "The cross paths of
+    the velocity weights")."""
+    inverse, moments = np.linalg.inv(H), np.diag(H)
+    kappa = (np.abs(inverse) @ moments) / (np.diag(inverse) * moments)
+    return np.minimum(1.0, CROSS_PATH_CAP / kappa)
 
 
 def joint_lag(lag: float, cutoffs: np.ndarray) -> np.ndarray:

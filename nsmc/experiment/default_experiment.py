@@ -11,8 +11,8 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
   fails (``TRIES`` of them), then those postures with a circle of 10 % of the reach below 5 cm
   (a small arm), and a joint multisine of the same period where none works or the arm cannot
   move horizontally; of the circles solved, the first whose own torque (inverse dynamics along
-  it) takes at most 80 % of every joint's effort limit, else the least demanding one shrunk to
-  fit (a Pepper leaning on its knee, a Panda on a 121 kg base: every law saturated on the first);
+  it) fits every joint's effort limit, else the least demanding one shrunk to 80 % of them (a
+  Pepper leaning on its knee, a Panda on a 121 kg base: every law saturated on the first);
 - 12 s at T = 1 ms, starting at rest 0.1 rad off q_d(0) on every joint, the metrics over the
   last 70 % of the run;
 - the NSMC and computed torque, each with gains from the model (``nsmc.control.auto_gains``);
@@ -184,11 +184,12 @@ def circle_spec(robot: Robot, q: np.ndarray, floor: float = RADIUS_MIN, radius: 
     }
 
 
-#: the circle's own torque (inverse dynamics along it, the file's damping and friction included)
-#: may take at most this share of a joint's effort limit: the rest is the laws' margin for the
-#: start 0.1 rad off and their transients. Past it on every posture tried, the least demanding
-#: circle is shrunk to fit (at least SMALLEST_RADIUS)
-FEASIBLE_SHARE = 0.8
+#: a circle whose own torque (inverse dynamics along it, the file's damping and friction included)
+#: passes this share of a joint's effort limit is one no law can track: the next posture is tried
+FEASIBLE_SHARE = 1.0
+#: past it on every posture tried, the least demanding circle is shrunk until its torque takes this
+#: share, the rest left to the laws' answer to the start 0.1 rad off; at least SMALLEST_RADIUS
+SHRUNK_SHARE = 0.8
 SMALLEST_RADIUS = 1e-3
 
 
@@ -215,8 +216,8 @@ def effort_share(robot: Robot, ref, span: float = PERIOD) -> tuple[float, float]
 def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
     """The [reference] table of the default experiment: a circle where one is reachable from
     one of the ``TRIES`` best postures, the first whose torque fits the effort limits
-    (``FEASIBLE_SHARE``; else the least demanding one, shrunk to fit), else a multisine about the
-    best posture."""
+    (``FEASIBLE_SHARE``; else the least demanding one, shrunk to ``SHRUNK_SHARE``), else a
+    multisine about the best posture."""
     from nsmc.sim.reference_cache import cached_circle
 
     def solved(spec: dict):
@@ -255,13 +256,13 @@ def reference_spec(robot: Robot, duration: float = DURATION) -> dict:
 
 def _shrunk(robot: Robot, tried: tuple[float, float, dict], solved) -> dict:
     """The circle ``tried`` = (share, moving share, spec) with its radius scaled down so that its
-    torque fits FEASIBLE_SHARE of the limits, taking the moving part as proportional to the radius
+    torque takes SHRUNK_SHARE of the limits, taking the moving part as proportional to the radius
     (its accelerations are; the velocity terms shrink faster); as it is where gravity alone takes
     more, or where the smaller circle cannot be solved."""
     share, moving, spec = tried
-    scale = (FEASIBLE_SHARE - (share - moving)) / moving if moving > 0 else 0.0
+    scale = (SHRUNK_SHARE - (share - moving)) / moving if moving > 0 else 0.0
     if scale <= 0:
-        return spec  # holding the posture alone takes more than FEASIBLE_SHARE
+        return spec  # holding the posture alone takes more than SHRUNK_SHARE
     radius = max(spec["radius"] * min(scale, 1.0), SMALLEST_RADIUS)
     smaller = circle_spec(robot, np.asarray(spec["posture"]), radius=radius)
     try:
