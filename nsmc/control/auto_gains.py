@@ -174,7 +174,9 @@ on ``a_cont_rate``), after Γ_j is sized: its X² counts those inputs whole (the
 passes the own path's bound on every coupled arm, yet arms up to κ 9 track, and slowing by 1/κ_k
 everywhere made the Panda's realistic run miss (1.41e-3 → 2.07e-3 rad) and moved the robot
 table's Kinova 1.8× (within the floors); the KR5 diverges at factor 1 on its wrist and tracks at
-0.5 (1.4e-4 rad over 0.3–1 s) and at the cap's 0.33 (docs/method.md).
+0.5 (1.4e-4 rad over 0.3–1 s) and at the cap's 0.33 (docs/method.md). Two robot-table arms pass
+the cap, on their wrists: Alex's, κ 11.2 (factor 0.89; 4.55e-6 → 5.14e-6 rad), and the Kinova on
+ANYmal's (0.89; its max Cartesian error 0.240 → 0.239 mm).
 
 **The sensing chain's lag.** A scenario's measurement delay d·T, velocity filter (time constant
 1/(2π f_c)) and current loop (τ_c) add ``lag`` to every velocity loop (``Scenario.loop_lag``).
