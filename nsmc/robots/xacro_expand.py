@@ -194,7 +194,7 @@ def expand_here(
         """The path the text being evaluated asks below ``$(find package)``, up to a space or a
         ``$`` (a substitution not yet made): ``$(find pkg)/urdf/${name}.xacro`` asks ``urdf/``."""
         for text in reversed(texts):
-            before, found, after = text.partition(f"$(find {package})")
+            _, found, after = text.partition(f"$(find {package})")
             if found:
                 return re.split(r"[\s$]", after, maxsplit=1)[0]
         return ""
