@@ -159,6 +159,14 @@ def test_a_joint_that_moves_no_inertia_about_its_axis_is_locked_with_a_warning(t
     assert any("joint 'wrist' moves no inertia about its axis" in w and "locked" in w for w in robot.warnings)
     ran = nsmc("run", "--robot", wrist, "--no-plots", "--no-html", "--quiet", "--out", tmp_path / "run")
     assert ran.returncode == 0, ran.stderr
+    # the same with the wrist joint named as its link and a frame below it (two frames 'slider'):
+    # pin.buildReducedModel alone refused the reduction ("Several frames match the filter")
+    shared = write_urdf(
+        tmp_path, "shared", '<link name="base"/>', _joint("shoulder", "base", "arm", axis="0 1 0"), _link("arm"),
+        _joint("slider", "arm", "slider", xyz="0.4 0 0", axis="1 0 0"), POINT_MASS,
+        '<joint name="tip_joint" type="fixed"><parent link="slider"/><child link="tip"/></joint>', '<link name="tip"/>',
+    )  # fmt: skip
+    assert load_robot(shared).locked == {"slider": 0.0}
     # the wrist turned about another axis (y: the point mass off it) moves inertia: kept
     kept = write_urdf(
         tmp_path, "kept", '<link name="base"/>', _joint("shoulder", "base", "arm", axis="0 1 0"), _link("arm"),

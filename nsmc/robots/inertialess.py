@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from nsmc.robots.frames import reduced_model
+
 #: H counts as singular where its smallest eigenvalue is below this share of its largest
 SINGULAR_RTOL = 1e-10
 #: postures sampled; the joint is singular at every one of them, not at one unlucky posture
@@ -30,7 +32,7 @@ def inertialess_joints(model: pin.Model, seed: int = 0) -> list[str]:
             return found
         name = max(set(culprits), key=culprits.count)
         found.append(name)
-        reduced = pin.buildReducedModel(reduced, [reduced.getJointId(name)], pin.neutral(reduced))
+        reduced = reduced_model(reduced, [reduced.getJointId(name)], pin.neutral(reduced))[0]  # repeated frame names too
     return found
 
 
