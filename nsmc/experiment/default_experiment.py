@@ -197,16 +197,17 @@ def effort_share(robot: Robot, ref, span: float = PERIOD) -> tuple[float, float]
     """(the largest share of a joint's effort limit that the reference's own torque takes over
     its first ``span`` seconds, that of its part that moves: the torque less the one holding the
     posture against gravity), over the joints with a finite positive limit; (0, 0) where none has."""
-    model, data = robot.model, robot.model.createData()
+    from nsmc.control.auto_gains import reference_torque
+
     limit = robot.effort_limit
     limited = np.isfinite(limit) & (limit > 0)
     if not limited.any():
         return 0.0, 0.0
     dt = float(ref.t[1] - ref.t[0]) if len(ref.t) > 1 else DT
-    samples = range(0, min(len(ref.t), round(span / dt) + 1), max(1, round(0.01 / dt)))  # every 10 ms
-    losses = lambda v: robot.damping * v + robot.friction * np.sign(v)  # noqa: E731 - the file's own, as the plant
-    tau = np.array([pin.rnea(model, data, ref.q[i], ref.v[i], ref.a[i]) + losses(ref.v[i]) for i in samples])
-    held = np.array([pin.computeGeneralizedGravity(model, data, ref.q[i]) for i in samples])
+    samples = slice(0, min(len(ref.t), round(span / dt) + 1), max(1, round(0.01 / dt)))  # every 10 ms
+    tau = reference_torque(robot, ref.q[samples], ref.v[samples], ref.a[samples], losses=True)
+    data = robot.model.createData()
+    held = np.array([pin.computeGeneralizedGravity(robot.model, data, q) for q in ref.q[samples]])
     share = np.abs(tau[:, limited]).max(axis=0) / limit[limited]
     moving = np.abs(tau - held)[:, limited].max(axis=0) / limit[limited]
     worst = int(np.argmax(share))
