@@ -145,10 +145,11 @@ def test_a_scene_including_its_robot_loads_with_mesh_inertias_as_mujoco_computes
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)  # the same float32 vertices, the same integrals
 
 
-def test_an_included_file_may_have_any_root_and_a_fragment_alone_is_refused_by_what_it_is(scene):
+def test_an_included_file_may_have_any_root_and_a_fragment_loads_as_its_model_places_it(scene):
     """MuJoCo drops an included file's root element whatever its name (``<mujocoinclude>`` by
-    convention: gym-aloha's and gymnasium-robotics' robots are written so); the fragment on its
-    own is no model."""
+    convention: gym-aloha's and gymnasium-robotics' robots are written so). The fragment alone is
+    no model (its meshes are the scene's): given it, nsmc loads it as the scene beside it places
+    it, with a warning naming that scene; with no such scene it is refused by what it is."""
     fragment = scene.parent / "robot" / "robot.xml"
     fragment.write_text(ROBOT.replace("<mujoco>", "<mujocoinclude>").replace("</mujoco>", "</mujocoinclude>"))
     robot = load_robot(scene)
@@ -157,11 +158,72 @@ def test_an_included_file_may_have_any_root_and_a_fragment_alone_is_refused_by_w
     assert mj.nv == 3
     worst_m, worst_b = dynamics_gap(robot, scene)
     assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    alone = load_robot(fragment)
+    assert alone.joint_names == robot.joint_names
+    (line,) = [w for w in alone.warnings if "MJCF fragment" in w]
+    assert str(fragment.resolve()) in line and "root <mujocoinclude>" in line and "loaded as scene.xml places it" in line
+    worst_m, worst_b = dynamics_gap(alone, scene)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
+    orphan = scene.parent / "elsewhere" / "deeper" / "robot.xml"  # no model in its folder or its parent's
+    orphan.parent.mkdir(parents=True)
+    orphan.write_text(fragment.read_text())
     with pytest.raises(
         BadRobotFile,
-        match=r"robot\.xml: an MJCF fragment \(root <mujocoinclude>\) that a model pulls in with <include>; load the model file that includes it",
+        match=r"robot\.xml: an MJCF fragment \(root <mujocoinclude>\) that a model pulls in with <include>, and no model in"
+        r" its folder or its parent's includes it in its <worldbody>: load the model file that includes it",
     ):
-        load_robot(fragment)
+        load_robot(orphan)
+
+
+#: a task scene: the fragment's arm, another arm, a cube on a free joint, actuators and a tendon
+#: on both arms, a keyframe of the whole scene's size
+TASK = """\
+<mujoco model="task">
+  <compiler meshdir="assets"/>
+  <asset>
+    <mesh name="closed" file="box.stl" inertia="exact"/>
+    <mesh name="open" file="open.stl" inertia="convex" scale="1 2 1"/>
+    <mesh name="rod" file="rod.stl" inertia="exact"/>
+  </asset>
+  <worldbody>
+    <geom type="plane" size="1 1 0.1"/>
+    <include file="robot/robot.xml"/>
+    <body name="other" pos="0.5 0 0"><joint name="o1" axis="0 0 1"/><geom type="box" size="0.1 0.1 0.1"/></body>
+    <body name="cube" pos="0 0.5 0"><freejoint name="cube_free"/><geom type="box" size="0.02 0.02 0.02"/></body>
+  </worldbody>
+  <tendon><fixed name="mine"><joint joint="k1" coef="1"/></fixed><fixed name="theirs"><joint joint="o1" coef="1"/></fixed></tendon>
+  <actuator>
+    <motor joint="k1" gear="2" ctrlrange="-3 3"/>
+    <motor joint="o1" ctrlrange="-1 1"/>
+    <motor tendon="theirs" ctrlrange="-1 1"/>
+  </actuator>
+  <keyframe><key qpos="0 0 0 0 0 0.5 0 1 0 0 0"/></keyframe>
+</mujoco>
+"""
+
+
+def test_a_fragment_keeps_only_what_it_brought_of_the_scene_that_places_it(scene):
+    """Of a task scene that includes the fragment, the other arm, the cube and whatever names them
+    are dropped (here: the other arm's motor and tendon, the motor on that tendon, the keyframe);
+    what names the fragment's own joints stays: its motor's limit, its tendon (named as left out).
+    The model agrees with MuJoCo's compiling the fragment's arm alone with the same assets."""
+    fragment = scene.parent / "robot" / "robot.xml"
+    fragment.write_text(ROBOT.replace("<worldbody>", "").replace("</worldbody>", ""))  # gym's style
+    (scene.parent / "task.xml").write_text(TASK)
+    scene.unlink()  # the task is the only model that includes it
+    robot = load_robot(fragment)
+    assert robot.joint_names == ["k1", "k2", "k3"]
+    assert robot.effort_limit[0] == pytest.approx(6.0) and np.isinf(robot.effort_limit[1:]).all()
+    (line,) = [w for w in robot.warnings if "MJCF fragment" in w]
+    assert "bodies directly under <mujoco>, no <worldbody>" in line and "loaded as task.xml places it" in line
+    (left_out,) = [w for w in robot.warnings if "does not represent" in w]
+    assert "1 <tendon>" in left_out  # "mine"; "theirs" went with the other arm
+    alone = scene.parent / "alone.xml"
+    alone.write_text(
+        SCENE.replace('<include file="robot/robot.xml"/>', ROBOT.removeprefix("<mujoco>").removesuffix("</mujoco>\n"))
+    )
+    worst_m, worst_b = dynamics_gap(robot, alone)
+    assert worst_m < 1e-9 and worst_b < 1e-9, (worst_m, worst_b)
 
 
 def test_loose_objects_beside_an_arm_are_left_out_by_name_and_a_free_root_is_refused(tmp_path):
@@ -287,7 +349,10 @@ def test_a_floating_robot_beside_a_hinged_cabinet_is_refused_not_left_out(tmp_pa
 def test_bodies_without_a_worldbody_are_a_fragment_to_include(tmp_path):
     fragment = tmp_path / "robot.xml"
     fragment.write_text(ROBOT.replace("<worldbody>", "").replace("</worldbody>", ""))
-    with pytest.raises(BadRobotFile, match=r"robot\.xml: an MJCF fragment \(bodies directly under <mujoco>, no <worldbody>\)"):
+    with pytest.raises(
+        BadRobotFile,
+        match=r"robot\.xml: an MJCF fragment \(bodies directly under <mujoco>, no <worldbody>\) that a model pulls in",
+    ):
         load_robot(fragment)
 
 

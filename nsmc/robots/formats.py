@@ -183,20 +183,15 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     source = Path(path).resolve()
     kind = detect_format(source)
     declared = parse_package_dirs(package_dirs)
-    if kind == "mjcf fragment":
-        raise BadRobotFile(
-            f"{source}: an MJCF fragment (root <mujocoinclude>) that a model pulls in with <include>; load the"
-            " model file that includes it"
-        )
     if kind == "sdf":
         raise BadRobotFile(
             f"{source}: an SDF file; nsmc reads URDF, xacro and MJCF: convert it with `gz sdf -p {source.name} > "
             f"{source.stem}.urdf` (Gazebo's sdformat) and load the URDF"
         )
-    if kind == "mjcf":
+    if kind in ("mjcf", "mjcf fragment"):
         if options.xacro_args or options.xacro_env:
             raise BadRobotFile(f"{source}: --xacro-arg/--xacro-env given, but the file is MJCF, not xacro")
-        return _prepare_mjcf(source, declared)
+        return _prepare_mjcf(source, declared, fragment=kind == "mjcf fragment")
     if kind == "urdf" and (options.xacro_args or options.xacro_env):
         raise BadRobotFile(f"{source}: --xacro-arg/--xacro-env given, but the file has no xacro markup")
     if kind == "urdf" and not options.inertia_from_geometry:
@@ -237,12 +232,21 @@ def prepare_robot_file(path: Path, package_dirs: Iterable[Path | str], options: 
     return prepared
 
 
-def _prepare_mjcf(source: Path, declared: PackageDirs) -> PreparedFile:
-    """An MJCF file inlined into one (nsmc.robots.mjcf), mesh-geom inertias added."""
+def _prepare_mjcf(source: Path, declared: PackageDirs, *, fragment: bool) -> PreparedFile:
+    """An MJCF file inlined into one (nsmc.robots.mjcf), mesh-geom inertias added; a fragment
+    as a model beside it places it (nsmc.robots.mjcf_fragment)."""
     from nsmc.robots import mjcf
+    from nsmc.robots.mjcf_fragment import fragment_in_context
 
     dirs = source_package_dirs(source, declared, with_own_package=False)
-    inlined = mjcf.inline(source, allowed_roots(source, dirs))
+    roots = allowed_roots(source, dirs)
+    try:
+        if fragment:
+            inlined = fragment_in_context(source, roots, "root <mujocoinclude>")
+        else:
+            inlined = mjcf.inline(source, roots)
+    except mjcf.MjcfFragment:
+        inlined = fragment_in_context(source, roots, "bodies directly under <mujoco>, no <worldbody>")
     mjcf.name_unnamed_joints(inlined.root)
     try:
         warnings = mjcf.without_fixed_joints(inlined.root, source)

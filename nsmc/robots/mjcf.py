@@ -54,6 +54,9 @@ ROOT_BODY = "nsmc_world_root"
 MAX_INCLUDE_DEPTH = 16
 #: MJCF elements whose meaning Pinocchio's model does not hold (named in a warning)
 UNREPRESENTED = ("tendon", "equality", "flex", "composite", "replicate", "attach", "frame", "skin")
+#: top-level MJCF elements whose children MuJoCo merges across files (an included file's own
+#: ``<worldbody>`` adds its bodies to the model's)
+_SECTIONS = ("worldbody", "asset", "default", "actuator", "sensor", "tendon", "equality", "contact", "keyframe")
 #: attributes naming files, per asset element, and the compiler folder each is relative to
 _ASSET_FILES = {
     "mesh": ("meshdir", ("file",)),
@@ -71,26 +74,47 @@ class InlinedMjcf:
     warnings: list[str] = field(default_factory=list)
 
 
+class MjcfFragment(BadRobotFile):
+    """A file that is a piece of a model, not one (:mod:`nsmc.robots.mjcf_fragment` looks for the
+    model that places it)."""
+
+
 def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
     """Read ``source`` with its includes inlined (MuJoCo resolves an include against the main
     file's folder), every asset file made absolute, ``meshdir``/``texturedir``/``assetdir``
     removed. Every file read must lie in ``read_roots``' trees (resolved, symlinks included).
 
     Raises:
+        MjcfFragment: bodies directly under ``<mujoco>`` (a file meant to be included in a worldbody).
         BadRobotFile: a file outside the allowed folders, missing, unparsable, or includes nested
             deeper than MAX_INCLUDE_DEPTH.
     """
-    root = _parse(source, source)
-    try:
-        _inline_into(root, source, source.parent, read_roots, depth=0, chain=(source.resolve(),))
-    except RecursionError:  # elements nested thousands deep (a body chain no arm has)
-        raise BadRobotFile(f"{source}: elements nest too deep to read (bodies inside bodies thousands of levels down)") from None
-    _merge_sections(root)
+    root, _ = read_inlined(source, source, read_roots)
     if not root.findall("worldbody") and root.findall("body"):  # gym's robot.xml, xarm.xml
-        raise BadRobotFile(
+        raise MjcfFragment(
             f"{source}: an MJCF fragment (bodies directly under <mujoco>, no <worldbody>) that a model pulls in with"
             " <include> inside its <worldbody>; load the model file that includes it"
         )
+    return finished(root, source, source)
+
+
+def read_inlined(main: Path, source: Path, read_roots: Sequence[Path]) -> tuple[ET.Element, dict[int, Path]]:
+    """``main``'s tree with its includes inlined and its top-level sections merged, and, per
+    element an include brought in (and per child of a section it brought), the file it came from
+    (by ``id``: the elements stay in the tree). ``source`` is the file named in errors."""
+    root = _parse(main, source)
+    origins: dict[int, Path] = {}
+    try:
+        _inline_into(root, source, main.parent, read_roots, depth=0, chain=(main.resolve(),), origins=origins)
+    except RecursionError:  # elements nested thousands deep (a body chain no arm has)
+        raise BadRobotFile(f"{source}: elements nest too deep to read (bodies inside bodies thousands of levels down)") from None
+    _merge_sections(root)
+    return root, origins
+
+
+def finished(root: ET.Element, source: Path, main: Path) -> InlinedMjcf:
+    """An inlined tree made ready for Pinocchio: the bodies of ``<worldbody>`` under
+    :data:`ROOT_BODY`, asset paths absolute against ``main``'s folder (MuJoCo's rule)."""
     if not any(any(worldbody.iter("body")) for worldbody in root.findall("worldbody")):  # dm_control's lqr.xml: made in code
         raise BadRobotFile(f"{source}: no <body> in <worldbody>: the file holds no robot to simulate")
     for worldbody in root.findall("worldbody")[:1]:
@@ -106,7 +130,7 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
         compiler.update(element.attrib)
         for key in ("meshdir", "texturedir", "assetdir"):
             element.attrib.pop(key, None)
-    base = source.parent
+    base = main.parent
     for tag, (folder_key, keys) in _ASSET_FILES.items():
         folder = compiler.get(folder_key) or compiler.get("assetdir") or ""
         for element in root.iter(tag):
@@ -154,11 +178,17 @@ def _parse(path: Path, source: Path, included: bool = False) -> ET.Element:
 
 
 def _inline_into(
-    element: ET.Element, source: Path, base: Path, read_roots: Sequence[Path], depth: int, chain: tuple[Path, ...]
+    element: ET.Element,
+    source: Path,
+    base: Path,
+    read_roots: Sequence[Path],
+    depth: int,
+    chain: tuple[Path, ...],
+    origins: dict[int, Path],
 ) -> None:
     for index, child in reversed(list(enumerate(element))):
         if child.tag != "include":
-            _inline_into(child, source, base, read_roots, depth, chain)
+            _inline_into(child, source, base, read_roots, depth, chain, origins)
             continue
         name = child.get("file", "")
         target = (base / name).resolve()
@@ -172,10 +202,12 @@ def _inline_into(
         if target in chain or depth >= MAX_INCLUDE_DEPTH:
             raise BadRobotFile(f"{source}: <include file={shown(name)!r}> includes itself or nests too deep")
         included = _parse(target, source, included=True)
-        _inline_into(included, source, base, read_roots, depth + 1, (*chain, target))
+        _inline_into(included, source, base, read_roots, depth + 1, (*chain, target), origins)
         element.remove(child)
         for offset, grandchild in enumerate(list(included)):
             element.insert(index + offset, grandchild)
+            for brought in (grandchild, *(grandchild if grandchild.tag in _SECTIONS else ())):
+                origins.setdefault(id(brought), target)  # the deepest file's claim holds
 
 
 def compiler_settings(root: ET.Element) -> dict[str, str]:
