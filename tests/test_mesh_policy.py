@@ -53,6 +53,22 @@ def test_what_is_refused_and_what_is_only_missing(robot, filename, refused, frag
     assert check.path is None and check.refused is refused and fragment in check.problem
 
 
+def test_a_refused_mesh_names_the_package_dir_that_reads_it_unless_that_is_a_broad_folder(robot, tmp_path, monkeypatch):
+    """dexmate-urdf's arms name their hands' meshes as ``../../hands/...``: the refusal names the
+    folder both lie in, and with it declared the mesh is read; a file whose mesh lies beyond the
+    home folder gets no such hint (declaring ~ would let it read all of it)."""
+    check = check_mesh("../../other/b.stl", robot)
+    assert check.refused and check.problem.endswith(f"(--package-dir {tmp_path} lets nsmc read there)")
+    assert check_mesh("../../other/b.stl", robot, [tmp_path]).path == tmp_path / "other" / "b.stl"
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    home_robot = tmp_path / "home" / "me" / "urdf" / "arm.urdf"
+    home_robot.parent.mkdir(parents=True)
+    (tmp_path / "home" / ".ssh").mkdir()
+    (tmp_path / "home" / ".ssh" / "id.stl").write_bytes(STL)
+    check = check_mesh("../../.ssh/id.stl", home_robot)
+    assert check.refused and check.problem.endswith("outside the folders a URDF may read")
+
+
 def test_symlinks_are_resolved_before_the_check(robot, tmp_path):
     os.symlink(tmp_path / "other" / "b.stl", robot.parent.parent / "meshes" / "link.stl")
     assert check_mesh("../meshes/link.stl", robot).refused

@@ -86,6 +86,9 @@ def named_flag(refusal: str) -> list[str]:
     lock = re.search(r"--lock (\S+)", refusal)
     if lock:
         return ["--lock", lock.group(1)]
+    reach = re.search(r"--package-dir (/\S+) lets nsmc read there", refusal)
+    if reach:
+        return ["--package-dir", reach.group(1)]  # the folder a mesh outside the file's own lies in
     root = re.search(r": --package-dir (/.+)$", refusal.strip().splitlines()[-1] if refusal.strip() else "")
     return ["--package-dir", root.group(1)] if root else []  # the folder an unknown package was found in
 

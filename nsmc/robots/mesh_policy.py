@@ -81,6 +81,17 @@ def file_uri_path(name: str) -> str | None:
     return unquote(name[len("file://") :]) if name.startswith("file://") else None
 
 
+def _reach_hint(urdf: Path, target: Path) -> str:
+    """The ``--package-dir`` that would let the file read ``target``: the folder both lie in
+    (dexmate-urdf's arms name their hands' meshes as ``../../hands/...``), unless that is a folder
+    no robot file is let read unasked (/, the home or temporary folder); else nothing."""
+    common = Path(os.path.commonpath([urdf.resolve().parent, target]))
+    broad = broad_folders()
+    if common in broad or any(folder.is_relative_to(common) for folder in broad):
+        return ""
+    return f" (--package-dir {shown(str(common))} lets nsmc read there)"
+
+
 def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), named_needed: bool = True) -> MeshCheck:
     """Resolve a URDF mesh filename and check it, and the files it names, against the rule.
     ``named_needed``: False for a mesh read for its shape alone (its volume, for mass properties):
@@ -113,7 +124,10 @@ def check_mesh(filename: str, urdf: Path, package_dirs: Sequence[Path] = (), nam
     allowed = [r for r in resolved if inside(r, roots)]
     if not allowed:
         return MeshCheck(
-            filename, None, f"resolves to {shown(str(resolved[0]))}, outside the folders a URDF may read", refused=True
+            filename,
+            None,
+            f"resolves to {shown(str(resolved[0]))}, outside the folders a URDF may read{_reach_hint(urdf, resolved[0])}",
+            refused=True,
         )
     found = next((r for r in allowed if r.is_file()), None)
     if found is None:
