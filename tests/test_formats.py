@@ -255,6 +255,15 @@ def test_what_xacro_cannot_resolve_is_one_line_naming_the_file(arm, tmp_path):
     arm.write_text(ARM.replace("${L}", "${undefined_name}", 1))
     with pytest.raises(BadRobotFile, match=r"arm\.urdf\.xacro: xacro cannot expand it: .*undefined_name"):
         load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    # an argument only the including file passes: the refusal names the flag that sets it, and with it the file loads
+    arm.write_text(ARM.replace("${L}", "$(arg link_length)", 1))
+    with pytest.raises(
+        BadRobotFile,
+        match=r"arm\.urdf\.xacro: xacro cannot expand it: Undefined substitution argument link_length: give it with"
+        r" --xacro-arg link_length:=VALUE",
+    ):
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    assert load_robot(arm, package_dirs=[tmp_path / "vendor"], xacro_args={"link_length": "0.3"}).n >= 1
 
 
 def test_env_is_refused_unless_allowed_and_optenv_takes_its_default(arm, tmp_path, monkeypatch):

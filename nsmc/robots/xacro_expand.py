@@ -268,6 +268,9 @@ def expand_here(
             if refused is not None:
                 raise BadRobotFile(f"{path}: xacro: {refused}") from None
             message = " ".join(str(exc).split()) or type(exc).__name__
+            undefined = re.fullmatch(r"Undefined substitution argument (\S+)", message)
+            if undefined:  # an argument the including file passes (hello-robot's stretch_main.xacro)
+                message += f": give it with --xacro-arg {undefined.group(1)}:=VALUE, or load the file that includes this one"
             raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
     warnings = (
