@@ -264,6 +264,23 @@ def test_what_xacro_cannot_resolve_is_one_line_naming_the_file(arm, tmp_path):
     ):
         load_robot(arm, package_dirs=[tmp_path / "vendor"])
     assert load_robot(arm, package_dirs=[tmp_path / "vendor"], xacro_args={"link_length": "0.3"}).n >= 1
+    # an include built from arguments whose defaults name no file (hello-robot's SE4.xacro: "none"): the
+    # refusal lists the file's arguments, and with them given the file loads
+    arm.write_text(
+        ARM.replace(
+            '<xacro:arg name="length" default="0.5"/>',
+            '<xacro:arg name="length" default="0.5"/><xacro:arg name="kit" default="none"/>',
+        ).replace("$(find parts)/link.xacro", "$(find parts)/$(arg kit)/link.xacro")
+    )
+    with pytest.raises(
+        BadRobotFile,
+        match=r"arm\.urdf\.xacro: xacro cannot expand it: No such file or directory: .*none/link\.xacro \(the file's arguments:"
+        r" length='0\.5', kit='none'; --xacro-arg NAME:=VALUE sets one\)$",
+    ):
+        load_robot(arm, package_dirs=[tmp_path / "vendor"])
+    (tmp_path / "vendor" / "parts" / "v2").mkdir()
+    (tmp_path / "vendor" / "parts" / "v2" / "link.xacro").write_text(LINK_MACRO)
+    assert load_robot(arm, package_dirs=[tmp_path / "vendor"], xacro_args={"kit": "v2"}).n == 2
 
 
 def test_env_is_refused_unless_allowed_and_optenv_takes_its_default(arm, tmp_path, monkeypatch):

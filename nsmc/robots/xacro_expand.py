@@ -32,6 +32,7 @@ import signal
 import subprocess
 import sys
 import threading
+import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -271,7 +272,11 @@ def expand_here(
             undefined = re.fullmatch(r"Undefined substitution argument (\S+)", message)
             if undefined:  # an argument the including file passes (hello-robot's stretch_main.xacro)
                 message += f": give it with --xacro-arg {undefined.group(1)}:=VALUE, or load the file that includes this one"
-            raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:300]}") from None
+            elif "No such file or directory" in message and (declared := _declared_args(path, args or {})):
+                message = (
+                    f"{message.split(' [Errno')[0][:200]} (the file's arguments: {declared}; --xacro-arg NAME:=VALUE sets one)"
+                )
+            raise BadRobotFile(f"{path}: xacro cannot expand it: {message[:500]}") from None
     warnings = tuple(f"{path}: xacro: {line.strip()}" for line in printed.getvalue().splitlines() if line.strip())
     warnings = (
         *(
@@ -286,6 +291,22 @@ def expand_here(
 
 #: ROS 1's xacro read these tags without the ``xacro:`` prefix (deprecated there, dropped since)
 _UNPREFIXED = re.compile(r"<(/?)(property|macro|include|insert_block|arg|if|unless)(?=[\s/>])")
+
+
+def _declared_args(path: Path, given: Mapping[str, str], most: int = 4) -> str:
+    """The top-level ``<xacro:arg>`` of the file the user did not give, as ``name='default'``
+    (the first ``most``): an include built from them that is missing most often wants one set
+    (hello-robot's SE4.xacro includes ``$(arg pkg_path)/SE4_$(arg batch)/...``, both "none")."""
+    try:
+        root = ET.fromstring(path.read_bytes())
+    except (OSError, ET.ParseError):
+        return ""
+    found = [
+        f"{element.get('name')}={element.get('default', '')!r}"
+        for element in root
+        if isinstance(element.tag, str) and element.tag.endswith("}arg") and element.get("name") not in given
+    ]
+    return ", ".join(found[:most]) + (f" and {len(found) - most} more" if len(found) > most else "")
 
 
 def with_xacro_prefix(text: str) -> tuple[str, int]:
