@@ -211,14 +211,16 @@ def _default_experiment(args: argparse.Namespace) -> tuple[Path, dict, str]:
     notes: list[str] = []
     doc = build_doc(args.robot, notes=notes, scenario=args.scenario, every_law=every, **_loading_options(args))
     path = Path(args.write_experiment) if args.write_experiment else Path(f"{doc['name']}.toml")
-    if Path(args.robot).is_file() and not Path(args.robot).is_absolute():
-        # an experiment file's relative robot path is read relative to that file's folder
-        doc["robot"]["name"] = os.path.relpath(Path(args.robot).resolve(), path.resolve().parent)
-    text = to_toml(doc)
+    text = to_toml(doc)  # what the results folder keeps: a robot file by its absolute path (build_doc)
     if args.write_experiment:
+        written = text
+        if Path(args.robot).is_file() and not Path(args.robot).is_absolute():
+            # an experiment file's relative robot path is read relative to that file's folder
+            relative = os.path.relpath(Path(args.robot).resolve(), path.resolve().parent)
+            written = to_toml({**doc, "robot": {**doc["robot"], "name": relative}})
         try:
             path.parent.mkdir(parents=True, exist_ok=True)  # as --out makes its folder
-            write_file(path, lambda tmp: tmp.write_text(text))
+            write_file(path, lambda tmp: tmp.write_text(written))
         except OSError as exc:
             raise BadParameter(f"--write-experiment {path}: cannot write it ({exc.strerror or exc})") from None
         print(f"experiment written to {path}")

@@ -870,6 +870,10 @@ def test_a_written_experiment_names_a_robot_file_relative_to_its_own_folder(tmp_
     assert done.returncode == 0, done.stderr
     assert tomllib.loads((tmp_path / "experiments" / "fingers.toml").read_text())["robot"]["name"] == "../robots/fingers.urdf"
     assert load_experiment(tmp_path / "experiments" / "fingers.toml").robot.n == 2
+    # the results folder's copy names the file by its absolute path: it runs from any folder
+    (kept_copy,) = (tmp_path / "results").glob("*/experiment.toml")
+    assert tomllib.loads(kept_copy.read_text())["robot"]["name"] == str((tmp_path / "robots" / "fingers.urdf").resolve())
+    assert load_experiment(kept_copy).robot.n == 2
     absolute = str(tmp_path / "robots" / "fingers.urdf")
     kept = subprocess.run(
         [*cmd[:5], absolute, *cmd[6:], "--overwrite", "--write-experiment", "experiments/absolute.toml"],

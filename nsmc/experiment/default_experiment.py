@@ -22,6 +22,7 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -335,7 +336,10 @@ def build_doc(
                 + "; --lock chooses others"
             )
     stem = robot_file_stem(robot_name)
-    robot_table = {"name": robot_name, **keys}
+    # a file as an absolute path: an experiment file reads a relative one against its own folder,
+    # so `nsmc run --robot urdf/arm.urdf` wrote an experiment.toml that ran nowhere
+    written = os.path.abspath(os.path.expanduser(robot_name)) if Path(robot_name).expanduser().is_file() else robot_name
+    robot_table = {"name": written, **keys}
     if "chain" in keys:
         stem += "_" + keys["chain"].partition("..")[2].strip()  # talos_arm_left_7_link_default: which arm it is
     doc: dict[str, Any] = {
