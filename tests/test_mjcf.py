@@ -177,14 +177,12 @@ def test_an_included_file_may_have_any_root_and_a_fragment_loads_as_its_model_pl
 
 #: a task scene: the fragment's arm, another arm, a cube on a free joint, actuators and a tendon
 #: on both arms, a keyframe of the whole scene's size
-TASK = """\
+TASK = (
+    """\
 <mujoco model="task">
-  <compiler meshdir="assets"/>
-  <asset>
-    <mesh name="closed" file="box.stl" inertia="exact"/>
-    <mesh name="open" file="open.stl" inertia="convex" scale="1 2 1"/>
-    <mesh name="rod" file="rod.stl" inertia="exact"/>
-  </asset>
+"""
+    + SCENE.split("  <worldbody>")[0].split("\n", 1)[1]  # its compiler and meshes
+    + """\
   <worldbody>
     <geom type="plane" size="1 1 0.1"/>
     <include file="robot/robot.xml"/>
@@ -200,6 +198,7 @@ TASK = """\
   <keyframe><key qpos="0 0 0 0 0 0.5 0 1 0 0 0"/></keyframe>
 </mujoco>
 """
+)
 
 
 def test_a_fragment_keeps_only_what_it_brought_of_the_scene_that_places_it(scene):
