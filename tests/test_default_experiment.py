@@ -1003,3 +1003,30 @@ def test_the_default_experiment_locks_a_joint_its_damping_holds_and_the_arm_then
     assert dx.held_by_damping(nsmc.load_robot(moving)) == {}
     assert "lock" not in dx.build_doc(str(moving))["robot"]
     assert dx.held_by_damping(nsmc.load_robot("xarm7")) == {}  # the most damped arm of the robot table: 14 per period
+
+
+def test_a_joint_carrying_a_mode_that_moves_almost_no_inertia_is_locked_by_the_default_experiment(tmp_path):
+    """Two coaxial wrist joints with a 1e-9 kg m² link between them: at every posture the motion
+    'one forward, the other back' moves almost nothing, H's coupling is 2.6e6 and the rule's poles
+    would be a millionth of the arm's own (icub-models' iCubLisboa01: κ 6.9e4 from its neck,
+    α 0.002, 0.13 rad). The default experiment locks one of the two with a note and the arm tracks."""
+    urdf = Path(__file__).parent / "data" / "coaxial_wrist.urdf"
+    robot = nsmc.load_robot(urdf)
+    free = gain_rule.coupling(joint_inertia(robot, dx.postures(robot)[0]))
+    assert free > 1e3 * dx.COUPLING_MAX
+    notes: list[str] = []
+    doc = dx.build_doc(str(urdf), notes=notes)
+    (locked,) = doc["robot"]["lock"]
+    assert locked in ("wrist_a", "wrist_b")
+    (note,) = [n for n in notes if "moving almost no inertia" in n]
+    assert f"'{locked}' (2.6e+06)" in note and "--lock chooses others" in note
+    held = nsmc.load_robot(urdf, lock=doc["robot"]["lock"])
+    q = np.array(doc["reference"]["posture"])
+    assert gain_rule.coupling(joint_inertia(held, q)) <= dx.COUPLING_MAX
+    alpha_free = auto_gains.poles(robot, dx.postures(robot)[0], dx.DT)[0]
+    assert doc["controllers"][0]["alpha"] > 1e3 * alpha_free  # what the lock gives the other joints
+    nsmc_run = run_experiment(parse_experiment(doc, tmp_path / "x.toml"))[0]
+    assert run_status(nsmc_run.metrics, nsmc_run.error) == "ok"
+    assert max(nsmc_run.metrics["rms_joint_error"]) <= 1.5e-3 and nsmc_run.metrics["max_cartesian_error"] <= 2e-3
+    # a lock list of the user's own is taken as it is
+    assert dx.build_doc(str(urdf), lock={"shoulder": 0.0}, duration=1.0)["robot"]["lock"] == {"shoulder": 0.0}

@@ -23,6 +23,7 @@ The same rule for every arm, so that a robot nobody tuned for is judged as the s
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -299,6 +300,40 @@ def held_by_damping(robot: Robot, dt: float = DT) -> dict[str, float]:
     return held
 
 
+#: the coupling λ_max(H⁻¹ diag H) beyond which the default experiment locks the joint that carries
+#: the most coupled mode: the gain rule's ω is ρT/(T κ) for every joint, so one such mode slows
+#: them all (icub-models' iCubLisboa01: κ 6.9e4 from a neck direction that moves almost no
+#: inertia, α 0.002, 0.13 rad; 18 with neck_yaw locked). The corpus's files that meet the
+#: floors run at κ ≤ 40, the robot table's at ≤ 31; 1e3 is far above both
+COUPLING_MAX = 1e3
+
+
+def degenerate_joints(robot: Robot, reload: Callable[[dict[str, float]], Robot]) -> dict[str, float]:
+    """The joints the default experiment locks because of the coupling at its posture: while the
+    first posture candidate's λ_max(H⁻¹ diag H) exceeds ``COUPLING_MAX``, the joint carrying most
+    of that mode's own-inertia energy Σ_j H_jj v_j² (v: D v = λ H v, D = diag H, the motion whose
+    joint inertias are largest beside what it moves), each with the κ before it was locked.
+    ``reload`` loads the robot with these joints locked besides its own locks."""
+    from nsmc.control.gain_rule import coupling, joint_inertia
+
+    found: dict[str, float] = {}
+    current = robot
+    while current.n > 1:
+        H = joint_inertia(current, postures(current)[0])
+        kappa = coupling(H)
+        if kappa <= COUPLING_MAX:
+            break
+        values, vectors = np.linalg.eig(np.linalg.solve(H, np.diag(np.diag(H))))
+        mode = np.abs(vectors[:, int(np.argmax(values.real))].real) * np.sqrt(np.diag(H))
+        model, dof = current.model, int(np.argmax(mode))
+        joint = next(
+            j for j in range(1, model.njoints) if model.joints[j].idx_v <= dof < model.joints[j].idx_v + model.joints[j].nv
+        )
+        found[model.names[joint]] = kappa
+        current = reload({name: 0.0 for name in found})
+    return found
+
+
 def build_doc(
     robot_name: str,
     duration: float = DURATION,
@@ -324,7 +359,8 @@ def build_doc(
     if "lock" in keys and not isinstance(keys["lock"], dict):
         keys["lock"] = list(keys["lock"])
     robot = load_robot(robot_name, **load_keywords(keys))
-    held = held_by_damping(robot) if "lock" not in keys else {}
+    chosen = "lock" in keys  # the user's own lock list wins: nothing is locked beside it
+    held = held_by_damping(robot) if not chosen else {}
     if held:  # the user's own lock list wins: a file that names one is taken as it is
         keys["lock"] = {**robot.locked, **{name: 0.0 for name in held}}  # beside the locks it has (a catalogue's gripper)
         robot = load_robot(robot_name, **load_keywords(keys))
@@ -335,6 +371,20 @@ def build_doc(
                 + ", ".join(f"'{name}' ({ratio:.3g})" for name, ratio in held.items())
                 + "; --lock chooses others"
             )
+    if not chosen:
+        degenerate = degenerate_joints(
+            robot, lambda more: load_robot(robot_name, **load_keywords({**keys, "lock": {**robot.locked, **more}}))
+        )
+        if degenerate:
+            keys["lock"] = {**robot.locked, **{name: 0.0 for name in degenerate}}
+            robot = load_robot(robot_name, **load_keywords(keys))
+            if notes is not None:
+                notes.append(
+                    "the default experiment locks the joints that carry a mode moving almost no inertia (the gain rule's"
+                    f" coupling λ_max(H⁻¹ diag H) above {COUPLING_MAX:g} at the posture would slow every joint's gains by it): "
+                    + ", ".join(f"'{name}' ({kappa:.3g})" for name, kappa in degenerate.items())
+                    + "; --lock chooses others"
+                )
     stem = robot_file_stem(robot_name)
     # a file as an absolute path: an experiment file reads a relative one against its own folder,
     # so `nsmc run --robot urdf/arm.urdf` wrote an experiment.toml that ran nowhere
