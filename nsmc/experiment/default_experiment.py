@@ -359,32 +359,34 @@ def build_doc(
     if "lock" in keys and not isinstance(keys["lock"], dict):
         keys["lock"] = list(keys["lock"])
     robot = load_robot(robot_name, **load_keywords(keys))
-    chosen = "lock" in keys  # the user's own lock list wins: nothing is locked beside it
-    held = held_by_damping(robot) if not chosen else {}
-    if held:  # the user's own lock list wins: a file that names one is taken as it is
-        keys["lock"] = {**robot.locked, **{name: 0.0 for name in held}}  # beside the locks it has (a catalogue's gripper)
-        robot = load_robot(robot_name, **load_keywords(keys))
+    chosen = "lock" in keys  # the user's own lock list wins: a file that names one is taken as it is
+
+    def locked_besides(found: dict[str, float], why: str) -> Robot:
+        """The robot with ``found`` locked at 0 beside the locks it has (a catalogue's gripper), noted."""
+        keys["lock"] = {**robot.locked, **{name: 0.0 for name in found}}
         if notes is not None:
-            notes.append(
-                "the default experiment locks the joints held by their damping (D T / H > "
-                f"{HELD_BY_DAMPING:g} per period, no law moves them at this rate): "
-                + ", ".join(f"'{name}' ({ratio:.3g})" for name, ratio in held.items())
-                + "; --lock chooses others"
-            )
-    if not chosen:
-        degenerate = degenerate_joints(
+            listed = ", ".join(f"'{name}' ({value:.3g})" for name, value in found.items())
+            notes.append(f"the default experiment locks the joints {why}: {listed}; --lock chooses others")
+        return load_robot(robot_name, **load_keywords(keys))
+
+    held = held_by_damping(robot) if not chosen else {}
+    if held:
+        robot = locked_besides(
+            held, f"held by their damping (D T / H > {HELD_BY_DAMPING:g} per period, no law moves them at this rate)"
+        )
+    degenerate = (
+        {}
+        if chosen
+        else degenerate_joints(
             robot, lambda more: load_robot(robot_name, **load_keywords({**keys, "lock": {**robot.locked, **more}}))
         )
-        if degenerate:
-            keys["lock"] = {**robot.locked, **{name: 0.0 for name in degenerate}}
-            robot = load_robot(robot_name, **load_keywords(keys))
-            if notes is not None:
-                notes.append(
-                    "the default experiment locks the joints that carry a mode moving almost no inertia (the gain rule's"
-                    f" coupling λ_max(H⁻¹ diag H) above {COUPLING_MAX:g} at the posture would slow every joint's gains by it): "
-                    + ", ".join(f"'{name}' ({kappa:.3g})" for name, kappa in degenerate.items())
-                    + "; --lock chooses others"
-                )
+    )
+    if degenerate:
+        robot = locked_besides(
+            degenerate,
+            "that carry a mode moving almost no inertia (the gain rule's coupling λ_max(H⁻¹ diag H) above"
+            f" {COUPLING_MAX:g} at the posture would slow every joint's gains by it)",
+        )
     stem = robot_file_stem(robot_name)
     # a file as an absolute path: an experiment file reads a relative one against its own folder,
     # so `nsmc run --robot urdf/arm.urdf` wrote an experiment.toml that ran nowhere
