@@ -304,7 +304,8 @@ def held_by_damping(robot: Robot, dt: float = DT) -> dict[str, float]:
 #: the most coupled mode: the gain rule's ω is ρT/(T κ) for every joint, so one such mode slows
 #: them all (icub-models' iCubLisboa01: κ 6.9e4 from a neck direction that moves almost no
 #: inertia, α 0.002, 0.13 rad; 18 with neck_yaw locked). The corpus's files that meet the
-#: floors run at κ ≤ 40, the robot table's at ≤ 31; 1e3 is far above both
+#: floors run at κ ≤ 40, the robot table's at ≤ 18.5, example-robot-data's others at ≤ 48.5:
+#: 1e3 is far above them all
 COUPLING_MAX = 1e3
 
 
