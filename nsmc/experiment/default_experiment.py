@@ -309,12 +309,13 @@ def held_by_damping(robot: Robot, dt: float = DT) -> dict[str, float]:
 COUPLING_MAX = 1e3
 
 
-def degenerate_joints(robot: Robot, reload: Callable[[dict[str, float]], Robot]) -> dict[str, float]:
+def degenerate_joints(robot: Robot, reload: Callable[[dict[str, float]], Robot]) -> tuple[dict[str, float], Robot]:
     """The joints the default experiment locks because of the coupling at its posture: while the
     first posture candidate's λ_max(H⁻¹ diag H) exceeds ``COUPLING_MAX``, the joint carrying most
     of that mode's own-inertia energy Σ_j H_jj v_j² (v: D v = λ H v, D = diag H, the motion whose
-    joint inertias are largest beside what it moves), each with the κ before it was locked.
-    ``reload`` loads the robot with these joints locked besides its own locks."""
+    joint inertias are largest beside what it moves), each with the κ before it was locked, and
+    the robot with them locked (``robot`` where there is none). ``reload`` loads the robot with
+    the joints it is given locked beside its own locks."""
     from nsmc.control.gain_rule import coupling, joint_inertia
 
     found: dict[str, float] = {}
@@ -331,8 +332,8 @@ def degenerate_joints(robot: Robot, reload: Callable[[dict[str, float]], Robot])
             j for j in range(1, model.njoints) if model.joints[j].idx_v <= dof < model.joints[j].idx_v + model.joints[j].nv
         )
         found[model.names[joint]] = kappa
-        current = reload({name: 0.0 for name in found})
-    return found
+        current = reload(found)
+    return found, current
 
 
 def build_doc(
@@ -362,32 +363,31 @@ def build_doc(
     robot = load_robot(robot_name, **load_keywords(keys))
     chosen = "lock" in keys  # the user's own lock list wins: a file that names one is taken as it is
 
-    def locked_besides(found: dict[str, float], why: str) -> Robot:
-        """The robot with ``found`` locked at 0 beside the locks it has (a catalogue's gripper), noted."""
-        keys["lock"] = {**robot.locked, **{name: 0.0 for name in found}}
+    def with_locks(found: dict[str, float]) -> dict[str, Any]:
+        """The locks the robot has (a catalogue's gripper) and ``found`` at 0."""
+        return {**robot.locked, **{name: 0.0 for name in found}}
+
+    def reload(found: dict[str, float]) -> Robot:
+        return load_robot(robot_name, **load_keywords({**keys, "lock": with_locks(found)}))
+
+    def note(found: dict[str, float], why: str) -> None:
+        keys["lock"] = with_locks(found)
         if notes is not None:
             listed = ", ".join(f"'{name}' ({value:.3g})" for name, value in found.items())
             notes.append(f"the default experiment locks the joints {why}: {listed}; --lock chooses others")
-        return load_robot(robot_name, **load_keywords(keys))
 
     held = held_by_damping(robot) if not chosen else {}
     if held:
-        robot = locked_besides(
-            held, f"held by their damping (D T / H > {HELD_BY_DAMPING:g} per period, no law moves them at this rate)"
-        )
-    degenerate = (
-        {}
-        if chosen
-        else degenerate_joints(
-            robot, lambda more: load_robot(robot_name, **load_keywords({**keys, "lock": {**robot.locked, **more}}))
-        )
-    )
+        note(held, f"held by their damping (D T / H > {HELD_BY_DAMPING:g} per period, no law moves them at this rate)")
+        robot = load_robot(robot_name, **load_keywords(keys))
+    degenerate, locked = ({}, robot) if chosen else degenerate_joints(robot, reload)
     if degenerate:
-        robot = locked_besides(
+        note(
             degenerate,
             "that carry a mode moving almost no inertia (the gain rule's coupling λ_max(H⁻¹ diag H) above"
             f" {COUPLING_MAX:g} at the posture would slow every joint's gains by it)",
         )
+        robot = locked  # loaded with those locks by degenerate_joints
     stem = robot_file_stem(robot_name)
     # a file as an absolute path: an experiment file reads a relative one against its own folder,
     # so `nsmc run --robot urdf/arm.urdf` wrote an experiment.toml that ran nowhere

@@ -86,8 +86,7 @@ def _reach_hint(urdf: Path, target: Path) -> str:
     (dexmate-urdf's arms name their hands' meshes as ``../../hands/...``), unless that is a folder
     no robot file is let read unasked (/, the home or temporary folder); else nothing."""
     common = Path(os.path.commonpath([urdf.resolve().parent, target]))
-    broad = broad_folders()
-    if common in broad or any(folder.is_relative_to(common) for folder in broad):
+    if any(folder.is_relative_to(common) for folder in broad_folders()):  # common is or holds one
         return ""
     return f" (--package-dir {shown(str(common))} lets nsmc read there)"
 

@@ -54,9 +54,6 @@ ROOT_BODY = "nsmc_world_root"
 MAX_INCLUDE_DEPTH = 16
 #: MJCF elements whose meaning Pinocchio's model does not hold (named in a warning)
 UNREPRESENTED = ("tendon", "equality", "flex", "composite", "replicate", "attach", "frame", "skin")
-#: top-level MJCF elements whose children MuJoCo merges across files (an included file's own
-#: ``<worldbody>`` adds its bodies to the model's)
-_SECTIONS = ("worldbody", "asset", "default", "actuator", "sensor", "tendon", "equality", "contact", "keyframe")
 #: attributes naming files, per asset element, and the compiler folder each is relative to
 _ASSET_FILES = {
     "mesh": ("meshdir", ("file",)),
@@ -100,8 +97,8 @@ def inline(source: Path, read_roots: Sequence[Path]) -> InlinedMjcf:
 
 def read_inlined(main: Path, source: Path, read_roots: Sequence[Path]) -> tuple[ET.Element, dict[int, Path]]:
     """``main``'s tree with its includes inlined and its top-level sections merged, and, per
-    element an include brought in (and per child of a section it brought), the file it came from
-    (by ``id``: the elements stay in the tree). ``source`` is the file named in errors."""
+    element an include brought in (and per child of a ``<worldbody>`` it brought), the file it
+    came from (by ``id``: the elements stay in the tree). ``source`` is the file named in errors."""
     root = _parse(main, source)
     origins: dict[int, Path] = {}
     try:
@@ -206,7 +203,8 @@ def _inline_into(
         element.remove(child)
         for offset, grandchild in enumerate(list(included)):
             element.insert(index + offset, grandchild)
-            for brought in (grandchild, *(grandchild if grandchild.tag in _SECTIONS else ())):
+            # an included file's own <worldbody> adds its bodies to the model's (_merge_sections)
+            for brought in (grandchild, *(grandchild if grandchild.tag == "worldbody" else ())):
                 origins.setdefault(id(brought), target)  # the deepest file's claim holds
 
 
