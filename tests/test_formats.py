@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -281,6 +282,38 @@ def test_what_xacro_cannot_resolve_is_one_line_naming_the_file(arm, tmp_path):
     (tmp_path / "vendor" / "parts" / "v2").mkdir()
     (tmp_path / "vendor" / "parts" / "v2" / "link.xacro").write_text(LINK_MACRO)
     assert load_robot(arm, package_dirs=[tmp_path / "vendor"], xacro_args={"kit": "v2"}).n == 2
+
+
+def test_an_undefined_folder_argument_is_refused_naming_the_folder_that_holds_its_files(tmp_path):
+    # hello-robot's tool files name their meshes $(arg tool_mesh_dir)/x.STL, the folder the including
+    # file passes; the refusal names the folder of the file's trees that holds them, and with it the file loads
+    tool = tmp_path / "tools" / "sg4"
+    (tool / "meshes").mkdir(parents=True)
+    cube_stl(tool / "meshes" / "finger.STL", 0.02)
+    (tool / "decoy").mkdir()  # holds one of the two names: not the folder
+    cube_stl(tool / "decoy" / "finger.STL", 0.02)
+    visual = '<visual><geometry><mesh filename="$(arg tool_mesh_dir)/{}"/></geometry></visual>'
+    urdf = tool / "sg4.urdf"
+    urdf.write_text(
+        textwrap.dedent(f"""\
+        <robot name="sg4" xmlns:xacro="http://www.ros.org/wiki/xacro">
+          <link name="mount">{visual.format("finger.STL")}</link>
+          <link name="finger">
+            <inertial><mass value="0.03"/><inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" iyz="0"/></inertial>
+            {visual.format("tip.STL")}
+          </link>
+          <joint name="grip" type="revolute"><parent link="mount"/><child link="finger"/>
+            <axis xyz="0 0 1"/><limit lower="0" upper="0.5" effort="2" velocity="3"/></joint>
+        </robot>
+        """)
+    )
+    with pytest.raises(BadRobotFile, match=r"Undefined substitution argument tool_mesh_dir: give it with --xacro-arg tool_mesh_dir:=VALUE"):
+        load_robot(urdf)  # no folder holds both names
+    cube_stl(tool / "meshes" / "tip.STL", 0.01)
+    folder = str((tool / "meshes").resolve())
+    with pytest.raises(BadRobotFile, match=r"give it with --xacro-arg tool_mesh_dir:=" + re.escape(folder) + ", or load"):
+        load_robot(urdf)
+    assert load_robot(urdf, xacro_args={"tool_mesh_dir": folder}).n == 1
 
 
 def test_env_is_refused_unless_allowed_and_optenv_takes_its_default(arm, tmp_path, monkeypatch):

@@ -14,7 +14,7 @@ and prints a Markdown table (loaded, warnings, the first refusal, the NSMC's sta
 RMS Δq and max Cartesian error over the default run's last 70 %), also written to
 ``<out>/corpus.md``. Files are taken as shipped: no flag is added, except that a refusal which names
 a flag that loads the file (``--inertia-from-geometry``, ``--balance-inertia``, ``--lock JOINTS``,
-``--package-dir ROOT`` where it names the folder) is
+``--package-dir ROOT`` where it names the folder, ``--xacro-arg NAME:=FOLDER`` where it names one) is
 retried once with it, and the run then uses it too (the table's "loaded" says which). A script, not
 a suite test: it installs packages and runs minutes.
 
@@ -83,6 +83,9 @@ def named_flag(refusal: str) -> list[str]:
     for flag in ("--inertia-from-geometry", "--balance-inertia"):
         if flag in refusal:
             return [flag]
+    given = re.search(r"--xacro-arg (\S+:=/\S+),", refusal)
+    if given:
+        return ["--xacro-arg", given.group(1)]  # a folder argument the including file passes, found
     lock = re.search(r"--lock (\S+)", refusal)
     if lock:
         return ["--lock", lock.group(1)]

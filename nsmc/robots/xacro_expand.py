@@ -271,7 +271,10 @@ def expand_here(
             message = " ".join(str(exc).split()) or type(exc).__name__
             undefined = re.fullmatch(r"Undefined substitution argument (\S+)", message)
             if undefined:  # an argument the including file passes (hello-robot's stretch_main.xacro)
-                message += f": give it with --xacro-arg {undefined.group(1)}:=VALUE, or load the file that includes this one"
+                name = undefined.group(1)
+                folder = _folder_for_arg(path, name)
+                value = shown(str(folder)) if folder else "VALUE"
+                message += f": give it with --xacro-arg {name}:={value}, or load the file that includes this one"
             elif "No such file or directory" in message and (declared := _declared_args(path, args or {})):
                 message = (
                     f"{message.split(' [Errno')[0][:200]} (the file's arguments: {declared}; --xacro-arg NAME:=VALUE sets one)"
@@ -291,6 +294,35 @@ def expand_here(
 
 #: ROS 1's xacro read these tags without the ``xacro:`` prefix (deprecated there, dropped since)
 _UNPREFIXED = re.compile(r"<(/?)(property|macro|include|insert_block|arg|if|unless)(?=[\s/>])")
+
+
+#: folders of the file's trees _folder_for_arg looks through, at most
+_FOLDERS_SEARCHED = 2000
+
+
+def _folder_for_arg(path: Path, name: str) -> Path | None:
+    """Where the file writes ``$(arg NAME)/REST`` (hello-robot's tools: ``$(arg tool_mesh_dir)/x.STL``,
+    a folder the including file passes), the folder of the file's own tree or its parent's (the
+    folders it may read unasked) that holds every such REST, nearest the file first; None where
+    the argument prefixes no path or no folder holds them all."""
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return None
+    wanted = sorted(set(re.findall(r"\$\(arg " + re.escape(name) + r"\)/([^\s\"'<>$]+)", text)))
+    if not wanted:
+        return None
+    own = path.resolve().parent
+    roots = [folder for folder in (own, own.parent) if folder not in broad_folders()]
+    searched = 0
+    for root in roots:
+        for folder, _, _ in os.walk(root):
+            searched += 1
+            if searched > _FOLDERS_SEARCHED:
+                return None
+            if all((Path(folder) / rest).is_file() for rest in wanted):
+                return Path(folder)
+    return None
 
 
 def _declared_args(path: Path, given: Mapping[str, str], most: int = 4) -> str:
