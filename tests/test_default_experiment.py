@@ -359,6 +359,49 @@ def test_a_short_slide_starts_and_moves_within_its_range(tmp_path):
     assert dx.start_offset(nsmc.load_robot("ur5")) == dx.OFFSET  # every range wide: one number, as before
 
 
+CART_ARM = """<robot name="cart_arm">
+  <link name="world"/>
+  <link name="cart"><inertial><mass value="150"/><inertia ixx="5" iyy="5" izz="5" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="upper"><inertial><origin xyz="0.2 0 0"/><mass value="2"/><inertia ixx="1e-3" iyy="0.03" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="fore"><inertial><origin xyz="0.2 0 0"/><mass value="1"/><inertia ixx="1e-3" iyy="0.015" izz="0.015" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tool"/>
+  <joint name="slide" type="prismatic"><parent link="world"/><child link="cart"/><axis xyz="1 0 0"/>
+    <limit lower="-1e6" upper="1e6" effort="87" velocity="1"/></joint>
+  <joint name="shoulder" type="revolute"><parent link="cart"/><child link="upper"/><origin xyz="0 0 0.5"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="80" velocity="3"/></joint>
+  <joint name="elbow" type="revolute"><parent link="upper"/><child link="fore"/><origin xyz="0.4 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="40" velocity="3"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="fore"/><child link="tool"/><origin xyz="0.4 0 0"/></joint>
+</robot>
+"""
+
+
+def test_a_heavy_cart_on_a_weak_motor_starts_as_far_off_as_its_motor_takes_back(tmp_path):
+    """A 150 kg cart on an 87 N slide under a light arm (rtb-data's frankie: the Panda's effort on its
+    base): started 0.1 m off, every law sat at the slide's limit; the default experiment starts each
+    joint at most ¼ a t² off, a the acceleration its limit leaves beyond the reference's own torque
+    and t = START_RECOVERY, so that its motor can take the start back before the metrics' window."""
+    urdf = tmp_path / "cart_arm.urdf"
+    urdf.write_text(CART_ARM)
+    notes: list[str] = []
+    doc = dx.build_doc(str(urdf), notes=notes)
+    probe = parse_experiment(doc, tmp_path / "x.toml")
+    ref = probe.reference()
+    cap = dx.effort_offset_cap(probe.robot, ref)
+    offset = np.asarray(doc["initial"]["offset"])
+    assert offset[1:].tolist() == [dx.OFFSET, dx.OFFSET] and 0 < offset[0] < dx.OFFSET  # only the cart's start moves
+    assert offset[0] == pytest.approx(cap[0], rel=1e-2) and any("'slide'" in note for note in notes)
+    # the cap itself: from rest to rest at the headroom's acceleration, the cart covers it in START_RECOVERY
+    tau = auto_gains.reference_torque(probe.robot, ref.q[:2501:10], ref.v[:2501:10], ref.a[:2501:10], losses=True)
+    accel = (87.0 - np.abs(tau[:, 0]).max()) / joint_inertia(probe.robot, ref.q[0])[0, 0]
+    assert 2 * np.sqrt(offset[0] / accel) == pytest.approx(dx.START_RECOVERY, rel=2e-2)
+    capped = {r.label: run_status(r.metrics, r.error) for r in run_experiment(probe)}
+    far = parse_experiment({**doc, "initial": {"offset": dx.OFFSET}}, tmp_path / "x.toml")
+    uncapped = {r.label: run_status(r.metrics, r.error) for r in run_experiment(far)}
+    assert capped["NSMC"] == "ok" and uncapped["NSMC"] != "ok", (capped, uncapped)
+    assert dx.effort_offset_cap(nsmc.load_robot("ur5"), ref=parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()).min() > dx.OFFSET
+
+
 def test_nsmc_run_robot_writes_the_experiment_and_the_file_reproduces_the_run(tmp_path):
     written = tmp_path / "planar2_default.toml"
     cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "planar2", "--no-plots", "--no-html", "--quiet"]
