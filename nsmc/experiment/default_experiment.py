@@ -99,12 +99,7 @@ def effort_offset_cap(robot: Robot, ref) -> np.ndarray:
     Without it a 146 kg base on the Panda's 87 N slide (rtb-data's frankie) started 0.1 m off and
     every law sat at the limit for the whole run: no law removes such a start before the metrics'
     window, so the experiment would judge the motor, not the law."""
-    limit = robot.effort_limit
-    load, _ = reference_load(robot, ref)
-    inertia = np.diag(pin.crba(robot.model, robot.model.createData(), ref.q[0]))
-    with np.errstate(invalid="ignore"):
-        headroom = np.clip(limit - load, 0.0, None) / inertia
-    return np.where(np.isfinite(limit) & (limit > 0), 0.25 * headroom * START_RECOVERY**2, np.inf)
+    return 0.25 * _headroom_acceleration(robot, ref) * START_RECOVERY**2
 
 
 def _candidates(robot: Robot, seed: int = 0) -> list[np.ndarray]:
@@ -215,6 +210,30 @@ FEASIBLE_SHARE = 1.0
 #: share, the rest left to the laws' answer to the start 0.1 rad off; at least SMALLEST_RADIUS
 SHRUNK_SHARE = 0.8
 SMALLEST_RADIUS = 1e-3
+
+
+def _headroom_acceleration(robot: Robot, ref) -> np.ndarray:
+    """Per DOF, (τ_lim,j − max|τ_ref,j|)⁺ / H_jj(q_d(0)): the acceleration its effort limit leaves
+    beyond the reference's own torque over its first period; inf where the limit is unbounded."""
+    limit = robot.effort_limit
+    load, _ = reference_load(robot, ref)
+    inertia = np.diag(pin.crba(robot.model, robot.model.createData(), ref.q[0]))
+    with np.errstate(invalid="ignore"):
+        headroom = np.clip(limit - load, 0.0, None) / inertia
+    return np.where(np.isfinite(limit) & (limit > 0), headroom, np.inf)
+
+
+def start_velocity(robot: Robot, ref) -> np.ndarray:
+    """Per DOF, the default experiment's start velocity: rest, but q̇_d,j(0) on a joint whose motor,
+    at its headroom acceleration a_j (``effort_offset_cap``), would need more than half of
+    ``START_RECOVERY`` to catch the reference's start velocity from rest (|q̇_d,j(0)| / a_j > t/2;
+    the other half takes back the lag it builds meanwhile). The default circle starts at full
+    speed: rtb-data's frankieOmni base, 0.24 m/s at 0.37 m/s², sat at its 87 N for the whole run
+    started at rest (0.19 rad), and tracks started on it (2.4e-4 rad)."""
+    v_d = np.asarray(ref.v[0], dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        catch = np.abs(v_d) / _headroom_acceleration(robot, ref)
+    return np.where(catch > START_RECOVERY / 2, v_d, 0.0)
 
 
 def reference_load(robot: Robot, ref, span: float = PERIOD) -> tuple[np.ndarray, np.ndarray]:
@@ -499,6 +518,15 @@ def build_doc(
             notes.append(
                 f"the default experiment starts joints nearer their reference, as far off as their effort limit"
                 f" takes back in {START_RECOVERY:g} s beyond the reference's own torque: {listed}"
+            )
+    moving = start_velocity(probe.robot, ref)
+    if np.any(moving != 0):
+        doc["initial"]["v"] = [float(f"{x:.6g}") for x in moving]
+        if notes is not None:
+            listed = ", ".join(f"'{probe.robot.dof_names[j]}' {moving[j]:.3g}" for j in np.flatnonzero(moving))
+            notes.append(
+                f"the default experiment starts joints moving with their reference, which their effort limit would"
+                f" catch from rest only in more than {START_RECOVERY / 2:g} s: {listed}"
             )
     if scenario:  # the plant's losses differ from the URDF's: computed torque handed them too, labelled
         ct = next(entry for entry in doc["controllers"] if entry["name"] == "computed_torque")
