@@ -578,8 +578,12 @@ def _load_mjcf(
             for j in range(model.njoints):
                 inertia = model.inertias[j]
                 model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever, factor * inertia.inertia)
-    massless = _massless_joints(model, locked)
-    locked = {**locked, **{joint: 0.0 for joint in massless}}
+    from nsmc.robots.mjcf import loop_closed_joints
+
+    closed = {j: kind for j, kind in loop_closed_joints(cast(ET.Element, prepared.mjcf_root)).items() if model.existJointName(j)}
+    closed = {j: kind for j, kind in closed.items() if j not in locked}
+    massless = _massless_joints(model, {**locked, **dict.fromkeys(closed, 0.0)})
+    locked = {**locked, **{joint: 0.0 for joint in (*closed, *massless)}}
     if locked:
         model = _lock_joints(model, locked, source)
     _refuse_floating_base(model, source, chain=False)  # --chain needs a URDF tree
@@ -602,6 +606,13 @@ def _load_mjcf(
             f"{source}: no actuator drives joint{'s' if len(undriven) > 1 else ''} {listed}:"
             f" the laws drive {'them' if len(undriven) > 1 else 'it'} as applied joint torques, with no effort limit"
             f" (--lock holds {'them' if len(undriven) > 1 else 'it'})"
+        )
+    if closed:
+        kinds = "/".join(sorted(set(closed.values())))
+        warnings.append(
+            f"{source}: joint{'s' if len(closed) > 1 else ''} {', '.join(repr(j) for j in closed)}, which no actuator drives,"
+            f" {'are' if len(closed) > 1 else 'is'} tied to the others by an <equality> ({kinds}) that Pinocchio's tree"
+            " does not keep: locked at neutral, as mimic joints are"
         )
     warnings += [
         f"{source}: joint '{joint}' moves only massless bodies: it is locked at neutral (its mass-matrix row would be"
