@@ -399,7 +399,12 @@ def test_a_heavy_cart_on_a_weak_motor_starts_as_far_off_as_its_motor_takes_back(
     far = parse_experiment({**doc, "initial": {"offset": dx.OFFSET}}, tmp_path / "x.toml")
     uncapped = {r.label: run_status(r.metrics, r.error) for r in run_experiment(far)}
     assert capped["NSMC"] == "ok" and uncapped["NSMC"] != "ok", (capped, uncapped)
-    assert dx.effort_offset_cap(nsmc.load_robot("ur5"), ref=parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()).min() > dx.OFFSET
+    assert (
+        dx.effort_offset_cap(
+            nsmc.load_robot("ur5"), ref=parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()
+        ).min()
+        > dx.OFFSET
+    )
 
 
 def test_a_heavy_cart_that_cannot_catch_the_circles_start_speed_starts_moving_with_it(tmp_path):
@@ -408,7 +413,9 @@ def test_a_heavy_cart_that_cannot_catch_the_circles_start_speed_starts_moving_wi
     q̇_d(0): here the cart slides along the circle's first tangent, and from rest the NSMC sits at
     its limit (`saturated`, 0.17 rad); started moving it tracks."""
     urdf = tmp_path / "cart_y.urdf"
-    urdf.write_text(CART_ARM.replace('<axis xyz="1 0 0"/>\n    <limit lower="-1e6"', '<axis xyz="0 1 0"/>\n    <limit lower="-1e6"'))
+    urdf.write_text(
+        CART_ARM.replace('<axis xyz="1 0 0"/>\n    <limit lower="-1e6"', '<axis xyz="0 1 0"/>\n    <limit lower="-1e6"')
+    )
     notes: list[str] = []
     doc = dx.build_doc(str(urdf), notes=notes)
     probe = parse_experiment(doc, tmp_path / "x.toml")
@@ -419,7 +426,9 @@ def test_a_heavy_cart_that_cannot_catch_the_circles_start_speed_starts_moving_wi
     assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(probe)}["NSMC"] == "ok"
     at_rest = parse_experiment({**doc, "initial": {"offset": doc["initial"]["offset"]}}, tmp_path / "x.toml")
     assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(at_rest)}["NSMC"] != "ok"
-    assert not dx.start_velocity(nsmc.load_robot("ur5"), parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()).any()
+    assert not dx.start_velocity(
+        nsmc.load_robot("ur5"), parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()
+    ).any()
 
 
 def test_a_joint_whose_limit_cannot_hold_its_load_is_locked_at_the_posture(tmp_path):
@@ -427,7 +436,12 @@ def test_a_joint_whose_limit_cannot_hold_its_load_is_locked_at_the_posture(tmp_p
     it (both fell, 18.7 m); the default experiment locks such a joint where the reference puts it,
     with a warning, and the rest tracks. Here a vertical slide of 50 N under a 20 kg cart and arm."""
     urdf = tmp_path / "lift_arm.urdf"
-    urdf.write_text(CART_ARM.replace('<axis xyz="1 0 0"/>\n    <limit lower="-1e6" upper="1e6" effort="87"', '<axis xyz="0 0 1"/>\n    <limit lower="-0.1" upper="0.1" effort="50"').replace('mass value="150"', 'mass value="20"'))
+    urdf.write_text(
+        CART_ARM.replace(
+            '<axis xyz="1 0 0"/>\n    <limit lower="-1e6" upper="1e6" effort="87"',
+            '<axis xyz="0 0 1"/>\n    <limit lower="-0.1" upper="0.1" effort="50"',
+        ).replace('mass value="150"', 'mass value="20"')
+    )
     notes: list[str] = []
     doc = dx.build_doc(str(urdf), notes=notes)
     assert list(doc["robot"]["lock"]) == ["slide"] and any("'slide' (4" in note for note in notes), notes  # 23 kg × g on 50 N

@@ -307,7 +307,9 @@ def test_an_undefined_folder_argument_is_refused_naming_the_folder_that_holds_it
         </robot>
         """)
     )
-    with pytest.raises(BadRobotFile, match=r"Undefined substitution argument tool_mesh_dir: give it with --xacro-arg tool_mesh_dir:=VALUE"):
+    with pytest.raises(
+        BadRobotFile, match=r"Undefined substitution argument tool_mesh_dir: give it with --xacro-arg tool_mesh_dir:=VALUE"
+    ):
         load_robot(urdf)  # no folder holds both names
     cube_stl(tool / "meshes" / "tip.STL", 0.01)
     folder = str((tool / "meshes").resolve())

@@ -372,7 +372,11 @@ def test_joints_an_equality_closes_into_a_loop_are_locked_and_a_mocap_weld_is_no
     )
     assert any("no actuator drives joint 'wrist'" in w for w in robot.warnings)  # moved by the mocap weld: said, kept
     # a <joint> equality's joint1 follows joint2: a mimic joint by another name
-    path.write_text(LINKAGE.replace('<connect body1="finger" body2="knuckle" anchor="0 0 0.04"/>', '<joint joint1="knuckle_joint" joint2="driver_joint"/>'))
+    path.write_text(
+        LINKAGE.replace(
+            '<connect body1="finger" body2="knuckle" anchor="0 0 0.04"/>', '<joint joint1="knuckle_joint" joint2="driver_joint"/>'
+        )
+    )
     robot = load_robot(path)
     assert robot.joint_names == ["shoulder", "wrist", "driver_joint", "finger_joint"] and list(robot.locked) == ["knuckle_joint"]
     assert load_robot(path, lock={"knuckle_joint": 0.3}).locked == {"knuckle_joint": 0.3}  # a value the user gives wins
