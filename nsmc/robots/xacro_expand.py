@@ -310,7 +310,7 @@ def _folder_for_arg(path: Path, name: str) -> Path | None:
     except OSError:
         return None
     wanted = sorted(set(re.findall(r"\$\(arg " + re.escape(name) + r"\)/([^\s\"'<>$]+)", text)))
-    if not wanted:
+    if not wanted or any(".." in Path(rest).parts for rest in wanted):  # a folder's own files only
         return None
     own = path.resolve().parent
     roots = [folder for folder in (own, own.parent) if folder not in broad_folders()]
