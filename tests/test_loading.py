@@ -248,31 +248,49 @@ def test_blank_lines_before_the_xml_declaration_load_and_errors_keep_the_files_l
     assert nsmc("check", broken).stderr.startswith(f"nsmc: error: {broken}: not valid XML: mismatched tag at line {line},")
 
 
-def test_a_spherical_joint_of_pybullet_is_held_fixed_with_a_warning(tmp_path: Path) -> None:
+def test_a_spherical_joint_of_pybullet_is_a_ball_joint_with_the_files_dynamics(tmp_path: Path) -> None:
     """pybullet reads ``type="spherical"`` in URDF; URDF and Pinocchio's parser have no such type.
-    The joint is held fixed, named in a warning; the rest of the chain is the model."""
+    The joint is built as Pinocchio's spherical joint, named in a warning (pybullet's cone limit
+    dropped). Its dynamics are the file's: turned about the axis the file writes, the ball's rows
+    of H and of the bias along that axis are those of a continuous joint there."""
+    import pinocchio as pin
+
     from nsmc.robots.robot import load_robot
 
-    path = write_urdf(
-        tmp_path,
-        "ball",
+    parts = [
         _link("base"),
         _joint("j1", "base", "l1"),
         _link("l1"),
-        _joint("shoulder", "l1", "l2", kind="spherical", xyz="0.4 0 0").replace(
+        _joint("shoulder", "l1", "l2", kind="spherical", xyz="0.4 0 0", axis="0 1 0").replace(
             "</joint>", '<limit lower="0" upper="1"/></joint>'
         ),
         _link("l2"),
         _joint("j3", "l2", "l3", xyz="0.4 0 0"),
         _link("l3"),
-    )
+    ]
+    path = write_urdf(tmp_path, "ball", *parts)
     robot = load_robot(path)
-    assert robot.dof_names == ["j1", "j3"]
+    assert (robot.model.nq, robot.n) == (6, 5) and robot.model.joints[2].shortname() == "JointModelSpherical"
     assert robot.warnings == [
         f"{path}: joint(s) 'shoulder' of type 'spherical' (pybullet's extension; URDF and Pinocchio's URDF parser have"
-        " no such type): held fixed at the identity rotation, left out of the model"
+        " no such type): built as Pinocchio's spherical joint, tracked in the tangent space; pybullet's cone limit is dropped"
     ]
-    assert robot.masses == pytest.approx({"j1": 2.0, "j3": 1.0})  # l2 welded to l1
+    hinge = load_robot(write_urdf(tmp_path, "hinge", *[part.replace('type="spherical"', 'type="continuous"') for part in parts]))
+    axis = np.array([0.0, 1.0, 0.0])
+    P = np.zeros((5, 3))  # hinge velocities -> ball velocities
+    P[0, 0], P[1:4, 1], P[4, 2] = 1.0, axis, 1.0
+    rng = np.random.default_rng(3)
+    ball_data, hinge_data = robot.model.createData(), hinge.model.createData()
+    for _ in range(5):
+        a, theta, c = rng.uniform(-1, 1, 3)
+        q_ball = np.r_[a, np.sin(theta / 2) * axis, np.cos(theta / 2), c]
+        q_hinge = np.r_[a, np.cos(theta), np.sin(theta), c]
+        v = rng.normal(size=3)
+        H_ball, H_hinge = pin.crba(robot.model, ball_data, q_ball), pin.crba(hinge.model, hinge_data, q_hinge)
+        H_ball, H_hinge = np.triu(H_ball) + np.triu(H_ball, 1).T, np.triu(H_hinge) + np.triu(H_hinge, 1).T  # crba fills the upper half
+        np.testing.assert_allclose(P.T @ H_ball @ P, H_hinge, atol=1e-12)
+        bias_ball = pin.rnea(robot.model, ball_data, q_ball, P @ v, np.zeros(5))
+        np.testing.assert_allclose(P.T @ bias_ball, pin.rnea(hinge.model, hinge_data, q_hinge, v, np.zeros(3)), atol=1e-12)
 
 
 def test_a_limit_without_effort_or_velocity_is_no_bound_with_a_warning(tmp_path: Path) -> None:

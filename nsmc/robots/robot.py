@@ -318,7 +318,7 @@ class Robot:
             raise ValueError("only the visual geometry is built (collision geometry is not used)")
         if self.urdf_path is None:  # a model in memory: nothing to build from (visual_model says what it draws)
             return simple_geometry(self.model)
-        full = pin.buildModelFromXML(urdf_text(self.urdf_path))
+        full = build_urdf_model(self.urdf_path)
         geom, self._geometry_warnings = build_visual_geometry(full, self.urdf_path, self.package_dirs)
         if not self.locked:
             return geom
@@ -673,6 +673,15 @@ def _massless_joints(model: pin.Model, locked: Mapping[str, float]) -> list[str]
     return [model.names[j] for j in range(1, model.njoints) if subtree[j] <= 0 and model.names[j] not in locked]
 
 
+def build_urdf_model(urdf: Path) -> pin.Model:
+    """Pinocchio's model of a URDF file as nsmc reads it (``urdf_text``), pybullet's spherical
+    joints built as Pinocchio's (``nsmc.robots.spherical``)."""
+    from nsmc.robots.spherical import with_spherical_joints
+    from nsmc.robots.validate import spherical_joints
+
+    return with_spherical_joints(pin.buildModelFromXML(urdf_text(urdf)), spherical_joints(urdf))
+
+
 def _load(
     name: str,
     urdf: Path,
@@ -690,7 +699,7 @@ def _load(
     warnings = check_urdf(urdf, package_dirs, lock=tuple(locked), max_bodies=max_bodies, balance_inertia=balance_inertia)
     locked.update({joint: 0.0 for joint in automatic_locks(urdf, locked)})  # check_urdf warned about each
     try:
-        model = pin.buildModelFromXML(urdf_text(urdf))
+        model = build_urdf_model(urdf)
     except (ValueError, RuntimeError) as exc:  # Pinocchio's message is vague; keep it as the detail
         raise BadRobotFile(f"{urdf}: Pinocchio cannot build a model: {exc}") from None
     if locked:

@@ -265,7 +265,7 @@ def _parse(path: Path) -> ET.Element:
         raise BadRobotFile(f"{path}: <robot> has no 'name' attribute")
     _declare_world(root)
     _read_commas(root)
-    _hold_spherical(root)
+    _mark_spherical(root)
     _complete_limits(root)
     return root
 
@@ -283,30 +283,37 @@ def _text_bytes(path: Path) -> tuple[bytes, int]:
 #: the prefix of the attributes with which _parse marks what it changed (for the warnings; ``urdf_text``
 #: removes every one of them)
 _MARK = "nsmc-"
-#: marks a joint of type "spherical" (pybullet's URDF extension) that nsmc holds fixed
+#: marks a joint of type "spherical" (pybullet's URDF extension), written as "continuous" for the
+#: parser and built as Pinocchio's spherical joint (``nsmc.robots.spherical``)
 _SPHERICAL = _MARK + "spherical"
 
 
-def _hold_spherical(root: ET.Element) -> None:
+def _mark_spherical(root: ET.Element) -> None:
     """pybullet reads ``type="spherical"`` in URDF (its humanoid's chest, neck, shoulders); URDF has
-    no such type and Pinocchio's URDF parser refuses it. Such a joint is held fixed (locked at its
-    identity rotation, as a mimic joint is locked, marked so that :func:`_check` says so); a ball
-    joint nsmc tracks comes from MJCF."""
+    no such type and Pinocchio's URDF parser refuses it. Such a joint is written as ``continuous``
+    (a placeholder the parser builds with the joint's placement and body), marked, and rebuilt as a
+    spherical joint once the model is built (``spherical_joints``, ``nsmc.robots.spherical``)."""
     for joint in root.findall("joint"):
         if joint.get("type") == "spherical":
-            joint.set("type", "fixed")
+            joint.set("type", "continuous")
             joint.set(_SPHERICAL, "1")
-            for limit in joint.findall("limit"):  # pybullet's cone limit: nothing for a fixed joint to keep
+            for limit in joint.findall("limit"):  # pybullet's cone limit: a Pinocchio joint has none
                 joint.remove(limit)
 
 
+def spherical_joints(path: Path) -> list[str]:
+    """The names of the file's pybullet ``spherical`` joints (built as Pinocchio's spherical joints)."""
+    return [joint.get("name", "") for joint in _parse(Path(path)).findall("joint") if joint.get(_SPHERICAL)]
+
+
 def _spherical_warnings(path: Path, root: ET.Element) -> list[str]:
-    held = [joint.get("name", "?") for joint in root.findall("joint") if joint.get(_SPHERICAL)]
-    if not held:
+    marked = [joint.get("name", "?") for joint in root.findall("joint") if joint.get(_SPHERICAL)]
+    if not marked:
         return []
     return [
-        f"{path}: joint(s) {', '.join(repr(j) for j in held)} of type 'spherical' (pybullet's extension; URDF and"
-        " Pinocchio's URDF parser have no such type): held fixed at the identity rotation, left out of the model"
+        f"{path}: joint(s) {', '.join(repr(j) for j in marked)} of type 'spherical' (pybullet's extension; URDF and"
+        " Pinocchio's URDF parser have no such type): built as Pinocchio's spherical joint, tracked in the tangent"
+        " space; pybullet's cone limit is dropped"
     ]
 
 
@@ -458,7 +465,7 @@ def urdf_text(path: Path) -> str:
     """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
     trailing NUL bytes and whitespace and its leading blank lines, with an undeclared ``world``
     parent link declared, comma-separated vectors written with spaces, pybullet's spherical
-    joints fixed and a limit's missing effort or velocity written as "0" (none)."""
+    joints written as continuous (``spherical_joints`` names them) and a limit's missing effort or velocity written as "0" (none)."""
     path = Path(path)
     root = _parse(path)
     changed = False
