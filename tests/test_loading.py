@@ -287,7 +287,10 @@ def test_a_spherical_joint_of_pybullet_is_a_ball_joint_with_the_files_dynamics(t
         q_hinge = np.r_[a, np.cos(theta), np.sin(theta), c]
         v = rng.normal(size=3)
         H_ball, H_hinge = pin.crba(robot.model, ball_data, q_ball), pin.crba(hinge.model, hinge_data, q_hinge)
-        H_ball, H_hinge = np.triu(H_ball) + np.triu(H_ball, 1).T, np.triu(H_hinge) + np.triu(H_hinge, 1).T  # crba fills the upper half
+        H_ball, H_hinge = (
+            np.triu(H_ball) + np.triu(H_ball, 1).T,
+            np.triu(H_hinge) + np.triu(H_hinge, 1).T,
+        )  # crba fills the upper half
         np.testing.assert_allclose(P.T @ H_ball @ P, H_hinge, atol=1e-12)
         bias_ball = pin.rnea(robot.model, ball_data, q_ball, P @ v, np.zeros(5))
         np.testing.assert_allclose(P.T @ bias_ball, pin.rnea(hinge.model, hinge_data, q_hinge, v, np.zeros(3)), atol=1e-12)

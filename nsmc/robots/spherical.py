@@ -40,7 +40,12 @@ def with_spherical_joints(model: pin.Model, names: Collection[str]) -> pin.Model
         else:
             replaced = joint
             v, q = slice(joint.idx_v, joint.idx_v + joint.nv), slice(joint.idx_q, joint.idx_q + joint.nq)
-            bounds = [model.lowerEffortLimit[v], model.upperEffortLimit[v], model.lowerVelocityLimit[v], model.upperVelocityLimit[v]]
+            bounds = [
+                model.lowerEffortLimit[v],
+                model.upperEffortLimit[v],
+                model.lowerVelocityLimit[v],
+                model.upperVelocityLimit[v],
+            ]
             config = [model.lowerPositionLimit[q], model.upperPositionLimit[q]]
             losses = [model.lowerDryFrictionLimit[v], model.upperDryFrictionLimit[v], model.damping[v]]
         index = built.addJoint(

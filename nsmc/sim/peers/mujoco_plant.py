@@ -32,7 +32,9 @@ def mujoco_model(robot: Robot) -> mujoco.MjModel:
         raise BadParameter(f"MuJoCo plant: {robot.name} is a model in memory; MuJoCo reads a URDF file")
     spherical = spherical_joints(robot.urdf_path)
     if spherical:  # the text writes them as continuous for Pinocchio's parser; MuJoCo's URDF import has no ball
-        raise BadParameter(f"MuJoCo plant: {robot.urdf_path}: joint '{spherical[0]}' is pybullet's spherical, which MuJoCo's URDF import lacks")
+        raise BadParameter(
+            f"MuJoCo plant: {robot.urdf_path}: joint '{spherical[0]}' is pybullet's spherical, which MuJoCo's URDF import lacks"
+        )
     root = ET.fromstring(urdf_text(robot.urdf_path))
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
