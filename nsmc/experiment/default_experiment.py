@@ -482,8 +482,9 @@ def build_doc(
     at: dict[str, float] = {}
     while not chosen:  # the posture left after a lock can load other joints past theirs: until none is
         more, values = overloaded_joints(probe.robot, ref)
-        if not more or len(more) >= probe.robot.n:
-            break
+        limited = np.isfinite(probe.robot.effort_limit) & (probe.robot.effort_limit > 0)
+        if not more or int(limited.sum()) <= len(more):  # never every motor: what is left would move
+            break  # only through joints no actuator drives (dm_control's acrobot: its elbow is its only one)
         overloaded, at = {**overloaded, **more}, {**at, **values}
         robot = load_robot(robot_name, **load_keywords({**keys, "lock": with_locks(overloaded, at)}))
         doc["reference"], doc["initial"] = reference_spec(robot, duration), {"offset": start_offset(robot)}
