@@ -454,6 +454,50 @@ def test_a_joint_whose_limit_cannot_hold_its_load_is_locked_at_the_posture(tmp_p
     assert "ok" not in free.values(), free  # the slide falls under both laws
 
 
+TELESCOPE = """<robot name="telescope">
+  <link name="world"/>
+  <link name="mast"><inertial><mass value="3"/><inertia ixx="0.02" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="seg1"><inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="seg2"><inertial><mass value="0.4"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="hand"><inertial><origin xyz="0.05 0 0"/><mass value="0.3"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tool"/>
+  <joint name="turn" type="revolute"><parent link="world"/><child link="mast"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="reach" type="prismatic"><parent link="mast"/><child link="seg1"/><origin xyz="0.1 0 0.5"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.3" effort="50" velocity="0.5"/></joint>
+  <joint name="reach_outer" type="prismatic"><parent link="seg1"/><child link="seg2"/><origin xyz="0.05 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.3" effort="50" velocity="0.5"/></joint>
+  <joint name="wrist" type="revolute"><parent link="seg2"/><child link="hand"/><origin xyz="0.05 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="5" velocity="3"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="hand"/><child link="tool"/><origin xyz="0.1 0 0"/></joint>
+</robot>
+"""
+
+
+def test_a_slide_along_its_parent_slides_line_is_locked_and_a_crossed_one_is_not(tmp_path):
+    """hello-robot's Stretch writes its telescoping arm as four slides along one line: for every
+    frame beyond them only their sum counts, and their relative motion coupled the gain rule to κ 37
+    (α 1.9, the fingers 8.9e-3 rad). The default experiment keeps the first slide of such a line and
+    locks the others, with a warning; slides that cross are left alone."""
+    urdf = tmp_path / "telescope.urdf"
+    urdf.write_text(TELESCOPE)
+    robot = nsmc.load_robot(urdf)
+    assert dx.collinear_slides(robot) == {"reach_outer": "reach"}
+    notes: list[str] = []
+    doc = dx.build_doc(str(urdf), notes=notes)
+    assert doc["robot"]["lock"] == {"reach_outer": 0.0} and any("'reach_outer' (on 'reach')" in note for note in notes)
+    assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(parse_experiment(doc, tmp_path / "x.toml"))} == {
+        "NSMC": "ok",
+        "CT": "ok",
+    }
+    crossed = tmp_path / "crossed.urdf"
+    crossed.write_text(
+        TELESCOPE.replace('<origin xyz="0.05 0 0"/><axis xyz="1 0 0"/>', '<origin xyz="0.05 0 0"/><axis xyz="0 1 0"/>')
+    )
+    assert dx.collinear_slides(nsmc.load_robot(crossed)) == {}
+    assert dx.collinear_slides(nsmc.load_robot("ur5")) == {} and dx.collinear_slides(nsmc.load_robot("panda")) == {}
+
+
 def test_nsmc_run_robot_writes_the_experiment_and_the_file_reproduces_the_run(tmp_path):
     written = tmp_path / "planar2_default.toml"
     cmd = [sys.executable, "-m", "nsmc.cli", "run", "--robot", "planar2", "--no-plots", "--no-html", "--quiet"]

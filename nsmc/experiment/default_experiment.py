@@ -370,6 +370,35 @@ def overloaded_joints(robot: Robot, ref) -> tuple[dict[str, float], dict[str, fl
     return shares, values
 
 
+def collinear_slides(robot: Robot) -> dict[str, str]:
+    """The prismatic joints that slide along their parent joint's line, the parent prismatic too
+    (axes parallel at neutral, hence everywhere: a slide does not turn what it carries), each with
+    its parent joint's name: for every frame beyond both, the two Jacobian columns
+    are one, so only their sum moves the end effector, while the pair's relative motion couples
+    them through the mass it shifts. hello-robot's Stretch writes its telescoping arm as four such
+    slides (one motor drives them): κ 37, α 1.9 for every joint, its gripper fingers 8.9e-3 rad;
+    with the three outer segments locked κ falls and they track at 2.2e-5. The default experiment
+    locks each such joint at 0 and keeps the first of the line."""
+    model = robot.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    unit = {"JointModelPX": (1.0, 0.0, 0.0), "JointModelPY": (0.0, 1.0, 0.0), "JointModelPZ": (0.0, 0.0, 1.0)}
+
+    def line(j: int) -> np.ndarray | None:
+        joint = model.joints[j]
+        kind = joint.shortname()
+        local = unit.get(kind) or (tuple(joint.extract().axis) if kind == "JointModelPrismaticUnaligned" else None)
+        return None if local is None else data.oMi[j].rotation @ np.asarray(local)
+
+    found = {}
+    for j in range(1, model.njoints):
+        parent = model.parents[j]
+        axis, parent_axis = line(j), (line(parent) if parent > 0 else None)
+        if axis is not None and parent_axis is not None and abs(abs(float(axis @ parent_axis)) - 1.0) < 1e-9:
+            found[model.names[j]] = model.names[parent]
+    return found
+
+
 #: the coupling λ_max(H⁻¹ diag H) beyond which the default experiment locks the joint that carries
 #: the most coupled mode: the gain rule's ω is ρT/(T κ) for every joint, so one such mode slows
 #: them all (icub-models' iCubLisboa01: κ 6.9e4 from a neck direction that moves almost no
@@ -449,6 +478,16 @@ def build_doc(
     held = held_by_damping(robot) if not chosen else {}
     if held:
         note(held, f"held by their damping (D T / H > {HELD_BY_DAMPING:g} per period, no law moves them at this rate)")
+        robot = load_robot(robot_name, **load_keywords(keys))
+    collinear = collinear_slides(robot) if not chosen else {}
+    if collinear:
+        keys["lock"] = with_locks(dict.fromkeys(collinear, 0.0))
+        if notes is not None:
+            listed = ", ".join(f"'{joint}' (on '{parent}')" for joint, parent in collinear.items())
+            notes.append(
+                "the default experiment locks the joints that slide along their parent slide's line, one slide"
+                f" with it for every frame beyond: {listed}; --lock chooses others"
+            )
         robot = load_robot(robot_name, **load_keywords(keys))
     degenerate, locked = ({}, robot) if chosen else degenerate_joints(robot, reload)
     if degenerate:
