@@ -109,7 +109,7 @@ def row(entry: dict, site: Path, prefix: Path, out: Path) -> str:
     warnings = sum(1 for line in checked.stdout.splitlines() if line.strip().startswith("warning:"))
     if checked.returncode != 0:
         return f"| {cell} | no | | {first_error(checked, path)} | | | | | {time.perf_counter() - start:.0f} |"
-    folder = out / name / Path(entry["path"]).parent.name / Path(entry["path"]).stem
+    folder = out / name / entry["path"]  # the whole path: orca-arm ships orcabot.urdf and orcabot.xml side by side
     ran = nsmc("run", "--robot", str(path), *flag, "--no-plots", "--no-html", "--quiet", "--overwrite", "--out", str(folder))
     if ran.returncode != 0:
         return f"| {cell} | {loaded} | {warnings} | run: {first_error(ran, path)} | | | | | {time.perf_counter() - start:.0f} |"
