@@ -373,12 +373,12 @@ def overloaded_joints(robot: Robot, ref) -> tuple[dict[str, float], dict[str, fl
 def collinear_slides(robot: Robot) -> dict[str, str]:
     """The prismatic joints that slide along their parent joint's line, the parent prismatic too
     (axes parallel at neutral, hence everywhere: a slide does not turn what it carries), each with
-    its parent joint's name: for every frame beyond both, the two Jacobian columns
-    are one, so only their sum moves the end effector, while the pair's relative motion couples
-    them through the mass it shifts. hello-robot's Stretch writes its telescoping arm as four such
-    slides (one motor drives them): κ 37, α 1.9 for every joint, its gripper fingers 8.9e-3 rad;
-    with the three outer segments locked κ falls and they track at 2.2e-5. The default experiment
-    locks each such joint at 0 and keeps the first of the line."""
+    its parent joint's name: for every frame beyond both, the two Jacobian columns are one, so
+    only their sum moves the end effector, while the pair's relative motion couples them through
+    the mass it shifts. hello-robot's Stretch writes its telescoping arm as four such slides (one
+    motor drives them): κ 37, α 1.9 for every joint, its gripper fingers 8.9e-3 rad; with the
+    three outer segments locked the robot tracks at 8.5e-6. The default experiment locks each
+    such joint at 0 and keeps the first of the line."""
     model = robot.model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
