@@ -359,6 +359,11 @@ def test_a_short_slide_starts_and_moves_within_its_range(tmp_path):
     assert dx.start_offset(nsmc.load_robot("ur5")) == dx.OFFSET  # every range wide: one number, as before
 
 
+def _statuses(experiment) -> dict[str, str]:
+    """Each law's run status (its label: status) when ``experiment`` runs."""
+    return {r.label: run_status(r.metrics, r.error) for r in run_experiment(experiment)}
+
+
 CART_ARM = """<robot name="cart_arm">
   <link name="world"/>
   <link name="cart"><inertial><mass value="150"/><inertia ixx="5" iyy="5" izz="5" ixy="0" ixz="0" iyz="0"/></inertial></link>
@@ -395,9 +400,9 @@ def test_a_heavy_cart_on_a_weak_motor_starts_as_far_off_as_its_motor_takes_back(
     tau = auto_gains.reference_torque(probe.robot, ref.q[:2501:10], ref.v[:2501:10], ref.a[:2501:10], losses=True)
     accel = (87.0 - np.abs(tau[:, 0]).max()) / joint_inertia(probe.robot, ref.q[0])[0, 0]
     assert 2 * np.sqrt(offset[0] / accel) == pytest.approx(dx.START_RECOVERY, rel=2e-2)
-    capped = {r.label: run_status(r.metrics, r.error) for r in run_experiment(probe)}
+    capped = _statuses(probe)
     far = parse_experiment({**doc, "initial": {"offset": dx.OFFSET}}, tmp_path / "x.toml")
-    uncapped = {r.label: run_status(r.metrics, r.error) for r in run_experiment(far)}
+    uncapped = _statuses(far)
     assert capped["NSMC"] == "ok" and uncapped["NSMC"] != "ok", (capped, uncapped)
     assert (
         dx.effort_offset_cap(
@@ -423,9 +428,9 @@ def test_a_heavy_cart_that_cannot_catch_the_circles_start_speed_starts_moving_wi
     assert doc["initial"]["v"][1:] == [0.0, 0.0] and doc["initial"]["v"][0] == pytest.approx(ref.v[0][0], rel=1e-5)
     accel = (87.0 - dx.reference_load(probe.robot, ref)[0][0]) / joint_inertia(probe.robot, ref.q[0])[0, 0]
     assert abs(ref.v[0][0]) / accel > dx.START_RECOVERY / 2 and any("moving with" in note and "'slide'" in note for note in notes)
-    assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(probe)}["NSMC"] == "ok"
+    assert _statuses(probe)["NSMC"] == "ok"
     at_rest = parse_experiment({**doc, "initial": {"offset": doc["initial"]["offset"]}}, tmp_path / "x.toml")
-    assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(at_rest)}["NSMC"] != "ok"
+    assert _statuses(at_rest)["NSMC"] != "ok"
     assert not dx.start_velocity(
         nsmc.load_robot("ur5"), parse_experiment(dx.build_doc("ur5"), tmp_path / "u.toml").reference()
     ).any()
@@ -447,10 +452,10 @@ def test_a_joint_whose_limit_cannot_hold_its_load_is_locked_at_the_posture(tmp_p
     assert list(doc["robot"]["lock"]) == ["slide"] and any("'slide' (4" in note for note in notes), notes  # 23 kg × g on 50 N
     probe = parse_experiment(doc, tmp_path / "x.toml")
     assert probe.robot.n == 2 and abs(doc["robot"]["lock"]["slide"]) < 0.1  # locked where the posture put it
-    assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(probe)} == {"NSMC": "ok", "CT": "ok"}
+    assert _statuses(probe) == {"NSMC": "ok", "CT": "ok"}
     chosen = dx.build_doc(str(urdf), lock=["elbow"])  # a lock the user gives wins: the slide stays free
     assert list(chosen["robot"]["lock"]) == ["elbow"]
-    free = {r.label: run_status(r.metrics, r.error) for r in run_experiment(parse_experiment(chosen, tmp_path / "y.toml"))}
+    free = _statuses(parse_experiment(chosen, tmp_path / "y.toml"))
     assert "ok" not in free.values(), free  # the slide falls under both laws
 
 
@@ -486,7 +491,7 @@ def test_a_slide_along_its_parent_slides_line_is_locked_and_a_crossed_one_is_not
     notes: list[str] = []
     doc = dx.build_doc(str(urdf), notes=notes)
     assert doc["robot"]["lock"] == {"reach_outer": 0.0} and any("'reach_outer' (on 'reach')" in note for note in notes)
-    assert {r.label: run_status(r.metrics, r.error) for r in run_experiment(parse_experiment(doc, tmp_path / "x.toml"))} == {
+    assert _statuses(parse_experiment(doc, tmp_path / "x.toml")) == {
         "NSMC": "ok",
         "CT": "ok",
     }

@@ -466,13 +466,15 @@ def build_doc(
         """The locks the robot has (a catalogue's gripper) and ``found`` at ``at`` (else 0)."""
         return {**robot.locked, **{name: (at or {}).get(name, 0.0) for name in found}}
 
-    def reload(found: dict[str, float]) -> Robot:
-        return load_robot(robot_name, **load_keywords({**keys, "lock": with_locks(found)}))
+    def reload(found: dict[str, float], at: dict[str, float] | None = None) -> Robot:
+        return load_robot(robot_name, **load_keywords({**keys, "lock": with_locks(found, at)}))
 
-    def note(found: dict[str, float], why: str, at: dict[str, float] | None = None) -> None:
+    def note(found: dict[str, float], why: str, at: dict[str, float] | None = None, listed: str | None = None) -> None:
+        """Lock ``found`` (at ``at``) in the written [robot] table and say so, each joint listed with
+        its value in ``found`` unless ``listed`` says it."""
         keys["lock"] = with_locks(found, at)
         if notes is not None:
-            listed = ", ".join(f"'{name}' ({value:.3g})" for name, value in found.items())
+            listed = listed or ", ".join(f"'{name}' ({value:.3g})" for name, value in found.items())
             notes.append(f"the default experiment locks the joints {why}: {listed}; --lock chooses others")
 
     held = held_by_damping(robot) if not chosen else {}
@@ -481,13 +483,11 @@ def build_doc(
         robot = load_robot(robot_name, **load_keywords(keys))
     collinear = collinear_slides(robot) if not chosen else {}
     if collinear:
-        keys["lock"] = with_locks(dict.fromkeys(collinear, 0.0))
-        if notes is not None:
-            listed = ", ".join(f"'{joint}' (on '{parent}')" for joint, parent in collinear.items())
-            notes.append(
-                "the default experiment locks the joints that slide along their parent slide's line, one slide"
-                f" with it for every frame beyond: {listed}; --lock chooses others"
-            )
+        note(
+            dict.fromkeys(collinear, 0.0),
+            "that slide along their parent slide's line, one slide with it for every frame beyond",
+            listed=", ".join(f"'{joint}' (on '{parent}')" for joint, parent in collinear.items()),
+        )
         robot = load_robot(robot_name, **load_keywords(keys))
     degenerate, locked = ({}, robot) if chosen else degenerate_joints(robot, reload)
     if degenerate:
@@ -525,7 +525,7 @@ def build_doc(
         if not more or int(limited.sum()) <= len(more):  # never every motor: what is left would move
             break  # only through joints no actuator drives (dm_control's acrobot: its elbow is its only one)
         overloaded, at = {**overloaded, **more}, {**at, **values}
-        robot = load_robot(robot_name, **load_keywords({**keys, "lock": with_locks(overloaded, at)}))
+        robot = reload(overloaded, at)
         doc["reference"], doc["initial"] = reference_spec(robot, duration), {"offset": start_offset(robot)}
         doc["robot"] = {"name": written, **keys, "lock": with_locks(overloaded, at)}
         probe = parse_experiment(doc, Path(f"{doc['name']}.toml"))

@@ -590,6 +590,23 @@ def without_loose_objects(root: ET.Element, source: Path) -> list[str]:
     ]
 
 
+def body_chains(root: ET.Element) -> list[tuple[ET.Element, tuple[ET.Element, ...]]]:
+    """Every body of the worldbody trees with the bodies from its tree's top down to it (itself
+    last), parents before children."""
+    found: list[tuple[ET.Element, tuple[ET.Element, ...]]] = []
+
+    def walk(body: ET.Element, above: tuple[ET.Element, ...]) -> None:
+        chain = (*above, body)
+        found.append((body, chain))
+        for child in body.findall("body"):
+            walk(child, chain)
+
+    for worldbody in root.findall("worldbody"):
+        for top in worldbody.findall("body"):
+            walk(top, ())
+    return found
+
+
 def undriven_joints(root: ET.Element) -> list[str]:
     """In a file with actuators, the named joints none drives (directly, through a tendon, a site or
     a body): acrobot's shoulder, a cart-pole's hinge, an arm a mocap body moves (gym-xarm). MuJoCo
@@ -600,17 +617,9 @@ def undriven_joints(root: ET.Element) -> list[str]:
         return []
     defaults = Defaults(root)
     pushed: set[int] = set()  # bodies a driven site or body is on or below: a wrench there drives every joint above it
-
-    def mark(body: ET.Element, above: tuple[ET.Element, ...]) -> None:
-        chain = (*above, body)
+    for body, chain in body_chains(root):
         if body.get("name") in driven or any(site.get("name") in driven for site in body.findall("site")):
             pushed.update(id(b) for b in chain)
-        for child in body.findall("body"):
-            mark(child, chain)
-
-    for worldbody in root.findall("worldbody"):
-        for top in worldbody.findall("body"):
-            mark(top, ())
     names = []
     for worldbody in root.findall("worldbody"):
         for body, class_name in bodies_with_class(worldbody):
@@ -636,18 +645,10 @@ def loop_closed_joints(root: ET.Element) -> dict[str, str]:
         return {}
     chains: dict[str, tuple[ET.Element, ...]] = {}  # body name -> the bodies from the top down to it
     sites: dict[str, str] = {}  # site name -> its body's name
-
-    def walk(body: ET.Element, above: tuple[ET.Element, ...]) -> None:
-        chain = (*above, body)
+    for body, chain in body_chains(root):
         if body.get("name"):
             chains[body.get("name", "")] = chain
         sites.update({site.get("name", ""): body.get("name", "") for site in body.findall("site")})
-        for child in body.findall("body"):
-            walk(child, chain)
-
-    for worldbody in root.findall("worldbody"):
-        for top in worldbody.findall("body"):
-            walk(top, ())
     closed: dict[str, str] = {}
     for section in root.findall("equality"):
         for equality in section:

@@ -46,7 +46,7 @@ from nsmc.robots.validate import (
     refused_meshes,
     sub_chain,
     urdf_problems,
-    urdf_text,
+    urdf_source,
 )
 
 
@@ -580,8 +580,11 @@ def _load_mjcf(
                 model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever, factor * inertia.inertia)
     from nsmc.robots.mjcf import loop_closed_joints
 
-    closed = {j: kind for j, kind in loop_closed_joints(cast(ET.Element, prepared.mjcf_root)).items() if model.existJointName(j)}
-    closed = {j: kind for j, kind in closed.items() if j not in locked}
+    closed = {
+        j: kind
+        for j, kind in loop_closed_joints(cast(ET.Element, prepared.mjcf_root)).items()
+        if model.existJointName(j) and j not in locked
+    }
     massless = _massless_joints(model, {**locked, **dict.fromkeys(closed, 0.0)})
     locked = {**locked, **{joint: 0.0 for joint in (*closed, *massless)}}
     if locked:
@@ -677,9 +680,9 @@ def build_urdf_model(urdf: Path) -> pin.Model:
     """Pinocchio's model of a URDF file as nsmc reads it (``urdf_text``), pybullet's spherical
     joints built as Pinocchio's (``nsmc.robots.spherical``)."""
     from nsmc.robots.spherical import with_spherical_joints
-    from nsmc.robots.validate import spherical_joints
 
-    return with_spherical_joints(pin.buildModelFromXML(urdf_text(urdf)), spherical_joints(urdf))
+    text, spherical = urdf_source(urdf)
+    return with_spherical_joints(pin.buildModelFromXML(text), spherical)
 
 
 def _load(

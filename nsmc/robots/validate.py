@@ -292,18 +292,13 @@ def _mark_spherical(root: ET.Element) -> None:
     """pybullet reads ``type="spherical"`` in URDF (its humanoid's chest, neck, shoulders); URDF has
     no such type and Pinocchio's URDF parser refuses it. Such a joint is written as ``continuous``
     (a placeholder the parser builds with the joint's placement and body), marked, and rebuilt as a
-    spherical joint once the model is built (``spherical_joints``, ``nsmc.robots.spherical``)."""
+    spherical joint once the model is built (``urdf_source`` names them, ``nsmc.robots.spherical``)."""
     for joint in root.findall("joint"):
         if joint.get("type") == "spherical":
             joint.set("type", "continuous")
             joint.set(_SPHERICAL, "1")
             for limit in joint.findall("limit"):  # pybullet's cone limit: a Pinocchio joint has none
                 joint.remove(limit)
-
-
-def spherical_joints(path: Path) -> list[str]:
-    """The names of the file's pybullet ``spherical`` joints (built as Pinocchio's spherical joints)."""
-    return [joint.get("name", "") for joint in _parse(Path(path)).findall("joint") if joint.get(_SPHERICAL)]
 
 
 def _spherical_warnings(path: Path, root: ET.Element) -> list[str]:
@@ -465,17 +460,24 @@ def urdf_text(path: Path) -> str:
     """The text Pinocchio (and any other URDF reader) is given for ``path``: the file without its
     trailing NUL bytes and whitespace and its leading blank lines, with an undeclared ``world``
     parent link declared, comma-separated vectors written with spaces, pybullet's spherical
-    joints written as continuous (``spherical_joints`` names them) and a limit's missing effort or velocity written as "0" (none)."""
+    joints written as continuous and a limit's missing effort or velocity written as "0" (none)."""
+    return urdf_source(path)[0]
+
+
+def urdf_source(path: Path) -> tuple[str, list[str]]:
+    """``urdf_text``'s text and the names of the pybullet spherical joints it writes as continuous
+    (to be built as Pinocchio's spherical joints, ``nsmc.robots.spherical``), from one parse."""
     path = Path(path)
     root = _parse(path)
+    spherical = [joint.get("name", "") for joint in root.findall("joint") if joint.get(_SPHERICAL)]
     changed = False
     for element in root.iter():  # what _parse changed carries its mark: the text is rewritten without the marks
         for key in [key for key in element.attrib if key.startswith(_MARK)]:
             del element.attrib[key]
             changed = True
     if not changed:
-        return _text_bytes(path)[0].decode("utf-8", errors="replace")
-    return ET.tostring(root, encoding="unicode")
+        return _text_bytes(path)[0].decode("utf-8", errors="replace"), spherical
+    return ET.tostring(root, encoding="unicode"), spherical
 
 
 def _check_size(path: Path, root: ET.Element, max_bodies: int) -> None:

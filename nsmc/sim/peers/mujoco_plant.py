@@ -17,7 +17,7 @@ import numpy as np
 
 from nsmc.errors import BadParameter
 from nsmc.robots.robot import Robot
-from nsmc.robots.validate import spherical_joints, urdf_text
+from nsmc.robots.validate import urdf_source
 from nsmc.sim.scenario import Scenario
 
 try:
@@ -30,12 +30,12 @@ def mujoco_model(robot: Robot) -> mujoco.MjModel:
     """MuJoCo's model of the robot's URDF, without geometry, locked joints fixed, no constraints."""
     if robot.urdf_path is None:
         raise BadParameter(f"MuJoCo plant: {robot.name} is a model in memory; MuJoCo reads a URDF file")
-    spherical = spherical_joints(robot.urdf_path)
+    text, spherical = urdf_source(robot.urdf_path)
     if spherical:  # the text writes them as continuous for Pinocchio's parser; MuJoCo's URDF import has no ball
         raise BadParameter(
             f"MuJoCo plant: {robot.urdf_path}: joint '{spherical[0]}' is pybullet's spherical, which MuJoCo's URDF import lacks"
         )
-    root = ET.fromstring(urdf_text(robot.urdf_path))
+    root = ET.fromstring(text)
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
